@@ -1,0 +1,53 @@
+cmake_minimum_required(VERSION 3.22)
+project(formation VERSION 0.1.0 LANGUAGES CXX)
+
+# Vision-based leader-follower formation control (Mariottini et al., T-RO 2009)
+# as a distributed Fast DDS application. See README.md.
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+# Release keeps assertions: the core asserts its invariants (README, "Error policy").
+set(CMAKE_CXX_FLAGS_RELEASE "-O3" CACHE STRING "" FORCE)
+
+option(FORMATION_NATIVE "Compile for the build machine's CPU (-march=native)" OFF)
+option(FORMATION_BUILD_TESTS "Build the tests and benchmarks" ON)
+option(FORMATION_BUILD_DDS "Build the Fast DDS transport and the services" ON)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+# Nothing here reads errno after libm calls; this lets the compiler merge sin/cos.
+add_compile_options(-fno-math-errno)
+if(FORMATION_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Protobuf REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(Boost REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(Threads REQUIRED)
+if(FORMATION_BUILD_DDS)
+  find_package(fastcdr REQUIRED)
+  find_package(fastrtps REQUIRED)
+endif()
+
+add_subdirectory(idl)
+add_subdirectory(common)
+add_subdirectory(services)
+
+if(FORMATION_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(tests)
+endif()

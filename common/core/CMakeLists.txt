@@ -1,0 +1,10 @@
+# Core library: kinematic model, EKF, observability monitor, controller, NEES.
+# Eigen (and Boost.Math's chi-square quantile) only: no DDS, no OpenCV, no clock.
+add_library(formation_core STATIC
+  model.cpp
+  ekf.cpp
+  observability.cpp
+  controller.cpp
+  nees.cpp)
+target_include_directories(formation_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(formation_core PUBLIC Eigen3::Eigen PRIVATE Boost::headers)

@@ -1,0 +1,111 @@
+#include "formation/core/ekf.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+
+#include "formation/core/angles.h"
+
+namespace formation::core {
+
+FollowerEkf::FollowerEkf(const EkfParams& params, const State& s0, const Eigen::Matrix3d& p0)
+    : params_(params) {
+  assert(params.tc > 0.0);
+  reset(s0, p0);
+}
+
+void FollowerEkf::reset(const State& s0, const Eigen::Matrix3d& p0) {
+  s_ = s0;
+  s_(0) = std::max(s_(0), params_.min_range);
+  s_(1) = wrap_angle(s_(1));
+  s_(2) = wrap_angle(s_(2));
+  p_ = p0;
+}
+
+Linearization FollowerEkf::predict(const Velocity& u_f, const Velocity& u_l) {
+  const double tc = params_.tc;
+  const Linearization lin = linearize(s_, u_f, u_l, params_.d);
+  const Eigen::Matrix3d a = Eigen::Matrix3d::Identity() + tc * lin.jacobian;
+  s_ += tc * lin.rate;  // Gamma(s, u), Sec. III-E
+  s_(0) = std::max(s_(0), params_.min_range);
+  s_(1) = wrap_angle(s_(1));
+  s_(2) = wrap_angle(s_(2));
+  p_ = a * p_ * a.transpose() + (tc * tc) * params_.q;
+  p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
+  return lin;
+}
+
+UpdateResult FollowerEkf::update(const Output& y) { return update(y, params_.r); }
+
+UpdateResult FollowerEkf::update(const Output& y, const Eigen::Matrix2d& r) {
+  UpdateResult res;
+  // C = [0 1 0; 0 0 1] (16): C s = s.tail<2>(), P C' = P.rightCols<2>().
+  res.innovation << wrap_angle(y(0) - s_(1)), wrap_angle(y(1) - s_(2));
+  const Eigen::Matrix2d s = p_.bottomRightCorner<2, 2>() + r;
+  // 2x2 SPD test and inverse in closed form (the general solvers cost more here).
+  const double det = s(0, 0) * s(1, 1) - s(0, 1) * s(1, 0);
+  if (!(s(0, 0) > 0.0) || !(det > 0.0) || !std::isfinite(det)) {
+    res.status = UpdateStatus::kSingular;
+    return res;
+  }
+  Eigen::Matrix2d s_inv;
+  s_inv << s(1, 1), -s(0, 1), -s(1, 0), s(0, 0);
+  s_inv /= det;
+  const Eigen::Matrix<double, 3, 2> k = p_.rightCols<2>() * s_inv;
+  res.nis = res.innovation.dot(s_inv * res.innovation);
+  s_ += k * res.innovation;
+  s_(0) = std::max(s_(0), params_.min_range);
+  s_(1) = wrap_angle(s_(1));
+  s_(2) = wrap_angle(s_(2));
+  // Joseph form (I - K C) P (I - K C)' + K R K': stays symmetric positive definite.
+  Eigen::Matrix3d ikc = Eigen::Matrix3d::Identity();
+  ikc.rightCols<2>() -= k;
+  p_ = ikc * p_ * ikc.transpose() + k * r * k.transpose();
+  p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
+  return res;
+}
+
+JointEkf::JointEkf(double d, double tc, Eigen::VectorXd s0, Eigen::MatrixXd p0,
+                   Eigen::MatrixXd q, Eigen::MatrixXd r)
+    : d_(d), tc_(tc), s_(std::move(s0)), p_(std::move(p0)), q_(std::move(q)), r_(std::move(r)) {
+  const Eigen::Index n = s_.size();
+  assert(n % 3 == 0 && p_.rows() == n && q_.rows() == n && r_.rows() == 2 * n / 3);
+  c_ = Eigen::MatrixXd::Zero(2 * n / 3, n);
+  for (Eigen::Index i = 0; i < n / 3; ++i) {
+    c_(2 * i, 3 * i + 1) = 1.0;
+    c_(2 * i + 1, 3 * i + 2) = 1.0;
+  }
+}
+
+void JointEkf::predict(const std::vector<Velocity>& u_f, const Velocity& u_l) {
+  const Eigen::Index n = s_.size();
+  assert(static_cast<Eigen::Index>(u_f.size()) * 3 == n);
+  Eigen::MatrixXd a = Eigen::MatrixXd::Identity(n, n);
+  for (Eigen::Index i = 0; i < n / 3; ++i) {
+    const State si = s_.segment<3>(3 * i);
+    a.block<3, 3>(3 * i, 3 * i) += tc_ * state_jacobian(si, u_f[i], u_l, d_);
+    s_.segment<3>(3 * i) = euler_step(si, u_f[i], u_l, d_, tc_);
+  }
+  p_ = a * p_ * a.transpose() + (tc_ * tc_) * q_;
+  p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
+}
+
+void JointEkf::update(const Eigen::VectorXd& y) {
+  const Eigen::Index n = s_.size();
+  Eigen::VectorXd nu = y - c_ * s_;
+  for (Eigen::Index i = 0; i < nu.size(); ++i) nu(i) = wrap_angle(nu(i));
+  const Eigen::MatrixXd s = c_ * p_ * c_.transpose() + r_;
+  const Eigen::MatrixXd k = p_ * c_.transpose() * s.inverse();
+  s_ += k * nu;
+  for (Eigen::Index i = 0; i < n / 3; ++i) {
+    s_(3 * i + 1) = wrap_angle(s_(3 * i + 1));
+    s_(3 * i + 2) = wrap_angle(s_(3 * i + 2));
+  }
+  const Eigen::MatrixXd ikc = Eigen::MatrixXd::Identity(n, n) - k * c_;
+  p_ = ikc * p_ * ikc.transpose() + k * r_ * k.transpose();
+  p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
+}
+
+}  // namespace formation::core

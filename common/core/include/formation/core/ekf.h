@@ -1,0 +1,92 @@
+#pragma once
+// Extended Kalman filter of Sec. III-E, Eq. (15)-(16): Euler-discretised model,
+// analytic Jacobian, wrapped angle innovations, Joseph-form update.
+//
+// The leader runs one FollowerEkf per follower (a bank of 3-state filters); with
+// block-diagonal P0, Q and R this is exactly the joint 3q-state filter of the paper
+// (JointEkf below, kept as the reference; tests/unit/ekf_test.cpp shows the equality).
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "formation/core/model.h"
+
+namespace formation::core {
+
+/// Filter parameters. Q is the covariance of the continuous process noise z of
+/// (15); the per-step covariance is tc^2 Q (model.md). R is the covariance of the
+/// output noise v of (16), y = (psi, beta), rad^2.
+struct EkfParams {
+  double d = 0.1;           ///< marker offset [m], > 0 not required by the filter
+  double tc = 0.01;         ///< sampling period [s], > 0
+  Eigen::Matrix3d q = Eigen::Matrix3d::Identity() * 1e-5;
+  Eigen::Matrix2d r = Eigen::Matrix2d::Identity() * 1e-4;
+  double min_range = 1e-3;  ///< rho is kept >= this [m] so G(s) stays defined
+};
+
+/// Outcome of one measurement update.
+enum class UpdateStatus {
+  kApplied,        ///< the measurement was fused
+  kSingular,       ///< innovation covariance not positive definite: state untouched
+};
+
+struct UpdateResult {
+  UpdateStatus status = UpdateStatus::kApplied;
+  Output innovation = Output::Zero();  ///< y - C s_hat, angles wrapped [rad]
+  double nis = 0.0;                    ///< innovation' S^-1 innovation
+};
+
+/// 3-state EKF for one follower, s = (rho, psi, beta).
+class FollowerEkf {
+ public:
+  FollowerEkf() = default;
+  /// s0 = s_hat(0|-1), p0 = P(0|-1) (symmetric positive definite).
+  FollowerEkf(const EkfParams& params, const State& s0, const Eigen::Matrix3d& p0);
+
+  /// Time update over one period with the input u(k) = (u_f, u_l) applied on
+  /// [k Tc, (k+1) Tc): s <- Gamma(s, u), P <- A P A' + tc^2 Q, A = I + tc dGu/ds.
+  /// Returns the model's linearisation at the pre-update state (s' there feeds
+  /// the observability monitor, Eq. 13, without recomputing it).
+  Linearization predict(const Velocity& u_f, const Velocity& u_l);
+
+  /// Measurement update with y = (psi, beta) [rad] (Eq. 16).
+  UpdateResult update(const Output& y);
+
+  /// Measurement update with an explicit output covariance r for this sample.
+  UpdateResult update(const Output& y, const Eigen::Matrix2d& r);
+
+  void reset(const State& s0, const Eigen::Matrix3d& p0);
+
+  const State& state() const { return s_; }
+  const Eigen::Matrix3d& covariance() const { return p_; }
+  const EkfParams& params() const { return params_; }
+
+ private:
+  EkfParams params_;
+  State s_ = State(1.0, 0.0, 0.0);
+  Eigen::Matrix3d p_ = Eigen::Matrix3d::Identity();
+};
+
+/// The paper's joint EKF over all q followers: 3q states, 2q outputs, general
+/// dense algebra (no use of the block structure). Reference implementation.
+class JointEkf {
+ public:
+  /// s0: 3q, p0: 3q x 3q, q: 3q x 3q (continuous), r: 2q x 2q.
+  JointEkf(double d, double tc, Eigen::VectorXd s0, Eigen::MatrixXd p0, Eigen::MatrixXd q,
+           Eigen::MatrixXd r);
+
+  /// u_f holds one Velocity per follower; u_l is the leader input.
+  void predict(const std::vector<Velocity>& u_f, const Velocity& u_l);
+  /// y = (psi_1, beta_1, ..., psi_q, beta_q).
+  void update(const Eigen::VectorXd& y);
+
+  const Eigen::VectorXd& state() const { return s_; }
+  const Eigen::MatrixXd& covariance() const { return p_; }
+
+ private:
+  double d_, tc_;
+  Eigen::VectorXd s_;
+  Eigen::MatrixXd p_, q_, r_, c_;
+};
+
+}  // namespace formation::core

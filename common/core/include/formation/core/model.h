@@ -1,0 +1,60 @@
+#pragma once
+// Leader-follower kinematic model, Eq. (1)-(2) of Mariottini et al. (T-RO 2009),
+// with the frame conventions of shared/model.md.
+
+#include <Eigen/Core>
+
+namespace formation::core {
+
+/// Polar leader-follower state s = (rho [m], psi [rad], beta [rad]) (Eq. 2).
+using State = Eigen::Vector3d;
+/// Output y = (psi, beta) = C s (Eq. 4, 16).
+using Output = Eigen::Vector2d;
+/// A robot's velocity input (v [m/s], omega [rad/s]).
+using Velocity = Eigen::Vector2d;
+
+/// Planar pose in the world frame: position [m], heading theta [rad], CCW.
+struct Pose {
+  double x = 0.0;
+  double y = 0.0;
+  double theta = 0.0;
+};
+
+/// Unicycle (Eq. 1) integrated exactly over dt [s] for a constant input
+/// (zero-order hold): an arc of radius v/omega, or a segment when omega ~ 0.
+Pose unicycle_step(const Pose& p, const Velocity& u, double dt);
+
+/// The follower's marker P, d [m] ahead of its centre along its heading.
+Eigen::Vector2d marker_position(const Pose& follower, double d);
+
+/// s from the two world poses (model.md "Frames and state"); psi and beta wrapped.
+State relative_state(const Pose& leader, const Pose& follower, double d);
+
+/// Inverse of relative_state: the follower pose that has state s w.r.t. leader.
+Pose follower_pose(const Pose& leader, const State& s, double d);
+
+/// G(s) of Eq. (2), 3x4, for u = (v_F, omega_F, v_L, omega_L). Requires rho > 0.
+Eigen::Matrix<double, 3, 4> input_matrix(const State& s, double d);
+
+/// s' = G(s) u (Eq. 2). Requires rho > 0.
+State state_derivative(const State& s, const Velocity& u_f, const Velocity& u_l, double d);
+
+/// d(G(s) u)/ds, 3x3, analytic. Requires rho > 0.
+Eigen::Matrix3d state_jacobian(const State& s, const Velocity& u_f, const Velocity& u_l, double d);
+
+/// G(s) u and d(G(s) u)/ds at one point, sharing the trigonometry.
+struct Linearization {
+  State rate;                ///< s' = G(s) u
+  Eigen::Matrix3d jacobian;  ///< d(G(s) u)/ds
+};
+Linearization linearize(const State& s, const Velocity& u_f, const Velocity& u_l, double d);
+
+/// One Euler step of the discretised model (Sec. III-E): Gamma(s, u) = s + Tc G(s) u,
+/// with psi and beta wrapped.
+State euler_step(const State& s, const Velocity& u_f, const Velocity& u_l, double d, double tc);
+
+/// The view-angle [rad] of world point target as seen from pose, measured from the
+/// pose's heading, CCW positive, wrapped (Sec. II-B).
+double view_angle(const Pose& from, const Eigen::Vector2d& target);
+
+}  // namespace formation::core

@@ -1,0 +1,311 @@
+#include "formation/scenario/scenario.h"
+
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include "formation/core/angles.h"
+#include "scenario.pb.h"
+
+namespace formation::scenario {
+namespace {
+
+namespace pb = ::formation::proto;
+
+class Collector : public google::protobuf::io::ErrorCollector {
+ public:
+  void AddError(int line, int column, const std::string& message) override {
+    if (first.empty())
+      first = "line " + std::to_string(line + 1) + ":" + std::to_string(column + 1) + ": " + message;
+  }
+  void AddWarning(int, int, const std::string&) override {}
+  std::string first;
+};
+
+/// Collects the first validation error with the field path that caused it.
+class Checker {
+ public:
+  explicit Checker(std::string source) : source_(std::move(source)) {}
+
+  [[noreturn]] void fail(const std::string& field, const std::string& what) const {
+    throw ScenarioError(source_ + ": " + field + " " + what);
+  }
+  static std::string num(double v) {
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  }
+  double positive(const std::string& field, bool has, double v) const {
+    if (!has) fail(field, "is required");
+    if (!std::isfinite(v) || !(v > 0.0)) fail(field, "must be > 0 (got " + num(v) + ")");
+    return v;
+  }
+  double finite(const std::string& field, bool has, double v) const {
+    if (!has) fail(field, "is required");
+    if (!std::isfinite(v)) fail(field, "must be finite (got " + num(v) + ")");
+    return v;
+  }
+  double finite_or(const std::string& field, bool has, double v, double fallback) const {
+    return has ? finite(field, true, v) : fallback;
+  }
+  double positive_or(const std::string& field, bool has, double v, double fallback) const {
+    return has ? positive(field, true, v) : fallback;
+  }
+  template <int N, typename Repeated>
+  Eigen::Matrix<double, N, 1> diag(const std::string& field, const Repeated& values,
+                                   const Eigen::Matrix<double, N, 1>& fallback,
+                                   bool allow_zero) const {
+    if (values.empty()) return fallback;
+    if (values.size() != N)
+      fail(field, "must have " + std::to_string(N) + " values (got " +
+                      std::to_string(values.size()) + ")");
+    Eigen::Matrix<double, N, 1> out;
+    for (int i = 0; i < N; ++i) {
+      const double v = values.Get(i);
+      const std::string f = field + "[" + std::to_string(i) + "]";
+      if (!std::isfinite(v) || v < 0.0 || (!allow_zero && v == 0.0))
+        fail(f, std::string("must be ") + (allow_zero ? ">= 0" : "> 0") + " (got " + num(v) + ")");
+      out(i) = v;
+    }
+    return out;
+  }
+
+ private:
+  std::string source_;
+};
+
+core::State state(const Checker& c, const std::string& field, bool has,
+                  const pb::RelativeState& s) {
+  if (!has) c.fail(field, "is required");
+  const double rho = c.positive(field + ".rho", s.has_rho(), s.rho());
+  const double psi = c.finite(field + ".psi", s.has_psi(), s.psi());
+  const double beta = c.finite(field + ".beta", s.has_beta(), s.beta());
+  if (std::abs(core::wrap_angle(beta)) >= core::kPi)
+    c.fail(field + ".beta", "must satisfy |beta| < pi (Proposition 4; got " + Checker::num(beta) + ")");
+  return {rho, core::wrap_angle(psi), core::wrap_angle(beta)};
+}
+
+HsvRange hsv(const Checker& c, const std::string& field, const pb::HsvRange& h,
+             const HsvRange& fallback) {
+  HsvRange out = fallback;
+  auto take = [&](const char* name, bool has, uint32_t v, uint32_t max, int& dst) {
+    if (!has) return;
+    if (v > max)
+      c.fail(field + "." + name, "must be <= " + std::to_string(max) + " (got " +
+                                     std::to_string(v) + ")");
+    dst = static_cast<int>(v);
+  };
+  take("h_min", h.has_h_min(), h.h_min(), 179, out.h_min);
+  take("h_max", h.has_h_max(), h.h_max(), 179, out.h_max);
+  take("s_min", h.has_s_min(), h.s_min(), 255, out.s_min);
+  take("s_max", h.has_s_max(), h.s_max(), 255, out.s_max);
+  take("v_min", h.has_v_min(), h.v_min(), 255, out.v_min);
+  take("v_max", h.has_v_max(), h.v_max(), 255, out.v_max);
+  if (out.s_min > out.s_max) c.fail(field + ".s_min", "must be <= s_max");
+  if (out.v_min > out.v_max) c.fail(field + ".v_min", "must be <= v_max");
+  return out;
+}
+
+CameraSpec camera(const Checker& c, const std::string& field, const pb::Camera& cam,
+                  CameraSpec out) {
+  if (cam.has_width()) out.width = static_cast<int>(cam.width());
+  if (cam.has_height()) out.height = static_cast<int>(cam.height());
+  if (out.width < 16 || out.width > 8192)
+    c.fail(field + ".width", "must be in [16, 8192] (got " + std::to_string(out.width) + ")");
+  if (out.height < 16 || out.height > 8192)
+    c.fail(field + ".height", "must be in [16, 8192] (got " + std::to_string(out.height) + ")");
+  out.u0 = c.finite_or(field + ".u0", cam.has_u0(), cam.u0(), out.width / 2.0);
+  out.v0 = c.finite_or(field + ".v0", cam.has_v0(), cam.v0(), out.height / 2.0);
+  if (out.u0 < 0 || out.u0 >= out.width) c.fail(field + ".u0", "must lie inside the image");
+  if (out.v0 < 0 || out.v0 >= out.height) c.fail(field + ".v0", "must lie inside the image");
+  out.mount_offset = c.finite_or(field + ".mount_offset", cam.has_mount_offset(),
+                                 cam.mount_offset(), out.mount_offset);
+  if (cam.has_mirrored()) out.mirrored = cam.mirrored();
+  out.fps = c.positive_or(field + ".fps", cam.has_fps(), cam.fps(), out.fps);
+  return out;
+}
+
+// Default colours: distinct hues, saturated, bright enough for the renderer.
+HsvRange hue_band(int lo, int hi) { return {lo, hi, 120, 255, 60, 255}; }
+
+void generate_pattern(const Checker& c, const pb::Pattern& p, double init_factor,
+                      std::vector<FollowerSpec>& out) {
+  if (p.kind() == pb::Pattern::KIND_UNSPECIFIED) {
+    if (p.has_count()) c.fail("pattern.kind", "is required when pattern.count is set");
+    return;
+  }
+  if (!p.has_count() || p.count() < 1) c.fail("pattern.count", "must be >= 1");
+  const double offset = c.finite_or("pattern.initial_offset", p.has_initial_offset(),
+                                    p.initial_offset(), 0.2);
+  if (offset <= -1.0) c.fail("pattern.initial_offset", "must be > -1");
+  const std::size_t base = out.size();
+  for (uint32_t i = 0; i < p.count(); ++i) {
+    double x = 0.0, y = 0.0;  // marker P in the leader frame
+    switch (p.kind()) {
+      case pb::Pattern::WEDGE: {
+        const double sp = c.positive("pattern.spacing", p.has_spacing(), p.spacing());
+        const double row = 1.0 + i / 2;
+        x = -row * sp;
+        y = (i % 2 == 0 ? 1.0 : -1.0) * row * sp;
+        break;
+      }
+      case pb::Pattern::LINE: {
+        const double sp = c.positive("pattern.spacing", p.has_spacing(), p.spacing());
+        x = -(1.0 + i) * sp;
+        break;
+      }
+      case pb::Pattern::RING: {
+        const double r = c.positive("pattern.radius", p.has_radius(), p.radius());
+        const double a = core::kPi / 2.0 + core::kTwoPi * i / p.count();  // first one on the left
+        x = r * std::cos(a);
+        y = r * std::sin(a);
+        break;
+      }
+      default:
+        c.fail("pattern.kind", "is not a known pattern");
+    }
+    FollowerSpec f;
+    f.name = "follower" + std::to_string(base + i + 1);
+    const double rho = std::hypot(x, y), psi = std::atan2(y, x);
+    f.desired = {rho, psi};
+    f.initial = {rho * (1.0 + offset), psi, 0.0};
+    f.initial_estimate = {f.initial(0) * init_factor, psi, 0.0};
+    out.push_back(f);
+  }
+}
+
+Scenario convert(const pb::Scenario& m, const std::string& source) {
+  const Checker c(source);
+  Scenario s;
+  s.source = source;
+  s.name = m.name().empty() ? "unnamed" : m.name();
+  s.tc = c.positive("tc", m.has_tc(), m.tc());
+  s.d = c.positive("d", m.has_d(), m.d());
+  s.duration = c.positive("duration", m.has_duration(), m.duration());
+  if (s.duration < s.tc) c.fail("duration", "must be >= tc");
+  if (s.duration / s.tc > 1e8) c.fail("duration", "is more than 1e8 control periods");
+
+  const auto& lp = m.leader().initial_pose();
+  s.leader_initial_pose = {c.finite("leader.initial_pose.x", true, lp.x()),
+                           c.finite("leader.initial_pose.y", true, lp.y()),
+                           core::wrap_angle(c.finite("leader.initial_pose.theta", true, lp.theta()))};
+  if (m.leader().segment_size() == 0) c.fail("leader.segment", "needs at least one tract");
+  for (int i = 0; i < m.leader().segment_size(); ++i) {
+    const auto& g = m.leader().segment(i);
+    const std::string f = "leader.segment[" + std::to_string(i) + "]";
+    s.segments.push_back({c.positive(f + ".duration", g.has_duration(), g.duration()),
+                          c.finite(f + ".v", g.has_v(), g.v()),
+                          c.finite(f + ".omega", g.has_omega(), g.omega())});
+  }
+
+  const auto& e = m.estimator();
+  const double init_factor = c.positive_or("estimator.initial_range_factor",
+                                           e.has_initial_range_factor(),
+                                           e.initial_range_factor(), 1.0);
+  s.p0_diag = c.diag<3>("estimator.p0_diag", e.p0_diag(), s.p0_diag, false);
+  s.q_diag = c.diag<3>("estimator.q_diag", e.q_diag(), s.q_diag, true);
+  s.r_diag = c.diag<2>("estimator.r_diag", e.r_diag(), s.r_diag, false);
+
+  for (int i = 0; i < m.follower_size(); ++i) {
+    const auto& pf = m.follower(i);
+    const std::string f = "follower[" + std::to_string(i) + "]";
+    FollowerSpec fs;
+    fs.name = pf.name().empty() ? "follower" + std::to_string(i + 1) : pf.name();
+    fs.initial = state(c, f + ".initial", pf.has_initial(), pf.initial());
+    if (!pf.has_desired()) c.fail(f + ".desired", "is required");
+    fs.desired = {c.positive(f + ".desired.rho", pf.desired().has_rho(), pf.desired().rho()),
+                  core::wrap_angle(c.finite(f + ".desired.psi", pf.desired().has_psi(),
+                                            pf.desired().psi()))};
+    if (pf.has_initial_estimate()) {
+      fs.initial_estimate = state(c, f + ".initial_estimate", true, pf.initial_estimate());
+    } else {
+      fs.initial_estimate = fs.initial;
+      fs.initial_estimate(0) *= init_factor;
+    }
+    s.followers.push_back(fs);
+  }
+  generate_pattern(c, m.pattern(), init_factor, s.followers);
+  if (s.followers.empty()) c.fail("follower", "needs at least one follower (or a pattern)");
+  if (s.followers.size() > 4096) c.fail("follower", "has more than 4096 followers");
+
+  s.k1 = c.positive("controller.k1", m.controller().has_k1(), m.controller().k1());
+  s.k2 = c.positive("controller.k2", m.controller().has_k2(), m.controller().k2());
+  if (auto err = s.controller_config().validate()) c.fail("d", *err);
+
+  s.psi_noise_var = m.noise().has_psi_var() ? m.noise().psi_var() : s.r_diag(0);
+  s.beta_noise_var = m.noise().has_beta_var() ? m.noise().beta_var() : s.r_diag(1);
+  if (!std::isfinite(s.psi_noise_var) || s.psi_noise_var < 0) c.fail("noise.psi_var", "must be >= 0");
+  if (!std::isfinite(s.beta_noise_var) || s.beta_noise_var < 0) c.fail("noise.beta_var", "must be >= 0");
+
+  const auto& v = m.vision();
+  CameraSpec lc;
+  s.vision.leader_camera = camera(c, "vision.leader_camera", v.leader_camera(), lc);
+  s.vision.follower_camera = camera(c, "vision.follower_camera", v.follower_camera(), lc);
+  s.vision.leader_color = hsv(c, "vision.leader_color", v.leader_color(), hue_band(170, 10));
+  const HsvRange defaults[] = {hue_band(50, 70), hue_band(100, 130), hue_band(140, 160),
+                               hue_band(10, 20)};
+  for (int i = 0; i < v.follower_color_size(); ++i)
+    s.vision.follower_colors.push_back(hsv(c, "vision.follower_color[" + std::to_string(i) + "]",
+                                           v.follower_color(i), defaults[0]));
+  if (s.vision.follower_colors.empty()) s.vision.follower_colors.assign(defaults, defaults + 4);
+  s.vision.marker_color = hsv(c, "vision.marker_color", v.marker_color(), hue_band(25, 35));
+  s.vision.min_area_px = c.positive_or("vision.min_area_px", v.has_min_area_px(), v.min_area_px(), 4.0);
+  return s;
+}
+
+}  // namespace
+
+std::size_t Scenario::steps() const {
+  return static_cast<std::size_t>(std::llround(duration / tc));
+}
+
+core::Velocity Scenario::leader_input_at(double t) const {
+  double end = 0.0;
+  for (const Segment& g : segments) {
+    end += g.duration;
+    if (t < end) return {g.v, g.omega};
+  }
+  return {segments.back().v, segments.back().omega};
+}
+
+core::Velocity Scenario::leader_input(std::size_t k) const {
+  return leader_input_at((static_cast<double>(k) + 0.5) * tc);
+}
+
+core::EkfParams Scenario::ekf_params() const {
+  core::EkfParams p;
+  p.d = d;
+  p.tc = tc;
+  p.q = q_diag.asDiagonal();
+  p.r = r_diag.asDiagonal();
+  return p;
+}
+
+core::Pose Scenario::follower_initial_pose(std::size_t i) const {
+  return core::follower_pose(leader_initial_pose, followers.at(i).initial, d);
+}
+
+Scenario parse_scenario(const std::string& text, const std::string& source) {
+  pb::Scenario m;
+  google::protobuf::TextFormat::Parser parser;
+  Collector errors;
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text, &m))
+    throw ScenarioError(source + ": " + (errors.first.empty() ? "parse error" : errors.first));
+  Scenario s = convert(m, source);
+  s.text = text;
+  return s;
+}
+
+Scenario load_scenario(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ScenarioError(path + ": cannot open scenario file");
+  std::ostringstream buf;
+  buf << in.rdbuf();
+  return parse_scenario(buf.str(), path);
+}
+
+}  // namespace formation::scenario

@@ -1,0 +1,67 @@
+#pragma once
+// What a run produced, step by step, whether it ran in one process (formation
+// sim) or as separate processes (formation run, rebuilt from the record), and
+// the figures computed from it (summary.json, states.csv).
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "formation/core/model.h"
+#include "formation/core/controller.h"
+#include "formation/core/nees.h"
+
+namespace formation::sim {
+
+/// One follower at one control step of one trial (a states.csv row).
+struct StepRow {
+  int trial = 0;         ///< 0-based
+  std::size_t step = 0;  ///< control period index k, t = k tc
+  double t = 0.0;        ///< [s]
+  int follower = 1;      ///< 1-based
+  core::Pose leader;
+  core::Pose follower_pose;
+  core::State truth;
+  core::State estimate;
+  double det_j = 0.0;      ///< det(Jbar) from the estimate and the applied input
+  double nees = 0.0;       ///< 3-dof NEES of this follower
+  double omega_l = 0.0;    ///< leader's omega on this step: decides the phase
+  core::Setpoint desired;  ///< s_r_des in force
+};
+
+/// Figures over one phase of the leader's trajectory.
+struct PhaseStats {
+  std::size_t steps = 0;  ///< control steps in this phase (per trial)
+  double nees_in_band_fraction = 0.0;  ///< steps whose trial-mean joint NEES is in band
+  double det_j_median_abs = 0.0;
+  double rho_error_mean_abs = 0.0;           ///< |rho - rho_des|
+  double rho_estimate_error_mean_abs = 0.0;  ///< |rho_hat - rho|
+};
+
+struct Summary {
+  int trials = 0;
+  std::size_t followers = 0;
+  std::size_t follower_steps = 0;  ///< trials x steps x followers
+  double wall_seconds = 0.0;       ///< the loop alone, no output
+  core::NeesBand band;             ///< for trials x 3q dof
+  PhaseStats straight, curved;
+  std::vector<double> mean_nees;   ///< per step: trial-mean of the joint (3q) NEES
+};
+
+/// Computes the summary from rows ordered by (trial, step, follower), every trial
+/// holding the same steps. wall_seconds is left for the caller.
+Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t followers);
+
+/// Writes DIR/states.csv (header: trial,t,follower,x_l,...,det_j,nees).
+void write_states_csv(const std::string& path, const std::vector<StepRow>& rows);
+
+/// Writes DIR/summary.json; extra holds further JSON members (already serialised
+/// object members such as "\"scenario\": \"x\"") to merge at the top level.
+void write_summary_json(const std::string& path, const Summary& summary,
+                        const std::string& scenario_name, double tc,
+                        const std::string& extra_json_object = "{}");
+
+/// Prints a short summary table to stdout.
+void print_summary(const Summary& summary);
+
+}  // namespace formation::sim

@@ -1,0 +1,133 @@
+#include "formation/sim/run_data.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+namespace formation::sim {
+namespace {
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  if (v.size() % 2 == 1) return *mid;
+  const double hi = *mid;
+  return 0.5 * (hi + *std::max_element(v.begin(), mid));
+}
+
+struct PhaseAccumulator {
+  std::vector<double> det_abs;
+  double rho_err = 0.0, rho_est_err = 0.0;
+  std::size_t rows = 0;
+  std::size_t steps = 0, in_band = 0;
+
+  PhaseStats finish() const {
+    PhaseStats p;
+    p.steps = steps;
+    p.nees_in_band_fraction = steps ? static_cast<double>(in_band) / steps : 0.0;
+    p.det_j_median_abs = median(det_abs);
+    p.rho_error_mean_abs = rows ? rho_err / rows : 0.0;
+    p.rho_estimate_error_mean_abs = rows ? rho_est_err / rows : 0.0;
+    return p;
+  }
+};
+
+nlohmann::json phase_json(const PhaseStats& p) {
+  return {{"steps", p.steps},
+          {"nees_in_band_fraction", p.nees_in_band_fraction},
+          {"det_j_median_abs", p.det_j_median_abs},
+          {"rho_error_mean_abs", p.rho_error_mean_abs},
+          {"rho_estimate_error_mean_abs", p.rho_estimate_error_mean_abs}};
+}
+
+}  // namespace
+
+Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t followers) {
+  Summary s;
+  s.trials = trials;
+  s.followers = followers;
+  s.follower_steps = rows.size();
+  s.band = core::nees_band(std::max(trials, 1), static_cast<int>(3 * std::max<std::size_t>(followers, 1)));
+  std::size_t steps = 0;
+  for (const StepRow& r : rows) steps = std::max(steps, r.step + 1);
+  s.mean_nees.assign(steps, 0.0);
+  std::vector<char> straight(steps, 0), seen(steps, 0);
+  PhaseAccumulator acc[2];  // 0 straight, 1 curved
+  for (const StepRow& r : rows) {
+    s.mean_nees[r.step] += r.nees / trials;
+    straight[r.step] = r.omega_l == 0.0;
+    seen[r.step] = 1;
+    PhaseAccumulator& a = acc[r.omega_l == 0.0 ? 0 : 1];
+    a.det_abs.push_back(std::abs(r.det_j));
+    a.rho_err += std::abs(r.truth(0) - r.desired(0));
+    a.rho_est_err += std::abs(r.estimate(0) - r.truth(0));
+    ++a.rows;
+  }
+  for (std::size_t k = 0; k < steps; ++k) {
+    if (!seen[k]) continue;
+    PhaseAccumulator& a = acc[straight[k] ? 0 : 1];
+    ++a.steps;
+    if (s.band.contains(s.mean_nees[k])) ++a.in_band;
+  }
+  s.straight = acc[0].finish();
+  s.curved = acc[1].finish();
+  return s;
+}
+
+void write_states_csv(const std::string& path, const std::vector<StepRow>& rows) {
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) throw std::runtime_error(path + ": cannot open for writing");
+  std::fputs(
+      "trial,t,follower,x_l,y_l,theta_l,x_f,y_f,theta_f,rho,psi,beta,rho_hat,psi_hat,beta_hat,"
+      "det_j,nees\n",
+      f);
+  for (const StepRow& r : rows) {
+    std::fprintf(f, "%d,%.4f,%d,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6g,%.6g\n",
+                 r.trial + 1, r.t, r.follower, r.leader.x, r.leader.y, r.leader.theta,
+                 r.follower_pose.x, r.follower_pose.y, r.follower_pose.theta, r.truth(0),
+                 r.truth(1), r.truth(2), r.estimate(0), r.estimate(1), r.estimate(2), r.det_j,
+                 r.nees);
+  }
+  if (std::fclose(f) != 0) throw std::runtime_error(path + ": write failed");
+}
+
+void write_summary_json(const std::string& path, const Summary& s, const std::string& scenario_name,
+                        double tc, const std::string& extra_json_object) {
+  nlohmann::json j = nlohmann::json::parse(extra_json_object);
+  j["scenario"] = scenario_name;
+  j["trials"] = s.trials;
+  j["followers"] = s.followers;
+  j["tc"] = tc;
+  j["follower_steps"] = s.follower_steps;
+  j["wall_seconds"] = s.wall_seconds;
+  j["follower_steps_per_second"] = s.wall_seconds > 0 ? s.follower_steps / s.wall_seconds : 0.0;
+  j["nees_band"] = {s.band.lo, s.band.hi};
+  j["nees_dof"] = 3 * s.followers;
+  j["phases"] = {{"straight", phase_json(s.straight)}, {"curved", phase_json(s.curved)}};
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error(path + ": cannot open for writing");
+  out << j.dump(2) << "\n";
+  if (!out) throw std::runtime_error(path + ": write failed");
+}
+
+void print_summary(const Summary& s) {
+  std::printf("trials %d, followers %zu, follower-steps %zu, loop %.3f s (%.2f M follower-steps/s)\n",
+              s.trials, s.followers, s.follower_steps, s.wall_seconds,
+              s.wall_seconds > 0 ? s.follower_steps / s.wall_seconds / 1e6 : 0.0);
+  std::printf("NEES 95%% band for %d trials x %zu dof: [%.3f, %.3f]\n", s.trials, 3 * s.followers,
+              s.band.lo, s.band.hi);
+  std::printf("%-9s %7s %14s %14s %16s %18s\n", "phase", "steps", "NEES in band", "|det J| med",
+              "|rho-rho_des|", "|rho_hat-rho|");
+  const std::pair<const char*, const PhaseStats*> phases[] = {{"straight", &s.straight},
+                                                              {"curved", &s.curved}};
+  for (const auto& [name, p] : phases)
+    std::printf("%-9s %7zu %13.1f%% %14.4f %14.4f m %16.4f m\n", name, p->steps,
+                100.0 * p->nees_in_band_fraction, p->det_j_median_abs, p->rho_error_mean_abs,
+                p->rho_estimate_error_mean_abs);
+}
+
+}  // namespace formation::sim

@@ -1,0 +1,8 @@
+# The `formation` command: sim, plot (and the tools built on the services).
+add_executable(formation
+  main.cpp
+  sim_command.cpp
+  plot_command.cpp)
+target_link_libraries(formation PRIVATE formation_sim formation_scenario CLI11::CLI11)
+# The plotting script ships beside the binary.
+configure_file(plot_run.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot.py COPYONLY)

@@ -1,0 +1,23 @@
+#pragma once
+// Subcommands of the `formation` tool. Each registers its options on the CLI11
+// app and returns the action to run after parsing (exit code).
+
+#include <CLI/CLI.hpp>
+#include <functional>
+
+namespace formation::cli {
+
+using Action = std::function<int()>;
+
+struct Command {
+  CLI::App* app;  ///< the subcommand
+  Action run;     ///< called when it was given
+};
+
+Command add_sim_command(CLI::App& app);
+Command add_plot_command(CLI::App& app);
+
+/// Directory of the running executable (to find files shipped beside it).
+std::string executable_dir();
+
+}  // namespace formation::cli

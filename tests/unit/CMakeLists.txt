@@ -1,0 +1,14 @@
+# Unit tests of the core, scenario and simulator libraries (label: unit).
+add_executable(unit_tests
+  model_test.cpp
+  observability_test.cpp
+  ekf_test.cpp
+  controller_test.cpp
+  nees_test.cpp
+  scenario_test.cpp
+  sim_test.cpp)
+target_link_libraries(unit_tests PRIVATE formation_sim formation_scenario formation_core
+  GTest::gtest_main)
+target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+include(GoogleTest)
+gtest_discover_tests(unit_tests PROPERTIES LABELS unit)

@@ -1,0 +1,119 @@
+// EKF (Eq. 15-16): bank of 3-state filters against the joint 3q-state filter,
+// wrapped innovations, Joseph-form covariance, consistency (NEES).
+#include "formation/core/ekf.h"
+
+#include <Eigen/Eigenvalues>
+
+#include "formation/core/controller.h"
+#include "formation/core/model.h"
+#include "formation/core/nees.h"
+#include "test_support.h"
+
+namespace formation {
+namespace {
+
+using core::kPi;
+using core::State;
+using core::Velocity;
+
+core::EkfParams paper_params() {
+  core::EkfParams p;
+  p.d = 0.1;
+  p.tc = 0.01;
+  const double r = 0.9187e-4;
+  p.q = Eigen::Vector3d(3e-5, r, r).asDiagonal();
+  p.r = Eigen::Vector2d(r, r).asDiagonal();
+  return p;
+}
+
+TEST(Ekf, BankEqualsJointFilterWithBlockDiagonalCovariances) {
+  const core::EkfParams p = paper_params();
+  const std::vector<State> s0 = {State(0.39, 2.183, 1.047), State(0.55, -1.884, 0.524),
+                                 State(0.8, 0.3, -0.2)};
+  const std::size_t q = s0.size();
+  const Eigen::Matrix3d p0 = Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal();
+  std::vector<core::FollowerEkf> bank;
+  Eigen::VectorXd js(3 * q);
+  Eigen::MatrixXd jp = Eigen::MatrixXd::Zero(3 * q, 3 * q), jq = jp;
+  Eigen::MatrixXd jr = Eigen::MatrixXd::Zero(2 * q, 2 * q);
+  for (std::size_t i = 0; i < q; ++i) {
+    bank.emplace_back(p, s0[i], p0);
+    js.segment<3>(3 * i) = s0[i];
+    jp.block<3, 3>(3 * i, 3 * i) = p0;
+    jq.block<3, 3>(3 * i, 3 * i) = p.q;
+    jr.block<2, 2>(2 * i, 2 * i) = p.r;
+  }
+  core::JointEkf joint(p.d, p.tc, js, jp, jq, jr);
+  const core::FormationController ctrl({p.d, 2.0, 2.0});
+  std::vector<State> truth = s0;
+  std::mt19937 rng(1);
+  std::normal_distribution<double> n(0.0, 0.01);
+  for (int k = 0; k < 500; ++k) {
+    const Velocity ul(0.3, k < 250 ? 0.0 : kPi / 8);
+    Eigen::VectorXd y(2 * q);
+    std::vector<Velocity> uf(q);
+    for (std::size_t i = 0; i < q; ++i) {
+      y.segment<2>(2 * i) = Eigen::Vector2d(truth[i](1) + n(rng), truth[i](2) + n(rng));
+      uf[i] = ctrl.command(truth[i], s0[i].head<2>(), core::Setpoint::Zero(), ul);
+      truth[i] = core::euler_step(truth[i], uf[i], ul, p.d, p.tc);
+    }
+    joint.update(y);
+    for (std::size_t i = 0; i < q; ++i) bank[i].update(y.segment<2>(2 * i));
+    joint.predict(uf, ul);
+    for (std::size_t i = 0; i < q; ++i) bank[i].predict(uf[i], ul);
+  }
+  for (std::size_t i = 0; i < q; ++i) {
+    EXPECT_TRUE(test::near(bank[i].state(), joint.state().segment<3>(3 * i), 1e-9));
+    EXPECT_TRUE(test::near(bank[i].covariance(), joint.covariance().block<3, 3>(3 * i, 3 * i), 1e-9));
+  }
+}
+
+TEST(Ekf, InnovationIsWrappedAcrossPi) {
+  core::FollowerEkf f(paper_params(), State(0.5, kPi - 0.01, 0.0), Eigen::Matrix3d::Identity() * 1e-2);
+  const core::UpdateResult r = f.update(core::Output(-kPi + 0.01, 0.0));
+  ASSERT_EQ(r.status, core::UpdateStatus::kApplied);
+  EXPECT_NEAR(r.innovation(0), 0.02, 1e-12);
+  EXPECT_NEAR(std::abs(f.state()(1)), kPi, 0.02);
+}
+
+TEST(Ekf, CovarianceStaysSymmetricPositiveDefinite) {
+  core::FollowerEkf f(paper_params(), State(0.5, 1.0, 0.2), Eigen::Matrix3d::Identity() * 1e-2);
+  for (int k = 0; k < 2000; ++k) {
+    f.update(core::Output(1.0, 0.2));
+    f.predict(Velocity(0.3, 0.1), Velocity(0.3, 0.0));
+    const Eigen::Matrix3d& p = f.covariance();
+    ASSERT_TRUE(test::near(p, p.transpose(), 0.0));
+    ASSERT_GT(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(p).eigenvalues().minCoeff(), 0.0);
+  }
+}
+
+TEST(Ekf, SingularInnovationCovarianceLeavesStateUntouched) {
+  core::EkfParams p = paper_params();
+  p.r.setZero();
+  Eigen::Matrix3d p0 = Eigen::Matrix3d::Zero();
+  p0(0, 0) = 1.0;
+  core::FollowerEkf f(p, State(0.5, 1.0, 0.2), p0);
+  const core::UpdateResult r = f.update(core::Output(1.1, 0.3));
+  EXPECT_EQ(r.status, core::UpdateStatus::kSingular);
+  EXPECT_TRUE(test::near(f.state(), State(0.5, 1.0, 0.2), 0.0));
+}
+
+TEST(Ekf, RangeConvergesWhenLeaderTurns) {
+  // The range is observable on curved motion (Sec. III-B): a wrong initial range
+  // is corrected from angles alone.
+  const core::EkfParams p = paper_params();
+  State truth(0.3, 2.356, 0.0);
+  core::FollowerEkf f(p, State(0.45, 2.356, 0.0), Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal());
+  const core::FormationController ctrl({p.d, 6.0, 6.0});
+  const Velocity ul(0.3, kPi / 8);
+  for (int k = 0; k < 800; ++k) {
+    f.update(core::Output(truth(1), truth(2)));
+    const Velocity uf = ctrl.command(f.state(), core::Setpoint(0.3, 2.356), core::Setpoint::Zero(), ul);
+    truth = core::euler_step(truth, uf, ul, p.d, p.tc);
+    f.predict(uf, ul);
+  }
+  EXPECT_NEAR(f.state()(0), truth(0), 0.01);
+}
+
+}  // namespace
+}  // namespace formation

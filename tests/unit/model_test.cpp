@@ -1,0 +1,111 @@
+// Kinematic model (Eq. 1-2): conventions, analytic Jacobian, inverse map.
+#include "formation/core/model.h"
+
+#include "test_support.h"
+
+namespace formation {
+namespace {
+
+using core::kPi;
+using core::Pose;
+using core::State;
+using core::Velocity;
+
+TEST(WrapAngle, MapsIntoHalfOpenInterval) {
+  EXPECT_DOUBLE_EQ(core::wrap_angle(kPi), kPi);
+  EXPECT_DOUBLE_EQ(core::wrap_angle(-kPi), kPi);
+  EXPECT_NEAR(core::wrap_angle(3 * kPi + 0.1), -kPi + 0.1, 1e-12);
+  EXPECT_NEAR(core::wrap_angle(-7.5 * kPi), 0.5 * kPi, 1e-12);
+  EXPECT_NEAR(core::wrap_angle(1e6), std::remainder(1e6, 2 * kPi), 1e-9);
+}
+
+TEST(Model, InputMatrixTimesInputEqualsRate) {
+  for (const auto& p : test::random_points(20)) {
+    Eigen::Vector4d u;
+    u << p.uf, p.ul;
+    EXPECT_TRUE(test::near(core::input_matrix(p.s, p.d) * u,
+                           core::state_derivative(p.s, p.uf, p.ul, p.d), 1e-12));
+  }
+}
+
+TEST(Model, StateJacobianMatchesFiniteDifferences) {
+  for (const auto& p : test::random_points(50)) {
+    auto f = [&](const State& s) -> State { return core::state_derivative(s, p.uf, p.ul, p.d); };
+    EXPECT_TRUE(test::near(core::state_jacobian(p.s, p.uf, p.ul, p.d),
+                           test::numeric_jacobian<3, 3>(f, p.s), 1e-6));
+  }
+}
+
+TEST(Model, RateMatchesTimeDerivativeOfTwoUnicyclePoses) {
+  // Integrate the two robots in the world frame and difference s: this checks the
+  // sign and frame conventions of G(s), not only its algebra.
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> pos(-2, 2), ang(-kPi, kPi), v(-0.5, 0.5), w(-1, 1);
+  const double dt = 1e-6;
+  for (int i = 0; i < 50; ++i) {
+    const Pose leader{pos(rng), pos(rng), ang(rng)};
+    const Pose follower{pos(rng), pos(rng), ang(rng)};
+    const Velocity ul(v(rng), w(rng)), uf(v(rng), w(rng));
+    const double d = 0.1;
+    const State s0 = core::relative_state(leader, follower, d);
+    if (s0(0) < 0.2) continue;
+    const State s1 = core::relative_state(core::unicycle_step(leader, ul, dt),
+                                          core::unicycle_step(follower, uf, dt), d);
+    State fd = (s1 - s0) / dt;
+    fd(1) = core::wrap_angle(s1(1) - s0(1)) / dt;
+    fd(2) = core::wrap_angle(s1(2) - s0(2)) / dt;
+    EXPECT_TRUE(test::near(core::state_derivative(s0, uf, ul, d), fd, 1e-4)) << "case " << i;
+  }
+}
+
+TEST(Model, FollowerPoseInvertsRelativeState) {
+  const Pose leader{1.0, -2.0, 0.7};
+  for (const auto& p : test::random_points(20)) {
+    const Pose f = core::follower_pose(leader, p.s, p.d);
+    const State back = core::relative_state(leader, f, p.d);
+    EXPECT_NEAR(back(0), p.s(0), 1e-12);
+    EXPECT_NEAR(core::wrap_angle(back(1) - p.s(1)), 0.0, 1e-12);
+    EXPECT_NEAR(core::wrap_angle(back(2) - p.s(2)), 0.0, 1e-12);
+  }
+}
+
+TEST(Model, MarkerAheadOfFollowerAlongHeading) {
+  const Eigen::Vector2d m = core::marker_position(Pose{1.0, 1.0, kPi / 2}, 0.2);
+  EXPECT_TRUE(test::near(m, Eigen::Vector2d(1.0, 1.2), 1e-12));
+}
+
+TEST(Model, ViewAngleIsCounterClockwiseFromHeading) {
+  const Pose robot{0.0, 0.0, kPi / 2};  // facing +y
+  EXPECT_NEAR(core::view_angle(robot, {0.0, 1.0}), 0.0, 1e-12);      // ahead
+  EXPECT_NEAR(core::view_angle(robot, {-1.0, 0.0}), kPi / 2, 1e-12);  // left
+  EXPECT_NEAR(core::view_angle(robot, {0.0, -1.0}), kPi, 1e-12);      // behind
+}
+
+TEST(Model, UnicycleStepFollowsCircleOfRadiusVOverOmega) {
+  const Pose p0{0.0, 0.0, 0.0};
+  const Pose p = core::unicycle_step(p0, Velocity(0.3, 0.3), kPi / 0.3);  // half a turn
+  EXPECT_NEAR(p.x, 0.0, 1e-12);
+  EXPECT_NEAR(p.y, 2.0, 1e-12);
+  EXPECT_NEAR(std::abs(p.theta), kPi, 1e-12);
+}
+
+TEST(Model, UnicycleStepStraightWhenOmegaZero) {
+  const Pose p = core::unicycle_step(Pose{1.0, 2.0, kPi / 4}, Velocity(1.0, 0.0), 2.0);
+  EXPECT_NEAR(p.x, 1.0 + std::sqrt(2.0), 1e-12);
+  EXPECT_NEAR(p.y, 2.0 + std::sqrt(2.0), 1e-12);
+}
+
+TEST(Model, BetaEqualsMinusXiPlusEtaPlusPi) {
+  // Eq. (3): beta from the two cameras' view-angles of each other's centres.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> pos(-2, 2), ang(-kPi, kPi);
+  for (int i = 0; i < 20; ++i) {
+    const Pose l{pos(rng), pos(rng), ang(rng)}, f{pos(rng), pos(rng), ang(rng)};
+    const double xi = core::view_angle(l, {f.x, f.y});
+    const double eta = core::view_angle(f, {l.x, l.y});
+    EXPECT_NEAR(core::wrap_angle(-xi + eta + kPi - (l.theta - f.theta)), 0.0, 1e-12);
+  }
+}
+
+}  // namespace
+}  // namespace formation

@@ -1,0 +1,107 @@
+// Scenario loading: the shipped files parse, and errors name the field.
+#include "formation/scenario/scenario.h"
+
+#include <gtest/gtest.h>
+
+namespace formation {
+namespace {
+
+using scenario::ScenarioError;
+
+const char* kMinimal = R"(
+tc: 0.01 d: 0.1 duration: 2
+leader { segment { duration: 2 v: 0.3 omega: 0 } }
+follower { initial { rho: 0.3 psi: 2 beta: 0 } desired { rho: 0.3 psi: 2 } }
+controller { k1: 1 k2: 1 }
+)";
+
+std::string error_of(const std::string& text) {
+  try {
+    scenario::parse_scenario(text, "t.pbtxt");
+  } catch (const ScenarioError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Scenario, ShippedPaperSimulationMatchesSectionVA) {
+  const auto s = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt");
+  ASSERT_EQ(s.follower_count(), 2u);
+  EXPECT_EQ(s.steps(), 4000u);
+  EXPECT_NEAR(s.followers[0].initial_estimate(0), 1.5 * 0.261, 1e-12);
+  EXPECT_DOUBLE_EQ(s.leader_input_at(5.99)(1), 0.0);
+  EXPECT_NEAR(s.leader_input_at(6.01)(1), 3.14159265358979 / 8, 1e-12);
+  EXPECT_DOUBLE_EQ(s.leader_input_at(17)(1), 0.0);
+  EXPECT_NEAR(s.leader_input_at(39.99)(1), 3.14159265358979 / 8, 1e-12);
+}
+
+TEST(Scenario, ShippedPaperExperimentLoads) {
+  const auto s = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_experiment.pbtxt");
+  EXPECT_EQ(s.follower_count(), 1u);
+  EXPECT_DOUBLE_EQ(s.d, 0.2);
+  EXPECT_DOUBLE_EQ(s.vision.leader_camera.u0, 159.48);
+}
+
+TEST(Scenario, MinimalScenarioGetsDefaults) {
+  const auto s = scenario::parse_scenario(kMinimal);
+  EXPECT_EQ(s.vision.leader_camera.width, 320);
+  EXPECT_DOUBLE_EQ(s.psi_noise_var, s.r_diag(0));
+}
+
+TEST(Scenario, NegativeDesiredRangeNamesTheField) {
+  std::string t = kMinimal;
+  t += "follower { initial { rho: 0.3 psi: 2 beta: 0 } desired { rho: -0.3 psi: 2 } }";
+  EXPECT_EQ(error_of(t), "t.pbtxt: follower[1].desired.rho must be > 0 (got -0.3)");
+}
+
+TEST(Scenario, ZeroMarkerOffsetIsRejectedForTheController) {
+  std::string t = kMinimal;
+  t.replace(t.find("d: 0.1"), 6, "d: 0");
+  EXPECT_EQ(error_of(t), "t.pbtxt: d must be > 0 (got 0)");
+}
+
+TEST(Scenario, MissingRequiredFieldIsNamed) {
+  std::string t = kMinimal;
+  t.replace(t.find("tc: 0.01"), 8, "");
+  EXPECT_EQ(error_of(t), "t.pbtxt: tc is required");
+}
+
+TEST(Scenario, WrongDiagonalLengthIsNamed) {
+  EXPECT_EQ(error_of(std::string(kMinimal) + "estimator { q_diag: [1, 2] }"),
+            "t.pbtxt: estimator.q_diag must have 3 values (got 2)");
+}
+
+TEST(Scenario, SyntaxErrorGivesLineAndColumn) {
+  const std::string e = error_of("tc: 0.01\nbogus_field: 3\n");
+  EXPECT_NE(e.find("t.pbtxt: line 2:"), std::string::npos) << e;
+  EXPECT_NE(e.find("bogus_field"), std::string::npos) << e;
+}
+
+TEST(Scenario, BetaAtPiViolatesProposition4) {
+  std::string t = kMinimal;
+  t.replace(t.find("beta: 0"), 7, "beta: 3.141592653589793");
+  EXPECT_NE(error_of(t).find("follower[0].initial.beta must satisfy |beta| < pi"), std::string::npos);
+}
+
+TEST(Scenario, WedgePatternGeneratesFollowers) {
+  const auto s = scenario::parse_scenario(std::string(kMinimal) +
+                                          "pattern { kind: WEDGE count: 8 spacing: 0.5 }");
+  ASSERT_EQ(s.follower_count(), 9u);
+  EXPECT_EQ(s.followers[1].name, "follower2");
+  EXPECT_NEAR(s.followers[1].desired(0), std::hypot(0.5, 0.5), 1e-12);
+  EXPECT_NEAR(s.followers[1].desired(1), 3 * 3.14159265358979 / 4, 1e-12);
+  EXPECT_NEAR(s.followers[2].desired(1), -3 * 3.14159265358979 / 4, 1e-12);
+  EXPECT_NEAR(s.followers[8].desired(0), std::hypot(2.0, 2.0), 1e-12);
+}
+
+TEST(Scenario, PatternWithoutSpacingIsRejected) {
+  EXPECT_EQ(error_of(std::string(kMinimal) + "pattern { kind: LINE count: 2 }"),
+            "t.pbtxt: pattern.spacing is required");
+}
+
+TEST(Scenario, MissingFileIsReported) {
+  EXPECT_THROW(scenario::load_scenario("/nonexistent.pbtxt"), ScenarioError);
+}
+
+}  // namespace
+}  // namespace formation
