@@ -21,16 +21,19 @@ FormationController::FormationController(const ControllerConfig& config) : confi
 
 Velocity FormationController::command(const State& s, const Setpoint& des,
                                       const Setpoint& des_rate, const Velocity& ul) const {
+  return command(s, input_matrix(s, config_.d), des, des_rate, ul);
+}
+
+Velocity FormationController::command(const State& s, const InputMatrix& g, const Setpoint& des,
+                                      const Setpoint& des_rate, const Velocity& ul) const {
   assert(s(0) > 0.0);
-  const double d = config_.d, rho = s(0), psi = s(1), gamma = s(2) + s(1);
-  const double cg = std::cos(gamma), sg = std::sin(gamma);
-  const Eigen::Vector2d err(rho - des(0), wrap_angle(psi - des(1)));
+  const Eigen::Vector2d err(s(0) - des(0), wrap_angle(s(1) - des(1)));
   const Eigen::Vector2d p = des_rate - Eigen::Vector2d(config_.k1 * err(0), config_.k2 * err(1));
-  // F(s) u_L = (-cos(psi) vL, sin(psi)/rho vL - wL).
-  const Eigen::Vector2d fu(-std::cos(psi) * ul(0), std::sin(psi) / rho * ul(0) - ul(1));
-  const Eigen::Vector2d w = p - fu;
-  // H^-1 = [cos g, -rho sin g; sin g / d, rho cos g / d] (det H = d / rho).
-  return {cg * w(0) - rho * sg * w(1), (sg * w(0) + rho * cg * w(1)) / d};
+  // H, F: upper-left and upper-right 2x2 blocks of G (Eq. 17); det H = d / rho > 0.
+  const Eigen::Matrix2d h = g.topLeftCorner<2, 2>();
+  const Eigen::Vector2d w = p - g.topRightCorner<2, 2>() * ul;
+  const double det = h(0, 0) * h(1, 1) - h(0, 1) * h(1, 0);
+  return Velocity(h(1, 1) * w(0) - h(0, 1) * w(1), -h(1, 0) * w(0) + h(0, 0) * w(1)) / det;
 }
 
 }  // namespace formation::core

@@ -25,8 +25,13 @@ void FollowerEkf::reset(const State& s0, const Eigen::Matrix3d& p0) {
 }
 
 Linearization FollowerEkf::predict(const Velocity& u_f, const Velocity& u_l) {
+  return predict(input_matrix(s_, params_.d), u_f, u_l);
+}
+
+Linearization FollowerEkf::predict(const InputMatrix& g, const Velocity& u_f,
+                                   const Velocity& u_l) {
   const double tc = params_.tc;
-  const Linearization lin = linearize(s_, u_f, u_l, params_.d);
+  const Linearization lin = linearize(s_, g, u_f, u_l);
   const Eigen::Matrix3d a = Eigen::Matrix3d::Identity() + tc * lin.jacobian;
   s_ += tc * lin.rate;  // Gamma(s, u), Sec. III-E
   s_(0) = std::max(s_(0), params_.min_range);

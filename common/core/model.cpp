@@ -47,13 +47,13 @@ Pose follower_pose(const Pose& leader, const State& s, double d) {
   return {px - d * std::cos(theta_f), py - d * std::sin(theta_f), theta_f};
 }
 
-Eigen::Matrix<double, 3, 4> input_matrix(const State& s, double d) {
+InputMatrix input_matrix(const State& s, double d) {
   assert(s(0) > 0.0);
   const double rho = s(0), psi = s(1), gamma = s(2) + s(1);
   const double cg = std::cos(gamma), sg = std::sin(gamma);
-  Eigen::Matrix<double, 3, 4> g;
-  g << cg, d * sg, -std::cos(psi), 0.0,                             //
-      -sg / rho, d * cg / rho, std::sin(psi) / rho, -1.0,          //
+  InputMatrix g;
+  g << cg, d * sg, -std::cos(psi), 0.0,                    //
+      -sg / rho, d * cg / rho, std::sin(psi) / rho, -1.0,  //
       0.0, -1.0, 0.0, 1.0;
   return g;
 }
@@ -63,21 +63,25 @@ State state_derivative(const State& s, const Velocity& uf, const Velocity& ul, d
 }
 
 Linearization linearize(const State& s, const Velocity& uf, const Velocity& ul, double d) {
-  assert(s(0) > 0.0);
-  const double rho = s(0), psi = s(1), gamma = s(2) + s(1);
-  const double cg = std::cos(gamma), sg = std::sin(gamma);
-  const double cp = std::cos(psi), sp = std::sin(psi);
-  const double vf = uf(0), wf = uf(1), vl = ul(0), wl = ul(1);
-  // A(gamma) = -sin(g) vF + d cos(g) wF and B(psi) = sin(psi) vL make up rho (psi' + wL);
-  // rho' = C(gamma) - cos(psi) vL with C' = A.
-  const double a = -sg * vf + d * cg * wf;
-  const double b = sp * vl;
-  const double a_g = -cg * vf - d * sg * wf;  // dA/dgamma
-  const double b_p = cp * vl;                 // dB/dpsi
+  return linearize(s, input_matrix(s, d), uf, ul);
+}
+
+Linearization linearize(const State& s, const InputMatrix& g, const Velocity& uf,
+                        const Velocity& ul) {
+  const double rho = s(0);
+  const double vf = uf(0), wf = uf(1), vl = ul(0);
+  // With gamma = beta + psi: A(gamma) = -sin(g) vF + d cos(g) wF and B(psi) = sin(psi) vL
+  // make up rho (psi' + wL), and rho' = C(gamma) - cos(psi) vL with dC/dgamma = A.
+  // All are entries of G: A = rho (G10 vF + G11 wF), B = rho G12 vL,
+  // dA/dgamma = -(G00 vF + G01 wF), dB/dpsi = -G02 vL.
+  const double a = rho * (g(1, 0) * vf + g(1, 1) * wf);
+  const double b = rho * g(1, 2) * vl;
+  const double a_g = -(g(0, 0) * vf + g(0, 1) * wf);
+  const double b_p = -g(0, 2) * vl;
   Linearization l;
-  l.rate << cg * vf + d * sg * wf - cp * vl, (a + b) / rho - wl, -wf + wl;
-  l.jacobian << 0.0, a + b, a,                                     //
-      -(a + b) / (rho * rho), (a_g + b_p) / rho, a_g / rho,        //
+  l.rate = g.leftCols<2>() * uf + g.rightCols<2>() * ul;
+  l.jacobian << 0.0, a + b, a,                               //
+      -(a + b) / (rho * rho), (a_g + b_p) / rho, a_g / rho,  //
       0.0, 0.0, 0.0;
   return l;
 }

@@ -2,4 +2,4 @@
 add_library(formation_sim STATIC simulator.cpp run_data.cpp)
 target_include_directories(formation_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(formation_sim PUBLIC formation_scenario formation_core
-  PRIVATE nlohmann_json::nlohmann_json)
+  PRIVATE nlohmann_json::nlohmann_json Boost::headers)

@@ -1,5 +1,6 @@
 #include "formation/sim/simulator.h"
 
+#include <boost/random/normal_distribution.hpp>
 #include <chrono>
 #include <random>
 
@@ -28,7 +29,8 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial,
   std::seed_seq seq{static_cast<std::uint32_t>(opt.seed), static_cast<std::uint32_t>(opt.seed >> 32),
                     static_cast<std::uint32_t>(trial)};
   std::mt19937_64 rng(seq);
-  std::normal_distribution<double> normal(0.0, 1.0);
+  // Boost's ziggurat normal: several times cheaper than std's polar method.
+  boost::random::normal_distribution<double> normal(0.0, 1.0);
   const double noise_on = opt.measurement_noise ? 1.0 : 0.0;
   const double psi_std = noise_on * std::sqrt(sc.psi_noise_var);
   // beta = -xi + eta + pi: xi and eta carry half of beta's variance each.
@@ -64,7 +66,11 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial,
       ekf[i].update(y);
       const State& est = ekf[i].state();
       const core::Setpoint& des = sc.followers[i].desired;
-      const Velocity uf = ctrl.command(opt.control_on_truth ? truth : est, des, zero_rate, ul);
+      const State& law_state = opt.control_on_truth ? truth : est;
+      const core::InputMatrix g_est = core::input_matrix(est, d);
+      const Velocity uf = opt.control_on_truth
+                              ? ctrl.command(law_state, des, zero_rate, ul)
+                              : ctrl.command(law_state, g_est, des, zero_rate, ul);
       StepRow& r = rows[k * q + i];
       r.trial = trial;
       r.step = k;
@@ -78,7 +84,7 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial,
       r.omega_l = ul(1);
       r.desired = des;
       fp[i] = core::unicycle_step(fp[i], uf, tc);
-      r.det_j = core::det_jbar_from_rate(r.estimate, ekf[i].predict(uf, ul).rate, ul);
+      r.det_j = core::det_jbar_from_rate(r.estimate, ekf[i].predict(g_est, uf, ul).rate, ul);
     }
     leader = core::unicycle_step(leader, ul, tc);
   }

@@ -34,6 +34,10 @@ class FormationController {
   Velocity command(const State& s, const Setpoint& desired, const Setpoint& desired_rate,
                    const Velocity& u_l) const;
 
+  /// The same with g = input_matrix(s, d) already computed.
+  Velocity command(const State& s, const InputMatrix& g, const Setpoint& desired,
+                   const Setpoint& desired_rate, const Velocity& u_l) const;
+
   const ControllerConfig& config() const { return config_; }
 
  private:

@@ -49,6 +49,10 @@ class FollowerEkf {
   /// the observability monitor, Eq. 13, without recomputing it).
   Linearization predict(const Velocity& u_f, const Velocity& u_l);
 
+  /// The same with g = input_matrix(state(), params().d) already computed (the
+  /// controller needs it too). g must belong to the current state.
+  Linearization predict(const InputMatrix& g, const Velocity& u_f, const Velocity& u_l);
+
   /// Measurement update with y = (psi, beta) [rad] (Eq. 16).
   UpdateResult update(const Output& y);
 

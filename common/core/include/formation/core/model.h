@@ -33,8 +33,12 @@ State relative_state(const Pose& leader, const Pose& follower, double d);
 /// Inverse of relative_state: the follower pose that has state s w.r.t. leader.
 Pose follower_pose(const Pose& leader, const State& s, double d);
 
-/// G(s) of Eq. (2), 3x4, for u = (v_F, omega_F, v_L, omega_L). Requires rho > 0.
-Eigen::Matrix<double, 3, 4> input_matrix(const State& s, double d);
+/// G(s) of Eq. (2), 3x4, for u = (v_F, omega_F, v_L, omega_L).
+using InputMatrix = Eigen::Matrix<double, 3, 4>;
+
+/// G(s) (Eq. 2). Requires rho > 0. The only trigonometry of a control cycle:
+/// the EKF time update and the controller both take it precomputed.
+InputMatrix input_matrix(const State& s, double d);
 
 /// s' = G(s) u (Eq. 2). Requires rho > 0.
 State state_derivative(const State& s, const Velocity& u_f, const Velocity& u_l, double d);
@@ -48,6 +52,10 @@ struct Linearization {
   Eigen::Matrix3d jacobian;  ///< d(G(s) u)/ds
 };
 Linearization linearize(const State& s, const Velocity& u_f, const Velocity& u_l, double d);
+
+/// The same from g = input_matrix(s, d), without recomputing it.
+Linearization linearize(const State& s, const InputMatrix& g, const Velocity& u_f,
+                        const Velocity& u_l);
 
 /// One Euler step of the discretised model (Sec. III-E): Gamma(s, u) = s + Tc G(s) u,
 /// with psi and beta wrapped.
