@@ -13,6 +13,8 @@ int main(int argc, char** argv) {
   const std::vector<formation::cli::Command> commands = {
       formation::cli::add_sim_command(app),
       formation::cli::add_plot_command(app),
+      formation::cli::add_vision_eval_command(app),
+      formation::cli::add_vision_demo_command(app),
   };
   try {
     app.parse(argc, argv);

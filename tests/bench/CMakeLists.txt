@@ -4,3 +4,9 @@ target_link_libraries(core_bench PRIVATE formation_sim formation_core benchmark:
 target_compile_definitions(core_bench PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_test(NAME bench.core COMMAND core_bench --benchmark_min_time=0.2)
 set_tests_properties(bench.core PROPERTIES LABELS bench)
+# Detector against the straightforward OpenCV pipeline, side by side, two sizes.
+add_test(NAME bench.vision_320x240 COMMAND formation vision-eval --frames 2000 --width 320 --height 240
+  --out ${CMAKE_BINARY_DIR}/bench/vision_320x240)
+add_test(NAME bench.vision_640x480 COMMAND formation vision-eval --frames 1000 --width 640 --height 480
+  --out ${CMAKE_BINARY_DIR}/bench/vision_640x480)
+set_tests_properties(bench.vision_320x240 bench.vision_640x480 PROPERTIES LABELS bench)

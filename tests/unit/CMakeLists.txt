@@ -6,8 +6,9 @@ add_executable(unit_tests
   controller_test.cpp
   nees_test.cpp
   scenario_test.cpp
-  sim_test.cpp)
-target_link_libraries(unit_tests PRIVATE formation_sim formation_scenario formation_core
+  sim_test.cpp
+  vision_test.cpp)
+target_link_libraries(unit_tests PRIVATE formation_sim formation_vision formation_scenario formation_core
   GTest::gtest_main)
 target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
