@@ -1,1 +1,7 @@
 add_subdirectory(formation)
+if(FORMATION_BUILD_DDS)
+  add_subdirectory(executor)
+  add_subdirectory(vision)
+  add_subdirectory(estimator)
+  add_subdirectory(recorder)
+endif()

@@ -1,2 +1,5 @@
 add_subdirectory(unit)
 add_subdirectory(bench)
+if(FORMATION_BUILD_DDS)
+  add_subdirectory(integration)
+endif()

@@ -3,8 +3,9 @@ add_executable(formation
   main.cpp
   sim_command.cpp
   plot_command.cpp
-  vision_commands.cpp)
+  vision_commands.cpp
+  run_command.cpp)
 target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario
-  CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs)
+  CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs formation_proto)
 # The plotting script ships beside the binary.
 configure_file(plot_run.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot.py COPYONLY)

@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
       formation::cli::add_plot_command(app),
       formation::cli::add_vision_eval_command(app),
       formation::cli::add_vision_demo_command(app),
+      formation::cli::add_run_command(app),
   };
   try {
     app.parse(argc, argv);

@@ -1,0 +1,56 @@
+#include "formation/runtime/runtime.h"
+
+#include <csignal>
+#include <ctime>
+#include <thread>
+
+namespace formation::runtime {
+namespace {
+std::atomic<bool> g_stop{false};
+extern "C" void on_signal(int) { g_stop.store(true); }
+}  // namespace
+
+std::int64_t SimClock::wall_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+double SimClock::now() const { return static_cast<double>(wall_ns() - epoch_ns_) * 1e-9 * scale_; }
+
+void SimClock::sleep_until(double t) const {
+  const std::int64_t target = epoch_ns_ + static_cast<std::int64_t>(t / scale_ * 1e9);
+  timespec ts{static_cast<time_t>(target / 1000000000LL), static_cast<long>(target % 1000000000LL)};
+  while (clock_nanosleep(CLOCK_REALTIME, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+    if (g_stop.load()) return;
+  }
+}
+
+void install_signal_handlers() {
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+}
+
+bool stop_requested() { return g_stop.load(); }
+
+void ServiceOptions::add_to(CLI::App& app) {
+  app.add_option("--scenario", scenario, "Scenario file (.pbtxt)")->required();
+  app.add_option("--domain", domain, "DDS domain id")->capture_default_str();
+  app.add_option("--epoch-ns", epoch_ns, "Run start, CLOCK_REALTIME [ns]; 0: in one second");
+  app.add_option("--time-scale", time_scale, "Simulated seconds per wall second")->capture_default_str();
+  app.add_flag("--udp-only", udp_only, "UDPv4 transport only (models separate hosts)");
+  app.add_option("--profiles", profiles, "Fast DDS XML profiles file");
+}
+
+std::optional<std::string> ServiceOptions::validate() const {
+  if (domain < 0 || domain > 232) return "--domain must be in [0, 232] (got " + std::to_string(domain) + ")";
+  if (!(time_scale > 0.0) || time_scale > 1000.0)
+    return "--time-scale must be in (0, 1000] (got " + std::to_string(time_scale) + ")";
+  if (epoch_ns < 0) return "--epoch-ns must be >= 0";
+  return std::nullopt;
+}
+
+}  // namespace formation::runtime

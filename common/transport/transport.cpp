@@ -1,0 +1,251 @@
+#include "formation/transport/transport.h"
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+#include <fastdds/dds/topic/Topic.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+
+#include <map>
+#include <mutex>
+
+#include "formationPubSubTypes.h"
+
+namespace formation::transport {
+
+namespace dds = eprosima::fastdds::dds;
+using eprosima::fastrtps::types::ReturnCode_t;
+
+namespace {
+
+void check(ReturnCode_t rc, const std::string& what) {
+  if (rc != ReturnCode_t::RETCODE_OK)
+    throw TransportError(what + " failed (DDS return code " + std::to_string(rc()) + ")");
+}
+
+template <class T>
+struct TypeOf;
+#define FORMATION_TYPE(T)                              \
+  template <>                                          \
+  struct TypeOf<msg::T> {                              \
+    using PubSub = msg::T##PubSubType;                 \
+  };
+FORMATION_TYPE(RobotPose)
+FORMATION_TYPE(Observations)
+FORMATION_TYPE(VelocityCommand)
+FORMATION_TYPE(LeaderInput)
+FORMATION_TYPE(FollowerEstimate)
+FORMATION_TYPE(FormationSetpoint)
+FORMATION_TYPE(Health)
+#undef FORMATION_TYPE
+
+}  // namespace
+
+std::optional<std::string> ParticipantConfig::validate() const {
+  if (domain < 0 || domain > 232) return "domain must be in [0, 232] (got " + std::to_string(domain) + ")";
+  if (name.empty()) return "participant name must not be empty";
+  return std::nullopt;
+}
+
+struct Participant::Impl {
+  dds::DomainParticipant* participant = nullptr;
+  dds::Publisher* publisher = nullptr;
+  dds::Subscriber* subscriber = nullptr;
+  std::mutex mutex;
+  std::map<std::string, dds::Topic*> topics;
+
+  template <class T>
+  dds::Topic* topic(const std::string& name) {
+    std::lock_guard<std::mutex> lock(mutex);
+    auto it = topics.find(name);
+    if (it != topics.end()) return it->second;
+    dds::TypeSupport type(new typename TypeOf<T>::PubSub());
+    if (!participant->find_type(type.get_type_name()))
+      check(type.register_type(participant), "register_type " + type.get_type_name());
+    dds::Topic* t = participant->create_topic(name, type.get_type_name(), dds::TOPIC_QOS_DEFAULT);
+    if (!t) throw TransportError("create_topic " + name + " failed");
+    topics[name] = t;
+    return t;
+  }
+};
+
+Participant::Participant(const ParticipantConfig& config) : impl_(std::make_unique<Impl>()) {
+  if (auto err = config.validate()) throw TransportError(*err);
+  auto* factory = dds::DomainParticipantFactory::get_instance();
+  if (!config.profiles_file.empty())
+    check(factory->load_XML_profiles_file(config.profiles_file), "loading QoS profiles " + config.profiles_file);
+  if (!config.participant_profile.empty()) {
+    impl_->participant = factory->create_participant_with_profile(config.domain, config.participant_profile);
+  } else {
+    dds::DomainParticipantQos qos;
+    check(factory->get_default_participant_qos(qos), "get_default_participant_qos");
+    qos.name(config.name);
+    if (config.udp_only) {
+      qos.transport().use_builtin_transports = false;
+      qos.transport().user_transports.push_back(
+          std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>());
+    }
+    impl_->participant = factory->create_participant(config.domain, qos);
+  }
+  if (!impl_->participant)
+    throw TransportError("create_participant on domain " + std::to_string(config.domain) + " failed");
+  impl_->publisher = impl_->participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+  impl_->subscriber = impl_->participant->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+  if (!impl_->publisher || !impl_->subscriber) {
+    impl_->participant->delete_contained_entities();
+    factory->delete_participant(impl_->participant);
+    throw TransportError("create_publisher/create_subscriber failed");
+  }
+}
+
+Participant::~Participant() {
+  if (!impl_ || !impl_->participant) return;
+  // Destructors must not throw: failures here are reported, not raised.
+  if (impl_->participant->delete_contained_entities() != ReturnCode_t::RETCODE_OK)
+    std::fprintf(stderr, "transport: delete_contained_entities failed\n");
+  if (dds::DomainParticipantFactory::get_instance()->delete_participant(impl_->participant) !=
+      ReturnCode_t::RETCODE_OK)
+    std::fprintf(stderr, "transport: delete_participant failed\n");
+}
+
+// ---- Writer ----
+
+template <class T>
+struct Writer<T>::Impl {
+  Participant::Impl* p = nullptr;
+  dds::DataWriter* writer = nullptr;
+};
+
+template <class T>
+Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind kind, int depth)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->p = &participant.impl();
+  dds::Topic* t = impl_->p->template topic<T>(topic);
+  dds::DataWriterQos qos;
+  check(impl_->p->publisher->get_default_datawriter_qos(qos), "get_default_datawriter_qos");
+  qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+  qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+  qos.history().depth = depth;
+  qos.durability().kind = kind == QosKind::kState ? dds::TRANSIENT_LOCAL_DURABILITY_QOS
+                                                  : dds::VOLATILE_DURABILITY_QOS;
+  // Never stall the control loop for a slow reader.
+  qos.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(0, 1000000);
+  qos.publish_mode().kind = dds::SYNCHRONOUS_PUBLISH_MODE;
+  impl_->writer = impl_->p->publisher->create_datawriter(t, qos);
+  if (!impl_->writer) throw TransportError("create_datawriter on " + topic + " failed");
+}
+
+template <class T>
+Writer<T>::~Writer() {
+  if (impl_ && impl_->writer && impl_->p->publisher->delete_datawriter(impl_->writer) != ReturnCode_t::RETCODE_OK)
+    std::fprintf(stderr, "transport: delete_datawriter failed\n");
+}
+
+template <class T>
+bool Writer<T>::write(const T& sample) {
+  const bool ok = impl_->writer->write(const_cast<T*>(&sample));
+  written_ += ok;
+  return ok;
+}
+
+template <class T>
+int Writer<T>::matched() const {
+  dds::PublicationMatchedStatus st;
+  if (impl_->writer->get_publication_matched_status(st) != ReturnCode_t::RETCODE_OK) return 0;
+  return st.current_count;
+}
+
+// ---- Reader ----
+
+template <class T>
+struct Reader<T>::Impl : public dds::DataReaderListener {
+  Participant::Impl* p = nullptr;
+  dds::DataReader* reader = nullptr;
+  Callback callback;
+  std::atomic<std::uint64_t> received{0};
+
+  void on_data_available(dds::DataReader* r) override {
+    T sample;
+    dds::SampleInfo info;
+    while (r->take_next_sample(&sample, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      ++received;
+      callback(sample);
+    }
+  }
+};
+
+template <class T>
+Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind kind, Callback cb, int depth)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->p = &participant.impl();
+  impl_->callback = std::move(cb);
+  dds::Topic* t = impl_->p->template topic<T>(topic);
+  dds::DataReaderQos qos;
+  check(impl_->p->subscriber->get_default_datareader_qos(qos), "get_default_datareader_qos");
+  switch (kind) {
+    case QosKind::kStream:
+      qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
+      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+      qos.history().depth = depth;
+      break;
+    case QosKind::kState:
+      qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+      qos.durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
+      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+      qos.history().depth = depth;
+      break;
+    case QosKind::kRecord:
+      qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+      qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;
+      // The listener takes every sample as it arrives; no limit on what waits.
+      qos.resource_limits().max_samples = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+      qos.resource_limits().max_instances = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+      qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+      break;
+  }
+  impl_->reader = impl_->p->subscriber->create_datareader(t, qos, impl_.get());
+  if (!impl_->reader) throw TransportError("create_datareader on " + topic + " failed");
+}
+
+template <class T>
+Reader<T>::~Reader() {
+  if (!impl_ || !impl_->reader) return;
+  impl_->reader->set_listener(nullptr);
+  if (impl_->p->subscriber->delete_datareader(impl_->reader) != ReturnCode_t::RETCODE_OK)
+    std::fprintf(stderr, "transport: delete_datareader failed\n");
+}
+
+template <class T>
+int Reader<T>::matched() const {
+  dds::SubscriptionMatchedStatus st;
+  if (impl_->reader->get_subscription_matched_status(st) != ReturnCode_t::RETCODE_OK) return 0;
+  return st.current_count;
+}
+
+template <class T>
+std::uint64_t Reader<T>::received() const {
+  return impl_->received.load();
+}
+
+#define FORMATION_INSTANTIATE(T) \
+  template class Writer<msg::T>; \
+  template class Reader<msg::T>;
+FORMATION_INSTANTIATE(RobotPose)
+FORMATION_INSTANTIATE(Observations)
+FORMATION_INSTANTIATE(VelocityCommand)
+FORMATION_INSTANTIATE(LeaderInput)
+FORMATION_INSTANTIATE(FollowerEstimate)
+FORMATION_INSTANTIATE(FormationSetpoint)
+FORMATION_INSTANTIATE(Health)
+#undef FORMATION_INSTANTIATE
+
+}  // namespace formation::transport

@@ -1,0 +1,280 @@
+// formation run SCENARIO --out DIR [--time-scale X]: the paper's system as
+// separate processes (recorder, estimator/controller, one vision service and one
+// executor per robot), then the same outputs as `formation sim`, built from the
+// run record.
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <google/protobuf/io/zero_copy_stream_impl.h>
+#include <google/protobuf/util/delimited_message_util.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "commands.h"
+#include "formation/core/model.h"
+#include "formation/scenario/scenario.h"
+#include "formation/sim/run_data.h"
+#include "record.pb.h"
+
+namespace formation::cli {
+namespace {
+
+namespace pb = ::formation::proto;
+
+struct Process {
+  std::string name;
+  std::vector<std::string> argv;
+  pid_t pid = -1;
+  int status = 0;
+  bool exited = false;
+};
+
+std::int64_t wall_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+void spawn(Process& p, const std::string& log_dir) {
+  const std::string log = log_dir + "/" + p.name + ".log";
+  p.pid = ::fork();
+  if (p.pid < 0) throw std::runtime_error("fork failed for " + p.name);
+  if (p.pid == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) {
+      ::dup2(fd, 1);
+      ::dup2(fd, 2);
+    }
+    std::vector<char*> args;
+    for (auto& a : p.argv) args.push_back(a.data());
+    args.push_back(nullptr);
+    ::execv(args[0], args.data());
+    std::perror("execv");
+    ::_exit(127);
+  }
+}
+
+bool poll(Process& p) {
+  if (p.exited) return false;
+  if (::waitpid(p.pid, &p.status, WNOHANG) == p.pid) p.exited = true;
+  return !p.exited;
+}
+
+void stop_all(std::vector<Process>& ps, double grace_s) {
+  for (int sig : {SIGINT, SIGTERM, SIGKILL}) {
+    bool any = false;
+    for (auto& p : ps)
+      if (poll(p)) {
+        ::kill(p.pid, sig);
+        any = true;
+      }
+    if (!any) return;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(grace_s);
+    while (std::chrono::steady_clock::now() < until) {
+      bool alive = false;
+      for (auto& p : ps) alive |= poll(p);
+      if (!alive) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  }
+  for (auto& p : ps)
+    if (!p.exited) ::waitpid(p.pid, &p.status, 0);
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(std::min<double>(v.size() - 1, std::floor(q * (v.size() - 1) + 0.5)))];
+}
+
+}  // namespace
+
+/// Rebuilds states rows and latency figures from a record file.
+struct RecordAnalysis {
+  std::vector<sim::StepRow> rows;
+  nlohmann::json latency;  ///< per topic: p50/p99 [ms] from source stamp to the recorder
+  std::map<std::string, std::uint64_t> counts;
+};
+
+RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario& sc) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open record");
+  google::protobuf::io::IstreamInputStream stream(&in);
+  RecordAnalysis a;
+  std::map<std::pair<uint32_t, long>, core::Pose> poses;  // (robot, step)
+  std::vector<pb::EstimateRec> estimates;
+  std::map<std::string, std::vector<double>> lat;
+  pb::RecordEntry e;
+  bool clean_eof = false;
+  // ParseDelimited merges into the message: clear it, or proto3's unwritten zeros
+  // (robot 0, the leader) would keep the previous entry's values.
+  while ((e.Clear(), google::protobuf::util::ParseDelimitedFromZeroCopyStream(&e, &stream, &clean_eof))) {
+    auto note = [&](const char* topic, const pb::Stamp& s) {
+      ++a.counts[topic];
+      lat[topic].push_back((e.receive_ns() - static_cast<std::int64_t>(s.stamp_ns())) * 1e-6);
+    };
+    switch (e.kind_case()) {
+      case pb::RecordEntry::kPose:
+        note("pose", e.pose().stamp());
+        poses[{e.pose().robot(), std::lround(e.pose().stamp().sim_time() / sc.tc)}] =
+            core::Pose{e.pose().x(), e.pose().y(), e.pose().theta()};
+        break;
+      case pb::RecordEntry::kObservations: note("observations", e.observations().stamp()); break;
+      case pb::RecordEntry::kCommand: note("command", e.command().stamp()); break;
+      case pb::RecordEntry::kLeaderInput: note("leader_input", e.leader_input().stamp()); break;
+      case pb::RecordEntry::kEstimate:
+        note("estimate", e.estimate().stamp());
+        estimates.push_back(e.estimate());
+        break;
+      case pb::RecordEntry::kSetpoint: note("setpoint", e.setpoint().stamp()); break;
+      default: break;
+    }
+  }
+  if (!clean_eof) std::cerr << "warning: " << path << " ends with a truncated entry (ignored)\n";
+  for (const auto& est : estimates) {
+    const long step = std::lround(est.stamp().sim_time() / sc.tc);
+    auto l = poses.find({0, step}), f = poses.find({est.follower(), step});
+    if (l == poses.end() || f == poses.end()) continue;
+    sim::StepRow r;
+    r.trial = 0;
+    r.step = static_cast<std::size_t>(step);
+    r.t = step * sc.tc;
+    r.follower = static_cast<int>(est.follower());
+    r.leader = l->second;
+    r.follower_pose = f->second;
+    r.truth = core::relative_state(r.leader, r.follower_pose, sc.d);
+    r.estimate = core::State(est.rho(), est.psi(), est.beta());
+    r.det_j = est.det_j();
+    r.nees = est.nees();
+    r.omega_l = est.leader_omega();
+    r.desired = core::Setpoint(est.rho_des(), est.psi_des());
+    a.rows.push_back(r);
+  }
+  std::sort(a.rows.begin(), a.rows.end(), [](const sim::StepRow& x, const sim::StepRow& y) {
+    return x.step != y.step ? x.step < y.step : x.follower < y.follower;
+  });
+  for (auto& [topic, v] : lat)
+    a.latency[topic] = {{"p50_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}, {"samples", v.size()}};
+  return a;
+}
+
+Command add_run_command(CLI::App& app) {
+  auto* cmd = app.add_subcommand("run", "Run a scenario as separate processes over Fast DDS");
+  struct Args {
+    std::string scenario, out = "out/run", vision = "geometric", profiles;
+    double time_scale = 1.0, startup = 0.0;
+    int domain = 0;
+    bool udp_only = false;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("scenario", a->scenario, "Scenario file (.pbtxt)")->required();
+  cmd->add_option("--out", a->out, "Output directory")->capture_default_str();
+  cmd->add_option("--time-scale", a->time_scale, "Simulated seconds per wall second")->capture_default_str();
+  cmd->add_option("--domain", a->domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
+  cmd->add_option("--vision", a->vision, "Camera source: geometric | render")->capture_default_str();
+  cmd->add_option("--startup", a->startup, "Wall seconds for discovery before the run; 0: 2 + 0.05 q");
+  cmd->add_flag("--udp-only", a->udp_only, "UDPv4 only, no shared memory (models separate hosts)");
+  cmd->add_option("--profiles", a->profiles, "Fast DDS XML profiles file");
+  return {cmd, [a]() {
+    if (!(a->time_scale > 0.0) || a->time_scale > 1000.0)
+      throw std::invalid_argument("--time-scale must be in (0, 1000] (got " + std::to_string(a->time_scale) + ")");
+    if (a->vision != "geometric" && a->vision != "render")
+      throw std::invalid_argument("--vision must be geometric or render (got " + a->vision + ")");
+    const scenario::Scenario sc = scenario::load_scenario(a->scenario);  // before any process starts
+    const std::size_t q = sc.follower_count();
+    std::filesystem::create_directories(a->out + "/logs");
+    const std::string bin = executable_dir();
+    const double startup = a->startup > 0 ? a->startup : 2.0 + 0.05 * q;
+    const std::int64_t epoch = wall_ns() + static_cast<std::int64_t>(startup * 1e9);
+    std::vector<std::string> common = {"--scenario", a->scenario, "--domain", std::to_string(a->domain),
+                                       "--epoch-ns", std::to_string(epoch), "--time-scale",
+                                       std::to_string(a->time_scale)};
+    if (a->udp_only) common.push_back("--udp-only");
+    if (!a->profiles.empty()) common.insert(common.end(), {"--profiles", a->profiles});
+    std::vector<Process> ps;
+    auto add = [&](const std::string& name, const std::string& exe, std::vector<std::string> extra) {
+      Process p;
+      p.name = name;
+      p.argv = {bin + "/" + exe};
+      p.argv.insert(p.argv.end(), common.begin(), common.end());
+      p.argv.insert(p.argv.end(), extra.begin(), extra.end());
+      ps.push_back(p);
+    };
+    add("estimator", "formation_estimator", {});
+    for (std::size_t j = 0; j <= q; ++j) {
+      add("vision" + std::to_string(j), "formation_vision", {"--robot", std::to_string(j), "--source", a->vision});
+      add("executor" + std::to_string(j), "formation_executor", {"--robot", std::to_string(j)});
+    }
+    std::vector<std::string> recorder_args = {"--out", a->out + "/record.pb"};
+    for (const auto& p : ps) {
+      std::string line;
+      for (const auto& s : p.argv) line += (line.empty() ? "" : " ") + s;
+      recorder_args.insert(recorder_args.end(), {"--process", line});
+    }
+    add("recorder", "formation_recorder", recorder_args);
+    std::cout << "formation run: " << sc.name << ", " << q << " follower(s), " << ps.size()
+              << " processes, time scale " << a->time_scale << ", discovery window " << startup << " s\n";
+    for (auto& p : ps) spawn(p, a->out + "/logs");
+
+    const double end_sim = sc.duration + 5 * sc.tc;
+    const auto started = std::chrono::steady_clock::now();
+    const double wall_budget = startup + end_sim / a->time_scale + 15.0;
+    bool failed = false;
+    for (;;) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(500));
+      const double sim_t = (wall_ns() - epoch) * 1e-9 * a->time_scale;
+      int alive = 0;
+      for (auto& p : ps) {
+        alive += poll(p);
+        if (p.exited && (!WIFEXITED(p.status) || WEXITSTATUS(p.status) != 0) && !failed) {
+          std::cerr << "formation run: " << p.name << " failed (see " << a->out << "/logs/" << p.name << ".log)\n";
+          failed = true;
+        }
+      }
+      std::printf("  t = %6.2f s of %.0f s, processes alive %d/%zu\n", std::max(0.0, sim_t), sc.duration, alive,
+                  ps.size());
+      std::fflush(stdout);
+      if (alive == 0 || failed) break;
+      if (std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() > wall_budget) {
+        std::cerr << "formation run: processes still running past the run's end; stopping them\n";
+        break;
+      }
+    }
+    stop_all(ps, 2.0);
+    if (failed) throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
+
+    const RecordAnalysis r = analyse_record(a->out + "/record.pb", sc);
+    if (r.rows.empty()) throw std::runtime_error(a->out + "/record.pb: no complete control steps recorded");
+    sim::Summary s = sim::summarize(r.rows, 1, q);
+    s.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    nlohmann::json extra;
+    extra["mode"] = "run";
+    extra["time_scale"] = a->time_scale;
+    extra["processes"] = ps.size();
+    extra["latency_to_recorder"] = r.latency;
+    extra["samples"] = r.counts;
+    extra["steps_expected"] = sc.steps() * q;
+    sim::print_summary(s);
+    std::cout << "latency, source stamp to recorder (ms):\n";
+    for (auto& [topic, v] : r.latency.items())
+      std::printf("  %-14s p50 %7.3f  p99 %7.3f  (%llu samples)\n", topic.c_str(), v["p50_ms"].get<double>(),
+                  v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
+    sim::write_states_csv(a->out + "/states.csv", r.rows);
+    sim::write_summary_json(a->out + "/summary.json", s, sc.name, sc.tc, extra.dump());
+    std::cout << "wrote " << a->out << "/summary.json, states.csv, record.pb\n";
+    return 0;
+  }};
+}
+
+}  // namespace formation::cli

@@ -1,0 +1,185 @@
+// formation_recorder: subscribes to every topic reliably (KEEP_ALL) and writes a
+// Protobuf run record (idl/proto/record.proto): a header with the scenario,
+// then every sample as received. Entries are written as they arrive and the
+// file is flushed at exit, so a crash loses at most what the OS had not written.
+
+#include <google/protobuf/io/zero_copy_stream_impl.h>
+#include <google/protobuf/util/delimited_message_util.h>
+
+#include <fstream>
+#include <iostream>
+#include <mutex>
+
+#include "formation/runtime/runtime.h"
+#include "formation/scenario/scenario.h"
+#include "formation/transport/transport.h"
+#include "record.pb.h"
+
+namespace formation {
+
+namespace pb = ::formation::proto;
+
+void copy(const msg::Stamp& s, pb::Stamp* o) {
+  o->set_source(s.source());
+  o->set_seq(s.seq());
+  o->set_stamp_ns(s.stamp_ns());
+  o->set_sim_time(s.sim_time());
+}
+
+class RecorderNode {
+ public:
+  RecorderNode(const runtime::ServiceOptions& opt, const std::string& out, const std::vector<std::string>& processes)
+      : sc_(scenario::load_scenario(opt.scenario)),
+        clock_(opt.epoch_ns, opt.time_scale),
+        file_(out, std::ios::binary | std::ios::trunc),
+        participant_({opt.domain, "recorder", opt.profiles, "", opt.udp_only}) {
+    if (!file_) throw std::runtime_error(out + ": cannot open for writing");
+    pb::RecordEntry e;
+    auto* h = e.mutable_header();
+    h->set_scenario_name(sc_.name);
+    h->set_scenario_text(sc_.text);
+    h->set_epoch_ns(opt.epoch_ns);
+    h->set_time_scale(opt.time_scale);
+    h->set_followers(static_cast<uint32_t>(sc_.follower_count()));
+    for (const auto& p : processes) h->add_processes(p);
+    write(e);
+    using transport::QosKind;
+    namespace tp = transport::topics;
+    poses_ = std::make_unique<transport::Reader<msg::RobotPose>>(participant_, tp::kPose, QosKind::kRecord,
+        [this](const msg::RobotPose& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_pose();
+          r->set_robot(m.robot());
+          copy(m.header(), r->mutable_stamp());
+          r->set_x(m.x());
+          r->set_y(m.y());
+          r->set_theta(m.theta());
+          write(e);
+        });
+    obs_ = std::make_unique<transport::Reader<msg::Observations>>(participant_, tp::kObservations, QosKind::kRecord,
+        [this](const msg::Observations& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_observations();
+          r->set_robot(m.robot());
+          copy(m.header(), r->mutable_stamp());
+          r->set_capture_time(m.capture_time());
+          for (const auto& a : m.angles()) {
+            auto* v = r->add_angles();
+            v->set_target(a.target());
+            v->set_angle(a.angle());
+            v->set_area(a.area());
+            v->set_confidence(a.confidence());
+            v->set_seen(a.seen());
+          }
+          write(e);
+        });
+    cmds_ = std::make_unique<transport::Reader<msg::VelocityCommand>>(participant_, tp::kCommand, QosKind::kRecord,
+        [this](const msg::VelocityCommand& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_command();
+          r->set_robot(m.robot());
+          copy(m.header(), r->mutable_stamp());
+          r->set_v(m.v());
+          r->set_omega(m.omega());
+          write(e);
+        });
+    leader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(participant_, tp::kLeaderInput, QosKind::kRecord,
+        [this](const msg::LeaderInput& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_leader_input();
+          copy(m.header(), r->mutable_stamp());
+          r->set_v(m.v());
+          r->set_omega(m.omega());
+          write(e);
+        });
+    est_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(participant_, tp::kEstimate, QosKind::kRecord,
+        [this](const msg::FollowerEstimate& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_estimate();
+          r->set_follower(m.follower());
+          copy(m.header(), r->mutable_stamp());
+          r->set_rho(m.rho());
+          r->set_psi(m.psi());
+          r->set_beta(m.beta());
+          for (double c : m.covariance()) r->add_covariance(c);
+          r->set_det_j(m.det_j());
+          r->set_eoj_sigma_min(m.eoj_sigma_min());
+          r->set_nees_valid(m.nees_valid());
+          r->set_nees(m.nees());
+          r->set_observable(m.observable());
+          r->set_measured(m.measured());
+          r->set_rho_des(m.rho_des());
+          r->set_psi_des(m.psi_des());
+          r->set_leader_omega(m.leader_omega());
+          write(e);
+        });
+    setpoints_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(participant_, tp::kSetpoint, QosKind::kRecord,
+        [this](const msg::FormationSetpoint& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_setpoint();
+          r->set_follower(m.follower());
+          copy(m.header(), r->mutable_stamp());
+          r->set_rho(m.rho());
+          r->set_psi(m.psi());
+          write(e);
+        });
+  }
+
+  int run() {
+    // Until the run is over (plus a margin for the last samples), or a signal.
+    while (!runtime::stop_requested() && clock_.now() < sc_.duration + 5 * sc_.tc) clock_.sleep_until(clock_.now() + 0.05);
+    // Let the last samples in flight arrive, then stop the readers before closing.
+    runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
+    wall.sleep_until(0.3);
+    poses_.reset(); obs_.reset(); cmds_.reset(); leader_.reset(); est_.reset(); setpoints_.reset();
+    std::lock_guard<std::mutex> lock(mutex_);
+    file_.flush();
+    std::cout << "recorder: " << entries_ << " entries\n";
+    return file_ ? 0 : 1;
+  }
+
+ private:
+  void write(const pb::RecordEntry& e_in) {
+    pb::RecordEntry e = e_in;
+    e.set_receive_ns(runtime::SimClock::wall_ns());
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!google::protobuf::util::SerializeDelimitedToOstream(e, &file_))
+      std::cerr << "recorder: write failed\n";
+    ++entries_;
+  }
+
+  scenario::Scenario sc_;
+  runtime::SimClock clock_;
+  std::mutex mutex_;
+  std::ofstream file_;
+  std::uint64_t entries_ = 0;
+  transport::Participant participant_;
+  std::unique_ptr<transport::Reader<msg::RobotPose>> poses_;
+  std::unique_ptr<transport::Reader<msg::Observations>> obs_;
+  std::unique_ptr<transport::Reader<msg::VelocityCommand>> cmds_;
+  std::unique_ptr<transport::Reader<msg::LeaderInput>> leader_;
+  std::unique_ptr<transport::Reader<msg::FollowerEstimate>> est_;
+  std::unique_ptr<transport::Reader<msg::FormationSetpoint>> setpoints_;
+};
+
+}  // namespace formation
+
+int main(int argc, char** argv) {
+  CLI::App app{"Run recorder"};
+  formation::runtime::ServiceOptions opt;
+  std::string out;
+  std::vector<std::string> processes;
+  opt.add_to(app);
+  app.add_option("--out", out, "Record file (record.pb)")->required();
+  app.add_option("--process", processes, "Command lines of the run's processes (for the header)");
+  CLI11_PARSE(app, argc, argv);
+  try {
+    if (auto err = opt.validate()) throw std::invalid_argument(*err);
+    formation::runtime::install_signal_handlers();
+    formation::RecorderNode node(opt, out, processes);
+    return node.run();
+  } catch (const std::exception& e) {
+    std::cerr << "formation_recorder: error: " << e.what() << "\n";
+    return 1;
+  }
+}
