@@ -7,7 +7,7 @@
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
 rm -rf "$out"
-"$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 4 --domain "$domain" --out "$out/run"
+"$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 2 --domain "$domain" --out "$out/run"
 "$bin/formation" sim "$src/deploy/scenarios/paper_simulation.pbtxt" --trials 15 --seed 1 --out "$out/sim" >/dev/null
 /usr/bin/python3 - "$out" <<'PY'
 import json, sys
