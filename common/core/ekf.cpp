@@ -18,10 +18,14 @@ FollowerEkf::FollowerEkf(const EkfParams& params, const State& s0, const Eigen::
 
 void FollowerEkf::reset(const State& s0, const Eigen::Matrix3d& p0) {
   s_ = s0;
+  normalize();
+  p_ = p0;
+}
+
+void FollowerEkf::normalize() {
   s_(0) = std::max(s_(0), params_.min_range);
   s_(1) = wrap_angle(s_(1));
   s_(2) = wrap_angle(s_(2));
-  p_ = p0;
 }
 
 Linearization FollowerEkf::predict(const Velocity& u_f, const Velocity& u_l) {
@@ -33,10 +37,8 @@ Linearization FollowerEkf::predict(const InputMatrix& g, const Velocity& u_f,
   const double tc = params_.tc;
   const Linearization lin = linearize(s_, g, u_f, u_l);
   const Eigen::Matrix3d a = Eigen::Matrix3d::Identity() + tc * lin.jacobian;
-  s_ += tc * lin.rate;  // Gamma(s, u), Sec. III-E
-  s_(0) = std::max(s_(0), params_.min_range);
-  s_(1) = wrap_angle(s_(1));
-  s_(2) = wrap_angle(s_(2));
+  s_ = euler_step(s_, lin.rate, tc);  // Gamma(s, u), Sec. III-E
+  normalize();
   p_ = a * p_ * a.transpose() + (tc * tc) * params_.q;
   p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
   return lin;
@@ -61,9 +63,7 @@ UpdateResult FollowerEkf::update(const Output& y, const Eigen::Matrix2d& r) {
   const Eigen::Matrix<double, 3, 2> k = p_.rightCols<2>() * s_inv;
   res.nis = res.innovation.dot(s_inv * res.innovation);
   s_ += k * res.innovation;
-  s_(0) = std::max(s_(0), params_.min_range);
-  s_(1) = wrap_angle(s_(1));
-  s_(2) = wrap_angle(s_(2));
+  normalize();
   // Joseph form (I - K C) P (I - K C)' + K R K': stays symmetric positive definite.
   Eigen::Matrix3d ikc = Eigen::Matrix3d::Identity();
   ikc.rightCols<2>() -= k;

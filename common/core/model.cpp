@@ -91,7 +91,11 @@ Eigen::Matrix3d state_jacobian(const State& s, const Velocity& uf, const Velocit
 }
 
 State euler_step(const State& s, const Velocity& uf, const Velocity& ul, double d, double tc) {
-  State n = s + tc * state_derivative(s, uf, ul, d);
+  return euler_step(s, state_derivative(s, uf, ul, d), tc);
+}
+
+State euler_step(const State& s, const State& rate, double tc) {
+  State n = s + tc * rate;
   n(1) = wrap_angle(n(1));
   n(2) = wrap_angle(n(2));
   return n;

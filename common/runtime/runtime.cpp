@@ -2,6 +2,8 @@
 
 #include <csignal>
 #include <ctime>
+#include <iostream>
+#include <stdexcept>
 #include <thread>
 
 namespace formation::runtime {
@@ -51,6 +53,17 @@ std::optional<std::string> ServiceOptions::validate() const {
     return "--time-scale must be in (0, 1000] (got " + std::to_string(time_scale) + ")";
   if (epoch_ns < 0) return "--epoch-ns must be >= 0";
   return std::nullopt;
+}
+
+int run_service(const char* program, const ServiceOptions& opt, const std::function<int()>& body) {
+  try {
+    if (auto err = opt.validate()) throw std::invalid_argument(*err);
+    install_signal_handlers();
+    return body();
+  } catch (const std::exception& e) {
+    std::cerr << program << ": error: " << e.what() << "\n";
+    return 1;
+  }
 }
 
 }  // namespace formation::runtime

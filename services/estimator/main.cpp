@@ -200,13 +200,8 @@ int main(int argc, char** argv) {
   formation::runtime::ServiceOptions opt;
   opt.add_to(app);
   CLI11_PARSE(app, argc, argv);
-  try {
-    if (auto err = opt.validate()) throw std::invalid_argument(*err);
-    formation::runtime::install_signal_handlers();
+  return formation::runtime::run_service("formation_estimator", opt, [&] {
     formation::EstimatorNode node(opt);
     return node.run();
-  } catch (const std::exception& e) {
-    std::cerr << "formation_estimator: error: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

@@ -113,13 +113,8 @@ int main(int argc, char** argv) {
   opt.add_to(app);
   app.add_option("--robot", robot, "Robot id (0 = leader)")->required();
   CLI11_PARSE(app, argc, argv);
-  try {
-    if (auto err = opt.validate()) throw std::invalid_argument(*err);
-    formation::runtime::install_signal_handlers();
+  return formation::runtime::run_service("formation_executor", opt, [&] {
     formation::ExecutorNode node(opt, robot);
     return node.run();
-  } catch (const std::exception& e) {
-    std::cerr << "formation_executor: error: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

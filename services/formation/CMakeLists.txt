@@ -6,6 +6,6 @@ add_executable(formation
   vision_commands.cpp
   run_command.cpp)
 target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario
-  CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs formation_proto)
+  CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs formation_proto formation_runtime)
 # The plotting script ships beside the binary.
 configure_file(plot_run.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot.py COPYONLY)

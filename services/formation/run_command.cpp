@@ -23,6 +23,7 @@
 
 #include "commands.h"
 #include "formation/core/model.h"
+#include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/sim/run_data.h"
 #include "record.pb.h"
@@ -40,11 +41,7 @@ struct Process {
   bool exited = false;
 };
 
-std::int64_t wall_ns() {
-  timespec ts{};
-  clock_gettime(CLOCK_REALTIME, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
+std::int64_t wall_ns() { return runtime::SimClock::wall_ns(); }
 
 void spawn(Process& p, const std::string& log_dir) {
   const std::string log = log_dir + "/" + p.name + ".log";

@@ -55,7 +55,6 @@ EvalSetup make_setup(int width, int height) {
 /// probability 0.85, 0.3 to 3 m from the observer, random headings.
 std::vector<SceneObject> random_scene(std::mt19937_64& rng, const EvalSetup& s, bool empty) {
   std::uniform_real_distribution<double> dist(0.3, 3.0), ang(-core::kPi, core::kPi), u01(0, 1);
-  std::vector<core::Pose> poses = {{0, 0, 0}};  // observer
   std::vector<SceneObject> out;
   if (empty) return out;
   const cv::Vec3b colours[2] = {vision::range_centre_bgr(s.spec.leader_color),

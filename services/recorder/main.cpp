@@ -173,13 +173,8 @@ int main(int argc, char** argv) {
   app.add_option("--out", out, "Record file (record.pb)")->required();
   app.add_option("--process", processes, "Command lines of the run's processes (for the header)");
   CLI11_PARSE(app, argc, argv);
-  try {
-    if (auto err = opt.validate()) throw std::invalid_argument(*err);
-    formation::runtime::install_signal_handlers();
+  return formation::runtime::run_service("formation_recorder", opt, [&] {
     formation::RecorderNode node(opt, out, processes);
     return node.run();
-  } catch (const std::exception& e) {
-    std::cerr << "formation_recorder: error: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

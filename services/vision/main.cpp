@@ -197,13 +197,8 @@ int main(int argc, char** argv) {
   app.add_option("--source", source, "geometric | render | video:URI")->capture_default_str();
   app.add_option("--seed", seed, "Noise seed")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
-  try {
-    if (auto err = opt.validate()) throw std::invalid_argument(*err);
-    formation::runtime::install_signal_handlers();
+  return formation::runtime::run_service("formation_vision", opt, [&] {
     formation::VisionNode node(opt, robot, source, seed);
     return node.run();
-  } catch (const std::exception& e) {
-    std::cerr << "formation_vision: error: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

@@ -66,6 +66,9 @@ class FollowerEkf {
   const EkfParams& params() const { return params_; }
 
  private:
+  /// Keeps s in its domain: rho >= min_range, psi and beta wrapped.
+  void normalize();
+
   EkfParams params_;
   State s_ = State(1.0, 0.0, 0.0);
   Eigen::Matrix3d p_ = Eigen::Matrix3d::Identity();

@@ -61,6 +61,9 @@ Linearization linearize(const State& s, const InputMatrix& g, const Velocity& u_
 /// with psi and beta wrapped.
 State euler_step(const State& s, const Velocity& u_f, const Velocity& u_l, double d, double tc);
 
+/// The same from an already computed rate s' = G(s) u: s + tc rate, angles wrapped.
+State euler_step(const State& s, const State& rate, double tc);
+
 /// The view-angle [rad] of world point target as seen from pose, measured from the
 /// pose's heading, CCW positive, wrapped (Sec. II-B).
 double view_angle(const Pose& from, const Eigen::Vector2d& target);

@@ -5,6 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 
@@ -44,5 +45,10 @@ struct ServiceOptions {
   void add_to(CLI::App& app);
   std::optional<std::string> validate() const;
 };
+
+/// The service skeleton after option parsing: validates opt, installs the
+/// signal handlers, runs body (which builds the node and runs it) and turns any
+/// exception into "program: error: ..." on stderr and exit code 1.
+int run_service(const char* program, const ServiceOptions& opt, const std::function<int()>& body);
 
 }  // namespace formation::runtime
