@@ -20,12 +20,37 @@ std::int64_t SimClock::wall_ns() {
 
 double SimClock::now() const { return static_cast<double>(wall_ns() - epoch_ns_) * 1e-9 * scale_; }
 
+std::chrono::system_clock::time_point SimClock::wall_time(double t) const {
+  const std::int64_t ns = epoch_ns_ + static_cast<std::int64_t>(t / scale_ * 1e9);
+  return std::chrono::system_clock::time_point(
+      std::chrono::duration_cast<std::chrono::system_clock::duration>(std::chrono::nanoseconds(ns)));
+}
+
 void SimClock::sleep_until(double t) const {
   const std::int64_t target = epoch_ns_ + static_cast<std::int64_t>(t / scale_ * 1e9);
   timespec ts{static_cast<time_t>(target / 1000000000LL), static_cast<long>(target % 1000000000LL)};
   while (clock_nanosleep(CLOCK_REALTIME, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
     if (g_stop.load()) return;
   }
+}
+
+bool SimClock::poll_until(double t, const std::function<bool()>& ready) const {
+  while (!ready()) {
+    if (now() >= t || g_stop.load()) return ready();
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return true;
+}
+
+void await_discovery(const char* node, const SimClock& clock, const std::function<bool()>& ready) {
+  const std::int64_t start = SimClock::wall_ns();
+  const bool ok = clock.poll_until(0.0, ready);
+  const double waited = (SimClock::wall_ns() - start) * 1e-9;
+  if (ok)
+    std::cout << node << ": discovery complete in " << waited << " s\n";
+  else
+    std::cout << node << ": discovery incomplete at the run's start (waited " << waited << " s)\n";
+  std::cout.flush();
 }
 
 void install_signal_handlers() {

@@ -14,6 +14,7 @@
 #include <fastdds/dds/topic/TypeSupport.hpp>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 
+#include <chrono>
 #include <map>
 #include <mutex>
 
@@ -48,6 +49,40 @@ FORMATION_TYPE(Health)
 #undef FORMATION_TYPE
 
 }  // namespace
+
+std::string qos_profile_name(QosKind kind, bool writer) {
+  const char* k = kind == QosKind::kStream ? "stream" : kind == QosKind::kState ? "state" : "record";
+  return std::string("formation_") + k + (writer ? "_writer" : "_reader");
+}
+
+void Stamper::operator()(msg::Stamp& h, double sim_time) {
+  h.source(source_);
+  h.seq(++seq_);
+  h.stamp_ns(static_cast<std::uint64_t>(
+      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+          .count()));
+  h.sim_time(sim_time);
+}
+
+std::uint32_t node_id(Role role, std::uint32_t robot) { return static_cast<std::uint32_t>(role) * 1000 + robot; }
+
+Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot)
+    : node_(node_id(role, robot)),
+      role_(role),
+      stamp_(node_),
+      writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kState, 1)) {}
+
+void Heartbeat::publish(double t, const HealthCounters& c) {
+  msg::Health h;
+  h.node(node_);
+  stamp_(h.header(), t);
+  h.role(static_cast<std::uint32_t>(role_));
+  h.published(c.published);
+  h.received(c.received);
+  h.rejected(c.rejected);
+  h.missed_deadlines(c.missed_deadlines);
+  writer_->write(h);
+}
 
 std::optional<std::string> ParticipantConfig::validate() const {
   if (domain < 0 || domain > 232) return "domain must be in [0, 232] (got " + std::to_string(domain) + ")";
@@ -88,6 +123,13 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     dds::DomainParticipantQos qos;
     check(factory->get_default_participant_qos(qos), "get_default_participant_qos");
     qos.name(config.name);
+    // A burst of announcements at start-up and then one a second: a process
+    // that starts while the others are busy still finds them within a second
+    // (the default, one every 3 s after 5, left some runs without a peer at start).
+    auto& discovery = qos.wire_protocol().builtin.discovery_config;
+    discovery.initial_announcements.count = 20;
+    discovery.initial_announcements.period = eprosima::fastrtps::Duration_t(0, 50000000);
+    discovery.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(1, 0);
     if (config.udp_only) {
       qos.transport().use_builtin_transports = false;
       qos.transport().user_transports.push_back(
@@ -116,6 +158,16 @@ Participant::~Participant() {
     std::fprintf(stderr, "transport: delete_participant failed\n");
 }
 
+template <class Q>
+QosInfo info_of(const Q& q) {
+  QosInfo i;
+  i.reliable = q.reliability().kind == dds::RELIABLE_RELIABILITY_QOS;
+  i.transient_local = q.durability().kind == dds::TRANSIENT_LOCAL_DURABILITY_QOS;
+  i.keep_all = q.history().kind == dds::KEEP_ALL_HISTORY_QOS;
+  i.depth = q.history().depth;
+  return i;
+}
+
 // ---- Writer ----
 
 template <class T>
@@ -139,21 +191,37 @@ Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind ki
   // Never stall the control loop for a slow reader.
   qos.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(0, 1000000);
   qos.publish_mode().kind = dds::SYNCHRONOUS_PUBLISH_MODE;
+  // An XML profile of the kind's name replaces the built-in QoS (not found: keep it).
+  dds::DataWriterQos from_xml;
+  if (impl_->p->publisher->get_datawriter_qos_from_profile(qos_profile_name(kind, true), from_xml) ==
+      ReturnCode_t::RETCODE_OK)
+    qos = from_xml;
   impl_->writer = impl_->p->publisher->create_datawriter(t, qos);
   if (!impl_->writer) throw TransportError("create_datawriter on " + topic + " failed");
 }
 
 template <class T>
 Writer<T>::~Writer() {
-  if (impl_ && impl_->writer && impl_->p->publisher->delete_datawriter(impl_->writer) != ReturnCode_t::RETCODE_OK)
+  if (!impl_ || !impl_->writer) return;
+  // Reliable readers (the recorder) get the last samples before the writer goes.
+  if (impl_->writer->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(0, 500000000)) != ReturnCode_t::RETCODE_OK)
+    std::fprintf(stderr, "transport: %s: not every sample acknowledged at shutdown\n",
+                 impl_->writer->get_topic()->get_name().c_str());
+  if (impl_->p->publisher->delete_datawriter(impl_->writer) != ReturnCode_t::RETCODE_OK)
     std::fprintf(stderr, "transport: delete_datawriter failed\n");
 }
 
 template <class T>
 bool Writer<T>::write(const T& sample) {
-  const bool ok = impl_->writer->write(const_cast<T*>(&sample));
-  written_ += ok;
-  return ok;
+  const ReturnCode_t rc = impl_->writer->write(const_cast<T*>(&sample), eprosima::fastrtps::rtps::c_InstanceHandle_Unknown);
+  if (rc == ReturnCode_t::RETCODE_OK) {
+    ++written_;
+    return true;
+  }
+  if (failed_++ == 0)
+    std::fprintf(stderr, "transport: write on %s refused (DDS return code %d)\n",
+                 impl_->writer->get_topic()->get_name().c_str(), static_cast<int>(rc()));
+  return false;
 }
 
 template <class T>
@@ -161,6 +229,11 @@ int Writer<T>::matched() const {
   dds::PublicationMatchedStatus st;
   if (impl_->writer->get_publication_matched_status(st) != ReturnCode_t::RETCODE_OK) return 0;
   return st.current_count;
+}
+
+template <class T>
+QosInfo Writer<T>::qos() const {
+  return info_of(impl_->writer->get_qos());
 }
 
 // ---- Reader ----
@@ -212,6 +285,10 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       break;
   }
+  dds::DataReaderQos from_xml;
+  if (impl_->p->subscriber->get_datareader_qos_from_profile(qos_profile_name(kind, false), from_xml) ==
+      ReturnCode_t::RETCODE_OK)
+    qos = from_xml;
   impl_->reader = impl_->p->subscriber->create_datareader(t, qos, impl_.get());
   if (!impl_->reader) throw TransportError("create_datareader on " + topic + " failed");
 }
@@ -234,6 +311,11 @@ int Reader<T>::matched() const {
 template <class T>
 std::uint64_t Reader<T>::received() const {
   return impl_->received.load();
+}
+
+template <class T>
+QosInfo Reader<T>::qos() const {
+  return info_of(impl_->reader->get_qos());
 }
 
 #define FORMATION_INSTANTIATE(T) \

@@ -102,7 +102,16 @@ struct RecordAnalysis {
   std::vector<sim::StepRow> rows;
   nlohmann::json latency;  ///< per topic: p50/p99 [ms] from source stamp to the recorder
   std::map<std::string, std::uint64_t> counts;
+  std::map<std::string, pb::HealthRec> health;  ///< each process's last heartbeat, by name
 };
+
+/// "executor2", "vision0", "estimator", ... from a health node id (role * 1000 + robot).
+std::string node_name(std::uint32_t node) {
+  static const char* roles[] = {"node", "executor", "vision", "estimator", "recorder", "tool"};
+  const std::uint32_t role = node / 1000, robot = node % 1000;
+  const std::string name = role < 6 ? roles[role] : "node";
+  return role == 3 || role == 4 ? name : name + std::to_string(role < 6 ? robot : node);
+}
 
 RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario& sc) {
   std::ifstream in(path, std::ios::binary);
@@ -135,6 +144,12 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
         estimates.push_back(e.estimate());
         break;
       case pb::RecordEntry::kSetpoint: note("setpoint", e.setpoint().stamp()); break;
+      case pb::RecordEntry::kHealth: {
+        note("health", e.health().stamp());
+        pb::HealthRec& h = a.health[node_name(e.health().node())];
+        if (e.health().stamp().seq() >= h.stamp().seq()) h = e.health();
+        break;
+      }
       default: break;
     }
   }
@@ -169,7 +184,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
 Command add_run_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("run", "Run a scenario as separate processes over Fast DDS");
   struct Args {
-    std::string scenario, out = "out/run", vision = "geometric", profiles;
+    std::string scenario, out = "out/run", vision = "geometric", profiles, actuation = "ideal";
     double time_scale = 1.0, startup = 0.0;
     int domain = 0;
     bool udp_only = false;
@@ -181,6 +196,9 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--domain", a->domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
   cmd->add_option("--vision", a->vision, "Camera source: geometric | render")->capture_default_str();
   cmd->add_option("--startup", a->startup, "Wall seconds for discovery before the run; 0: 2 + 0.05 q");
+  cmd->add_option("--actuation", a->actuation, "Executors: ideal (command k over [t_k, t_k+Tc)) | on-arrival")
+      ->check(CLI::IsMember({"ideal", "on-arrival"}))
+      ->capture_default_str();
   cmd->add_flag("--udp-only", a->udp_only, "UDPv4 only, no shared memory (models separate hosts)");
   cmd->add_option("--profiles", a->profiles, "Fast DDS XML profiles file");
   return {cmd, [a]() {
@@ -211,7 +229,8 @@ Command add_run_command(CLI::App& app) {
     add("estimator", "formation_estimator", {});
     for (std::size_t j = 0; j <= q; ++j) {
       add("vision" + std::to_string(j), "formation_vision", {"--robot", std::to_string(j), "--source", a->vision});
-      add("executor" + std::to_string(j), "formation_executor", {"--robot", std::to_string(j)});
+      add("executor" + std::to_string(j), "formation_executor",
+          {"--robot", std::to_string(j), "--actuation", a->actuation});
     }
     std::vector<std::string> recorder_args = {"--out", a->out + "/record.pb"};
     for (const auto& p : ps) {
@@ -259,14 +278,25 @@ Command add_run_command(CLI::App& app) {
     extra["mode"] = "run";
     extra["time_scale"] = a->time_scale;
     extra["processes"] = ps.size();
+    extra["actuation"] = a->actuation;
     extra["latency_to_recorder"] = r.latency;
     extra["samples"] = r.counts;
     extra["steps_expected"] = sc.steps() * q;
+    nlohmann::json health = nlohmann::json::object();
+    for (const auto& [name, h] : r.health)
+      health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
+                      {"missed_deadlines", h.missed_deadlines()}};
+    extra["health"] = health;
     sim::print_summary(s);
     std::cout << "latency, source stamp to recorder (ms):\n";
     for (auto& [topic, v] : r.latency.items())
       std::printf("  %-14s p50 %7.3f  p99 %7.3f  (%llu samples)\n", topic.c_str(), v["p50_ms"].get<double>(),
                   v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
+    std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines\n";
+    for (const auto& [name, h] : r.health)
+      std::printf("  %-12s %8llu %8llu %6llu %6llu\n", name.c_str(), static_cast<unsigned long long>(h.published()),
+                  static_cast<unsigned long long>(h.received()), static_cast<unsigned long long>(h.rejected()),
+                  static_cast<unsigned long long>(h.missed_deadlines()));
     sim::write_states_csv(a->out + "/states.csv", r.rows);
     sim::write_summary_json(a->out + "/summary.json", s, sc.name, sc.tc, extra.dump());
     std::cout << "wrote " << a->out << "/summary.json, states.csv, record.pb\n";

@@ -1,5 +1,5 @@
-# The recorder service (executable formation_recorder).
-add_executable(recorder_service main.cpp)
+# The recorder service (executable formation_recorder): main + node.
+add_executable(recorder_service main.cpp recorder_node.cpp)
 set_target_properties(recorder_service PROPERTIES OUTPUT_NAME formation_recorder)
-target_link_libraries(recorder_service PRIVATE formation_transport formation_runtime formation_scenario formation_core)
-target_link_libraries(recorder_service PRIVATE formation_proto)
+target_link_libraries(recorder_service PRIVATE formation_transport formation_runtime formation_scenario formation_core
+                                               formation_proto)

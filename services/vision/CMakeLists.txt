@@ -1,5 +1,5 @@
-# The vision service (executable formation_vision).
-add_executable(vision_service main.cpp)
+# The vision service (executable formation_vision): main + node.
+add_executable(vision_service main.cpp vision_node.cpp)
 set_target_properties(vision_service PROPERTIES OUTPUT_NAME formation_vision)
-target_link_libraries(vision_service PRIVATE formation_transport formation_runtime formation_scenario formation_core)
-target_link_libraries(vision_service PRIVATE formation_vision)
+target_link_libraries(vision_service PRIVATE formation_transport formation_runtime formation_scenario formation_core
+                                             formation_vision)

@@ -68,4 +68,9 @@ State euler_step(const State& s, const State& rate, double tc);
 /// pose's heading, CCW positive, wrapped (Sec. II-B).
 double view_angle(const Pose& from, const Eigen::Vector2d& target);
 
+/// Ids of what a camera sees (the view-angle protocol, deploy/TOPICS.md): robot
+/// j's centre C is 2 j, follower j's marker P is 2 j + 1; j = 0 is the leader.
+inline int body_id(int robot) { return 2 * robot; }
+inline int marker_id(int robot) { return 2 * robot + 1; }
+
 }  // namespace formation::core

@@ -3,13 +3,21 @@
 // stop-on-signal, and the common command-line options.
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <cstdint>
+#include <mutex>
 #include <functional>
 #include <optional>
 #include <string>
 
 namespace formation::runtime {
+
+/// SIGINT/SIGTERM only set a flag; loops poll stop_requested().
+void install_signal_handlers();
+bool stop_requested();
 
 /// Simulated time of a run: sim = (wall - epoch) * scale, wall = CLOCK_REALTIME
 /// so that processes on several hosts agree (given synchronised clocks).
@@ -23,15 +31,35 @@ class SimClock {
   static std::int64_t wall_ns();
   std::int64_t epoch_ns() const { return epoch_ns_; }
   double scale() const { return scale_; }
+  /// The wall time point of simulated time t (system_clock is CLOCK_REALTIME).
+  std::chrono::system_clock::time_point wall_time(double t) const;
+
+  /// Waits on cv (lock held, as for condition_variable::wait_until) until
+  /// ready() holds or simulated time t has come, waking at least every 20 ms to
+  /// see a stop request. Returns ready().
+  template <class Pred>
+  bool wait_until(std::condition_variable& cv, std::unique_lock<std::mutex>& lock, double t, Pred ready) const;
+
+  /// Polls ready() every 5 ms until it holds, simulated time t comes or a stop
+  /// is requested; returns ready(). For conditions nobody signals (DDS matching).
+  bool poll_until(double t, const std::function<bool()>& ready) const;
 
  private:
   std::int64_t epoch_ns_;
   double scale_;
 };
 
-/// SIGINT/SIGTERM only set a flag; loops poll stop_requested().
-void install_signal_handlers();
-bool stop_requested();
+template <class Pred>
+bool SimClock::wait_until(std::condition_variable& cv, std::unique_lock<std::mutex>& lock, double t,
+                          Pred ready) const {
+  const auto deadline = wall_time(t);
+  while (!ready()) {
+    const auto now = std::chrono::system_clock::now();
+    if (now >= deadline || stop_requested()) return ready();
+    cv.wait_until(lock, std::min(deadline, now + std::chrono::milliseconds(20)));
+  }
+  return true;
+}
 
 /// Options every service takes.
 struct ServiceOptions {
@@ -45,6 +73,11 @@ struct ServiceOptions {
   void add_to(CLI::App& app);
   std::optional<std::string> validate() const;
 };
+
+/// Waits until ready() (a node's DDS endpoints matched their expected peers)
+/// or the run's start; reports on stdout how long matching took, or that it
+/// was incomplete when the run started (the run goes on: late peers join).
+void await_discovery(const char* node, const SimClock& clock, const std::function<bool()>& ready);
 
 /// The service skeleton after option parsing: validates opt, installs the
 /// signal handlers, runs body (which builds the node and runs it) and turns any

@@ -25,6 +25,9 @@ class TransportError : public std::runtime_error {
 };
 
 /// Which QoS a topic gets (deploy/TOPICS.md documents the choice per topic).
+/// The built-in QoS below is replaced wholesale by an XML profile of the name
+/// qos_profile_name() gives (e.g. `formation_stream_writer`), when the loaded
+/// profiles file (ParticipantConfig::profiles_file) has one.
 enum class QosKind {
   /// Control loop data (poses, view-angles, commands, estimates): writers
   /// RELIABLE KEEP_LAST(depth) so a reliable recorder can take every sample;
@@ -34,6 +37,17 @@ enum class QosKind {
   kState,
   /// The recorder: RELIABLE KEEP_ALL reader (and TRANSIENT_LOCAL for state topics).
   kRecord,
+};
+
+/// XML profile name that overrides a QoS kind: formation_{stream,state,record}_{writer,reader}.
+std::string qos_profile_name(QosKind kind, bool writer);
+
+/// The QoS an entity ended up with (after any XML override).
+struct QosInfo {
+  bool reliable = false;
+  bool transient_local = false;
+  bool keep_all = false;
+  int depth = 0;
 };
 
 struct ParticipantConfig {
@@ -77,13 +91,17 @@ class Writer {
   bool write(const T& sample);
   /// Number of matched readers.
   int matched() const;
+  QosInfo qos() const;
   std::uint64_t written() const { return written_; }
+  /// Samples DDS refused (the first refusal is reported on stderr).
+  std::uint64_t failed() const { return failed_; }
 
   struct Impl;
 
  private:
   std::unique_ptr<Impl> impl_;
   std::uint64_t written_ = 0;
+  std::uint64_t failed_ = 0;
 };
 
 /// Reader of message type T on one topic; on_sample runs on the DDS listener
@@ -99,11 +117,52 @@ class Reader {
 
   int matched() const;
   std::uint64_t received() const;
+  QosInfo qos() const;
 
   struct Impl;
 
  private:
   std::unique_ptr<Impl> impl_;
+};
+
+/// Fills a message's Stamp: this writer's source id, the next sequence number
+/// (from 1), the wall clock now (CLOCK_REALTIME ns) and the data's simulated time.
+class Stamper {
+ public:
+  explicit Stamper(std::uint32_t source) : source_(source) {}
+  void operator()(msg::Stamp& header, double sim_time);
+  std::uint64_t last_seq() const { return seq_; }
+
+ private:
+  std::uint32_t source_;
+  std::uint64_t seq_ = 0;
+};
+
+/// Role of a process on the health topic.
+enum class Role : std::uint32_t { kExecutor = 1, kVision = 2, kEstimator = 3, kRecorder = 4, kTool = 5 };
+
+/// Health node id: role * 1000 + robot (robot 0 for the estimator and recorder).
+std::uint32_t node_id(Role role, std::uint32_t robot);
+
+struct HealthCounters {
+  std::uint64_t published = 0;
+  std::uint64_t received = 0;
+  std::uint64_t rejected = 0;          ///< samples refused (bad values, stale or implausible stamps)
+  std::uint64_t missed_deadlines = 0;  ///< cycles that did not have their inputs, or finished late
+};
+
+/// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1).
+class Heartbeat {
+ public:
+  Heartbeat(Participant& participant, Role role, std::uint32_t robot);
+  /// Publishes the counters as of simulated time t.
+  void publish(double t, const HealthCounters& counters);
+
+ private:
+  std::uint32_t node_;
+  Role role_;
+  Stamper stamp_;
+  std::unique_ptr<Writer<msg::Health>> writer_;
 };
 
 /// Topic names (deploy/TOPICS.md).

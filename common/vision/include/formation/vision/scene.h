@@ -15,9 +15,9 @@ struct Appearance {
   double marker_radius = 0.03;  ///< marker P [m]
 };
 
-/// Object ids: robot j's body is 2 j, follower j's marker is 2 j + 1 (j = 0 is the leader).
-inline int body_id(int robot) { return 2 * robot; }
-inline int marker_id(int robot) { return 2 * robot + 1; }
+/// Object ids are core::body_id / core::marker_id.
+using core::body_id;
+using core::marker_id;
 
 /// Scene objects of all robots but `observer` (poses[0] is the leader).
 std::vector<SceneObject> robot_objects(const std::vector<core::Pose>& poses, int observer, double d,

@@ -1,0 +1,79 @@
+#pragma once
+// The leader's estimator/controller. Every control period k (t = k Tc), as soon
+// as the frames captured at t are in (or at t + frame_wait Tc without them), it
+// computes beta_i = -xi_i + eta_i + pi (Eq. 3), runs the EKF bank (15)-(16) and
+// the observability monitor (13)-(14), the controller (19)-(20) on the
+// estimate, and publishes every follower's command, the leader's own input
+// (from the scenario's trajectory) and the estimates.
+
+#include <condition_variable>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "formation/core/controller.h"
+#include "formation/core/ekf.h"
+#include "formation/runtime/runtime.h"
+#include "formation/runtime/stamped_board.h"
+#include "formation/scenario/scenario.h"
+#include "formation/transport/transport.h"
+
+namespace formation {
+
+struct EstimatorConfig {
+  runtime::ServiceOptions service;
+  /// Longest wait for a cycle's frames, in control periods after t_k.
+  double frame_wait = 0.6;
+  /// |det(Jbar)| above which a follower's range is flagged observable.
+  double observable_threshold = 0.05;
+
+  std::optional<std::string> validate() const;
+};
+
+class EstimatorNode {
+ public:
+  explicit EstimatorNode(const EstimatorConfig& config);
+  int run();
+
+ private:
+  /// A camera frame: the seen targets' view-angles [rad].
+  using Frame = std::map<std::uint32_t, double>;
+
+  /// One follower's inputs of a cycle, copied out under the lock.
+  struct CycleInputs {
+    std::optional<core::Output> y;      ///< (psi, beta), when both frames are fresh
+    std::optional<core::State> truth;   ///< from the true poses, when known
+  };
+
+  void on_observations(const msg::Observations& o);
+  void on_pose(const msg::RobotPose& p);
+  void on_setpoint(const msg::FormationSetpoint& s);
+  CycleInputs inputs(std::size_t robot, double t) const;
+  void publish_command(std::size_t robot, const core::Velocity& u, double t);
+  void cycle(std::size_t k);
+
+  EstimatorConfig cfg_;
+  scenario::Scenario sc_;
+  runtime::SimClock clock_;
+  core::FormationController ctrl_;
+  std::vector<core::FollowerEkf> filters_;
+  std::vector<core::Setpoint> desired_;  ///< guarded by mutex_ (setpoints arrive at run time)
+  mutable std::mutex mutex_;
+  std::condition_variable frame_arrived_;
+  runtime::StampedBoard<Frame> frames_;
+  runtime::StampedBoard<core::Pose> poses_;
+  transport::HealthCounters counters_;
+  transport::Stamper command_stamp_, leader_stamp_, estimate_stamp_;
+  transport::Participant participant_;
+  transport::Writer<msg::VelocityCommand> command_writer_;
+  transport::Writer<msg::LeaderInput> leader_writer_;
+  transport::Writer<msg::FollowerEstimate> estimate_writer_;
+  transport::Heartbeat heartbeat_;
+  transport::Reader<msg::Observations> obs_reader_;
+  transport::Reader<msg::RobotPose> pose_reader_;
+  transport::Reader<msg::FormationSetpoint> setpoint_reader_;
+};
+
+}  // namespace formation

@@ -1,0 +1,140 @@
+#include "executor_node.h"
+
+#include <cmath>
+#include <iostream>
+
+namespace formation {
+
+std::optional<std::string> ExecutorConfig::validate() const {
+  if (auto e = service.validate()) return e;
+  if (robot < 0) return "--robot must be >= 0 (got " + std::to_string(robot) + ")";
+  if (substeps < 1 || substeps > 1000) return "--substeps must be in [1, 1000] (got " + std::to_string(substeps) + ")";
+  return std::nullopt;
+}
+
+namespace {
+const ExecutorConfig& checked(const ExecutorConfig& c) {
+  if (auto e = c.validate()) throw std::invalid_argument(*e);
+  return c;
+}
+}  // namespace
+
+ExecutorNode::ExecutorNode(const ExecutorConfig& config)
+    : cfg_(checked(config)),
+      sc_(scenario::load_scenario(cfg_.service.scenario)),
+      clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
+      stamp_(static_cast<std::uint32_t>(cfg_.robot)),
+      participant_({cfg_.service.domain, "executor" + std::to_string(cfg_.robot), cfg_.service.profiles, "",
+                    cfg_.service.udp_only}),
+      pose_writer_(participant_, transport::topics::kPose, transport::QosKind::kStream, 256),
+      heartbeat_(participant_, transport::Role::kExecutor, static_cast<std::uint32_t>(cfg_.robot)),
+      command_reader_(participant_, transport::topics::kCommand, transport::QosKind::kStream,
+                      [this](const msg::VelocityCommand& c) { on_command(c); }, 64) {
+  if (static_cast<std::size_t>(cfg_.robot) > sc_.follower_count())
+    throw std::invalid_argument("--robot must be in [0, " + std::to_string(sc_.follower_count()) + "] (got " +
+                                std::to_string(cfg_.robot) + ")");
+  driver_ = std::make_unique<SimulatedUnicycle>(cfg_.robot == 0 ? sc_.leader_initial_pose
+                                                                : sc_.follower_initial_pose(cfg_.robot - 1));
+}
+
+void ExecutorNode::on_command(const msg::VelocityCommand& c) {
+  if (c.robot() != static_cast<std::uint32_t>(cfg_.robot)) return;  // keyed topic: another robot's
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++counters_.received;
+  const double t = c.header().sim_time();
+  if (!std::isfinite(c.v()) || !std::isfinite(c.omega()) || !std::isfinite(t) ||
+      std::abs(t - clock_.now()) > 100 * sc_.tc + 1.0) {
+    ++counters_.rejected;  // never apply a non-finite command, nor one with a forged time
+    return;
+  }
+  const long step = std::lround(t / sc_.tc);
+  if (step < applying_ || commands_.count(step)) {
+    ++counters_.rejected;  // stale, or a duplicate of the step's command
+    return;
+  }
+  commands_.emplace(step, core::Velocity(c.v(), c.omega()));
+}
+
+core::Velocity ExecutorNode::command_for(long step) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = commands_.find(step);
+  if (it != commands_.end()) {
+    last_ = it->second;
+  } else if (!commands_.empty() && commands_.begin()->first < step) {
+    last_ = std::prev(commands_.lower_bound(step))->second;  // the newest older one
+  }
+  commands_.erase(commands_.begin(), commands_.upper_bound(step));
+  applying_ = step + 1;
+  return last_;
+}
+
+core::Velocity ExecutorNode::newest_command() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!commands_.empty()) {
+    last_ = commands_.rbegin()->second;
+    applying_ = commands_.rbegin()->first + 1;  // anything older arriving now is out of order
+    commands_.clear();
+  }
+  return last_;
+}
+
+void ExecutorNode::publish_pose(double t) {
+  const core::Pose p = driver_->pose();
+  msg::RobotPose m;
+  m.robot(static_cast<std::uint32_t>(cfg_.robot));
+  stamp_(m.header(), t);
+  m.x(p.x);
+  m.y(p.y);
+  m.theta(p.theta);
+  pose_writer_.write(m);
+}
+
+int ExecutorNode::run() {
+  const double tc = sc_.tc;
+  const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / tc)));
+  const int robots = static_cast<int>(sc_.follower_count()) + 1;
+  runtime::await_discovery(("executor" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
+    return command_reader_.matched() >= 1 && pose_writer_.matched() >= robots;  // estimator; every camera
+  });
+  for (std::size_t k = 0; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
+    const double t = k * tc;
+    clock_.sleep_until(t);
+    publish_pose(t);
+    if (k % heartbeat_every == 0) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      counters_.published = pose_writer_.written();
+      counters_.missed_deadlines = late_;
+      heartbeat_.publish(t, counters_);
+    }
+    if (k == sc_.steps()) break;
+    const long step = static_cast<long>(k);
+    if (cfg_.actuation == Actuation::kIdeal) {
+      clock_.sleep_until(t + tc);
+      bool on_time;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        on_time = commands_.count(step) > 0;
+      }
+      late_ += !on_time;
+      driver_->apply(command_for(step), tc);
+    } else {
+      const int n = cfg_.substeps;
+      for (int s = 1; s <= n && !runtime::stop_requested(); ++s) {
+        const core::Velocity u = newest_command();
+        driver_->apply(u, tc / n);
+        clock_.sleep_until(t + s * tc / n);
+      }
+    }
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    counters_.published = pose_writer_.written();
+    counters_.missed_deadlines = late_;
+    heartbeat_.publish(clock_.now(), counters_);
+  }
+  std::cout << "executor " << cfg_.robot << ": published " << pose_writer_.written() << " poses, received "
+            << counters_.received << " commands, rejected " << counters_.rejected << ", late " << late_ << "\n";
+  return 0;
+}
+
+}  // namespace formation

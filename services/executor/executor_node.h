@@ -1,0 +1,93 @@
+#pragma once
+// The motion executor of one robot: applies velocity commands through a Driver
+// and publishes the robot's true pose every control period.
+
+#include <condition_variable>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+
+#include "formation/core/model.h"
+#include "formation/runtime/runtime.h"
+#include "formation/scenario/scenario.h"
+#include "formation/transport/transport.h"
+
+namespace formation {
+
+/// Drives a robot: the interface a real base implements.
+class Driver {
+ public:
+  virtual ~Driver() = default;
+  /// Applies u = (v [m/s], omega [rad/s]) for dt simulated seconds.
+  virtual void apply(const core::Velocity& u, double dt) = 0;
+  /// The robot's pose in the world frame.
+  virtual core::Pose pose() const = 0;
+};
+
+/// The shipped driver: the unicycle integrated exactly (constant-velocity arcs).
+class SimulatedUnicycle : public Driver {
+ public:
+  explicit SimulatedUnicycle(const core::Pose& p0) : pose_(p0) {}
+  void apply(const core::Velocity& u, double dt) override { pose_ = core::unicycle_step(pose_, u, dt); }
+  core::Pose pose() const override { return pose_; }
+
+ private:
+  core::Pose pose_;
+};
+
+/// When a command takes effect.
+enum class Actuation {
+  /// Command k (stamped t_k) drives the robot over [t_k, t_k + Tc), whenever it
+  /// arrived within that period: the paper's no-delay assumption, and the
+  /// in-process simulator's discretisation, independent of process scheduling.
+  /// A command that has not arrived by t_k + Tc is late: the previous one holds.
+  kIdeal,
+  /// A command acts from its arrival (zero-order hold, integrated every
+  /// Tc / substeps): what a real base does, transport and scheduling delays included.
+  kOnArrival,
+};
+
+struct ExecutorConfig {
+  runtime::ServiceOptions service;
+  int robot = 0;  ///< 0 = leader, 1..q followers
+  Actuation actuation = Actuation::kIdeal;
+  int substeps = 5;  ///< integration steps per control period (kOnArrival)
+
+  std::optional<std::string> validate() const;
+};
+
+class ExecutorNode {
+ public:
+  /// Loads the scenario and creates the DDS entities; throws on failure.
+  explicit ExecutorNode(const ExecutorConfig& config);
+  /// Runs the scenario's steps (or until a stop request); returns the exit code.
+  int run();
+
+ private:
+  void on_command(const msg::VelocityCommand& c);
+  void publish_pose(double t);
+  /// kIdeal: the command of step (or the newest older one) and forgets those up to it.
+  core::Velocity command_for(long step);
+  /// kOnArrival: the newest command received so far.
+  core::Velocity newest_command();
+
+  ExecutorConfig cfg_;
+  scenario::Scenario sc_;
+  runtime::SimClock clock_;
+  std::unique_ptr<Driver> driver_;
+  std::mutex mutex_;
+  std::map<long, core::Velocity> commands_;  ///< by control step, the pending ones
+  core::Velocity last_ = core::Velocity::Zero();
+  long applying_ = 0;  ///< step being integrated: older commands are stale
+  transport::HealthCounters counters_;
+  std::uint64_t late_ = 0;
+  transport::Stamper stamp_;
+  transport::Participant participant_;
+  transport::Writer<msg::RobotPose> pose_writer_;
+  transport::Heartbeat heartbeat_;
+  transport::Reader<msg::VelocityCommand> command_reader_;
+};
+
+}  // namespace formation

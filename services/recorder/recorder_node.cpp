@@ -1,0 +1,193 @@
+#include "recorder_node.h"
+
+#include <google/protobuf/io/zero_copy_stream_impl.h>
+#include <google/protobuf/util/delimited_message_util.h>
+
+#include <fstream>
+#include <iostream>
+#include <mutex>
+
+#include "formation/runtime/runtime.h"
+#include "formation/scenario/scenario.h"
+#include "formation/transport/transport.h"
+#include "record.pb.h"
+
+namespace formation {
+
+namespace pb = ::formation::proto;
+
+namespace {
+void copy(const msg::Stamp& s, pb::Stamp* o) {
+  o->set_source(s.source());
+  o->set_seq(s.seq());
+  o->set_stamp_ns(s.stamp_ns());
+  o->set_sim_time(s.sim_time());
+}
+}  // namespace
+
+std::optional<std::string> RecorderConfig::validate() const {
+  if (auto e = service.validate()) return e;
+  if (out.empty()) return "--out must name the record file";
+  return std::nullopt;
+}
+
+struct RecorderNode::Impl {
+  explicit Impl(const RecorderConfig& cfg)
+      : sc_(scenario::load_scenario(cfg.service.scenario)),
+        clock_(cfg.service.epoch_ns, cfg.service.time_scale),
+        file_(cfg.out, std::ios::binary | std::ios::trunc),
+        participant_({cfg.service.domain, "recorder", cfg.service.profiles, "", cfg.service.udp_only}) {
+    const runtime::ServiceOptions& opt = cfg.service;
+    const auto& processes = cfg.processes;
+    if (auto e = cfg.validate()) throw std::invalid_argument(*e);
+    if (!file_) throw std::runtime_error(cfg.out + ": cannot open for writing");
+    pb::RecordEntry e;
+    auto* h = e.mutable_header();
+    h->set_scenario_name(sc_.name);
+    h->set_scenario_text(sc_.text);
+    h->set_epoch_ns(opt.epoch_ns);
+    h->set_time_scale(opt.time_scale);
+    h->set_followers(static_cast<uint32_t>(sc_.follower_count()));
+    for (const auto& p : processes) h->add_processes(p);
+    write(e);
+    using transport::QosKind;
+    namespace tp = transport::topics;
+    poses_ = std::make_unique<transport::Reader<msg::RobotPose>>(participant_, tp::kPose, QosKind::kRecord,
+        [this](const msg::RobotPose& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_pose();
+          r->set_robot(m.robot());
+          copy(m.header(), r->mutable_stamp());
+          r->set_x(m.x());
+          r->set_y(m.y());
+          r->set_theta(m.theta());
+          write(e);
+        });
+    obs_ = std::make_unique<transport::Reader<msg::Observations>>(participant_, tp::kObservations, QosKind::kRecord,
+        [this](const msg::Observations& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_observations();
+          r->set_robot(m.robot());
+          copy(m.header(), r->mutable_stamp());
+          r->set_capture_time(m.capture_time());
+          for (const auto& a : m.angles()) {
+            auto* v = r->add_angles();
+            v->set_target(a.target());
+            v->set_angle(a.angle());
+            v->set_area(a.area());
+            v->set_confidence(a.confidence());
+            v->set_seen(a.seen());
+          }
+          write(e);
+        });
+    cmds_ = std::make_unique<transport::Reader<msg::VelocityCommand>>(participant_, tp::kCommand, QosKind::kRecord,
+        [this](const msg::VelocityCommand& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_command();
+          r->set_robot(m.robot());
+          copy(m.header(), r->mutable_stamp());
+          r->set_v(m.v());
+          r->set_omega(m.omega());
+          write(e);
+        });
+    leader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(participant_, tp::kLeaderInput, QosKind::kRecord,
+        [this](const msg::LeaderInput& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_leader_input();
+          copy(m.header(), r->mutable_stamp());
+          r->set_v(m.v());
+          r->set_omega(m.omega());
+          write(e);
+        });
+    est_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(participant_, tp::kEstimate, QosKind::kRecord,
+        [this](const msg::FollowerEstimate& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_estimate();
+          r->set_follower(m.follower());
+          copy(m.header(), r->mutable_stamp());
+          r->set_rho(m.rho());
+          r->set_psi(m.psi());
+          r->set_beta(m.beta());
+          for (double c : m.covariance()) r->add_covariance(c);
+          r->set_det_j(m.det_j());
+          r->set_eoj_sigma_min(m.eoj_sigma_min());
+          r->set_nees_valid(m.nees_valid());
+          r->set_nees(m.nees());
+          r->set_observable(m.observable());
+          r->set_measured(m.measured());
+          r->set_rho_des(m.rho_des());
+          r->set_psi_des(m.psi_des());
+          r->set_leader_omega(m.leader_omega());
+          write(e);
+        });
+    setpoints_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(participant_, tp::kSetpoint, QosKind::kRecord,
+        [this](const msg::FormationSetpoint& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_setpoint();
+          r->set_follower(m.follower());
+          copy(m.header(), r->mutable_stamp());
+          r->set_rho(m.rho());
+          r->set_psi(m.psi());
+          write(e);
+        });
+    health_ = std::make_unique<transport::Reader<msg::Health>>(participant_, tp::kHealth, QosKind::kRecord,
+        [this](const msg::Health& m) {
+          pb::RecordEntry e;
+          auto* r = e.mutable_health();
+          r->set_node(m.node());
+          copy(m.header(), r->mutable_stamp());
+          r->set_role(m.role());
+          r->set_published(m.published());
+          r->set_received(m.received());
+          r->set_rejected(m.rejected());
+          r->set_missed_deadlines(m.missed_deadlines());
+          write(e);
+        });
+  }
+
+  int run() {
+    const int robots = static_cast<int>(sc_.follower_count()) + 1;
+    runtime::await_discovery("recorder", clock_, [&] {
+      return poses_->matched() >= robots && obs_->matched() >= robots && cmds_->matched() >= 1 && est_->matched() >= 1;
+    });
+    // Until the run is over (plus a margin for the last samples), or a signal.
+    while (!runtime::stop_requested() && clock_.now() < sc_.duration + 5 * sc_.tc) clock_.sleep_until(clock_.now() + 0.05);
+    // Let the last samples in flight arrive, then stop the readers before closing.
+    runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
+    wall.sleep_until(0.3);
+    poses_.reset(); obs_.reset(); cmds_.reset(); leader_.reset(); est_.reset(); setpoints_.reset(); health_.reset();
+    std::lock_guard<std::mutex> lock(mutex_);
+    file_.flush();
+    std::cout << "recorder: " << entries_ << " entries\n";
+    return file_ ? 0 : 1;
+  }
+
+  void write(const pb::RecordEntry& e_in) {
+    pb::RecordEntry e = e_in;
+    e.set_receive_ns(runtime::SimClock::wall_ns());
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!google::protobuf::util::SerializeDelimitedToOstream(e, &file_))
+      std::cerr << "recorder: write failed\n";
+    ++entries_;
+  }
+
+  scenario::Scenario sc_;
+  runtime::SimClock clock_;
+  std::mutex mutex_;
+  std::ofstream file_;
+  std::uint64_t entries_ = 0;
+  transport::Participant participant_;
+  std::unique_ptr<transport::Reader<msg::RobotPose>> poses_;
+  std::unique_ptr<transport::Reader<msg::Observations>> obs_;
+  std::unique_ptr<transport::Reader<msg::VelocityCommand>> cmds_;
+  std::unique_ptr<transport::Reader<msg::LeaderInput>> leader_;
+  std::unique_ptr<transport::Reader<msg::FollowerEstimate>> est_;
+  std::unique_ptr<transport::Reader<msg::FormationSetpoint>> setpoints_;
+  std::unique_ptr<transport::Reader<msg::Health>> health_;
+};
+
+RecorderNode::RecorderNode(const RecorderConfig& config) : impl_(std::make_unique<Impl>(config)) {}
+RecorderNode::~RecorderNode() = default;
+int RecorderNode::run() { return impl_->run(); }
+
+}  // namespace formation

@@ -1,0 +1,209 @@
+#include "vision_node.h"
+
+#include <cmath>
+#include <iostream>
+
+#include "formation/core/angles.h"
+#include "formation/vision/scene.h"
+
+namespace formation {
+
+std::optional<std::string> VisionConfig::validate() const {
+  if (auto e = service.validate()) return e;
+  if (robot < 0) return "--robot must be >= 0 (got " + std::to_string(robot) + ")";
+  if (source != "geometric" && source != "render" && source.rfind("video:", 0) != 0)
+    return "--source must be geometric, render or video:URI (got " + source + ")";
+  return std::nullopt;
+}
+
+namespace {
+const VisionConfig& checked(const VisionConfig& c) {
+  if (auto e = c.validate()) throw std::invalid_argument(*e);
+  return c;
+}
+
+void add(msg::Observations& m, int target, double angle, bool seen, double area, double conf) {
+  msg::ViewAngle a;
+  a.target(static_cast<std::uint32_t>(target));
+  a.angle(core::wrap_angle(angle));
+  a.seen(seen);
+  a.area(area);
+  a.confidence(conf);
+  m.angles().push_back(a);
+}
+
+void add(msg::Observations& m, int target, const vision::Blob* b) {
+  add(m, target, b ? b->view_angle : 0.0, b != nullptr, b ? b->area : 0.0, b ? b->confidence : 0.0);
+}
+
+/// The largest blob of a target colour if it is not occluded.
+const vision::Blob* first_blob(const std::vector<vision::Blob>& blobs, int target) {
+  for (const auto& b : blobs)
+    if (b.target == target) return b.occluded ? nullptr : &b;
+  return nullptr;
+}
+}  // namespace
+
+VisionNode::VisionNode(const VisionConfig& config)
+    : cfg_(checked(config)),
+      sc_(scenario::load_scenario(cfg_.service.scenario)),
+      clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
+      rng_(cfg_.seed * 7919 + static_cast<std::uint64_t>(cfg_.robot)),
+      poses_(100 * sc_.tc + 1.0),
+      stamp_(static_cast<std::uint32_t>(cfg_.robot)),
+      participant_({cfg_.service.domain, "vision" + std::to_string(cfg_.robot), cfg_.service.profiles, "",
+                    cfg_.service.udp_only}),
+      writer_(participant_, transport::topics::kObservations, transport::QosKind::kStream, 256),
+      heartbeat_(participant_, transport::Role::kVision, static_cast<std::uint32_t>(cfg_.robot)),
+      pose_reader_(participant_, transport::topics::kPose, transport::QosKind::kStream,
+                   [this](const msg::RobotPose& p) { on_pose(p); }, 8) {
+  const std::size_t q = sc_.follower_count();
+  if (static_cast<std::size_t>(cfg_.robot) > q)
+    throw std::invalid_argument("--robot must be in [0, " + std::to_string(q) + "] (got " +
+                                std::to_string(cfg_.robot) + ")");
+  if (cfg_.source == "geometric") return;
+  const bool leader = cfg_.robot == 0;
+  const scenario::CameraSpec& cam = leader ? sc_.vision.leader_camera : sc_.vision.follower_camera;
+  if (leader && q > sc_.vision.follower_colors.size())
+    throw std::invalid_argument("camera source " + cfg_.source + " tells followers apart by colour: " +
+                                std::to_string(q) + " followers but " +
+                                std::to_string(sc_.vision.follower_colors.size()) + " follower colours");
+  camera_ = std::make_unique<vision::SyntheticCamera>(vision::SyntheticCameraConfig::from(cam), cfg_.seed + cfg_.robot);
+  vision::DetectorConfig dc;
+  dc.camera = vision::CameraModel::from(cam);
+  dc.min_area_px = sc_.vision.min_area_px;
+  if (leader) {
+    for (std::size_t j = 0; j < q; ++j) dc.targets.push_back(sc_.vision.follower_color(j));
+    dc.targets.push_back(sc_.vision.marker_color);
+  } else {
+    dc.targets.push_back(sc_.vision.leader_color);
+  }
+  detector_ = std::make_unique<vision::BlobDetector>(dc);
+  if (cfg_.source.rfind("video:", 0) == 0) video_ = std::make_unique<vision::VideoSource>(cfg_.source.substr(6));
+}
+
+void VisionNode::on_pose(const msg::RobotPose& p) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++counters_.received;
+  if (!std::isfinite(p.x()) || !std::isfinite(p.y()) || !std::isfinite(p.theta()) || std::abs(p.x()) > 1e6 ||
+      std::abs(p.y()) > 1e6 || p.robot() > sc_.follower_count()) {
+    ++counters_.rejected;
+    return;
+  }
+  if (poses_.offer(p.robot(), core::Pose{p.x(), p.y(), p.theta()}, p.header().sim_time(), clock_.now()) !=
+      runtime::Offer::kAccepted) {
+    ++counters_.rejected;
+    return;
+  }
+  pose_arrived_.notify_one();
+}
+
+int VisionNode::run() {
+  const double period = sc_.tc;  // one frame per control period (the paper's assumption)
+  const auto last = static_cast<std::uint32_t>(sc_.follower_count());
+  const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / period)));
+  runtime::await_discovery(("vision" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
+    return pose_reader_.matched() >= static_cast<int>(last) + 1 && writer_.matched() >= 1;  // every robot; estimator
+  });
+  for (std::size_t k = 0; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
+    const double t = k * period;
+    msg::Observations m;
+    std::vector<core::Pose> poses;
+    double capture = t;
+    bool ok;
+    {
+      // Frame k is taken once every robot's pose at t is in (event-driven), or
+      // half a period late with the newest poses held (counted as missed).
+      std::unique_lock<std::mutex> lock(mutex_);
+      const bool complete = clock_.wait_until(pose_arrived_, lock, t + 0.5 * period,
+                                              [&] { return poses_.all_since(0, last, t - 0.25 * period); });
+      counters_.missed_deadlines += !complete;
+      ok = snapshot(poses, capture);
+    }
+    if (k % heartbeat_every == 0) {
+      transport::HealthCounters c;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        c = counters_;
+      }
+      c.published = writer_.written();
+      heartbeat_.publish(t, c);
+    }
+    if (!ok) continue;
+    m.capture_time(capture);
+    if (cfg_.source == "geometric")
+      observe_geometric(poses, m);
+    else
+      observe_image(poses, m);  // outside the lock: the pose listener must not wait for a render
+    m.robot(static_cast<std::uint32_t>(cfg_.robot));
+    stamp_(m.header(), m.capture_time());
+    writer_.write(m);
+  }
+  transport::HealthCounters c = counters_;
+  c.published = writer_.written();
+  heartbeat_.publish(clock_.now(), c);
+  std::cout << "vision " << cfg_.robot << ": published " << writer_.written() << " frames, late "
+            << c.missed_deadlines << ", rejected " << c.rejected << "\n";
+  return 0;
+}
+
+bool VisionNode::snapshot(std::vector<core::Pose>& poses, double& capture) const {
+  const std::size_t q = sc_.follower_count();
+  poses.resize(q + 1);
+  for (std::size_t j = 0; j <= q; ++j) {
+    const auto* e = poses_.find(static_cast<std::uint32_t>(j));
+    if (!e) return false;
+    poses[j] = e->value;
+    if (static_cast<int>(j) == cfg_.robot) capture = e->time;
+  }
+  return true;
+}
+
+void VisionNode::observe_geometric(const std::vector<core::Pose>& poses, msg::Observations& m) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  const double psi_std = std::sqrt(sc_.psi_noise_var), half_beta_std = std::sqrt(sc_.beta_noise_var / 2.0);
+  const core::Pose& me = poses[cfg_.robot];
+  if (cfg_.robot != 0) {
+    add(m, vision::body_id(0), core::view_angle(me, {poses[0].x, poses[0].y}) + half_beta_std * n(rng_), true, 0, 1);
+    return;
+  }
+  for (std::size_t j = 1; j < poses.size(); ++j) {
+    add(m, vision::body_id(j), core::view_angle(me, {poses[j].x, poses[j].y}) + half_beta_std * n(rng_), true, 0, 1);
+    add(m, vision::marker_id(j), core::view_angle(me, core::marker_position(poses[j], sc_.d)) + psi_std * n(rng_),
+        true, 0, 1);
+  }
+}
+
+void VisionNode::observe_image(const std::vector<core::Pose>& poses, msg::Observations& m) {
+  if (video_) {
+    if (!video_->read(frame_)) throw std::runtime_error("video source " + video_->uri() + " ended");
+  } else {
+    camera_->render(poses[cfg_.robot], vision::robot_objects(poses, cfg_.robot, sc_.d, sc_.vision), frame_);
+  }
+  const std::vector<vision::Blob>& blobs = detector_->detect_blobs(frame_);
+  if (cfg_.robot != 0) {
+    add(m, vision::body_id(0), first_blob(blobs, 0));
+    return;
+  }
+  // Leader: body j by its colour; markers share one colour and go to the
+  // nearest body in angle (each marker to one follower).
+  const std::size_t q = poses.size() - 1;
+  const int marker_target = static_cast<int>(q);
+  std::vector<const vision::Blob*> markers;
+  for (const auto& b : blobs)
+    if (b.target == marker_target && !b.occluded) markers.push_back(&b);
+  for (std::size_t j = 1; j <= q; ++j) {
+    const vision::Blob* body = first_blob(blobs, static_cast<int>(j - 1));
+    add(m, vision::body_id(j), body);
+    const vision::Blob* best = nullptr;
+    auto gap = [&](const vision::Blob* mk) { return std::abs(core::wrap_angle(mk->view_angle - body->view_angle)); };
+    if (body)
+      for (const vision::Blob* mk : markers)
+        if (mk && gap(mk) < 0.6 && (!best || gap(mk) < gap(best))) best = mk;
+    for (auto*& mk : markers)
+      if (mk == best) mk = nullptr;
+    add(m, vision::marker_id(j), best);
+  }
+}
+
+}  // namespace formation

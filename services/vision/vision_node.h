@@ -1,0 +1,70 @@
+#pragma once
+// The camera of one robot: every camera period it publishes the view-angles it
+// sees. The leader's camera gives xi_j (follower j's centre) and psi_j (its
+// marker P) for every follower; a follower's camera gives eta (the leader's
+// centre). Sources: `geometric` (true angles from the poses plus the
+// scenario's white noise), `render` (synthetic panoramic image and the HSV blob
+// detector), or `video:URI` (a file or device, detector only).
+
+#include <opencv2/core.hpp>
+
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <string>
+
+#include "formation/core/model.h"
+#include "formation/runtime/runtime.h"
+#include "formation/runtime/stamped_board.h"
+#include "formation/scenario/scenario.h"
+#include "formation/transport/transport.h"
+#include "formation/vision/blob_detector.h"
+#include "formation/vision/synthetic_camera.h"
+#include "formation/vision/video_source.h"
+
+namespace formation {
+
+struct VisionConfig {
+  runtime::ServiceOptions service;
+  int robot = 0;                     ///< 0 = leader, 1..q followers
+  std::string source = "geometric";  ///< geometric | render | video:URI
+  std::uint64_t seed = 1;            ///< noise seed (geometric, render)
+
+  std::optional<std::string> validate() const;
+};
+
+class VisionNode {
+ public:
+  explicit VisionNode(const VisionConfig& config);
+  int run();
+
+ private:
+  void on_pose(const msg::RobotPose& p);
+  /// Copies every robot's newest pose and this camera's pose time (the frame's
+  /// capture time); false if a robot has none yet. Called with mutex_ held.
+  bool snapshot(std::vector<core::Pose>& poses, double& capture) const;
+  void observe_geometric(const std::vector<core::Pose>& poses, msg::Observations& m);
+  void observe_image(const std::vector<core::Pose>& poses, msg::Observations& m);
+
+  VisionConfig cfg_;
+  scenario::Scenario sc_;
+  runtime::SimClock clock_;
+  std::mt19937_64 rng_;
+  std::mutex mutex_;
+  std::condition_variable pose_arrived_;
+  runtime::StampedBoard<core::Pose> poses_;
+  transport::HealthCounters counters_;
+  std::unique_ptr<vision::SyntheticCamera> camera_;
+  std::unique_ptr<vision::BlobDetector> detector_;
+  std::unique_ptr<vision::VideoSource> video_;
+  cv::Mat frame_;
+  transport::Stamper stamp_;
+  transport::Participant participant_;
+  transport::Writer<msg::Observations> writer_;
+  transport::Heartbeat heartbeat_;
+  transport::Reader<msg::RobotPose> pose_reader_;
+};
+
+}  // namespace formation
