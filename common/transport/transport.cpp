@@ -64,6 +64,14 @@ void Stamper::operator()(msg::Stamp& h, double sim_time) {
   h.sim_time(sim_time);
 }
 
+namespace topics {
+std::string pose(std::uint32_t robot) { return "formation/robot" + std::to_string(robot) + "/pose"; }
+std::string observations(std::uint32_t robot) {
+  return "formation/robot" + std::to_string(robot) + "/observations";
+}
+std::string command(std::uint32_t robot) { return "formation/robot" + std::to_string(robot) + "/command"; }
+}  // namespace topics
+
 std::uint32_t node_id(Role role, std::uint32_t robot) { return static_cast<std::uint32_t>(role) * 1000 + robot; }
 
 Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot)

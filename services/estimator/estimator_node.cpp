@@ -24,6 +24,7 @@ const EstimatorConfig& checked(const EstimatorConfig& c) {
   return c;
 }
 constexpr std::uint32_t kEstimatorSource = 0;
+constexpr double kMaxSetpointRange = 1000.0;  ///< [m]: beyond any camera's reach
 }  // namespace
 
 EstimatorNode::EstimatorNode(const EstimatorConfig& config)
@@ -37,26 +38,33 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       leader_stamp_(kEstimatorSource),
       estimate_stamp_(kEstimatorSource),
       participant_({cfg_.service.domain, "estimator", cfg_.service.profiles, "", cfg_.service.udp_only}),
-      command_writer_(participant_, transport::topics::kCommand, transport::QosKind::kStream, 256),
       leader_writer_(participant_, transport::topics::kLeaderInput, transport::QosKind::kStream, 256),
       estimate_writer_(participant_, transport::topics::kEstimate, transport::QosKind::kStream, 256),
       heartbeat_(participant_, transport::Role::kEstimator, 0),
-      obs_reader_(participant_, transport::topics::kObservations, transport::QosKind::kStream,
-                  [this](const msg::Observations& o) { on_observations(o); }, 8),
-      pose_reader_(participant_, transport::topics::kPose, transport::QosKind::kStream,
-                   [this](const msg::RobotPose& p) { on_pose(p); }, 8),
       setpoint_reader_(participant_, transport::topics::kSetpoint, transport::QosKind::kState,
                        [this](const msg::FormationSetpoint& s) { on_setpoint(s); }, 8) {
+  using transport::QosKind;
+  for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
+    command_writers_.push_back(
+        std::make_unique<transport::Writer<msg::VelocityCommand>>(participant_, transport::topics::command(j),
+                                                                  QosKind::kStream, 256));
+    obs_readers_.push_back(std::make_unique<transport::Reader<msg::Observations>>(
+        participant_, transport::topics::observations(j), QosKind::kStream,
+        [this, j](const msg::Observations& o) { on_observations(o, j); }, 8));
+    pose_readers_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(
+        participant_, transport::topics::pose(j), QosKind::kStream, [this, j](const msg::RobotPose& p) { on_pose(p, j); },
+        8));
+  }
   for (const auto& f : sc_.followers) {
     filters_.emplace_back(sc_.ekf_params(), f.initial_estimate, sc_.p0());
     desired_.push_back(f.desired);
   }
 }
 
-void EstimatorNode::on_observations(const msg::Observations& o) {
+void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t topic_robot) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
-  if (o.robot() > sc_.follower_count()) {
+  if (o.robot() != topic_robot || o.header().source() != o.robot()) {
     ++counters_.rejected;
     return;
   }
@@ -76,11 +84,11 @@ void EstimatorNode::on_observations(const msg::Observations& o) {
   frame_arrived_.notify_one();
 }
 
-void EstimatorNode::on_pose(const msg::RobotPose& p) {
+void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
-  if (!std::isfinite(p.x()) || !std::isfinite(p.y()) || !std::isfinite(p.theta()) || std::abs(p.x()) > 1e6 ||
-      std::abs(p.y()) > 1e6 || p.robot() > sc_.follower_count() ||
+  if (!core::is_plausible({p.x(), p.y(), p.theta()}) || p.robot() != topic_robot ||
+      p.header().source() != p.robot() ||
       poses_.offer(p.robot(), core::Pose{p.x(), p.y(), p.theta()}, p.header().sim_time(), clock_.now()) !=
           runtime::Offer::kAccepted)
     ++counters_.rejected;
@@ -89,7 +97,7 @@ void EstimatorNode::on_pose(const msg::RobotPose& p) {
 void EstimatorNode::on_setpoint(const msg::FormationSetpoint& s) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
-  if (s.follower() < 1 || s.follower() > desired_.size() || !(s.rho() > 0.0) || !std::isfinite(s.rho()) ||
+  if (s.follower() < 1 || s.follower() > desired_.size() || !(s.rho() > 0.0) || !(s.rho() <= kMaxSetpointRange) ||
       !std::isfinite(s.psi())) {
     ++counters_.rejected;
     return;
@@ -120,7 +128,7 @@ void EstimatorNode::publish_command(std::size_t robot, const core::Velocity& u, 
   command_stamp_(c.header(), t);
   c.v(u(0));
   c.omega(u(1));
-  command_writer_.write(c);
+  command_writers_[robot]->write(c);
 }
 
 void EstimatorNode::cycle(std::size_t k) {
@@ -180,6 +188,12 @@ void EstimatorNode::cycle(std::size_t k) {
   }
 }
 
+std::uint64_t EstimatorNode::commands_written() const {
+  std::uint64_t n = 0;
+  for (const auto& w : command_writers_) n += w->written();
+  return n;
+}
+
 int EstimatorNode::run() {
   const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / sc_.tc)));
   auto health = [&](double t) {
@@ -188,13 +202,14 @@ int EstimatorNode::run() {
       std::lock_guard<std::mutex> lock(mutex_);
       c = counters_;
     }
-    c.published = command_writer_.written() + leader_writer_.written() + estimate_writer_.written();
+    c.published = commands_written() + leader_writer_.written() + estimate_writer_.written();
     heartbeat_.publish(t, c);
     return c;
   };
-  const int robots = static_cast<int>(sc_.follower_count()) + 1;
   runtime::await_discovery("estimator", clock_, [&] {
-    return obs_reader_.matched() >= robots && command_writer_.matched() >= robots;  // every camera; every executor
+    for (std::size_t j = 0; j < obs_readers_.size(); ++j)
+      if (obs_readers_[j]->matched() < 1 || command_writers_[j]->matched() < 1) return false;  // camera, executor
+    return true;
   });
   for (std::size_t k = 0; k < sc_.steps() && !runtime::stop_requested(); ++k) {
     clock_.sleep_until(k * sc_.tc);
@@ -202,8 +217,10 @@ int EstimatorNode::run() {
     if (k % heartbeat_every == 0) health(k * sc_.tc);
   }
   const transport::HealthCounters c = health(clock_.now());
-  std::cout << "estimator: " << estimate_writer_.written() << " estimates, " << command_writer_.written()
-            << " commands, " << obs_reader_.received() << " observation frames, rejected " << c.rejected
+  std::uint64_t frames = 0;
+  for (const auto& r : obs_readers_) frames += r->received();
+  std::cout << "estimator: " << estimate_writer_.written() << " estimates, " << commands_written()
+            << " commands, " << frames << " observation frames, rejected " << c.rejected
             << ", missed deadlines " << c.missed_deadlines << "\n";
   return 0;
 }

@@ -8,6 +8,7 @@
 
 #include <condition_variable>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -47,12 +48,14 @@ class EstimatorNode {
     std::optional<core::State> truth;   ///< from the true poses, when known
   };
 
-  void on_observations(const msg::Observations& o);
-  void on_pose(const msg::RobotPose& p);
+  /// Samples from robot topic_robot's topic; anything else in them is refused.
+  void on_observations(const msg::Observations& o, std::uint32_t topic_robot);
+  void on_pose(const msg::RobotPose& p, std::uint32_t topic_robot);
   void on_setpoint(const msg::FormationSetpoint& s);
   CycleInputs inputs(std::size_t robot, double t) const;
   void publish_command(std::size_t robot, const core::Velocity& u, double t);
   void cycle(std::size_t k);
+  std::uint64_t commands_written() const;
 
   EstimatorConfig cfg_;
   scenario::Scenario sc_;
@@ -67,12 +70,12 @@ class EstimatorNode {
   transport::HealthCounters counters_;
   transport::Stamper command_stamp_, leader_stamp_, estimate_stamp_;
   transport::Participant participant_;
-  transport::Writer<msg::VelocityCommand> command_writer_;
   transport::Writer<msg::LeaderInput> leader_writer_;
   transport::Writer<msg::FollowerEstimate> estimate_writer_;
   transport::Heartbeat heartbeat_;
-  transport::Reader<msg::Observations> obs_reader_;
-  transport::Reader<msg::RobotPose> pose_reader_;
+  std::vector<std::unique_ptr<transport::Writer<msg::VelocityCommand>>> command_writers_;  ///< by robot
+  std::vector<std::unique_ptr<transport::Reader<msg::Observations>>> obs_readers_;
+  std::vector<std::unique_ptr<transport::Reader<msg::RobotPose>>> pose_readers_;
   transport::Reader<msg::FormationSetpoint> setpoint_reader_;
 };
 

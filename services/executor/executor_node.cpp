@@ -13,6 +13,7 @@ std::optional<std::string> ExecutorConfig::validate() const {
 }
 
 namespace {
+constexpr std::uint32_t kCommandSource = 0;  ///< the estimator/controller's Stamp source
 const ExecutorConfig& checked(const ExecutorConfig& c) {
   if (auto e = c.validate()) throw std::invalid_argument(*e);
   return c;
@@ -26,9 +27,9 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config)
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
       participant_({cfg_.service.domain, "executor" + std::to_string(cfg_.robot), cfg_.service.profiles, "",
                     cfg_.service.udp_only}),
-      pose_writer_(participant_, transport::topics::kPose, transport::QosKind::kStream, 256),
+      pose_writer_(participant_, transport::topics::pose(cfg_.robot), transport::QosKind::kStream, 256),
       heartbeat_(participant_, transport::Role::kExecutor, static_cast<std::uint32_t>(cfg_.robot)),
-      command_reader_(participant_, transport::topics::kCommand, transport::QosKind::kStream,
+      command_reader_(participant_, transport::topics::command(cfg_.robot), transport::QosKind::kStream,
                       [this](const msg::VelocityCommand& c) { on_command(c); }, 64) {
   if (static_cast<std::size_t>(cfg_.robot) > sc_.follower_count())
     throw std::invalid_argument("--robot must be in [0, " + std::to_string(sc_.follower_count()) + "] (got " +
@@ -38,9 +39,12 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config)
 }
 
 void ExecutorNode::on_command(const msg::VelocityCommand& c) {
-  if (c.robot() != static_cast<std::uint32_t>(cfg_.robot)) return;  // keyed topic: another robot's
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
+  if (c.robot() != static_cast<std::uint32_t>(cfg_.robot) || c.header().source() != kCommandSource) {
+    ++counters_.rejected;  // another robot's, or not from the estimator/controller
+    return;
+  }
   const double t = c.header().sim_time();
   if (!std::isfinite(c.v()) || !std::isfinite(c.omega()) || !std::isfinite(t) ||
       std::abs(t - clock_.now()) > 100 * sc_.tc + 1.0) {
@@ -92,9 +96,10 @@ void ExecutorNode::publish_pose(double t) {
 int ExecutorNode::run() {
   const double tc = sc_.tc;
   const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / tc)));
-  const int robots = static_cast<int>(sc_.follower_count()) + 1;
+  // The estimator; the leader's camera and this robot's own.
+  const int cameras = cfg_.robot == 0 ? 1 : 2;
   runtime::await_discovery(("executor" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
-    return command_reader_.matched() >= 1 && pose_writer_.matched() >= robots;  // estimator; every camera
+    return command_reader_.matched() >= 1 && pose_writer_.matched() >= cameras;
   });
   for (std::size_t k = 0; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
     const double t = k * tc;

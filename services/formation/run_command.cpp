@@ -19,6 +19,8 @@
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <iterator>
+#include <sstream>
 #include <thread>
 
 #include "commands.h"
@@ -133,6 +135,11 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
     switch (e.kind_case()) {
       case pb::RecordEntry::kPose:
         note("pose", e.pose().stamp());
+        // Only the robot's executor, with a sane pose and time (fault tests put others on the wire).
+        if (e.pose().stamp().source() != e.pose().robot() ||
+            !core::is_plausible({e.pose().x(), e.pose().y(), e.pose().theta()}) ||
+            !(std::abs(e.pose().stamp().sim_time()) <= sc.duration + 1.0))
+          break;
         poses[{e.pose().robot(), std::lround(e.pose().stamp().sim_time() / sc.tc)}] =
             core::Pose{e.pose().x(), e.pose().y(), e.pose().theta()};
         break;
@@ -141,7 +148,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
       case pb::RecordEntry::kLeaderInput: note("leader_input", e.leader_input().stamp()); break;
       case pb::RecordEntry::kEstimate:
         note("estimate", e.estimate().stamp());
-        estimates.push_back(e.estimate());
+        if (e.estimate().stamp().source() == 0) estimates.push_back(e.estimate());  // the estimator's
         break;
       case pb::RecordEntry::kSetpoint: note("setpoint", e.setpoint().stamp()); break;
       case pb::RecordEntry::kHealth: {
@@ -159,7 +166,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
     auto l = poses.find({0, step}), f = poses.find({est.follower(), step});
     if (l == poses.end() || f == poses.end()) continue;
     sim::StepRow r;
-    r.trial = 0;
+    r.trial = 1;  // one run: trial 1, as formation sim numbers them
     r.step = static_cast<std::size_t>(step);
     r.t = step * sc.tc;
     r.follower = static_cast<int>(est.follower());
@@ -188,6 +195,7 @@ Command add_run_command(CLI::App& app) {
     double time_scale = 1.0, startup = 0.0;
     int domain = 0;
     bool udp_only = false;
+    std::vector<std::string> extra;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("scenario", a->scenario, "Scenario file (.pbtxt)")->required();
@@ -201,6 +209,9 @@ Command add_run_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--udp-only", a->udp_only, "UDPv4 only, no shared memory (models separate hosts)");
   cmd->add_option("--profiles", a->profiles, "Fast DDS XML profiles file");
+  cmd->add_option("--extra", a->extra,
+                  "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
+                  "--scenario, --domain, --epoch-ns, --time-scale), e.g. \"formation_badactor --rate 200\"");
   return {cmd, [a]() {
     if (!(a->time_scale > 0.0) || a->time_scale > 1000.0)
       throw std::invalid_argument("--time-scale must be in (0, 1000] (got " + std::to_string(a->time_scale) + ")");
@@ -231,6 +242,16 @@ Command add_run_command(CLI::App& app) {
       add("vision" + std::to_string(j), "formation_vision", {"--robot", std::to_string(j), "--source", a->vision});
       add("executor" + std::to_string(j), "formation_executor",
           {"--robot", std::to_string(j), "--actuation", a->actuation});
+    }
+    for (std::size_t i = 0; i < a->extra.size(); ++i) {
+      std::istringstream words(a->extra[i]);
+      std::vector<std::string> argv{std::istream_iterator<std::string>(words), std::istream_iterator<std::string>()};
+      if (argv.empty()) throw std::invalid_argument("--extra must name an executable (got an empty string)");
+      if (argv[0].find('/') != std::string::npos || !std::filesystem::exists(bin + "/" + argv[0]))
+        throw std::invalid_argument("--extra: no executable " + argv[0] + " in " + bin);
+      const std::string exe = argv[0];
+      argv.erase(argv.begin());
+      add("extra" + std::to_string(i) + "-" + exe, exe, argv);
     }
     std::vector<std::string> recorder_args = {"--out", a->out + "/record.pb"};
     for (const auto& p : ps) {

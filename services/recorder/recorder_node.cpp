@@ -52,7 +52,9 @@ struct RecorderNode::Impl {
     write(e);
     using transport::QosKind;
     namespace tp = transport::topics;
-    poses_ = std::make_unique<transport::Reader<msg::RobotPose>>(participant_, tp::kPose, QosKind::kRecord,
+    const auto q = static_cast<std::uint32_t>(sc_.follower_count());
+    for (std::uint32_t j = 0; j <= q; ++j)
+      poses_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(participant_, tp::pose(j), QosKind::kRecord,
         [this](const msg::RobotPose& m) {
           pb::RecordEntry e;
           auto* r = e.mutable_pose();
@@ -62,8 +64,9 @@ struct RecorderNode::Impl {
           r->set_y(m.y());
           r->set_theta(m.theta());
           write(e);
-        });
-    obs_ = std::make_unique<transport::Reader<msg::Observations>>(participant_, tp::kObservations, QosKind::kRecord,
+        }));
+    for (std::uint32_t j = 0; j <= q; ++j)
+      obs_.push_back(std::make_unique<transport::Reader<msg::Observations>>(participant_, tp::observations(j), QosKind::kRecord,
         [this](const msg::Observations& m) {
           pb::RecordEntry e;
           auto* r = e.mutable_observations();
@@ -79,8 +82,9 @@ struct RecorderNode::Impl {
             v->set_seen(a.seen());
           }
           write(e);
-        });
-    cmds_ = std::make_unique<transport::Reader<msg::VelocityCommand>>(participant_, tp::kCommand, QosKind::kRecord,
+        }));
+    for (std::uint32_t j = 0; j <= q; ++j)
+      cmds_.push_back(std::make_unique<transport::Reader<msg::VelocityCommand>>(participant_, tp::command(j), QosKind::kRecord,
         [this](const msg::VelocityCommand& m) {
           pb::RecordEntry e;
           auto* r = e.mutable_command();
@@ -89,7 +93,7 @@ struct RecorderNode::Impl {
           r->set_v(m.v());
           r->set_omega(m.omega());
           write(e);
-        });
+        }));
     leader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(participant_, tp::kLeaderInput, QosKind::kRecord,
         [this](const msg::LeaderInput& m) {
           pb::RecordEntry e;
@@ -146,16 +150,17 @@ struct RecorderNode::Impl {
   }
 
   int run() {
-    const int robots = static_cast<int>(sc_.follower_count()) + 1;
     runtime::await_discovery("recorder", clock_, [&] {
-      return poses_->matched() >= robots && obs_->matched() >= robots && cmds_->matched() >= 1 && est_->matched() >= 1;
+      for (std::size_t j = 0; j < poses_.size(); ++j)
+        if (poses_[j]->matched() < 1 || obs_[j]->matched() < 1 || cmds_[j]->matched() < 1) return false;
+      return est_->matched() >= 1;
     });
     // Until the run is over (plus a margin for the last samples), or a signal.
     while (!runtime::stop_requested() && clock_.now() < sc_.duration + 5 * sc_.tc) clock_.sleep_until(clock_.now() + 0.05);
     // Let the last samples in flight arrive, then stop the readers before closing.
     runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
     wall.sleep_until(0.3);
-    poses_.reset(); obs_.reset(); cmds_.reset(); leader_.reset(); est_.reset(); setpoints_.reset(); health_.reset();
+    poses_.clear(); obs_.clear(); cmds_.clear(); leader_.reset(); est_.reset(); setpoints_.reset(); health_.reset();
     std::lock_guard<std::mutex> lock(mutex_);
     file_.flush();
     std::cout << "recorder: " << entries_ << " entries\n";
@@ -177,9 +182,9 @@ struct RecorderNode::Impl {
   std::ofstream file_;
   std::uint64_t entries_ = 0;
   transport::Participant participant_;
-  std::unique_ptr<transport::Reader<msg::RobotPose>> poses_;
-  std::unique_ptr<transport::Reader<msg::Observations>> obs_;
-  std::unique_ptr<transport::Reader<msg::VelocityCommand>> cmds_;
+  std::vector<std::unique_ptr<transport::Reader<msg::RobotPose>>> poses_;  ///< by robot
+  std::vector<std::unique_ptr<transport::Reader<msg::Observations>>> obs_;
+  std::vector<std::unique_ptr<transport::Reader<msg::VelocityCommand>>> cmds_;
   std::unique_ptr<transport::Reader<msg::LeaderInput>> leader_;
   std::unique_ptr<transport::Reader<msg::FollowerEstimate>> est_;
   std::unique_ptr<transport::Reader<msg::FormationSetpoint>> setpoints_;

@@ -53,14 +53,17 @@ VisionNode::VisionNode(const VisionConfig& config)
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
       participant_({cfg_.service.domain, "vision" + std::to_string(cfg_.robot), cfg_.service.profiles, "",
                     cfg_.service.udp_only}),
-      writer_(participant_, transport::topics::kObservations, transport::QosKind::kStream, 256),
-      heartbeat_(participant_, transport::Role::kVision, static_cast<std::uint32_t>(cfg_.robot)),
-      pose_reader_(participant_, transport::topics::kPose, transport::QosKind::kStream,
-                   [this](const msg::RobotPose& p) { on_pose(p); }, 8) {
+      writer_(participant_, transport::topics::observations(cfg_.robot), transport::QosKind::kStream, 256),
+      heartbeat_(participant_, transport::Role::kVision, static_cast<std::uint32_t>(cfg_.robot)) {
   const std::size_t q = sc_.follower_count();
   if (static_cast<std::size_t>(cfg_.robot) > q)
     throw std::invalid_argument("--robot must be in [0, " + std::to_string(q) + "] (got " +
                                 std::to_string(cfg_.robot) + ")");
+  for (std::size_t j = 0; j <= q; ++j)
+    if (needs_pose(j))
+      pose_readers_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(
+          participant_, transport::topics::pose(static_cast<std::uint32_t>(j)), transport::QosKind::kStream,
+          [this, j](const msg::RobotPose& p) { on_pose(p, static_cast<std::uint32_t>(j)); }, 8));
   if (cfg_.source == "geometric") return;
   const bool leader = cfg_.robot == 0;
   const scenario::CameraSpec& cam = leader ? sc_.vision.leader_camera : sc_.vision.follower_camera;
@@ -82,11 +85,11 @@ VisionNode::VisionNode(const VisionConfig& config)
   if (cfg_.source.rfind("video:", 0) == 0) video_ = std::make_unique<vision::VideoSource>(cfg_.source.substr(6));
 }
 
-void VisionNode::on_pose(const msg::RobotPose& p) {
+void VisionNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
-  if (!std::isfinite(p.x()) || !std::isfinite(p.y()) || !std::isfinite(p.theta()) || std::abs(p.x()) > 1e6 ||
-      std::abs(p.y()) > 1e6 || p.robot() > sc_.follower_count()) {
+  if (!core::is_plausible({p.x(), p.y(), p.theta()}) || p.robot() != topic_robot ||
+      p.header().source() != p.robot()) {
     ++counters_.rejected;
     return;
   }
@@ -103,7 +106,9 @@ int VisionNode::run() {
   const auto last = static_cast<std::uint32_t>(sc_.follower_count());
   const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / period)));
   runtime::await_discovery(("vision" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
-    return pose_reader_.matched() >= static_cast<int>(last) + 1 && writer_.matched() >= 1;  // every robot; estimator
+    for (const auto& r : pose_readers_)
+      if (r->matched() < 1) return false;  // every robot it sees
+    return writer_.matched() >= 1;         // the estimator
   });
   for (std::size_t k = 0; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
     const double t = k * period;
@@ -115,8 +120,13 @@ int VisionNode::run() {
       // Frame k is taken once every robot's pose at t is in (event-driven), or
       // half a period late with the newest poses held (counted as missed).
       std::unique_lock<std::mutex> lock(mutex_);
-      const bool complete = clock_.wait_until(pose_arrived_, lock, t + 0.5 * period,
-                                              [&] { return poses_.all_since(0, last, t - 0.25 * period); });
+      const bool complete = clock_.wait_until(pose_arrived_, lock, t + 0.5 * period, [&] {
+        for (std::uint32_t j = 0; j <= last; ++j) {
+          const auto* e = poses_.find(j);
+          if (needs_pose(j) && (!e || e->time < t - 0.25 * period)) return false;
+        }
+        return true;
+      });
       counters_.missed_deadlines += !complete;
       ok = snapshot(poses, capture);
     }
@@ -149,14 +159,19 @@ int VisionNode::run() {
 
 bool VisionNode::snapshot(std::vector<core::Pose>& poses, double& capture) const {
   const std::size_t q = sc_.follower_count();
-  poses.resize(q + 1);
+  poses.assign(q + 1, core::Pose{});
   for (std::size_t j = 0; j <= q; ++j) {
+    if (!needs_pose(j)) continue;
     const auto* e = poses_.find(static_cast<std::uint32_t>(j));
     if (!e) return false;
     poses[j] = e->value;
     if (static_cast<int>(j) == cfg_.robot) capture = e->time;
   }
   return true;
+}
+
+bool VisionNode::needs_pose(std::size_t robot) const {
+  return cfg_.robot == 0 || cfg_.source != "geometric" || robot == 0 || robot == static_cast<std::size_t>(cfg_.robot);
 }
 
 void VisionNode::observe_geometric(const std::vector<core::Pose>& poses, msg::Observations& m) {

@@ -41,10 +41,13 @@ class VisionNode {
   int run();
 
  private:
-  void on_pose(const msg::RobotPose& p);
+  /// A sample from robot topic_robot's pose topic.
+  void on_pose(const msg::RobotPose& p, std::uint32_t topic_robot);
   /// Copies every robot's newest pose and this camera's pose time (the frame's
   /// capture time); false if a robot has none yet. Called with mutex_ held.
   bool snapshot(std::vector<core::Pose>& poses, double& capture) const;
+  /// Whether this camera's frames depend on robot's pose.
+  bool needs_pose(std::size_t robot) const;
   void observe_geometric(const std::vector<core::Pose>& poses, msg::Observations& m);
   void observe_image(const std::vector<core::Pose>& poses, msg::Observations& m);
 
@@ -64,7 +67,7 @@ class VisionNode {
   transport::Participant participant_;
   transport::Writer<msg::Observations> writer_;
   transport::Heartbeat heartbeat_;
-  transport::Reader<msg::RobotPose> pose_reader_;
+  std::vector<std::unique_ptr<transport::Reader<msg::RobotPose>>> pose_readers_;
 };
 
 }  // namespace formation

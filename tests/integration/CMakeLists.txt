@@ -1,5 +1,17 @@
 # Multi-process tests (label: integration), each with its own DDS domain id.
-add_test(NAME integration.paper_distributed
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/distributed_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 31
-          ${CMAKE_BINARY_DIR}/test-out/paper_distributed)
-set_tests_properties(integration.paper_distributed PROPERTIES LABELS integration TIMEOUT 120)
+function(formation_distributed_test name domain scenario time_scale)
+  add_test(NAME integration.${name}
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/distributed_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${domain}
+            ${CMAKE_BINARY_DIR}/test-out/${name} ${scenario} ${time_scale} ${ARGN})
+  set_tests_properties(integration.${name} PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
+endfunction()
+
+# The paper's scenario (q = 2) converges like the in-process simulator.
+formation_distributed_test(paper_distributed 31 paper_simulation.pbtxt 2)
+# Eight followers in a wedge (20 processes) end in the simulator's formation.
+formation_distributed_test(wedge8_distributed 32 wedge8.pbtxt 1 --error-ratio 0 --final-window 2 --final-tol 0.01)
+# A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
+# and stale or far-off stamps on every topic: no process fails, every kind of
+# process refuses and counts them, the formation converges as without it.
+formation_distributed_test(bad_input 33 paper_simulation.pbtxt 4 --expect-rejections
+                           -- --extra "formation_badactor --rate 300")

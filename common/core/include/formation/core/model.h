@@ -2,6 +2,8 @@
 // Leader-follower kinematic model, Eq. (1)-(2) of Mariottini et al. (T-RO 2009),
 // with the frame conventions of shared/model.md.
 
+#include <cmath>
+
 #include <Eigen/Core>
 
 namespace formation::core {
@@ -67,6 +69,11 @@ State euler_step(const State& s, const State& rate, double tc);
 /// The view-angle [rad] of world point target as seen from pose, measured from the
 /// pose's heading, CCW positive, wrapped (Sec. II-B).
 double view_angle(const Pose& from, const Eigen::Vector2d& target);
+
+/// A pose a robot can have: finite, within max_abs_position [m] of the origin.
+inline bool is_plausible(const Pose& p, double max_abs_position = 1e6) {
+  return std::isfinite(p.theta) && std::abs(p.x) <= max_abs_position && std::abs(p.y) <= max_abs_position;
+}
 
 /// Ids of what a camera sees (the view-angle protocol, deploy/TOPICS.md): robot
 /// j's centre C is 2 j, follower j's marker P is 2 j + 1; j = 0 is the leader.

@@ -14,6 +14,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "formation.h"
 
@@ -165,11 +166,15 @@ class Heartbeat {
   std::unique_ptr<Writer<msg::Health>> writer_;
 };
 
-/// Topic names (deploy/TOPICS.md).
+/// Topic names (deploy/TOPICS.md). Each robot's pose, view-angles and commands
+/// are its own topics, so a process subscribes only to the robots it needs
+/// (no per-sample filtering; scales with q) and DDS Security permissions can
+/// name them (follower j writes only its own pose and observations, reads only
+/// its own commands).
 namespace topics {
-inline constexpr const char* kPose = "formation/pose";
-inline constexpr const char* kObservations = "formation/observations";
-inline constexpr const char* kCommand = "formation/command";
+std::string pose(std::uint32_t robot);          ///< formation/robot<j>/pose
+std::string observations(std::uint32_t robot);  ///< formation/robot<j>/observations
+std::string command(std::uint32_t robot);       ///< formation/robot<j>/command
 inline constexpr const char* kLeaderInput = "formation/leader_input";
 inline constexpr const char* kEstimate = "formation/estimate";
 inline constexpr const char* kSetpoint = "formation/setpoint";

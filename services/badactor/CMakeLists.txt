@@ -1,0 +1,4 @@
+# The bad actor (executable formation_badactor): invalid samples for fault tests.
+add_executable(badactor_service main.cpp badactor_node.cpp)
+set_target_properties(badactor_service PROPERTIES OUTPUT_NAME formation_badactor)
+target_link_libraries(badactor_service PRIVATE formation_transport formation_runtime formation_scenario formation_core)

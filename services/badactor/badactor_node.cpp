@@ -1,0 +1,132 @@
+#include "badactor_node.h"
+
+#include <cmath>
+#include <iostream>
+#include <limits>
+
+#include "formation/core/model.h"
+
+namespace formation {
+
+std::optional<std::string> BadActorConfig::validate() const {
+  if (auto e = service.validate()) return e;
+  if (!(rate > 0.0 && rate <= 10000.0)) return "--rate must be in (0, 10000] bursts/s (got " + std::to_string(rate) + ")";
+  return std::nullopt;
+}
+
+namespace {
+const BadActorConfig& checked(const BadActorConfig& c) {
+  if (auto e = c.validate()) throw std::invalid_argument(*e);
+  return c;
+}
+}  // namespace
+
+BadActorNode::BadActorNode(const BadActorConfig& config)
+    : cfg_(checked(config)),
+      sc_(scenario::load_scenario(cfg_.service.scenario)),
+      clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
+      stamp_(kSource),
+      participant_({cfg_.service.domain, "badactor", cfg_.service.profiles, "", cfg_.service.udp_only}),
+      setpoint_(participant_, transport::topics::kSetpoint, transport::QosKind::kState, 16) {
+  using transport::QosKind;
+  // Every robot's topics, and one robot beyond q (a topic nobody reads).
+  for (std::uint32_t j = 0; j <= sc_.follower_count() + 1; ++j) {
+    pose_.push_back(std::make_unique<transport::Writer<msg::RobotPose>>(participant_, transport::topics::pose(j),
+                                                                        QosKind::kStream, 16));
+    obs_.push_back(std::make_unique<transport::Writer<msg::Observations>>(
+        participant_, transport::topics::observations(j), QosKind::kStream, 16));
+    cmd_.push_back(std::make_unique<transport::Writer<msg::VelocityCommand>>(
+        participant_, transport::topics::command(j), QosKind::kStream, 16));
+  }
+}
+
+double BadActorNode::bad_value(std::size_t i) {
+  static const double values[] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                                  -std::numeric_limits<double>::infinity(), 1e300, -1e300, 4.0};
+  return values[i % 6];
+}
+
+double BadActorNode::bad_time(std::size_t i, double now) const {
+  switch (i % 4) {
+    case 0: return std::numeric_limits<double>::quiet_NaN();
+    case 1: return 1e300;
+    case 2: return -1e300;
+    default: return now - 20 * sc_.tc;  // out of order: older than what the receivers hold
+  }
+}
+
+void BadActorNode::burst(std::size_t i, double now) {
+  const std::uint32_t q = static_cast<std::uint32_t>(sc_.follower_count());
+  // Which robot's topics (one beyond q included); the robot id inside is that
+  // robot's, or (one in three) a wrong one.
+  const auto topic = static_cast<std::uint32_t>(i % (q + 2));
+  const std::uint32_t robot = (i % 3 == 2) ? q + 1 + static_cast<std::uint32_t>(i % 100) : topic;
+
+  msg::RobotPose p;
+  p.robot(robot);
+  stamp_(p.header(), (i % 2) ? bad_time(i, now) : now);  // a good time with bad values, or a bad time
+  p.x(bad_value(i));
+  p.y(bad_value(i + 1));
+  p.theta(bad_value(i + 2));
+  p.header().source(i % 5 == 4 ? kSource : topic);  // as the robot's executor, mostly
+  pose_[topic]->write(p);
+
+  msg::Observations o;
+  o.robot(robot);
+  stamp_(o.header(), now);
+  o.capture_time(bad_time(i, now));
+  for (std::uint32_t j = 0; j <= q; ++j) {
+    msg::ViewAngle a;
+    a.target(static_cast<std::uint32_t>(core::body_id(static_cast<int>(j))));
+    a.angle(bad_value(i + j));
+    a.seen(true);
+    a.area(bad_value(i + j + 1));
+    a.confidence(bad_value(i + j + 2));
+    o.angles().push_back(a);
+  }
+  o.header().source(i % 5 == 4 ? kSource : topic);  // as the robot's camera, mostly
+  obs_[topic]->write(o);
+
+  msg::VelocityCommand c;
+  c.robot(robot);
+  // Non-finite values at a good time, or huge finite ones at a time the
+  // executor must refuse. (A finite command at a good time from the
+  // estimator's source is indistinguishable from a real one: that is what DDS
+  // Security's access control is for.)
+  const bool finite_value = i % 2 == 1;
+  stamp_(c.header(), finite_value ? bad_time(i, now) : now);
+  const double nonfinite[] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                              -std::numeric_limits<double>::infinity()};
+  c.v(finite_value ? 1e300 : nonfinite[i % 3]);
+  c.omega(finite_value ? -1e300 : nonfinite[(i + 1) % 3]);
+  c.header().source(i % 5 == 4 ? kSource : 0);  // as the estimator, mostly
+  cmd_[topic]->write(c);
+
+  msg::FormationSetpoint s;
+  s.follower((i % 3 == 2) ? q + 5 : 1 + static_cast<std::uint32_t>(i % q));
+  stamp_(s.header(), now);
+  static const double rhos[] = {std::numeric_limits<double>::quiet_NaN(), -1.0, 0.0,
+                                std::numeric_limits<double>::infinity(), 1e300};
+  s.rho(rhos[i % 5]);
+  s.psi(bad_value(i));
+  setpoint_.write(s);
+}
+
+int BadActorNode::run() {
+  const double period = 1.0 / cfg_.rate;  // wall seconds
+  runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
+  clock_.sleep_until(0.0);
+  const double start = wall.now();
+  std::size_t i = 0;
+  while (!runtime::stop_requested() && clock_.now() < sc_.duration) {
+    burst(i, clock_.now());
+    ++i;
+    wall.sleep_until(start + i * period);
+  }
+  std::uint64_t n = setpoint_.written();
+  for (std::size_t j = 0; j < pose_.size(); ++j) n += pose_[j]->written() + obs_[j]->written() + cmd_[j]->written();
+  std::cout << "badactor: " << i << " bursts, " << n << " bad samples\n";
+  return 0;
+}
+
+}  // namespace formation

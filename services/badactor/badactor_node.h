@@ -1,0 +1,53 @@
+#pragma once
+// A misbehaving participant, for fault tests: it publishes, on every topic the
+// services read, samples no correct node sends (NaN, +-inf, 1e300, angles
+// beyond pi, unknown robot ids, stale and far-off stamps). Every one of them
+// must be refused and counted; none may crash a process or reach an estimate.
+
+#include <memory>
+#include <optional>
+#include <vector>
+#include <string>
+
+#include "formation/runtime/runtime.h"
+#include "formation/scenario/scenario.h"
+#include "formation/transport/transport.h"
+
+namespace formation {
+
+struct BadActorConfig {
+  runtime::ServiceOptions service;
+  double rate = 100.0;  ///< bursts per wall second (each burst: one bad sample per topic)
+
+  std::optional<std::string> validate() const;
+};
+
+class BadActorNode {
+ public:
+  /// The bad actor mostly impersonates the legitimate writer of what it sends
+  /// (a faulty node), so that the receivers' value checks are what is tested;
+  /// one sample in five carries this source id instead (not the instance's writer).
+  static constexpr std::uint32_t kSource = 900;
+
+  explicit BadActorNode(const BadActorConfig& config);
+  int run();
+
+ private:
+  /// The i-th bad value: NaN, +inf, -inf, 1e300, -1e300, 4 (beyond pi).
+  static double bad_value(std::size_t i);
+  /// A time the receivers must refuse: NaN, +-1e300, or stale (well before now).
+  double bad_time(std::size_t i, double now) const;
+  void burst(std::size_t i, double now);
+
+  BadActorConfig cfg_;
+  scenario::Scenario sc_;
+  runtime::SimClock clock_;
+  transport::Stamper stamp_;
+  transport::Participant participant_;
+  std::vector<std::unique_ptr<transport::Writer<msg::RobotPose>>> pose_;  ///< by robot topic
+  std::vector<std::unique_ptr<transport::Writer<msg::Observations>>> obs_;
+  std::vector<std::unique_ptr<transport::Writer<msg::VelocityCommand>>> cmd_;
+  transport::Writer<msg::FormationSetpoint> setpoint_;
+};
+
+}  // namespace formation

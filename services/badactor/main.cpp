@@ -1,0 +1,16 @@
+// formation_badactor: publishes invalid samples on every topic (badactor_node.h),
+// for the fault tests. Never part of a real deployment.
+
+#include "badactor_node.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"Publishes invalid samples on every topic (fault tests)"};
+  formation::BadActorConfig cfg;
+  cfg.service.add_to(app);
+  app.add_option("--rate", cfg.rate, "Bursts per wall second")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  return formation::runtime::run_service("formation_badactor", cfg.service, [&] {
+    formation::BadActorNode node(cfg);
+    return node.run();
+  });
+}

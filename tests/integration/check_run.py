@@ -1,0 +1,87 @@
+#!/usr/bin/env python3
+"""Checks a distributed run (formation run --out RUN) against the in-process
+simulator's output for the same scenario (formation sim --out SIM).
+
+Each check prints PASS/FAIL with its figures; the exit code is 1 if any failed.
+"""
+import argparse
+import csv
+import json
+import math
+import sys
+from collections import defaultdict
+
+
+def final_ranges(path, t_from):
+    """Mean true rho per follower over t >= t_from (first trial only)."""
+    acc = defaultdict(list)
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    first = min(int(r["trial"]) for r in rows)
+    for r in rows:
+        if int(r["trial"]) == first and float(r["t"]) >= t_from:
+            acc[int(r["follower"])].append(float(r["rho"]))
+    return {k: sum(v) / len(v) for k, v in acc.items()}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--run", required=True)
+    ap.add_argument("--sim", required=True)
+    ap.add_argument("--error-ratio", type=float, default=2.0,
+                    help="curved-tract range error at most this times the simulator's (or --error-floor); "
+                         "0: not checked")
+    ap.add_argument("--error-floor", type=float, default=0.005, help="[m]")
+    ap.add_argument("--final-window", type=float, default=0.0,
+                    help="also compare each follower's mean range over the last this many seconds [s]")
+    ap.add_argument("--final-tol", type=float, default=0.01, help="[m]")
+    ap.add_argument("--expect-rejections", action="store_true",
+                    help="estimator, executors and cameras must all report refused samples")
+    a = ap.parse_args()
+
+    run = json.load(open(f"{a.run}/summary.json"))
+    sim = json.load(open(f"{a.sim}/summary.json"))
+    ok = True
+
+    def check(cond, what):
+        nonlocal ok
+        print(("PASS " if cond else "FAIL ") + what)
+        ok &= bool(cond)
+
+    check(run["follower_steps"] == run["steps_expected"],
+          f"all steps recorded ({run['follower_steps']}/{run['steps_expected']})")
+    s, c = run["phases"]["straight"], run["phases"]["curved"]
+    if s["det_j_median_abs"] > 0 or sim["phases"]["straight"]["det_j_median_abs"] > 0:
+        check(s["det_j_median_abs"] < 0.1 * c["det_j_median_abs"],
+              f"det J contrast straight {s['det_j_median_abs']:.4f} vs curved {c['det_j_median_abs']:.4f}")
+    ref = sim["phases"]["curved"]["rho_error_mean_abs"]
+    bound = max(a.error_ratio * ref, a.error_floor)
+    print(f"     curved range error {c['rho_error_mean_abs']:.4f} m (sim {ref:.4f} m)")
+    if a.error_ratio > 0:
+        check(math.isfinite(c["rho_error_mean_abs"]) and c["rho_error_mean_abs"] <= bound,
+              f"curved range error {c['rho_error_mean_abs']:.4f} m <= {bound:.4f} m (sim {ref:.4f} m)")
+    if a.final_window > 0:
+        with open(f"{a.sim}/states.csv") as f:
+            t_end = max(float(r["t"]) for r in csv.DictReader(f))
+        fr = final_ranges(f"{a.run}/states.csv", t_end - a.final_window)
+        fs = final_ranges(f"{a.sim}/states.csv", t_end - a.final_window)
+        worst = max(abs(fr[k] - fs[k]) for k in fs)
+        check(set(fr) == set(fs) and worst <= a.final_tol,
+              f"{len(fr)} followers end in the simulator's formation (worst range gap {worst:.4f} m "
+              f"over the last {a.final_window} s)")
+    health = run.get("health", {})
+    if a.expect_rejections:
+        for role in ("estimator", "executor", "vision"):
+            nodes = {k: v for k, v in health.items() if k.startswith(role)}
+            counts = ", ".join("%s %d" % (k, v["rejected"]) for k, v in sorted(nodes.items()))
+            check(nodes and all(v["rejected"] > 0 for v in nodes.values()),
+                  f"{role}: every process counted refused samples ({counts})")
+    with open(f"{a.run}/states.csv") as f:
+        finite = all(math.isfinite(float(x)) for r in csv.DictReader(f)
+                     for k, x in r.items() if k in ("rho_hat", "psi_hat", "beta_hat", "nees"))
+    check(finite, "every estimate finite")
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()
