@@ -114,10 +114,14 @@ void write_summary_json(const std::string& path, const Summary& s, const std::st
   if (!out) throw std::runtime_error(path + ": write failed");
 }
 
-void print_summary(const Summary& s) {
-  std::printf("trials %d, followers %zu, follower-steps %zu, loop %.3f s (%.2f M follower-steps/s)\n",
-              s.trials, s.followers, s.follower_steps, s.wall_seconds,
-              s.wall_seconds > 0 ? s.follower_steps / s.wall_seconds / 1e6 : 0.0);
+void print_summary(const Summary& s, bool throughput) {
+  if (throughput)
+    std::printf("trials %d, followers %zu, follower-steps %zu, loop %.3f s (%.2f M follower-steps/s)\n",
+                s.trials, s.followers, s.follower_steps, s.wall_seconds,
+                s.wall_seconds > 0 ? s.follower_steps / s.wall_seconds / 1e6 : 0.0);
+  else
+    std::printf("trials %d, followers %zu, follower-steps %zu, wall %.1f s\n", s.trials, s.followers,
+                s.follower_steps, s.wall_seconds);
   std::printf("NEES 95%% band for %d trials x %zu dof: [%.3f, %.3f]\n", s.trials, 3 * s.followers,
               s.band.lo, s.band.hi);
   std::printf("%-9s %7s %14s %14s %16s %18s\n", "phase", "steps", "NEES in band", "|det J| med",

@@ -103,6 +103,7 @@ double percentile(std::vector<double> v, double q) {
 struct RecordAnalysis {
   std::vector<sim::StepRow> rows;
   nlohmann::json latency;  ///< per topic: p50/p99 [ms] from source stamp to the recorder
+  nlohmann::json hops;     ///< per hop of the control loop: p50/p99 [ms] between the stamps of one step
   std::map<std::string, std::uint64_t> counts;
   std::map<std::string, pb::HealthRec> health;  ///< each process's last heartbeat, by name
 };
@@ -123,6 +124,9 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   std::map<std::pair<uint32_t, long>, core::Pose> poses;  // (robot, step)
   std::vector<pb::EstimateRec> estimates;
   std::map<std::string, std::vector<double>> lat;
+  // Source stamps [ns] per (robot, step): the pose, the camera frame, the command.
+  std::map<std::pair<uint32_t, long>, std::int64_t> pose_ns, frame_ns, command_ns;
+  auto step_of = [&](double sim_time) { return std::isfinite(sim_time) ? std::lround(sim_time / sc.tc) : -1L; };
   pb::RecordEntry e;
   bool clean_eof = false;
   // ParseDelimited merges into the message: clear it, or proto3's unwritten zeros
@@ -142,9 +146,20 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
           break;
         poses[{e.pose().robot(), std::lround(e.pose().stamp().sim_time() / sc.tc)}] =
             core::Pose{e.pose().x(), e.pose().y(), e.pose().theta()};
+        pose_ns[{e.pose().robot(), step_of(e.pose().stamp().sim_time())}] = e.pose().stamp().stamp_ns();
         break;
-      case pb::RecordEntry::kObservations: note("observations", e.observations().stamp()); break;
-      case pb::RecordEntry::kCommand: note("command", e.command().stamp()); break;
+      case pb::RecordEntry::kObservations:
+        note("observations", e.observations().stamp());
+        if (e.observations().stamp().source() == e.observations().robot())
+          frame_ns.emplace(std::make_pair(e.observations().robot(), step_of(e.observations().capture_time())),
+                           e.observations().stamp().stamp_ns());
+        break;
+      case pb::RecordEntry::kCommand:
+        note("command", e.command().stamp());
+        if (e.command().stamp().source() == 0)
+          command_ns.emplace(std::make_pair(e.command().robot(), step_of(e.command().stamp().sim_time())),
+                             e.command().stamp().stamp_ns());
+        break;
       case pb::RecordEntry::kLeaderInput: note("leader_input", e.leader_input().stamp()); break;
       case pb::RecordEntry::kEstimate:
         note("estimate", e.estimate().stamp());
@@ -185,6 +200,25 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   });
   for (auto& [topic, v] : lat)
     a.latency[topic] = {{"p50_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}, {"samples", v.size()}};
+  // Hops of step k: robot j's pose -> camera j's frame (the camera waits for
+  // every pose it draws); the later of the leader's and follower j's frames ->
+  // follower j's command (the estimator's wait, EKF and controller); pose ->
+  // command, the loop up to the executor.
+  std::map<std::string, std::vector<double>> hop;
+  for (const auto& [key, f] : frame_ns) {
+    auto p = pose_ns.find(key);
+    if (p != pose_ns.end()) hop["pose_to_frame"].push_back((f - p->second) * 1e-6);
+  }
+  for (const auto& [key, c] : command_ns) {
+    if (key.first == 0) continue;  // the leader's command does not wait for frames
+    auto fl = frame_ns.find({0, key.second}), ff = frame_ns.find(key);
+    if (fl != frame_ns.end() && ff != frame_ns.end())
+      hop["frame_to_command"].push_back((c - std::max(fl->second, ff->second)) * 1e-6);
+    auto p = pose_ns.find(key);
+    if (p != pose_ns.end()) hop["pose_to_command"].push_back((c - p->second) * 1e-6);
+  }
+  for (auto& [name, v] : hop)
+    a.hops[name] = {{"p50_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}, {"samples", v.size()}};
   return a;
 }
 
@@ -301,6 +335,7 @@ Command add_run_command(CLI::App& app) {
     extra["processes"] = ps.size();
     extra["actuation"] = a->actuation;
     extra["latency_to_recorder"] = r.latency;
+    extra["hops"] = r.hops;
     extra["samples"] = r.counts;
     extra["steps_expected"] = sc.steps() * q;
     nlohmann::json health = nlohmann::json::object();
@@ -308,10 +343,14 @@ Command add_run_command(CLI::App& app) {
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
                       {"missed_deadlines", h.missed_deadlines()}};
     extra["health"] = health;
-    sim::print_summary(s);
+    sim::print_summary(s, false);
     std::cout << "latency, source stamp to recorder (ms):\n";
     for (auto& [topic, v] : r.latency.items())
       std::printf("  %-14s p50 %7.3f  p99 %7.3f  (%llu samples)\n", topic.c_str(), v["p50_ms"].get<double>(),
+                  v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
+    std::cout << "control-loop hops, between source stamps of one step (ms):\n";
+    for (auto& [name, v] : r.hops.items())
+      std::printf("  %-17s p50 %7.3f  p99 %7.3f  (%llu samples)\n", name.c_str(), v["p50_ms"].get<double>(),
                   v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
     std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines\n";
     for (const auto& [name, h] : r.health)

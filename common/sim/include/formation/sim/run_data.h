@@ -62,6 +62,7 @@ void write_summary_json(const std::string& path, const Summary& summary,
                         const std::string& extra_json_object = "{}");
 
 /// Prints a short summary table to stdout.
-void print_summary(const Summary& summary);
+/// throughput: also the follower-steps per second of the loop (in-process runs).
+void print_summary(const Summary& summary, bool throughput = true);
 
 }  // namespace formation::sim
