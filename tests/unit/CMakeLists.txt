@@ -1,4 +1,5 @@
-# Unit tests of the core, scenario and simulator libraries (label: unit).
+# Unit tests (label: unit): core, scenario, simulator, vision, runtime, and the
+# transport in one process.
 add_executable(unit_tests
   model_test.cpp
   observability_test.cpp
@@ -7,9 +8,16 @@ add_executable(unit_tests
   nees_test.cpp
   scenario_test.cpp
   sim_test.cpp
-  vision_test.cpp)
-target_link_libraries(unit_tests PRIVATE formation_sim formation_vision formation_scenario formation_core
-  GTest::gtest_main)
+  vision_test.cpp
+  runtime_test.cpp)
+target_link_libraries(unit_tests PRIVATE formation_sim formation_vision formation_scenario formation_runtime
+  formation_core GTest::gtest_main)
 target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit)
+
+if(FORMATION_BUILD_DDS)
+  add_executable(transport_tests transport_test.cpp)
+  target_link_libraries(transport_tests PRIVATE formation_transport GTest::gtest_main)
+  gtest_discover_tests(transport_tests PROPERTIES LABELS unit RUN_SERIAL TRUE)
+endif()

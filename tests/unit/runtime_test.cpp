@@ -1,0 +1,104 @@
+// The services' runtime: the newest-sample board's stamp rules and the clock's
+// deadline waits.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <thread>
+
+#include "formation/runtime/runtime.h"
+#include "formation/runtime/stamped_board.h"
+
+namespace formation::runtime {
+namespace {
+
+TEST(StampedBoard, KeepsANewerSample) {
+  StampedBoard<int> board(10.0);
+  ASSERT_EQ(board.offer(1, 10, 0.5, 0.5), Offer::kAccepted);
+  EXPECT_EQ(board.offer(1, 11, 0.6, 0.6), Offer::kAccepted);
+  ASSERT_NE(board.find(1), nullptr);
+  EXPECT_EQ(board.find(1)->value, 11);
+  EXPECT_DOUBLE_EQ(board.find(1)->time, 0.6);
+}
+
+TEST(StampedBoard, RefusesOutOfOrderAndDuplicateStamps) {
+  StampedBoard<int> board(10.0);
+  board.offer(1, 10, 0.5, 0.5);
+  EXPECT_EQ(board.offer(1, 9, 0.4, 0.6), Offer::kStale);
+  EXPECT_EQ(board.offer(1, 12, 0.5, 0.6), Offer::kStale);
+  EXPECT_EQ(board.find(1)->value, 10);
+}
+
+TEST(StampedBoard, RefusesNonFiniteAndFarOffStamps) {
+  StampedBoard<int> board(2.0);
+  EXPECT_EQ(board.offer(1, 1, std::numeric_limits<double>::quiet_NaN(), 0.0), Offer::kImplausible);
+  EXPECT_EQ(board.offer(1, 1, 1e300, 0.0), Offer::kImplausible);
+  EXPECT_EQ(board.offer(1, 1, 2.5, 0.0), Offer::kImplausible);
+  EXPECT_EQ(board.offer(1, 1, -2.5, 0.0), Offer::kImplausible);
+  EXPECT_EQ(board.find(1), nullptr);
+}
+
+TEST(StampedBoard, AForgedFutureStampCannotLockOutLaterSamples) {
+  StampedBoard<int> board(2.0);
+  board.offer(1, 10, 1.0, 1.0);
+  ASSERT_EQ(board.offer(1, 666, 1e9, 1.0), Offer::kImplausible);
+  EXPECT_EQ(board.offer(1, 11, 1.01, 1.01), Offer::kAccepted);
+}
+
+TEST(StampedBoard, AtMatchesTimeWithinTolerance) {
+  StampedBoard<int> board(10.0);
+  board.offer(3, 7, 1.00, 1.0);
+  ASSERT_NE(board.at(3, 1.004, 0.005), nullptr);
+  EXPECT_EQ(board.at(3, 1.01, 0.005), nullptr);
+  EXPECT_EQ(board.at(4, 1.0, 0.005), nullptr);
+}
+
+TEST(StampedBoard, AllSinceNeedsEveryIdFreshEnough) {
+  StampedBoard<int> board(10.0);
+  board.offer(0, 0, 1.0, 1.0);
+  board.offer(2, 0, 1.0, 1.0);
+  EXPECT_FALSE(board.all_since(0, 2, 0.9));  // id 1 missing
+  board.offer(1, 0, 0.8, 1.0);
+  EXPECT_FALSE(board.all_since(0, 2, 0.9));  // id 1 too old
+  board.offer(1, 0, 0.95, 1.0);
+  EXPECT_TRUE(board.all_since(0, 2, 0.9));
+}
+
+TEST(SimClock, RunsTimeScaleTimesFasterThanTheWallClock) {
+  const SimClock clock(SimClock::wall_ns(), 4.0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_NEAR(clock.now(), 0.2, 0.08);
+}
+
+TEST(SimClock, WaitUntilReturnsWhenReady) {
+  const SimClock clock(SimClock::wall_ns(), 1.0);
+  std::mutex m;
+  std::condition_variable cv;
+  bool ready = false;
+  std::thread t([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    std::lock_guard<std::mutex> lock(m);
+    ready = true;
+    cv.notify_one();
+  });
+  std::unique_lock<std::mutex> lock(m);
+  const bool ok = clock.wait_until(cv, lock, 5.0, [&] { return ready; });
+  const double waited = clock.now();
+  lock.unlock();
+  t.join();
+  EXPECT_TRUE(ok);
+  EXPECT_LT(waited, 1.0);  // woken by the notification, long before the deadline
+}
+
+TEST(SimClock, WaitUntilGivesUpAtTheDeadline) {
+  const SimClock clock(SimClock::wall_ns(), 1.0);
+  std::mutex m;
+  std::condition_variable cv;
+  std::unique_lock<std::mutex> lock(m);
+  const bool ok = clock.wait_until(cv, lock, 0.05, [] { return false; });
+  EXPECT_FALSE(ok);
+  EXPECT_NEAR(clock.now(), 0.05, 0.03);
+}
+
+}  // namespace
+}  // namespace formation::runtime
