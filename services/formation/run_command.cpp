@@ -181,7 +181,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
     auto l = poses.find({0, step}), f = poses.find({est.follower(), step});
     if (l == poses.end() || f == poses.end()) continue;
     sim::StepRow r;
-    r.trial = 1;  // one run: trial 1, as formation sim numbers them
+    r.trial = 0;  // one run: the first trial (0-based; trial 1 in states.csv)
     r.step = static_cast<std::size_t>(step);
     r.t = step * sc.tc;
     r.follower = static_cast<int>(est.follower());
