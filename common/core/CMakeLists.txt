@@ -5,6 +5,7 @@ add_library(formation_core STATIC
   ekf.cpp
   observability.cpp
   controller.cpp
-  nees.cpp)
+  nees.cpp
+  delayed_fusion.cpp)
 target_include_directories(formation_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(formation_core PUBLIC Eigen3::Eigen PRIVATE Boost::headers)

@@ -2,10 +2,12 @@
 
 #include <boost/random/normal_distribution.hpp>
 #include <chrono>
+#include <map>
 #include <random>
 
 #include "formation/core/angles.h"
 #include "formation/core/controller.h"
+#include "formation/core/delayed_fusion.h"
 #include "formation/core/ekf.h"
 #include "formation/core/observability.h"
 
@@ -14,15 +16,70 @@ namespace formation::sim {
 std::optional<std::string> SimOptions::validate() const {
   if (trials < 1) return "trials must be >= 1";
   if (trials > 100000) return "trials must be <= 100000";
+  if (history_steps < 1) return "history_steps must be >= 1";
+  for (const auto& f : faults)
+    if (auto e = f.validate()) return "fault " + f.to_string() + ": " + *e;
+  for (const auto& f : faults)
+    if (f.link != "obs" && f.link != "xi" && f.link != "eta" && f.link != "cmd")
+      return "formation sim models the links obs, xi, eta and cmd (got " + f.link + ")";
   return std::nullopt;
 }
 
 namespace {
 
-/// One trial, filling rows[0, steps * q). Each trial seeds its own engine
+/// One link instance (a fault applied to one robot's stream), or a perfect link.
+struct Link {
+  std::optional<netem::LinkModel> model;
+  /// Delivery time of a sample sent at t, or nothing if lost.
+  std::optional<double> send(double t) { return model ? model->deliver_time(t) : std::optional<double>(t); }
+  /// The delay the delay-aware estimator assumes for this link [s].
+  double nominal_delay() const {
+    if (!model) return 0.0;
+    const auto& f = model->fault();
+    return f.delay + (f.dist == netem::Jitter::kExponential ? f.jitter : 0.0);
+  }
+};
+
+Link make_link(const std::vector<netem::LinkFault>& faults, const char* name, std::uint32_t robot,
+               std::uint64_t seed) {
+  Link l;
+  if (const auto* f = netem::find_fault(faults, name, robot)) l.model.emplace(*f, seed);
+  return l;
+}
+
+/// The leader camera's frame k: psi_i and xi_i of every follower.
+struct LeaderFrame {
+  std::size_t step;
+  std::vector<double> psi, xi;
+};
+struct EtaSample {
+  std::size_t step;
+  double eta;
+};
+struct CommandSample {
+  std::size_t step;
+  core::Velocity u;
+};
+
+/// What the leader's filter of one follower has received and not yet fused.
+struct Inbox {
+  // Naive: the newest arrivals and whether they came since the last fusion.
+  std::optional<std::pair<double, double>> leader;  ///< (psi, xi)
+  std::optional<double> eta;
+  bool new_leader = false, new_eta = false;
+  // Delay-aware: parts of each step's measurement, by step.
+  std::map<std::size_t, std::pair<std::optional<std::pair<double, double>>, std::optional<double>>> parts;
+};
+
+/// Steps from issue to action of a command delayed by `delay`: it acts from the
+/// first step whose start (plus half a period) it has reached.
+std::size_t action_lag(double delay, double tc) {
+  return static_cast<std::size_t>(std::max(0.0, std::ceil(delay / tc - 0.5)));
+}
+
+/// One trial, filling rows[0, steps * q). Each trial seeds its own engines
 /// from (seed, trial) so trials are independent of how many run before them.
-void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial,
-               StepRow* rows) {
+void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, StepRow* rows, LinkCounts& counts) {
   using core::Pose;
   using core::State;
   using core::Velocity;
@@ -41,53 +98,167 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial,
   const core::FormationController ctrl(sc.controller_config());
   const Eigen::Matrix3d p0 = sc.p0();
   const double d = sc.d, tc = sc.tc;
+  const bool aware = opt.estimator == EstimatorKind::kDelayAware;
+
+  // Links have engines of their own: the measurement noise is the same with and without faults.
+  const std::uint64_t link_seed = opt.seed * 0x9E3779B97F4A7C15ULL + static_cast<std::uint64_t>(trial) * 1000003ULL;
+  Link leader_link = make_link(opt.faults, "obs", 0, link_seed);
+  std::vector<Link> eta_link, cmd_link;
+  for (std::size_t i = 0; i <= q; ++i) {
+    eta_link.push_back(make_link(opt.faults, "obs", static_cast<std::uint32_t>(i), link_seed + 2 * i + 1));
+    cmd_link.push_back(make_link(opt.faults, "cmd", static_cast<std::uint32_t>(i), link_seed + 2 * i + 2));
+  }
+  netem::DelayLine<LeaderFrame> leader_line;
+  std::vector<netem::DelayLine<EtaSample>> eta_line(q + 1);
+  std::vector<netem::DelayLine<CommandSample>> cmd_line(q + 1);
+  // Per robot (0 = leader): the command in force and the step it was issued at.
+  std::vector<Velocity> applied(q + 1, Velocity::Zero());
+  std::vector<long> applied_step(q + 1, -1);
+  // Per robot: the commands as issued, for the delay-aware prediction.
+  std::vector<std::vector<Velocity>> issued(q + 1);
+  std::vector<std::size_t> lag(q + 1, 0);
+  if (aware)
+    for (std::size_t i = 0; i <= q; ++i) lag[i] = action_lag(cmd_link[i].nominal_delay(), tc);
 
   Pose leader = sc.leader_initial_pose;
   std::vector<Pose> fp(q);
   std::vector<core::FollowerEkf> ekf(q);
+  std::vector<core::DelayAwareEkf> dekf;
+  std::vector<Inbox> inbox(q);
   for (std::size_t i = 0; i < q; ++i) {
     fp[i] = sc.follower_initial_pose(i);
     ekf[i] = core::FollowerEkf(params, sc.followers[i].initial_estimate, p0);
+    if (aware) dekf.emplace_back(ekf[i], opt.history_steps);
   }
+  auto state_of = [&](std::size_t i) -> const State& { return aware ? dekf[i].state() : ekf[i].state(); };
+  auto cov_of = [&](std::size_t i) -> const Eigen::Matrix3d& {
+    return aware ? dekf[i].covariance() : ekf[i].covariance();
+  };
+  /// The input robot r applies at step m as the delay-aware filter sees it.
+  auto expected_input = [&](std::size_t r, std::size_t m) -> Velocity {
+    return m >= lag[r] && m - lag[r] < issued[r].size() ? issued[r][m - lag[r]] : Velocity::Zero();
+  };
   const core::Setpoint zero_rate = core::Setpoint::Zero();
   const std::size_t steps = sc.steps();
+  LeaderFrame frame;
+  frame.psi.resize(q);
+  frame.xi.resize(q);
+  std::vector<State> truth(q);
   for (std::size_t k = 0; k < steps; ++k) {
+    const double t = static_cast<double>(k) * tc, due = t + 0.5 * tc;
     const Velocity ul = sc.leader_input(k);
+    // Cameras at t: the leader's psi_i (marker P) and xi_i (centre C), follower i's eta.
+    frame.step = k;
     for (std::size_t i = 0; i < q; ++i) {
-      const State truth = core::relative_state(leader, fp[i], d);
-      // Leader camera: psi (marker P) and xi (follower centre C); follower camera: eta.
-      const double psi_m = truth(1) + psi_std * normal(rng);
-      const double xi_m =
-          core::view_angle(leader, {fp[i].x, fp[i].y}) + half_beta_std * normal(rng);
-      const double eta_m =
-          core::view_angle(fp[i], {leader.x, leader.y}) + half_beta_std * normal(rng);
-      const core::Output y(core::wrap_angle(psi_m),
-                           core::wrap_angle(-xi_m + eta_m + core::kPi));  // Eq. (3)
-      ekf[i].update(y);
-      const State& est = ekf[i].state();
+      truth[i] = core::relative_state(leader, fp[i], d);
+      frame.psi[i] = truth[i](1) + psi_std * normal(rng);
+      frame.xi[i] = core::view_angle(leader, {fp[i].x, fp[i].y}) + half_beta_std * normal(rng);
+      const double eta = core::view_angle(fp[i], {leader.x, leader.y}) + half_beta_std * normal(rng);
+      if (auto at = eta_link[i + 1].send(t)) eta_line[i + 1].push(*at, EtaSample{k, eta});
+    }
+    if (auto at = leader_link.send(t)) leader_line.push(*at, frame);
+    // What has reached the leader by this cycle.
+    leader_line.pop_due(due, [&](LeaderFrame f) {
+      for (std::size_t i = 0; i < q; ++i) {
+        const std::pair<double, double> pe{f.psi[i], f.xi[i]};
+        inbox[i].leader = pe;
+        inbox[i].new_leader = true;
+        if (aware) inbox[i].parts[f.step].first = pe;
+      }
+    });
+    for (std::size_t i = 0; i < q; ++i) {
+      eta_line[i + 1].pop_due(due, [&](EtaSample e) {
+        inbox[i].eta = e.eta;
+        inbox[i].new_eta = true;
+        if (aware) inbox[i].parts[e.step].second = e.eta;
+      });
+    }
+    for (std::size_t i = 0; i < q; ++i) {
+      Inbox& in = inbox[i];
+      auto y_of = [](const std::pair<double, double>& pe, double eta) {
+        return core::Output(core::wrap_angle(pe.first), core::wrap_angle(-pe.second + eta + core::kPi));  // Eq. (3)
+      };
+      if (!aware) {
+        if (in.new_leader && in.new_eta) ekf[i].update(y_of(*in.leader, *in.eta));
+        in.new_leader = in.new_eta = false;
+      } else {
+        for (auto it = in.parts.begin(); it != in.parts.end();) {
+          if (it->second.first && it->second.second) {
+            const auto r = dekf[i].fuse(it->first, y_of(*it->second.first, *it->second.second));
+            counts.too_old += r == core::DelayAwareEkf::Fusion::kTooOld;
+            it = in.parts.erase(it);
+          } else if (it->first + opt.history_steps < k) {
+            ++counts.too_old;  // its other half never came in time
+            it = in.parts.erase(it);
+          } else {
+            ++it;
+          }
+        }
+      }
+    }
+    // Commands: the law on the estimate (delay-aware: on the state predicted for when it acts).
+    issued[0].push_back(ul);
+    if (auto at = cmd_link[0].send(t)) cmd_line[0].push(*at, CommandSample{k, ul});
+    for (std::size_t i = 0; i < q; ++i) {
+      const State& est = state_of(i);
       const core::Setpoint& des = sc.followers[i].desired;
-      const State& law_state = opt.control_on_truth ? truth : est;
       const core::InputMatrix g_est = core::input_matrix(est, d);
-      const Velocity uf = opt.control_on_truth
-                              ? ctrl.command(law_state, des, zero_rate, ul)
-                              : ctrl.command(law_state, g_est, des, zero_rate, ul);
+      Velocity uf;
+      if (opt.control_on_truth) {
+        uf = ctrl.command(truth[i], des, zero_rate, ul);
+      } else if (aware && lag[i + 1] > 0) {
+        State s = est;  // forward through the commands already on their way
+        for (std::size_t m = k; m < k + lag[i + 1]; ++m)
+          s = core::euler_step(s, expected_input(i + 1, m), expected_input(0, m), d, tc);
+        uf = ctrl.command(s, core::input_matrix(s, d), des, zero_rate, ul);
+      } else {
+        uf = ctrl.command(est, g_est, des, zero_rate, ul);
+      }
+      issued[i + 1].push_back(uf);
+      if (auto at = cmd_link[i + 1].send(t)) cmd_line[i + 1].push(*at, CommandSample{k, uf});
       StepRow& r = rows[k * q + i];
       r.trial = trial;
       r.step = k;
-      r.t = static_cast<double>(k) * tc;
+      r.t = t;
       r.follower = static_cast<int>(i) + 1;
       r.leader = leader;
       r.follower_pose = fp[i];
-      r.truth = truth;
+      r.truth = truth[i];
       r.estimate = est;
-      r.nees = core::nees(core::estimation_error(truth, est), ekf[i].covariance());
+      r.nees = core::nees(core::estimation_error(truth[i], est), cov_of(i));
       r.omega_l = ul(1);
       r.desired = des;
-      fp[i] = core::unicycle_step(fp[i], uf, tc);
-      r.det_j = core::det_jbar_from_rate(r.estimate, ekf[i].predict(g_est, uf, ul).rate, ul);
+      // The filter's time update: with the commands as issued (naive) or as applied.
+      const Velocity pf = aware ? expected_input(i + 1, k) : uf, pl = aware ? expected_input(0, k) : ul;
+      const core::Linearization lin = aware ? dekf[i].predict(g_est, pf, pl) : ekf[i].predict(g_est, pf, pl);
+      r.det_j = core::det_jbar_from_rate(r.estimate, lin.rate, pl);
     }
-    leader = core::unicycle_step(leader, ul, tc);
+    // Each robot applies the newest command that has reached it (zero-order hold).
+    for (std::size_t r = 0; r <= q; ++r) {
+      cmd_line[r].pop_due(due, [&](CommandSample c) {
+        if (static_cast<long>(c.step) > applied_step[r]) {
+          applied[r] = c.u;
+          applied_step[r] = static_cast<long>(c.step);
+        }
+      });
+    }
+    for (std::size_t i = 0; i < q; ++i) fp[i] = core::unicycle_step(fp[i], applied[i + 1], tc);
+    leader = core::unicycle_step(leader, applied[0], tc);
   }
+  for (const Link* l : {&leader_link}) {
+    if (l->model) {
+      counts.sent += l->model->sent();
+      counts.dropped += l->model->dropped();
+    }
+  }
+  for (std::size_t i = 0; i <= q; ++i)
+    for (const Link* l : {&eta_link[i], &cmd_link[i]})
+      if (l->model) {
+        counts.sent += l->model->sent();
+        counts.dropped += l->model->dropped();
+      }
+  if (aware)
+    for (const auto& f : dekf) counts.late_fused += f.stats().late;
 }
 
 }  // namespace
@@ -100,7 +271,7 @@ SimResult simulate(const scenario::Scenario& sc, const SimOptions& opt) {
   out.rows.resize(static_cast<std::size_t>(opt.trials) * per_trial);
   const auto t0 = std::chrono::steady_clock::now();
   for (int trial = 0; trial < opt.trials; ++trial)
-    run_trial(sc, opt, trial, out.rows.data() + static_cast<std::size_t>(trial) * per_trial);
+    run_trial(sc, opt, trial, out.rows.data() + static_cast<std::size_t>(trial) * per_trial, out.links);
   const auto t1 = std::chrono::steady_clock::now();
   out.summary = summarize(out.rows, opt.trials, q);
   out.summary.wall_seconds = std::chrono::duration<double>(t1 - t0).count();

@@ -5,6 +5,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -39,6 +40,7 @@ struct Process {
   std::string name;
   std::vector<std::string> argv;
   pid_t pid = -1;
+  rusage usage{};  ///< the OS's accounting of the finished process (CPU, peak RSS)
   int status = 0;
   bool exited = false;
 };
@@ -66,7 +68,7 @@ void spawn(Process& p, const std::string& log_dir) {
 
 bool poll(Process& p) {
   if (p.exited) return false;
-  if (::waitpid(p.pid, &p.status, WNOHANG) == p.pid) p.exited = true;
+  if (::wait4(p.pid, &p.status, WNOHANG, &p.usage) == p.pid) p.exited = true;
   return !p.exited;
 }
 
@@ -88,7 +90,7 @@ void stop_all(std::vector<Process>& ps, double grace_s) {
     }
   }
   for (auto& p : ps)
-    if (!p.exited) ::waitpid(p.pid, &p.status, 0);
+    if (!p.exited) ::wait4(p.pid, &p.status, 0, &p.usage);
 }
 
 double percentile(std::vector<double> v, double q) {
@@ -338,6 +340,18 @@ Command add_run_command(CLI::App& app) {
     extra["hops"] = r.hops;
     extra["samples"] = r.counts;
     extra["steps_expected"] = sc.steps() * q;
+    // CPU and peak memory per process, from the OS (wait4).
+    nlohmann::json resources = nlohmann::json::object();
+    const double sim_wall = sc.duration / a->time_scale;
+    std::cout << "processes: CPU [s] (share of one core over the run), peak RSS [MiB]\n";
+    for (const auto& p : ps) {
+      const double cpu = p.usage.ru_utime.tv_sec + p.usage.ru_utime.tv_usec * 1e-6 + p.usage.ru_stime.tv_sec +
+                         p.usage.ru_stime.tv_usec * 1e-6;
+      const double rss = p.usage.ru_maxrss / 1024.0;
+      resources[p.name] = {{"cpu_seconds", cpu}, {"peak_rss_mib", rss}};
+      std::printf("  %-12s %6.2f s (%4.1f%%)  %6.1f MiB\n", p.name.c_str(), cpu, 100.0 * cpu / sim_wall, rss);
+    }
+    extra["resources"] = resources;
     nlohmann::json health = nlohmann::json::object();
     for (const auto& [name, h] : r.health)
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},

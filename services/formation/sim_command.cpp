@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <iostream>
+#include <nlohmann/json.hpp>
 
 #include "commands.h"
 #include "formation/scenario/scenario.h"
@@ -15,6 +16,8 @@ Command add_sim_command(CLI::App& app) {
     std::string scenario;
     std::string out = "out/sim";
     sim::SimOptions options;
+    std::vector<std::string> inject;
+    std::string estimator = "naive";
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("scenario", args->scenario, "Scenario file (.pbtxt)")->required();
@@ -24,7 +27,18 @@ Command add_sim_command(CLI::App& app) {
   cmd->add_flag("--control-on-truth", args->options.control_on_truth,
                 "Drive the controller with the true state instead of the estimate");
   cmd->add_flag("!--noise", args->options.measurement_noise, "No measurement noise");
+  cmd->add_option("--inject", args->inject,
+                  "Link fault LINK[:follower=N][:delay=T][:jitter=T][:dist=uniform|normal|exponential][:drop=P]"
+                  "[:reorder], links obs, xi, eta, cmd; e.g. eta:follower=2:delay=80ms:jitter=20ms:drop=0.05");
+  cmd->add_option("--estimator", args->estimator, "naive (the paper's: fuse on arrival) | delay-aware")
+      ->check(CLI::IsMember({"naive", "delay-aware"}))
+      ->capture_default_str();
+  cmd->add_option("--history", args->options.history_steps, "Delay-aware: steps back a measurement may be fused")
+      ->capture_default_str();
   return {cmd, [args]() {
+    for (const auto& spec : args->inject) args->options.faults.push_back(netem::parse_link_fault(spec));
+    args->options.estimator =
+        args->estimator == "naive" ? sim::EstimatorKind::kNaive : sim::EstimatorKind::kDelayAware;
     if (auto err = args->options.validate()) throw std::invalid_argument(*err);
     const scenario::Scenario sc = scenario::load_scenario(args->scenario);
     std::filesystem::create_directories(args->out);
@@ -34,8 +48,14 @@ Command add_sim_command(CLI::App& app) {
     sim::print_summary(res.summary);
     const std::string dir = args->out;
     sim::write_states_csv(dir + "/states.csv", res.rows);
-    sim::write_summary_json(dir + "/summary.json", res.summary, sc.name, sc.tc,
-                            "{\"mode\": \"sim\", \"seed\": " + std::to_string(args->options.seed) + "}");
+    nlohmann::json extra = {{"mode", "sim"}, {"seed", args->options.seed}, {"estimator", args->estimator}};
+    extra["inject"] = args->inject;
+    extra["links"] = {{"sent", res.links.sent}, {"dropped", res.links.dropped}, {"too_old", res.links.too_old},
+                      {"late_fused", res.links.late_fused}};
+    sim::write_summary_json(dir + "/summary.json", res.summary, sc.name, sc.tc, extra.dump());
+    if (!args->inject.empty())
+      std::cout << "links: " << res.links.sent << " samples sent, " << res.links.dropped << " dropped, "
+                << res.links.late_fused << " fused late, " << res.links.too_old << " too old\n";
     std::cout << "wrote " << dir << "/states.csv, " << dir << "/summary.json\n";
     return 0;
   }};

@@ -53,7 +53,9 @@ void BM_SimulatorPaperScenario(benchmark::State& st) {
   const auto sc = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt");
   std::size_t steps = 0;
   for (auto _ : st) {
-    const auto r = sim::simulate(sc, {15, 1});
+    sim::SimOptions opt;
+    opt.trials = 15;
+    const auto r = sim::simulate(sc, opt);
     steps += r.summary.follower_steps;
     st.SetIterationTime(r.summary.wall_seconds);  // the loop alone, as formation sim reports
   }

@@ -6,14 +6,21 @@
 namespace formation {
 namespace {
 
+sim::SimOptions trials(int n, std::uint64_t seed) {
+  sim::SimOptions o;
+  o.trials = n;
+  o.seed = seed;
+  return o;
+}
+
 scenario::Scenario paper() {
   return scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt");
 }
 
 TEST(Simulator, DeterministicForAGivenSeed) {
   const auto sc = paper();
-  const auto a = sim::simulate(sc, {2, 42});
-  const auto b = sim::simulate(sc, {2, 42});
+  const auto a = sim::simulate(sc, trials(2, 42));
+  const auto b = sim::simulate(sc, trials(2, 42));
   ASSERT_EQ(a.rows.size(), b.rows.size());
   for (std::size_t i = 0; i < a.rows.size(); i += 97) {
     EXPECT_EQ(a.rows[i].estimate, b.rows[i].estimate);
@@ -23,11 +30,11 @@ TEST(Simulator, DeterministicForAGivenSeed) {
 
 TEST(Simulator, DifferentSeedsGiveDifferentNoise) {
   const auto sc = paper();
-  EXPECT_NE(sim::simulate(sc, {1, 1}).rows[500].estimate, sim::simulate(sc, {1, 2}).rows[500].estimate);
+  EXPECT_NE(sim::simulate(sc, trials(1, 1)).rows[500].estimate, sim::simulate(sc, trials(1, 2)).rows[500].estimate);
 }
 
 TEST(Simulator, RowsCoverEveryTrialStepAndFollower) {
-  const auto r = sim::simulate(paper(), {3, 1});
+  const auto r = sim::simulate(paper(), trials(3, 1));
   ASSERT_EQ(r.rows.size(), 3u * 4000u * 2u);
   EXPECT_EQ(r.rows.back().trial, 2);
   EXPECT_EQ(r.rows.back().follower, 2);
@@ -35,19 +42,19 @@ TEST(Simulator, RowsCoverEveryTrialStepAndFollower) {
 }
 
 TEST(PaperScenario, DetJbarCollapsesOnStraightTracts) {
-  const auto s = sim::simulate(paper(), {15, 1}).summary;
+  const auto s = sim::simulate(paper(), trials(15, 1)).summary;
   EXPECT_LT(s.straight.det_j_median_abs, 0.1 * s.curved.det_j_median_abs)
       << s.straight.det_j_median_abs << " vs " << s.curved.det_j_median_abs;
 }
 
 TEST(PaperScenario, RangeErrorLargerOnStraightTracts) {
-  const auto s = sim::simulate(paper(), {15, 1}).summary;
+  const auto s = sim::simulate(paper(), trials(15, 1)).summary;
   EXPECT_GT(s.straight.rho_error_mean_abs, s.curved.rho_error_mean_abs);
   EXPECT_GT(s.straight.rho_estimate_error_mean_abs, s.curved.rho_estimate_error_mean_abs);
 }
 
 TEST(PaperScenario, FormationReachedOnCurvedTracts) {
-  const auto s = sim::simulate(paper(), {5, 1}).summary;
+  const auto s = sim::simulate(paper(), trials(5, 1)).summary;
   EXPECT_LT(s.curved.rho_error_mean_abs, 0.01);  // 1 cm of 30 cm
 }
 

@@ -7,23 +7,51 @@
 #include <cstdint>
 #include <vector>
 
+#include "formation/netem/netem.h"
 #include "formation/scenario/scenario.h"
 #include "formation/sim/run_data.h"
 
 namespace formation::sim {
+
+/// How the leader's filter treats what comes late.
+enum class EstimatorKind {
+  /// The paper's: fuse the newest leader frame and the newest eta as the
+  /// current measurement when both are new, and predict with the commands as
+  /// issued (no delay assumed, Sec. II-C).
+  kNaive,
+  /// Fuse each (leader frame, eta) pair at the step it was taken
+  /// (core::DelayAwareEkf), predict with the commands as the robots apply
+  /// them under the command link's nominal delay, and compute each command
+  /// for the state predicted at the time it will act.
+  kDelayAware,
+};
 
 struct SimOptions {
   int trials = 1;
   std::uint64_t seed = 1;
   bool control_on_truth = false;  ///< drive the law with the true state (tests, studies)
   bool measurement_noise = true;
+  /// Link faults; the simulator models the links xi (the leader's camera), eta
+  /// (the followers' cameras), obs (both) and cmd (commands to every robot).
+  std::vector<netem::LinkFault> faults;
+  EstimatorKind estimator = EstimatorKind::kNaive;
+  std::size_t history_steps = 100;  ///< kDelayAware: how many steps back a measurement may be fused
 
   std::optional<std::string> validate() const;
+};
+
+/// What the links did, over all trials.
+struct LinkCounts {
+  std::uint64_t sent = 0;
+  std::uint64_t dropped = 0;  ///< lost on a link
+  std::uint64_t too_old = 0;  ///< arrived later than the delay-aware history reaches
+  std::uint64_t late_fused = 0;
 };
 
 struct SimResult {
   std::vector<StepRow> rows;  ///< ordered by (trial, step, follower)
   Summary summary;
+  LinkCounts links;
 };
 
 /// Runs options.trials independent trials of the scenario.

@@ -1,0 +1,71 @@
+#include "formation/core/delayed_fusion.h"
+
+#include <cassert>
+
+namespace formation::core {
+
+DelayAwareEkf::DelayAwareEkf(const FollowerEkf& filter, std::size_t history, std::size_t step)
+    : f_(filter), history_(history), first_(step) {
+  assert(history >= 1);
+  slots_.push_back(Slot{f_.state(), f_.covariance(), std::nullopt});
+}
+
+DelayAwareEkf::Fusion DelayAwareEkf::fuse(std::size_t taken_at, const Output& y) {
+  const std::size_t now = step();
+  if (taken_at > now) return Fusion::kFuture;
+  if (taken_at < first_) {
+    ++stats_.too_old;
+    return Fusion::kTooOld;
+  }
+  Slot& slot = slots_[taken_at - first_];
+  if (slot.y) {
+    ++stats_.duplicate;
+    return Fusion::kDuplicate;
+  }
+  if (taken_at == now) {
+    // On time: exactly the plain filter's update.
+    const bool ok = f_.update(y).status == UpdateStatus::kApplied;
+    if (ok) slot.y = y;
+    ++stats_.on_time;
+    return ok ? Fusion::kFused : Fusion::kSingular;
+  }
+  // Late: back to the prior of its step, fuse there, and redo every step since.
+  slot.y = y;
+  f_.reset(slot.prior_s, slot.prior_p);
+  bool ok = true;
+  const std::size_t start = taken_at - first_;
+  for (std::size_t i = start; i < slots_.size(); ++i) {
+    Slot& s = slots_[i];
+    if (i > start) {
+      s.prior_s = f_.state();
+      s.prior_p = f_.covariance();
+    }
+    if (s.y) {
+      const bool applied = f_.update(*s.y).status == UpdateStatus::kApplied;
+      if (i == start && !applied) {
+        s.y.reset();
+        ok = false;
+      }
+    }
+    if (i + 1 < slots_.size()) {
+      f_.predict(input_matrix(f_.state(), f_.params().d), s.u_f, s.u_l);
+      ++stats_.replayed_steps;
+    }
+  }
+  ++stats_.late;
+  return ok ? Fusion::kFused : Fusion::kSingular;
+}
+
+Linearization DelayAwareEkf::predict(const InputMatrix& g, const Velocity& u_f, const Velocity& u_l) {
+  slots_.back().u_f = u_f;
+  slots_.back().u_l = u_l;
+  const Linearization lin = f_.predict(g, u_f, u_l);
+  slots_.push_back(Slot{f_.state(), f_.covariance(), std::nullopt});
+  while (slots_.size() > history_ + 1) {
+    slots_.pop_front();
+    ++first_;
+  }
+  return lin;
+}
+
+}  // namespace formation::core

@@ -1,0 +1,70 @@
+#pragma once
+// Fusing late measurements at the time they were taken. The paper assumes no
+// delay in the transmission of eta (Sec. II-C) and fuses every measurement on
+// arrival as if it were current; with a delayed link that fuses stale angles
+// as fresh ones. DelayAwareEkf keeps, for the last `history` control steps,
+// each step's prior (state, covariance), the inputs applied over it and the
+// measurement fused at it; a measurement taken at an earlier step j is fused
+// at j and the filter re-propagated through the stored inputs to the current
+// step. For the EKF this is exact: the same operations as if the measurement
+// had come on time (the linearisation points downstream of j move with it).
+// With no late measurement it performs exactly the FollowerEkf's operations.
+
+#include <cstdint>
+#include <deque>
+#include <optional>
+
+#include "formation/core/ekf.h"
+
+namespace formation::core {
+
+class DelayAwareEkf {
+ public:
+  enum class Fusion {
+    kFused,      ///< fused (at its own step; re-propagated if late)
+    kSingular,   ///< the update was refused (singular innovation covariance)
+    kTooOld,     ///< taken before the oldest step held: dropped
+    kDuplicate,  ///< that step already has a measurement: dropped
+    kFuture,     ///< taken after the current step: refused
+  };
+  struct Stats {
+    std::uint64_t on_time = 0;   ///< fused at the current step
+    std::uint64_t late = 0;      ///< fused at an earlier step
+    std::uint64_t too_old = 0;
+    std::uint64_t duplicate = 0;
+    std::uint64_t replayed_steps = 0;  ///< predict/update steps redone for late measurements
+  };
+
+  /// filter: at control step `step` (its state is the prior s(step|step-1));
+  /// history >= 1: how many steps back a measurement may be fused.
+  DelayAwareEkf(const FollowerEkf& filter, std::size_t history, std::size_t step = 0);
+
+  /// Measurement y = (psi, beta) taken at control step `taken_at` (<= step()).
+  Fusion fuse(std::size_t taken_at, const Output& y);
+
+  /// Time update from step() to step() + 1 with the inputs applied over it
+  /// (as FollowerEkf::predict; g = input_matrix(state(), d)).
+  Linearization predict(const InputMatrix& g, const Velocity& u_f, const Velocity& u_l);
+
+  std::size_t step() const { return first_ + slots_.size() - 1; }
+  const State& state() const { return f_.state(); }
+  const Eigen::Matrix3d& covariance() const { return f_.covariance(); }
+  const FollowerEkf& filter() const { return f_; }
+  const Stats& stats() const { return stats_; }
+
+ private:
+  struct Slot {
+    State prior_s;
+    Eigen::Matrix3d prior_p;
+    std::optional<Output> y;
+    Velocity u_f = Velocity::Zero(), u_l = Velocity::Zero();  ///< applied over [step, step + 1)
+  };
+
+  FollowerEkf f_;
+  std::size_t history_;
+  std::size_t first_;       ///< step of slots_.front()
+  std::deque<Slot> slots_;  ///< slots_.back() is the current step
+  Stats stats_;
+};
+
+}  // namespace formation::core

@@ -1,0 +1,3 @@
+# Link emulation (delay, jitter, loss, reordering) for transport and simulator; no DDS.
+add_library(formation_netem STATIC netem.cpp)
+target_include_directories(formation_netem PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -1,0 +1,106 @@
+#pragma once
+// Application-level link emulation: delay, jitter, loss and reordering of the
+// samples on one link (a topic, optionally one robot's instance of it), to break
+// the paper's no-delay assumption (Sec. II-C) on purpose. This kernel has no
+// `tc netem`; the transport applies these at the DDS boundary, and the
+// in-process simulator applies the same models, so delay studies run in Monte
+// Carlo. No DDS, no clock: times are arguments, in simulated seconds.
+
+#include <cstdint>
+#include <optional>
+#include <queue>
+#include <random>
+#include <string>
+#include <vector>
+
+namespace formation::netem {
+
+/// Distribution of the random part of a link's delay.
+enum class Jitter {
+  kUniform,      ///< uniform on [-jitter, +jitter]
+  kNormal,       ///< normal, standard deviation jitter
+  kExponential,  ///< exponential, mean jitter (a one-sided tail)
+};
+
+/// What one link does to its samples. Delays in simulated seconds; a sample's
+/// delay is delay + the jitter draw, never below 0.
+struct LinkFault {
+  /// Link name: pose, obs (every camera), xi (the leader's camera: xi and psi),
+  /// eta (the followers' cameras), cmd, leader_input, estimate, setpoint, health.
+  std::string link;
+  std::optional<std::uint32_t> robot;  ///< only this robot's instance (robot=N or follower=N)
+  double delay = 0.0;                  ///< [s]
+  double jitter = 0.0;                 ///< [s], see dist
+  Jitter dist = Jitter::kUniform;
+  double drop = 0.0;                   ///< probability a sample is lost, [0, 1]
+  /// Samples may overtake each other when their delays allow; otherwise a
+  /// sample is never delivered before one sent earlier on the link (FIFO).
+  bool reorder = false;
+
+  /// Whether this fault applies to `link` for robot (robot 0: the leader).
+  bool applies(const std::string& link_name, std::uint32_t robot_id) const;
+  std::optional<std::string> validate() const;
+  /// The spec string that parses back to this fault.
+  std::string to_string() const;
+};
+
+/// Parses "LINK[:follower=N|robot=N][:delay=T][:jitter=T][:dist=uniform|normal|exponential]
+/// [:drop=P][:reorder]", T in s, or with a unit: 80ms, 0.08s, 500us. Throws
+/// std::invalid_argument naming the offending field, e.g.
+/// "--inject eta:delay=-5ms: delay must be >= 0 (got -0.005 s)".
+LinkFault parse_link_fault(const std::string& spec);
+
+/// The links the faults name, checked against the ones a consumer models.
+/// Throws std::invalid_argument naming the first unknown link.
+void check_links(const std::vector<LinkFault>& faults, const std::vector<std::string>& known, const char* who);
+
+/// One link's fault applied to its stream of samples, seeded for repeatability.
+class LinkModel {
+ public:
+  LinkModel(const LinkFault& fault, std::uint64_t seed);
+  /// A sample sent at simulated time t: when it is delivered, or nothing if lost.
+  std::optional<double> deliver_time(double t);
+  const LinkFault& fault() const { return fault_; }
+  std::uint64_t sent() const { return sent_; }
+  std::uint64_t dropped() const { return dropped_; }
+
+ private:
+  LinkFault fault_;
+  std::mt19937_64 rng_;
+  double last_delivery_ = -1e300;
+  std::uint64_t sent_ = 0, dropped_ = 0;
+};
+
+/// The first fault in faults that applies to (link, robot), or nullptr.
+const LinkFault* find_fault(const std::vector<LinkFault>& faults, const std::string& link, std::uint32_t robot);
+
+/// Samples in flight, taken out in order of delivery time (ties: in order sent).
+template <class T>
+class DelayLine {
+ public:
+  void push(double deliver_at, T sample) { q_.push(Item{deliver_at, next_++, std::move(sample)}); }
+  /// Calls f(sample) for every sample due by t, in delivery order.
+  template <class F>
+  void pop_due(double t, F&& f) {
+    while (!q_.empty() && q_.top().at <= t) {
+      Item it = q_.top();
+      q_.pop();
+      f(std::move(it.sample));
+    }
+  }
+  /// Delivery time of the next sample, if any.
+  std::optional<double> next_due() const { return q_.empty() ? std::nullopt : std::optional<double>(q_.top().at); }
+  std::size_t size() const { return q_.size(); }
+
+ private:
+  struct Item {
+    double at;
+    std::uint64_t order;
+    T sample;
+    bool operator>(const Item& o) const { return at != o.at ? at > o.at : order > o.order; }
+  };
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> q_;
+  std::uint64_t next_ = 0;
+};
+
+}  // namespace formation::netem
