@@ -9,9 +9,10 @@ add_executable(unit_tests
   scenario_test.cpp
   sim_test.cpp
   vision_test.cpp
-  runtime_test.cpp)
+  runtime_test.cpp
+  delay_test.cpp)
 target_link_libraries(unit_tests PRIVATE formation_sim formation_vision formation_scenario formation_runtime
-  formation_core GTest::gtest_main)
+  formation_netem formation_core GTest::gtest_main)
 target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit)

@@ -1,0 +1,269 @@
+// Delays: the link model (parsing, delay, jitter, loss, order), the delay line,
+// the delay-aware filter (exact late fusion), and the simulator's naive and
+// delay-aware estimators.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "formation/core/delayed_fusion.h"
+#include "formation/netem/netem.h"
+#include "formation/scenario/scenario.h"
+#include "formation/sim/simulator.h"
+#include "test_support.h"
+
+namespace formation {
+namespace {
+
+using core::Output;
+using core::State;
+using core::Velocity;
+
+std::string parse_error(const std::string& spec) {
+  try {
+    netem::parse_link_fault(spec);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(LinkFault, ParsesTheIssueExample) {
+  const auto f = netem::parse_link_fault("eta:follower=2:delay=80ms:jitter=20ms:drop=0.05");
+  EXPECT_EQ(f.link, "eta");
+  ASSERT_TRUE(f.robot.has_value());
+  EXPECT_EQ(*f.robot, 2u);
+  EXPECT_DOUBLE_EQ(f.delay, 0.08);
+  EXPECT_DOUBLE_EQ(f.jitter, 0.02);
+  EXPECT_DOUBLE_EQ(f.drop, 0.05);
+  EXPECT_FALSE(f.reorder);
+}
+
+TEST(LinkFault, RoundTripsThroughItsSpecString) {
+  const auto f = netem::parse_link_fault("cmd:robot=0:delay=0.1:jitter=5ms:dist=exponential:drop=0.2:reorder");
+  const auto g = netem::parse_link_fault(f.to_string());
+  EXPECT_EQ(g.link, f.link);
+  EXPECT_EQ(*g.robot, 0u);
+  EXPECT_NEAR(g.delay, 0.1, 1e-12);
+  EXPECT_NEAR(g.jitter, 0.005, 1e-12);
+  EXPECT_EQ(g.dist, netem::Jitter::kExponential);
+  EXPECT_TRUE(g.reorder);
+}
+
+TEST(LinkFault, ErrorsNameTheField) {
+  EXPECT_NE(parse_error("eta:delay=-5ms").find("delay must be >= 0"), std::string::npos);
+  EXPECT_NE(parse_error("eta:drop=1.5").find("drop must be in [0, 1]"), std::string::npos);
+  EXPECT_NE(parse_error("eta:delay=5 parsecs").find("unknown unit"), std::string::npos);
+  EXPECT_NE(parse_error("eta:speed=3").find("unknown field speed"), std::string::npos);
+  EXPECT_NE(parse_error("wormhole:delay=1ms").find("unknown link wormhole"), std::string::npos);
+  EXPECT_NE(parse_error("eta:follower=0").find("follower must be a robot id"), std::string::npos);
+  EXPECT_NE(parse_error("xi:robot=3").find("xi is the leader's camera"), std::string::npos);
+}
+
+TEST(LinkFault, ObsCoversBothCamerasXiAndEtaOneEach) {
+  const auto xi = netem::parse_link_fault("xi:delay=1ms"), eta = netem::parse_link_fault("eta:follower=2");
+  EXPECT_TRUE(xi.applies("obs", 0));
+  EXPECT_FALSE(xi.applies("obs", 1));
+  EXPECT_TRUE(eta.applies("obs", 2));
+  EXPECT_FALSE(eta.applies("obs", 1));
+  EXPECT_FALSE(eta.applies("cmd", 2));
+}
+
+TEST(LinkModel, FixedDelayIsAddedToEverySample) {
+  netem::LinkModel link(netem::parse_link_fault("cmd:delay=80ms"), 1);
+  for (int i = 0; i < 100; ++i) EXPECT_DOUBLE_EQ(*link.deliver_time(i * 0.01), i * 0.01 + 0.08);
+}
+
+TEST(LinkModel, UniformJitterHasTheRightMeanAndSpread) {
+  netem::LinkModel link(netem::parse_link_fault("cmd:delay=100ms:jitter=20ms:reorder"), 7);
+  double sum = 0.0, lo = 1.0, hi = 0.0;
+  const int n = 20000;
+  for (int i = 0; i < n; ++i) {
+    const double dt = *link.deliver_time(i * 0.01) - i * 0.01;
+    sum += dt;
+    lo = std::min(lo, dt);
+    hi = std::max(hi, dt);
+  }
+  EXPECT_NEAR(sum / n, 0.100, 0.0005);  // sd of the mean: 0.02/sqrt(3 n) = 8e-5
+  EXPECT_GE(lo, 0.080);
+  EXPECT_LE(hi, 0.120);
+}
+
+TEST(LinkModel, DropRateWithinBinomialBounds) {
+  netem::LinkModel link(netem::parse_link_fault("eta:drop=0.05"), 3);
+  const int n = 20000;
+  for (int i = 0; i < n; ++i) link.deliver_time(i * 0.01);
+  // Binomial(n, 0.05): sd = sqrt(n p (1 - p)) = 30.8; 5 sd either side.
+  EXPECT_NEAR(static_cast<double>(link.dropped()), 0.05 * n, 5 * 30.8);
+  EXPECT_EQ(link.sent(), static_cast<std::uint64_t>(n));
+}
+
+TEST(LinkModel, WithoutReorderSamplesNeverOvertake) {
+  netem::LinkModel link(netem::parse_link_fault("obs:delay=50ms:jitter=40ms"), 5);
+  double last = -1.0;
+  for (int i = 0; i < 5000; ++i) {
+    const double at = *link.deliver_time(i * 0.01);
+    EXPECT_GE(at, last);
+    last = at;
+  }
+}
+
+TEST(LinkModel, WithReorderJitterBeyondThePeriodReorders) {
+  netem::LinkModel link(netem::parse_link_fault("obs:delay=50ms:jitter=40ms:reorder"), 5);
+  int overtaken = 0;
+  double last = -1.0;
+  for (int i = 0; i < 5000; ++i) {
+    const double at = *link.deliver_time(i * 0.01);
+    overtaken += at < last;
+    last = at;
+  }
+  EXPECT_GT(overtaken, 500);
+}
+
+TEST(LinkModel, SameSeedSameDraws) {
+  const auto f = netem::parse_link_fault("obs:delay=50ms:jitter=10ms:dist=normal:drop=0.1");
+  netem::LinkModel a(f, 11), b(f, 11);
+  for (int i = 0; i < 1000; ++i) EXPECT_EQ(a.deliver_time(i * 0.01), b.deliver_time(i * 0.01));
+}
+
+TEST(DelayLine, DeliversInTimeOrderAndOnlyWhenDue) {
+  netem::DelayLine<int> line;
+  line.push(0.3, 3);
+  line.push(0.1, 1);
+  line.push(0.2, 2);
+  std::vector<int> got;
+  line.pop_due(0.25, [&](int v) { got.push_back(v); });
+  EXPECT_EQ(got, (std::vector<int>{1, 2}));
+  ASSERT_TRUE(line.next_due().has_value());
+  EXPECT_DOUBLE_EQ(*line.next_due(), 0.3);
+}
+
+core::EkfParams params() {
+  core::EkfParams p;
+  p.d = 0.1;
+  p.tc = 0.01;
+  p.q = Eigen::Vector3d(3e-5, 1e-4, 1e-4).asDiagonal();
+  p.r = Eigen::Vector2d(1e-4, 1e-4).asDiagonal();
+  return p;
+}
+
+/// Noise-free measurement of s.
+Output measure(const State& s) { return Output(s(1), s(2)); }
+
+const Velocity kUf(0.32, 0.2), kUl(0.3, 0.39);
+
+TEST(DelayAwareEkf, WithoutLateMeasurementsEqualsThePlainFilterExactly) {
+  const Eigen::Matrix3d p0 = Eigen::Vector3d(1e-2, 1e-2, 1e-2).asDiagonal();
+  core::FollowerEkf plain(params(), State(0.45, 2.0, 0.9), p0);
+  core::DelayAwareEkf aware(plain, 50);
+  State truth(0.3, 2.3, 1.0);
+  for (int k = 0; k < 200; ++k) {
+    plain.update(measure(truth));
+    aware.fuse(static_cast<std::size_t>(k), measure(truth));
+    ASSERT_EQ(aware.state(), plain.state()) << "step " << k;  // bit for bit
+    ASSERT_EQ(aware.covariance(), plain.covariance());
+    const core::InputMatrix g = core::input_matrix(plain.state(), 0.1);
+    plain.predict(g, kUf, kUl);
+    aware.predict(g, kUf, kUl);
+    truth = core::euler_step(truth, kUf, kUl, 0.1, 0.01);
+  }
+}
+
+TEST(DelayAwareEkf, ALateMeasurementEndsWhereAnOnTimeOneWould) {
+  const Eigen::Matrix3d p0 = Eigen::Vector3d(1e-2, 1e-2, 1e-2).asDiagonal();
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), p0);
+  core::DelayAwareEkf on_time(start, 50), late(start, 50);
+  State truth(0.3, 2.3, 1.0);
+  std::vector<Output> y;
+  for (int k = 0; k < 30; ++k) {
+    y.push_back(measure(truth));
+    on_time.fuse(static_cast<std::size_t>(k), y.back());
+    if (k >= 7) late.fuse(static_cast<std::size_t>(k - 7), y[static_cast<std::size_t>(k - 7)]);  // 7 steps late
+    const core::InputMatrix g1 = core::input_matrix(on_time.state(), 0.1);
+    const core::InputMatrix g2 = core::input_matrix(late.state(), 0.1);
+    on_time.predict(g1, kUf, kUl);
+    late.predict(g2, kUf, kUl);
+    truth = core::euler_step(truth, kUf, kUl, 0.1, 0.01);
+  }
+  // Catch the late one up: the last 7 measurements arrive now.
+  for (int j = 23; j < 30; ++j) late.fuse(static_cast<std::size_t>(j), y[static_cast<std::size_t>(j)]);
+  EXPECT_TRUE(test::near(late.state(), on_time.state(), 1e-12));
+  EXPECT_TRUE(test::near(late.covariance(), on_time.covariance(), 1e-12));
+  EXPECT_EQ(late.stats().late, 30u);
+}
+
+TEST(DelayAwareEkf, OutOfOrderMeasurementsGiveTheSameEstimate) {
+  const Eigen::Matrix3d p0 = Eigen::Vector3d(1e-2, 1e-2, 1e-2).asDiagonal();
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), p0);
+  core::DelayAwareEkf in_order(start, 50), shuffled(start, 50);
+  State truth(0.3, 2.3, 1.0);
+  std::vector<Output> y;
+  for (int k = 0; k < 10; ++k) {
+    y.push_back(measure(truth));
+    for (auto* f : {&in_order, &shuffled}) f->predict(core::input_matrix(f->state(), 0.1), kUf, kUl);
+    truth = core::euler_step(truth, kUf, kUl, 0.1, 0.01);
+  }
+  for (std::size_t j : {0, 1, 2, 3, 4, 5, 6, 7, 8, 9}) in_order.fuse(j, y[j]);
+  for (std::size_t j : {7, 2, 9, 0, 5, 1, 8, 3, 6, 4}) shuffled.fuse(j, y[j]);
+  EXPECT_TRUE(test::near(shuffled.state(), in_order.state(), 1e-12));
+  EXPECT_TRUE(test::near(shuffled.covariance(), in_order.covariance(), 1e-12));
+}
+
+TEST(DelayAwareEkf, RefusesWhatIsOlderThanItsHistoryOrTwiceTheSameStep) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf f(start, 5);
+  for (int k = 0; k < 10; ++k) f.predict(core::input_matrix(f.state(), 0.1), kUf, kUl);
+  EXPECT_EQ(f.step(), 10u);
+  EXPECT_EQ(f.fuse(4, Output(2.0, 0.9)), core::DelayAwareEkf::Fusion::kTooOld);
+  EXPECT_EQ(f.fuse(5, Output(2.0, 0.9)), core::DelayAwareEkf::Fusion::kFused);
+  EXPECT_EQ(f.fuse(5, Output(2.0, 0.9)), core::DelayAwareEkf::Fusion::kDuplicate);
+  EXPECT_EQ(f.fuse(11, Output(2.0, 0.9)), core::DelayAwareEkf::Fusion::kFuture);
+}
+
+sim::SimOptions study(sim::EstimatorKind kind, const std::string& fault) {
+  sim::SimOptions o;
+  o.trials = 3;
+  o.seed = 1;
+  o.estimator = kind;
+  if (!fault.empty()) o.faults.push_back(netem::parse_link_fault(fault));
+  return o;
+}
+
+const scenario::Scenario& paper() {
+  static const auto sc = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt");
+  return sc;
+}
+
+TEST(DelaySim, ZeroDelayNaiveAndDelayAwareAgreeExactly) {
+  const auto naive = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "eta:delay=0ms"));
+  const auto aware = sim::simulate(paper(), study(sim::EstimatorKind::kDelayAware, "eta:delay=0ms"));
+  ASSERT_EQ(naive.rows.size(), aware.rows.size());
+  for (std::size_t i = 0; i < naive.rows.size(); ++i) {
+    ASSERT_EQ(naive.rows[i].estimate, aware.rows[i].estimate) << "row " << i;
+    ASSERT_EQ(naive.rows[i].follower_pose.x, aware.rows[i].follower_pose.x);
+  }
+}
+
+TEST(DelaySim, DelayAwareRecoversTheFormationUnderEtaDelay) {
+  const auto naive = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "eta:delay=100ms")).summary;
+  const auto aware = sim::simulate(paper(), study(sim::EstimatorKind::kDelayAware, "eta:delay=100ms")).summary;
+  EXPECT_LT(aware.curved.rho_error_mean_abs, 0.5 * naive.curved.rho_error_mean_abs);
+}
+
+TEST(DelaySim, DelayAwareRecoversTheFormationUnderCommandDelay) {
+  const auto naive = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "cmd:delay=100ms")).summary;
+  const auto aware = sim::simulate(paper(), study(sim::EstimatorKind::kDelayAware, "cmd:delay=100ms")).summary;
+  EXPECT_LT(aware.curved.rho_error_mean_abs, 0.5 * naive.curved.rho_error_mean_abs);
+}
+
+TEST(DelaySim, DroppedSamplesAreCounted) {
+  const auto r = sim::simulate(paper(), study(sim::EstimatorKind::kDelayAware, "eta:drop=0.1"));
+  EXPECT_GT(r.links.dropped, 0u);
+  EXPECT_NEAR(static_cast<double>(r.links.dropped) / r.links.sent, 0.1, 0.01);
+}
+
+TEST(DelaySim, RefusesALinkItDoesNotModel) {
+  EXPECT_TRUE(study(sim::EstimatorKind::kNaive, "pose:delay=1ms").validate().has_value());
+}
+
+}  // namespace
+}  // namespace formation
