@@ -4,8 +4,10 @@ add_executable(formation
   sim_command.cpp
   plot_command.cpp
   vision_commands.cpp
-  run_command.cpp)
+  run_command.cpp
+  delay_command.cpp)
 target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario
-  CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs formation_proto formation_runtime)
+  CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs formation_proto formation_runtime formation_netem)
 # The plotting script ships beside the binary.
 configure_file(plot_run.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot.py COPYONLY)
+configure_file(plot_delay.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot_delay.py COPYONLY)

@@ -4,6 +4,8 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <string>
+#include <vector>
 
 namespace formation::cli {
 
@@ -19,8 +21,12 @@ Command add_plot_command(CLI::App& app);
 Command add_vision_eval_command(CLI::App& app);
 Command add_vision_demo_command(CLI::App& app);
 Command add_run_command(CLI::App& app);
+Command add_delay_sweep_command(CLI::App& app);
 
 /// Directory of the running executable (to find files shipped beside it).
 std::string executable_dir();
+
+/// Runs a Python script shipped beside the executable with /usr/bin/python3; throws if it fails.
+void run_python_script(const std::string& script_name, const std::vector<std::string>& args);
 
 }  // namespace formation::cli

@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
       formation::cli::add_vision_eval_command(app),
       formation::cli::add_vision_demo_command(app),
       formation::cli::add_run_command(app),
+      formation::cli::add_delay_sweep_command(app),
   };
   try {
     app.parse(argc, argv);

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 #include <stdexcept>
+#include <vector>
 
 #include "commands.h"
 
@@ -21,6 +22,28 @@ std::string executable_dir() {
       .string();
 }
 
+void run_python_script(const std::string& script_name, const std::vector<std::string>& args) {
+  const std::string script = executable_dir() + "/" + script_name;
+  // Debian's interpreter, where python3-matplotlib lives, whatever PATH says.
+  const char* python = std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+  std::vector<std::string> argv = {python, script};
+  argv.insert(argv.end(), args.begin(), args.end());
+  std::vector<char*> cargs;
+  for (auto& a : argv) cargs.push_back(a.data());
+  cargs.push_back(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    ::execvp(python, cargs.data());
+    std::perror("exec python3");
+    ::_exit(127);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
+    throw std::runtime_error(script_name + " failed (needs python3-matplotlib)");
+}
+
 Command add_plot_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("plot", "Render Fig. 4 (trajectories, NEES, det J) of a run");
   auto dir = std::make_shared<std::string>();
@@ -29,20 +52,7 @@ Command add_plot_command(CLI::App& app) {
     for (const char* f : {"states.csv", "summary.json"})
       if (!std::filesystem::exists(std::filesystem::path(*dir) / f))
         throw std::runtime_error(*dir + ": no " + f + " (is this a run directory?)");
-    const std::string script = executable_dir() + "/formation_plot.py";
-    // Debian's interpreter, where python3-matplotlib lives, whatever PATH says.
-    const char* python = std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-    const pid_t pid = ::fork();
-    if (pid < 0) throw std::runtime_error("fork failed");
-    if (pid == 0) {
-      ::execlp(python, python, script.c_str(), dir->c_str(), static_cast<char*>(nullptr));
-      std::perror("exec python3");
-      ::_exit(127);
-    }
-    int status = 0;
-    ::waitpid(pid, &status, 0);
-    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
-      throw std::runtime_error("plotting failed (needs python3-matplotlib)");
+    run_python_script("formation_plot.py", {*dir});
     return 0;
   }};
 }
