@@ -1,6 +1,8 @@
 #include "formation/core/delayed_fusion.h"
 
+#include <algorithm>
 #include <cassert>
+#include <cmath>
 
 namespace formation::core {
 
@@ -66,6 +68,33 @@ Linearization DelayAwareEkf::predict(const InputMatrix& g, const Velocity& u_f, 
     ++first_;
   }
   return lin;
+}
+
+std::size_t action_lag(double delay, double tc) {
+  return static_cast<std::size_t>(std::max(0.0, std::ceil(delay / tc - 0.5)));
+}
+
+void InputDelay::issue(const Velocity& u) {
+  issued_.push_back(u);
+  // Only the last lag + 1 commands can still be applied at or after the current step.
+  while (issued_.size() > lag_ + 1) {
+    issued_.pop_front();
+    ++first_;
+  }
+}
+
+Velocity InputDelay::applied(std::size_t m) const {
+  if (m < lag_) return Velocity::Zero();
+  const std::size_t i = m - lag_;
+  assert(i >= first_ && "the input of a step long past");
+  return i - first_ < issued_.size() ? issued_[i - first_] : issued_.back();
+}
+
+State forecast(const State& s, std::size_t k, const InputDelay& follower, const InputDelay& leader, double d,
+               double tc) {
+  State x = s;
+  for (std::size_t m = k; m < k + follower.lag(); ++m) x = euler_step(x, follower.applied(m), leader.applied(m), d, tc);
+  return x;
 }
 
 }  // namespace formation::core

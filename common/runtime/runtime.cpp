@@ -1,5 +1,7 @@
 #include "formation/runtime/runtime.h"
 
+#include "formation/netem/netem.h"
+
 #include <csignal>
 #include <ctime>
 #include <iostream>
@@ -70,6 +72,10 @@ void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--time-scale", time_scale, "Simulated seconds per wall second")->capture_default_str();
   app.add_flag("--udp-only", udp_only, "UDPv4 transport only (models separate hosts)");
   app.add_option("--profiles", profiles, "Fast DDS XML profiles file");
+  app.add_option("--inject", inject,
+                 "Link fault on what this process receives: LINK[:robot=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
+                 "[:reorder] (links pose, obs, xi, eta, cmd, leader_input, estimate, setpoint, health)");
+  app.add_option("--inject-seed", inject_seed, "Seed of the link faults")->capture_default_str();
 }
 
 std::optional<std::string> ServiceOptions::validate() const {
@@ -77,6 +83,13 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (!(time_scale > 0.0) || time_scale > 1000.0)
     return "--time-scale must be in (0, 1000] (got " + std::to_string(time_scale) + ")";
   if (epoch_ns < 0) return "--epoch-ns must be >= 0";
+  for (const auto& spec : inject) {
+    try {
+      netem::parse_link_fault(spec);
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+  }
   return std::nullopt;
 }
 

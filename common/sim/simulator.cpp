@@ -71,12 +71,6 @@ struct Inbox {
   std::map<std::size_t, std::pair<std::optional<std::pair<double, double>>, std::optional<double>>> parts;
 };
 
-/// Steps from issue to action of a command delayed by `delay`: it acts from the
-/// first step whose start (plus half a period) it has reached.
-std::size_t action_lag(double delay, double tc) {
-  return static_cast<std::size_t>(std::max(0.0, std::ceil(delay / tc - 0.5)));
-}
-
 /// One trial, filling rows[0, steps * q). Each trial seeds its own engines
 /// from (seed, trial) so trials are independent of how many run before them.
 void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, StepRow* rows, LinkCounts& counts) {
@@ -114,11 +108,10 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
   // Per robot (0 = leader): the command in force and the step it was issued at.
   std::vector<Velocity> applied(q + 1, Velocity::Zero());
   std::vector<long> applied_step(q + 1, -1);
-  // Per robot: the commands as issued, for the delay-aware prediction.
-  std::vector<std::vector<Velocity>> issued(q + 1);
-  std::vector<std::size_t> lag(q + 1, 0);
-  if (aware)
-    for (std::size_t i = 0; i <= q; ++i) lag[i] = action_lag(cmd_link[i].nominal_delay(), tc);
+  // Per robot: the inputs as the delay-aware filter expects them applied.
+  std::vector<core::InputDelay> expected;
+  for (std::size_t i = 0; i <= q; ++i)
+    expected.emplace_back(aware ? core::action_lag(cmd_link[i].nominal_delay(), tc) : 0);
 
   Pose leader = sc.leader_initial_pose;
   std::vector<Pose> fp(q);
@@ -133,10 +126,6 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
   auto state_of = [&](std::size_t i) -> const State& { return aware ? dekf[i].state() : ekf[i].state(); };
   auto cov_of = [&](std::size_t i) -> const Eigen::Matrix3d& {
     return aware ? dekf[i].covariance() : ekf[i].covariance();
-  };
-  /// The input robot r applies at step m as the delay-aware filter sees it.
-  auto expected_input = [&](std::size_t r, std::size_t m) -> Velocity {
-    return m >= lag[r] && m - lag[r] < issued[r].size() ? issued[r][m - lag[r]] : Velocity::Zero();
   };
   const core::Setpoint zero_rate = core::Setpoint::Zero();
   const std::size_t steps = sc.steps();
@@ -197,7 +186,7 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       }
     }
     // Commands: the law on the estimate (delay-aware: on the state predicted for when it acts).
-    issued[0].push_back(ul);
+    expected[0].issue(ul);
     if (auto at = cmd_link[0].send(t)) cmd_line[0].push(*at, CommandSample{k, ul});
     for (std::size_t i = 0; i < q; ++i) {
       const State& est = state_of(i);
@@ -206,15 +195,13 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       Velocity uf;
       if (opt.control_on_truth) {
         uf = ctrl.command(truth[i], des, zero_rate, ul);
-      } else if (aware && lag[i + 1] > 0) {
-        State s = est;  // forward through the commands already on their way
-        for (std::size_t m = k; m < k + lag[i + 1]; ++m)
-          s = core::euler_step(s, expected_input(i + 1, m), expected_input(0, m), d, tc);
+      } else if (aware && expected[i + 1].lag() > 0) {
+        const State s = core::forecast(est, k, expected[i + 1], expected[0], d, tc);
         uf = ctrl.command(s, core::input_matrix(s, d), des, zero_rate, ul);
       } else {
         uf = ctrl.command(est, g_est, des, zero_rate, ul);
       }
-      issued[i + 1].push_back(uf);
+      expected[i + 1].issue(uf);
       if (auto at = cmd_link[i + 1].send(t)) cmd_line[i + 1].push(*at, CommandSample{k, uf});
       StepRow& r = rows[k * q + i];
       r.trial = trial;
@@ -229,7 +216,7 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       r.omega_l = ul(1);
       r.desired = des;
       // The filter's time update: with the commands as issued (naive) or as applied.
-      const Velocity pf = aware ? expected_input(i + 1, k) : uf, pl = aware ? expected_input(0, k) : ul;
+      const Velocity pf = expected[i + 1].applied(k), pl = expected[0].applied(k);
       const core::Linearization lin = aware ? dekf[i].predict(g_est, pf, pl) : ekf[i].predict(g_est, pf, pl);
       r.det_j = core::det_jbar_from_rate(r.estimate, lin.rate, pl);
     }

@@ -15,8 +15,10 @@
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 
 #include <chrono>
+#include <condition_variable>
 #include <map>
 #include <mutex>
+#include <thread>
 
 #include "formationPubSubTypes.h"
 
@@ -95,6 +97,9 @@ void Heartbeat::publish(double t, const HealthCounters& c) {
 std::optional<std::string> ParticipantConfig::validate() const {
   if (domain < 0 || domain > 232) return "domain must be in [0, 232] (got " + std::to_string(domain) + ")";
   if (name.empty()) return "participant name must not be empty";
+  if (!(time_scale > 0.0)) return "time scale must be > 0 (got " + std::to_string(time_scale) + ")";
+  for (const auto& f : faults)
+    if (auto e = f.validate()) return "--inject " + f.to_string() + ": " + *e;
   return std::nullopt;
 }
 
@@ -120,7 +125,32 @@ struct Participant::Impl {
   }
 };
 
-Participant::Participant(const ParticipantConfig& config) : impl_(std::make_unique<Impl>()) {
+ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std::string& name) {
+  ParticipantConfig c;
+  c.domain = o.domain;
+  c.name = name;
+  c.profiles_file = o.profiles;
+  c.udp_only = o.udp_only;
+  c.time_scale = o.time_scale;
+  c.fault_seed = o.inject_seed;
+  for (const auto& spec : o.inject) c.faults.push_back(netem::parse_link_fault(spec));
+  return c;
+}
+
+std::pair<std::string, std::uint32_t> link_of(const std::string& topic) {
+  const std::string prefix = "formation/robot";
+  if (topic.rfind(prefix, 0) == 0) {
+    const auto slash = topic.find('/', prefix.size());
+    if (slash != std::string::npos) {
+      const auto robot = static_cast<std::uint32_t>(std::stoul(topic.substr(prefix.size(), slash - prefix.size())));
+      const std::string kind = topic.substr(slash + 1);
+      return {kind == "observations" ? "obs" : kind == "command" ? "cmd" : kind, robot};
+    }
+  }
+  return {topic.substr(topic.rfind('/') + 1), 0};
+}
+
+Participant::Participant(const ParticipantConfig& config) : impl_(std::make_unique<Impl>()), config_(config) {
   if (auto err = config.validate()) throw TransportError(*err);
   auto* factory = dds::DomainParticipantFactory::get_instance();
   if (!config.profiles_file.empty())
@@ -252,6 +282,21 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
   dds::DataReader* reader = nullptr;
   Callback callback;
   std::atomic<std::uint64_t> received{0};
+  std::atomic<std::uint64_t> dropped{0};
+
+  // Injected link fault: samples wait in a delay line, a thread of the reader
+  // hands them to the callback when due (wall clock, in seconds of the epoch).
+  std::optional<netem::LinkModel> fault;
+  double time_scale = 1.0;
+  std::mutex mutex;
+  std::condition_variable due;
+  netem::DelayLine<T> line;
+  bool stopping = false;
+  std::thread delivery;
+
+  static double wall_now() {
+    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  }
 
   void on_data_available(dds::DataReader* r) override {
     T sample;
@@ -259,7 +304,51 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
     while (r->take_next_sample(&sample, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
       ++received;
-      callback(sample);
+      if (!fault) {
+        callback(sample);
+        continue;
+      }
+      // The link model works in simulated time: scale its delay to the wall clock.
+      const double now = wall_now();
+      std::lock_guard<std::mutex> lock(mutex);
+      const auto at = fault->deliver_time(now * time_scale);
+      if (!at) {
+        ++dropped;
+        continue;
+      }
+      line.push(*at / time_scale, sample);
+      due.notify_one();
+    }
+  }
+
+  void stop_delivery() {
+    if (!delivery.joinable()) return;
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      stopping = true;
+    }
+    due.notify_one();
+    delivery.join();
+  }
+
+  void deliver_loop() {
+    std::unique_lock<std::mutex> lock(mutex);
+    while (!stopping) {
+      const auto next = line.next_due();
+      if (!next) {
+        due.wait(lock);
+        continue;
+      }
+      const double wait = *next - wall_now();
+      if (wait > 0) {
+        due.wait_for(lock, std::chrono::duration<double>(wait));
+        continue;
+      }
+      std::vector<T> ready;
+      line.pop_due(wall_now(), [&](T s) { ready.push_back(std::move(s)); });
+      lock.unlock();
+      for (const auto& s : ready) callback(s);
+      lock.lock();
     }
   }
 };
@@ -269,6 +358,12 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
     : impl_(std::make_unique<Impl>()) {
   impl_->p = &participant.impl();
   impl_->callback = std::move(cb);
+  const ParticipantConfig& pc = participant.config();
+  const auto [link, robot] = link_of(topic);
+  if (const netem::LinkFault* f = netem::find_fault(pc.faults, link, robot)) {
+    impl_->fault.emplace(*f, pc.fault_seed * 1000003ULL + std::hash<std::string>{}(topic));
+    impl_->time_scale = pc.time_scale;
+  }
   dds::Topic* t = impl_->p->template topic<T>(topic);
   dds::DataReaderQos qos;
   check(impl_->p->subscriber->get_default_datareader_qos(qos), "get_default_datareader_qos");
@@ -297,16 +392,23 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
   if (impl_->p->subscriber->get_datareader_qos_from_profile(qos_profile_name(kind, false), from_xml) ==
       ReturnCode_t::RETCODE_OK)
     qos = from_xml;
+  if (impl_->fault) impl_->delivery = std::thread([impl = impl_.get()] { impl->deliver_loop(); });
   impl_->reader = impl_->p->subscriber->create_datareader(t, qos, impl_.get());
-  if (!impl_->reader) throw TransportError("create_datareader on " + topic + " failed");
+  if (!impl_->reader) {
+    impl_->stop_delivery();
+    throw TransportError("create_datareader on " + topic + " failed");
+  }
 }
 
 template <class T>
 Reader<T>::~Reader() {
-  if (!impl_ || !impl_->reader) return;
-  impl_->reader->set_listener(nullptr);
-  if (impl_->p->subscriber->delete_datareader(impl_->reader) != ReturnCode_t::RETCODE_OK)
-    std::fprintf(stderr, "transport: delete_datareader failed\n");
+  if (!impl_) return;
+  if (impl_->reader) {
+    impl_->reader->set_listener(nullptr);
+    if (impl_->p->subscriber->delete_datareader(impl_->reader) != ReturnCode_t::RETCODE_OK)
+      std::fprintf(stderr, "transport: delete_datareader failed\n");
+  }
+  impl_->stop_delivery();  // samples still held back by a fault are not delivered
 }
 
 template <class T>
@@ -319,6 +421,11 @@ int Reader<T>::matched() const {
 template <class T>
 std::uint64_t Reader<T>::received() const {
   return impl_->received.load();
+}
+
+template <class T>
+std::uint64_t Reader<T>::injected_drops() const {
+  return impl_->dropped.load();
 }
 
 template <class T>

@@ -26,7 +26,7 @@ BadActorNode::BadActorNode(const BadActorConfig& config)
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       stamp_(kSource),
-      participant_({cfg_.service.domain, "badactor", cfg_.service.profiles, "", cfg_.service.udp_only}),
+      participant_(transport::participant_config(cfg_.service, "badactor")),
       setpoint_(participant_, transport::topics::kSetpoint, transport::QosKind::kState, 16) {
   using transport::QosKind;
   // Every robot's topics, and one robot beyond q (a topic nobody reads).

@@ -37,7 +37,7 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       command_stamp_(kEstimatorSource),
       leader_stamp_(kEstimatorSource),
       estimate_stamp_(kEstimatorSource),
-      participant_({cfg_.service.domain, "estimator", cfg_.service.profiles, "", cfg_.service.udp_only}),
+      participant_(transport::participant_config(cfg_.service, "estimator")),
       leader_writer_(participant_, transport::topics::kLeaderInput, transport::QosKind::kStream, 256),
       estimate_writer_(participant_, transport::topics::kEstimate, transport::QosKind::kStream, 256),
       heartbeat_(participant_, transport::Role::kEstimator, 0),

@@ -36,7 +36,7 @@ struct RecorderNode::Impl {
       : sc_(scenario::load_scenario(cfg.service.scenario)),
         clock_(cfg.service.epoch_ns, cfg.service.time_scale),
         file_(cfg.out, std::ios::binary | std::ios::trunc),
-        participant_({cfg.service.domain, "recorder", cfg.service.profiles, "", cfg.service.udp_only}) {
+        participant_(transport::participant_config(cfg.service, "recorder")) {
     const runtime::ServiceOptions& opt = cfg.service;
     const auto& processes = cfg.processes;
     if (auto e = cfg.validate()) throw std::invalid_argument(*e);

@@ -19,6 +19,6 @@ gtest_discover_tests(unit_tests PROPERTIES LABELS unit)
 
 if(FORMATION_BUILD_DDS)
   add_executable(transport_tests transport_test.cpp)
-  target_link_libraries(transport_tests PRIVATE formation_transport GTest::gtest_main)
+  target_link_libraries(transport_tests PRIVATE formation_transport formation_runtime formation_netem GTest::gtest_main)
   gtest_discover_tests(transport_tests PROPERTIES LABELS unit RUN_SERIAL TRUE)
 endif()

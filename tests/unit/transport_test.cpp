@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <fstream>
 #include <thread>
+#include <vector>
 
 #include "formation/transport/transport.h"
 
@@ -103,6 +104,76 @@ TEST(Transport, AMissingProfilesFileIsNamed) {
   } catch (const TransportError& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/qos.xml"), std::string::npos);
   }
+}
+
+/// Sends n commands on robot 1's command topic, one every period, from one
+/// participant to a reader in another that has `fault` injected; returns the
+/// received samples with their arrival time [ns, CLOCK_REALTIME].
+std::vector<std::pair<msg::VelocityCommand, std::int64_t>> send_through(const std::string& fault, int n,
+                                                                         double period) {
+  ParticipantConfig rc = config();
+  rc.faults.push_back(netem::parse_link_fault(fault));
+  rc.fault_seed = 3;
+  Participant sender(config()), receiver(rc);
+  std::mutex m;
+  std::vector<std::pair<msg::VelocityCommand, std::int64_t>> got;
+  Reader<msg::VelocityCommand> reader(receiver, topics::command(1), QosKind::kStream,
+                                      [&](const msg::VelocityCommand& c) {
+                                        const auto now = runtime::SimClock::wall_ns();
+                                        std::lock_guard<std::mutex> lock(m);
+                                        got.emplace_back(c, now);
+                                      }, 64);
+  Writer<msg::VelocityCommand> writer(sender, topics::command(1), QosKind::kStream, 64);
+  EXPECT_TRUE(eventually([&] { return writer.matched() >= 1 && reader.matched() >= 1; }));
+  Stamper stamp(0);
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < n; ++i) {
+    std::this_thread::sleep_until(start + std::chrono::duration<double>(i * period));
+    msg::VelocityCommand c;
+    c.robot(1);
+    stamp(c.header(), i * period);
+    writer.write(c);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the last ones in flight
+  std::lock_guard<std::mutex> lock(m);
+  return got;
+}
+
+TEST(TransportInjection, AFixedDelayIsMeasuredBackOnTheReceivingSide) {
+  const auto got = send_through("cmd:robot=1:delay=50ms", 200, 0.005);
+  ASSERT_EQ(got.size(), 200u);
+  double sum = 0.0;
+  for (const auto& [c, at] : got) sum += (at - static_cast<std::int64_t>(c.header().stamp_ns())) * 1e-9;
+  EXPECT_NEAR(sum / got.size(), 0.050, 0.001);
+}
+
+TEST(TransportInjection, DropRateWithinBinomialBounds) {
+  const auto got = send_through("cmd:drop=0.2", 1000, 0.001);
+  // Binomial(1000, 0.8) received: sd 12.6; 5 sd either side.
+  EXPECT_NEAR(static_cast<double>(got.size()), 800.0, 5 * 12.6);
+}
+
+TEST(TransportInjection, JitterWithReorderDeliversOutOfOrderAndLosesNothing) {
+  const auto got = send_through("cmd:delay=20ms:jitter=15ms:reorder", 300, 0.002);
+  ASSERT_EQ(got.size(), 300u);
+  int overtaken = 0;
+  for (std::size_t i = 1; i < got.size(); ++i) overtaken += got[i].first.header().seq() < got[i - 1].first.header().seq();
+  EXPECT_GT(overtaken, 10);
+}
+
+TEST(TransportInjection, WithoutReorderTheOrderIsKept) {
+  const auto got = send_through("cmd:delay=20ms:jitter=15ms", 300, 0.002);
+  ASSERT_EQ(got.size(), 300u);
+  for (std::size_t i = 1; i < got.size(); ++i) ASSERT_GT(got[i].first.header().seq(), got[i - 1].first.header().seq());
+}
+
+TEST(TransportInjection, OnlyTheNamedLinkIsAffected) {
+  EXPECT_EQ(link_of(topics::command(3)), (std::pair<std::string, std::uint32_t>{"cmd", 3}));
+  EXPECT_EQ(link_of(topics::observations(0)), (std::pair<std::string, std::uint32_t>{"obs", 0}));
+  EXPECT_EQ(link_of(topics::kEstimate), (std::pair<std::string, std::uint32_t>{"estimate", 0}));
+  const auto got = send_through("cmd:robot=2:delay=200ms", 20, 0.005);  // robot 2's link, not robot 1's
+  ASSERT_EQ(got.size(), 20u);
+  for (const auto& [c, at] : got) EXPECT_LT((at - static_cast<std::int64_t>(c.header().stamp_ns())) * 1e-9, 0.05);
 }
 
 TEST(Transport, ProfileNamesFollowTheKind) {

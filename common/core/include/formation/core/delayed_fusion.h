@@ -67,4 +67,32 @@ class DelayAwareEkf {
   Stats stats_;
 };
 
+/// Steps from issue to action of a command delayed by `delay` [s]: it acts from
+/// the first control step whose start (plus half a period) it has reached.
+std::size_t action_lag(double delay, double tc);
+
+/// The inputs a robot applies when its commands take `lag` control steps to
+/// act (a delayed command link): u(m) = the command issued at m - lag, zero
+/// before the first one has arrived.
+class InputDelay {
+ public:
+  explicit InputDelay(std::size_t lag = 0) : lag_(lag) {}
+  /// Records the command issued at the next step (0, 1, 2, ...).
+  void issue(const Velocity& u);
+  /// The input applied over step m (m >= the steps issued - lag - 1).
+  Velocity applied(std::size_t m) const;
+  std::size_t lag() const { return lag_; }
+
+ private:
+  std::size_t lag_;
+  std::size_t first_ = 0;  ///< step of issued_.front()
+  std::deque<Velocity> issued_;
+};
+
+/// The state forecast from step k to step k + lag: Euler steps of the model
+/// (Sec. III-E) through the inputs already on their way. A command computed
+/// now acts at k + lag; the law is applied to this forecast (a predictor).
+State forecast(const State& s, std::size_t k, const InputDelay& follower, const InputDelay& leader, double d,
+               double tc);
+
 }  // namespace formation::core

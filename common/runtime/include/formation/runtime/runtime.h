@@ -12,6 +12,7 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace formation::runtime {
 
@@ -69,6 +70,9 @@ struct ServiceOptions {
   double time_scale = 1.0;
   bool udp_only = false;      ///< UDPv4 only (separate hosts)
   std::string profiles;       ///< Fast DDS XML profiles file
+  /// Link faults on what this process receives (netem::parse_link_fault specs).
+  std::vector<std::string> inject;
+  std::uint64_t inject_seed = 1;
 
   void add_to(CLI::App& app);
   std::optional<std::string> validate() const;

@@ -17,6 +17,8 @@
 #include <vector>
 
 #include "formation.h"
+#include "formation/netem/netem.h"
+#include "formation/runtime/runtime.h"
 
 namespace formation::transport {
 
@@ -61,9 +63,23 @@ struct ParticipantConfig {
   std::string participant_profile;
   /// Only UDPv4 (no shared memory): models separate hosts on one machine.
   bool udp_only = false;
+  /// Link faults applied to what this participant's readers receive (the
+  /// sample is held back or dropped; its stamps are untouched). A reader's link
+  /// is its topic: formation/robot<j>/<pose|observations|command> is link
+  /// pose|obs|cmd of robot j; the others are named after the topic.
+  std::vector<netem::LinkFault> faults;
+  double time_scale = 1.0;     ///< simulated seconds per wall second (fault delays are simulated)
+  std::uint64_t fault_seed = 1;
 
   std::optional<std::string> validate() const;
 };
+
+/// The participant configuration of a service: its options (domain, profiles,
+/// transport, link faults, time scale) and its name.
+ParticipantConfig participant_config(const runtime::ServiceOptions& options, const std::string& name);
+
+/// The (link, robot) a topic is for fault injection: formation/robot3/command -> (cmd, 3).
+std::pair<std::string, std::uint32_t> link_of(const std::string& topic);
 
 class Participant {
  public:
@@ -74,9 +90,11 @@ class Participant {
 
   struct Impl;
   Impl& impl() { return *impl_; }
+  const ParticipantConfig& config() const { return config_; }
 
  private:
   std::unique_ptr<Impl> impl_;
+  ParticipantConfig config_;
 };
 
 /// Writer of message type T on one topic.
@@ -117,7 +135,10 @@ class Reader {
   Reader& operator=(const Reader&) = delete;
 
   int matched() const;
+  /// Samples taken from DDS (before any injected fault).
   std::uint64_t received() const;
+  /// Samples an injected fault dropped.
+  std::uint64_t injected_drops() const;
   QosInfo qos() const;
 
   struct Impl;
