@@ -13,6 +13,7 @@ std::optional<std::string> EstimatorConfig::validate() const {
   if (auto e = service.validate()) return e;
   if (!(frame_wait > 0.0 && frame_wait < 1.0))
     return "--frame-wait must be in (0, 1) control periods (got " + std::to_string(frame_wait) + ")";
+  if (history < 1 || history > 100000) return "--history must be in [1, 100000] steps (got " + std::to_string(history) + ")";
   if (!(observable_threshold >= 0.0))
     return "--observable-threshold must be >= 0 (got " + std::to_string(observable_threshold) + ")";
   return std::nullopt;
@@ -58,6 +59,17 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   for (const auto& f : sc_.followers) {
     filters_.emplace_back(sc_.ekf_params(), f.initial_estimate, sc_.p0());
     desired_.push_back(f.desired);
+    if (cfg_.delay_aware) aware_.emplace_back(filters_.back(), cfg_.history);
+  }
+  halves_.resize(sc_.follower_count());
+  last_fused_.assign(sc_.follower_count(), {-1e300, -1e300});
+  const auto& faults = participant_.config().faults;
+  for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
+    // A camera whose frames are delayed on purpose is not waited for.
+    wait_for_camera_.push_back(netem::find_fault(faults, "obs", j) == nullptr);
+    const netem::LinkFault* cmd = netem::find_fault(faults, "cmd", j);
+    const double nominal = cmd ? cmd->delay + (cmd->dist == netem::Jitter::kExponential ? cmd->jitter : 0.0) : 0.0;
+    expected_inputs_.emplace_back(cfg_.delay_aware ? core::action_lag(nominal, sc_.tc) : 0);
   }
 }
 
@@ -77,8 +89,21 @@ void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t to
     }
     fr[a.target()] = a.angle();
   }
+  if (cfg_.delay_aware && std::isfinite(o.capture_time()) && std::abs(o.capture_time() - clock_.now()) <= 100 * sc_.tc + 1.0) {
+    // Keep each step's halves until both are in, whatever their order of arrival.
+    const auto step = static_cast<std::size_t>(std::max(0L, std::lround(o.capture_time() / sc_.tc)));
+    if (o.robot() == 0) {
+      for (std::size_t i = 0; i < halves_.size(); ++i) {
+        auto xi = fr.find(core::body_id(static_cast<int>(i + 1))), psi = fr.find(core::marker_id(static_cast<int>(i + 1)));
+        if (xi != fr.end() && psi != fr.end()) halves_[i][step].leader = std::make_pair(psi->second, xi->second);
+      }
+    } else {
+      auto eta = fr.find(core::body_id(0));
+      if (eta != fr.end()) halves_[o.robot() - 1][step].eta = eta->second;
+    }
+  }
   if (frames_.offer(o.robot(), std::move(fr), o.capture_time(), clock_.now()) != runtime::Offer::kAccepted) {
-    ++counters_.rejected;  // stale, duplicate, or an implausible capture time
+    if (!cfg_.delay_aware) ++counters_.rejected;  // stale, duplicate, or an implausible capture time
     return;
   }
   frame_arrived_.notify_one();
@@ -105,16 +130,39 @@ void EstimatorNode::on_setpoint(const msg::FormationSetpoint& s) {
   desired_[s.follower() - 1] = core::Setpoint(s.rho(), core::wrap_angle(s.psi()));
 }
 
-EstimatorNode::CycleInputs EstimatorNode::inputs(std::size_t robot, double t) const {
+EstimatorNode::CycleInputs EstimatorNode::inputs(std::size_t robot, double t) {
   const double tol = 0.5 * sc_.tc;
   CycleInputs in;
-  const Frame* leader = frames_.at(0, t, tol);
-  const Frame* follower = frames_.at(static_cast<std::uint32_t>(robot), t, tol);
-  if (leader && follower) {
-    auto xi = leader->find(core::body_id(static_cast<int>(robot))), psi = leader->find(core::marker_id(static_cast<int>(robot)));
-    auto eta = follower->find(core::body_id(0));
-    if (xi != leader->end() && psi != leader->end() && eta != follower->end())
-      in.y = core::Output(psi->second, core::wrap_angle(-xi->second + eta->second + core::kPi));
+  if (cfg_.delay_aware) {
+    auto& h = halves_[robot - 1];
+    const auto k = static_cast<std::size_t>(std::lround(t / sc_.tc));
+    for (auto it = h.begin(); it != h.end();) {
+      if (it->first > k) break;  // not the filter's yet
+      if (it->second.leader && it->second.eta) {
+        const auto& [psi, xi] = *it->second.leader;
+        in.late.emplace_back(it->first, core::Output(psi, core::wrap_angle(-xi + *it->second.eta + core::kPi)));
+        it = h.erase(it);
+      } else if (it->first + cfg_.history < k) {
+        it = h.erase(it);  // the other half never came in time
+      } else {
+        ++it;
+      }
+    }
+  } else {
+    // The paper's rule: the newest leader frame and the newest eta, taken as
+    // current, once both have come since this follower's last fusion.
+    const auto* leader = frames_.find(0);
+    const auto* follower = frames_.find(static_cast<std::uint32_t>(robot));
+    auto& used = last_fused_[robot - 1];
+    if (leader && follower && leader->time > used.first && follower->time > used.second) {
+      auto xi = leader->value.find(core::body_id(static_cast<int>(robot)));
+      auto psi = leader->value.find(core::marker_id(static_cast<int>(robot)));
+      auto eta = follower->value.find(core::body_id(0));
+      if (xi != leader->value.end() && psi != leader->value.end() && eta != follower->value.end()) {
+        in.y = core::Output(psi->second, core::wrap_angle(-xi->second + eta->second + core::kPi));
+        used = {leader->time, follower->time};
+      }
+    }
   }
   const core::Pose* pl = poses_.at(0, t, tol);
   const core::Pose* pf = poses_.at(static_cast<std::uint32_t>(robot), t, tol);
@@ -147,20 +195,45 @@ void EstimatorNode::cycle(std::size_t k) {
   {
     std::unique_lock<std::mutex> lock(mutex_);
     const bool complete = clock_.wait_until(frame_arrived_, lock, t + cfg_.frame_wait * tc, [&] {
-      return frames_.all_since(0, static_cast<std::uint32_t>(q), t - 0.25 * tc);
+      for (std::uint32_t j = 0; j <= q; ++j) {
+        const auto* e = frames_.find(j);
+        if (wait_for_camera_[j] && (!e || e->time < t - 0.25 * tc)) return false;
+      }
+      return true;
     });
     counters_.missed_deadlines += !complete;
     for (std::size_t i = 0; i < q; ++i) in[i] = inputs(i + 1, t);
     desired = desired_;
   }
+  expected_inputs_[0].issue(ul);
   for (std::size_t i = 0; i < q; ++i) {
     const std::size_t robot = i + 1;
-    core::FollowerEkf& f = filters_[i];
-    const bool measured = in[i].y && f.update(*in[i].y).status == core::UpdateStatus::kApplied;
-    const core::State est = f.state();
-    const Eigen::Matrix3d p = f.covariance();
+    bool measured = false;
+    if (cfg_.delay_aware) {
+      for (const auto& [step, y] : in[i].late) {
+        const auto r = aware_[i].fuse(step, y);
+        measured |= r == core::DelayAwareEkf::Fusion::kFused;
+        if (r == core::DelayAwareEkf::Fusion::kTooOld) {
+          ++too_old_;
+          std::lock_guard<std::mutex> lock(mutex_);
+          ++counters_.rejected;  // older than the history reaches
+        }
+      }
+    } else {
+      measured = in[i].y && filters_[i].update(*in[i].y).status == core::UpdateStatus::kApplied;
+    }
+    const core::State est = cfg_.delay_aware ? aware_[i].state() : filters_[i].state();
+    const Eigen::Matrix3d p = cfg_.delay_aware ? aware_[i].covariance() : filters_[i].covariance();
     const core::InputMatrix g = core::input_matrix(est, d);
-    const core::Velocity uf = ctrl_.command(est, g, desired[i], core::Setpoint::Zero(), ul);
+    core::Velocity uf;
+    if (expected_inputs_[robot].lag() > 0) {
+      // The command acts lag steps from now: apply the law to the state forecast for then.
+      const core::State s = core::forecast(est, k, expected_inputs_[robot], expected_inputs_[0], d, tc);
+      uf = ctrl_.command(s, core::input_matrix(s, d), desired[i], core::Setpoint::Zero(), ul);
+    } else {
+      uf = ctrl_.command(est, g, desired[i], core::Setpoint::Zero(), ul);
+    }
+    expected_inputs_[robot].issue(uf);
     publish_command(robot, uf, t);
     msg::FollowerEstimate e;
     e.follower(static_cast<std::uint32_t>(robot));
@@ -171,8 +244,10 @@ void EstimatorNode::cycle(std::size_t k) {
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) e.covariance()[3 * r + c] = p(r, c);
     e.eoj_sigma_min(core::observability(est, uf, ul, d).sigma_min);
-    // The prediction to t + Tc under the inputs just sent gives psi_dot for det(Jbar).
-    e.det_j(core::det_jbar_from_rate(est, f.predict(g, uf, ul).rate, ul));
+    // The prediction to t + Tc under the inputs applied over this period gives psi_dot for det(Jbar).
+    const core::Velocity pf = expected_inputs_[robot].applied(k), pl = expected_inputs_[0].applied(k);
+    const core::Linearization lin = cfg_.delay_aware ? aware_[i].predict(g, pf, pl) : filters_[i].predict(g, pf, pl);
+    e.det_j(core::det_jbar_from_rate(est, lin.rate, pl));
     e.observable(std::abs(e.det_j()) > cfg_.observable_threshold);
     e.measured(measured);
     e.nees_valid(in[i].truth.has_value());
@@ -221,7 +296,7 @@ int EstimatorNode::run() {
   for (const auto& r : obs_readers_) frames += r->received();
   std::cout << "estimator: " << estimate_writer_.written() << " estimates, " << commands_written()
             << " commands, " << frames << " observation frames, rejected " << c.rejected
-            << ", missed deadlines " << c.missed_deadlines << "\n";
+            << ", missed deadlines " << c.missed_deadlines << ", frames older than the history " << too_old_ << "\n";
   return 0;
 }
 

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "formation/core/controller.h"
+#include "formation/core/delayed_fusion.h"
 #include "formation/core/ekf.h"
 #include "formation/runtime/runtime.h"
 #include "formation/runtime/stamped_board.h"
@@ -29,6 +30,11 @@ struct EstimatorConfig {
   double frame_wait = 0.6;
   /// |det(Jbar)| above which a follower's range is flagged observable.
   double observable_threshold = 0.05;
+  /// Fuse late frames at the step they were taken (core::DelayAwareEkf) and
+  /// predict/command for the command links' nominal delay (taken from the
+  /// --inject faults on cmd); false: the paper's fuse-on-arrival.
+  bool delay_aware = false;
+  std::size_t history = 100;  ///< delay-aware: steps back a frame may be fused
 
   std::optional<std::string> validate() const;
 };
@@ -44,15 +50,21 @@ class EstimatorNode {
 
   /// One follower's inputs of a cycle, copied out under the lock.
   struct CycleInputs {
-    std::optional<core::Output> y;      ///< (psi, beta), when both frames are fresh
+    std::optional<core::Output> y;      ///< (psi, beta), when both frames are fresh (naive)
+    std::vector<std::pair<std::size_t, core::Output>> late;  ///< (step taken, y) to fuse (delay-aware)
     std::optional<core::State> truth;   ///< from the true poses, when known
+  };
+  /// Delay-aware: the halves of one step's measurement of one follower.
+  struct Halves {
+    std::optional<std::pair<double, double>> leader;  ///< (psi, xi)
+    std::optional<double> eta;
   };
 
   /// Samples from robot topic_robot's topic; anything else in them is refused.
   void on_observations(const msg::Observations& o, std::uint32_t topic_robot);
   void on_pose(const msg::RobotPose& p, std::uint32_t topic_robot);
   void on_setpoint(const msg::FormationSetpoint& s);
-  CycleInputs inputs(std::size_t robot, double t) const;
+  CycleInputs inputs(std::size_t robot, double t);  // takes the complete halves (delay-aware)
   void publish_command(std::size_t robot, const core::Velocity& u, double t);
   void cycle(std::size_t k);
   std::uint64_t commands_written() const;
@@ -62,6 +74,13 @@ class EstimatorNode {
   runtime::SimClock clock_;
   core::FormationController ctrl_;
   std::vector<core::FollowerEkf> filters_;
+  std::vector<core::DelayAwareEkf> aware_;         ///< delay-aware mode: one per follower
+  std::vector<core::InputDelay> expected_inputs_;  ///< per robot: as the filter expects them applied
+  std::vector<std::map<std::size_t, Halves>> halves_;  ///< per follower, by step (guarded by mutex_)
+  std::vector<bool> wait_for_camera_;              ///< cameras expected on time (no injected obs delay)
+  std::uint64_t too_old_ = 0;
+  /// Naive: capture times of the (leader, follower) frames last fused, per follower.
+  std::vector<std::pair<double, double>> last_fused_;
   std::vector<core::Setpoint> desired_;  ///< guarded by mutex_ (setpoints arrive at run time)
   mutable std::mutex mutex_;
   std::condition_variable frame_arrived_;

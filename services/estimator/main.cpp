@@ -10,7 +10,13 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--observable-threshold", cfg.observable_threshold, "|det Jbar| flagged observable above this")
       ->capture_default_str();
+  std::string estimator = "naive";
+  app.add_option("--estimator", estimator, "naive (the paper's: fuse on arrival) | delay-aware")
+      ->check(CLI::IsMember({"naive", "delay-aware"}))
+      ->capture_default_str();
+  app.add_option("--history", cfg.history, "Delay-aware: steps back a frame may be fused")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  cfg.delay_aware = estimator == "delay-aware";
   return formation::runtime::run_service("formation_estimator", cfg.service, [&] {
     formation::EstimatorNode node(cfg);
     return node.run();

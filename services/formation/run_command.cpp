@@ -26,6 +26,7 @@
 
 #include "commands.h"
 #include "formation/core/model.h"
+#include "formation/netem/netem.h"
 #include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/sim/run_data.h"
@@ -231,7 +232,9 @@ Command add_run_command(CLI::App& app) {
     double time_scale = 1.0, startup = 0.0;
     int domain = 0;
     bool udp_only = false;
-    std::vector<std::string> extra;
+    std::vector<std::string> extra, inject;
+    std::string estimator = "naive";
+    std::uint64_t inject_seed = 1;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("scenario", a->scenario, "Scenario file (.pbtxt)")->required();
@@ -245,6 +248,13 @@ Command add_run_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--udp-only", a->udp_only, "UDPv4 only, no shared memory (models separate hosts)");
   cmd->add_option("--profiles", a->profiles, "Fast DDS XML profiles file");
+  cmd->add_option("--inject", a->inject,
+                  "Link fault on the robots' links, LINK[:robot=N|follower=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
+                  "[:reorder], applied where the link is received (the recorder sees the links as they are)");
+  cmd->add_option("--inject-seed", a->inject_seed, "Seed of the link faults")->capture_default_str();
+  cmd->add_option("--estimator", a->estimator, "naive (the paper's: fuse on arrival) | delay-aware")
+      ->check(CLI::IsMember({"naive", "delay-aware"}))
+      ->capture_default_str();
   cmd->add_option("--extra", a->extra,
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
                   "--scenario, --domain, --epoch-ns, --time-scale), e.g. \"formation_badactor --rate 200\"");
@@ -253,7 +263,8 @@ Command add_run_command(CLI::App& app) {
       throw std::invalid_argument("--time-scale must be in (0, 1000] (got " + std::to_string(a->time_scale) + ")");
     if (a->vision != "geometric" && a->vision != "render")
       throw std::invalid_argument("--vision must be geometric or render (got " + a->vision + ")");
-    const scenario::Scenario sc = scenario::load_scenario(a->scenario);  // before any process starts
+    for (const auto& spec : a->inject) netem::parse_link_fault(spec);  // named errors before any process starts
+    const scenario::Scenario sc = scenario::load_scenario(a->scenario);
     const std::size_t q = sc.follower_count();
     std::filesystem::create_directories(a->out + "/logs");
     const std::string bin = executable_dir();
@@ -264,6 +275,9 @@ Command add_run_command(CLI::App& app) {
                                        std::to_string(a->time_scale)};
     if (a->udp_only) common.push_back("--udp-only");
     if (!a->profiles.empty()) common.insert(common.end(), {"--profiles", a->profiles});
+    std::vector<std::string> faults;
+    for (const auto& spec : a->inject) faults.insert(faults.end(), {"--inject", spec});
+    if (!a->inject.empty()) faults.insert(faults.end(), {"--inject-seed", std::to_string(a->inject_seed)});
     std::vector<Process> ps;
     auto add = [&](const std::string& name, const std::string& exe, std::vector<std::string> extra) {
       Process p;
@@ -273,11 +287,16 @@ Command add_run_command(CLI::App& app) {
       p.argv.insert(p.argv.end(), extra.begin(), extra.end());
       ps.push_back(p);
     };
-    add("estimator", "formation_estimator", {});
+    auto with_faults = [&](std::vector<std::string> v) {
+      v.insert(v.end(), faults.begin(), faults.end());
+      return v;
+    };
+    add("estimator", "formation_estimator", with_faults({"--estimator", a->estimator}));
     for (std::size_t j = 0; j <= q; ++j) {
-      add("vision" + std::to_string(j), "formation_vision", {"--robot", std::to_string(j), "--source", a->vision});
+      add("vision" + std::to_string(j), "formation_vision",
+          with_faults({"--robot", std::to_string(j), "--source", a->vision}));
       add("executor" + std::to_string(j), "formation_executor",
-          {"--robot", std::to_string(j), "--actuation", a->actuation});
+          with_faults({"--robot", std::to_string(j), "--actuation", a->actuation}));
     }
     for (std::size_t i = 0; i < a->extra.size(); ++i) {
       std::istringstream words(a->extra[i]);
@@ -336,6 +355,8 @@ Command add_run_command(CLI::App& app) {
     extra["time_scale"] = a->time_scale;
     extra["processes"] = ps.size();
     extra["actuation"] = a->actuation;
+    extra["estimator"] = a->estimator;
+    extra["inject"] = a->inject;
     extra["latency_to_recorder"] = r.latency;
     extra["hops"] = r.hops;
     extra["samples"] = r.counts;

@@ -16,3 +16,8 @@ formation_distributed_test(wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 
 # process refuses and counts them, the formation converges as without it.
 formation_distributed_test(bad_input 33 paper_simulation.pbtxt 4 --expect-rejections
                            -- --extra "formation_badactor --rate 300")
+# 100 ms on every eta link: fuse-on-arrival against delay-aware estimation.
+add_test(NAME integration.inject_eta_delay
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inject_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 34
+          ${CMAKE_BINARY_DIR}/test-out/inject_eta_delay)
+set_tests_properties(integration.inject_eta_delay PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
