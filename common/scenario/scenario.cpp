@@ -1,5 +1,7 @@
 #include "formation/scenario/scenario.h"
 
+#include "formation/netem/netem.h"
+
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 
@@ -239,6 +241,15 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   s.beta_noise_var = m.noise().has_beta_var() ? m.noise().beta_var() : s.r_diag(1);
   if (!std::isfinite(s.psi_noise_var) || s.psi_noise_var < 0) c.fail("noise.psi_var", "must be >= 0");
   if (!std::isfinite(s.beta_noise_var) || s.beta_noise_var < 0) c.fail("noise.beta_var", "must be >= 0");
+
+  for (int i = 0; i < m.inject_size(); ++i) {
+    try {
+      netem::parse_link_fault(m.inject(i));
+    } catch (const std::invalid_argument& e) {
+      c.fail("inject[" + std::to_string(i) + "]", std::string("is not a link fault: ") + e.what());
+    }
+    s.inject.push_back(m.inject(i));
+  }
 
   const auto& v = m.vision();
   CameraSpec lc;

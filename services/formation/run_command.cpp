@@ -265,6 +265,7 @@ Command add_run_command(CLI::App& app) {
       throw std::invalid_argument("--vision must be geometric or render (got " + a->vision + ")");
     for (const auto& spec : a->inject) netem::parse_link_fault(spec);  // named errors before any process starts
     const scenario::Scenario sc = scenario::load_scenario(a->scenario);
+    a->inject.insert(a->inject.begin(), sc.inject.begin(), sc.inject.end());  // the scenario's first
     const std::size_t q = sc.follower_count();
     std::filesystem::create_directories(a->out + "/logs");
     const std::string bin = executable_dir();

@@ -36,11 +36,13 @@ Command add_sim_command(CLI::App& app) {
   cmd->add_option("--history", args->options.history_steps, "Delay-aware: steps back a measurement may be fused")
       ->capture_default_str();
   return {cmd, [args]() {
-    for (const auto& spec : args->inject) args->options.faults.push_back(netem::parse_link_fault(spec));
+    const scenario::Scenario sc = scenario::load_scenario(args->scenario);
+    std::vector<std::string> inject = sc.inject;  // the scenario's faults, then the command line's
+    inject.insert(inject.end(), args->inject.begin(), args->inject.end());
+    for (const auto& spec : inject) args->options.faults.push_back(netem::parse_link_fault(spec));
     args->options.estimator =
         args->estimator == "naive" ? sim::EstimatorKind::kNaive : sim::EstimatorKind::kDelayAware;
     if (auto err = args->options.validate()) throw std::invalid_argument(*err);
-    const scenario::Scenario sc = scenario::load_scenario(args->scenario);
     std::filesystem::create_directories(args->out);
     std::cout << "scenario " << sc.name << ": " << sc.follower_count() << " follower(s), "
               << sc.duration << " s at Tc = " << sc.tc << " s\n";
@@ -49,11 +51,11 @@ Command add_sim_command(CLI::App& app) {
     const std::string dir = args->out;
     sim::write_states_csv(dir + "/states.csv", res.rows);
     nlohmann::json extra = {{"mode", "sim"}, {"seed", args->options.seed}, {"estimator", args->estimator}};
-    extra["inject"] = args->inject;
+    extra["inject"] = inject;
     extra["links"] = {{"sent", res.links.sent}, {"dropped", res.links.dropped}, {"too_old", res.links.too_old},
                       {"late_fused", res.links.late_fused}};
     sim::write_summary_json(dir + "/summary.json", res.summary, sc.name, sc.tc, extra.dump());
-    if (!args->inject.empty())
+    if (!inject.empty())
       std::cout << "links: " << res.links.sent << " samples sent, " << res.links.dropped << " dropped, "
                 << res.links.late_fused << " fused late, " << res.links.too_old << " too old\n";
     std::cout << "wrote " << dir << "/states.csv, " << dir << "/summary.json\n";

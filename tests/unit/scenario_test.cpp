@@ -103,5 +103,13 @@ TEST(Scenario, MissingFileIsReported) {
   EXPECT_THROW(scenario::load_scenario("/nonexistent.pbtxt"), ScenarioError);
 }
 
+TEST(Scenario, LinkFaultsAreCheckedAtLoad) {
+  const auto s = scenario::parse_scenario(std::string(kMinimal) + "inject: \"eta:delay=80ms\"", "t.pbtxt");
+  ASSERT_EQ(s.inject.size(), 1u);
+  EXPECT_EQ(s.inject[0], "eta:delay=80ms");
+  EXPECT_NE(error_of(std::string(kMinimal) + "inject: \"eta:delay=-1ms\"").find("t.pbtxt: inject[0] is not a link fault"),
+            std::string::npos);
+}
+
 }  // namespace
 }  // namespace formation

@@ -79,6 +79,7 @@ struct Scenario {
   double psi_noise_var = 1e-4;   ///< synthetic measurement noise [rad^2]
   double beta_noise_var = 1e-4;
   VisionSpec vision;
+  std::vector<std::string> inject;  ///< link fault specs (netem::parse_link_fault), checked at load
 
   std::size_t follower_count() const { return followers.size(); }
   /// Number of control periods: round(duration / tc).
