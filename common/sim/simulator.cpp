@@ -30,8 +30,16 @@ namespace {
 /// One link instance (a fault applied to one robot's stream), or a perfect link.
 struct Link {
   std::optional<netem::LinkModel> model;
-  /// Delivery time of a sample sent at t, or nothing if lost.
-  std::optional<double> send(double t) { return model ? model->deliver_time(t) : std::optional<double>(t); }
+  /// Sends a sample at t: a perfect link hands it over at once, a faulty one
+  /// puts it in flight on `line` (or loses it).
+  template <class T, class F>
+  void send(double t, const T& sample, netem::DelayLine<T>& line, F&& handle) {
+    if (!model) {
+      handle(sample);
+    } else if (const auto at = model->deliver_time(t)) {
+      line.push(*at, sample);
+    }
+  }
   /// The delay the delay-aware estimator assumes for this link [s].
   double nominal_delay() const {
     if (!model) return 0.0;
@@ -143,25 +151,24 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       frame.psi[i] = truth[i](1) + psi_std * normal(rng);
       frame.xi[i] = core::view_angle(leader, {fp[i].x, fp[i].y}) + half_beta_std * normal(rng);
       const double eta = core::view_angle(fp[i], {leader.x, leader.y}) + half_beta_std * normal(rng);
-      if (auto at = eta_link[i + 1].send(t)) eta_line[i + 1].push(*at, EtaSample{k, eta});
+      auto on_eta = [&in = inbox[i], aware](const EtaSample& e) {
+        in.eta = e.eta;
+        in.new_eta = true;
+        if (aware) in.parts[e.step].second = e.eta;
+      };
+      eta_link[i + 1].send(t, EtaSample{k, eta}, eta_line[i + 1], on_eta);
+      eta_line[i + 1].pop_due(due, on_eta);  // what has reached the leader by this cycle
     }
-    if (auto at = leader_link.send(t)) leader_line.push(*at, frame);
-    // What has reached the leader by this cycle.
-    leader_line.pop_due(due, [&](LeaderFrame f) {
+    auto on_frame = [&](const LeaderFrame& f) {
       for (std::size_t i = 0; i < q; ++i) {
         const std::pair<double, double> pe{f.psi[i], f.xi[i]};
         inbox[i].leader = pe;
         inbox[i].new_leader = true;
         if (aware) inbox[i].parts[f.step].first = pe;
       }
-    });
-    for (std::size_t i = 0; i < q; ++i) {
-      eta_line[i + 1].pop_due(due, [&](EtaSample e) {
-        inbox[i].eta = e.eta;
-        inbox[i].new_eta = true;
-        if (aware) inbox[i].parts[e.step].second = e.eta;
-      });
-    }
+    };
+    leader_link.send(t, frame, leader_line, on_frame);
+    leader_line.pop_due(due, on_frame);
     for (std::size_t i = 0; i < q; ++i) {
       Inbox& in = inbox[i];
       auto y_of = [](const std::pair<double, double>& pe, double eta) {
@@ -186,8 +193,17 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       }
     }
     // Commands: the law on the estimate (delay-aware: on the state predicted for when it acts).
-    expected[0].issue(ul);
-    if (auto at = cmd_link[0].send(t)) cmd_line[0].push(*at, CommandSample{k, ul});
+    // Each robot applies the newest command that has reached it (zero-order hold).
+    auto on_command = [&](std::size_t r) {
+      return [&, r](const CommandSample& c) {
+        if (static_cast<long>(c.step) > applied_step[r]) {
+          applied[r] = c.u;
+          applied_step[r] = static_cast<long>(c.step);
+        }
+      };
+    };
+    if (aware) expected[0].issue(ul);
+    cmd_link[0].send(t, CommandSample{k, ul}, cmd_line[0], on_command(0));
     for (std::size_t i = 0; i < q; ++i) {
       const State& est = state_of(i);
       const core::Setpoint& des = sc.followers[i].desired;
@@ -201,8 +217,8 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       } else {
         uf = ctrl.command(est, g_est, des, zero_rate, ul);
       }
-      expected[i + 1].issue(uf);
-      if (auto at = cmd_link[i + 1].send(t)) cmd_line[i + 1].push(*at, CommandSample{k, uf});
+      if (aware) expected[i + 1].issue(uf);
+      cmd_link[i + 1].send(t, CommandSample{k, uf}, cmd_line[i + 1], on_command(i + 1));
       StepRow& r = rows[k * q + i];
       r.trial = trial;
       r.step = k;
@@ -216,19 +232,11 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       r.omega_l = ul(1);
       r.desired = des;
       // The filter's time update: with the commands as issued (naive) or as applied.
-      const Velocity pf = expected[i + 1].applied(k), pl = expected[0].applied(k);
+      const Velocity pf = aware ? expected[i + 1].applied(k) : uf, pl = aware ? expected[0].applied(k) : ul;
       const core::Linearization lin = aware ? dekf[i].predict(g_est, pf, pl) : ekf[i].predict(g_est, pf, pl);
       r.det_j = core::det_jbar_from_rate(r.estimate, lin.rate, pl);
     }
-    // Each robot applies the newest command that has reached it (zero-order hold).
-    for (std::size_t r = 0; r <= q; ++r) {
-      cmd_line[r].pop_due(due, [&](CommandSample c) {
-        if (static_cast<long>(c.step) > applied_step[r]) {
-          applied[r] = c.u;
-          applied_step[r] = static_cast<long>(c.step);
-        }
-      });
-    }
+    for (std::size_t r = 0; r <= q; ++r) cmd_line[r].pop_due(due, on_command(r));
     for (std::size_t i = 0; i < q; ++i) fp[i] = core::unicycle_step(fp[i], applied[i + 1], tc);
     leader = core::unicycle_step(leader, applied[0], tc);
   }
