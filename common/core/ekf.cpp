@@ -62,6 +62,10 @@ UpdateResult FollowerEkf::update(const Output& y, const Eigen::Matrix2d& r) {
   s_inv /= det;
   const Eigen::Matrix<double, 3, 2> k = p_.rightCols<2>() * s_inv;
   res.nis = res.innovation.dot(s_inv * res.innovation);
+  if (params_.gate_nis > 0.0 && !(res.nis <= params_.gate_nis)) {
+    res.status = UpdateStatus::kGated;
+    return res;
+  }
   s_ += k * res.innovation;
   normalize();
   // Joseph form (I - K C) P (I - K C)' + K R K': stays symmetric positive definite.
@@ -70,6 +74,14 @@ UpdateResult FollowerEkf::update(const Output& y, const Eigen::Matrix2d& r) {
   p_ = ikc * p_ * ikc.transpose() + k * r * k.transpose();
   p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
   return res;
+}
+
+bool FollowerEkf::covariance_ok() const {
+  if (!p_.allFinite()) return false;
+  const double scale = p_.cwiseAbs().maxCoeff();
+  if ((p_ - p_.transpose()).cwiseAbs().maxCoeff() > 1e-9 * scale) return false;
+  const double m1 = p_(0, 0), m2 = p_(0, 0) * p_(1, 1) - p_(0, 1) * p_(1, 0);
+  return m1 > 0.0 && m2 > 0.0 && p_.determinant() > 0.0;
 }
 
 JointEkf::JointEkf(double d, double tc, Eigen::VectorXd s0, Eigen::MatrixXd p0,

@@ -46,7 +46,9 @@ bool SimClock::poll_until(double t, const std::function<bool()>& ready) const {
 
 void await_discovery(const char* node, const SimClock& clock, const std::function<bool()>& ready) {
   const std::int64_t start = SimClock::wall_ns();
-  const bool ok = clock.poll_until(0.0, ready);
+  // Before the run: until its start. A restart mid-run: up to 3 s of wall time.
+  const double until = std::max(0.0, clock.now() + 3.0 * clock.scale());
+  const bool ok = clock.poll_until(clock.now() < 0.0 ? 0.0 : until, ready);
   const double waited = (SimClock::wall_ns() - start) * 1e-9;
   if (ok)
     std::cout << node << ": discovery complete in " << waited << " s\n";

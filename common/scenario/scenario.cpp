@@ -242,6 +242,13 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   if (!std::isfinite(s.psi_noise_var) || s.psi_noise_var < 0) c.fail("noise.psi_var", "must be >= 0");
   if (!std::isfinite(s.beta_noise_var) || s.beta_noise_var < 0) c.fail("noise.beta_var", "must be >= 0");
 
+  s.gate_nis = e.has_gate_nis() ? e.gate_nis() : 0.0;
+  if (!(s.gate_nis >= 0.0) || !std::isfinite(s.gate_nis)) c.fail("estimator.gate_nis", "must be >= 0 (got " + Checker::num(s.gate_nis) + ")");
+  const auto& lim = m.limits();
+  if (lim.has_v_max()) s.v_max = c.positive("limits.v_max", true, lim.v_max());
+  if (lim.has_omega_max()) s.omega_max = c.positive("limits.omega_max", true, lim.omega_max());
+  s.command_timeout = c.positive_or("limits.command_timeout", lim.has_command_timeout(), lim.command_timeout(), 3 * s.tc);
+  s.lost_timeout = c.positive_or("limits.lost_timeout", lim.has_lost_timeout(), lim.lost_timeout(), 10 * s.tc);
   for (int i = 0; i < m.inject_size(); ++i) {
     try {
       netem::parse_link_fault(m.inject(i));
@@ -292,6 +299,7 @@ core::EkfParams Scenario::ekf_params() const {
   p.tc = tc;
   p.q = q_diag.asDiagonal();
   p.r = r_diag.asDiagonal();
+  p.gate_nis = gate_nis;
   return p;
 }
 

@@ -91,6 +91,7 @@ void Heartbeat::publish(double t, const HealthCounters& c) {
   h.received(c.received);
   h.rejected(c.rejected);
   h.missed_deadlines(c.missed_deadlines);
+  h.safety_events(c.safety_events);
   writer_->write(h);
 }
 
@@ -161,13 +162,16 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     dds::DomainParticipantQos qos;
     check(factory->get_default_participant_qos(qos), "get_default_participant_qos");
     qos.name(config.name);
-    // A burst of announcements at start-up and then one a second: a process
-    // that starts while the others are busy still finds them within a second
-    // (the default, one every 3 s after 5, left some runs without a peer at start).
+    // A burst of announcements at start-up and then four a second: a process
+    // that starts while the others are busy, or is restarted after a crash,
+    // finds its peers within a fraction of a second (the default, one every
+    // 3 s after 5, left some runs without a peer at start and made a restarted
+    // camera wait seconds). A crashed participant is dropped after 5 s.
     auto& discovery = qos.wire_protocol().builtin.discovery_config;
     discovery.initial_announcements.count = 20;
     discovery.initial_announcements.period = eprosima::fastrtps::Duration_t(0, 50000000);
-    discovery.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(1, 0);
+    discovery.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(0, 250000000);
+    discovery.leaseDuration = eprosima::fastrtps::Duration_t(5, 0);
     if (config.udp_only) {
       qos.transport().use_builtin_transports = false;
       qos.transport().user_transports.push_back(

@@ -1,5 +1,6 @@
 #include "estimator_node.h"
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 
@@ -41,9 +42,25 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       participant_(transport::participant_config(cfg_.service, "estimator")),
       leader_writer_(participant_, transport::topics::kLeaderInput, transport::QosKind::kStream, 256),
       estimate_writer_(participant_, transport::topics::kEstimate, transport::QosKind::kStream, 256),
-      heartbeat_(participant_, transport::Role::kEstimator, 0),
-      setpoint_reader_(participant_, transport::topics::kSetpoint, transport::QosKind::kState,
-                       [this](const msg::FormationSetpoint& s) { on_setpoint(s); }, 8) {
+      heartbeat_(participant_, transport::Role::kEstimator, 0) {
+  for (const auto& f : sc_.followers) {
+    filters_.emplace_back(sc_.ekf_params(), f.initial_estimate, sc_.p0());
+    desired_.push_back(f.desired);
+    if (cfg_.delay_aware) aware_.emplace_back(filters_.back(), cfg_.history);
+  }
+  halves_.resize(sc_.follower_count());
+  last_fused_.assign(sc_.follower_count(), {-1e300, -1e300});
+  lost_.assign(sc_.follower_count(), false);
+  last_frame_.assign(sc_.follower_count() + 1, 0.0);
+  const auto& faults = participant_.config().faults;
+  for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
+    // A camera whose frames are delayed on purpose is not waited for.
+    wait_for_camera_.push_back(netem::find_fault(faults, "obs", j) == nullptr);
+    const netem::LinkFault* cmd = netem::find_fault(faults, "cmd", j);
+    const double nominal = cmd ? cmd->delay + (cmd->dist == netem::Jitter::kExponential ? cmd->jitter : 0.0) : 0.0;
+    expected_inputs_.emplace_back(cfg_.delay_aware ? core::action_lag(nominal, sc_.tc) : 0);
+  }
+  // The readers last: their callbacks may run as soon as they exist, on the state above.
   using transport::QosKind;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
     command_writers_.push_back(
@@ -56,21 +73,9 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
         participant_, transport::topics::pose(j), QosKind::kStream, [this, j](const msg::RobotPose& p) { on_pose(p, j); },
         8));
   }
-  for (const auto& f : sc_.followers) {
-    filters_.emplace_back(sc_.ekf_params(), f.initial_estimate, sc_.p0());
-    desired_.push_back(f.desired);
-    if (cfg_.delay_aware) aware_.emplace_back(filters_.back(), cfg_.history);
-  }
-  halves_.resize(sc_.follower_count());
-  last_fused_.assign(sc_.follower_count(), {-1e300, -1e300});
-  const auto& faults = participant_.config().faults;
-  for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
-    // A camera whose frames are delayed on purpose is not waited for.
-    wait_for_camera_.push_back(netem::find_fault(faults, "obs", j) == nullptr);
-    const netem::LinkFault* cmd = netem::find_fault(faults, "cmd", j);
-    const double nominal = cmd ? cmd->delay + (cmd->dist == netem::Jitter::kExponential ? cmd->jitter : 0.0) : 0.0;
-    expected_inputs_.emplace_back(cfg_.delay_aware ? core::action_lag(nominal, sc_.tc) : 0);
-  }
+  setpoint_reader_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(
+      participant_, transport::topics::kSetpoint, QosKind::kState,
+      [this](const msg::FormationSetpoint& s) { on_setpoint(s); }, 8);
 }
 
 void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t topic_robot) {
@@ -106,6 +111,11 @@ void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t to
     if (!cfg_.delay_aware) ++counters_.rejected;  // stale, duplicate, or an implausible capture time
     return;
   }
+  const double now = clock_.now();
+  if (now - last_frame_[o.robot()] > sc_.lost_timeout)
+    std::cout << "estimator: camera " << o.robot() << " frames again at t = " << now << " s (capture "
+              << o.capture_time() << " s)\n";
+  last_frame_[o.robot()] = now;
   frame_arrived_.notify_one();
 }
 
@@ -182,7 +192,12 @@ void EstimatorNode::publish_command(std::size_t robot, const core::Velocity& u, 
 void EstimatorNode::cycle(std::size_t k) {
   const double tc = sc_.tc, d = sc_.d, t = k * tc;
   const std::size_t q = sc_.follower_count();
-  const core::Velocity ul = sc_.leader_input(k);
+  // After a restart the leader holds until every follower is tracked again.
+  if (hold_leader_ && std::none_of(lost_.begin(), lost_.end(), [](bool l) { return l; })) {
+    hold_leader_ = false;
+    std::cout << "estimator: every follower tracked at t = " << t << " s: the leader goes on\n";
+  }
+  const core::Velocity ul = hold_leader_ ? core::Velocity::Zero() : sc_.leader_input(k);
   publish_command(0, ul, t);
   msg::LeaderInput li;
   leader_stamp_(li.header(), t);
@@ -192,6 +207,8 @@ void EstimatorNode::cycle(std::size_t k) {
 
   std::vector<CycleInputs> in(q);
   std::vector<core::Setpoint> desired;
+  std::vector<bool> silent(q);
+  std::uint64_t safety = 0;
   {
     std::unique_lock<std::mutex> lock(mutex_);
     const bool complete = clock_.wait_until(frame_arrived_, lock, t + cfg_.frame_wait * tc, [&] {
@@ -204,12 +221,40 @@ void EstimatorNode::cycle(std::size_t k) {
     counters_.missed_deadlines += !complete;
     for (std::size_t i = 0; i < q; ++i) in[i] = inputs(i + 1, t);
     desired = desired_;
+    // A follower is lost when its camera, or the leader's, has been silent too long.
+    const double now = clock_.now();
+    for (std::size_t i = 0; i < q; ++i)
+      silent[i] = now - last_frame_[0] > sc_.lost_timeout || now - last_frame_[i + 1] > sc_.lost_timeout;
   }
   expected_inputs_[0].issue(ul);
   for (std::size_t i = 0; i < q; ++i) {
     const std::size_t robot = i + 1;
     bool measured = false;
-    if (cfg_.delay_aware) {
+    if (silent[i] && !lost_[i]) {
+      lost_[i] = true;
+      ++safety;
+      std::cout << "estimator: follower " << robot << " lost at t = " << t << " s (camera silent): stopping it\n";
+    } else if (!silent[i] && lost_[i]) {
+      // Back: re-initialise from its first fresh measurement (range kept: a
+      // single frame does not observe it), then fuse as usual.
+      std::optional<core::Output> y = in[i].y;
+      if (!in[i].late.empty()) y = in[i].late.back().second;
+      if (y) {
+        const core::State& last = cfg_.delay_aware ? aware_[i].state() : filters_[i].state();
+        reinitialise(i, core::State(last(0), (*y)(0), (*y)(1)), k);
+        lost_[i] = false;
+        ++safety;
+        in[i].late.clear();
+        in[i].y.reset();
+        measured = true;
+        std::cout << "estimator: follower " << robot << " back at t = " << t
+                  << " s: filter re-initialised (range kept at " << last(0) << " m"
+                  << (in[i].truth ? ", true " + std::to_string((*in[i].truth)(0)) + " m" : std::string()) << ")\n";
+      }
+    }
+    if (lost_[i]) {
+      // Nothing to fuse; the robot is told to stop (below).
+    } else if (cfg_.delay_aware) {
       for (const auto& [step, y] : in[i].late) {
         const auto r = aware_[i].fuse(step, y);
         measured |= r == core::DelayAwareEkf::Fusion::kFused;
@@ -226,7 +271,9 @@ void EstimatorNode::cycle(std::size_t k) {
     const Eigen::Matrix3d p = cfg_.delay_aware ? aware_[i].covariance() : filters_[i].covariance();
     const core::InputMatrix g = core::input_matrix(est, d);
     core::Velocity uf;
-    if (expected_inputs_[robot].lag() > 0) {
+    if (lost_[i]) {
+      uf = core::Velocity::Zero();
+    } else if (expected_inputs_[robot].lag() > 0) {
       // The command acts lag steps from now: apply the law to the state forecast for then.
       const core::State s = core::forecast(est, k, expected_inputs_[robot], expected_inputs_[0], d, tc);
       uf = ctrl_.command(s, core::input_matrix(s, d), desired[i], core::Setpoint::Zero(), ul);
@@ -248,6 +295,15 @@ void EstimatorNode::cycle(std::size_t k) {
     const core::Velocity pf = expected_inputs_[robot].applied(k), pl = expected_inputs_[0].applied(k);
     const core::Linearization lin = cfg_.delay_aware ? aware_[i].predict(g, pf, pl) : filters_[i].predict(g, pf, pl);
     e.det_j(core::det_jbar_from_rate(est, lin.rate, pl));
+    // The covariance must stay symmetric positive definite; if numerics broke
+    // it, start again from the current state with P0 (counted).
+    if (!(cfg_.delay_aware ? aware_[i].filter() : filters_[i]).covariance_ok()) {
+      reinitialise(i, cfg_.delay_aware ? aware_[i].state() : filters_[i].state(), k + 1);
+      ++safety;
+      std::cout << "estimator: follower " << robot << " covariance not positive definite at t = " << t
+                << " s: filter reset\n";
+    }
+    e.lost(lost_[i]);
     e.observable(std::abs(e.det_j()) > cfg_.observable_threshold);
     e.measured(measured);
     e.nees_valid(in[i].truth.has_value());
@@ -257,10 +313,14 @@ void EstimatorNode::cycle(std::size_t k) {
     e.leader_omega(ul(1));
     estimate_writer_.write(e);
   }
-  if (clock_.now() > t + tc) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    ++counters_.missed_deadlines;  // commands out after the period they are for
-  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  counters_.safety_events += safety;
+  if (clock_.now() > t + tc) ++counters_.missed_deadlines;  // commands out after the period they are for
+}
+
+void EstimatorNode::reinitialise(std::size_t i, const core::State& s0, std::size_t step) {
+  filters_[i].reset(s0, sc_.p0());
+  if (cfg_.delay_aware) aware_[i] = core::DelayAwareEkf(filters_[i], cfg_.history, step);
 }
 
 std::uint64_t EstimatorNode::commands_written() const {
@@ -286,7 +346,21 @@ int EstimatorNode::run() {
       if (obs_readers_[j]->matched() < 1 || command_writers_[j]->matched() < 1) return false;  // camera, executor
     return true;
   });
-  for (std::size_t k = 0; k < sc_.steps() && !runtime::stop_requested(); ++k) {
+  const auto first = static_cast<std::size_t>(std::max(0.0, std::ceil(clock_.now() / sc_.tc)));
+  if (first > 0 && first < sc_.steps()) {
+    // A restart: the filters know nothing of now. Every follower starts lost
+    // (stopped) and is re-initialised from its first frames, its range from
+    // the setpoint (the robots were stopped in formation by their watchdogs).
+    std::cout << "estimator: joining at t = " << first * sc_.tc << " s; followers re-initialise from fresh frames\n";
+    for (std::size_t i = 0; i < lost_.size(); ++i) {
+      reinitialise(i, core::State(desired_[i](0), desired_[i](1), 0.0), first);
+      lost_[i] = true;
+    }
+    hold_leader_ = true;
+    for (std::size_t j = 0; j < expected_inputs_.size(); ++j)
+      for (std::size_t m = 0; m < first; ++m) expected_inputs_[j].issue(core::Velocity::Zero());
+  }
+  for (std::size_t k = first; k < sc_.steps() && !runtime::stop_requested(); ++k) {
     clock_.sleep_until(k * sc_.tc);
     cycle(k);
     if (k % heartbeat_every == 0) health(k * sc_.tc);

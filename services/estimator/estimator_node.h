@@ -68,6 +68,8 @@ class EstimatorNode {
   void publish_command(std::size_t robot, const core::Velocity& u, double t);
   void cycle(std::size_t k);
   std::uint64_t commands_written() const;
+  /// Restarts follower i's filter at s0 with P0, at control step `step`.
+  void reinitialise(std::size_t i, const core::State& s0, std::size_t step);
 
   EstimatorConfig cfg_;
   scenario::Scenario sc_;
@@ -81,6 +83,9 @@ class EstimatorNode {
   std::uint64_t too_old_ = 0;
   /// Naive: capture times of the (leader, follower) frames last fused, per follower.
   std::vector<std::pair<double, double>> last_fused_;
+  bool hold_leader_ = false;         ///< restarted: the leader waits for its followers
+  std::vector<bool> lost_;           ///< per follower: its camera (or the leader's) went silent
+  std::vector<double> last_frame_;   ///< per camera: sim time its last frame arrived (guarded by mutex_)
   std::vector<core::Setpoint> desired_;  ///< guarded by mutex_ (setpoints arrive at run time)
   mutable std::mutex mutex_;
   std::condition_variable frame_arrived_;
@@ -95,7 +100,7 @@ class EstimatorNode {
   std::vector<std::unique_ptr<transport::Writer<msg::VelocityCommand>>> command_writers_;  ///< by robot
   std::vector<std::unique_ptr<transport::Reader<msg::Observations>>> obs_readers_;
   std::vector<std::unique_ptr<transport::Reader<msg::RobotPose>>> pose_readers_;
-  transport::Reader<msg::FormationSetpoint> setpoint_reader_;
+  std::unique_ptr<transport::Reader<msg::FormationSetpoint>> setpoint_reader_;
 };
 
 }  // namespace formation

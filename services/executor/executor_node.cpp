@@ -1,6 +1,9 @@
 #include "executor_node.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <fstream>
 #include <iostream>
 
 namespace formation {
@@ -10,6 +13,36 @@ std::optional<std::string> ExecutorConfig::validate() const {
   if (robot < 0) return "--robot must be >= 0 (got " + std::to_string(robot) + ")";
   if (substeps < 1 || substeps > 1000) return "--substeps must be in [1, 1000] (got " + std::to_string(substeps) + ")";
   return std::nullopt;
+}
+
+SimulatedUnicycle::SimulatedUnicycle(const core::Pose& p0, std::string state_file)
+    : pose_(p0), state_file_(std::move(state_file)) {
+  if (state_file_.empty()) return;
+  std::ifstream in(state_file_);
+  core::Pose p;
+  if (in >> p.x >> p.y >> p.theta) {
+    if (!core::is_plausible(p)) throw std::runtime_error(state_file_ + ": not a robot pose");
+    pose_ = p;
+    resumed_ = true;
+  }
+}
+
+void SimulatedUnicycle::apply(const core::Velocity& u, double dt) {
+  pose_ = core::unicycle_step(pose_, u, dt);
+  save();
+}
+
+void SimulatedUnicycle::save() const {
+  if (state_file_.empty()) return;
+  const std::string tmp = state_file_ + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::trunc);
+    out.precision(17);
+    out << pose_.x << " " << pose_.y << " " << pose_.theta << "\n";
+    if (!out) throw std::runtime_error(tmp + ": cannot write the robot state");
+  }
+  if (std::rename(tmp.c_str(), state_file_.c_str()) != 0)
+    throw std::runtime_error(state_file_ + ": cannot replace the robot state");
 }
 
 namespace {
@@ -33,8 +66,12 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config)
   if (static_cast<std::size_t>(cfg_.robot) > sc_.follower_count())
     throw std::invalid_argument("--robot must be in [0, " + std::to_string(sc_.follower_count()) + "] (got " +
                                 std::to_string(cfg_.robot) + ")");
-  driver_ = std::make_unique<SimulatedUnicycle>(cfg_.robot == 0 ? sc_.leader_initial_pose
-                                                                : sc_.follower_initial_pose(cfg_.robot - 1));
+  auto driver = std::make_unique<SimulatedUnicycle>(
+      cfg_.robot == 0 ? sc_.leader_initial_pose : sc_.follower_initial_pose(cfg_.robot - 1), cfg_.state_file);
+  if (driver->resumed())
+    std::cout << "executor" << cfg_.robot << ": robot resumed at (" << driver->pose().x << ", " << driver->pose().y
+              << ", " << driver->pose().theta << ") from " << cfg_.state_file << "\n";
+  driver_ = std::move(driver);
 }
 
 void ExecutorNode::on_command(const msg::VelocityCommand& c) {
@@ -55,7 +92,20 @@ void ExecutorNode::on_command(const msg::VelocityCommand& c) {
     ++counters_.rejected;  // stale, or a duplicate of the step's command
     return;
   }
-  commands_.emplace(step, core::Velocity(c.v(), c.omega()));
+  // Saturated to the robot's limits (counted: the law asked for more than the robot has).
+  const double v = std::clamp(c.v(), -sc_.v_max, sc_.v_max), w = std::clamp(c.omega(), -sc_.omega_max, sc_.omega_max);
+  counters_.safety_events += (v != c.v() || w != c.omega());
+  commands_.emplace(step, core::Velocity(v, w));
+  last_arrival_ = clock_.now();
+}
+
+core::Velocity ExecutorNode::guarded(const core::Velocity& u, double t) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  // Watchdog: no command for command_timeout stops the robot until fresh ones come.
+  const bool silent = t - last_arrival_ > sc_.command_timeout;
+  if (silent && !stopped_) ++counters_.safety_events;
+  stopped_ = silent;
+  return silent ? core::Velocity::Zero() : u;
 }
 
 core::Velocity ExecutorNode::command_for(long step) {
@@ -100,7 +150,14 @@ int ExecutorNode::run() {
   runtime::await_discovery(("executor" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
     return command_reader_.matched() >= 1 && pose_writer_.matched() >= cameras;
   });
-  for (std::size_t k = 0; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
+  // A (re)start after the epoch joins at the current step.
+  const auto first = static_cast<std::size_t>(std::max(0.0, std::ceil(clock_.now() / tc)));
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    applying_ = static_cast<long>(first);
+    last_arrival_ = first * tc;
+  }
+  for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
     const double t = k * tc;
     clock_.sleep_until(t);
     publish_pose(t);
@@ -120,11 +177,11 @@ int ExecutorNode::run() {
         on_time = commands_.count(step) > 0;
       }
       late_ += !on_time;
-      driver_->apply(command_for(step), tc);
+      driver_->apply(guarded(command_for(step), t + tc), tc);
     } else {
       const int n = cfg_.substeps;
       for (int s = 1; s <= n && !runtime::stop_requested(); ++s) {
-        const core::Velocity u = newest_command();
+        const core::Velocity u = guarded(newest_command(), clock_.now());
         driver_->apply(u, tc / n);
         clock_.sleep_until(t + s * tc / n);
       }
@@ -137,7 +194,8 @@ int ExecutorNode::run() {
     heartbeat_.publish(clock_.now(), counters_);
   }
   std::cout << "executor " << cfg_.robot << ": published " << pose_writer_.written() << " poses, received "
-            << counters_.received << " commands, rejected " << counters_.rejected << ", late " << late_ << "\n";
+            << counters_.received << " commands, rejected " << counters_.rejected << ", late " << late_
+            << ", safety events (saturations, watchdog stops) " << counters_.safety_events << "\n";
   return 0;
 }
 

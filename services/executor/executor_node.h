@@ -27,14 +27,24 @@ class Driver {
 };
 
 /// The shipped driver: the unicycle integrated exactly (constant-velocity arcs).
+/// With a state file it behaves like a real base across executor restarts:
+/// the robot's pose outlives the process (saved after every step, atomically),
+/// and a restarted executor finds the robot where it stopped.
 class SimulatedUnicycle : public Driver {
  public:
-  explicit SimulatedUnicycle(const core::Pose& p0) : pose_(p0) {}
-  void apply(const core::Velocity& u, double dt) override { pose_ = core::unicycle_step(pose_, u, dt); }
+  /// p0: the pose at t = 0, used unless state_file holds a saved one.
+  SimulatedUnicycle(const core::Pose& p0, std::string state_file);
+  void apply(const core::Velocity& u, double dt) override;
   core::Pose pose() const override { return pose_; }
+  /// Whether the pose came from the state file (a restart).
+  bool resumed() const { return resumed_; }
 
  private:
+  void save() const;
+
   core::Pose pose_;
+  std::string state_file_;
+  bool resumed_ = false;
 };
 
 /// When a command takes effect.
@@ -54,6 +64,8 @@ struct ExecutorConfig {
   int robot = 0;  ///< 0 = leader, 1..q followers
   Actuation actuation = Actuation::kIdeal;
   int substeps = 5;  ///< integration steps per control period (kOnArrival)
+  /// The simulated robot's state file (see SimulatedUnicycle); empty: none.
+  std::string state_file;
 
   std::optional<std::string> validate() const;
 };
@@ -72,6 +84,8 @@ class ExecutorNode {
   core::Velocity command_for(long step);
   /// kOnArrival: the newest command received so far.
   core::Velocity newest_command();
+  /// u, or a stop when no command has come for the scenario's command_timeout before t.
+  core::Velocity guarded(const core::Velocity& u, double t);
 
   ExecutorConfig cfg_;
   scenario::Scenario sc_;
@@ -81,6 +95,8 @@ class ExecutorNode {
   std::map<long, core::Velocity> commands_;  ///< by control step, the pending ones
   core::Velocity last_ = core::Velocity::Zero();
   long applying_ = 0;  ///< step being integrated: older commands are stale
+  double last_arrival_ = 0.0;  ///< sim time the last accepted command arrived (the run starts at 0)
+  bool stopped_ = false;       ///< the watchdog holds the robot
   transport::HealthCounters counters_;
   std::uint64_t late_ = 0;
   transport::Stamper stamp_;

@@ -13,6 +13,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"ideal", "on-arrival"}))
       ->capture_default_str();
   app.add_option("--substeps", cfg.substeps, "Integration steps per period (on-arrival)")->capture_default_str();
+  app.add_option("--robot-state", cfg.state_file,
+                 "Simulated robot's state file: its pose survives an executor restart");
   CLI11_PARSE(app, argc, argv);
   cfg.actuation = actuation == "ideal" ? formation::Actuation::kIdeal : formation::Actuation::kOnArrival;
   return formation::runtime::run_service("formation_executor", cfg.service, [&] {

@@ -4,6 +4,7 @@
 // run record.
 
 #include <fcntl.h>
+#include <cstring>
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -19,6 +20,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <iterator>
 #include <sstream>
@@ -44,12 +46,43 @@ struct Process {
   rusage usage{};  ///< the OS's accounting of the finished process (CPU, peak RSS)
   int status = 0;
   bool exited = false;
+  bool killed_by_plan = false;  ///< a --kill of the fault plan: its exit is expected
+  int starts = 0;
 };
+
+/// --kill NAME@T[+R]: SIGKILL process NAME at simulated time T; restart it R s later.
+struct Kill {
+  std::string name;
+  double at = 0.0;
+  std::optional<double> restart_after;
+  bool killed = false, restarted = false;
+};
+
+Kill parse_kill(const std::string& spec) {
+  Kill k;
+  const auto at = spec.find('@');
+  if (at == std::string::npos || at == 0)
+    throw std::invalid_argument("--kill must be NAME@T[+R] (got " + spec + ")");
+  k.name = spec.substr(0, at);
+  std::string rest = spec.substr(at + 1);
+  try {
+    const auto plus = rest.find('+');
+    k.at = std::stod(rest.substr(0, plus));
+    if (plus != std::string::npos) k.restart_after = std::stod(rest.substr(plus + 1));
+  } catch (const std::exception&) {
+    throw std::invalid_argument("--kill " + spec + ": T and R must be simulated seconds");
+  }
+  if (!(k.at >= 0.0) || (k.restart_after && !(*k.restart_after > 0.0)))
+    throw std::invalid_argument("--kill " + spec + ": T must be >= 0 and R > 0");
+  return k;
+}
 
 std::int64_t wall_ns() { return runtime::SimClock::wall_ns(); }
 
 void spawn(Process& p, const std::string& log_dir) {
-  const std::string log = log_dir + "/" + p.name + ".log";
+  const std::string log = log_dir + "/" + p.name + (p.starts > 0 ? ".restart" + std::to_string(p.starts) : "") + ".log";
+  ++p.starts;
+  p.exited = false;
   p.pid = ::fork();
   if (p.pid < 0) throw std::runtime_error("fork failed for " + p.name);
   if (p.pid == 0) {
@@ -109,7 +142,20 @@ struct RecordAnalysis {
   nlohmann::json hops;     ///< per hop of the control loop: p50/p99 [ms] between the stamps of one step
   std::map<std::string, std::uint64_t> counts;
   std::map<std::string, pb::HealthRec> health;  ///< each process's last heartbeat, by name
+  std::map<std::pair<uint32_t, long>, core::Pose> poses;  ///< true poses by (robot, step)
 };
+
+/// DIR/poses.csv: every robot's true pose at every recorded step (robot 0 the leader).
+void write_poses_csv(const std::string& path, const std::map<std::pair<uint32_t, long>, core::Pose>& poses, double tc) {
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error(path + ": cannot open for writing");
+  out << "robot,t,x,y,theta\n";
+  char line[160];
+  for (const auto& [key, p] : poses) {
+    std::snprintf(line, sizeof line, "%u,%.4f,%.6f,%.6f,%.6f\n", key.first, key.second * tc, p.x, p.y, p.theta);
+    out << line;
+  }
+}
 
 /// "executor2", "vision0", "estimator", ... from a health node id (role * 1000 + robot).
 std::string node_name(std::uint32_t node) {
@@ -124,7 +170,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   if (!in) throw std::runtime_error(path + ": cannot open record");
   google::protobuf::io::IstreamInputStream stream(&in);
   RecordAnalysis a;
-  std::map<std::pair<uint32_t, long>, core::Pose> poses;  // (robot, step)
+  auto& poses = a.poses;  // (robot, step)
   std::vector<pb::EstimateRec> estimates;
   std::map<std::string, std::vector<double>> lat;
   // Source stamps [ns] per (robot, step): the pose, the camera frame, the command.
@@ -172,7 +218,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
       case pb::RecordEntry::kHealth: {
         note("health", e.health().stamp());
         pb::HealthRec& h = a.health[node_name(e.health().node())];
-        if (e.health().stamp().seq() >= h.stamp().seq()) h = e.health();
+        if (e.health().stamp().stamp_ns() >= h.stamp().stamp_ns()) h = e.health();  // the newest (seq restarts with a process)
         break;
       }
       default: break;
@@ -232,7 +278,7 @@ Command add_run_command(CLI::App& app) {
     double time_scale = 1.0, startup = 0.0;
     int domain = 0;
     bool udp_only = false;
-    std::vector<std::string> extra, inject;
+    std::vector<std::string> extra, inject, kill;
     std::string estimator = "naive";
     std::uint64_t inject_seed = 1;
   };
@@ -255,6 +301,9 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--estimator", a->estimator, "naive (the paper's: fuse on arrival) | delay-aware")
       ->check(CLI::IsMember({"naive", "delay-aware"}))
       ->capture_default_str();
+  cmd->add_option("--kill", a->kill,
+                  "Fault plan: SIGKILL process NAME (estimator, vision2, executor1, ...) at simulated time T, and "
+                  "restart it R s later: NAME@T[+R]");
   cmd->add_option("--extra", a->extra,
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
                   "--scenario, --domain, --epoch-ns, --time-scale), e.g. \"formation_badactor --rate 200\"");
@@ -267,7 +316,12 @@ Command add_run_command(CLI::App& app) {
     const scenario::Scenario sc = scenario::load_scenario(a->scenario);
     a->inject.insert(a->inject.begin(), sc.inject.begin(), sc.inject.end());  // the scenario's first
     const std::size_t q = sc.follower_count();
+    std::vector<Kill> plan;
+    for (const auto& spec : a->kill) plan.push_back(parse_kill(spec));
     std::filesystem::create_directories(a->out + "/logs");
+    // The simulated robots' state (their pose outlives an executor restart): fresh for each run.
+    std::filesystem::remove_all(a->out + "/robots");
+    std::filesystem::create_directories(a->out + "/robots");
     const std::string bin = executable_dir();
     const double startup = a->startup > 0 ? a->startup : 2.0 + 0.05 * q;
     const std::int64_t epoch = wall_ns() + static_cast<std::int64_t>(startup * 1e9);
@@ -297,7 +351,8 @@ Command add_run_command(CLI::App& app) {
       add("vision" + std::to_string(j), "formation_vision",
           with_faults({"--robot", std::to_string(j), "--source", a->vision}));
       add("executor" + std::to_string(j), "formation_executor",
-          with_faults({"--robot", std::to_string(j), "--actuation", a->actuation}));
+          with_faults({"--robot", std::to_string(j), "--actuation", a->actuation, "--robot-state",
+                       a->out + "/robots/robot" + std::to_string(j) + ".state"}));
     }
     for (std::size_t i = 0; i < a->extra.size(); ++i) {
       std::istringstream words(a->extra[i]);
@@ -318,27 +373,59 @@ Command add_run_command(CLI::App& app) {
     add("recorder", "formation_recorder", recorder_args);
     std::cout << "formation run: " << sc.name << ", " << q << " follower(s), " << ps.size()
               << " processes, time scale " << a->time_scale << ", discovery window " << startup << " s\n";
+    for (const auto& k : plan)
+      if (std::none_of(ps.begin(), ps.end(), [&](const Process& p) { return p.name == k.name; }))
+        throw std::invalid_argument("--kill: no process " + k.name + " in this run");
     for (auto& p : ps) spawn(p, a->out + "/logs");
 
     const double end_sim = sc.duration + 5 * sc.tc;
     const auto started = std::chrono::steady_clock::now();
     const double wall_budget = startup + end_sim / a->time_scale + 15.0;
     bool failed = false;
+    auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
     for (;;) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(500));
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
       const double sim_t = (wall_ns() - epoch) * 1e-9 * a->time_scale;
+      for (auto& k : plan) {
+        auto p = std::find_if(ps.begin(), ps.end(), [&](const Process& x) { return x.name == k.name; });
+        if (!k.killed && sim_t >= k.at) {
+          k.killed = true;
+          if (poll(*p)) {
+            p->killed_by_plan = true;
+            ::kill(p->pid, SIGKILL);
+            std::printf("  t = %6.2f s: killed %s (SIGKILL)\n", sim_t, p->name.c_str());
+          }
+        }
+        if (k.killed && !k.restarted && k.restart_after && sim_t >= k.at + *k.restart_after) {
+          k.restarted = true;
+          while (poll(*p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+          p->killed_by_plan = false;
+          spawn(*p, a->out + "/logs");
+          std::printf("  t = %6.2f s: restarted %s\n", sim_t, p->name.c_str());
+        }
+      }
       int alive = 0;
       for (auto& p : ps) {
         alive += poll(p);
-        if (p.exited && (!WIFEXITED(p.status) || WEXITSTATUS(p.status) != 0) && !failed) {
-          std::cerr << "formation run: " << p.name << " failed (see " << a->out << "/logs/" << p.name << ".log)\n";
+        if (p.exited && !p.killed_by_plan && (!WIFEXITED(p.status) || WEXITSTATUS(p.status) != 0) && !failed) {
+          std::cerr << "formation run: " << p.name << " failed ("
+                    << (WIFSIGNALED(p.status) ? std::string("signal ") + strsignal(WTERMSIG(p.status))
+                                              : "exit code " + std::to_string(WEXITSTATUS(p.status)))
+                    << "; see " << a->out << "/logs/" << p.name << (p.starts > 1 ? ".restart" + std::to_string(p.starts - 1) : "")
+                    << ".log)\n";
           failed = true;
         }
       }
-      std::printf("  t = %6.2f s of %.0f s, processes alive %d/%zu\n", std::max(0.0, sim_t), sc.duration, alive,
-                  ps.size());
+      if (std::chrono::steady_clock::now() - last_progress > std::chrono::seconds(2)) {
+        last_progress = std::chrono::steady_clock::now();
+        std::printf("  t = %6.2f s of %.0f s, processes alive %d/%zu\n", std::max(0.0, sim_t), sc.duration, alive,
+                    ps.size());
+      }
       std::fflush(stdout);
-      if (alive == 0 || failed) break;
+      const bool restarts_due = std::any_of(plan.begin(), plan.end(), [](const Kill& k) {
+        return k.restart_after && !k.restarted;
+      });
+      if ((alive == 0 && !restarts_due) || failed) break;
       if (std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() > wall_budget) {
         std::cerr << "formation run: processes still running past the run's end; stopping them\n";
         break;
@@ -357,6 +444,7 @@ Command add_run_command(CLI::App& app) {
     extra["processes"] = ps.size();
     extra["actuation"] = a->actuation;
     extra["estimator"] = a->estimator;
+    extra["kill"] = a->kill;
     extra["inject"] = a->inject;
     extra["latency_to_recorder"] = r.latency;
     extra["hops"] = r.hops;
@@ -377,7 +465,7 @@ Command add_run_command(CLI::App& app) {
     nlohmann::json health = nlohmann::json::object();
     for (const auto& [name, h] : r.health)
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
-                      {"missed_deadlines", h.missed_deadlines()}};
+                      {"missed_deadlines", h.missed_deadlines()}, {"safety_events", h.safety_events()}};
     extra["health"] = health;
     sim::print_summary(s, false);
     std::cout << "latency, source stamp to recorder (ms):\n";
@@ -388,14 +476,16 @@ Command add_run_command(CLI::App& app) {
     for (auto& [name, v] : r.hops.items())
       std::printf("  %-17s p50 %7.3f  p99 %7.3f  (%llu samples)\n", name.c_str(), v["p50_ms"].get<double>(),
                   v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
-    std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines\n";
+    std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines / safety events\n";
     for (const auto& [name, h] : r.health)
-      std::printf("  %-12s %8llu %8llu %6llu %6llu\n", name.c_str(), static_cast<unsigned long long>(h.published()),
-                  static_cast<unsigned long long>(h.received()), static_cast<unsigned long long>(h.rejected()),
-                  static_cast<unsigned long long>(h.missed_deadlines()));
+      std::printf("  %-12s %8llu %8llu %6llu %6llu %6llu\n", name.c_str(),
+                  static_cast<unsigned long long>(h.published()), static_cast<unsigned long long>(h.received()),
+                  static_cast<unsigned long long>(h.rejected()), static_cast<unsigned long long>(h.missed_deadlines()),
+                  static_cast<unsigned long long>(h.safety_events()));
     sim::write_states_csv(a->out + "/states.csv", r.rows);
+    write_poses_csv(a->out + "/poses.csv", r.poses, sc.tc);
     sim::write_summary_json(a->out + "/summary.json", s, sc.name, sc.tc, extra.dump());
-    std::cout << "wrote " << a->out << "/summary.json, states.csv, record.pb\n";
+    std::cout << "wrote " << a->out << "/summary.json, states.csv, poses.csv, record.pb\n";
     return 0;
   }};
 }

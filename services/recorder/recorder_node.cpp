@@ -145,6 +145,7 @@ struct RecorderNode::Impl {
           r->set_received(m.received());
           r->set_rejected(m.rejected());
           r->set_missed_deadlines(m.missed_deadlines());
+          r->set_safety_events(m.safety_events());
           write(e);
         });
   }

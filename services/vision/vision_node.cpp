@@ -109,7 +109,8 @@ int VisionNode::run() {
       if (r->matched() < 1) return false;  // every robot it sees
     return writer_.matched() >= 1;         // the estimator
   });
-  for (std::size_t k = 0; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
+  const auto first = static_cast<std::size_t>(std::max(0.0, std::ceil(clock_.now() / period)));  // a restart joins now
+  for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
     const double t = k * period;
     msg::Observations m;
     std::vector<core::Pose> poses;

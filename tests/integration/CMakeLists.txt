@@ -14,10 +14,22 @@ formation_distributed_test(wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 
 # A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.
-formation_distributed_test(bad_input 33 paper_simulation.pbtxt 4 --expect-rejections
+formation_distributed_test(bad_input 33 paper_simulation.pbtxt 2 --expect-rejections
                            -- --extra "formation_badactor --rate 300")
 # 100 ms on every eta link: fuse-on-arrival against delay-aware estimation.
 add_test(NAME integration.inject_eta_delay
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inject_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 34
           ${CMAKE_BINARY_DIR}/test-out/inject_eta_delay)
 set_tests_properties(integration.inject_eta_delay PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
+# Faults (label fault): SIGKILL and restart of a follower's processes, and of the estimator.
+foreach(kind follower estimator)
+  if(kind STREQUAL follower)
+    set(domain 35)
+  else()
+    set(domain 36)
+  endif()
+  add_test(NAME fault.kill_${kind}
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fault_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${domain}
+            ${CMAKE_BINARY_DIR}/test-out/fault_${kind} ${kind})
+  set_tests_properties(fault.kill_${kind} PROPERTIES LABELS fault TIMEOUT 180 RUN_SERIAL TRUE)
+endforeach()

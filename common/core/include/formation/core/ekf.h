@@ -22,12 +22,17 @@ struct EkfParams {
   Eigen::Matrix3d q = Eigen::Matrix3d::Identity() * 1e-5;
   Eigen::Matrix2d r = Eigen::Matrix2d::Identity() * 1e-4;
   double min_range = 1e-3;  ///< rho is kept >= this [m] so G(s) stays defined
+  /// Chi-square gate on the innovation: a measurement whose NIS (2 dof)
+  /// exceeds it is not fused (an outlier: a mis-associated blob, a glitch).
+  /// 0: no gate. 13.82 is the 99.9% quantile.
+  double gate_nis = 0.0;
 };
 
 /// Outcome of one measurement update.
 enum class UpdateStatus {
   kApplied,        ///< the measurement was fused
   kSingular,       ///< innovation covariance not positive definite: state untouched
+  kGated,          ///< NIS beyond EkfParams::gate_nis: not fused, state untouched
 };
 
 struct UpdateResult {
@@ -60,6 +65,12 @@ class FollowerEkf {
   UpdateResult update(const Output& y, const Eigen::Matrix2d& r);
 
   void reset(const State& s0, const Eigen::Matrix3d& p0);
+
+  /// Whether the covariance is what it must be: finite, symmetric (to 1e-9
+  /// relative) and positive definite (leading minors > 0). The filter keeps it
+  /// so (Joseph form, symmetrised); a false here is a numerical failure the
+  /// caller handles (e.g. reset from fresh measurements).
+  bool covariance_ok() const;
 
   const State& state() const { return s_; }
   const Eigen::Matrix3d& covariance() const { return p_; }

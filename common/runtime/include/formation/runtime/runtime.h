@@ -79,8 +79,9 @@ struct ServiceOptions {
 };
 
 /// Waits until ready() (a node's DDS endpoints matched their expected peers)
-/// or the run's start; reports on stdout how long matching took, or that it
-/// was incomplete when the run started (the run goes on: late peers join).
+/// or the run's start (for a process restarted mid-run: at most 3 s of wall
+/// time); reports on stdout how long matching took, or that it was incomplete
+/// (the run goes on: late peers join).
 void await_discovery(const char* node, const SimClock& clock, const std::function<bool()>& ready);
 
 /// The service skeleton after option parsing: validates opt, installs the

@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 #include <stdexcept>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -80,6 +81,11 @@ struct Scenario {
   double beta_noise_var = 1e-4;
   VisionSpec vision;
   std::vector<std::string> inject;  ///< link fault specs (netem::parse_link_fault), checked at load
+  double gate_nis = 0.0;            ///< innovation gate (0: none)
+  double v_max = std::numeric_limits<double>::infinity();      ///< [m/s]
+  double omega_max = std::numeric_limits<double>::infinity();  ///< [rad/s]
+  double command_timeout = 0.03;    ///< [s] executor watchdog (default 3 tc)
+  double lost_timeout = 0.1;        ///< [s] estimator: a silent camera's follower is lost (default 10 tc)
 
   std::size_t follower_count() const { return followers.size(); }
   /// Number of control periods: round(duration / tc).

@@ -171,6 +171,7 @@ struct HealthCounters {
   std::uint64_t received = 0;
   std::uint64_t rejected = 0;          ///< samples refused (bad values, stale or implausible stamps)
   std::uint64_t missed_deadlines = 0;  ///< cycles that did not have their inputs, or finished late
+  std::uint64_t safety_events = 0;     ///< watchdog stops, saturations, followers lost, filter resets
 };
 
 /// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1).

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Fault tests on the paper scenario (q = 2), processes over UDPv4 (separate hosts).
+# Usage: fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR follower|estimator
+#  follower:  SIGKILL follower 2's executor and camera at t = 6.5 s, restart them
+#             1 s later: follower 1 keeps formation meanwhile; follower 2 is back
+#             in formation within 2 s of the restart (its robot resumes where it stopped).
+#  estimator: SIGKILL the estimator/controller at t = 8 s, restart it 1 s later:
+#             every robot stops within the watchdog timeout (3 Tc), from the true
+#             poses; after the restart the formation recovers.
+set -euo pipefail
+bin=$1 src=$2 domain=$3 out=$4 kind=$5
+rm -rf "$out"
+case $kind in
+  follower) kills=(--kill executor2@6.5+1 --kill vision2@6.5+1) ;;
+  estimator) kills=(--kill estimator@8+1) ;;
+  *) echo "unknown fault $kind" >&2; exit 2 ;;
+esac
+"$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 2 --domain "$domain" --udp-only \
+  --out "$out/run" "${kills[@]}"
+/usr/bin/python3 - "$out/run" "$kind" <<'PY'
+import csv, sys
+from collections import defaultdict
+run, kind = sys.argv[1], sys.argv[2]
+tc, rho_des, timeout = 0.01, 0.3, 0.03  # the paper scenario; command_timeout defaults to 3 tc
+states = list(csv.DictReader(open(f"{run}/states.csv")))
+ok = True
+def check(cond, what):
+    global ok
+    print(("PASS " if cond else "FAIL ") + what)
+    ok &= bool(cond)
+def formation_error(follower, t0, t1):
+    v = [abs(float(r["rho"]) - rho_des) for r in states if r["follower"] == str(follower) and t0 <= float(r["t"]) < t1]
+    return (sum(v) / len(v) if v else float("inf")), len(v)
+if kind == "follower":
+    e, n = formation_error(1, 6.5, 9.5)
+    check(n > 0 and e < 0.01, f"follower 1 keeps formation while follower 2 is down: {e:.4f} m ({n} steps)")
+    e, n = formation_error(2, 9.5, 10.5)
+    check(n > 0 and e < 0.02, f"follower 2 back in formation 2 s after its restart: {e:.4f} m")
+else:
+    poses = defaultdict(dict)
+    for r in csv.DictReader(open(f"{run}/poses.csv")):
+        poses[int(r["robot"])][round(float(r["t"]) / tc)] = (float(r["x"]), float(r["y"]))
+    kill_step, restart_step = round(8.0 / tc), round(9.0 / tc)
+    limit = kill_step + round(timeout / tc) + 2  # the last command's period, the timeout, one step of slack
+    for robot in sorted(poses):
+        p = poses[robot]
+        moving = [k for k in range(kill_step, restart_step) if k in p and k + 1 in p
+                  and abs(p[k + 1][0] - p[k][0]) + abs(p[k + 1][1] - p[k][1]) > 1e-9]
+        last = max(moving, default=kill_step)
+        check(last <= limit, f"robot {robot} stopped {(last + 1 - kill_step) * tc:.2f} s after the estimator died "
+                             f"(watchdog {timeout} s)")
+    for f in (1, 2):
+        e, n = formation_error(f, 11.0, 12.0)
+        check(n > 0 and e < 0.01, f"follower {f} back in formation after the restart: {e:.4f} m")
+sys.exit(0 if ok else 1)
+PY
