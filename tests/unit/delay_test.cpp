@@ -219,6 +219,33 @@ TEST(DelayAwareEkf, RefusesWhatIsOlderThanItsHistoryOrTwiceTheSameStep) {
   EXPECT_EQ(f.fuse(11, Output(2.0, 0.9)), core::DelayAwareEkf::Fusion::kFuture);
 }
 
+TEST(InputDelay, AppliesEachCommandLagStepsAfterItWasIssued) {
+  core::InputDelay d(3);
+  for (int k = 0; k < 10; ++k) d.issue(Velocity(k, -k));
+  EXPECT_EQ(d.applied(9), Velocity(6, -6));
+  EXPECT_EQ(d.applied(11), Velocity(8, -8));  // a step ahead: the forecast reads these
+  core::InputDelay fresh(2);
+  fresh.issue(Velocity(1, 1));
+  EXPECT_EQ(fresh.applied(0), Velocity::Zero());  // nothing has arrived yet
+}
+
+TEST(InputDelay, LagFromDelayRoundsToTheStepTheCommandReaches) {
+  EXPECT_EQ(core::action_lag(0.0, 0.01), 0u);
+  EXPECT_EQ(core::action_lag(0.004, 0.01), 0u);  // within the first half period: on time
+  EXPECT_EQ(core::action_lag(0.1, 0.01), 10u);
+  EXPECT_EQ(core::action_lag(0.0151, 0.01), 2u);
+}
+
+TEST(InputDelay, ForecastFollowsTheInputsOnTheirWay) {
+  core::InputDelay f(5), l(0);
+  for (int k = 0; k < 5; ++k) f.issue(kUf);
+  l.issue(kUl);
+  const State s(0.4, 2.0, 0.5);
+  State expected = s;
+  for (int m = 0; m < 5; ++m) expected = core::euler_step(expected, f.applied(4 + m), kUl, 0.1, 0.01);
+  EXPECT_TRUE(test::near(core::forecast(s, 4, f, l, 0.1, 0.01), expected, 1e-15));
+}
+
 sim::SimOptions study(sim::EstimatorKind kind, const std::string& fault) {
   sim::SimOptions o;
   o.trials = 3;

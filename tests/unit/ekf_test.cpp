@@ -115,5 +115,30 @@ TEST(Ekf, RangeConvergesWhenLeaderTurns) {
   EXPECT_NEAR(f.state()(0), truth(0), 0.01);
 }
 
+TEST(Ekf, GateRefusesAnOutlierAndLeavesTheStateAlone) {
+  core::EkfParams p = paper_params();
+  p.gate_nis = 13.82;
+  core::FollowerEkf f(p, State(0.3, 2.0, 0.5), Eigen::Matrix3d::Identity() * 1e-4);
+  const State before = f.state();
+  const auto r = f.update(core::Output(2.0 + 0.5, 0.5));  // 0.5 rad off with sigma ~0.014
+  EXPECT_EQ(r.status, core::UpdateStatus::kGated);
+  EXPECT_GT(r.nis, 13.82);
+  EXPECT_EQ(f.state(), before);
+  EXPECT_EQ(f.update(core::Output(2.001, 0.499)).status, core::UpdateStatus::kApplied);
+}
+
+TEST(Ekf, CovarianceCheckCatchesWhatIsNotPositiveDefinite) {
+  core::FollowerEkf f(paper_params(), State(0.3, 2.0, 0.5), Eigen::Matrix3d::Identity() * 1e-2);
+  EXPECT_TRUE(f.covariance_ok());
+  Eigen::Matrix3d bad = Eigen::Matrix3d::Identity() * 1e-2;
+  bad(2, 2) = -1e-3;
+  f.reset(State(0.3, 2.0, 0.5), bad);
+  EXPECT_FALSE(f.covariance_ok());
+  Eigen::Matrix3d asym = Eigen::Matrix3d::Identity() * 1e-2;
+  asym(0, 1) = 1e-3;
+  f.reset(State(0.3, 2.0, 0.5), asym);
+  EXPECT_FALSE(f.covariance_ok());
+}
+
 }  // namespace
 }  // namespace formation

@@ -79,7 +79,8 @@ class InputDelay {
   explicit InputDelay(std::size_t lag = 0) : lag_(lag) {}
   /// Records the command issued at the next step (0, 1, 2, ...).
   void issue(const Velocity& u);
-  /// The input applied over step m (m >= the steps issued - lag - 1).
+  /// The input applied over step m, for m at or after the last step issued
+  /// (the current one and the lag steps ahead a forecast reads).
   Velocity applied(std::size_t m) const;
   std::size_t lag() const { return lag_; }
 
