@@ -2,6 +2,7 @@
 
 #include "formation/netem/netem.h"
 
+#include <cmath>
 #include <csignal>
 #include <ctime>
 #include <iostream>
@@ -57,6 +58,11 @@ void await_discovery(const char* node, const SimClock& clock, const std::functio
   std::cout.flush();
 }
 
+std::size_t join_step(const SimClock& clock, double tc) {
+  const double now = clock.now();
+  return now > 20.0 * tc ? static_cast<std::size_t>(std::ceil(now / tc)) : 0;
+}
+
 void install_signal_handlers() {
   struct sigaction sa {};
   sa.sa_handler = on_signal;
@@ -78,6 +84,7 @@ void ServiceOptions::add_to(CLI::App& app) {
                  "Link fault on what this process receives: LINK[:robot=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
                  "[:reorder] (links pose, obs, xi, eta, cmd, leader_input, estimate, setpoint, health)");
   app.add_option("--inject-seed", inject_seed, "Seed of the link faults")->capture_default_str();
+  app.add_flag("--recorder", recorder, "A recorder is in the run: wait for it to match before starting");
 }
 
 std::optional<std::string> ServiceOptions::validate() const {

@@ -248,7 +248,8 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   if (lim.has_v_max()) s.v_max = c.positive("limits.v_max", true, lim.v_max());
   if (lim.has_omega_max()) s.omega_max = c.positive("limits.omega_max", true, lim.omega_max());
   s.command_timeout = c.positive_or("limits.command_timeout", lim.has_command_timeout(), lim.command_timeout(), 3 * s.tc);
-  s.lost_timeout = c.positive_or("limits.lost_timeout", lim.has_lost_timeout(), lim.lost_timeout(), 10 * s.tc);
+  s.lost_timeout =
+      c.positive_or("limits.lost_timeout", lim.has_lost_timeout(), lim.lost_timeout(), std::max(10 * s.tc, 0.25));
   for (int i = 0; i < m.inject_size(); ++i) {
     try {
       netem::parse_link_fault(m.inject(i));

@@ -228,10 +228,17 @@ Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind ki
   qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
   qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
   qos.history().depth = depth;
+  // Streams are volatile: a late joiner must not be handed old samples as new
+  // (Fast DDS gives a transient-local writer's history even to best-effort
+  // readers). The recorder is waited for instead (ServiceOptions::recorder).
   qos.durability().kind = kind == QosKind::kState ? dds::TRANSIENT_LOCAL_DURABILITY_QOS
                                                   : dds::VOLATILE_DURABILITY_QOS;
   // Never stall the control loop for a slow reader.
   qos.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(0, 1000000);
+  // Heartbeats every 0.1 s (default 3 s): a sample the recorder missed (a full
+  // shared-memory queue) is asked for again while it is still in the writer's
+  // keep-last history; with 3 s, a 100 Hz writer had overwritten it.
+  qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 100000000);
   qos.publish_mode().kind = dds::SYNCHRONOUS_PUBLISH_MODE;
   // An XML profile of the kind's name replaces the built-in QoS (not found: keep it).
   dds::DataWriterQos from_xml;

@@ -224,7 +224,8 @@ void EstimatorNode::cycle(std::size_t k) {
     // A follower is lost when its camera, or the leader's, has been silent too long.
     const double now = clock_.now();
     for (std::size_t i = 0; i < q; ++i)
-      silent[i] = now - last_frame_[0] > sc_.lost_timeout || now - last_frame_[i + 1] > sc_.lost_timeout;
+      silent[i] = k > first_step_ &&
+                  (now - last_frame_[0] > sc_.lost_timeout || now - last_frame_[i + 1] > sc_.lost_timeout);
   }
   expected_inputs_[0].issue(ul);
   for (std::size_t i = 0; i < q; ++i) {
@@ -342,11 +343,13 @@ int EstimatorNode::run() {
     return c;
   };
   runtime::await_discovery("estimator", clock_, [&] {
+    const int readers = 1 + (cfg_.service.recorder ? 1 : 0);  // the executor (and the recorder)
     for (std::size_t j = 0; j < obs_readers_.size(); ++j)
-      if (obs_readers_[j]->matched() < 1 || command_writers_[j]->matched() < 1) return false;  // camera, executor
-    return true;
+      if (obs_readers_[j]->matched() < 1 || command_writers_[j]->matched() < readers) return false;
+    return estimate_writer_.matched() >= (cfg_.service.recorder ? 1 : 0);
   });
-  const auto first = static_cast<std::size_t>(std::max(0.0, std::ceil(clock_.now() / sc_.tc)));
+  const std::size_t first = runtime::join_step(clock_, sc_.tc);
+  first_step_ = first;
   if (first > 0 && first < sc_.steps()) {
     // A restart: the filters know nothing of now. Every follower starts lost
     // (stopped) and is re-initialised from its first frames, its range from
@@ -363,6 +366,12 @@ int EstimatorNode::run() {
   for (std::size_t k = first; k < sc_.steps() && !runtime::stop_requested(); ++k) {
     clock_.sleep_until(k * sc_.tc);
     cycle(k);
+    if (k == first) {
+      // The first cycle can take a while (first writes to newly matched
+      // readers): a camera not heard from yet is timed from its end, not the epoch.
+      std::lock_guard<std::mutex> lock(mutex_);
+      for (double& t : last_frame_) t = std::max(t, clock_.now());
+    }
     if (k % heartbeat_every == 0) health(k * sc_.tc);
   }
   const transport::HealthCounters c = health(clock_.now());

@@ -83,6 +83,7 @@ class EstimatorNode {
   std::uint64_t too_old_ = 0;
   /// Naive: capture times of the (leader, follower) frames last fused, per follower.
   std::vector<std::pair<double, double>> last_fused_;
+  std::size_t first_step_ = 0;       ///< the step the loop started at (0, or later after a restart)
   bool hold_leader_ = false;         ///< restarted: the leader waits for its followers
   std::vector<bool> lost_;           ///< per follower: its camera (or the leader's) went silent
   std::vector<double> last_frame_;   ///< per camera: sim time its last frame arrived (guarded by mutex_)

@@ -146,12 +146,12 @@ int ExecutorNode::run() {
   const double tc = sc_.tc;
   const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / tc)));
   // The estimator; the leader's camera and this robot's own.
-  const int cameras = cfg_.robot == 0 ? 1 : 2;
+  const int cameras = (cfg_.robot == 0 ? 1 : 2) + (cfg_.service.recorder ? 1 : 0);
   runtime::await_discovery(("executor" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
     return command_reader_.matched() >= 1 && pose_writer_.matched() >= cameras;
   });
   // A (re)start after the epoch joins at the current step.
-  const auto first = static_cast<std::size_t>(std::max(0.0, std::ceil(clock_.now() / tc)));
+  const std::size_t first = runtime::join_step(clock_, tc);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     applying_ = static_cast<long>(first);

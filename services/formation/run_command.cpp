@@ -141,6 +141,8 @@ struct RecordAnalysis {
   nlohmann::json latency;  ///< per topic: p50/p99 [ms] from source stamp to the recorder
   nlohmann::json hops;     ///< per hop of the control loop: p50/p99 [ms] between the stamps of one step
   std::map<std::string, std::uint64_t> counts;
+  std::map<std::string, std::map<std::uint32_t, std::uint64_t>> by_source;  ///< topic -> source -> samples
+  std::map<std::string, std::map<std::uint32_t, std::vector<std::uint64_t>>> seqs;  ///< topic -> source -> seq
   std::map<std::string, pb::HealthRec> health;  ///< each process's last heartbeat, by name
   std::map<std::pair<uint32_t, long>, core::Pose> poses;  ///< true poses by (robot, step)
 };
@@ -183,6 +185,8 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   while ((e.Clear(), google::protobuf::util::ParseDelimitedFromZeroCopyStream(&e, &stream, &clean_eof))) {
     auto note = [&](const char* topic, const pb::Stamp& s) {
       ++a.counts[topic];
+      ++a.by_source[topic][s.source()];
+      a.seqs[topic][s.source()].push_back(s.seq());
       lat[topic].push_back((e.receive_ns() - static_cast<std::int64_t>(s.stamp_ns())) * 1e-6);
     };
     switch (e.kind_case()) {
@@ -288,7 +292,7 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--time-scale", a->time_scale, "Simulated seconds per wall second")->capture_default_str();
   cmd->add_option("--domain", a->domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
   cmd->add_option("--vision", a->vision, "Camera source: geometric | render")->capture_default_str();
-  cmd->add_option("--startup", a->startup, "Wall seconds for discovery before the run; 0: 2 + 0.05 q");
+  cmd->add_option("--startup", a->startup, "Wall seconds for discovery before the run; 0: 2 + 0.2 q");
   cmd->add_option("--actuation", a->actuation, "Executors: ideal (command k over [t_k, t_k+Tc)) | on-arrival")
       ->check(CLI::IsMember({"ideal", "on-arrival"}))
       ->capture_default_str();
@@ -323,11 +327,11 @@ Command add_run_command(CLI::App& app) {
     std::filesystem::remove_all(a->out + "/robots");
     std::filesystem::create_directories(a->out + "/robots");
     const std::string bin = executable_dir();
-    const double startup = a->startup > 0 ? a->startup : 2.0 + 0.05 * q;
+    const double startup = a->startup > 0 ? a->startup : 2.0 + 0.2 * q;
     const std::int64_t epoch = wall_ns() + static_cast<std::int64_t>(startup * 1e9);
     std::vector<std::string> common = {"--scenario", a->scenario, "--domain", std::to_string(a->domain),
                                        "--epoch-ns", std::to_string(epoch), "--time-scale",
-                                       std::to_string(a->time_scale)};
+                                       std::to_string(a->time_scale), "--recorder"};
     if (a->udp_only) common.push_back("--udp-only");
     if (!a->profiles.empty()) common.insert(common.end(), {"--profiles", a->profiles});
     std::vector<std::string> faults;
@@ -467,6 +471,41 @@ Command add_run_command(CLI::App& app) {
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
                       {"missed_deadlines", h.missed_deadlines()}, {"safety_events", h.safety_events()}};
     extra["health"] = health;
+    // Lossless recording: what each process says it published (its last
+    // heartbeat, sent at exit) against what the record holds from it.
+    nlohmann::json lossless = nlohmann::json::object();
+    auto recorded = [&](const char* topic, std::uint32_t source) -> std::uint64_t {
+      auto t = r.by_source.find(topic);
+      if (t == r.by_source.end()) return 0;
+      auto s = t->second.find(source);
+      return s == t->second.end() ? 0 : s->second;
+    };
+    bool complete = true;
+    for (const auto& [name, h] : r.health) {
+      const std::uint32_t role = h.node() / 1000, robot = h.node() % 1000;
+      std::uint64_t rec = 0;
+      if (role == 1) rec = recorded("pose", robot);
+      else if (role == 2) rec = recorded("observations", robot);
+      else if (role == 3) rec = recorded("command", 0) + recorded("leader_input", 0) + recorded("estimate", 0);
+      else continue;
+      lossless[name] = {{"published", h.published()}, {"recorded", rec}};
+      if (role == 2 && rec != h.published()) {
+        // Which of its samples the record lacks (seq counts from 1 per writer).
+        auto v = r.seqs.at("observations").at(robot);
+        std::sort(v.begin(), v.end());
+        nlohmann::json gaps = nlohmann::json::array();
+        std::uint64_t expect = 1;
+        for (auto s : v) {
+          for (; expect < s && gaps.size() < 20; ++expect) gaps.push_back(expect);
+          expect = s + 1;
+        }
+        for (; expect <= h.published() && gaps.size() < 20; ++expect) gaps.push_back(expect);
+        lossless[name]["missing_seq"] = gaps;
+      }
+      complete &= rec == h.published();
+    }
+    extra["lossless"] = lossless;
+    extra["record_complete"] = complete;
     sim::print_summary(s, false);
     std::cout << "latency, source stamp to recorder (ms):\n";
     for (auto& [topic, v] : r.latency.items())
@@ -476,6 +515,8 @@ Command add_run_command(CLI::App& app) {
     for (auto& [name, v] : r.hops.items())
       std::printf("  %-17s p50 %7.3f  p99 %7.3f  (%llu samples)\n", name.c_str(), v["p50_ms"].get<double>(),
                   v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
+    std::cout << "record: " << (complete ? "every sample the processes published is in it"
+                                         : "SAMPLES MISSING (see summary.json: lossless)") << "\n";
     std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines / safety events\n";
     for (const auto& [name, h] : r.health)
       std::printf("  %-12s %8llu %8llu %6llu %6llu %6llu\n", name.c_str(),

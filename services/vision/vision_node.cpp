@@ -107,9 +107,9 @@ int VisionNode::run() {
   runtime::await_discovery(("vision" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
     for (const auto& r : pose_readers_)
       if (r->matched() < 1) return false;  // every robot it sees
-    return writer_.matched() >= 1;         // the estimator
+    return writer_.matched() >= 1 + (cfg_.service.recorder ? 1 : 0);  // the estimator (and the recorder)
   });
-  const auto first = static_cast<std::size_t>(std::max(0.0, std::ceil(clock_.now() / period)));  // a restart joins now
+  const std::size_t first = runtime::join_step(clock_, period);  // a restart joins now
   for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
     const double t = k * period;
     msg::Observations m;

@@ -7,10 +7,10 @@ function(formation_distributed_test name domain scenario time_scale)
 endfunction()
 
 # The paper's scenario (q = 2) converges like the in-process simulator.
-formation_distributed_test(paper_distributed 31 paper_simulation.pbtxt 2)
+formation_distributed_test(paper_distributed 31 paper_simulation.pbtxt 2 --lossless)
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
 # machine keeps up) end in the simulator's formation.
-formation_distributed_test(wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01)
+formation_distributed_test(wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
 # A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.

@@ -35,6 +35,8 @@ def main():
     ap.add_argument("--final-window", type=float, default=0.0,
                     help="also compare each follower's mean range over the last this many seconds [s]")
     ap.add_argument("--final-tol", type=float, default=0.01, help="[m]")
+    ap.add_argument("--lossless", action="store_true",
+                    help="the record holds every sample each process reports it published")
     ap.add_argument("--expect-rejections", action="store_true",
                     help="estimator, executors and cameras must all report refused samples")
     a = ap.parse_args()
@@ -70,6 +72,11 @@ def main():
               f"{len(fr)} followers end in the simulator's formation (worst range gap {worst:.4f} m "
               f"over the last {a.final_window} s)")
     health = run.get("health", {})
+    if a.lossless:
+        lost = {k: v for k, v in run.get("lossless", {}).items() if v["recorded"] != v["published"]}
+        check(run.get("lossless") and not lost,
+              f"record lossless over {len(run.get('lossless', {}))} processes"
+              + ("" if not lost else f": {lost}"))
     if a.expect_rejections:
         for role in ("estimator", "executor", "vision"):
             nodes = {k: v for k, v in health.items() if k.startswith(role)}

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Fault tests on the paper scenario (q = 2), processes over UDPv4 (separate hosts).
+# Fault tests on the paper scenario (q = 2), processes over UDPv4 (separate hosts),
+# in real time (rediscovery after a restart takes wall time).
 # Usage: fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR follower|estimator
 #  follower:  SIGKILL follower 2's executor and camera at t = 6.5 s, restart them
 #             1 s later: follower 1 keeps formation meanwhile; follower 2 is back
@@ -15,7 +16,7 @@ case $kind in
   estimator) kills=(--kill estimator@8+1) ;;
   *) echo "unknown fault $kind" >&2; exit 2 ;;
 esac
-"$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 2 --domain "$domain" --udp-only \
+"$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" --udp-only \
   --out "$out/run" "${kills[@]}"
 /usr/bin/python3 - "$out/run" "$kind" <<'PY'
 import csv, sys

@@ -62,6 +62,11 @@ bool SimClock::wait_until(std::condition_variable& cv, std::unique_lock<std::mut
   return true;
 }
 
+/// The control step a service starts its loop at: 0 for a start at (or just
+/// after) the run's epoch, the current step for a process (re)started mid-run
+/// (more than 20 periods late), which joins the run where it is.
+std::size_t join_step(const SimClock& clock, double tc);
+
 /// Options every service takes.
 struct ServiceOptions {
   std::string scenario;
@@ -73,6 +78,9 @@ struct ServiceOptions {
   /// Link faults on what this process receives (netem::parse_link_fault specs).
   std::vector<std::string> inject;
   std::uint64_t inject_seed = 1;
+  /// A recorder is part of the run: writers wait for it to match before the
+  /// run starts, so that it records from the first sample.
+  bool recorder = false;
 
   void add_to(CLI::App& app);
   std::optional<std::string> validate() const;
