@@ -1,9 +1,12 @@
 #include "executor_node.h"
 
 #include <algorithm>
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <unistd.h>
+
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <iostream>
 
 namespace formation {
@@ -15,16 +18,40 @@ std::optional<std::string> ExecutorConfig::validate() const {
   return std::nullopt;
 }
 
+/// The state file's layout: a mapped page the kernel keeps when the process dies.
+struct StateRecord {
+  std::uint64_t magic;  ///< kStateMagic once a pose has been written
+  double x, y, theta;
+};
+
+namespace {
+constexpr std::uint64_t kStateMagic = 0x666f726d706f7365ULL;  // "formpose"
+}  // namespace
+
 SimulatedUnicycle::SimulatedUnicycle(const core::Pose& p0, std::string state_file)
     : pose_(p0), state_file_(std::move(state_file)) {
   if (state_file_.empty()) return;
-  std::ifstream in(state_file_);
-  core::Pose p;
-  if (in >> p.x >> p.y >> p.theta) {
+  const int fd = ::open(state_file_.c_str(), O_RDWR | O_CREAT, 0644);
+  if (fd < 0) throw std::runtime_error(state_file_ + ": cannot open the robot state");
+  if (::ftruncate(fd, sizeof(StateRecord)) != 0) {
+    ::close(fd);
+    throw std::runtime_error(state_file_ + ": cannot size the robot state");
+  }
+  void* m = ::mmap(nullptr, sizeof(StateRecord), PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+  ::close(fd);
+  if (m == MAP_FAILED) throw std::runtime_error(state_file_ + ": cannot map the robot state");
+  state_ = static_cast<StateRecord*>(m);
+  if (state_->magic == kStateMagic) {
+    const core::Pose p{state_->x, state_->y, state_->theta};
     if (!core::is_plausible(p)) throw std::runtime_error(state_file_ + ": not a robot pose");
     pose_ = p;
     resumed_ = true;
   }
+  save();
+}
+
+SimulatedUnicycle::~SimulatedUnicycle() {
+  if (state_) ::munmap(state_, sizeof(StateRecord));
 }
 
 void SimulatedUnicycle::apply(const core::Velocity& u, double dt) {
@@ -32,17 +59,14 @@ void SimulatedUnicycle::apply(const core::Velocity& u, double dt) {
   save();
 }
 
-void SimulatedUnicycle::save() const {
-  if (state_file_.empty()) return;
-  const std::string tmp = state_file_ + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    out.precision(17);
-    out << pose_.x << " " << pose_.y << " " << pose_.theta << "\n";
-    if (!out) throw std::runtime_error(tmp + ": cannot write the robot state");
-  }
-  if (std::rename(tmp.c_str(), state_file_.c_str()) != 0)
-    throw std::runtime_error(state_file_ + ": cannot replace the robot state");
+void SimulatedUnicycle::save() {
+  if (!state_) return;
+  // A plain store into the mapped page: no system call per step; the page
+  // outlives a SIGKILL of this process.
+  state_->x = pose_.x;
+  state_->y = pose_.y;
+  state_->theta = pose_.theta;
+  state_->magic = kStateMagic;
 }
 
 namespace {

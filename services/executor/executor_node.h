@@ -34,16 +34,20 @@ class SimulatedUnicycle : public Driver {
  public:
   /// p0: the pose at t = 0, used unless state_file holds a saved one.
   SimulatedUnicycle(const core::Pose& p0, std::string state_file);
+  ~SimulatedUnicycle() override;
+  SimulatedUnicycle(const SimulatedUnicycle&) = delete;
+  SimulatedUnicycle& operator=(const SimulatedUnicycle&) = delete;
   void apply(const core::Velocity& u, double dt) override;
   core::Pose pose() const override { return pose_; }
   /// Whether the pose came from the state file (a restart).
   bool resumed() const { return resumed_; }
 
  private:
-  void save() const;
+  void save();
 
   core::Pose pose_;
   std::string state_file_;
+  struct StateRecord* state_ = nullptr;  ///< the mapped state file
   bool resumed_ = false;
 };
 

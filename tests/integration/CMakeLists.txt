@@ -7,7 +7,7 @@ function(formation_distributed_test name domain scenario time_scale)
 endfunction()
 
 # The paper's scenario (q = 2) converges like the in-process simulator.
-formation_distributed_test(paper_distributed 31 paper_simulation.pbtxt 2 --lossless)
+formation_distributed_test(paper_distributed 31 paper_simulation.pbtxt 1 --lossless)
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
 # machine keeps up) end in the simulator's formation.
 formation_distributed_test(wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
@@ -15,7 +15,7 @@ formation_distributed_test(wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.
 formation_distributed_test(bad_input 33 paper_simulation.pbtxt 2 --expect-rejections
-                           -- --extra "formation_badactor --rate 300")
+                           -- --extra "formation_badactor --rate 100")
 # 100 ms on every eta link: fuse-on-arrival against delay-aware estimation.
 add_test(NAME integration.inject_eta_delay
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inject_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 34

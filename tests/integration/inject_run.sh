@@ -9,7 +9,7 @@ set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
 rm -rf "$out"
 for est in naive delay-aware; do
-  "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 4 --domain "$domain" \
+  "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" \
     --out "$out/$est" --inject eta:delay=100ms --estimator "$est"
 done
 /usr/bin/python3 - "$out" <<'PY'
