@@ -348,6 +348,9 @@ int EstimatorNode::run() {
       if (obs_readers_[j]->matched() < 1 || command_writers_[j]->matched() < readers) return false;
     return estimate_writer_.matched() >= (cfg_.service.recorder ? 1 : 0);
   });
+  // A first heartbeat before the run: a process's first DDS write took about
+  // 0.33 s here (one-off set-up); it must not fall on the first control cycle.
+  health(std::min(0.0, clock_.now()));
   const std::size_t first = runtime::join_step(clock_, sc_.tc);
   first_step_ = first;
   if (first > 0 && first < sc_.steps()) {

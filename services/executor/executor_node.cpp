@@ -175,6 +175,12 @@ int ExecutorNode::run() {
     return command_reader_.matched() >= 1 && pose_writer_.matched() >= cameras;
   });
   // A (re)start after the epoch joins at the current step.
+  {
+    // A first heartbeat before the run: a process's first DDS write took about
+    // 0.33 s here (one-off set-up); it must not fall on the first pose.
+    std::lock_guard<std::mutex> lock(mutex_);
+    heartbeat_.publish(std::min(0.0, clock_.now()), counters_);
+  }
   const std::size_t first = runtime::join_step(clock_, tc);
   {
     std::lock_guard<std::mutex> lock(mutex_);

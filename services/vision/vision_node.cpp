@@ -109,6 +109,9 @@ int VisionNode::run() {
       if (r->matched() < 1) return false;  // every robot it sees
     return writer_.matched() >= 1 + (cfg_.service.recorder ? 1 : 0);  // the estimator (and the recorder)
   });
+  // A first heartbeat before the run: a process's first DDS write took about
+  // 0.33 s here (one-off set-up); it must not fall on the first frame.
+  heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{});
   const std::size_t first = runtime::join_step(clock_, period);  // a restart joins now
   for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
     const double t = k * period;
