@@ -14,7 +14,7 @@ formation_distributed_test(wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 
 # A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.
-formation_distributed_test(bad_input 33 paper_simulation.pbtxt 2 --expect-rejections
+formation_distributed_test(bad_input 33 paper_simulation.pbtxt 1 --expect-rejections
                            -- --extra "formation_badactor --rate 100")
 # 100 ms on every eta link: fuse-on-arrival against delay-aware estimation.
 add_test(NAME integration.inject_eta_delay
