@@ -3,6 +3,7 @@
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
@@ -14,6 +15,7 @@
 #include <fastdds/dds/topic/TypeSupport.hpp>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <map>
@@ -76,11 +78,38 @@ std::string command(std::uint32_t robot) { return "formation/robot" + std::to_st
 
 std::uint32_t node_id(Role role, std::uint32_t robot) { return static_cast<std::uint32_t>(role) * 1000 + robot; }
 
+struct Heartbeat::Peers {
+  mutable std::mutex mutex;
+  std::set<std::uint32_t> heard;
+};
+
 Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot)
     : node_(node_id(role, robot)),
       role_(role),
       stamp_(node_),
-      writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kState, 1)) {}
+      writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kState, 1)),
+      peers_(std::make_unique<Peers>()) {
+  reader_ = std::make_unique<Reader<msg::Health>>(
+      participant, topics::kHealth, QosKind::kState,
+      [peers = peers_.get(), self = node_](const msg::Health& h) {
+        if (h.node() == self) return;
+        std::lock_guard<std::mutex> lock(peers->mutex);
+        peers->heard.insert(h.node());
+      },
+      1);
+}
+
+Heartbeat::~Heartbeat() = default;
+
+bool Heartbeat::reaches(const PeerSet& peers) const {
+  const PeerSet mine = writer_->matched_peers();
+  return std::includes(mine.begin(), mine.end(), peers.begin(), peers.end());
+}
+
+std::size_t Heartbeat::peers_heard() const {
+  std::lock_guard<std::mutex> lock(peers_->mutex);
+  return peers_->heard.size();
+}
 
 void Heartbeat::publish(double t, const HealthCounters& c) {
   msg::Health h;
@@ -213,9 +242,24 @@ QosInfo info_of(const Q& q) {
 // ---- Writer ----
 
 template <class T>
-struct Writer<T>::Impl {
+struct Writer<T>::Impl : public dds::DataWriterListener {
   Participant::Impl* p = nullptr;
   dds::DataWriter* writer = nullptr;
+  mutable std::mutex mutex;
+  std::map<std::array<std::uint8_t, 12>, int> peers;  ///< participant -> matched readers in it
+
+  void on_publication_matched(dds::DataWriter*, const dds::PublicationMatchedStatus& info) override {
+    // A reader's handle is its GUID: the first 12 bytes name its participant.
+    std::array<std::uint8_t, 12> prefix;
+    for (std::size_t i = 0; i < prefix.size(); ++i) prefix[i] = info.last_subscription_handle.value[i];
+    std::lock_guard<std::mutex> lock(mutex);
+    if (info.current_count_change > 0) {
+      ++peers[prefix];
+    } else if (info.current_count_change < 0) {
+      auto it = peers.find(prefix);
+      if (it != peers.end() && --it->second <= 0) peers.erase(it);
+    }
+  }
 };
 
 template <class T>
@@ -245,7 +289,8 @@ Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind ki
   if (impl_->p->publisher->get_datawriter_qos_from_profile(qos_profile_name(kind, true), from_xml) ==
       ReturnCode_t::RETCODE_OK)
     qos = from_xml;
-  impl_->writer = impl_->p->publisher->create_datawriter(t, qos);
+  impl_->writer = impl_->p->publisher->create_datawriter(t, qos, impl_.get(),
+                                                        dds::StatusMask::publication_matched());
   if (!impl_->writer) throw TransportError("create_datawriter on " + topic + " failed");
 }
 
@@ -256,6 +301,7 @@ Writer<T>::~Writer() {
   if (impl_->writer->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(0, 500000000)) != ReturnCode_t::RETCODE_OK)
     std::fprintf(stderr, "transport: %s: not every sample acknowledged at shutdown\n",
                  impl_->writer->get_topic()->get_name().c_str());
+  impl_->writer->set_listener(nullptr);
   if (impl_->p->publisher->delete_datawriter(impl_->writer) != ReturnCode_t::RETCODE_OK)
     std::fprintf(stderr, "transport: delete_datawriter failed\n");
 }
@@ -278,6 +324,14 @@ int Writer<T>::matched() const {
   dds::PublicationMatchedStatus st;
   if (impl_->writer->get_publication_matched_status(st) != ReturnCode_t::RETCODE_OK) return 0;
   return st.current_count;
+}
+
+template <class T>
+PeerSet Writer<T>::matched_peers() const {
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  PeerSet out;
+  for (const auto& [prefix, n] : impl_->peers) out.insert(prefix);
+  return out;
 }
 
 template <class T>

@@ -346,10 +346,14 @@ int EstimatorNode::run() {
     const int readers = 1 + (cfg_.service.recorder ? 1 : 0);  // the executor (and the recorder)
     for (std::size_t j = 0; j < obs_readers_.size(); ++j)
       if (obs_readers_[j]->matched() < 1 || command_writers_[j]->matched() < readers) return false;
-    return estimate_writer_.matched() >= (cfg_.service.recorder ? 1 : 0);
+    if (estimate_writer_.matched() < (cfg_.service.recorder ? 1 : 0)) return false;
+    transport::PeerSet peers = transport::peers_of(leader_writer_, estimate_writer_);
+    for (const auto& w : command_writers_) peers.merge(w->matched_peers());
+    return heartbeat_.reaches(peers);
   });
-  // A first heartbeat before the run: a process's first DDS write took about
-  // 0.33 s here (one-off set-up); it must not fall on the first control cycle.
+  // A first heartbeat before the run opens the transport to every peer (a
+  // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
+  // must not fall on the first control cycle.
   health(std::min(0.0, clock_.now()));
   const std::size_t first = runtime::join_step(clock_, sc_.tc);
   first_step_ = first;

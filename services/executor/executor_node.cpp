@@ -172,12 +172,14 @@ int ExecutorNode::run() {
   // The estimator; the leader's camera and this robot's own.
   const int cameras = (cfg_.robot == 0 ? 1 : 2) + (cfg_.service.recorder ? 1 : 0);
   runtime::await_discovery(("executor" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
-    return command_reader_.matched() >= 1 && pose_writer_.matched() >= cameras;
+    return command_reader_.matched() >= 1 && pose_writer_.matched() >= cameras &&
+           heartbeat_.reaches(pose_writer_.matched_peers());
   });
   // A (re)start after the epoch joins at the current step.
   {
-    // A first heartbeat before the run: a process's first DDS write took about
-    // 0.33 s here (one-off set-up); it must not fall on the first pose.
+    // A first heartbeat before the run opens the transport to every peer (a
+    // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
+    // must not fall on the first pose.
     std::lock_guard<std::mutex> lock(mutex_);
     heartbeat_.publish(std::min(0.0, clock_.now()), counters_);
   }

@@ -107,10 +107,12 @@ int VisionNode::run() {
   runtime::await_discovery(("vision" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
     for (const auto& r : pose_readers_)
       if (r->matched() < 1) return false;  // every robot it sees
-    return writer_.matched() >= 1 + (cfg_.service.recorder ? 1 : 0);  // the estimator (and the recorder)
+    return writer_.matched() >= 1 + (cfg_.service.recorder ? 1 : 0) &&  // the estimator (and the recorder)
+           heartbeat_.reaches(writer_.matched_peers());
   });
-  // A first heartbeat before the run: a process's first DDS write took about
-  // 0.33 s here (one-off set-up); it must not fall on the first frame.
+  // A first heartbeat before the run opens the transport to every peer (a
+  // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
+  // must not fall on the first frame.
   heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{});
   const std::size_t first = runtime::join_step(clock_, period);  // a restart joins now
   for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {

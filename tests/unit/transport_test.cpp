@@ -64,6 +64,39 @@ TEST(Transport, DeliversASampleWithItsStamp) {
   EXPECT_DOUBLE_EQ(got[0].v(), 0.3);
 }
 
+TEST(Transport, AWriterKnowsTheParticipantsOfItsReaders) {
+  Participant a(config()), b(config()), c(config());
+  Writer<msg::RobotPose> writer(a, topics::pose(1), QosKind::kStream);
+  Reader<msg::RobotPose> in_b(b, topics::pose(1), QosKind::kStream, [](const msg::RobotPose&) {});
+  Reader<msg::RobotPose> also_in_b(b, topics::pose(1), QosKind::kRecord, [](const msg::RobotPose&) {});
+  Reader<msg::RobotPose> in_c(c, topics::pose(1), QosKind::kStream, [](const msg::RobotPose&) {});
+  ASSERT_TRUE(eventually([&] { return writer.matched() == 3; }));
+  EXPECT_EQ(writer.matched_peers().size(), 2u);  // three readers, two participants
+}
+
+TEST(Transport, AHeartbeatReachesAPeerOnceThePeersHeartbeatIsMatched) {
+  Participant a(config()), b(config());
+  Heartbeat beat_a(a, Role::kExecutor, 1);
+  Writer<msg::RobotPose> writer(a, topics::pose(1), QosKind::kStream);
+  Reader<msg::RobotPose> reader(b, topics::pose(1), QosKind::kStream, [](const msg::RobotPose&) {});
+  ASSERT_TRUE(eventually([&] { return writer.matched() == 1; }));
+  const PeerSet peers = peers_of(writer);
+  EXPECT_FALSE(beat_a.reaches(peers));  // b has no health reader yet
+  Heartbeat beat_b(b, Role::kVision, 1);
+  EXPECT_TRUE(eventually([&] { return beat_a.reaches(peers); }));
+}
+
+TEST(Transport, AHeartbeatHearsItsPeersButNotItself) {
+  Participant a(config()), b(config());
+  Heartbeat beat_a(a, Role::kExecutor, 2), beat_b(b, Role::kVision, 2);
+  beat_a.publish(0.0, HealthCounters{});
+  beat_b.publish(0.0, HealthCounters{});
+  ASSERT_TRUE(eventually([&] { return beat_a.peers_heard() == 1 && beat_b.peers_heard() == 1; }));
+  beat_a.publish(0.5, HealthCounters{});  // its own heartbeat again: still one peer
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(beat_a.peers_heard(), 1u);
+}
+
 TEST(Transport, EachKindGetsItsDocumentedQos) {
   Participant participant(config());
   Writer<msg::RobotPose> stream_writer(participant, topics::pose(1), QosKind::kStream, 256);

@@ -7,11 +7,13 @@
 // Errors: construction throws TransportError naming the entity; write() returns
 // false when DDS refused the sample. Every DDS return code is checked.
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <optional>
+#include <set>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -97,6 +99,10 @@ class Participant {
   ParticipantConfig config_;
 };
 
+/// Participants (their 12-byte GUID prefixes) that readers matched with a
+/// writer belong to.
+using PeerSet = std::set<std::array<std::uint8_t, 12>>;
+
 /// Writer of message type T on one topic.
 template <class T>
 class Writer {
@@ -110,6 +116,8 @@ class Writer {
   bool write(const T& sample);
   /// Number of matched readers.
   int matched() const;
+  /// The participants of the matched readers (kept by the writer's listener).
+  PeerSet matched_peers() const;
   QosInfo qos() const;
   std::uint64_t written() const { return written_; }
   /// Samples DDS refused (the first refusal is reported on stderr).
@@ -175,18 +183,45 @@ struct HealthCounters {
 };
 
 /// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1).
+///
+/// Every heartbeat also subscribes to the health topic, for two reasons: a node
+/// knows which peers are alive (peers_heard), and a heartbeat published before
+/// the run reaches every participant this node will write to. With Fast DDS's
+/// shared-memory transport the first message to a participant opens that
+/// participant's port, and the port's health check blocks the writing thread
+/// about 1/3 s (measured here: a robot's first pose took 0.34 s, so the
+/// cameras and the estimator lost the first 34 steps; eProsima/Fast-DDS#6535).
+/// A node therefore waits, during discovery, until reaches() holds for the
+/// peers of its data writers, and publishes one heartbeat before the epoch.
 class Heartbeat {
  public:
   Heartbeat(Participant& participant, Role role, std::uint32_t robot);
+  ~Heartbeat();
   /// Publishes the counters as of simulated time t.
   void publish(double t, const HealthCounters& counters);
+  /// True when every participant in peers has a health reader matched with
+  /// this heartbeat (so a heartbeat opens the transport to each of them).
+  bool reaches(const PeerSet& peers) const;
+  /// Distinct nodes (other than this one) whose heartbeat this node has received.
+  std::size_t peers_heard() const;
 
  private:
   std::uint32_t node_;
   Role role_;
   Stamper stamp_;
   std::unique_ptr<Writer<msg::Health>> writer_;
+  struct Peers;
+  std::unique_ptr<Peers> peers_;
+  std::unique_ptr<Reader<msg::Health>> reader_;
 };
+
+/// The union of the matched peers of several writers (for Heartbeat::reaches).
+template <class... W>
+PeerSet peers_of(const W&... writers) {
+  PeerSet all;
+  (all.merge(writers.matched_peers()), ...);
+  return all;
+}
 
 /// Topic names (deploy/TOPICS.md). Each robot's pose, view-angles and commands
 /// are its own topics, so a process subscribes only to the robots it needs
