@@ -3,6 +3,9 @@
 #include "formation/netem/netem.h"
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <optional>
 #include <csignal>
 #include <ctime>
 #include <iostream>
@@ -45,17 +48,72 @@ bool SimClock::poll_until(double t, const std::function<bool()>& ready) const {
   return true;
 }
 
-void await_discovery(const char* node, const SimClock& clock, const std::function<bool()>& ready) {
+namespace {
+std::optional<std::int64_t> read_epoch(const std::string& dir) {
+  std::ifstream f(dir + "/epoch");
+  std::int64_t ns = 0;
+  if (f >> ns) return ns;
+  return std::nullopt;
+}
+}  // namespace
+
+void await_discovery(const std::string& node, SimClock& clock, const std::string& start_dir,
+                     const std::function<bool()>& ready, const std::function<void()>& once_ready) {
   const std::int64_t start = SimClock::wall_ns();
+  auto waited = [&] { return (SimClock::wall_ns() - start) * 1e-9; };
+  bool done = false;
+  auto finish = [&] {
+    done = true;
+    if (once_ready) once_ready();
+  };
+  if (!start_dir.empty()) {
+    std::optional<std::int64_t> epoch = read_epoch(start_dir);
+    while (!epoch && !stop_requested()) {
+      if (!done && ready()) {
+        finish();
+        std::ofstream(start_dir + "/" + node + ".ready") << waited() << "\n";
+        std::cout << node << ": discovery complete in " << waited() << " s; waiting for the run's start\n";
+        std::cout.flush();
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      epoch = read_epoch(start_dir);
+    }
+    if (!epoch) return;  // stopped
+    clock.set_epoch(*epoch);
+    if (done) return;
+    // Not ready when the launcher started the run (a slow or restarted process): as below.
+  }
   // Before the run: until its start. A restart mid-run: up to 3 s of wall time.
   const double until = std::max(0.0, clock.now() + 3.0 * clock.scale());
   const bool ok = clock.poll_until(clock.now() < 0.0 ? 0.0 : until, ready);
-  const double waited = (SimClock::wall_ns() - start) * 1e-9;
   if (ok)
-    std::cout << node << ": discovery complete in " << waited << " s\n";
+    std::cout << node << ": discovery complete in " << waited() << " s\n";
   else
-    std::cout << node << ": discovery incomplete at the run's start (waited " << waited << " s)\n";
+    std::cout << node << ": discovery incomplete at the run's start (waited " << waited() << " s)\n";
   std::cout.flush();
+  finish();
+}
+
+std::vector<std::string> ready_nodes(const std::string& dir) {
+  std::vector<std::string> out;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    const std::string suffix = ".ready";
+    if (name.size() > suffix.size() && name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0)
+      out.push_back(name.substr(0, name.size() - suffix.size()));
+  }
+  return out;
+}
+
+void publish_epoch(const std::string& dir, std::int64_t epoch_ns) {
+  const std::string tmp = dir + "/epoch.tmp";
+  {
+    std::ofstream f(tmp);
+    f << epoch_ns << "\n";
+    if (!f) throw std::runtime_error("cannot write " + tmp);
+  }
+  std::filesystem::rename(tmp, dir + "/epoch");
 }
 
 std::size_t join_step(const SimClock& clock, double tc) {
@@ -85,6 +143,9 @@ void ServiceOptions::add_to(CLI::App& app) {
                  "[:reorder] (links pose, obs, xi, eta, cmd, leader_input, estimate, setpoint, health)");
   app.add_option("--inject-seed", inject_seed, "Seed of the link faults")->capture_default_str();
   app.add_flag("--recorder", recorder, "A recorder is in the run: wait for it to match before starting");
+  app.add_option("--start-dir", start_dir,
+                 "Start handshake with the launcher: announce DIR/<node>.ready after discovery, take the epoch "
+                 "from DIR/epoch (replaces --epoch-ns)");
 }
 
 std::optional<std::string> ServiceOptions::validate() const {

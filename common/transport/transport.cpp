@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <chrono>
 #include <condition_variable>
+#include <filesystem>
 #include <map>
 #include <mutex>
 #include <thread>
@@ -167,6 +168,14 @@ ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std
   return c;
 }
 
+std::optional<std::string> check_profiles_file(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) return "profiles file " + path + ": no such file";
+  if (dds::DomainParticipantFactory::get_instance()->load_XML_profiles_file(path) != ReturnCode_t::RETCODE_OK)
+    return "profiles file " + path + ": not a valid Fast DDS XML profiles file (see the XML parser's message above)";
+  return std::nullopt;
+}
+
 std::pair<std::string, std::uint32_t> link_of(const std::string& topic) {
   const std::string prefix = "formation/robot";
   if (topic.rfind(prefix, 0) == 0) {
@@ -184,7 +193,7 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
   if (auto err = config.validate()) throw TransportError(*err);
   auto* factory = dds::DomainParticipantFactory::get_instance();
   if (!config.profiles_file.empty())
-    check(factory->load_XML_profiles_file(config.profiles_file), "loading QoS profiles " + config.profiles_file);
+    if (auto e = check_profiles_file(config.profiles_file)) throw TransportError(*e);
   if (!config.participant_profile.empty()) {
     impl_->participant = factory->create_participant_with_profile(config.domain, config.participant_profile);
   } else {

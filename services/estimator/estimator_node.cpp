@@ -52,6 +52,7 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   last_fused_.assign(sc_.follower_count(), {-1e300, -1e300});
   lost_.assign(sc_.follower_count(), false);
   last_frame_.assign(sc_.follower_count() + 1, 0.0);
+  last_pose_.assign(sc_.follower_count() + 1, -1e300);
   const auto& faults = participant_.config().faults;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
     // A camera whose frames are delayed on purpose is not waited for.
@@ -125,8 +126,11 @@ void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) 
   if (!core::is_plausible({p.x(), p.y(), p.theta()}) || p.robot() != topic_robot ||
       p.header().source() != p.robot() ||
       poses_.offer(p.robot(), core::Pose{p.x(), p.y(), p.theta()}, p.header().sim_time(), clock_.now()) !=
-          runtime::Offer::kAccepted)
+          runtime::Offer::kAccepted) {
     ++counters_.rejected;
+    return;
+  }
+  last_pose_[p.robot()] = clock_.now();
 }
 
 void EstimatorNode::on_setpoint(const msg::FormationSetpoint& s) {
@@ -207,7 +211,7 @@ void EstimatorNode::cycle(std::size_t k) {
 
   std::vector<CycleInputs> in(q);
   std::vector<core::Setpoint> desired;
-  std::vector<bool> silent(q);
+  std::vector<const char*> silent(q, nullptr);  // why a follower is lost, if it is
   std::uint64_t safety = 0;
   {
     std::unique_lock<std::mutex> lock(mutex_);
@@ -221,11 +225,15 @@ void EstimatorNode::cycle(std::size_t k) {
     counters_.missed_deadlines += !complete;
     for (std::size_t i = 0; i < q; ++i) in[i] = inputs(i + 1, t);
     desired = desired_;
-    // A follower is lost when its camera, or the leader's, has been silent too long.
+    // A follower is lost when its camera, or the leader's, or its executor
+    // (once heard from) has been silent too long.
     const double now = clock_.now();
-    for (std::size_t i = 0; i < q; ++i)
-      silent[i] = k > first_step_ &&
-                  (now - last_frame_[0] > sc_.lost_timeout || now - last_frame_[i + 1] > sc_.lost_timeout);
+    for (std::size_t i = 0; i < q && k > first_step_; ++i) {
+      if (now - last_frame_[0] > sc_.lost_timeout || now - last_frame_[i + 1] > sc_.lost_timeout)
+        silent[i] = "camera silent";
+      else if (last_pose_[i + 1] > -1e299 && now - last_pose_[i + 1] > sc_.lost_timeout)
+        silent[i] = "executor silent";
+    }
   }
   expected_inputs_[0].issue(ul);
   for (std::size_t i = 0; i < q; ++i) {
@@ -234,7 +242,7 @@ void EstimatorNode::cycle(std::size_t k) {
     if (silent[i] && !lost_[i]) {
       lost_[i] = true;
       ++safety;
-      std::cout << "estimator: follower " << robot << " lost at t = " << t << " s (camera silent): stopping it\n";
+      std::cout << "estimator: follower " << robot << " lost at t = " << t << " s (" << silent[i] << "): stopping it\n";
     } else if (!silent[i] && lost_[i]) {
       // Back: re-initialise from its first fresh measurement (range kept: a
       // single frame does not observe it), then fuse as usual.
@@ -342,7 +350,10 @@ int EstimatorNode::run() {
     heartbeat_.publish(t, c);
     return c;
   };
-  runtime::await_discovery("estimator", clock_, [&] {
+  // The first heartbeat, before the run, opens the transport to every peer (a
+  // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
+  // must not fall on the first control cycle.
+  runtime::await_discovery("estimator", clock_, cfg_.service.start_dir, [&] {
     const int readers = 1 + (cfg_.service.recorder ? 1 : 0);  // the executor (and the recorder)
     for (std::size_t j = 0; j < obs_readers_.size(); ++j)
       if (obs_readers_[j]->matched() < 1 || command_writers_[j]->matched() < readers) return false;
@@ -350,11 +361,7 @@ int EstimatorNode::run() {
     transport::PeerSet peers = transport::peers_of(leader_writer_, estimate_writer_);
     for (const auto& w : command_writers_) peers.merge(w->matched_peers());
     return heartbeat_.reaches(peers);
-  });
-  // A first heartbeat before the run opens the transport to every peer (a
-  // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
-  // must not fall on the first control cycle.
-  health(std::min(0.0, clock_.now()));
+  }, [&] { health(std::min(0.0, clock_.now())); });
   const std::size_t first = runtime::join_step(clock_, sc_.tc);
   first_step_ = first;
   if (first > 0 && first < sc_.steps()) {

@@ -85,8 +85,11 @@ class EstimatorNode {
   std::vector<std::pair<double, double>> last_fused_;
   std::size_t first_step_ = 0;       ///< the step the loop started at (0, or later after a restart)
   bool hold_leader_ = false;         ///< restarted: the leader waits for its followers
-  std::vector<bool> lost_;           ///< per follower: its camera (or the leader's) went silent
+  std::vector<bool> lost_;           ///< per follower: its camera (or the leader's), or its executor, went silent
   std::vector<double> last_frame_;   ///< per camera: sim time its last frame arrived (guarded by mutex_)
+  /// Per robot: sim time its executor's last pose arrived; negative until the
+  /// first (a deployment without pose topics is not watched). Guarded by mutex_.
+  std::vector<double> last_pose_;
   std::vector<core::Setpoint> desired_;  ///< guarded by mutex_ (setpoints arrive at run time)
   mutable std::mutex mutex_;
   std::condition_variable frame_arrived_;

@@ -171,18 +171,20 @@ int ExecutorNode::run() {
   const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / tc)));
   // The estimator; the leader's camera and this robot's own.
   const int cameras = (cfg_.robot == 0 ? 1 : 2) + (cfg_.service.recorder ? 1 : 0);
-  runtime::await_discovery(("executor" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
-    return command_reader_.matched() >= 1 && pose_writer_.matched() >= cameras &&
-           heartbeat_.reaches(pose_writer_.matched_peers());
-  });
+  // The first heartbeat, before the run, opens the transport to every peer (a
+  // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
+  // must not fall on the first pose.
+  runtime::await_discovery(
+      "executor" + std::to_string(cfg_.robot), clock_, cfg_.service.start_dir,
+      [&] {
+        return command_reader_.matched() >= 1 && pose_writer_.matched() >= cameras &&
+               heartbeat_.reaches(pose_writer_.matched_peers());
+      },
+      [&] {
+        std::lock_guard<std::mutex> lock(mutex_);
+        heartbeat_.publish(std::min(0.0, clock_.now()), counters_);
+      });
   // A (re)start after the epoch joins at the current step.
-  {
-    // A first heartbeat before the run opens the transport to every peer (a
-    // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
-    // must not fall on the first pose.
-    std::lock_guard<std::mutex> lock(mutex_);
-    heartbeat_.publish(std::min(0.0, clock_.now()), counters_);
-  }
   const std::size_t first = runtime::join_step(clock_, tc);
   {
     std::lock_guard<std::mutex> lock(mutex_);

@@ -11,3 +11,8 @@ target_link_libraries(formation PRIVATE formation_sim formation_vision formation
 # The plotting script ships beside the binary.
 configure_file(plot_run.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot.py COPYONLY)
 configure_file(plot_delay.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot_delay.py COPYONLY)
+if(FORMATION_BUILD_DDS)
+  # `formation run` checks a Fast DDS profiles file before any process starts.
+  target_link_libraries(formation PRIVATE formation_transport)
+  target_compile_definitions(formation PRIVATE FORMATION_HAS_TRANSPORT)
+endif()

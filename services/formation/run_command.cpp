@@ -32,6 +32,9 @@
 #include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/sim/run_data.h"
+#ifdef FORMATION_HAS_TRANSPORT
+#include "formation/transport/transport.h"
+#endif
 #include "record.pb.h"
 
 namespace formation::cli {
@@ -275,6 +278,44 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   return a;
 }
 
+/// The launcher's side of the start handshake (runtime::await_discovery):
+/// waits until every process has announced it matched its peers (extras do
+/// not take part), at most `limit` wall seconds, then sets the epoch 0.3 s
+/// ahead. A process that fails meanwhile sets `failed`. Returns the epoch.
+std::int64_t start_run(std::vector<Process>& ps, const std::string& dir, double limit, const std::string& logs,
+                       bool& failed) {
+  std::vector<std::string> expected;
+  for (const auto& p : ps)
+    if (p.name.rfind("extra", 0) != 0) expected.push_back(p.name);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  std::vector<std::string> missing = expected;
+  while (!missing.empty() && elapsed() < limit && !runtime::stop_requested()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    const auto ready = runtime::ready_nodes(dir);
+    missing.clear();
+    for (const auto& n : expected)
+      if (std::find(ready.begin(), ready.end(), n) == ready.end()) missing.push_back(n);
+    for (auto& p : ps)
+      if (!poll(p) && p.exited && !failed) {
+        std::cerr << "formation run: " << p.name << " exited before the run (see " << logs << "/" << p.name
+                  << ".log)\n";
+        failed = true;
+      }
+    if (failed) break;
+  }
+  if (missing.empty()) {
+    std::printf("discovery: all %zu processes matched their peers in %.2f s\n", expected.size(), elapsed());
+  } else {
+    std::string names;
+    for (const auto& n : missing) names += " " + n;
+    std::printf("discovery: starting after %.1f s without%s (they join late)\n", elapsed(), names.c_str());
+  }
+  const std::int64_t epoch = wall_ns() + 300000000LL;
+  runtime::publish_epoch(dir, epoch);
+  return epoch;
+}
+
 Command add_run_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("run", "Run a scenario as separate processes over Fast DDS");
   struct Args {
@@ -292,7 +333,8 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--time-scale", a->time_scale, "Simulated seconds per wall second")->capture_default_str();
   cmd->add_option("--domain", a->domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
   cmd->add_option("--vision", a->vision, "Camera source: geometric | render")->capture_default_str();
-  cmd->add_option("--startup", a->startup, "Wall seconds for discovery before the run; 0: 2 + 0.2 q");
+  cmd->add_option("--startup", a->startup,
+                  "Most wall seconds to wait for every process to discover its peers before the run; 0: 10 + 0.5 q");
   cmd->add_option("--actuation", a->actuation, "Executors: ideal (command k over [t_k, t_k+Tc)) | on-arrival")
       ->check(CLI::IsMember({"ideal", "on-arrival"}))
       ->capture_default_str();
@@ -310,13 +352,17 @@ Command add_run_command(CLI::App& app) {
                   "restart it R s later: NAME@T[+R]");
   cmd->add_option("--extra", a->extra,
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
-                  "--scenario, --domain, --epoch-ns, --time-scale), e.g. \"formation_badactor --rate 200\"");
+                  "--scenario, --domain, --start-dir, --time-scale), e.g. \"formation_badactor --rate 200\"");
   return {cmd, [a]() {
     if (!(a->time_scale > 0.0) || a->time_scale > 1000.0)
       throw std::invalid_argument("--time-scale must be in (0, 1000] (got " + std::to_string(a->time_scale) + ")");
     if (a->vision != "geometric" && a->vision != "render")
       throw std::invalid_argument("--vision must be geometric or render (got " + a->vision + ")");
     for (const auto& spec : a->inject) netem::parse_link_fault(spec);  // named errors before any process starts
+#ifdef FORMATION_HAS_TRANSPORT
+    if (!a->profiles.empty())
+      if (auto e = transport::check_profiles_file(a->profiles)) throw std::invalid_argument("--profiles: " + *e);
+#endif
     const scenario::Scenario sc = scenario::load_scenario(a->scenario);
     a->inject.insert(a->inject.begin(), sc.inject.begin(), sc.inject.end());  // the scenario's first
     const std::size_t q = sc.follower_count();
@@ -327,10 +373,15 @@ Command add_run_command(CLI::App& app) {
     std::filesystem::remove_all(a->out + "/robots");
     std::filesystem::create_directories(a->out + "/robots");
     const std::string bin = executable_dir();
-    const double startup = a->startup > 0 ? a->startup : 2.0 + 0.2 * q;
-    const std::int64_t epoch = wall_ns() + static_cast<std::int64_t>(startup * 1e9);
+    const double startup = a->startup > 0 ? a->startup : 10.0 + 0.5 * q;
+    // Start handshake: each process announces it has matched its peers; the
+    // epoch is set once all have (or at the startup limit), so a loaded machine
+    // that starts its processes slowly still starts the run with everyone.
+    const std::string start_dir = a->out + "/start";
+    std::filesystem::remove_all(start_dir);
+    std::filesystem::create_directories(start_dir);
     std::vector<std::string> common = {"--scenario", a->scenario, "--domain", std::to_string(a->domain),
-                                       "--epoch-ns", std::to_string(epoch), "--time-scale",
+                                       "--start-dir", start_dir, "--time-scale",
                                        std::to_string(a->time_scale), "--recorder"};
     if (a->udp_only) common.push_back("--udp-only");
     if (!a->profiles.empty()) common.insert(common.end(), {"--profiles", a->profiles});
@@ -376,16 +427,18 @@ Command add_run_command(CLI::App& app) {
     }
     add("recorder", "formation_recorder", recorder_args);
     std::cout << "formation run: " << sc.name << ", " << q << " follower(s), " << ps.size()
-              << " processes, time scale " << a->time_scale << ", discovery window " << startup << " s\n";
+              << " processes, time scale " << a->time_scale << "\n";
     for (const auto& k : plan)
       if (std::none_of(ps.begin(), ps.end(), [&](const Process& p) { return p.name == k.name; }))
         throw std::invalid_argument("--kill: no process " + k.name + " in this run");
+    const auto started = std::chrono::steady_clock::now();
     for (auto& p : ps) spawn(p, a->out + "/logs");
+    bool failed = false;
+    const std::int64_t epoch = start_run(ps, start_dir, startup, a->out + "/logs", failed);
 
     const double end_sim = sc.duration + 5 * sc.tc;
-    const auto started = std::chrono::steady_clock::now();
-    const double wall_budget = startup + end_sim / a->time_scale + 15.0;
-    bool failed = false;
+    const double wall_budget = (epoch - wall_ns()) * 1e-9 + end_sim / a->time_scale + 15.0 +
+                               std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
     for (;;) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));

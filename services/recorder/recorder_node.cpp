@@ -35,6 +35,7 @@ struct RecorderNode::Impl {
   explicit Impl(const RecorderConfig& cfg)
       : sc_(scenario::load_scenario(cfg.service.scenario)),
         clock_(cfg.service.epoch_ns, cfg.service.time_scale),
+        start_dir_(cfg.service.start_dir),
         file_(cfg.out, std::ios::binary | std::ios::trunc),
         participant_(transport::participant_config(cfg.service, "recorder")) {
     const runtime::ServiceOptions& opt = cfg.service;
@@ -151,11 +152,14 @@ struct RecorderNode::Impl {
   }
 
   int run() {
-    runtime::await_discovery("recorder", clock_, [&] {
+    runtime::await_discovery("recorder", clock_, start_dir_, [&] {
       for (std::size_t j = 0; j < poses_.size(); ++j)
         if (poses_[j]->matched() < 1 || obs_[j]->matched() < 1 || cmds_[j]->matched() < 1) return false;
       return est_->matched() >= 1;
     });
+    pb::RecordEntry start;
+    start.mutable_start()->set_epoch_ns(clock_.epoch_ns());
+    write(start);
     // Until the run is over (plus a margin for the last samples), or a signal.
     while (!runtime::stop_requested() && clock_.now() < sc_.duration + 5 * sc_.tc) clock_.sleep_until(clock_.now() + 0.05);
     // Let the last samples in flight arrive, then stop the readers before closing.
@@ -179,6 +183,7 @@ struct RecorderNode::Impl {
 
   scenario::Scenario sc_;
   runtime::SimClock clock_;
+  std::string start_dir_;
   std::mutex mutex_;
   std::ofstream file_;
   std::uint64_t entries_ = 0;

@@ -104,16 +104,18 @@ int VisionNode::run() {
   const double period = sc_.tc;  // one frame per control period (the paper's assumption)
   const auto last = static_cast<std::uint32_t>(sc_.follower_count());
   const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / period)));
-  runtime::await_discovery(("vision" + std::to_string(cfg_.robot)).c_str(), clock_, [&] {
-    for (const auto& r : pose_readers_)
-      if (r->matched() < 1) return false;  // every robot it sees
-    return writer_.matched() >= 1 + (cfg_.service.recorder ? 1 : 0) &&  // the estimator (and the recorder)
-           heartbeat_.reaches(writer_.matched_peers());
-  });
-  // A first heartbeat before the run opens the transport to every peer (a
+  // The first heartbeat, before the run, opens the transport to every peer (a
   // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
   // must not fall on the first frame.
-  heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{});
+  runtime::await_discovery(
+      "vision" + std::to_string(cfg_.robot), clock_, cfg_.service.start_dir,
+      [&] {
+        for (const auto& r : pose_readers_)
+          if (r->matched() < 1) return false;  // every robot it sees
+        return writer_.matched() >= 1 + (cfg_.service.recorder ? 1 : 0) &&  // the estimator (and the recorder)
+               heartbeat_.reaches(writer_.matched_peers());
+      },
+      [&] { heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{}); });
   const std::size_t first = runtime::join_step(clock_, period);  // a restart joins now
   for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
     const double t = k * period;

@@ -1,33 +1,36 @@
-# Multi-process tests (label: integration), each with its own DDS domain id.
-function(formation_distributed_test name domain scenario time_scale)
-  add_test(NAME integration.${name}
+# Multi-process tests (labels integration and fault), each with its own DDS domain id.
+function(formation_distributed_test label name domain scenario time_scale)
+  add_test(NAME ${label}.${name}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/distributed_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${domain}
             ${CMAKE_BINARY_DIR}/test-out/${name} ${scenario} ${time_scale} ${ARGN})
-  set_tests_properties(integration.${name} PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
+  set_tests_properties(${label}.${name} PROPERTIES LABELS ${label} TIMEOUT 180 RUN_SERIAL TRUE)
 endfunction()
 
 # The paper's scenario (q = 2) converges like the in-process simulator.
-formation_distributed_test(paper_distributed 31 paper_simulation.pbtxt 1 --lossless)
+formation_distributed_test(integration paper_distributed 31 paper_simulation.pbtxt 1 --lossless)
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
 # machine keeps up) end in the simulator's formation.
-formation_distributed_test(wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
+formation_distributed_test(integration wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
 # A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.
-formation_distributed_test(bad_input 33 paper_simulation.pbtxt 1 --expect-rejections
+formation_distributed_test(integration bad_input 33 paper_simulation.pbtxt 1 --expect-rejections
                            -- --extra "formation_badactor --rate 100")
+# Lossless recording at full rate with q = 8 (19 processes on 2 cores, some
+# cycles late): every sample each process published is in the record.
+formation_distributed_test(fault lossless_q8 37 wedge8.pbtxt 1 --error-ratio 0 --lossless)
 # 100 ms on every eta link: fuse-on-arrival against delay-aware estimation.
 add_test(NAME integration.inject_eta_delay
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inject_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 34
           ${CMAKE_BINARY_DIR}/test-out/inject_eta_delay)
 set_tests_properties(integration.inject_eta_delay PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
-# Faults (label fault): SIGKILL and restart of a follower's processes, and of the estimator.
-foreach(kind follower estimator)
-  if(kind STREQUAL follower)
-    set(domain 35)
-  else()
-    set(domain 36)
-  endif()
+# Faults (label fault): SIGKILL and restart of a follower's processes, of its
+# executor alone, and of the estimator.
+set(fault_domain_follower 35)
+set(fault_domain_estimator 36)
+set(fault_domain_executor 38)
+foreach(kind follower executor estimator)
+  set(domain ${fault_domain_${kind}})
   add_test(NAME fault.kill_${kind}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fault_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${domain}
             ${CMAKE_BINARY_DIR}/test-out/fault_${kind} ${kind})

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Fault tests on the paper scenario (q = 2), processes over UDPv4 (separate hosts),
 # in real time (rediscovery after a restart takes wall time).
-# Usage: fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR follower|estimator
+# Usage: fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR follower|executor|estimator
 #  follower:  SIGKILL follower 2's executor and camera at t = 6.5 s, restart them
 #             1 s later: follower 1 keeps formation meanwhile; follower 2 is back
 #             in formation within 2 s of the restart (its robot resumes where it stopped).
+#  executor:  the same with follower 2's executor alone (its camera keeps
+#             seeing): the estimator marks it lost for its silent executor.
 #  estimator: SIGKILL the estimator/controller at t = 8 s, restart it 1 s later:
 #             every robot stops within the watchdog timeout (3 Tc), from the true
 #             poses; after the restart the formation recovers.
@@ -13,6 +15,7 @@ bin=$1 src=$2 domain=$3 out=$4 kind=$5
 rm -rf "$out"
 case $kind in
   follower) kills=(--kill executor2@6.5+1 --kill vision2@6.5+1) ;;
+  executor) kills=(--kill executor2@6.5+1) ;;
   estimator) kills=(--kill estimator@8+1) ;;
   *) echo "unknown fault $kind" >&2; exit 2 ;;
 esac
@@ -32,7 +35,10 @@ def check(cond, what):
 def formation_error(follower, t0, t1):
     v = [abs(float(r["rho"]) - rho_des) for r in states if r["follower"] == str(follower) and t0 <= float(r["t"]) < t1]
     return (sum(v) / len(v) if v else float("inf")), len(v)
-if kind == "follower":
+if kind in ("follower", "executor"):
+    reason = "camera silent" if kind == "follower" else "executor silent"
+    log = open(f"{run}/logs/estimator.log").read()
+    check(f"follower 2 lost" in log and reason in log, f"the estimator marks follower 2 lost ({reason})")
     e, n = formation_error(1, 6.5, 9.5)
     check(n > 0 and e < 0.01, f"follower 1 keeps formation while follower 2 is down: {e:.4f} m ({n} steps)")
     e, n = formation_error(2, 9.5, 10.5)

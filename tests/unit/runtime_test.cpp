@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <thread>
 
@@ -98,6 +99,42 @@ TEST(SimClock, WaitUntilGivesUpAtTheDeadline) {
   const bool ok = clock.wait_until(cv, lock, 0.05, [] { return false; });
   EXPECT_FALSE(ok);
   EXPECT_NEAR(clock.now(), 0.05, 0.03);
+}
+
+/// A fresh, empty start directory for the handshake tests.
+std::string start_dir(const std::string& name) {
+  const std::string dir = ::testing::TempDir() + "start_" + name;
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+TEST(StartHandshake, AReadyNodeAnnouncesItselfAndTakesTheLaunchersEpoch) {
+  const std::string dir = start_dir("ready");
+  SimClock clock(0, 1.0);  // epoch unknown yet
+  bool warmed_up = false;
+  std::thread node([&] { await_discovery("vision3", clock, dir, [] { return true; }, [&] { warmed_up = true; }); });
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (ready_nodes(dir).empty() && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_EQ(ready_nodes(dir), std::vector<std::string>{"vision3"});
+  const std::int64_t epoch = SimClock::wall_ns() + 200000000LL;
+  publish_epoch(dir, epoch);
+  node.join();
+  EXPECT_TRUE(warmed_up);
+  EXPECT_EQ(clock.epoch_ns(), epoch);
+  EXPECT_LT(clock.now(), 0.0);  // the run has not started: the node waits for it
+}
+
+TEST(StartHandshake, ANodeStartedAfterTheEpochJoinsWithoutAnnouncing) {
+  const std::string dir = start_dir("late");
+  const std::int64_t epoch = SimClock::wall_ns() - 2000000000LL;  // the run began 2 s ago
+  publish_epoch(dir, epoch);
+  SimClock clock(0, 1.0);
+  await_discovery("executor1", clock, dir, [] { return true; });
+  EXPECT_EQ(clock.epoch_ns(), epoch);
+  EXPECT_NEAR(clock.now(), 2.0, 0.5);
+  EXPECT_TRUE(ready_nodes(dir).empty());
 }
 
 }  // namespace

@@ -139,6 +139,19 @@ TEST(Transport, AMissingProfilesFileIsNamed) {
   }
 }
 
+TEST(Transport, AProfilesFileThatIsNotFastDdsXmlIsNamed) {
+  const std::string path = ::testing::TempDir() + "broken_profiles.xml";
+  std::ofstream(path) << "<profiles><participant profile_name=\"p\"><rtps><builtin>";  // cut short
+  const auto err = check_profiles_file(path);
+  ASSERT_TRUE(err.has_value());
+  EXPECT_NE(err->find(path), std::string::npos);
+  EXPECT_NE(err->find("not a valid"), std::string::npos);
+}
+
+TEST(Transport, TheShippedUdpProfileLoads) {
+  EXPECT_EQ(check_profiles_file(FORMATION_SOURCE_DIR "/deploy/qos/udpv4_only.xml"), std::nullopt);
+}
+
 /// Sends n commands on robot 1's command topic, one every period, from one
 /// participant to a reader in another that has `fault` injected; returns the
 /// received samples with their arrival time [ns, CLOCK_REALTIME].

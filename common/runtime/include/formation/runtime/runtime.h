@@ -13,6 +13,7 @@
 #include <optional>
 #include <string>
 #include <vector>
+#include <vector>
 
 namespace formation::runtime {
 
@@ -25,12 +26,16 @@ bool stop_requested();
 class SimClock {
  public:
   SimClock(std::int64_t epoch_ns, double scale) : epoch_ns_(epoch_ns), scale_(scale) {}
+  SimClock(const SimClock& o) : epoch_ns_(o.epoch_ns_.load()), scale_(o.scale_) {}
+  /// Moves the epoch (the start handshake learns it after discovery); other
+  /// threads see the new one at their next call.
+  void set_epoch(std::int64_t epoch_ns) { epoch_ns_.store(epoch_ns); }
   /// Now in simulated seconds (negative before the epoch).
   double now() const;
   /// Sleeps until simulated time t (returns at once if past).
   void sleep_until(double t) const;
   static std::int64_t wall_ns();
-  std::int64_t epoch_ns() const { return epoch_ns_; }
+  std::int64_t epoch_ns() const { return epoch_ns_.load(); }
   double scale() const { return scale_; }
   /// The wall time point of simulated time t (system_clock is CLOCK_REALTIME).
   std::chrono::system_clock::time_point wall_time(double t) const;
@@ -46,7 +51,7 @@ class SimClock {
   bool poll_until(double t, const std::function<bool()>& ready) const;
 
  private:
-  std::int64_t epoch_ns_;
+  std::atomic<std::int64_t> epoch_ns_;
   double scale_;
 };
 
@@ -81,6 +86,11 @@ struct ServiceOptions {
   /// A recorder is part of the run: writers wait for it to match before the
   /// run starts, so that it records from the first sample.
   bool recorder = false;
+  /// Start handshake with the launcher (`formation run`): once its peers are
+  /// matched the process creates DIR/<node>.ready, and takes the run's epoch
+  /// from DIR/epoch, which the launcher writes when every process is ready (a
+  /// restarted process finds it there). Replaces --epoch-ns.
+  std::string start_dir;
 
   void add_to(CLI::App& app);
   std::optional<std::string> validate() const;
@@ -89,8 +99,20 @@ struct ServiceOptions {
 /// Waits until ready() (a node's DDS endpoints matched their expected peers)
 /// or the run's start (for a process restarted mid-run: at most 3 s of wall
 /// time); reports on stdout how long matching took, or that it was incomplete
-/// (the run goes on: late peers join).
-void await_discovery(const char* node, const SimClock& clock, const std::function<bool()>& ready);
+/// (the run goes on: late peers join). once_ready runs when ready() first
+/// holds, before the run (a node's first, transport-opening heartbeat).
+///
+/// With a start_dir (ServiceOptions::start_dir) the run's start is not known
+/// yet: the process announces DIR/<node>.ready once ready() and once_ready are
+/// done, and sets clock's epoch from DIR/epoch when the launcher writes it.
+void await_discovery(const std::string& node, SimClock& clock, const std::string& start_dir,
+                     const std::function<bool()>& ready, const std::function<void()>& once_ready = {});
+
+/// The launcher's side of the start handshake: the processes (by node name)
+/// in dir that have announced they are ready.
+std::vector<std::string> ready_nodes(const std::string& dir);
+/// Writes the run's epoch into dir for every process waiting on it (atomically: a rename).
+void publish_epoch(const std::string& dir, std::int64_t epoch_ns);
 
 /// The service skeleton after option parsing: validates opt, installs the
 /// signal handlers, runs body (which builds the node and runs it) and turns any

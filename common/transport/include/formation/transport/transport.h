@@ -80,6 +80,11 @@ struct ParticipantConfig {
 /// transport, link faults, time scale) and its name.
 ParticipantConfig participant_config(const runtime::ServiceOptions& options, const std::string& name);
 
+/// Checks a Fast DDS XML profiles file before anything uses it: an error
+/// naming the file if it is missing or Fast DDS cannot load it (Fast DDS's XML
+/// parser prints the offending element on stderr), nullopt if it loads.
+std::optional<std::string> check_profiles_file(const std::string& path);
+
 /// The (link, robot) a topic is for fault injection: formation/robot3/command -> (cmd, 3).
 std::pair<std::string, std::uint32_t> link_of(const std::string& topic);
 
