@@ -18,12 +18,21 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3" CACHE STRING "" FORCE)
 option(FORMATION_NATIVE "Compile for the build machine's CPU (-march=native)" OFF)
 option(FORMATION_BUILD_TESTS "Build the tests and benchmarks" ON)
 option(FORMATION_BUILD_DDS "Build the Fast DDS transport and the services" ON)
+option(FORMATION_FUZZ "Build the libFuzzer targets (clang), everything with ASan and UBSan" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 # Nothing here reads errno after libm calls; this lets the compiler merge sin/cos.
 add_compile_options(-fno-math-errno)
 if(FORMATION_NATIVE)
   add_compile_options(-march=native)
+endif()
+
+if(FORMATION_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "FORMATION_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -g)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)

@@ -14,5 +14,6 @@ $SUDO apt-get install -y -qq --no-install-recommends \
   libcli11-dev libspdlog-dev nlohmann-json3-dev \
   libgtest-dev libgmock-dev libbenchmark-dev \
   python3 python3-matplotlib python3-numpy \
+  clang-14 libclang-rt-14-dev libfuzzer-14-dev \
   iproute2 procps >/dev/null
 echo "install-deps: done"

@@ -101,4 +101,8 @@ State euler_step(const State& s, const State& rate, double tc) {
   return n;
 }
 
+Output output_from_view_angles(double psi, double xi, double eta) {
+  return Output(wrap_angle(psi), wrap_angle(-xi + eta + kPi));
+}
+
 }  // namespace formation::core

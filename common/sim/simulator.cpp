@@ -172,7 +172,7 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
     for (std::size_t i = 0; i < q; ++i) {
       Inbox& in = inbox[i];
       auto y_of = [](const std::pair<double, double>& pe, double eta) {
-        return core::Output(core::wrap_angle(pe.first), core::wrap_angle(-pe.second + eta + core::kPi));  // Eq. (3)
+        return core::output_from_view_angles(pe.first, pe.second, eta);
       };
       if (!aware) {
         if (in.new_leader && in.new_eta) ekf[i].update(y_of(*in.leader, *in.eta));

@@ -82,30 +82,21 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
 void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t topic_robot) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
-  if (o.robot() != topic_robot || o.header().source() != o.robot()) {
+  estimator::FrameIntake in = estimator::read_frame(o, topic_robot);
+  if (!in.valid) {
     ++counters_.rejected;
     return;
   }
-  Frame fr;
-  for (const auto& a : o.angles()) {
-    if (!a.seen()) continue;  // not seen: no angle; the filter will predict only
-    if (!std::isfinite(a.angle()) || std::abs(a.angle()) > core::kPi + 1e-9) {
-      ++counters_.rejected;  // non-finite or out of range: not a view-angle
-      continue;
-    }
-    fr[a.target()] = a.angle();
-  }
+  counters_.rejected += in.rejected;
+  Frame& fr = in.angles;
   if (cfg_.delay_aware && std::isfinite(o.capture_time()) && std::abs(o.capture_time() - clock_.now()) <= 100 * sc_.tc + 1.0) {
     // Keep each step's halves until both are in, whatever their order of arrival.
     const auto step = static_cast<std::size_t>(std::max(0L, std::lround(o.capture_time() / sc_.tc)));
     if (o.robot() == 0) {
-      for (std::size_t i = 0; i < halves_.size(); ++i) {
-        auto xi = fr.find(core::body_id(static_cast<int>(i + 1))), psi = fr.find(core::marker_id(static_cast<int>(i + 1)));
-        if (xi != fr.end() && psi != fr.end()) halves_[i][step].leader = std::make_pair(psi->second, xi->second);
-      }
-    } else {
-      auto eta = fr.find(core::body_id(0));
-      if (eta != fr.end()) halves_[o.robot() - 1][step].eta = eta->second;
+      for (std::size_t i = 0; i < halves_.size(); ++i)
+        if (auto l = estimator::leader_half(fr, static_cast<int>(i + 1))) halves_[i][step].leader = l;
+    } else if (auto eta = estimator::follower_half(fr)) {
+      halves_[o.robot() - 1][step].eta = eta;
     }
   }
   if (frames_.offer(o.robot(), std::move(fr), o.capture_time(), clock_.now()) != runtime::Offer::kAccepted) {
@@ -154,7 +145,7 @@ EstimatorNode::CycleInputs EstimatorNode::inputs(std::size_t robot, double t) {
       if (it->first > k) break;  // not the filter's yet
       if (it->second.leader && it->second.eta) {
         const auto& [psi, xi] = *it->second.leader;
-        in.late.emplace_back(it->first, core::Output(psi, core::wrap_angle(-xi + *it->second.eta + core::kPi)));
+        in.late.emplace_back(it->first, core::output_from_view_angles(psi, xi, *it->second.eta));
         it = h.erase(it);
       } else if (it->first + cfg_.history < k) {
         it = h.erase(it);  // the other half never came in time
@@ -169,13 +160,8 @@ EstimatorNode::CycleInputs EstimatorNode::inputs(std::size_t robot, double t) {
     const auto* follower = frames_.find(static_cast<std::uint32_t>(robot));
     auto& used = last_fused_[robot - 1];
     if (leader && follower && leader->time > used.first && follower->time > used.second) {
-      auto xi = leader->value.find(core::body_id(static_cast<int>(robot)));
-      auto psi = leader->value.find(core::marker_id(static_cast<int>(robot)));
-      auto eta = follower->value.find(core::body_id(0));
-      if (xi != leader->value.end() && psi != leader->value.end() && eta != follower->value.end()) {
-        in.y = core::Output(psi->second, core::wrap_angle(-xi->second + eta->second + core::kPi));
-        used = {leader->time, follower->time};
-      }
+      in.y = estimator::output_of(leader->value, follower->value, static_cast<int>(robot));
+      if (in.y) used = {leader->time, follower->time};
     }
   }
   const core::Pose* pl = poses_.at(0, t, tol);

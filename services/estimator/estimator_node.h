@@ -21,6 +21,7 @@
 #include "formation/runtime/stamped_board.h"
 #include "formation/scenario/scenario.h"
 #include "formation/transport/transport.h"
+#include "intake.h"
 
 namespace formation {
 
@@ -45,8 +46,7 @@ class EstimatorNode {
   int run();
 
  private:
-  /// A camera frame: the seen targets' view-angles [rad].
-  using Frame = std::map<std::uint32_t, double>;
+  using Frame = estimator::Frame;
 
   /// One follower's inputs of a cycle, copied out under the lock.
   struct CycleInputs {

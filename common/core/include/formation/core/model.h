@@ -70,6 +70,12 @@ State euler_step(const State& s, const State& rate, double tc);
 /// pose's heading, CCW positive, wrapped (Sec. II-B).
 double view_angle(const Pose& from, const Eigen::Vector2d& target);
 
+/// The EKF output y = (psi, beta) [rad] of a follower from the view-angles:
+/// psi (the leader's angle to the follower's marker P), xi (the leader's angle
+/// to the follower's centre) and eta (the follower's angle to the leader);
+/// beta = -xi + eta + pi (eq. 3), both wrapped.
+Output output_from_view_angles(double psi, double xi, double eta);
+
 /// A pose a robot can have: finite, within max_abs_position [m] of the origin.
 inline bool is_plausible(const Pose& p, double max_abs_position = 1e6) {
   return std::isfinite(p.theta) && std::abs(p.x) <= max_abs_position && std::abs(p.y) <= max_abs_position;

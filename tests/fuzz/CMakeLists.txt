@@ -1,0 +1,24 @@
+# libFuzzer targets (FORMATION_FUZZ=ON, clang): the scenario parser, the
+# observation-to-estimator path, the blob detector. Every target of the build
+# is compiled with ASan and UBSan (top-level CMakeLists.txt); run them with
+# tests/fuzz/run_fuzzers.sh.
+function(formation_fuzzer name)
+  add_executable(${name} ${ARGN})
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+  target_compile_definitions(${name} PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endfunction()
+
+formation_fuzzer(fuzz_scenario fuzz_scenario.cpp)
+target_link_libraries(fuzz_scenario PRIVATE formation_scenario formation_core)
+
+formation_fuzzer(fuzz_observations fuzz_observations.cpp ${PROJECT_SOURCE_DIR}/services/estimator/intake.cpp)
+target_include_directories(fuzz_observations PRIVATE ${PROJECT_SOURCE_DIR}/services/estimator)
+target_link_libraries(fuzz_observations PRIVATE formation_dds_types formation_core fastcdr)
+
+formation_fuzzer(fuzz_detector fuzz_detector.cpp)
+target_link_libraries(fuzz_detector PRIVATE formation_vision formation_scenario)
+
+# Seed inputs (a plain program, not a fuzzer).
+add_executable(fuzz_make_seeds make_seeds.cpp)
+target_compile_definitions(fuzz_make_seeds PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(fuzz_make_seeds PRIVATE formation_dds_types formation_vision formation_scenario formation_core fastcdr)
