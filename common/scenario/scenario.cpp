@@ -202,6 +202,7 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
                           c.finite(f + ".v", g.has_v(), g.v()),
                           c.finite(f + ".omega", g.has_omega(), g.omega())});
   }
+  s.loop = m.leader().loop();
 
   const auto& e = m.estimator();
   const double init_factor = c.positive_or("estimator.initial_range_factor",
@@ -282,6 +283,11 @@ std::size_t Scenario::steps() const {
 }
 
 core::Velocity Scenario::leader_input_at(double t) const {
+  if (loop) {
+    double period = 0.0;
+    for (const Segment& g : segments) period += g.duration;
+    t = std::fmod(std::max(0.0, t), period);
+  }
   double end = 0.0;
   for (const Segment& g : segments) {
     end += g.duration;

@@ -51,6 +51,7 @@ struct Process {
   bool exited = false;
   bool killed_by_plan = false;  ///< a --kill of the fault plan: its exit is expected
   int starts = 0;
+  std::optional<double> rss_start, rss_end;  ///< [MiB] sampled once the run has settled, and last
 };
 
 /// --kill NAME@T[+R]: SIGKILL process NAME at simulated time T; restart it R s later.
@@ -109,6 +110,29 @@ bool poll(Process& p) {
   return !p.exited;
 }
 
+/// Resident memory of a running process [MiB] (/proc/PID/status VmRSS), if readable.
+std::optional<double> resident_mib(pid_t pid) {
+  std::ifstream f("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(f, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;  // "VmRSS:   1234 kB"
+  return std::nullopt;
+}
+
+/// A process's missed deadlines in each quarter of the run, from its heartbeats
+/// (cumulative counts; a restarted process's count starts again from 0).
+std::vector<std::uint64_t> missed_by_quarter(const std::vector<std::pair<double, std::uint64_t>>& series,
+                                             double duration) {
+  std::vector<std::uint64_t> out(4, 0);
+  std::uint64_t prev = 0;
+  for (const auto& [t, n] : series) {
+    const auto q = static_cast<std::size_t>(std::clamp(t / duration * 4.0, 0.0, 3.0));
+    out[q] += n >= prev ? n - prev : n;
+    prev = n;
+  }
+  return out;
+}
+
 void stop_all(std::vector<Process>& ps, double grace_s) {
   for (int sig : {SIGINT, SIGTERM, SIGKILL}) {
     bool any = false;
@@ -147,6 +171,8 @@ struct RecordAnalysis {
   std::map<std::string, std::map<std::uint32_t, std::uint64_t>> by_source;  ///< topic -> source -> samples
   std::map<std::string, std::map<std::uint32_t, std::vector<std::uint64_t>>> seqs;  ///< topic -> source -> seq
   std::map<std::string, pb::HealthRec> health;  ///< each process's last heartbeat, by name
+  /// Each process's missed deadlines over time: (sim time [s], cumulative count), in arrival order.
+  std::map<std::string, std::vector<std::pair<double, std::uint64_t>>> missed;
   std::map<std::pair<uint32_t, long>, core::Pose> poses;  ///< true poses by (robot, step)
 };
 
@@ -226,6 +252,8 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
         note("health", e.health().stamp());
         pb::HealthRec& h = a.health[node_name(e.health().node())];
         if (e.health().stamp().stamp_ns() >= h.stamp().stamp_ns()) h = e.health();  // the newest (seq restarts with a process)
+        a.missed[node_name(e.health().node())].emplace_back(e.health().stamp().sim_time(),
+                                                            e.health().missed_deadlines());
         break;
       }
       default: break;
@@ -475,6 +503,13 @@ Command add_run_command(CLI::App& app) {
       }
       if (std::chrono::steady_clock::now() - last_progress > std::chrono::seconds(2)) {
         last_progress = std::chrono::steady_clock::now();
+        // Memory over the run (soak tests: it must stay flat), from a settled start.
+        for (auto& p : ps)
+          if (!p.exited && sim_t >= std::min(10.0, 0.25 * sc.duration))
+            if (auto m = resident_mib(p.pid)) {
+              if (!p.rss_start) p.rss_start = m;
+              p.rss_end = m;
+            }
         std::printf("  t = %6.2f s of %.0f s, processes alive %d/%zu\n", std::max(0.0, sim_t), sc.duration, alive,
                     ps.size());
       }
@@ -516,7 +551,11 @@ Command add_run_command(CLI::App& app) {
                          p.usage.ru_stime.tv_usec * 1e-6;
       const double rss = p.usage.ru_maxrss / 1024.0;
       resources[p.name] = {{"cpu_seconds", cpu}, {"peak_rss_mib", rss}};
-      std::printf("  %-12s %6.2f s (%4.1f%%)  %6.1f MiB\n", p.name.c_str(), cpu, 100.0 * cpu / sim_wall, rss);
+      if (p.rss_start) resources[p.name]["rss_start_mib"] = *p.rss_start;
+      if (p.rss_end) resources[p.name]["rss_end_mib"] = *p.rss_end;
+      std::printf("  %-12s %6.2f s (%4.1f%%)  %6.1f MiB", p.name.c_str(), cpu, 100.0 * cpu / sim_wall, rss);
+      if (p.rss_start && p.rss_end) std::printf("  (resident %.1f -> %.1f MiB)", *p.rss_start, *p.rss_end);
+      std::printf("\n");
     }
     extra["resources"] = resources;
     nlohmann::json health = nlohmann::json::object();
@@ -524,6 +563,9 @@ Command add_run_command(CLI::App& app) {
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
                       {"missed_deadlines", h.missed_deadlines()}, {"safety_events", h.safety_events()}};
     extra["health"] = health;
+    nlohmann::json quarters = nlohmann::json::object();
+    for (const auto& [name, series] : r.missed) quarters[name] = missed_by_quarter(series, sc.duration);
+    extra["missed_deadlines_by_quarter"] = quarters;
     // Lossless recording: what each process says it published (its last
     // heartbeat, sent at exit) against what the record holds from it.
     nlohmann::json lossless = nlohmann::json::object();

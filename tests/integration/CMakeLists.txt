@@ -36,3 +36,9 @@ foreach(kind follower executor estimator)
             ${CMAKE_BINARY_DIR}/test-out/fault_${kind} ${kind})
   set_tests_properties(fault.kill_${kind} PROPERTIES LABELS fault TIMEOUT 180 RUN_SERIAL TRUE)
 endforeach()
+# Soak (label soak, about 11 minutes; not in the README's test command):
+# ctest --test-dir build -L soak --output-on-failure
+add_test(NAME soak.q4_10min
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/soak_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 39
+          ${CMAKE_BINARY_DIR}/test-out/soak_q4)
+set_tests_properties(soak.q4_10min PROPERTIES LABELS soak TIMEOUT 900 RUN_SERIAL TRUE)

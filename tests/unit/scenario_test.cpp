@@ -35,6 +35,14 @@ TEST(Scenario, ShippedPaperSimulationMatchesSectionVA) {
   EXPECT_NEAR(s.leader_input_at(39.99)(1), 3.14159265358979 / 8, 1e-12);
 }
 
+TEST(Scenario, ALoopingLeaderRepeatsItsTracts) {
+  const auto s = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/soak_q4.pbtxt");
+  ASSERT_TRUE(s.loop);
+  EXPECT_EQ(s.follower_count(), 4u);
+  for (double t : {3.0, 10.0, 17.0, 39.99})
+    EXPECT_DOUBLE_EQ(s.leader_input_at(t + 40.0 * 7)(1), s.leader_input_at(t)(1)) << "t = " << t;
+}
+
 TEST(Scenario, ShippedPaperExperimentLoads) {
   const auto s = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_experiment.pbtxt");
   EXPECT_EQ(s.follower_count(), 1u);

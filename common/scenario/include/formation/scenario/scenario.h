@@ -72,6 +72,7 @@ struct Scenario {
   double duration = 40.0;
   core::Pose leader_initial_pose;
   std::vector<Segment> segments;
+  bool loop = false;  ///< the segments repeat (else the last one holds to the end)
   std::vector<FollowerSpec> followers;
   Eigen::Vector3d p0_diag = Eigen::Vector3d::Constant(1e-2);
   Eigen::Vector3d q_diag = Eigen::Vector3d::Constant(1e-5);
