@@ -143,6 +143,11 @@ void ServiceOptions::add_to(CLI::App& app) {
                  "[:reorder] (links pose, obs, xi, eta, cmd, leader_input, estimate, setpoint, health)");
   app.add_option("--inject-seed", inject_seed, "Seed of the link faults")->capture_default_str();
   app.add_flag("--recorder", recorder, "A recorder is in the run: wait for it to match before starting");
+  app.add_option("--discovery-server", discovery_server,
+                 "Discovery through Fast DDS Discovery Server(s) IP:PORT[;IP:PORT...] instead of multicast");
+  app.add_option("--security", security,
+                 "DDS Security (authentication, access control, encryption) with the material in DIR "
+                 "(deploy/security/make_security.sh)");
   app.add_option("--start-dir", start_dir,
                  "Start handshake with the launcher: announce DIR/<node>.ready after discovery, take the epoch "
                  "from DIR/epoch (replaces --epoch-ns)");

@@ -13,6 +13,7 @@
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
+#include <fastdds/rtps/attributes/ServerAttributes.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 
 #include <algorithm>
@@ -125,12 +126,28 @@ void Heartbeat::publish(double t, const HealthCounters& c) {
   writer_->write(h);
 }
 
+namespace {
+/// The files of robot's identity in a make_security.sh directory: CAs, governance, certificate, key, permissions.
+std::vector<std::string> security_files(const std::string& dir, std::uint32_t robot) {
+  const std::string r = dir + "/robot" + std::to_string(robot);
+  return {dir + "/identity_ca.pem", dir + "/permissions_ca.pem", dir + "/governance.smime", r + "/cert.pem",
+          r + "/key.pem", r + "/permissions.smime"};
+}
+}  // namespace
+
 std::optional<std::string> ParticipantConfig::validate() const {
   if (domain < 0 || domain > 232) return "domain must be in [0, 232] (got " + std::to_string(domain) + ")";
   if (name.empty()) return "participant name must not be empty";
   if (!(time_scale > 0.0)) return "time scale must be > 0 (got " + std::to_string(time_scale) + ")";
   for (const auto& f : faults)
     if (auto e = f.validate()) return "--inject " + f.to_string() + ": " + *e;
+  if (!discovery_server.empty())
+    if (auto e = check_discovery_server(discovery_server)) return e;
+  if (!security_dir.empty())
+    for (const auto& f : security_files(security_dir, security_robot)) {
+      std::error_code ec;
+      if (!std::filesystem::is_regular_file(f, ec)) return "--security " + security_dir + ": no " + f;
+    }
   return std::nullopt;
 }
 
@@ -156,12 +173,15 @@ struct Participant::Impl {
   }
 };
 
-ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std::string& name) {
+ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std::string& name, std::uint32_t robot) {
   ParticipantConfig c;
+  c.security_dir = o.security;
+  c.security_robot = robot;
   c.domain = o.domain;
   c.name = name;
   c.profiles_file = o.profiles;
   c.udp_only = o.udp_only;
+  c.discovery_server = o.discovery_server;
   c.time_scale = o.time_scale;
   c.fault_seed = o.inject_seed;
   for (const auto& spec : o.inject) c.faults.push_back(netem::parse_link_fault(spec));
@@ -173,6 +193,23 @@ std::optional<std::string> check_profiles_file(const std::string& path) {
   if (!std::filesystem::is_regular_file(path, ec)) return "profiles file " + path + ": no such file";
   if (dds::DomainParticipantFactory::get_instance()->load_XML_profiles_file(path) != ReturnCode_t::RETCODE_OK)
     return "profiles file " + path + ": not a valid Fast DDS XML profiles file (see the XML parser's message above)";
+  return std::nullopt;
+}
+
+std::optional<std::string> check_discovery_server(const std::string& servers) {
+  eprosima::fastdds::rtps::RemoteServerList_t list;
+  if (servers.empty() || !eprosima::fastdds::rtps::load_environment_server_info(servers, list))
+    return "--discovery-server " + servers + ": not a list of IP:PORT separated by ';'";
+  return std::nullopt;
+}
+
+std::optional<std::string> check_security_dir(const std::string& dir, std::uint32_t robots) {
+  for (std::uint32_t j = 0; j <= robots; ++j)
+    for (const auto& f : security_files(dir, j)) {
+      std::error_code ec;
+      if (!std::filesystem::is_regular_file(f, ec))
+        return "--security " + dir + ": no " + f + " (make it with deploy/security/make_security.sh)";
+    }
   return std::nullopt;
 }
 
@@ -210,6 +247,28 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     discovery.initial_announcements.period = eprosima::fastrtps::Duration_t(0, 50000000);
     discovery.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(0, 250000000);
     discovery.leaseDuration = eprosima::fastrtps::Duration_t(5, 0);
+    if (!config.security_dir.empty()) {
+      // The builtin plugins: PKI-DH authentication, access control from the
+      // signed governance and this robot's permissions, AES-GCM-GMAC crypto.
+      const auto f = security_files(std::filesystem::absolute(config.security_dir).string(), config.security_robot);
+      auto& props = qos.properties().properties();
+      auto set = [&](const char* key, const std::string& value) { props.emplace_back(key, value); };
+      set("dds.sec.auth.plugin", "builtin.PKI-DH");
+      set("dds.sec.auth.builtin.PKI-DH.identity_ca", "file://" + f[0]);
+      set("dds.sec.auth.builtin.PKI-DH.identity_certificate", "file://" + f[3]);
+      set("dds.sec.auth.builtin.PKI-DH.private_key", "file://" + f[4]);
+      set("dds.sec.access.plugin", "builtin.Access-Permissions");
+      set("dds.sec.access.builtin.Access-Permissions.permissions_ca", "file://" + f[1]);
+      set("dds.sec.access.builtin.Access-Permissions.governance", "file://" + f[2]);
+      set("dds.sec.access.builtin.Access-Permissions.permissions", "file://" + f[5]);
+      set("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
+    }
+    if (!config.discovery_server.empty()) {
+      // A client of the server(s): no multicast announcements; the server tells
+      // each participant of the others.
+      discovery.discoveryProtocol = eprosima::fastrtps::rtps::DiscoveryProtocol_t::CLIENT;
+      eprosima::fastdds::rtps::load_environment_server_info(config.discovery_server, discovery.m_DiscoveryServers);
+    }
     if (config.udp_only) {
       qos.transport().use_builtin_transports = false;
       qos.transport().user_transports.push_back(

@@ -82,7 +82,7 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config)
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
-      participant_(transport::participant_config(cfg_.service, "executor" + std::to_string(cfg_.robot))),
+      participant_(transport::participant_config(cfg_.service, "executor" + std::to_string(cfg_.robot), cfg_.robot)),
       pose_writer_(participant_, transport::topics::pose(cfg_.robot), transport::QosKind::kStream, 256),
       heartbeat_(participant_, transport::Role::kExecutor, static_cast<std::uint32_t>(cfg_.robot)),
       command_reader_(participant_, transport::topics::command(cfg_.robot), transport::QosKind::kStream,

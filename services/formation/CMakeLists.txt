@@ -5,7 +5,8 @@ add_executable(formation
   plot_command.cpp
   vision_commands.cpp
   run_command.cpp
-  delay_command.cpp)
+  delay_command.cpp
+  check_command.cpp)
 target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario
   CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs formation_proto formation_runtime formation_netem)
 # The plotting script ships beside the binary.

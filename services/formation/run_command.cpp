@@ -52,6 +52,8 @@ struct Process {
   bool killed_by_plan = false;  ///< a --kill of the fault plan: its exit is expected
   int starts = 0;
   std::optional<double> rss_start, rss_end;  ///< [MiB] sampled once the run has settled, and last
+  bool handshake = true;  ///< takes part in the start handshake (the services do; extras may not)
+  bool daemon = false;    ///< runs until stopped (the discovery server): the run ends without it
 };
 
 /// --kill NAME@T[+R]: SIGKILL process NAME at simulated time T; restart it R s later.
@@ -98,8 +100,8 @@ void spawn(Process& p, const std::string& log_dir) {
     std::vector<char*> args;
     for (auto& a : p.argv) args.push_back(a.data());
     args.push_back(nullptr);
-    ::execv(args[0], args.data());
-    std::perror("execv");
+    ::execvp(args[0], args.data());  // a launch prefix (ip netns exec ...) is found on PATH
+    std::perror("execvp");
     ::_exit(127);
   }
 }
@@ -306,15 +308,21 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   return a;
 }
 
+struct RunStart {
+  std::int64_t epoch_ns = 0;
+  double discovery_seconds = 0.0;    ///< until every process had matched its peers (or the limit)
+  std::vector<std::string> missing;  ///< processes that had not when the run started
+};
+
 /// The launcher's side of the start handshake (runtime::await_discovery):
 /// waits until every process has announced it matched its peers (extras do
 /// not take part), at most `limit` wall seconds, then sets the epoch 0.3 s
-/// ahead. A process that fails meanwhile sets `failed`. Returns the epoch.
-std::int64_t start_run(std::vector<Process>& ps, const std::string& dir, double limit, const std::string& logs,
-                       bool& failed) {
+/// ahead. A process that fails meanwhile sets `failed`.
+RunStart start_run(std::vector<Process>& ps, const std::string& dir, double limit, const std::string& logs,
+                   bool& failed) {
   std::vector<std::string> expected;
   for (const auto& p : ps)
-    if (p.name.rfind("extra", 0) != 0) expected.push_back(p.name);
+    if (p.handshake) expected.push_back(p.name);
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   std::vector<std::string> missing = expected;
@@ -339,9 +347,21 @@ std::int64_t start_run(std::vector<Process>& ps, const std::string& dir, double 
     for (const auto& n : missing) names += " " + n;
     std::printf("discovery: starting after %.1f s without%s (they join late)\n", elapsed(), names.c_str());
   }
-  const std::int64_t epoch = wall_ns() + 300000000LL;
-  runtime::publish_epoch(dir, epoch);
-  return epoch;
+  RunStart start{wall_ns() + 300000000LL, elapsed(), missing};
+  runtime::publish_epoch(dir, start.epoch_ns);
+  return start;
+}
+
+/// The words of a --launch-prefix template for a process on robot `robot`.
+std::vector<std::string> launch_prefix(const std::string& tmpl, std::size_t robot) {
+  std::istringstream words(tmpl);
+  std::vector<std::string> out;
+  for (std::string w; words >> w;) {
+    for (auto at = w.find("{robot}"); at != std::string::npos; at = w.find("{robot}"))
+      w.replace(at, 7, std::to_string(robot));
+    out.push_back(w);
+  }
+  return out;
 }
 
 Command add_run_command(CLI::App& app) {
@@ -353,6 +373,9 @@ Command add_run_command(CLI::App& app) {
     bool udp_only = false;
     std::vector<std::string> extra, inject, kill;
     std::string estimator = "naive";
+    std::string launch_prefix;
+    std::string discovery_server;
+    std::string security;
     std::uint64_t inject_seed = 1;
   };
   auto a = std::make_shared<Args>();
@@ -378,6 +401,16 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--kill", a->kill,
                   "Fault plan: SIGKILL process NAME (estimator, vision2, executor1, ...) at simulated time T, and "
                   "restart it R s later: NAME@T[+R]");
+  cmd->add_option("--discovery-server", a->discovery_server,
+                  "Discovery through a Fast DDS Discovery Server at IP:PORT instead of multicast: the run starts "
+                  "fast-discovery-server there (on the leader's host) and makes every process its client");
+  cmd->add_option("--security", a->security,
+                  "DDS Security with the material in DIR (deploy/security/make_security.sh DIR q): each process "
+                  "authenticates as its robot, with its least-privilege permissions, traffic encrypted");
+  cmd->add_option("--launch-prefix", a->launch_prefix,
+                  "Command words put before each process, {robot} replaced by the robot it runs on (0: the leader, "
+                  "which also hosts the estimator and the recorder), e.g. \"ip netns exec fm-robot{robot}\" "
+                  "(deploy/testbed/netns_run.sh)");
   cmd->add_option("--extra", a->extra,
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
                   "--scenario, --domain, --start-dir, --time-scale), e.g. \"formation_badactor --rate 200\"");
@@ -387,11 +420,16 @@ Command add_run_command(CLI::App& app) {
     if (a->vision != "geometric" && a->vision != "render")
       throw std::invalid_argument("--vision must be geometric or render (got " + a->vision + ")");
     for (const auto& spec : a->inject) netem::parse_link_fault(spec);  // named errors before any process starts
+    const scenario::Scenario sc = scenario::load_scenario(a->scenario);
 #ifdef FORMATION_HAS_TRANSPORT
+    if (!a->discovery_server.empty())
+      if (auto e = transport::check_discovery_server(a->discovery_server)) throw std::invalid_argument(*e);
     if (!a->profiles.empty())
       if (auto e = transport::check_profiles_file(a->profiles)) throw std::invalid_argument("--profiles: " + *e);
+    if (!a->security.empty())
+      if (auto e = transport::check_security_dir(a->security, static_cast<std::uint32_t>(sc.follower_count())))
+        throw std::invalid_argument(*e);
 #endif
-    const scenario::Scenario sc = scenario::load_scenario(a->scenario);
     a->inject.insert(a->inject.begin(), sc.inject.begin(), sc.inject.end());  // the scenario's first
     const std::size_t q = sc.follower_count();
     std::vector<Kill> plan;
@@ -413,14 +451,34 @@ Command add_run_command(CLI::App& app) {
                                        std::to_string(a->time_scale), "--recorder"};
     if (a->udp_only) common.push_back("--udp-only");
     if (!a->profiles.empty()) common.insert(common.end(), {"--profiles", a->profiles});
+    if (!a->security.empty()) common.insert(common.end(), {"--security", a->security});
     std::vector<std::string> faults;
     for (const auto& spec : a->inject) faults.insert(faults.end(), {"--inject", spec});
     if (!a->inject.empty()) faults.insert(faults.end(), {"--inject-seed", std::to_string(a->inject_seed)});
     std::vector<Process> ps;
-    auto add = [&](const std::string& name, const std::string& exe, std::vector<std::string> extra) {
+    if (!a->discovery_server.empty()) {
+      // The server first, on the leader's host; every process is its client.
+      const std::string first = a->discovery_server.substr(0, a->discovery_server.find(';'));
+      const auto colon = first.rfind(':');
+      if (colon == std::string::npos) throw std::invalid_argument("--discovery-server must be IP:PORT (got " + first + ")");
+      Process server;
+      server.name = "discovery";
+      server.argv = launch_prefix(a->launch_prefix, 0);
+      server.argv.insert(server.argv.end(), {"fast-discovery-server", "-i", "0", "-l", first.substr(0, colon), "-p",
+                                             first.substr(colon + 1)});
+      server.handshake = false;
+      server.daemon = true;
+      ps.push_back(server);
+      common.insert(common.end(), {"--discovery-server", a->discovery_server});
+    }
+    // The robot a process runs on (its host): robot 0, the leader, hosts the
+    // estimator/controller, the recorder and any extra process.
+    auto add = [&](const std::string& name, const std::string& exe, std::vector<std::string> extra,
+                   std::size_t robot = 0) {
       Process p;
       p.name = name;
-      p.argv = {bin + "/" + exe};
+      p.argv = launch_prefix(a->launch_prefix, robot);
+      p.argv.push_back(bin + "/" + exe);
       p.argv.insert(p.argv.end(), common.begin(), common.end());
       p.argv.insert(p.argv.end(), extra.begin(), extra.end());
       ps.push_back(p);
@@ -432,10 +490,11 @@ Command add_run_command(CLI::App& app) {
     add("estimator", "formation_estimator", with_faults({"--estimator", a->estimator}));
     for (std::size_t j = 0; j <= q; ++j) {
       add("vision" + std::to_string(j), "formation_vision",
-          with_faults({"--robot", std::to_string(j), "--source", a->vision}));
+          with_faults({"--robot", std::to_string(j), "--source", a->vision}), j);
       add("executor" + std::to_string(j), "formation_executor",
           with_faults({"--robot", std::to_string(j), "--actuation", a->actuation, "--robot-state",
-                       a->out + "/robots/robot" + std::to_string(j) + ".state"}));
+                       a->out + "/robots/robot" + std::to_string(j) + ".state"}),
+          j);
     }
     for (std::size_t i = 0; i < a->extra.size(); ++i) {
       std::istringstream words(a->extra[i]);
@@ -446,6 +505,7 @@ Command add_run_command(CLI::App& app) {
       const std::string exe = argv[0];
       argv.erase(argv.begin());
       add("extra" + std::to_string(i) + "-" + exe, exe, argv);
+      ps.back().handshake = false;  // a tool of the user's: not waited for
     }
     std::vector<std::string> recorder_args = {"--out", a->out + "/record.pb"};
     for (const auto& p : ps) {
@@ -462,7 +522,8 @@ Command add_run_command(CLI::App& app) {
     const auto started = std::chrono::steady_clock::now();
     for (auto& p : ps) spawn(p, a->out + "/logs");
     bool failed = false;
-    const std::int64_t epoch = start_run(ps, start_dir, startup, a->out + "/logs", failed);
+    const RunStart run_start = start_run(ps, start_dir, startup, a->out + "/logs", failed);
+    const std::int64_t epoch = run_start.epoch_ns;
 
     const double end_sim = sc.duration + 5 * sc.tc;
     const double wall_budget = (epoch - wall_ns()) * 1e-9 + end_sim / a->time_scale + 15.0 +
@@ -489,9 +550,11 @@ Command add_run_command(CLI::App& app) {
           std::printf("  t = %6.2f s: restarted %s\n", sim_t, p->name.c_str());
         }
       }
-      int alive = 0;
+      int alive = 0, running = 0;  // processes; of them, those the run waits for (not daemons)
       for (auto& p : ps) {
-        alive += poll(p);
+        const bool up = poll(p);
+        alive += up;
+        running += up && !p.daemon;
         if (p.exited && !p.killed_by_plan && (!WIFEXITED(p.status) || WEXITSTATUS(p.status) != 0) && !failed) {
           std::cerr << "formation run: " << p.name << " failed ("
                     << (WIFSIGNALED(p.status) ? std::string("signal ") + strsignal(WTERMSIG(p.status))
@@ -517,7 +580,7 @@ Command add_run_command(CLI::App& app) {
       const bool restarts_due = std::any_of(plan.begin(), plan.end(), [](const Kill& k) {
         return k.restart_after && !k.restarted;
       });
-      if ((alive == 0 && !restarts_due) || failed) break;
+      if ((running == 0 && !restarts_due) || failed) break;
       if (std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() > wall_budget) {
         std::cerr << "formation run: processes still running past the run's end; stopping them\n";
         break;
@@ -538,6 +601,9 @@ Command add_run_command(CLI::App& app) {
     extra["estimator"] = a->estimator;
     extra["kill"] = a->kill;
     extra["inject"] = a->inject;
+    extra["discovery"] = a->discovery_server.empty() ? "multicast" : "server " + a->discovery_server;
+    extra["discovery_seconds"] = run_start.discovery_seconds;
+    extra["started_without"] = run_start.missing;
     extra["latency_to_recorder"] = r.latency;
     extra["hops"] = r.hops;
     extra["samples"] = r.counts;

@@ -51,7 +51,7 @@ VisionNode::VisionNode(const VisionConfig& config)
       rng_(cfg_.seed * 7919 + static_cast<std::uint64_t>(cfg_.robot)),
       poses_(100 * sc_.tc + 1.0),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
-      participant_(transport::participant_config(cfg_.service, "vision" + std::to_string(cfg_.robot))),
+      participant_(transport::participant_config(cfg_.service, "vision" + std::to_string(cfg_.robot), cfg_.robot)),
       writer_(participant_, transport::topics::observations(cfg_.robot), transport::QosKind::kStream, 256),
       heartbeat_(participant_, transport::Role::kVision, static_cast<std::uint32_t>(cfg_.robot)) {
   const std::size_t q = sc_.follower_count();

@@ -10,3 +10,7 @@ add_test(NAME bench.vision_320x240 COMMAND formation vision-eval --frames 2000 -
 add_test(NAME bench.vision_640x480 COMMAND formation vision-eval --frames 1000 --width 640 --height 480
   --out ${CMAKE_BINARY_DIR}/bench/vision_640x480)
 set_tests_properties(bench.vision_320x240 bench.vision_640x480 PROPERTIES LABELS bench)
+# Scaling sweep of the distributed system (q = 1 .. 32 followers as separate processes).
+add_test(NAME bench.scale COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scale_sweep.py ${CMAKE_BINARY_DIR}/bin
+  ${CMAKE_BINARY_DIR}/bench/scale)
+set_tests_properties(bench.scale PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 1800)

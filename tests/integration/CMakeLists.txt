@@ -2,8 +2,13 @@
 function(formation_distributed_test label name domain scenario time_scale)
   add_test(NAME ${label}.${name}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/distributed_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${domain}
-            ${CMAKE_BINARY_DIR}/test-out/${name} ${scenario} ${time_scale} ${ARGN})
+            ${CMAKE_BINARY_DIR}/test-out/${label}_${name} ${scenario} ${time_scale} ${ARGN})
   set_tests_properties(${label}.${name} PROPERTIES LABELS ${label} TIMEOUT 180 RUN_SERIAL TRUE)
+  if(label STREQUAL netns)
+    set_tests_properties(${label}.${name} PROPERTIES ENVIRONMENT TESTBED=netns)
+  elseif(label STREQUAL security)
+    set_tests_properties(${label}.${name} PROPERTIES ENVIRONMENT SECURITY=1)
+  endif()
 endfunction()
 
 # The paper's scenario (q = 2) converges like the in-process simulator.
@@ -16,6 +21,9 @@ formation_distributed_test(integration wedge8_distributed 32 wedge8.pbtxt 0.5 --
 # process refuses and counts them, the formation converges as without it.
 formation_distributed_test(integration bad_input 33 paper_simulation.pbtxt 1 --expect-rejections
                            -- --extra "formation_badactor --rate 100")
+# Discovery through a Fast DDS Discovery Server (no multicast discovery): four followers converge.
+formation_distributed_test(integration discovery_server 42 wedge4.pbtxt 1 --error-ratio 0 --final-window 2
+                           --final-tol 0.01 --lossless -- --discovery-server 127.0.0.1:11842)
 # Lossless recording at full rate with q = 8 (19 processes on 2 cores, some
 # cycles late): every sample each process published is in the record.
 formation_distributed_test(fault lossless_q8 37 wedge8.pbtxt 1 --error-ratio 0 --lossless)
@@ -36,6 +44,12 @@ foreach(kind follower executor estimator)
             ${CMAKE_BINARY_DIR}/test-out/fault_${kind} ${kind})
   set_tests_properties(fault.kill_${kind} PROPERTIES LABELS fault TIMEOUT 180 RUN_SERIAL TRUE)
 endforeach()
+# Across network namespaces, one per robot (label netns, needs root;
+# deploy/testbed/netns_run.sh): the paper scenario and four followers converge.
+formation_distributed_test(netns paper 40 paper_simulation.pbtxt 1 --lossless)
+formation_distributed_test(netns wedge4 41 wedge4.pbtxt 1 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
+# DDS Security (label security): authenticated, access-controlled, encrypted, the paper scenario converges.
+formation_distributed_test(security paper 43 paper_simulation.pbtxt 1 --lossless)
 # Soak (label soak, about 11 minutes; not in the README's test command):
 # ctest --test-dir build -L soak --output-on-failure
 add_test(NAME soak.q4_10min

@@ -12,7 +12,18 @@ while (($#)); do
   checks+=("$1"); shift
 done
 rm -rf "$out"
-"$bin/formation" run "$src/deploy/scenarios/$scenario" --time-scale "$scale" --domain "$domain" --out "$out/run" \
+# SECURITY=1: DDS Security, with material made for the scenario's robots.
+if [[ ${SECURITY:-} == 1 ]]; then
+  bash "$src/deploy/security/make_security.sh" "$out/security" "$("$bin/formation" check "$src/deploy/scenarios/$scenario" --followers)" >/dev/null
+  run_opts+=(--security "$out/security")
+fi
+# TESTBED=netns: each robot's processes in a network namespace of their own (deploy/testbed).
+if [[ ${TESTBED:-} == netns ]]; then
+  run=(env FORMATION_BIN="$bin" "$src/deploy/testbed/netns_run.sh")
+else
+  run=("$bin/formation" run)
+fi
+"${run[@]}" "$src/deploy/scenarios/$scenario" --time-scale "$scale" --domain "$domain" --out "$out/run" \
   "${run_opts[@]}"
 "$bin/formation" sim "$src/deploy/scenarios/$scenario" --trials 15 --seed 1 --out "$out/sim" >/dev/null
 /usr/bin/python3 "$src/tests/integration/check_run.py" --run "$out/run" --sim "$out/sim" "${checks[@]}"

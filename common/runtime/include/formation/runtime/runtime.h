@@ -91,6 +91,12 @@ struct ServiceOptions {
   /// from DIR/epoch, which the launcher writes when every process is ready (a
   /// restarted process finds it there). Replaces --epoch-ns.
   std::string start_dir;
+  /// Fast DDS Discovery Server(s) to use instead of multicast discovery:
+  /// IP:PORT[;IP:PORT...] (server i has Fast DDS's default GUID prefix for id i).
+  std::string discovery_server;
+  /// DDS Security material (deploy/security/make_security.sh): the process
+  /// authenticates as the robot it runs on (DIR/robot<j>); empty: no security.
+  std::string security;
 
   void add_to(CLI::App& app);
   std::optional<std::string> validate() const;

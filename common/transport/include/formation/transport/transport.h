@@ -65,6 +65,13 @@ struct ParticipantConfig {
   std::string participant_profile;
   /// Only UDPv4 (no shared memory): models separate hosts on one machine.
   bool udp_only = false;
+  /// Discovery Server client (IP:PORT[;IP:PORT...], server i with Fast DDS's
+  /// default GUID prefix for id i, as `fast-discovery-server -i i` makes); empty: multicast discovery.
+  std::string discovery_server;
+  /// DDS Security: the directory deploy/security/make_security.sh wrote and the
+  /// identity to take from it (DIR/robot<security_robot>); empty: unsecured.
+  std::string security_dir;
+  std::uint32_t security_robot = 0;
   /// Link faults applied to what this participant's readers receive (the
   /// sample is held back or dropped; its stamps are untouched). A reader's link
   /// is its topic: formation/robot<j>/<pose|observations|command> is link
@@ -77,13 +84,22 @@ struct ParticipantConfig {
 };
 
 /// The participant configuration of a service: its options (domain, profiles,
-/// transport, link faults, time scale) and its name.
-ParticipantConfig participant_config(const runtime::ServiceOptions& options, const std::string& name);
+/// transport, link faults, time scale, security), its name and the robot it
+/// runs on (0: the leader, host of the estimator and the recorder), whose
+/// identity it takes in a secured run.
+ParticipantConfig participant_config(const runtime::ServiceOptions& options, const std::string& name,
+                                     std::uint32_t robot = 0);
+
+/// Checks DDS Security material for robots 0..robots: an error naming the missing file, or nullopt.
+std::optional<std::string> check_security_dir(const std::string& dir, std::uint32_t robots);
 
 /// Checks a Fast DDS XML profiles file before anything uses it: an error
 /// naming the file if it is missing or Fast DDS cannot load it (Fast DDS's XML
 /// parser prints the offending element on stderr), nullopt if it loads.
 std::optional<std::string> check_profiles_file(const std::string& path);
+
+/// Checks a Discovery Server list (ParticipantConfig::discovery_server): an error naming it, or nullopt.
+std::optional<std::string> check_discovery_server(const std::string& servers);
 
 /// The (link, robot) a topic is for fault injection: formation/robot3/command -> (cmd, 3).
 std::pair<std::string, std::uint32_t> link_of(const std::string& topic);

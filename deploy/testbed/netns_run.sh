@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Multi-host testbed on one machine: one network namespace per robot, joined
+# by a bridge in a hub namespace (10.200.0.0/16, robot j at 10.200.0.<j+1>).
+# The leader's namespace hosts the estimator/controller, its camera and
+# executor, and the recorder; follower j's namespace its vision service and
+# executor. Every process talks UDPv4 only (no shared memory across "hosts"),
+# with multicast discovery over the bridge. Everything is torn down on exit,
+# also on failure or Ctrl-C.
+#
+# Usage (root): deploy/testbed/netns_run.sh SCENARIO [formation run options...]
+#   (a drop-in for `formation run SCENARIO ...`, e.g. --out DIR --time-scale 1)
+#   FORMATION_BIN  the build's bin directory (default: build/bin beside this script's repository)
+#   TESTBED_TAG    a short tag making the namespace names unique (default: from the PID)
+set -euo pipefail
+if (($# < 1)); then
+  echo "usage: $0 SCENARIO [formation run options...]" >&2
+  exit 2
+fi
+scenario=$1
+shift
+here=$(cd "$(dirname "$0")" && pwd)
+bin=${FORMATION_BIN:-$here/../../build/bin}
+tag=${TESTBED_TAG:-$(($$ % 10000))}
+if [[ $(id -u) -ne 0 ]]; then
+  echo "$0: needs root (ip netns)" >&2
+  exit 2
+fi
+q=$("$bin/formation" check "$scenario" --followers)
+
+hub=fm$tag-hub
+namespaces=()
+cleanup() {
+  for ns in "${namespaces[@]}" "$hub"; do ip netns del "$ns" 2>/dev/null || true; done
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+ip netns add "$hub"
+ip -n "$hub" link set lo up
+ip -n "$hub" link add br0 type bridge
+# Flood multicast (no IGMP querier here): DDS discovery announcements reach every robot.
+ip -n "$hub" link set br0 type bridge mcast_snooping 0
+ip -n "$hub" link set br0 up
+for ((j = 0; j <= q; j++)); do
+  ns=fm$tag-robot$j
+  ip netns add "$ns"
+  namespaces+=("$ns")
+  ip link add "fm${tag}h$j" type veth peer name "fm${tag}r$j"
+  ip link set "fm${tag}h$j" netns "$hub"
+  ip link set "fm${tag}r$j" netns "$ns"
+  ip -n "$hub" link set "fm${tag}h$j" master br0
+  ip -n "$hub" link set "fm${tag}h$j" up
+  ip -n "$ns" link set "fm${tag}r$j" name eth0
+  ip -n "$ns" addr add "10.200.$((j / 250)).$((j % 250 + 1))/16" dev eth0
+  ip -n "$ns" link set eth0 up
+  ip -n "$ns" link set lo up
+  ip -n "$ns" route add 224.0.0.0/4 dev eth0
+done
+echo "testbed: $((q + 1)) robot namespaces (fm$tag-robot0..$q) on bridge $hub/br0"
+"$bin/formation" run "$scenario" --udp-only --launch-prefix "ip netns exec fm$tag-robot{robot}" "$@"
