@@ -211,14 +211,15 @@ void EstimatorNode::cycle(std::size_t k) {
     counters_.missed_deadlines += !complete;
     for (std::size_t i = 0; i < q; ++i) in[i] = inputs(i + 1, t);
     desired = desired_;
-    // A follower is lost when its camera, or the leader's, or its executor
-    // (once heard from) has been silent too long.
+    // A follower is lost when its executor (once heard from), or its camera
+    // or the leader's, has been silent too long. The executor first: a
+    // simulated camera draws from the executor's poses, so it falls silent too.
     const double now = clock_.now();
     for (std::size_t i = 0; i < q && k > first_step_; ++i) {
-      if (now - last_frame_[0] > sc_.lost_timeout || now - last_frame_[i + 1] > sc_.lost_timeout)
-        silent[i] = "camera silent";
-      else if (last_pose_[i + 1] > -1e299 && now - last_pose_[i + 1] > sc_.lost_timeout)
+      if (last_pose_[i + 1] > -1e299 && now - last_pose_[i + 1] > sc_.lost_timeout)
         silent[i] = "executor silent";
+      else if (now - last_frame_[0] > sc_.lost_timeout || now - last_frame_[i + 1] > sc_.lost_timeout)
+        silent[i] = "camera silent";
     }
   }
   expected_inputs_[0].issue(ul);

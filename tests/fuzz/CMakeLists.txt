@@ -13,7 +13,7 @@ target_link_libraries(fuzz_scenario PRIVATE formation_scenario formation_core)
 
 formation_fuzzer(fuzz_observations fuzz_observations.cpp ${PROJECT_SOURCE_DIR}/services/estimator/intake.cpp)
 target_include_directories(fuzz_observations PRIVATE ${PROJECT_SOURCE_DIR}/services/estimator)
-target_link_libraries(fuzz_observations PRIVATE formation_dds_types formation_core fastcdr)
+target_link_libraries(fuzz_observations PRIVATE formation_dds_types formation_scenario formation_core fastcdr)
 
 formation_fuzzer(fuzz_detector fuzz_detector.cpp)
 target_link_libraries(fuzz_detector PRIVATE formation_vision formation_scenario)

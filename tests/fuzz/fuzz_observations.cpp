@@ -16,6 +16,7 @@
 
 #include "formation.h"
 #include "formation/core/ekf.h"
+#include "formation/scenario/scenario.h"
 #include "intake.h"
 
 using namespace formation;
@@ -36,14 +37,11 @@ std::optional<msg::Observations> decode(const std::uint8_t* data, std::size_t si
   return o;
 }
 
-// Section V-A of the paper (deploy/scenarios/paper_simulation.pbtxt).
+/// Follower 1's filter of Section V-A (deploy/scenarios/paper_simulation.pbtxt), as it starts.
 core::FollowerEkf paper_filter() {
-  core::EkfParams p;
-  p.d = 0.1;
-  p.tc = 0.01;
-  p.q = Eigen::Vector3d(3e-5, 0.9187e-4, 0.9187e-4).asDiagonal();
-  p.r = Eigen::Vector2d(0.9187e-4, 0.9187e-4).asDiagonal();
-  return core::FollowerEkf(p, core::State(0.39, 2.183, 1.047), Eigen::Vector3d(0.01, 0.011, 0.011).asDiagonal());
+  static const scenario::Scenario sc =
+      scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt");
+  return core::FollowerEkf(sc.ekf_params(), sc.followers[0].initial_estimate, sc.p0());
 }
 
 }  // namespace

@@ -11,6 +11,8 @@ import math
 import sys
 from collections import defaultdict
 
+from checks import Checks
+
 
 def final_ranges(path, t_from):
     """Mean true rho per follower over t >= t_from (first trial only)."""
@@ -43,12 +45,7 @@ def main():
 
     run = json.load(open(f"{a.run}/summary.json"))
     sim = json.load(open(f"{a.sim}/summary.json"))
-    ok = True
-
-    def check(cond, what):
-        nonlocal ok
-        print(("PASS " if cond else "FAIL ") + what)
-        ok &= bool(cond)
+    check = Checks()
 
     check(run["follower_steps"] == run["steps_expected"],
           f"all steps recorded ({run['follower_steps']}/{run['steps_expected']})")
@@ -87,7 +84,7 @@ def main():
         finite = all(math.isfinite(float(x)) for r in csv.DictReader(f)
                      for k, x in r.items() if k in ("rho_hat", "psi_hat", "beta_hat", "nees"))
     check(finite, "every estimate finite")
-    sys.exit(0 if ok else 1)
+    check.exit()
 
 
 if __name__ == "__main__":

@@ -21,23 +21,20 @@ case $kind in
 esac
 "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" --udp-only \
   --out "$out/run" "${kills[@]}"
-/usr/bin/python3 - "$out/run" "$kind" <<'PY'
+PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$kind" <<'PY'
 import csv, sys
 from collections import defaultdict
 run, kind = sys.argv[1], sys.argv[2]
 tc, rho_des, timeout = 0.01, 0.3, 0.03  # the paper scenario; command_timeout defaults to 3 tc
 states = list(csv.DictReader(open(f"{run}/states.csv")))
-ok = True
-def check(cond, what):
-    global ok
-    print(("PASS " if cond else "FAIL ") + what)
-    ok &= bool(cond)
+from checks import Checks
+check = Checks()
 def formation_error(follower, t0, t1):
     v = [abs(float(r["rho"]) - rho_des) for r in states if r["follower"] == str(follower) and t0 <= float(r["t"]) < t1]
     return (sum(v) / len(v) if v else float("inf")), len(v)
 if kind in ("follower", "executor"):
-    reason = "camera silent" if kind == "follower" else "executor silent"
     log = open(f"{run}/logs/estimator.log").read()
+    reason = "executor silent"  # its poses stop (with its camera killed too, that is seen first)
     check(f"follower 2 lost" in log and reason in log, f"the estimator marks follower 2 lost ({reason})")
     e, n = formation_error(1, 6.5, 9.5)
     check(n > 0 and e < 0.01, f"follower 1 keeps formation while follower 2 is down: {e:.4f} m ({n} steps)")
@@ -59,5 +56,5 @@ else:
     for f in (1, 2):
         e, n = formation_error(f, 11.0, 12.0)
         check(n > 0 and e < 0.01, f"follower {f} back in formation after the restart: {e:.4f} m")
-sys.exit(0 if ok else 1)
+check.exit()
 PY

@@ -12,21 +12,18 @@ for est in naive delay-aware; do
   "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" \
     --out "$out/$est" --inject eta:delay=100ms --estimator "$est"
 done
-/usr/bin/python3 - "$out" <<'PY'
+PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out" <<'PY'
 import json, sys
 out = sys.argv[1]
 naive = json.load(open(f"{out}/naive/summary.json"))
 aware = json.load(open(f"{out}/delay-aware/summary.json"))
-ok = True
-def check(cond, what):
-    global ok
-    print(("PASS " if cond else "FAIL ") + what)
-    ok &= bool(cond)
+from checks import Checks
+check = Checks()
 for name, r in (("naive", naive), ("delay-aware", aware)):
     check(r["follower_steps"] == r["steps_expected"], f"{name}: all steps recorded")
     check(r["inject"] == ["eta:delay=100ms"], f"{name}: the run records its injection")
 n, a = naive["phases"]["curved"]["rho_error_mean_abs"], aware["phases"]["curved"]["rho_error_mean_abs"]
 check(a <= 0.005, f"delay-aware keeps the formation: curved range error {a:.4f} m")
 check(a < n, f"delay-aware better than naive: {a:.4f} m vs {n:.4f} m ({n / a:.1f}x)")
-sys.exit(0 if ok else 1)
+check.exit()
 PY

@@ -10,14 +10,11 @@ set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
 rm -rf "$out"
 "$bin/formation" run "$src/deploy/scenarios/soak_q4.pbtxt" --time-scale 1 --domain "$domain" --out "$out"
-/usr/bin/python3 - "$out" <<'PY'
+PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out" <<'PY'
 import json, sys
 r = json.load(open(f"{sys.argv[1]}/summary.json"))
-ok = True
-def check(cond, what):
-    global ok
-    print(("PASS " if cond else "FAIL ") + what)
-    ok &= bool(cond)
+from checks import Checks
+check = Checks()
 check(r["follower_steps"] == r["steps_expected"], f"all steps recorded ({r['follower_steps']}/{r['steps_expected']})")
 check(r["record_complete"], "record lossless")
 for name, res in sorted(r["resources"].items()):
@@ -29,5 +26,5 @@ for name, q in sorted(r["missed_deadlines_by_quarter"].items()):
     check(q[3] <= 2 * q[0] + 0.001 * steps_quarter, f"{name}: missed deadlines by quarter {q}")
 c = r["phases"]["curved"]["rho_error_mean_abs"]
 check(c < 0.02, f"formation held: curved range error {c:.4f} m")
-sys.exit(0 if ok else 1)
+check.exit()
 PY
