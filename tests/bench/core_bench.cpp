@@ -7,6 +7,8 @@
 #include "formation/core/observability.h"
 #include "formation/sim/simulator.h"
 
+#include <vector>
+
 namespace {
 
 using namespace formation;
@@ -48,6 +50,36 @@ void BM_ObservabilityMonitor(benchmark::State& st) {
   }
 }
 BENCHMARK(BM_ObservabilityMonitor);
+
+// The estimator/controller's work in one control cycle for q followers, as the
+// service does it (services/estimator: update, control law, predict, det J,
+// the extended output Jacobian's smallest singular value), without the
+// transport. The complexity fit gives the cost per follower.
+void BM_EstimatorCycle(benchmark::State& st) {
+  const auto q = static_cast<std::size_t>(st.range(0));
+  std::vector<core::FollowerEkf> bank;
+  for (std::size_t i = 0; i < q; ++i)
+    bank.emplace_back(params(), core::State(0.3 + 0.001 * i, 2.3, 0.1), Eigen::Matrix3d::Identity() * 1e-2);
+  const core::FormationController c({0.1, 6.0, 6.0});
+  const core::Velocity ul(0.3, 0.39);
+  double y = 2.3;
+  for (auto _ : st) {
+    for (auto& f : bank) {
+      f.update(core::Output(y, 0.1));
+      const core::InputMatrix g = core::input_matrix(f.state(), 0.1);
+      const core::Velocity uf = c.command(f.state(), g, {0.3, 2.356}, core::Setpoint::Zero(), ul);
+      benchmark::DoNotOptimize(core::observability(f.state(), uf, ul, 0.1).sigma_min);
+      const core::Linearization lin = f.predict(g, uf, ul);
+      benchmark::DoNotOptimize(core::det_jbar_from_rate(f.state(), lin.rate, ul));
+    }
+    y += 1e-9;
+  }
+  st.SetComplexityN(static_cast<benchmark::IterationCount>(q));
+  st.counters["seconds_per_follower"] =
+      benchmark::Counter(static_cast<double>(q), benchmark::Counter::kIsIterationInvariantRate |
+                                                     benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_EstimatorCycle)->RangeMultiplier(4)->Range(1, 256)->Complexity(benchmark::oN);
 
 void BM_SimulatorPaperScenario(benchmark::State& st) {
   const auto sc = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt");

@@ -74,7 +74,7 @@ def run(bin_dir, out, q, duration, domain):
         "discovery_seconds": s.get("discovery_seconds"),
         "rho_error_curved_m": s["phases"]["curved"]["rho_error_mean_abs"],
         "record_complete": s.get("record_complete"),
-        "cpu_percent_of_a_core": {k: sum(v) / len(v) for k, v in cpu.items()},
+        "cpu_percent_of_a_core": {k: sum(v) / len(v) for k, v in cpu.items()},  # CPU seconds (start-up included) / run duration
         "cpu_percent_total": sum(sum(v) for v in cpu.values()),
         "peak_rss_mib": {k: max(v) for k, v in rss.items()},
         "hops_ms": s["hops"],
@@ -90,10 +90,11 @@ def main():
     ap.add_argument("--q", default="1,2,4,8,16,32")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--domain", type=int, default=70)
+    ap.add_argument("--replot", action="store_true", help="only redraw OUT/scale.png and scale.csv from OUT/scale.json")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
-    rows = []
-    for q in [int(x) for x in a.q.split(",")]:
+    rows = json.load(open(os.path.join(a.out, "scale.json"))) if a.replot else []
+    for q in [] if a.replot else [int(x) for x in a.q.split(",")]:
         print(f"q = {q}: {2 * q + 3} processes ...", flush=True)
         r = run(a.bin_dir, a.out, q, a.duration, a.domain)
         rows.append(r)
@@ -106,7 +107,8 @@ def main():
               f"p99 {h.get('p99_ms', float('nan')):.3f} ms, CPU {r['cpu_percent_total']:.0f} % of a core, "
               f"discovery {r['discovery_seconds']} s, curved range error {1000 * r['rho_error_curved_m']:.1f} mm",
               flush=True)
-    json.dump(rows, open(os.path.join(a.out, "scale.json"), "w"), indent=1)
+    if not a.replot:
+        json.dump(rows, open(os.path.join(a.out, "scale.json"), "w"), indent=1)
     ok = [r for r in rows if "failed" not in r]
     with open(os.path.join(a.out, "scale.csv"), "w", newline="") as f:
         w = csv.writer(f)
