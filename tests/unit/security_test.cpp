@@ -8,6 +8,8 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <memory>
+#include <vector>
 #include <thread>
 
 #include "formation/transport/transport.h"
@@ -80,6 +82,28 @@ TEST_F(Security, AParticipantWithoutCertificatesDeliversNothing) {
 TEST_F(Security, ACertificateFromAnotherCaDeliversNothing) {
   Participant intruder(config(other_, 1)), leader(config(dir_, 0));
   EXPECT_EQ(poses_through(intruder, leader), 0);
+}
+
+TEST_F(Security, ProcessesSharingTheLeadersIdentityAllMatch) {
+  // The leader's estimator, recorder, camera and executor all authenticate as robot 0.
+  std::vector<std::unique_ptr<Participant>> leader;
+  for (int i = 0; i < 4; ++i) leader.push_back(std::make_unique<Participant>(config(dir_, 0)));
+  std::vector<std::unique_ptr<Writer<msg::LeaderInput>>> writers;
+  std::vector<std::unique_ptr<Reader<msg::LeaderInput>>> readers;
+  for (auto& p : leader) {
+    writers.push_back(std::make_unique<Writer<msg::LeaderInput>>(*p, topics::kLeaderInput, QosKind::kStream));
+    readers.push_back(std::make_unique<Reader<msg::LeaderInput>>(*p, topics::kLeaderInput, QosKind::kStream,
+                                                                 [](const msg::LeaderInput&) {}));
+  }
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(15);
+  auto all_matched = [&] {
+    for (const auto& w : writers)
+      if (w->matched() < 4) return false;
+    return true;
+  };
+  while (!all_matched() && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  for (std::size_t i = 0; i < writers.size(); ++i) EXPECT_EQ(writers[i]->matched(), 4) << "participant " << i;
 }
 
 TEST_F(Security, AFollowerCannotWriteAnotherFollowersCommands) {
