@@ -14,3 +14,11 @@ set_tests_properties(bench.vision_320x240 bench.vision_640x480 PROPERTIES LABELS
 add_test(NAME bench.scale COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scale_sweep.py ${CMAKE_BINARY_DIR}/bin
   ${CMAKE_BINARY_DIR}/bench/scale)
 set_tests_properties(bench.scale PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 1800)
+if(FORMATION_BUILD_DDS)
+  # The DDS floor (a ping-pong over the project's transport) next to the project's hops.
+  add_executable(formation_pingpong pingpong.cpp)
+  target_link_libraries(formation_pingpong PRIVATE formation_transport formation_runtime CLI11::CLI11)
+  add_test(NAME bench.dds_floor COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/pingpong.sh ${CMAKE_BINARY_DIR}/bin
+    ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/dds_floor)
+  set_tests_properties(bench.dds_floor PROPERTIES LABELS bench RUN_SERIAL TRUE)
+endif()
