@@ -14,15 +14,8 @@ std::optional<std::string> BadActorConfig::validate() const {
   return std::nullopt;
 }
 
-namespace {
-const BadActorConfig& checked(const BadActorConfig& c) {
-  if (auto e = c.validate()) throw std::invalid_argument(*e);
-  return c;
-}
-}  // namespace
-
 BadActorNode::BadActorNode(const BadActorConfig& config)
-    : cfg_(checked(config)),
+    : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       stamp_(kSource),

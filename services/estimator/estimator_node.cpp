@@ -21,21 +21,17 @@ std::optional<std::string> EstimatorConfig::validate() const {
 }
 
 namespace {
-const EstimatorConfig& checked(const EstimatorConfig& c) {
-  if (auto e = c.validate()) throw std::invalid_argument(*e);
-  return c;
-}
 constexpr std::uint32_t kEstimatorSource = 0;
 constexpr double kMaxSetpointRange = 1000.0;  ///< [m]: beyond any camera's reach
 }  // namespace
 
 EstimatorNode::EstimatorNode(const EstimatorConfig& config)
-    : cfg_(checked(config)),
+    : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       ctrl_(sc_.controller_config()),
-      frames_(100 * sc_.tc + 1.0),
-      poses_(100 * sc_.tc + 1.0),
+      frames_(runtime::stamp_horizon(sc_.tc)),
+      poses_(runtime::stamp_horizon(sc_.tc)),
       command_stamp_(kEstimatorSource),
       leader_stamp_(kEstimatorSource),
       estimate_stamp_(kEstimatorSource),
@@ -89,7 +85,7 @@ void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t to
   }
   counters_.rejected += in.rejected;
   Frame& fr = in.angles;
-  if (cfg_.delay_aware && std::isfinite(o.capture_time()) && std::abs(o.capture_time() - clock_.now()) <= 100 * sc_.tc + 1.0) {
+  if (cfg_.delay_aware && std::isfinite(o.capture_time()) && std::abs(o.capture_time() - clock_.now()) <= runtime::stamp_horizon(sc_.tc)) {
     // Keep each step's halves until both are in, whatever their order of arrival.
     const auto step = static_cast<std::size_t>(std::max(0L, std::lround(o.capture_time() / sc_.tc)));
     if (o.robot() == 0) {

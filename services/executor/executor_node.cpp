@@ -71,14 +71,10 @@ void SimulatedUnicycle::save() {
 
 namespace {
 constexpr std::uint32_t kCommandSource = 0;  ///< the estimator/controller's Stamp source
-const ExecutorConfig& checked(const ExecutorConfig& c) {
-  if (auto e = c.validate()) throw std::invalid_argument(*e);
-  return c;
-}
 }  // namespace
 
 ExecutorNode::ExecutorNode(const ExecutorConfig& config)
-    : cfg_(checked(config)),
+    : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
@@ -107,7 +103,7 @@ void ExecutorNode::on_command(const msg::VelocityCommand& c) {
   }
   const double t = c.header().sim_time();
   if (!std::isfinite(c.v()) || !std::isfinite(c.omega()) || !std::isfinite(t) ||
-      std::abs(t - clock_.now()) > 100 * sc_.tc + 1.0) {
+      std::abs(t - clock_.now()) > runtime::stamp_horizon(sc_.tc)) {
     ++counters_.rejected;  // never apply a non-finite command, nor one with a forged time
     return;
   }

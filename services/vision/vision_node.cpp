@@ -17,10 +17,6 @@ std::optional<std::string> VisionConfig::validate() const {
 }
 
 namespace {
-const VisionConfig& checked(const VisionConfig& c) {
-  if (auto e = c.validate()) throw std::invalid_argument(*e);
-  return c;
-}
 
 void add(msg::Observations& m, int target, double angle, bool seen, double area, double conf) {
   msg::ViewAngle a;
@@ -45,11 +41,11 @@ const vision::Blob* first_blob(const std::vector<vision::Blob>& blobs, int targe
 }  // namespace
 
 VisionNode::VisionNode(const VisionConfig& config)
-    : cfg_(checked(config)),
+    : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       rng_(cfg_.seed * 7919 + static_cast<std::uint64_t>(cfg_.robot)),
-      poses_(100 * sc_.tc + 1.0),
+      poses_(runtime::stamp_horizon(sc_.tc)),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
       participant_(transport::participant_config(cfg_.service, "vision" + std::to_string(cfg_.robot), cfg_.robot)),
       writer_(participant_, transport::topics::observations(cfg_.robot), transport::QosKind::kStream, 256),

@@ -11,6 +11,7 @@
 #include <mutex>
 #include <functional>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 #include <vector>
@@ -71,6 +72,20 @@ bool SimClock::wait_until(std::condition_variable& cv, std::unique_lock<std::mut
 /// after) the run's epoch, the current step for a process (re)started mid-run
 /// (more than 20 periods late), which joins the run where it is.
 std::size_t join_step(const SimClock& clock, double tc);
+
+/// How far [s] a sample's simulated stamp may be from now before a receiver
+/// refuses it as forged or implausible: 100 control periods (tc [s]) and a
+/// second of clock offset between hosts (deploy/TOPICS.md, "What receivers refuse").
+inline double stamp_horizon(double tc) { return 100.0 * tc + 1.0; }
+
+/// c itself, or std::invalid_argument with c.validate()'s message: for a
+/// node's member initialisers (a service's config is checked before anything
+/// is acquired).
+template <class Config>
+const Config& validated(const Config& c) {
+  if (auto e = c.validate()) throw std::invalid_argument(*e);
+  return c;
+}
 
 /// Options every service takes.
 struct ServiceOptions {
