@@ -127,12 +127,28 @@ void Heartbeat::publish(double t, const HealthCounters& c) {
 }
 
 namespace {
-/// The files of robot's identity in a make_security.sh directory: CAs, governance, certificate, key, permissions.
-std::vector<std::string> security_files(const std::string& dir, std::uint32_t robot) {
-  const std::string r = dir + "/robot" + std::to_string(robot);
-  return {dir + "/identity_ca.pem", dir + "/permissions_ca.pem", dir + "/governance.smime", r + "/cert.pem",
-          r + "/key.pem", r + "/permissions.smime"};
-}
+/// The files of a robot's identity in a make_security.sh directory.
+struct SecurityFiles {
+  std::string identity_ca, permissions_ca, governance, certificate, private_key, permissions;
+
+  SecurityFiles(const std::string& dir, std::uint32_t robot) {
+    const std::string r = dir + "/robot" + std::to_string(robot);
+    identity_ca = dir + "/identity_ca.pem";
+    permissions_ca = dir + "/permissions_ca.pem";
+    governance = dir + "/governance.smime";
+    certificate = r + "/cert.pem";
+    private_key = r + "/key.pem";
+    permissions = r + "/permissions.smime";
+  }
+  /// The first of them that is not a file, if any.
+  std::optional<std::string> missing() const {
+    for (const std::string* f : {&identity_ca, &permissions_ca, &governance, &certificate, &private_key, &permissions}) {
+      std::error_code ec;
+      if (!std::filesystem::is_regular_file(*f, ec)) return *f;
+    }
+    return std::nullopt;
+  }
+};
 }  // namespace
 
 std::optional<std::string> ParticipantConfig::validate() const {
@@ -144,10 +160,7 @@ std::optional<std::string> ParticipantConfig::validate() const {
   if (!discovery_server.empty())
     if (auto e = check_discovery_server(discovery_server)) return e;
   if (!security_dir.empty())
-    for (const auto& f : security_files(security_dir, security_robot)) {
-      std::error_code ec;
-      if (!std::filesystem::is_regular_file(f, ec)) return "--security " + security_dir + ": no " + f;
-    }
+    if (auto f = SecurityFiles(security_dir, security_robot).missing()) return "--security " + security_dir + ": no " + *f;
   return std::nullopt;
 }
 
@@ -205,11 +218,8 @@ std::optional<std::string> check_discovery_server(const std::string& servers) {
 
 std::optional<std::string> check_security_dir(const std::string& dir, std::uint32_t robots) {
   for (std::uint32_t j = 0; j <= robots; ++j)
-    for (const auto& f : security_files(dir, j)) {
-      std::error_code ec;
-      if (!std::filesystem::is_regular_file(f, ec))
-        return "--security " + dir + ": no " + f + " (make it with deploy/security/make_security.sh)";
-    }
+    if (auto f = SecurityFiles(dir, j).missing())
+      return "--security " + dir + ": no " + *f + " (make it with deploy/security/make_security.sh)";
   return std::nullopt;
 }
 
@@ -250,17 +260,17 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     if (!config.security_dir.empty()) {
       // The builtin plugins: PKI-DH authentication, access control from the
       // signed governance and this robot's permissions, AES-GCM-GMAC crypto.
-      const auto f = security_files(std::filesystem::absolute(config.security_dir).string(), config.security_robot);
+      const SecurityFiles f(std::filesystem::absolute(config.security_dir).string(), config.security_robot);
       auto& props = qos.properties().properties();
       auto set = [&](const char* key, const std::string& value) { props.emplace_back(key, value); };
       set("dds.sec.auth.plugin", "builtin.PKI-DH");
-      set("dds.sec.auth.builtin.PKI-DH.identity_ca", "file://" + f[0]);
-      set("dds.sec.auth.builtin.PKI-DH.identity_certificate", "file://" + f[3]);
-      set("dds.sec.auth.builtin.PKI-DH.private_key", "file://" + f[4]);
+      set("dds.sec.auth.builtin.PKI-DH.identity_ca", "file://" + f.identity_ca);
+      set("dds.sec.auth.builtin.PKI-DH.identity_certificate", "file://" + f.certificate);
+      set("dds.sec.auth.builtin.PKI-DH.private_key", "file://" + f.private_key);
       set("dds.sec.access.plugin", "builtin.Access-Permissions");
-      set("dds.sec.access.builtin.Access-Permissions.permissions_ca", "file://" + f[1]);
-      set("dds.sec.access.builtin.Access-Permissions.governance", "file://" + f[2]);
-      set("dds.sec.access.builtin.Access-Permissions.permissions", "file://" + f[5]);
+      set("dds.sec.access.builtin.Access-Permissions.permissions_ca", "file://" + f.permissions_ca);
+      set("dds.sec.access.builtin.Access-Permissions.governance", "file://" + f.governance);
+      set("dds.sec.access.builtin.Access-Permissions.permissions", "file://" + f.permissions);
       set("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
     }
     if (!config.discovery_server.empty()) {

@@ -333,7 +333,7 @@ RunStart start_run(std::vector<Process>& ps, const std::string& dir, double limi
     for (const auto& n : expected)
       if (std::find(ready.begin(), ready.end(), n) == ready.end()) missing.push_back(n);
     for (auto& p : ps)
-      if (!poll(p) && p.exited && !failed) {
+      if (!poll(p) && !failed) {
         std::cerr << "formation run: " << p.name << " exited before the run (see " << logs << "/" << p.name
                   << ".log)\n";
         failed = true;
@@ -526,8 +526,7 @@ Command add_run_command(CLI::App& app) {
     const std::int64_t epoch = run_start.epoch_ns;
 
     const double end_sim = sc.duration + 5 * sc.tc;
-    const double wall_budget = (epoch - wall_ns()) * 1e-9 + end_sim / a->time_scale + 15.0 +
-                               std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const std::int64_t give_up_ns = epoch + static_cast<std::int64_t>((end_sim / a->time_scale + 15.0) * 1e9);
     auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
     for (;;) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
@@ -581,7 +580,7 @@ Command add_run_command(CLI::App& app) {
         return k.restart_after && !k.restarted;
       });
       if ((running == 0 && !restarts_due) || failed) break;
-      if (std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() > wall_budget) {
+      if (wall_ns() > give_up_ns) {
         std::cerr << "formation run: processes still running past the run's end; stopping them\n";
         break;
       }

@@ -14,7 +14,6 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
-#include <vector>
 
 namespace formation::runtime {
 
@@ -27,7 +26,6 @@ bool stop_requested();
 class SimClock {
  public:
   SimClock(std::int64_t epoch_ns, double scale) : epoch_ns_(epoch_ns), scale_(scale) {}
-  SimClock(const SimClock& o) : epoch_ns_(o.epoch_ns_.load()), scale_(o.scale_) {}
   /// Moves the epoch (the start handshake learns it after discovery); other
   /// threads see the new one at their next call.
   void set_epoch(std::int64_t epoch_ns) { epoch_ns_.store(epoch_ns); }
