@@ -50,9 +50,14 @@ if(FORMATION_BUILD_DDS)
   find_package(fastrtps REQUIRED)
 endif()
 
+include(GNUInstallDirs)
 add_subdirectory(idl)
 add_subdirectory(common)
 add_subdirectory(services)
+# `cmake --install`: the binaries (above), and the scenarios, QoS profiles and
+# security tooling they run with (docker/Dockerfile's runtime image).
+install(DIRECTORY deploy/scenarios deploy/qos DESTINATION ${CMAKE_INSTALL_DATADIR}/formation)
+install(PROGRAMS deploy/security/make_security.sh DESTINATION ${CMAKE_INSTALL_DATADIR}/formation/security)
 
 if(FORMATION_BUILD_TESTS)
   enable_testing()

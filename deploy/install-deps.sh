@@ -1,19 +1,30 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages this project builds and runs with.
-# Usage: sudo bash deploy/install-deps.sh   (root: no sudo needed)
+# Usage: sudo bash deploy/install-deps.sh [--build-only]
+#   (no option)   everything: build, tests, fuzzing (clang), plots, the
+#                 network-namespace testbed and the container tests (podman)
+#   --build-only  what building the binaries needs (docker/Dockerfile's build stage)
 set -euo pipefail
+mode=${1:-all}
+if [[ $mode != all && $mode != --build-only ]]; then
+  echo "usage: $0 [--build-only]" >&2
+  exit 2
+fi
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 export DEBIAN_FRONTEND=noninteractive
+build=(build-essential cmake ninja-build pkg-config
+  libeigen3-dev libboost-dev libopencv-dev
+  libprotobuf-dev protobuf-compiler
+  libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools
+  libcli11-dev libspdlog-dev nlohmann-json3-dev)
+rest=(libgtest-dev libgmock-dev libbenchmark-dev
+  python3 python3-matplotlib python3-numpy
+  clang-14 libclang-rt-14-dev libfuzzer-14-dev
+  iproute2 procps openssl
+  podman runc debootstrap podman-compose)
+pkgs=("${build[@]}")
+if [[ $mode == all ]]; then pkgs+=("${rest[@]}"); fi
 $SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends \
-  build-essential cmake ninja-build pkg-config \
-  libeigen3-dev libboost-dev libopencv-dev \
-  libprotobuf-dev protobuf-compiler \
-  libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools \
-  libcli11-dev libspdlog-dev nlohmann-json3-dev \
-  libgtest-dev libgmock-dev libbenchmark-dev \
-  python3 python3-matplotlib python3-numpy \
-  clang-14 libclang-rt-14-dev libfuzzer-14-dev \
-  iproute2 procps >/dev/null
+$SUDO apt-get install -y -qq --no-install-recommends "${pkgs[@]}" >/dev/null
 echo "install-deps: done"

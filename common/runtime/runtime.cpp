@@ -48,17 +48,20 @@ bool SimClock::poll_until(double t, const std::function<bool()>& ready) const {
   return true;
 }
 
-namespace {
 std::optional<std::int64_t> read_epoch(const std::string& dir) {
   std::ifstream f(dir + "/epoch");
   std::int64_t ns = 0;
   if (f >> ns) return ns;
   return std::nullopt;
 }
-}  // namespace
 
 void await_discovery(const std::string& node, SimClock& clock, const std::string& start_dir,
-                     const std::function<bool()>& ready, const std::function<void()>& once_ready) {
+                     const Unmatched& unmatched, const std::function<void()>& once_ready) {
+  std::optional<std::string> missing = std::string("nothing checked yet");
+  auto ready = [&] {
+    missing = unmatched();
+    return !missing.has_value();
+  };
   const std::int64_t start = SimClock::wall_ns();
   auto waited = [&] { return (SimClock::wall_ns() - start) * 1e-9; };
   bool done = false;
@@ -89,7 +92,8 @@ void await_discovery(const std::string& node, SimClock& clock, const std::string
   if (ok)
     std::cout << node << ": discovery complete in " << waited() << " s\n";
   else
-    std::cout << node << ": discovery incomplete at the run's start (waited " << waited() << " s)\n";
+    std::cout << node << ": discovery incomplete at the run's start (waited " << waited() << " s; unmatched: "
+              << missing.value_or("-") << ")\n";
   std::cout.flush();
   finish();
 }
@@ -104,6 +108,12 @@ std::vector<std::string> ready_nodes(const std::string& dir) {
       out.push_back(name.substr(0, name.size() - suffix.size()));
   }
   return out;
+}
+
+void clear_start_dir(const std::string& dir) {
+  std::filesystem::create_directories(dir);
+  // The entries, not the directory: it may be a mount point (a volume shared by containers).
+  for (const auto& e : std::filesystem::directory_iterator(dir)) std::filesystem::remove_all(e.path());
 }
 
 void publish_epoch(const std::string& dir, std::int64_t epoch_ns) {

@@ -85,12 +85,13 @@ struct Heartbeat::Peers {
   std::set<std::uint32_t> heard;
 };
 
-Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot)
+Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot, bool listen)
     : node_(node_id(role, robot)),
       role_(role),
       stamp_(node_),
       writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kState, 1)),
       peers_(std::make_unique<Peers>()) {
+  if (!listen) return;
   reader_ = std::make_unique<Reader<msg::Health>>(
       participant, topics::kHealth, QosKind::kState,
       [peers = peers_.get(), self = node_](const msg::Health& h) {

@@ -2,3 +2,5 @@
 add_executable(badactor_service main.cpp badactor_node.cpp)
 set_target_properties(badactor_service PROPERTIES OUTPUT_NAME formation_badactor)
 target_link_libraries(badactor_service PRIVATE formation_transport formation_runtime formation_scenario formation_core)
+# `formation run` finds the services beside itself (OUT/bin).
+install(TARGETS badactor_service RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

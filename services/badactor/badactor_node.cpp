@@ -108,7 +108,7 @@ void BadActorNode::burst(std::size_t i, double now) {
 int BadActorNode::run() {
   const double period = 1.0 / cfg_.rate;  // wall seconds
   runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
-  runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return true; });
+  runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
   clock_.sleep_until(0.0);
   const double start = wall.now();
   std::size_t i = 0;

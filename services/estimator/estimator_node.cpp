@@ -336,14 +336,19 @@ int EstimatorNode::run() {
   // The first heartbeat, before the run, opens the transport to every peer (a
   // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
   // must not fall on the first control cycle.
-  runtime::await_discovery("estimator", clock_, cfg_.service.start_dir, [&] {
+  runtime::await_discovery("estimator", clock_, cfg_.service.start_dir, [&]() -> std::optional<std::string> {
     const int readers = 1 + (cfg_.service.recorder ? 1 : 0);  // the executor (and the recorder)
-    for (std::size_t j = 0; j < obs_readers_.size(); ++j)
-      if (obs_readers_[j]->matched() < 1 || command_writers_[j]->matched() < readers) return false;
-    if (estimate_writer_.matched() < (cfg_.service.recorder ? 1 : 0)) return false;
+    for (std::size_t j = 0; j < obs_readers_.size(); ++j) {
+      if (obs_readers_[j]->matched() < 1) return "observations reader " + std::to_string(j) + ": no writer";
+      if (command_writers_[j]->matched() < readers)
+        return "command writer " + std::to_string(j) + ": " + std::to_string(command_writers_[j]->matched()) +
+               " of " + std::to_string(readers) + " readers";
+    }
+    if (estimate_writer_.matched() < (cfg_.service.recorder ? 1 : 0)) return std::string("estimate writer: no reader");
     transport::PeerSet peers = transport::peers_of(leader_writer_, estimate_writer_);
     for (const auto& w : command_writers_) peers.merge(w->matched_peers());
-    return heartbeat_.reaches(peers);
+    if (!heartbeat_.reaches(peers)) return std::string("heartbeat: not every peer's health reader");
+    return std::nullopt;
   }, [&] { health(std::min(0.0, clock_.now())); });
   const std::size_t first = runtime::join_step(clock_, sc_.tc);
   first_step_ = first;

@@ -73,15 +73,17 @@ namespace {
 constexpr std::uint32_t kCommandSource = 0;  ///< the estimator/controller's Stamp source
 }  // namespace
 
-ExecutorNode::ExecutorNode(const ExecutorConfig& config)
+ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transport::Participant> shared, bool listen)
     : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
-      participant_(transport::participant_config(cfg_.service, "executor" + std::to_string(cfg_.robot), cfg_.robot)),
-      pose_writer_(participant_, transport::topics::pose(cfg_.robot), transport::QosKind::kStream, 256),
-      heartbeat_(participant_, transport::Role::kExecutor, static_cast<std::uint32_t>(cfg_.robot)),
-      command_reader_(participant_, transport::topics::command(cfg_.robot), transport::QosKind::kStream,
+      participant_(shared ? shared
+                          : std::make_shared<transport::Participant>(transport::participant_config(
+                                cfg_.service, "executor" + std::to_string(cfg_.robot), cfg_.robot))),
+      pose_writer_(*participant_, transport::topics::pose(cfg_.robot), transport::QosKind::kStream, 256),
+      heartbeat_(*participant_, transport::Role::kExecutor, static_cast<std::uint32_t>(cfg_.robot), listen),
+      command_reader_(*participant_, transport::topics::command(cfg_.robot), transport::QosKind::kStream,
                       [this](const msg::VelocityCommand& c) { on_command(c); }, 64) {
   if (static_cast<std::size_t>(cfg_.robot) > sc_.follower_count())
     throw std::invalid_argument("--robot must be in [0, " + std::to_string(sc_.follower_count()) + "] (got " +
@@ -172,9 +174,13 @@ int ExecutorNode::run() {
   // must not fall on the first pose.
   runtime::await_discovery(
       "executor" + std::to_string(cfg_.robot), clock_, cfg_.service.start_dir,
-      [&] {
-        return command_reader_.matched() >= 1 && pose_writer_.matched() >= cameras &&
-               heartbeat_.reaches(pose_writer_.matched_peers());
+      [&]() -> std::optional<std::string> {
+        if (command_reader_.matched() < 1) return "command reader: no writer";
+        if (pose_writer_.matched() < cameras)
+          return "pose writer: " + std::to_string(pose_writer_.matched()) + " of " + std::to_string(cameras) +
+                 " readers";
+        if (!heartbeat_.reaches(pose_writer_.matched_peers())) return "heartbeat: not every peer's health reader";
+        return std::nullopt;
       },
       [&] {
         std::lock_guard<std::mutex> lock(mutex_);

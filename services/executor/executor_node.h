@@ -77,7 +77,11 @@ struct ExecutorConfig {
 class ExecutorNode {
  public:
   /// Loads the scenario and creates the DDS entities; throws on failure.
-  explicit ExecutorNode(const ExecutorConfig& config);
+  /// shared: a participant that hosts other robots' nodes too (formation_group),
+  /// null: one of its own. listen: its heartbeat also listens (one node per
+  /// participant needs to: Heartbeat).
+  explicit ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transport::Participant> shared = nullptr,
+                      bool listen = true);
   /// Runs the scenario's steps (or until a stop request); returns the exit code.
   int run();
 
@@ -104,7 +108,7 @@ class ExecutorNode {
   transport::HealthCounters counters_;
   std::uint64_t late_ = 0;
   transport::Stamper stamp_;
-  transport::Participant participant_;
+  std::shared_ptr<transport::Participant> participant_;
   transport::Writer<msg::RobotPose> pose_writer_;
   transport::Heartbeat heartbeat_;
   transport::Reader<msg::VelocityCommand> command_reader_;

@@ -54,6 +54,9 @@ struct Process {
   std::optional<double> rss_start, rss_end;  ///< [MiB] sampled once the run has settled, and last
   bool handshake = true;  ///< takes part in the start handshake (the services do; extras may not)
   bool daemon = false;    ///< runs until stopped (the discovery server): the run ends without it
+  std::size_t robot = 0;  ///< the robot (host) it runs on: 0 the leader
+  /// The nodes it hosts, by handshake name, when not just itself (formation_group).
+  std::vector<std::string> nodes;
 };
 
 /// --kill NAME@T[+R]: SIGKILL process NAME at simulated time T; restart it R s later.
@@ -154,6 +157,25 @@ void stop_all(std::vector<Process>& ps, double grace_s) {
   }
   for (auto& p : ps)
     if (!p.exited) ::wait4(p.pid, &p.status, 0, &p.usage);
+}
+
+/// CPU and peak memory of each finished process, from the OS (wait4), printed
+/// and as summary.json's "resources"; `run_wall` [s] the run's wall duration.
+nlohmann::json resources_of(const std::vector<Process>& ps, double run_wall) {
+  nlohmann::json resources = nlohmann::json::object();
+  std::cout << "processes: CPU [s] (share of one core over the run), peak RSS [MiB]\n";
+  for (const auto& p : ps) {
+    const double cpu = p.usage.ru_utime.tv_sec + p.usage.ru_utime.tv_usec * 1e-6 + p.usage.ru_stime.tv_sec +
+                       p.usage.ru_stime.tv_usec * 1e-6;
+    const double rss = p.usage.ru_maxrss / 1024.0;
+    resources[p.name] = {{"cpu_seconds", cpu}, {"peak_rss_mib", rss}};
+    if (p.rss_start) resources[p.name]["rss_start_mib"] = *p.rss_start;
+    if (p.rss_end) resources[p.name]["rss_end_mib"] = *p.rss_end;
+    std::printf("  %-12s %6.2f s (%4.1f%%)  %6.1f MiB", p.name.c_str(), cpu, 100.0 * cpu / run_wall, rss);
+    if (p.rss_start && p.rss_end) std::printf("  (resident %.1f -> %.1f MiB)", *p.rss_start, *p.rss_end);
+    std::printf("\n");
+  }
+  return resources;
 }
 
 double percentile(std::vector<double> v, double q) {
@@ -314,15 +336,19 @@ struct RunStart {
   std::vector<std::string> missing;  ///< processes that had not when the run started
 };
 
-/// The launcher's side of the start handshake (runtime::await_discovery):
-/// waits until every process has announced it matched its peers (extras do
-/// not take part), at most `limit` wall seconds, then sets the epoch 0.3 s
-/// ahead. A process that fails meanwhile sets `failed`.
-RunStart start_run(std::vector<Process>& ps, const std::string& dir, double limit, const std::string& logs,
-                   bool& failed) {
-  std::vector<std::string> expected;
+/// The leader's launcher's side of the start handshake (runtime::await_discovery):
+/// waits until every process, its own (`ps`) and other hosts' (`remote`), has
+/// announced it matched its peers (extras do not take part), at most `limit`
+/// wall seconds, then sets the epoch 0.3 s ahead. One of its own processes
+/// failing meanwhile sets `failed`.
+RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
+                   double limit, const std::string& logs, bool& failed) {
+  std::vector<std::string> expected = remote;
   for (const auto& p : ps)
-    if (p.handshake) expected.push_back(p.name);
+    if (p.handshake) {
+      if (p.nodes.empty()) expected.push_back(p.name);
+      expected.insert(expected.end(), p.nodes.begin(), p.nodes.end());
+    }
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   std::vector<std::string> missing = expected;
@@ -352,6 +378,30 @@ RunStart start_run(std::vector<Process>& ps, const std::string& dir, double limi
   return start;
 }
 
+/// Another host's launcher (--host j > 0): the leader's launcher sets the
+/// run's start in the shared start directory; waits for it at most `limit`
+/// wall seconds. A start directory left from an earlier, finished run (its
+/// epoch over `run_wall` seconds ago) is not this run's: it waits for the
+/// leader to clear it. A process of its own failing meanwhile sets `failed`.
+std::optional<std::int64_t> await_leader_start(std::vector<Process>& ps, const std::string& dir, double run_wall,
+                                               double limit, const std::string& logs, bool& failed) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < limit &&
+         !runtime::stop_requested()) {
+    if (auto e = runtime::read_epoch(dir); e && wall_ns() < *e + static_cast<std::int64_t>(run_wall * 1e9))
+      return e;
+    for (auto& p : ps)
+      if (!poll(p) && !failed) {
+        std::cerr << "formation run: " << p.name << " exited before the run (see " << logs << "/" << p.name
+                  << ".log)\n";
+        failed = true;
+      }
+    if (failed) return std::nullopt;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return std::nullopt;
+}
+
 /// The words of a --launch-prefix template for a process on robot `robot`.
 std::vector<std::string> launch_prefix(const std::string& tmpl, std::size_t robot) {
   std::istringstream words(tmpl);
@@ -377,6 +427,9 @@ Command add_run_command(CLI::App& app) {
     std::string discovery_server;
     std::string security;
     std::uint64_t inject_seed = 1;
+    int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
+    int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
+    std::string start_dir;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("scenario", a->scenario, "Scenario file (.pbtxt)")->required();
@@ -411,6 +464,20 @@ Command add_run_command(CLI::App& app) {
                   "Command words put before each process, {robot} replaced by the robot it runs on (0: the leader, "
                   "which also hosts the estimator and the recorder), e.g. \"ip netns exec fm-robot{robot}\" "
                   "(deploy/testbed/netns_run.sh)");
+  cmd->add_option("--host", a->host,
+                  "Run only robot N's processes (one launcher per host, e.g. one container per robot: "
+                  "docker/compose.yaml). Host 0, the leader, also runs the estimator/controller and the recorder, "
+                  "starts the run when every host's processes have matched and writes the outputs; every host "
+                  "needs the same --start-dir")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--group", a->group,
+                  "Grouped mode: the followers' cameras and executors in processes of N robots each "
+                  "(formation_group: one participant per group, each robot its own writers and readers), "
+                  "for large q on few cores")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--start-dir", a->start_dir,
+                  "Directory of the start handshake (default OUT/start); with --host, one shared by every host "
+                  "(a volume)");
   cmd->add_option("--extra", a->extra,
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
                   "--scenario, --domain, --start-dir, --time-scale), e.g. \"formation_badactor --rate 200\"");
@@ -432,6 +499,16 @@ Command add_run_command(CLI::App& app) {
 #endif
     a->inject.insert(a->inject.begin(), sc.inject.begin(), sc.inject.end());  // the scenario's first
     const std::size_t q = sc.follower_count();
+    if (a->host > static_cast<int>(q))
+      throw std::invalid_argument("--host " + std::to_string(a->host) + ": the scenario has robots 0.." +
+                                  std::to_string(q));
+    if (a->group > 0 && a->host >= 0)
+      throw std::invalid_argument("--group hosts several robots in one process; --host runs one robot's");
+    if (a->group > 0 && !a->security.empty())
+      throw std::invalid_argument("--group: DDS Security identities are per robot; run secured robots ungrouped");
+    if (a->host >= 0 && a->start_dir.empty())
+      throw std::invalid_argument("--host needs --start-dir, a directory every host's launcher shares");
+    const bool leader_host = a->host <= 0;
     std::vector<Kill> plan;
     for (const auto& spec : a->kill) plan.push_back(parse_kill(spec));
     std::filesystem::create_directories(a->out + "/logs");
@@ -443,9 +520,11 @@ Command add_run_command(CLI::App& app) {
     // Start handshake: each process announces it has matched its peers; the
     // epoch is set once all have (or at the startup limit), so a loaded machine
     // that starts its processes slowly still starts the run with everyone.
-    const std::string start_dir = a->out + "/start";
-    std::filesystem::remove_all(start_dir);
-    std::filesystem::create_directories(start_dir);
+    const std::string start_dir = a->start_dir.empty() ? a->out + "/start" : a->start_dir;
+    // The leader's launcher empties it for this run; another host's processes
+    // cannot announce themselves before it does (they need the leader's peers).
+    if (leader_host) runtime::clear_start_dir(start_dir);
+    else std::filesystem::create_directories(start_dir);
     std::vector<std::string> common = {"--scenario", a->scenario, "--domain", std::to_string(a->domain),
                                        "--start-dir", start_dir, "--time-scale",
                                        std::to_string(a->time_scale), "--recorder"};
@@ -468,6 +547,7 @@ Command add_run_command(CLI::App& app) {
                                              first.substr(colon + 1)});
       server.handshake = false;
       server.daemon = true;
+      server.robot = 0;
       ps.push_back(server);
       common.insert(common.end(), {"--discovery-server", a->discovery_server});
     }
@@ -477,6 +557,7 @@ Command add_run_command(CLI::App& app) {
                    std::size_t robot = 0) {
       Process p;
       p.name = name;
+      p.robot = robot;
       p.argv = launch_prefix(a->launch_prefix, robot);
       p.argv.push_back(bin + "/" + exe);
       p.argv.insert(p.argv.end(), common.begin(), common.end());
@@ -489,6 +570,18 @@ Command add_run_command(CLI::App& app) {
     };
     add("estimator", "formation_estimator", with_faults({"--estimator", a->estimator}));
     for (std::size_t j = 0; j <= q; ++j) {
+      if (a->group > 0 && j > 0) {
+        if ((j - 1) % static_cast<std::size_t>(a->group) != 0) continue;
+        const std::size_t last = std::min(q, j + static_cast<std::size_t>(a->group) - 1);
+        const std::string range = std::to_string(j) + "-" + std::to_string(last);
+        add("group" + range, "formation_group",
+            with_faults({"--robots", range, "--source", a->vision, "--actuation", a->actuation,
+                         "--robot-state-dir", a->out + "/robots"}),
+            j);
+        for (std::size_t i = j; i <= last; ++i)
+          ps.back().nodes.insert(ps.back().nodes.end(), {"vision" + std::to_string(i), "executor" + std::to_string(i)});
+        continue;
+      }
       add("vision" + std::to_string(j), "formation_vision",
           with_faults({"--robot", std::to_string(j), "--source", a->vision}), j);
       add("executor" + std::to_string(j), "formation_executor",
@@ -516,16 +609,46 @@ Command add_run_command(CLI::App& app) {
     add("recorder", "formation_recorder", recorder_args);
     std::cout << "formation run: " << sc.name << ", " << q << " follower(s), " << ps.size()
               << " processes, time scale " << a->time_scale << "\n";
-    for (const auto& k : plan)
-      if (std::none_of(ps.begin(), ps.end(), [&](const Process& p) { return p.name == k.name; }))
-        throw std::invalid_argument("--kill: no process " + k.name + " in this run");
+    for (const auto& k : plan) {
+      auto p = std::find_if(ps.begin(), ps.end(), [&](const Process& x) { return x.name == k.name; });
+      if (p == ps.end()) throw std::invalid_argument("--kill: no process " + k.name + " in this run");
+      if (a->host >= 0 && p->robot != static_cast<std::size_t>(a->host))
+        throw std::invalid_argument("--kill: " + k.name + " runs on host " + std::to_string(p->robot) +
+                                    ", not on this one (--host " + std::to_string(a->host) + ")");
+    }
+    const std::size_t processes_in_run = ps.size();
+    // With --host, this launcher runs its host's share; the others' take part
+    // in the handshake from their hosts.
+    std::vector<std::string> remote;
+    if (a->host >= 0) {
+      std::vector<Process> local;
+      for (auto& p : ps) {
+        if (p.robot == static_cast<std::size_t>(a->host)) local.push_back(p);
+        else if (p.handshake && p.nodes.empty()) remote.push_back(p.name);
+        else if (p.handshake) remote.insert(remote.end(), p.nodes.begin(), p.nodes.end());
+      }
+      ps = std::move(local);
+      std::cout << "host " << a->host << ": " << ps.size() << " of the run's " << processes_in_run
+                << " processes\n";
+    }
+    const double end_sim = sc.duration + 5 * sc.tc;
     const auto started = std::chrono::steady_clock::now();
     for (auto& p : ps) spawn(p, a->out + "/logs");
     bool failed = false;
-    const RunStart run_start = start_run(ps, start_dir, startup, a->out + "/logs", failed);
+    RunStart run_start;
+    if (leader_host) {
+      run_start = start_run(ps, remote, start_dir, startup, a->out + "/logs", failed);
+    } else if (auto e = await_leader_start(ps, start_dir, end_sim / a->time_scale + 15.0, startup + 30.0,
+                                           a->out + "/logs", failed)) {
+      run_start.epoch_ns = *e;
+      std::cout << "host " << a->host << ": the leader started the run\n";
+    } else if (!failed && !runtime::stop_requested()) {
+      stop_all(ps, 2.0);
+      throw std::runtime_error("no run start from the leader's host in " + start_dir + "/epoch within " +
+                               std::to_string(static_cast<int>(startup + 30.0)) + " s");
+    }
     const std::int64_t epoch = run_start.epoch_ns;
 
-    const double end_sim = sc.duration + 5 * sc.tc;
     const std::int64_t give_up_ns = epoch + static_cast<std::int64_t>((end_sim / a->time_scale + 15.0) * 1e9);
     auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
     for (;;) {
@@ -587,6 +710,13 @@ Command add_run_command(CLI::App& app) {
     }
     stop_all(ps, 2.0);
     if (failed) throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
+    const double sim_wall = sc.duration / a->time_scale;
+    if (!leader_host) {
+      // The record and the run's outputs are the leader's host's.
+      resources_of(ps, sim_wall);
+      std::cout << "host " << a->host << ": its processes finished\n";
+      return 0;
+    }
 
     const RecordAnalysis r = analyse_record(a->out + "/record.pb", sc);
     if (r.rows.empty()) throw std::runtime_error(a->out + "/record.pb: no complete control steps recorded");
@@ -595,7 +725,8 @@ Command add_run_command(CLI::App& app) {
     nlohmann::json extra;
     extra["mode"] = "run";
     extra["time_scale"] = a->time_scale;
-    extra["processes"] = ps.size();
+    extra["processes"] = processes_in_run;
+    if (a->host >= 0) extra["host"] = a->host;
     extra["actuation"] = a->actuation;
     extra["estimator"] = a->estimator;
     extra["kill"] = a->kill;
@@ -607,22 +738,7 @@ Command add_run_command(CLI::App& app) {
     extra["hops"] = r.hops;
     extra["samples"] = r.counts;
     extra["steps_expected"] = sc.steps() * q;
-    // CPU and peak memory per process, from the OS (wait4).
-    nlohmann::json resources = nlohmann::json::object();
-    const double sim_wall = sc.duration / a->time_scale;
-    std::cout << "processes: CPU [s] (share of one core over the run), peak RSS [MiB]\n";
-    for (const auto& p : ps) {
-      const double cpu = p.usage.ru_utime.tv_sec + p.usage.ru_utime.tv_usec * 1e-6 + p.usage.ru_stime.tv_sec +
-                         p.usage.ru_stime.tv_usec * 1e-6;
-      const double rss = p.usage.ru_maxrss / 1024.0;
-      resources[p.name] = {{"cpu_seconds", cpu}, {"peak_rss_mib", rss}};
-      if (p.rss_start) resources[p.name]["rss_start_mib"] = *p.rss_start;
-      if (p.rss_end) resources[p.name]["rss_end_mib"] = *p.rss_end;
-      std::printf("  %-12s %6.2f s (%4.1f%%)  %6.1f MiB", p.name.c_str(), cpu, 100.0 * cpu / sim_wall, rss);
-      if (p.rss_start && p.rss_end) std::printf("  (resident %.1f -> %.1f MiB)", *p.rss_start, *p.rss_end);
-      std::printf("\n");
-    }
-    extra["resources"] = resources;
+    extra["resources"] = resources_of(ps, sim_wall);  // this host's processes
     nlohmann::json health = nlohmann::json::object();
     for (const auto& [name, h] : r.health)
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},

@@ -152,10 +152,15 @@ struct RecorderNode::Impl {
   }
 
   int run() {
-    runtime::await_discovery("recorder", clock_, start_dir_, [&] {
-      for (std::size_t j = 0; j < poses_.size(); ++j)
-        if (poses_[j]->matched() < 1 || obs_[j]->matched() < 1 || cmds_[j]->matched() < 1) return false;
-      return est_->matched() >= 1;
+    runtime::await_discovery("recorder", clock_, start_dir_, [&]() -> std::optional<std::string> {
+      for (std::size_t j = 0; j < poses_.size(); ++j) {
+        const std::string robot = " " + std::to_string(j) + ": no writer";
+        if (poses_[j]->matched() < 1) return "pose reader" + robot;
+        if (obs_[j]->matched() < 1) return "observations reader" + robot;
+        if (cmds_[j]->matched() < 1) return "command reader" + robot;
+      }
+      if (est_->matched() < 1) return std::string("estimate reader: no writer");
+      return std::nullopt;
     });
     pb::RecordEntry start;
     start.mutable_start()->set_epoch_ns(clock_.epoch_ns());

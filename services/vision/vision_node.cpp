@@ -40,16 +40,18 @@ const vision::Blob* first_blob(const std::vector<vision::Blob>& blobs, int targe
 }
 }  // namespace
 
-VisionNode::VisionNode(const VisionConfig& config)
+VisionNode::VisionNode(const VisionConfig& config, std::shared_ptr<transport::Participant> shared, bool listen)
     : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       rng_(cfg_.seed * 7919 + static_cast<std::uint64_t>(cfg_.robot)),
       poses_(runtime::stamp_horizon(sc_.tc)),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
-      participant_(transport::participant_config(cfg_.service, "vision" + std::to_string(cfg_.robot), cfg_.robot)),
-      writer_(participant_, transport::topics::observations(cfg_.robot), transport::QosKind::kStream, 256),
-      heartbeat_(participant_, transport::Role::kVision, static_cast<std::uint32_t>(cfg_.robot)) {
+      participant_(shared ? shared
+                          : std::make_shared<transport::Participant>(transport::participant_config(
+                                cfg_.service, "vision" + std::to_string(cfg_.robot), cfg_.robot))),
+      writer_(*participant_, transport::topics::observations(cfg_.robot), transport::QosKind::kStream, 256),
+      heartbeat_(*participant_, transport::Role::kVision, static_cast<std::uint32_t>(cfg_.robot), listen) {
   const std::size_t q = sc_.follower_count();
   if (static_cast<std::size_t>(cfg_.robot) > q)
     throw std::invalid_argument("--robot must be in [0, " + std::to_string(q) + "] (got " +
@@ -57,7 +59,7 @@ VisionNode::VisionNode(const VisionConfig& config)
   for (std::size_t j = 0; j <= q; ++j)
     if (needs_pose(j))
       pose_readers_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(
-          participant_, transport::topics::pose(static_cast<std::uint32_t>(j)), transport::QosKind::kStream,
+          *participant_, transport::topics::pose(static_cast<std::uint32_t>(j)), transport::QosKind::kStream,
           [this, j](const msg::RobotPose& p) { on_pose(p, static_cast<std::uint32_t>(j)); }, 8));
   if (cfg_.source == "geometric") return;
   const bool leader = cfg_.robot == 0;
@@ -105,11 +107,15 @@ int VisionNode::run() {
   // must not fall on the first frame.
   runtime::await_discovery(
       "vision" + std::to_string(cfg_.robot), clock_, cfg_.service.start_dir,
-      [&] {
-        for (const auto& r : pose_readers_)
-          if (r->matched() < 1) return false;  // every robot it sees
-        return writer_.matched() >= 1 + (cfg_.service.recorder ? 1 : 0) &&  // the estimator (and the recorder)
-               heartbeat_.reaches(writer_.matched_peers());
+      [&]() -> std::optional<std::string> {
+        for (std::size_t j = 0; j < pose_readers_.size(); ++j)  // every robot it sees
+          if (pose_readers_[j]->matched() < 1) return "pose reader " + std::to_string(j) + ": no writer";
+        const int readers = 1 + (cfg_.service.recorder ? 1 : 0);  // the estimator (and the recorder)
+        if (writer_.matched() < readers)
+          return "observations writer: " + std::to_string(writer_.matched()) + " of " + std::to_string(readers) +
+                 " readers";
+        if (!heartbeat_.reaches(writer_.matched_peers())) return "heartbeat: not every peer's health reader";
+        return std::nullopt;
       },
       [&] { heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{}); });
   const std::size_t first = runtime::join_step(clock_, period);  // a restart joins now

@@ -37,7 +37,12 @@ struct VisionConfig {
 
 class VisionNode {
  public:
-  explicit VisionNode(const VisionConfig& config);
+  /// Loads the scenario, makes the camera source and the DDS entities; throws
+  /// on failure. shared: a participant that hosts other robots' nodes too
+  /// (formation_group); null: one of its own. listen: its heartbeat also listens
+  /// (one node per participant needs to: Heartbeat).
+  explicit VisionNode(const VisionConfig& config, std::shared_ptr<transport::Participant> shared = nullptr,
+                      bool listen = true);
   int run();
 
  private:
@@ -64,7 +69,7 @@ class VisionNode {
   std::unique_ptr<vision::VideoSource> video_;
   cv::Mat frame_;
   transport::Stamper stamp_;
-  transport::Participant participant_;
+  std::shared_ptr<transport::Participant> participant_;
   transport::Writer<msg::Observations> writer_;
   transport::Heartbeat heartbeat_;
   std::vector<std::unique_ptr<transport::Reader<msg::RobotPose>>> pose_readers_;

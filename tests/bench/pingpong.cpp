@@ -1,12 +1,13 @@
-// The DDS floor: a ping-pong between two processes over the project's
+// The DDS floor: a ping-pong between two processes, over the project's
 // transport (common/transport: the same message types and QoS as the control
-// loop, no processing in between). One-way latency = round trip / 2, p50 and
+// loop, no processing in between) or, with --raw, on bare Fast DDS entities
+// (transport/raw_floor.h: the floor without the wrapper). One-way latency = round trip / 2, p50 and
 // p99, for a velocity command (small) and a leader camera frame of q
 // followers' view-angles. Figures, not pass/fail (label bench; driven by
 // tests/bench/pingpong.sh, which runs both ends and a `formation run` in the
 // same invocation for the project's own hops).
 //
-// Usage: formation_pingpong --role pong|ping [--domain D] [--samples N] [--rate HZ] [--angles K] [--udp-only]
+// Usage: formation_pingpong --role pong|ping [--raw] [--domain D] [--samples N] [--rate HZ] [--angles K] [--udp-only]
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
@@ -19,6 +20,7 @@
 #include <vector>
 
 #include "formation/runtime/runtime.h"
+#include "formation/transport/raw_floor.h"
 #include "formation/transport/transport.h"
 
 using namespace formation;
@@ -90,16 +92,40 @@ int main(int argc, char** argv) {
   std::string role;
   int domain = 80, samples = 2000, angles = 16;
   double rate = 100.0;
-  bool udp_only = false;
+  bool udp_only = false, raw = false;
   app.add_option("--role", role, "pong (echo) or ping (measure)")->required()->check(CLI::IsMember({"ping", "pong"}));
   app.add_option("--domain", domain, "DDS domain id")->capture_default_str();
   app.add_option("--samples", samples, "Samples per message type")->capture_default_str();
   app.add_option("--rate", rate, "Samples per second (the control loop's 100 Hz)")->capture_default_str();
   app.add_option("--angles", angles, "View-angles in the camera frame (2 per follower)")->capture_default_str();
   app.add_flag("--udp-only", udp_only, "UDPv4 only, no shared memory");
+  app.add_flag("--raw", raw, "Bare Fast DDS entities instead of the project's transport");
   CLI11_PARSE(app, argc, argv);
+  auto report = [&](const char* what, const std::vector<double>& a, const std::vector<double>& b) {
+    std::printf("one-way latency, round trip / 2, %d samples at %.0f Hz (%s, %s):\n", samples, rate, what,
+                udp_only ? "UDPv4" : "default transports");
+    std::printf("  command                 p50 %7.3f  p99 %7.3f ms  (%zu echoes)\n", percentile(a, 0.5),
+                percentile(a, 0.99), a.size());
+    std::printf("  observations (%2d angles) p50 %7.3f  p99 %7.3f ms  (%zu echoes)\n", angles, percentile(b, 0.5),
+                percentile(b, 0.99), b.size());
+    return a.empty() || b.empty() ? 1 : 0;
+  };
   try {
     runtime::install_signal_handlers();
+    if (raw) {
+      transport::RawPingPongConfig c;
+      c.domain = domain;
+      c.udp_only = udp_only;
+      c.samples = samples;
+      c.rate = rate;
+      c.angles = angles;
+      if (role == "pong") {
+        transport::raw_echo(c, [] { return runtime::stop_requested(); });
+        return 0;
+      }
+      const auto r = transport::raw_ping(c);
+      return report("bare Fast DDS", r.command_ms, r.frame_ms);
+    }
     transport::ParticipantConfig c;
     c.domain = domain;
     c.name = "pingpong-" + role;
@@ -116,15 +142,9 @@ int main(int argc, char** argv) {
     msg::Observations frame;
     frame.robot(0);
     frame.angles().resize(static_cast<std::size_t>(angles));
-    std::printf("one-way latency, round trip / 2, %d samples at %.0f Hz (%s):\n", samples, rate,
-                udp_only ? "UDPv4" : "default transports");
     const auto a = ping(participant, "command", cmd, samples, rate);
-    std::printf("  command                 p50 %7.3f  p99 %7.3f ms  (%zu echoes)\n", percentile(a, 0.5),
-                percentile(a, 0.99), a.size());
     const auto b = ping(participant, "observations", frame, samples, rate);
-    std::printf("  observations (%2d angles) p50 %7.3f  p99 %7.3f ms  (%zu echoes)\n", angles, percentile(b, 0.5),
-                percentile(b, 0.99), b.size());
-    return a.empty() || b.empty() ? 1 : 0;
+    return report("the project's transport", a, b);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "formation_pingpong: error: %s\n", e.what());
     return 1;

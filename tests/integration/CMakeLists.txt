@@ -6,6 +6,9 @@ function(formation_distributed_test label name domain scenario time_scale)
   set_tests_properties(${label}.${name} PROPERTIES LABELS ${label} TIMEOUT 180 RUN_SERIAL TRUE)
   if(label STREQUAL netns)
     set_tests_properties(${label}.${name} PROPERTIES ENVIRONMENT TESTBED=netns)
+  elseif(label STREQUAL container)
+    # Makes the base image (cached) and builds the image first: minutes on a fresh machine.
+    set_tests_properties(${label}.${name} PROPERTIES ENVIRONMENT TESTBED=container TIMEOUT 2400)
   elseif(label STREQUAL secure-run)
     set_tests_properties(${label}.${name} PROPERTIES ENVIRONMENT SECURITY=1)
   endif()
@@ -48,6 +51,9 @@ endforeach()
 # deploy/testbed/netns_run.sh): the paper scenario and four followers converge.
 formation_distributed_test(netns paper 40 paper_simulation.pbtxt 1 --lossless)
 formation_distributed_test(netns wedge4 41 wedge4.pbtxt 1 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
+# One container per robot (label container, needs root and podman; docker/):
+# the image built from these sources, the robots on a podman network, UDPv4.
+formation_distributed_test(container paper 44 paper_simulation.pbtxt 1 --lossless)
 # DDS Security, the whole system (label secure-run, not in the README's test
 # command yet: in one CI run two of the leader's participants never matched):
 # authenticated, access-controlled, encrypted, over UDPv4, the paper scenario converges.

@@ -18,8 +18,11 @@ if [[ ${SECURITY:-} == 1 ]]; then
   run_opts+=(--security "$out/security")
 fi
 # TESTBED=netns: each robot's processes in a network namespace of their own (deploy/testbed).
+# TESTBED=container: one container per robot (docker/podman_run.sh, rootful podman).
 if [[ ${TESTBED:-} == netns ]]; then
   run=(env FORMATION_BIN="$bin" "$src/deploy/testbed/netns_run.sh")
+elif [[ ${TESTBED:-} == container ]]; then
+  run=("$src/docker/podman_run.sh")
 else
   run=("$bin/formation" run)
 fi

@@ -28,3 +28,7 @@ if(FORMATION_BUILD_DDS)
   target_link_libraries(security_tests PRIVATE formation_transport GTest::gtest_main)
   gtest_discover_tests(security_tests PROPERTIES LABELS security RUN_SERIAL TRUE DISCOVERY_TIMEOUT 30)
 endif()
+# docker/compose.yaml is docker/make_compose.sh's output for the paper scenario's two followers.
+add_test(NAME Deploy.ComposeFileIsGeneratorOutput
+  COMMAND bash -c "bash '${PROJECT_SOURCE_DIR}/docker/make_compose.sh' 2 | diff -u '${PROJECT_SOURCE_DIR}/docker/compose.yaml' -")
+set_tests_properties(Deploy.ComposeFileIsGeneratorOutput PROPERTIES LABELS unit)

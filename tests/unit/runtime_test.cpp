@@ -113,7 +113,7 @@ TEST(StartHandshake, AReadyNodeAnnouncesItselfAndTakesTheLaunchersEpoch) {
   const std::string dir = start_dir("ready");
   SimClock clock(0, 1.0);  // epoch unknown yet
   bool warmed_up = false;
-  std::thread node([&] { await_discovery("vision3", clock, dir, [] { return true; }, [&] { warmed_up = true; }); });
+  std::thread node([&] { await_discovery("vision3", clock, dir, [] { return std::optional<std::string>(); }, [&] { warmed_up = true; }); });
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
   while (ready_nodes(dir).empty() && std::chrono::steady_clock::now() < until)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
@@ -131,7 +131,7 @@ TEST(StartHandshake, ANodeStartedAfterTheEpochJoinsWithoutAnnouncing) {
   const std::int64_t epoch = SimClock::wall_ns() - 2000000000LL;  // the run began 2 s ago
   publish_epoch(dir, epoch);
   SimClock clock(0, 1.0);
-  await_discovery("executor1", clock, dir, [] { return true; });
+  await_discovery("executor1", clock, dir, [] { return std::optional<std::string>(); });
   EXPECT_EQ(clock.epoch_ns(), epoch);
   EXPECT_NEAR(clock.now(), 2.0, 0.5);
   EXPECT_TRUE(ready_nodes(dir).empty());

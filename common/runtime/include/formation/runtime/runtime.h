@@ -115,21 +115,31 @@ struct ServiceOptions {
   std::optional<std::string> validate() const;
 };
 
-/// Waits until ready() (a node's DDS endpoints matched their expected peers)
-/// or the run's start (for a process restarted mid-run: at most 3 s of wall
-/// time); reports on stdout how long matching took, or that it was incomplete
-/// (the run goes on: late peers join). once_ready runs when ready() first
-/// holds, before the run (a node's first, transport-opening heartbeat).
+/// What a node still waits for in discovery: the first endpoint (or peer) not
+/// matched yet, e.g. "command writer 2: 1 of 2 readers"; nullopt when all are.
+using Unmatched = std::function<std::optional<std::string>()>;
+
+/// Waits until nothing is unmatched() (a node's DDS endpoints matched their
+/// expected peers) or the run's start (for a process restarted mid-run: at
+/// most 3 s of wall time); reports on stdout how long matching took, or that
+/// it was incomplete and what was still unmatched (the run goes on: late peers
+/// join). once_ready runs when all first are, before the run (a node's first,
+/// transport-opening heartbeat).
 ///
 /// With a start_dir (ServiceOptions::start_dir) the run's start is not known
-/// yet: the process announces DIR/<node>.ready once ready() and once_ready are
+/// yet: the process announces DIR/<node>.ready once matched and once_ready is
 /// done, and sets clock's epoch from DIR/epoch when the launcher writes it.
 void await_discovery(const std::string& node, SimClock& clock, const std::string& start_dir,
-                     const std::function<bool()>& ready, const std::function<void()>& once_ready = {});
+                     const Unmatched& unmatched, const std::function<void()>& once_ready = {});
 
 /// The launcher's side of the start handshake: the processes (by node name)
 /// in dir that have announced they are ready.
 std::vector<std::string> ready_nodes(const std::string& dir);
+/// The run's epoch [CLOCK_REALTIME ns] in dir, once the launcher has written it.
+std::optional<std::int64_t> read_epoch(const std::string& dir);
+/// Empties dir (creating it if needed) for a new run's handshake; keeps the
+/// directory itself, which may be a volume shared by several hosts' launchers.
+void clear_start_dir(const std::string& dir);
 /// Writes the run's epoch into dir for every process waiting on it (atomically: a rename).
 void publish_epoch(const std::string& dir, std::int64_t epoch_ns);
 

@@ -216,14 +216,17 @@ struct HealthCounters {
 /// peers of its data writers, and publishes one heartbeat before the epoch.
 class Heartbeat {
  public:
-  Heartbeat(Participant& participant, Role role, std::uint32_t robot);
+  /// listen: also subscribe to the others' heartbeats (peers_heard, and the
+  /// health reader that lets other nodes' heartbeats open their transport to
+  /// this participant: one per participant is enough, see formation_group).
+  Heartbeat(Participant& participant, Role role, std::uint32_t robot, bool listen = true);
   ~Heartbeat();
   /// Publishes the counters as of simulated time t.
   void publish(double t, const HealthCounters& counters);
   /// True when every participant in peers has a health reader matched with
   /// this heartbeat (so a heartbeat opens the transport to each of them).
   bool reaches(const PeerSet& peers) const;
-  /// Distinct nodes (other than this one) whose heartbeat this node has received.
+  /// Distinct nodes (other than this one) whose heartbeat this node has received (0 without listen).
   std::size_t peers_heard() const;
 
  private:

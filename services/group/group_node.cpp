@@ -1,0 +1,81 @@
+#include "group_node.h"
+
+#include <atomic>
+#include <iostream>
+#include <thread>
+
+namespace formation {
+
+std::optional<std::string> GroupConfig::parse_robots(const std::string& spec, int& first, int& last) {
+  const auto dash = spec.find('-');
+  try {
+    std::size_t used = 0;
+    first = std::stoi(spec.substr(0, dash), &used);
+    if (used != (dash == std::string::npos ? spec.size() : dash)) throw std::invalid_argument(spec);
+    last = first;
+    if (dash != std::string::npos) {
+      last = std::stoi(spec.substr(dash + 1), &used);
+      if (used != spec.size() - dash - 1) throw std::invalid_argument(spec);
+    }
+  } catch (const std::exception&) {
+    return "--robots must be A-B or A, follower ids (got " + spec + ")";
+  }
+  return std::nullopt;
+}
+
+std::optional<std::string> GroupConfig::validate() const {
+  if (auto e = service.validate()) return e;
+  if (first < 1 || last < first)
+    return "--robots must name followers 1 <= A <= B (got " + std::to_string(first) + "-" + std::to_string(last) + ")";
+  if (!service.security.empty())
+    return "--security: a group's participant hosts several robots, and DDS Security identities are per robot; "
+           "run secured robots as separate services";
+  if (substeps < 1 || substeps > 1000) return "--substeps must be in [1, 1000] (got " + std::to_string(substeps) + ")";
+  return std::nullopt;
+}
+
+GroupNode::GroupNode(const GroupConfig& config)
+    : cfg_(runtime::validated(config)),
+      participant_(std::make_shared<transport::Participant>(transport::participant_config(
+          cfg_.service, "group" + std::to_string(cfg_.first) + "-" + std::to_string(cfg_.last),
+          static_cast<std::uint32_t>(cfg_.first)))) {
+  for (int j = cfg_.first; j <= cfg_.last; ++j) {
+    VisionConfig v;
+    v.service = cfg_.service;
+    v.robot = j;
+    v.source = cfg_.source;
+    v.seed = cfg_.seed;
+    // The group's first node listens to heartbeats for the whole participant.
+    cameras_.push_back(std::make_unique<VisionNode>(v, participant_, j == cfg_.first));
+    ExecutorConfig e;
+    e.service = cfg_.service;
+    e.robot = j;
+    e.actuation = cfg_.actuation;
+    e.substeps = cfg_.substeps;
+    if (!cfg_.state_dir.empty()) e.state_file = cfg_.state_dir + "/robot" + std::to_string(j) + ".state";
+    executors_.push_back(std::make_unique<ExecutorNode>(e, participant_, false));
+  }
+}
+
+int GroupNode::run() {
+  std::atomic<int> failed{0};
+  std::vector<std::thread> threads;
+  auto spawn = [&](auto* node, std::string name) {
+    threads.emplace_back([node, name, &failed] {
+      try {
+        if (node->run() != 0) ++failed;
+      } catch (const std::exception& e) {
+        std::cerr << name << ": error: " << e.what() << "\n";
+        ++failed;
+      }
+    });
+  };
+  for (std::size_t i = 0; i < cameras_.size(); ++i) {
+    spawn(cameras_[i].get(), "vision" + std::to_string(cfg_.first + static_cast<int>(i)));
+    spawn(executors_[i].get(), "executor" + std::to_string(cfg_.first + static_cast<int>(i)));
+  }
+  for (auto& t : threads) t.join();
+  return failed.load() == 0 ? 0 : 1;
+}
+
+}  // namespace formation

@@ -1,0 +1,48 @@
+#pragma once
+// Grouped mode: the cameras and motion executors of several followers in one
+// process, for large q on few cores. The robots keep their own DDS entities
+// (writers, readers and heartbeat per node, the same topics and start
+// handshake as the separate services) on one participant per group, and each
+// node runs its own loop in its own thread.
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "../executor/executor_node.h"
+#include "../vision/vision_node.h"
+
+namespace formation {
+
+struct GroupConfig {
+  runtime::ServiceOptions service;
+  int first = 1, last = 1;            ///< the followers hosted, first..last (robot ids, >= 1)
+  std::string source = "geometric";   ///< the cameras' source (VisionConfig::source)
+  std::uint64_t seed = 1;             ///< noise seed (VisionConfig::seed)
+  Actuation actuation = Actuation::kIdeal;
+  int substeps = 5;                   ///< ExecutorConfig::substeps
+  /// Directory of the simulated robots' state files (robot<j>.state); empty: none.
+  std::string state_dir;
+
+  /// Parses "A-B" (or "A") into first..last; a message naming the value otherwise.
+  static std::optional<std::string> parse_robots(const std::string& spec, int& first, int& last);
+  std::optional<std::string> validate() const;
+};
+
+class GroupNode {
+ public:
+  /// Creates the participant and every robot's nodes; throws on failure.
+  explicit GroupNode(const GroupConfig& config);
+  /// Runs every node (one thread each) until the scenario ends or a stop
+  /// request; returns 0, or 1 when a node failed (its error on stderr).
+  int run();
+
+ private:
+  GroupConfig cfg_;
+  std::shared_ptr<transport::Participant> participant_;
+  std::vector<std::unique_ptr<VisionNode>> cameras_;
+  std::vector<std::unique_ptr<ExecutorNode>> executors_;
+};
+
+}  // namespace formation
