@@ -71,6 +71,10 @@ void await_discovery(const std::string& node, SimClock& clock, const std::string
   };
   if (!start_dir.empty()) {
     std::optional<std::int64_t> epoch = read_epoch(start_dir);
+    // Checking is not free (a node with hundreds of endpoints asks each for its
+    // matches): poll fast at first, then back off to 0.1 s, so that hundreds of
+    // waiting nodes leave the CPU to discovery itself.
+    double poll_s = 0.005;
     while (!epoch && !stop_requested()) {
       if (!done && ready()) {
         finish();
@@ -78,7 +82,8 @@ void await_discovery(const std::string& node, SimClock& clock, const std::string
         std::cout << node << ": discovery complete in " << waited() << " s; waiting for the run's start\n";
         std::cout.flush();
       }
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      std::this_thread::sleep_for(std::chrono::duration<double>(done ? 0.005 : poll_s));
+      poll_s = std::min(0.1, poll_s * 1.25);
       epoch = read_epoch(start_dir);
     }
     if (!epoch) return;  // stopped
@@ -148,6 +153,9 @@ void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--time-scale", time_scale, "Simulated seconds per wall second")->capture_default_str();
   app.add_flag("--udp-only", udp_only, "UDPv4 transport only (models separate hosts)");
   app.add_option("--profiles", profiles, "Fast DDS XML profiles file");
+  app.add_option("--socket-buffer", socket_buffer,
+                 "UDP socket send/receive buffer [bytes] (Linux caps it at net.core.rmem_max/wmem_max); 0: OS default")
+      ->capture_default_str();
   app.add_option("--inject", inject,
                  "Link fault on what this process receives: LINK[:robot=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
                  "[:reorder] (links pose, obs, xi, eta, cmd, leader_input, estimate, setpoint, health)");
@@ -168,6 +176,8 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (!(time_scale > 0.0) || time_scale > 1000.0)
     return "--time-scale must be in (0, 1000] (got " + std::to_string(time_scale) + ")";
   if (epoch_ns < 0) return "--epoch-ns must be >= 0";
+  if (socket_buffer != 0 && socket_buffer < 65536)
+    return "--socket-buffer must be 0 (the OS default) or >= 65536 bytes (got " + std::to_string(socket_buffer) + ")";
   for (const auto& spec : inject) {
     try {
       netem::parse_link_fault(spec);

@@ -195,6 +195,7 @@ ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std
   c.name = name;
   c.profiles_file = o.profiles;
   c.udp_only = o.udp_only;
+  c.socket_buffer = o.socket_buffer;
   c.discovery_server = o.discovery_server;
   c.time_scale = o.time_scale;
   c.fault_seed = o.inject_seed;
@@ -280,10 +281,14 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
       discovery.discoveryProtocol = eprosima::fastrtps::rtps::DiscoveryProtocol_t::CLIENT;
       eprosima::fastdds::rtps::load_environment_server_info(config.discovery_server, discovery.m_DiscoveryServers);
     }
+    qos.transport().listen_socket_buffer_size = config.socket_buffer;  // the builtin UDP transport's
+    qos.transport().send_socket_buffer_size = config.socket_buffer;
     if (config.udp_only) {
       qos.transport().use_builtin_transports = false;
-      qos.transport().user_transports.push_back(
-          std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>());
+      auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
+      udp->receiveBufferSize = config.socket_buffer;
+      udp->sendBufferSize = config.socket_buffer;
+      qos.transport().user_transports.push_back(udp);
     }
     impl_->participant = factory->create_participant(config.domain, qos);
   }

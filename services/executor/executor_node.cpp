@@ -118,6 +118,7 @@ void ExecutorNode::on_command(const msg::VelocityCommand& c) {
   const double v = std::clamp(c.v(), -sc_.v_max, sc_.v_max), w = std::clamp(c.omega(), -sc_.omega_max, sc_.omega_max);
   counters_.safety_events += (v != c.v() || w != c.omega());
   commands_.emplace(step, core::Velocity(v, w));
+  arrivals_.emplace(step, std::make_pair(c.header().stamp_ns(), static_cast<std::uint64_t>(runtime::SimClock::wall_ns())));
   last_arrival_ = clock_.now();
 }
 
@@ -149,6 +150,7 @@ core::Velocity ExecutorNode::newest_command() {
     last_ = commands_.rbegin()->second;
     applying_ = commands_.rbegin()->first + 1;  // anything older arriving now is out of order
     commands_.clear();
+    arrivals_.clear();  // on arrival: no period a command is the result of
   }
   return last_;
 }
@@ -161,6 +163,9 @@ void ExecutorNode::publish_pose(double t) {
   m.x(p.x);
   m.y(p.y);
   m.theta(p.theta);
+  m.applied_command_ns(applied_.first);
+  m.command_arrival_ns(applied_.second);
+  applied_ = {0, 0};
   pose_writer_.write(m);
 }
 
@@ -211,6 +216,9 @@ int ExecutorNode::run() {
       {
         std::lock_guard<std::mutex> lock(mutex_);
         on_time = commands_.count(step) > 0;
+        auto a = arrivals_.find(step);
+        applied_ = a != arrivals_.end() ? a->second : std::make_pair<std::uint64_t, std::uint64_t>(0, 0);
+        arrivals_.erase(arrivals_.begin(), arrivals_.upper_bound(step));
       }
       late_ += !on_time;
       driver_->apply(guarded(command_for(step), t + tc), tc);

@@ -101,6 +101,10 @@ class ExecutorNode {
   std::unique_ptr<Driver> driver_;
   std::mutex mutex_;
   std::map<long, core::Velocity> commands_;  ///< by control step, the pending ones
+  /// By control step, the pending commands' source stamps and arrival times [wall ns].
+  std::map<long, std::pair<std::uint64_t, std::uint64_t>> arrivals_;
+  /// The command the next pose results from (RobotPose::applied_command_ns, command_arrival_ns).
+  std::pair<std::uint64_t, std::uint64_t> applied_{0, 0};
   core::Velocity last_ = core::Velocity::Zero();
   long applying_ = 0;  ///< step being integrated: older commands are stale
   double last_arrival_ = 0.0;  ///< sim time the last accepted command arrived (the run starts at 0)

@@ -124,6 +124,21 @@ std::optional<double> resident_mib(pid_t pid) {
   return std::nullopt;
 }
 
+/// The kernel's count of UDP datagrams dropped for a full socket receive
+/// buffer (/proc/net/snmp, Udp RcvbufErrors; host-wide), if readable.
+std::optional<std::uint64_t> udp_receive_buffer_errors() {
+  std::ifstream f("/proc/net/snmp");
+  std::string names, values;
+  while (std::getline(f, names) && std::getline(f, values)) {
+    if (names.rfind("Udp:", 0) != 0) continue;
+    std::istringstream n(names), v(values);
+    std::string name, value;
+    while (n >> name && v >> value)
+      if (name == "RcvbufErrors") return std::stoull(value);
+  }
+  return std::nullopt;
+}
+
 /// A process's missed deadlines in each quarter of the run, from its heartbeats
 /// (cumulative counts; a restarted process's count starts again from 0).
 std::vector<std::uint64_t> missed_by_quarter(const std::vector<std::pair<double, std::uint64_t>>& series,
@@ -168,7 +183,12 @@ nlohmann::json resources_of(const std::vector<Process>& ps, double run_wall) {
     const double cpu = p.usage.ru_utime.tv_sec + p.usage.ru_utime.tv_usec * 1e-6 + p.usage.ru_stime.tv_sec +
                        p.usage.ru_stime.tv_usec * 1e-6;
     const double rss = p.usage.ru_maxrss / 1024.0;
-    resources[p.name] = {{"cpu_seconds", cpu}, {"peak_rss_mib", rss}};
+    // Involuntary context switches: the process was runnable but preempted
+    // (CPU contention); voluntary ones are its waits (sleeps, DDS reads).
+    resources[p.name] = {{"cpu_seconds", cpu},
+                         {"peak_rss_mib", rss},
+                         {"involuntary_switches", p.usage.ru_nivcsw},
+                         {"voluntary_switches", p.usage.ru_nvcsw}};
     if (p.rss_start) resources[p.name]["rss_start_mib"] = *p.rss_start;
     if (p.rss_end) resources[p.name]["rss_end_mib"] = *p.rss_end;
     std::printf("  %-12s %6.2f s (%4.1f%%)  %6.1f MiB", p.name.c_str(), cpu, 100.0 * cpu / run_wall, rss);
@@ -220,7 +240,8 @@ std::string node_name(std::uint32_t node) {
   return role == 3 || role == 4 ? name : name + std::to_string(role < 6 ? robot : node);
 }
 
-RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario& sc) {
+/// time_scale: the run's simulated seconds per wall second (for the nominal capture instants).
+RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario& sc, double time_scale) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path + ": cannot open record");
   google::protobuf::io::IstreamInputStream stream(&in);
@@ -230,6 +251,9 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   std::map<std::string, std::vector<double>> lat;
   // Source stamps [ns] per (robot, step): the pose, the camera frame, the command.
   std::map<std::pair<uint32_t, long>, std::int64_t> pose_ns, frame_ns, command_ns;
+  // Per (robot, step) of a pose: the command it results from, and that command's arrival [ns].
+  std::map<std::pair<uint32_t, long>, std::pair<std::int64_t, std::int64_t>> applied;
+  std::int64_t epoch_ns = 0;
   auto step_of = [&](double sim_time) { return std::isfinite(sim_time) ? std::lround(sim_time / sc.tc) : -1L; };
   pb::RecordEntry e;
   bool clean_eof = false;
@@ -253,6 +277,10 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
         poses[{e.pose().robot(), std::lround(e.pose().stamp().sim_time() / sc.tc)}] =
             core::Pose{e.pose().x(), e.pose().y(), e.pose().theta()};
         pose_ns[{e.pose().robot(), step_of(e.pose().stamp().sim_time())}] = e.pose().stamp().stamp_ns();
+        if (e.pose().applied_command_ns() != 0)
+          applied[{e.pose().robot(), step_of(e.pose().stamp().sim_time())}] = {
+              static_cast<std::int64_t>(e.pose().applied_command_ns()),
+              static_cast<std::int64_t>(e.pose().command_arrival_ns())};
         break;
       case pb::RecordEntry::kObservations:
         note("observations", e.observations().stamp());
@@ -272,6 +300,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
         if (e.estimate().stamp().source() == 0) estimates.push_back(e.estimate());  // the estimator's
         break;
       case pb::RecordEntry::kSetpoint: note("setpoint", e.setpoint().stamp()); break;
+      case pb::RecordEntry::kStart: epoch_ns = e.start().epoch_ns(); break;
       case pb::RecordEntry::kHealth: {
         note("health", e.health().stamp());
         pb::HealthRec& h = a.health[node_name(e.health().node())];
@@ -324,6 +353,28 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
       hop["frame_to_command"].push_back((c - std::max(fl->second, ff->second)) * 1e-6);
     auto p = pose_ns.find(key);
     if (p != pose_ns.end()) hop["pose_to_command"].push_back((c - p->second) * 1e-6);
+  }
+  // End to end, frame k to its command applied (ideal actuation: at the end of
+  // period k, when pose k+1 is published), split into the parts: the nominal
+  // capture instant t_k -> the frames out (camera) -> command (estimator) ->
+  // arrival at the executor (transport) -> applied (the hold until the
+  // period's end: a sampling delay, not a cost).
+  const double ns_per_sim_s = 1e9 / time_scale;
+  for (const auto& [key, c] : command_ns) {
+    if (key.first == 0 || epoch_ns == 0) continue;
+    auto fl = frame_ns.find({0, key.second}), ff = frame_ns.find(key);
+    auto ap = applied.find({key.first, key.second + 1});
+    auto pp = pose_ns.find({key.first, key.second + 1});
+    if (fl == frame_ns.end() || ff == frame_ns.end() || ap == applied.end() || pp == pose_ns.end() ||
+        ap->second.first != c)
+      continue;  // late, or another command applied
+    const double t_k = static_cast<double>(epoch_ns) + key.second * sc.tc * ns_per_sim_s;
+    const double frames = static_cast<double>(std::max(fl->second, ff->second));
+    hop["e2e_capture_to_frames"].push_back((frames - t_k) * 1e-6);
+    hop["e2e_command_to_executor"].push_back((ap->second.second - c) * 1e-6);
+    hop["e2e_hold_until_applied"].push_back((pp->second - ap->second.second) * 1e-6);
+    hop["e2e_capture_to_applied"].push_back((pp->second - t_k) * 1e-6);
+    hop["e2e_frames_to_arrival"].push_back((ap->second.second - frames) * 1e-6);
   }
   for (auto& [name, v] : hop)
     a.hops[name] = {{"p50_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}, {"samples", v.size()}};
@@ -427,6 +478,7 @@ Command add_run_command(CLI::App& app) {
     std::string discovery_server;
     std::string security;
     std::uint64_t inject_seed = 1;
+    std::uint32_t socket_buffer = 4u << 20;
     int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
     int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
     std::string start_dir;
@@ -444,6 +496,9 @@ Command add_run_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--udp-only", a->udp_only, "UDPv4 only, no shared memory (models separate hosts)");
   cmd->add_option("--profiles", a->profiles, "Fast DDS XML profiles file");
+  cmd->add_option("--socket-buffer", a->socket_buffer,
+                  "Every process's UDP socket send/receive buffer [bytes]; 0: the OS default")
+      ->capture_default_str();
   cmd->add_option("--inject", a->inject,
                   "Link fault on the robots' links, LINK[:robot=N|follower=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
                   "[:reorder], applied where the link is received (the recorder sees the links as they are)");
@@ -529,6 +584,7 @@ Command add_run_command(CLI::App& app) {
                                        "--start-dir", start_dir, "--time-scale",
                                        std::to_string(a->time_scale), "--recorder"};
     if (a->udp_only) common.push_back("--udp-only");
+    common.insert(common.end(), {"--socket-buffer", std::to_string(a->socket_buffer)});
     if (!a->profiles.empty()) common.insert(common.end(), {"--profiles", a->profiles});
     if (!a->security.empty()) common.insert(common.end(), {"--security", a->security});
     std::vector<std::string> faults;
@@ -633,6 +689,7 @@ Command add_run_command(CLI::App& app) {
     }
     const double end_sim = sc.duration + 5 * sc.tc;
     const auto started = std::chrono::steady_clock::now();
+    const auto udp_drops_before = udp_receive_buffer_errors();
     for (auto& p : ps) spawn(p, a->out + "/logs");
     bool failed = false;
     RunStart run_start;
@@ -709,6 +766,7 @@ Command add_run_command(CLI::App& app) {
       }
     }
     stop_all(ps, 2.0);
+    const auto udp_drops_after = udp_receive_buffer_errors();
     if (failed) throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
     const double sim_wall = sc.duration / a->time_scale;
     if (!leader_host) {
@@ -718,7 +776,7 @@ Command add_run_command(CLI::App& app) {
       return 0;
     }
 
-    const RecordAnalysis r = analyse_record(a->out + "/record.pb", sc);
+    const RecordAnalysis r = analyse_record(a->out + "/record.pb", sc, a->time_scale);
     if (r.rows.empty()) throw std::runtime_error(a->out + "/record.pb: no complete control steps recorded");
     sim::Summary s = sim::summarize(r.rows, 1, q);
     s.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
@@ -739,6 +797,13 @@ Command add_run_command(CLI::App& app) {
     extra["samples"] = r.counts;
     extra["steps_expected"] = sc.steps() * q;
     extra["resources"] = resources_of(ps, sim_wall);  // this host's processes
+    if (udp_drops_before && udp_drops_after) {
+      // Host-wide: datagrams the kernel dropped for full receive buffers during the run.
+      extra["udp_receive_buffer_errors"] = *udp_drops_after - *udp_drops_before;
+      std::printf("UDP datagrams dropped by the kernel for full receive buffers (host-wide): %llu\n",
+                  static_cast<unsigned long long>(*udp_drops_after - *udp_drops_before));
+    }
+    extra["socket_buffer"] = a->socket_buffer;
     nlohmann::json health = nlohmann::json::object();
     for (const auto& [name, h] : r.health)
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},

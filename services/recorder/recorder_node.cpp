@@ -64,6 +64,8 @@ struct RecorderNode::Impl {
           r->set_x(m.x());
           r->set_y(m.y());
           r->set_theta(m.theta());
+          r->set_applied_command_ns(m.applied_command_ns());
+          r->set_command_arrival_ns(m.command_arrival_ns());
           write(e);
         }));
     for (std::uint32_t j = 0; j <= q; ++j)

@@ -1,27 +1,33 @@
 #!/usr/bin/env python3
 """Scaling sweep: the distributed system with q followers as separate
-processes (2q + 3 of them), for each q, on this machine.
+processes (2q + 3 of them), or grouped (--group G: the followers' cameras and
+executors in processes of G robots, formation_group), for each q, on this
+machine; with multicast discovery or a Fast DDS Discovery Server (--discovery
+server), in real time or slower (--time-scale).
 
 For each q it writes a wedge scenario (the paper's leader: a circle, straight,
 a circle), runs `formation run` in real time and collects from the run's
 summary: control cycles on time (the estimator's, and commands in time at the
 executors), per-hop latency (p50, p99), CPU per role, peak resident memory per
 role, discovery time (every process matched its peers) and the formation
-error. Writes OUT/scale.json, OUT/scale.csv and OUT/scale.png. Figures, not
+error. Appends to OUT/scale.json (one row per run, keyed by q, mode and
+discovery) and writes OUT/scale.csv and OUT/scale.png. Figures, not
 pass/fail (label bench).
 
-Usage: scale_sweep.py BIN_DIR OUT_DIR [--q 1,2,4,8,16,32] [--duration 10] [--domain 70]
+Usage: scale_sweep.py BIN_DIR OUT_DIR [--q 1,2,4,8,16,32] [--group G] [--discovery multicast|server]
+                      [--time-scale X] [--tc S] [--vision geometric|render] [--socket-buffer BYTES] [--duration 10] [--domain 70]
 """
 import argparse
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 from collections import defaultdict
 
 SCENARIO = """name: "scale_q{q}"
-tc: 0.01
+tc: {tc}
 d: 0.1
 duration: {duration}
 leader {{
@@ -42,31 +48,55 @@ controller {{ k1: 6 k2: 6 }}
 
 
 def role(name):
-    return name.rstrip("0123456789")
+    return re.match(r"[a-z]+", name).group(0)
 
 
-def run(bin_dir, out, q, duration, domain):
-    d = os.path.join(out, f"q{q}")
+def label(a):
+    mode = f"grouped{a.group}" if a.group else "separate"
+    return f"{mode}-{a.discovery}" + (f"-x{a.time_scale:g}" if a.time_scale != 1.0 else "") + \
+        (f"-{a.vision}-tc{a.tc:g}" if a.vision != "geometric" or a.tc != 0.01 else "") + \
+        (f"-sockbuf{a.socket_buffer}" if a.socket_buffer is not None else "")
+
+
+def processes(q, group):
+    return 4 + (-(-q // group) if group else 2 * q)
+
+
+def run(bin_dir, out, q, a, domain):
+    d = os.path.join(out, label(a), f"q{q}")
     os.makedirs(d, exist_ok=True)
+    duration = a.duration
     scenario = os.path.join(d, "scenario.pbtxt")
     with open(scenario, "w") as f:
-        f.write(SCENARIO.format(q=q, duration=duration, c1=duration * 0.4, s=duration * 0.2, c2=duration * 0.4))
+        f.write(SCENARIO.format(q=q, tc=a.tc, duration=duration, c1=duration * 0.4, s=duration * 0.2,
+                                c2=duration * 0.4))
     log = open(os.path.join(d, "run.log"), "w")
-    rc = subprocess.call([os.path.join(bin_dir, "formation"), "run", scenario, "--out", os.path.join(d, "run"),
-                          "--domain", str(domain)], stdout=log, stderr=subprocess.STDOUT)
+    cmd = [os.path.join(bin_dir, "formation"), "run", scenario, "--out", os.path.join(d, "run"),
+           "--domain", str(domain), "--time-scale", str(a.time_scale), "--vision", a.vision]
+    if a.group:
+        cmd += ["--group", str(a.group)]
+    if a.socket_buffer is not None:
+        cmd += ["--socket-buffer", str(a.socket_buffer)]
+    if a.discovery == "server":
+        cmd += ["--discovery-server", f"127.0.0.1:{11800 + domain}"]
+    rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
+    base = {"q": q, "mode": "grouped" if a.group else "separate", "group": a.group, "discovery": a.discovery,
+            "time_scale": a.time_scale, "tc": a.tc, "vision": a.vision, "label": label(a)}
     if rc != 0:
-        return {"q": q, "processes": 2 * q + 3, "failed": f"exit code {rc} (see {d}/run.log)"}
+        return {**base, "processes": processes(q, a.group), "failed": f"exit code {rc} (see {d}/run.log)"}
     s = json.load(open(os.path.join(d, "run", "summary.json")))
-    steps = round(duration / 0.01)
+    steps = round(duration / a.tc)
     health = s["health"]
     est_missed = health.get("estimator", {}).get("missed_deadlines", steps)
     late = [h["missed_deadlines"] for n, h in health.items() if n.startswith("executor")]
     cpu, rss = defaultdict(list), defaultdict(list)
+    wall = duration / a.time_scale
+    preempted = sum(r.get("involuntary_switches", 0) for r in s["resources"].values()) / wall
     for name, r in s["resources"].items():
-        cpu[role(name)].append(100.0 * r["cpu_seconds"] / duration)
+        cpu[role(name)].append(100.0 * r["cpu_seconds"] / (duration / a.time_scale))
         rss[role(name)].append(r["peak_rss_mib"])
     row = {
-        "q": q,
+        **base,
         "processes": s["processes"],
         # The estimator counts a cycle that lacked inputs and one that finished late: at most 2 per cycle.
         "estimator_cycles_on_time": max(0.0, 1.0 - est_missed / steps),
@@ -77,6 +107,9 @@ def run(bin_dir, out, q, duration, domain):
         "cpu_percent_of_a_core": {k: sum(v) / len(v) for k, v in cpu.items()},  # CPU seconds (start-up included) / run duration
         "cpu_percent_total": sum(sum(v) for v in cpu.values()),
         "peak_rss_mib": {k: max(v) for k, v in rss.items()},
+        # Preemptions of runnable processes per second, all processes: CPU contention.
+        "involuntary_switches_per_s": preempted,
+        "udp_receive_buffer_errors": s.get("udp_receive_buffer_errors"),
         "hops_ms": s["hops"],
         "latency_to_recorder_ms": s["latency_to_recorder"],
     }
@@ -90,14 +123,21 @@ def main():
     ap.add_argument("--q", default="1,2,4,8,16,32")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--domain", type=int, default=70)
+    ap.add_argument("--group", type=int, default=0, help="grouped mode: G followers per process (0: separate)")
+    ap.add_argument("--discovery", choices=["multicast", "server"], default="multicast")
+    ap.add_argument("--time-scale", type=float, default=1.0)
+    ap.add_argument("--tc", type=float, default=0.01, help="control and camera period [s]")
+    ap.add_argument("--vision", choices=["geometric", "render"], default="geometric")
+    ap.add_argument("--socket-buffer", type=int, default=None, help="formation run --socket-buffer (bytes; 0: OS default)")
     ap.add_argument("--replot", action="store_true", help="only redraw OUT/scale.png and scale.csv from OUT/scale.json")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
-    rows = json.load(open(os.path.join(a.out, "scale.json"))) if a.replot else []
+    path = os.path.join(a.out, "scale.json")
+    rows = json.load(open(path)) if os.path.exists(path) else []
     for q in [] if a.replot else [int(x) for x in a.q.split(",")]:
-        print(f"q = {q}: {2 * q + 3} processes ...", flush=True)
-        r = run(a.bin_dir, a.out, q, a.duration, a.domain)
-        rows.append(r)
+        print(f"{label(a)}, q = {q}: {processes(q, a.group)} processes ...", flush=True)
+        r = run(a.bin_dir, a.out, q, a, a.domain)
+        rows = [x for x in rows if (x["q"], x.get("label", "separate-multicast")) != (q, r["label"])] + [r]
         if "failed" in r:
             print(f"  failed: {r['failed']}")
             continue
@@ -107,22 +147,25 @@ def main():
               f"p99 {h.get('p99_ms', float('nan')):.3f} ms, CPU {r['cpu_percent_total']:.0f} % of a core, "
               f"discovery {r['discovery_seconds']} s, curved range error {1000 * r['rho_error_curved_m']:.1f} mm",
               flush=True)
-    if not a.replot:
-        json.dump(rows, open(os.path.join(a.out, "scale.json"), "w"), indent=1)
-    ok = [r for r in rows if "failed" not in r]
+        json.dump(rows, open(path, "w"), indent=1)  # after every run: a long sweep keeps what it measured
+    ok = sorted((r for r in rows if "failed" not in r), key=lambda r: (r.get("label", "separate-multicast"), r["q"]))
     with open(os.path.join(a.out, "scale.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["q", "processes", "estimator_cycles_on_time", "commands_on_time", "frame_to_command_p50_ms",
+        w.writerow(["label", "q", "processes", "estimator_cycles_on_time", "commands_on_time", "frame_to_command_p50_ms",
                     "frame_to_command_p99_ms", "pose_to_command_p50_ms", "pose_to_command_p99_ms", "cpu_percent_total",
                     "cpu_estimator", "cpu_vision", "cpu_executor", "cpu_recorder", "rss_vision_mib",
-                    "rss_estimator_mib", "discovery_seconds", "rho_error_curved_m"])
+                    "rss_estimator_mib", "discovery_seconds", "rho_error_curved_m", "involuntary_switches_per_s",
+                    "e2e_capture_to_applied_p50_ms", "e2e_capture_to_applied_p99_ms"])
         for r in ok:
             h, c, m = r["hops_ms"], r["cpu_percent_of_a_core"], r["peak_rss_mib"]
-            w.writerow([r["q"], r["processes"], r["estimator_cycles_on_time"], r["commands_on_time"],
+            w.writerow([r.get("label", "separate-multicast"), r["q"], r["processes"], r["estimator_cycles_on_time"], r["commands_on_time"],
                         h["frame_to_command"]["p50_ms"], h["frame_to_command"]["p99_ms"],
                         h["pose_to_command"]["p50_ms"], h["pose_to_command"]["p99_ms"], r["cpu_percent_total"],
-                        c.get("estimator"), c.get("vision"), c.get("executor"), c.get("recorder"),
-                        m.get("vision"), m.get("estimator"), r["discovery_seconds"], r["rho_error_curved_m"]])
+                        c.get("estimator"), c.get("vision", c.get("group")), c.get("executor"), c.get("recorder"),
+                        m.get("vision", m.get("group")), m.get("estimator"), r["discovery_seconds"],
+                        r["rho_error_curved_m"], r.get("involuntary_switches_per_s"),
+                        h.get("e2e_capture_to_applied", {}).get("p50_ms"),
+                        h.get("e2e_capture_to_applied", {}).get("p99_ms")])
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -130,23 +173,28 @@ def main():
     except ImportError:
         print("matplotlib missing: no plot")
         return 0
-    qs = [r["q"] for r in ok]
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
-    for hop in ("frame_to_command", "pose_to_command"):
-        ax[0].plot(qs, [r["hops_ms"][hop]["p50_ms"] for r in ok], "o-", label=f"{hop} p50")
-        ax[0].plot(qs, [r["hops_ms"][hop]["p99_ms"] for r in ok], "s--", label=f"{hop} p99")
-    ax[0].set(xscale="log", yscale="log", xlabel="followers q", ylabel="ms", title="control-loop hops")
-    ax[0].legend(fontsize=7)
-    for k in ("estimator", "vision", "executor", "recorder"):
-        ax[1].plot(qs, [r["cpu_percent_of_a_core"].get(k, 0) for r in ok], "o-", label=k)
-    ax[1].plot(qs, [r["cpu_percent_total"] for r in ok], "k^-", label="all processes")
+    series = defaultdict(list)
+    for r in ok:
+        series[r.get("label", "separate-multicast")].append(r)
+    fig, ax = plt.subplots(1, 4, figsize=(19, 4.4))
+    for i, (name, rs) in enumerate(sorted(series.items())):
+        qs, c = [r["q"] for r in rs], f"C{i}"
+        ax[0].plot(qs, [r["hops_ms"]["frame_to_command"]["p50_ms"] for r in rs], "o-", color=c, label=f"{name} p50")
+        ax[0].plot(qs, [r["hops_ms"]["frame_to_command"]["p99_ms"] for r in rs], "s--", color=c, label=f"{name} p99")
+        ax[1].plot(qs, [r["cpu_percent_total"] for r in rs], "^-", color=c, label=f"{name}: all processes")
+        ax[1].plot(qs, [r["cpu_percent_of_a_core"].get("estimator", 0) for r in rs], "o:", color=c,
+                   label=f"{name}: estimator")
+        ax[2].plot(qs, [100 * r["estimator_cycles_on_time"] for r in rs], "o-", color=c, label=f"{name}: cycles")
+        ax[2].plot(qs, [100 * r["commands_on_time"] for r in rs], "s--", color=c, label=f"{name}: commands")
+        ax[3].plot(qs, [r["discovery_seconds"] for r in rs], "o-", color=c, label=name)
+    ax[0].set(xscale="log", yscale="log", xlabel="followers q", ylabel="ms", title="frame -> command (hop)")
     ax[1].axhline(200, color="grey", lw=0.8, ls=":")
     ax[1].set(xscale="log", xlabel="followers q", ylabel="% of one core (2 cores: 200 %)", title="CPU")
-    ax[1].legend(fontsize=7)
-    ax[2].plot(qs, [100 * r["estimator_cycles_on_time"] for r in ok], "o-", label="estimator cycles")
-    ax[2].plot(qs, [100 * r["commands_on_time"] for r in ok], "s-", label="commands in time at executors")
-    ax[2].set(xscale="log", xlabel="followers q", ylabel="% on time", title="deadlines")
-    ax[2].legend(fontsize=7)
+    ax[2].axhline(99.9, color="grey", lw=0.8, ls=":")
+    ax[2].set(xscale="log", xlabel="followers q", ylabel="% on time", title="deadlines (estimator cycles, commands)")
+    ax[3].set(xscale="log", xlabel="followers q", ylabel="s", title="discovery: every process matched")
+    for x in ax:
+        x.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(os.path.join(a.out, "scale.png"), dpi=110)
     print(f"wrote {a.out}/scale.json, scale.csv, scale.png")

@@ -92,6 +92,8 @@ struct ServiceOptions {
   std::int64_t epoch_ns = 0;  ///< run start, CLOCK_REALTIME ns; 0: now + 1 s
   double time_scale = 1.0;
   bool udp_only = false;      ///< UDPv4 only (separate hosts)
+  /// UDP socket send and receive buffers [bytes] (transport::ParticipantConfig); 0: the OS default.
+  std::uint32_t socket_buffer = 4u << 20;
   std::string profiles;       ///< Fast DDS XML profiles file
   /// Link faults on what this process receives (netem::parse_link_fault specs).
   std::vector<std::string> inject;

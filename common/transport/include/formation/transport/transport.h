@@ -65,6 +65,11 @@ struct ParticipantConfig {
   std::string participant_profile;
   /// Only UDPv4 (no shared memory): models separate hosts on one machine.
   bool udp_only = false;
+  /// UDP socket send and receive buffers [bytes]; 0: the OS default (212992 on
+  /// Debian). Larger ones keep discovery bursts and 100 Hz streams of many
+  /// participants from overflowing the receive queues (the kernel's UDP
+  /// RcvbufErrors), which lost discovery and security handshake messages here.
+  std::uint32_t socket_buffer = 4u << 20;
   /// Discovery Server client (IP:PORT[;IP:PORT...], server i with Fast DDS's
   /// default GUID prefix for id i, as `fast-discovery-server -i i` makes); empty: multicast discovery.
   std::string discovery_server;
