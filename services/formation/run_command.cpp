@@ -52,8 +52,10 @@ struct Process {
   bool killed_by_plan = false;  ///< a --kill of the fault plan: its exit is expected
   int starts = 0;
   std::optional<double> rss_start, rss_end;  ///< [MiB] sampled once the run has settled, and last
+  std::optional<double> cpu_at_epoch;        ///< [s] CPU time used before the run (start-up, discovery)
   bool handshake = true;  ///< takes part in the start handshake (the services do; extras may not)
   bool daemon = false;    ///< runs until stopped (the discovery server): the run ends without it
+  bool reported = false;  ///< its abnormal exit has been reported
   std::size_t robot = 0;  ///< the robot (host) it runs on: 0 the leader
   /// The nodes it hosts, by handshake name, when not just itself (formation_group).
   std::vector<std::string> nodes;
@@ -113,6 +115,23 @@ bool poll(Process& p) {
   if (p.exited) return false;
   if (::wait4(p.pid, &p.status, WNOHANG, &p.usage) == p.pid) p.exited = true;
   return !p.exited;
+}
+
+/// CPU time (user + system) a running process has used so far [s] (/proc/PID/stat), if readable.
+std::optional<double> cpu_seconds(pid_t pid) {
+  std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const auto close = stat.rfind(')');  // the command name may hold spaces
+  if (close == std::string::npos) return std::nullopt;
+  std::istringstream rest(stat.substr(close + 2));
+  std::string field;
+  double utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && rest >> field; ++i) {  // fields 14 and 15: utime, stime [clock ticks]
+    if (i == 14) utime = std::stod(field);
+    if (i == 15) stime = std::stod(field);
+  }
+  if (!rest) return std::nullopt;
+  return (utime + stime) / static_cast<double>(::sysconf(_SC_CLK_TCK));
 }
 
 /// Resident memory of a running process [MiB] (/proc/PID/status VmRSS), if readable.
@@ -178,7 +197,7 @@ void stop_all(std::vector<Process>& ps, double grace_s) {
 /// and as summary.json's "resources"; `run_wall` [s] the run's wall duration.
 nlohmann::json resources_of(const std::vector<Process>& ps, double run_wall) {
   nlohmann::json resources = nlohmann::json::object();
-  std::cout << "processes: CPU [s] (share of one core over the run), peak RSS [MiB]\n";
+  std::cout << "processes: CPU [s] (share of one core over the run; start-up included), peak RSS [MiB]\n";
   for (const auto& p : ps) {
     const double cpu = p.usage.ru_utime.tv_sec + p.usage.ru_utime.tv_usec * 1e-6 + p.usage.ru_stime.tv_sec +
                        p.usage.ru_stime.tv_usec * 1e-6;
@@ -189,6 +208,7 @@ nlohmann::json resources_of(const std::vector<Process>& ps, double run_wall) {
                          {"peak_rss_mib", rss},
                          {"involuntary_switches", p.usage.ru_nivcsw},
                          {"voluntary_switches", p.usage.ru_nvcsw}};
+    if (p.cpu_at_epoch) resources[p.name]["cpu_seconds_in_run"] = cpu - *p.cpu_at_epoch;
     if (p.rss_start) resources[p.name]["rss_start_mib"] = *p.rss_start;
     if (p.rss_end) resources[p.name]["rss_end_mib"] = *p.rss_end;
     std::printf("  %-12s %6.2f s (%4.1f%%)  %6.1f MiB", p.name.c_str(), cpu, 100.0 * cpu / run_wall, rss);
@@ -469,7 +489,7 @@ Command add_run_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("run", "Run a scenario as separate processes over Fast DDS");
   struct Args {
     std::string scenario, out = "out/run", vision = "geometric", profiles, actuation = "ideal";
-    double time_scale = 1.0, startup = 0.0;
+    double time_scale = 1.0, startup = 0.0, stagger = -1.0;
     int domain = 0;
     bool udp_only = false;
     std::vector<std::string> extra, inject, kill;
@@ -530,6 +550,8 @@ Command add_run_command(CLI::App& app) {
                   "(formation_group: one participant per group, each robot its own writers and readers), "
                   "for large q on few cores")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--stagger", a->stagger,
+                  "Wall seconds between starting one process and the next; default 0, or 0.3 with --security");
   cmd->add_option("--start-dir", a->start_dir,
                   "Directory of the start handshake (default OUT/start); with --host, one shared by every host "
                   "(a volume)");
@@ -690,7 +712,15 @@ Command add_run_command(CLI::App& app) {
     const double end_sim = sc.duration + 5 * sc.tc;
     const auto started = std::chrono::steady_clock::now();
     const auto udp_drops_before = udp_receive_buffer_errors();
-    for (auto& p : ps) spawn(p, a->out + "/logs");
+    // Secured: one process at a time. Participants that start together
+    // authenticate each other concurrently, and in Fast DDS 2.9 a pair of them
+    // then sometimes never completes its PKI-DH handshake (nothing logged, no
+    // datagram dropped; the two never match for the whole run).
+    const double stagger = a->stagger >= 0 ? a->stagger : (a->security.empty() ? 0.0 : 0.3);
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      if (i > 0 && stagger > 0) std::this_thread::sleep_for(std::chrono::duration<double>(stagger));
+      spawn(ps[i], a->out + "/logs");
+    }
     bool failed = false;
     RunStart run_start;
     if (leader_host) {
@@ -708,6 +738,7 @@ Command add_run_command(CLI::App& app) {
 
     const std::int64_t give_up_ns = epoch + static_cast<std::int64_t>((end_sim / a->time_scale + 15.0) * 1e9);
     auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
+    std::vector<std::string> died_after_end;
     for (;;) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
       const double sim_t = (wall_ns() - epoch) * 1e-9 * a->time_scale;
@@ -734,15 +765,29 @@ Command add_run_command(CLI::App& app) {
         const bool up = poll(p);
         alive += up;
         running += up && !p.daemon;
-        if (p.exited && !p.killed_by_plan && (!WIFEXITED(p.status) || WEXITSTATUS(p.status) != 0) && !failed) {
-          std::cerr << "formation run: " << p.name << " failed ("
-                    << (WIFSIGNALED(p.status) ? std::string("signal ") + strsignal(WTERMSIG(p.status))
-                                              : "exit code " + std::to_string(WEXITSTATUS(p.status)))
-                    << "; see " << a->out << "/logs/" << p.name << (p.starts > 1 ? ".restart" + std::to_string(p.starts - 1) : "")
-                    << ".log)\n";
-          failed = true;
+        if (p.exited && !p.killed_by_plan && !p.reported && (!WIFEXITED(p.status) || WEXITSTATUS(p.status) != 0)) {
+          p.reported = true;
+          const std::string how = WIFSIGNALED(p.status) ? std::string("signal ") + strsignal(WTERMSIG(p.status))
+                                                        : "exit code " + std::to_string(WEXITSTATUS(p.status));
+          const std::string log = a->out + "/logs/" + p.name +
+                                  (p.starts > 1 ? ".restart" + std::to_string(p.starts - 1) : "") + ".log";
+          if (sim_t >= sc.duration) {
+            // Its part is done: a crash in the teardown (Fast DDS 2.9 can abort in
+            // its participant lease check while many participants leave at once,
+            // PDP.cpp:1140) does not void the run; the record shows what it lacks.
+            std::cerr << "formation run: warning: " << p.name << " died after the run's end (" << how << "; see "
+                      << log << ")\n";
+            died_after_end.push_back(p.name + " (" + how + ")");
+          } else if (!failed) {
+            std::cerr << "formation run: " << p.name << " failed (" << how << "; see " << log << ")\n";
+            failed = true;
+          }
         }
       }
+      // CPU used before the epoch: the run's own share is the rest.
+      if (sim_t >= 0.0)
+        for (auto& p : ps)
+          if (!p.cpu_at_epoch && !p.exited) p.cpu_at_epoch = cpu_seconds(p.pid).value_or(0.0);
       if (std::chrono::steady_clock::now() - last_progress > std::chrono::seconds(2)) {
         last_progress = std::chrono::steady_clock::now();
         // Memory over the run (soak tests: it must stay flat), from a settled start.
@@ -804,6 +849,7 @@ Command add_run_command(CLI::App& app) {
                   static_cast<unsigned long long>(*udp_drops_after - *udp_drops_before));
     }
     extra["socket_buffer"] = a->socket_buffer;
+    extra["died_after_end"] = died_after_end;
     nlohmann::json health = nlohmann::json::object();
     for (const auto& [name, h] : r.health)
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},

@@ -168,7 +168,12 @@ struct RecorderNode::Impl {
     start.mutable_start()->set_epoch_ns(clock_.epoch_ns());
     write(start);
     // Until the run is over (plus a margin for the last samples), or a signal.
-    while (!runtime::stop_requested() && clock_.now() < sc_.duration + 5 * sc_.tc) clock_.sleep_until(clock_.now() + 0.05);
+    // The file is flushed as it goes: a crash (Fast DDS aborting) loses at most 50 ms of entries.
+    while (!runtime::stop_requested() && clock_.now() < sc_.duration + 5 * sc_.tc) {
+      clock_.sleep_until(clock_.now() + 0.05 * clock_.scale());
+      std::lock_guard<std::mutex> lock(mutex_);
+      file_.flush();
+    }
     // Let the last samples in flight arrive, then stop the readers before closing.
     runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
     wall.sleep_until(0.3);

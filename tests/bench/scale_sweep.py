@@ -93,7 +93,8 @@ def run(bin_dir, out, q, a, domain):
     wall = duration / a.time_scale
     preempted = sum(r.get("involuntary_switches", 0) for r in s["resources"].values()) / wall
     for name, r in s["resources"].items():
-        cpu[role(name)].append(100.0 * r["cpu_seconds"] / (duration / a.time_scale))
+        # The run's own CPU (from the epoch), else everything since the start.
+        cpu[role(name)].append(100.0 * r.get("cpu_seconds_in_run", r["cpu_seconds"]) / wall)
         rss[role(name)].append(r["peak_rss_mib"])
     row = {
         **base,
@@ -104,7 +105,7 @@ def run(bin_dir, out, q, a, domain):
         "discovery_seconds": s.get("discovery_seconds"),
         "rho_error_curved_m": s["phases"]["curved"]["rho_error_mean_abs"],
         "record_complete": s.get("record_complete"),
-        "cpu_percent_of_a_core": {k: sum(v) / len(v) for k, v in cpu.items()},  # CPU seconds (start-up included) / run duration
+        "cpu_percent_of_a_core": {k: sum(v) / len(v) for k, v in cpu.items()},  # CPU seconds in the run / its wall duration
         "cpu_percent_total": sum(sum(v) for v in cpu.values()),
         "peak_rss_mib": {k: max(v) for k, v in rss.items()},
         # Preemptions of runnable processes per second, all processes: CPU contention.
