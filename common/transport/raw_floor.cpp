@@ -101,7 +101,7 @@ struct EchoListener : dds::DataReaderListener {
   void on_data_available(dds::DataReader* r) override {
     dds::SampleInfo info;
     while (r->take_next_sample(&sample, &info) == ReturnCode_t::RETCODE_OK)
-      if (info.valid_data && back->write(&sample) != ReturnCode_t::RETCODE_OK)
+      if (info.valid_data && !back->write(&sample))  // Fast DDS 2.x: write(void*) returns bool
         std::fprintf(stderr, "raw floor: echo write failed\n");
   }
   T sample;
@@ -154,7 +154,7 @@ std::vector<double> ping(Bare& b, const std::string& name, T sample, const RawPi
     sample.header().seq(static_cast<std::uint64_t>(i) + 1);
     sample.header().stamp_ns(static_cast<std::uint64_t>(wall_ns()));
     const auto sent = std::chrono::steady_clock::now();
-    if (writer->write(&sample) != ReturnCode_t::RETCODE_OK) std::fprintf(stderr, "raw floor: write failed\n");
+    if (!writer->write(&sample)) std::fprintf(stderr, "raw floor: write failed\n");  // bool in Fast DDS 2.x
     std::unique_lock<std::mutex> lock(pong.m);
     pong.cv.wait_for(lock, std::chrono::milliseconds(100), [&] { return pong.echoed >= sample.header().seq(); });
     lock.unlock();

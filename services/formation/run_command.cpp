@@ -411,9 +411,11 @@ struct RunStart {
 /// waits until every process, its own (`ps`) and other hosts' (`remote`), has
 /// announced it matched its peers (extras do not take part), at most `limit`
 /// wall seconds, then sets the epoch 0.3 s ahead. One of its own processes
-/// failing meanwhile sets `failed`.
+/// failing meanwhile sets `failed`. With `restart_after` > 0, its own
+/// processes not matched by then are restarted once (a new participant: new
+/// discovery and authentication with every peer).
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
-                   double limit, const std::string& logs, bool& failed) {
+                   double limit, double restart_after, const std::string& logs, bool& failed) {
   std::vector<std::string> expected = remote;
   for (const auto& p : ps)
     if (p.handshake) {
@@ -423,12 +425,29 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   std::vector<std::string> missing = expected;
+  bool restarted = false;
   while (!missing.empty() && elapsed() < limit && !runtime::stop_requested()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     const auto ready = runtime::ready_nodes(dir);
     missing.clear();
     for (const auto& n : expected)
       if (std::find(ready.begin(), ready.end(), n) == ready.end()) missing.push_back(n);
+    if (restart_after > 0 && !restarted && elapsed() > restart_after && !missing.empty()) {
+      restarted = true;
+      for (auto& p : ps) {
+        const auto names = p.nodes.empty() ? std::vector<std::string>{p.name} : p.nodes;
+        if (!p.handshake || std::none_of(names.begin(), names.end(), [&](const std::string& n) {
+              return std::find(missing.begin(), missing.end(), n) != missing.end();
+            }))
+          continue;
+        std::printf("discovery: %s has not matched its peers after %.1f s; restarting it\n", p.name.c_str(),
+                    elapsed());
+        ::kill(p.pid, SIGKILL);
+        while (poll(p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        spawn(p, logs);
+      }
+      continue;
+    }
     for (auto& p : ps)
       if (!poll(p) && !failed) {
         std::cerr << "formation run: " << p.name << " exited before the run (see " << logs << "/" << p.name
@@ -724,7 +743,10 @@ Command add_run_command(CLI::App& app) {
     bool failed = false;
     RunStart run_start;
     if (leader_host) {
-      run_start = start_run(ps, remote, start_dir, startup, a->out + "/logs", failed);
+      // Secured: a pair of participants whose handshake stalled gets a second
+      // chance with a fresh participant, half-way to the startup limit.
+      run_start = start_run(ps, remote, start_dir, startup, a->security.empty() ? 0.0 : 0.5 * startup,
+                            a->out + "/logs", failed);
     } else if (auto e = await_leader_start(ps, start_dir, end_sim / a->time_scale + 15.0, startup + 30.0,
                                            a->out + "/logs", failed)) {
       run_start.epoch_ns = *e;
@@ -878,7 +900,9 @@ Command add_run_command(CLI::App& app) {
       lossless[name] = {{"published", h.published()}, {"recorded", rec}};
       if (role == 2 && rec != h.published()) {
         // Which of its samples the record lacks (seq counts from 1 per writer).
-        auto v = r.seqs.at("observations").at(robot);
+        std::vector<std::uint64_t> v;  // none at all from it: every seq is missing
+        if (auto t = r.seqs.find("observations"); t != r.seqs.end())
+          if (auto from = t->second.find(robot); from != t->second.end()) v = from->second;
         std::sort(v.begin(), v.end());
         nlohmann::json gaps = nlohmann::json::array();
         std::uint64_t expect = 1;

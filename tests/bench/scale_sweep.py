@@ -58,6 +58,11 @@ def label(a):
         (f"-sockbuf{a.socket_buffer}" if a.socket_buffer is not None else "")
 
 
+def hop(hops, name, stat):
+    """A hop's figure, NaN when the run had none (no step completed that hop)."""
+    return hops.get(name, {}).get(stat, float("nan"))
+
+
 def processes(q, group):
     return 4 + (-(-q // group) if group else 2 * q)
 
@@ -139,6 +144,7 @@ def main():
         print(f"{label(a)}, q = {q}: {processes(q, a.group)} processes ...", flush=True)
         r = run(a.bin_dir, a.out, q, a, a.domain)
         rows = [x for x in rows if (x["q"], x.get("label", "separate-multicast")) != (q, r["label"])] + [r]
+        json.dump(rows, open(path, "w"), indent=1)  # after every run: a long sweep keeps what it measured
         if "failed" in r:
             print(f"  failed: {r['failed']}")
             continue
@@ -148,7 +154,6 @@ def main():
               f"p99 {h.get('p99_ms', float('nan')):.3f} ms, CPU {r['cpu_percent_total']:.0f} % of a core, "
               f"discovery {r['discovery_seconds']} s, curved range error {1000 * r['rho_error_curved_m']:.1f} mm",
               flush=True)
-        json.dump(rows, open(path, "w"), indent=1)  # after every run: a long sweep keeps what it measured
     ok = sorted((r for r in rows if "failed" not in r), key=lambda r: (r.get("label", "separate-multicast"), r["q"]))
     with open(os.path.join(a.out, "scale.csv"), "w", newline="") as f:
         w = csv.writer(f)
@@ -160,8 +165,8 @@ def main():
         for r in ok:
             h, c, m = r["hops_ms"], r["cpu_percent_of_a_core"], r["peak_rss_mib"]
             w.writerow([r.get("label", "separate-multicast"), r["q"], r["processes"], r["estimator_cycles_on_time"], r["commands_on_time"],
-                        h["frame_to_command"]["p50_ms"], h["frame_to_command"]["p99_ms"],
-                        h["pose_to_command"]["p50_ms"], h["pose_to_command"]["p99_ms"], r["cpu_percent_total"],
+                        hop(h, "frame_to_command", "p50_ms"), hop(h, "frame_to_command", "p99_ms"),
+                        hop(h, "pose_to_command", "p50_ms"), hop(h, "pose_to_command", "p99_ms"), r["cpu_percent_total"],
                         c.get("estimator"), c.get("vision", c.get("group")), c.get("executor"), c.get("recorder"),
                         m.get("vision", m.get("group")), m.get("estimator"), r["discovery_seconds"],
                         r["rho_error_curved_m"], r.get("involuntary_switches_per_s"),
@@ -180,8 +185,8 @@ def main():
     fig, ax = plt.subplots(1, 4, figsize=(19, 4.4))
     for i, (name, rs) in enumerate(sorted(series.items())):
         qs, c = [r["q"] for r in rs], f"C{i}"
-        ax[0].plot(qs, [r["hops_ms"]["frame_to_command"]["p50_ms"] for r in rs], "o-", color=c, label=f"{name} p50")
-        ax[0].plot(qs, [r["hops_ms"]["frame_to_command"]["p99_ms"] for r in rs], "s--", color=c, label=f"{name} p99")
+        ax[0].plot(qs, [hop(r["hops_ms"], "frame_to_command", "p50_ms") for r in rs], "o-", color=c, label=f"{name} p50")
+        ax[0].plot(qs, [hop(r["hops_ms"], "frame_to_command", "p99_ms") for r in rs], "s--", color=c, label=f"{name} p99")
         ax[1].plot(qs, [r["cpu_percent_total"] for r in rs], "^-", color=c, label=f"{name}: all processes")
         ax[1].plot(qs, [r["cpu_percent_of_a_core"].get("estimator", 0) for r in rs], "o:", color=c,
                    label=f"{name}: estimator")

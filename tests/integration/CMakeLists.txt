@@ -9,7 +9,7 @@ function(formation_distributed_test label name domain scenario time_scale)
   elseif(label STREQUAL container)
     # Makes the base image (cached) and builds the image first: minutes on a fresh machine.
     set_tests_properties(${label}.${name} PROPERTIES ENVIRONMENT TESTBED=container TIMEOUT 2400)
-  elseif(label STREQUAL secure-run)
+  elseif(label STREQUAL security)
     set_tests_properties(${label}.${name} PROPERTIES ENVIRONMENT SECURITY=1)
   endif()
 endfunction()
@@ -54,10 +54,11 @@ formation_distributed_test(netns wedge4 41 wedge4.pbtxt 1 --error-ratio 0 --fina
 # One container per robot (label container, needs root and podman; docker/):
 # the image built from these sources, the robots on a podman network, UDPv4.
 formation_distributed_test(container paper 44 paper_simulation.pbtxt 1 --lossless)
-# DDS Security, the whole system (label secure-run, not in the README's test
-# command yet: in one CI run two of the leader's participants never matched):
-# authenticated, access-controlled, encrypted, over UDPv4, the paper scenario converges.
-formation_distributed_test(secure-run paper 43 paper_simulation.pbtxt 1 --lossless -- --udp-only)
+# DDS Security, the whole system (label security): authenticated,
+# access-controlled, encrypted, over UDPv4, the paper scenario converges. The
+# launcher starts secured processes 0.3 s apart and restarts one whose
+# handshake stalled (formation run --stagger; a Fast DDS 2.9 race).
+formation_distributed_test(security paper_run 43 paper_simulation.pbtxt 1 --lossless -- --udp-only)
 # Soak (label soak, about 11 minutes; not in the README's test command):
 # ctest --test-dir build -L soak --output-on-failure
 add_test(NAME soak.q4_10min
