@@ -281,6 +281,12 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
       discovery.discoveryProtocol = eprosima::fastrtps::rtps::DiscoveryProtocol_t::CLIENT;
       eprosima::fastdds::rtps::load_environment_server_info(config.discovery_server, discovery.m_DiscoveryServers);
     }
+    // Send buffers may grow: Fast DDS sizes its fixed pool by its own threads,
+    // and a grouped process writes from one thread per node (formation_group).
+    // With the fixed pool 64 node threads of one participant waited for a
+    // buffer forever (get_send_buffer), while the one holding a buffer waited
+    // for a lock of theirs (intra-process delivery): the group froze (q = 256).
+    qos.allocation().send_buffers.dynamic = true;
     qos.transport().listen_socket_buffer_size = config.socket_buffer;  // the builtin UDP transport's
     qos.transport().send_socket_buffer_size = config.socket_buffer;
     if (config.udp_only) {
