@@ -407,6 +407,25 @@ struct RunStart {
   std::vector<std::string> missing;  ///< processes that had not when the run started
 };
 
+/// The names under which a process announces itself in the start handshake:
+/// its nodes' (formation_group), or its own; none if it takes no part.
+std::vector<std::string> handshake_names(const Process& p) {
+  if (!p.handshake) return {};
+  return p.nodes.empty() ? std::vector<std::string>{p.name} : p.nodes;
+}
+
+/// Before the run: sets `failed` (once, with the reason on stderr) when one of
+/// ps has exited; returns failed.
+bool exited_before_run(std::vector<Process>& ps, const std::string& logs, bool& failed) {
+  for (auto& p : ps)
+    if (!poll(p) && !failed) {
+      std::cerr << "formation run: " << p.name << " exited before the run (see " << logs << "/" << p.name
+                << ".log)\n";
+      failed = true;
+    }
+  return failed;
+}
+
 /// The leader's launcher's side of the start handshake (runtime::await_discovery):
 /// waits until every process, its own (`ps`) and other hosts' (`remote`), has
 /// announced it matched its peers (extras do not take part), at most `limit`
@@ -417,11 +436,10 @@ struct RunStart {
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
                    double limit, double restart_after, const std::string& logs, bool& failed) {
   std::vector<std::string> expected = remote;
-  for (const auto& p : ps)
-    if (p.handshake) {
-      if (p.nodes.empty()) expected.push_back(p.name);
-      expected.insert(expected.end(), p.nodes.begin(), p.nodes.end());
-    }
+  for (const auto& p : ps) {
+    const auto names = handshake_names(p);
+    expected.insert(expected.end(), names.begin(), names.end());
+  }
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   std::vector<std::string> missing = expected;
@@ -435,8 +453,8 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
     if (restart_after > 0 && !restarted && elapsed() > restart_after && !missing.empty()) {
       restarted = true;
       for (auto& p : ps) {
-        const auto names = p.nodes.empty() ? std::vector<std::string>{p.name} : p.nodes;
-        if (!p.handshake || std::none_of(names.begin(), names.end(), [&](const std::string& n) {
+        const auto names = handshake_names(p);
+        if (std::none_of(names.begin(), names.end(), [&](const std::string& n) {
               return std::find(missing.begin(), missing.end(), n) != missing.end();
             }))
           continue;
@@ -448,13 +466,7 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
       }
       continue;
     }
-    for (auto& p : ps)
-      if (!poll(p) && !failed) {
-        std::cerr << "formation run: " << p.name << " exited before the run (see " << logs << "/" << p.name
-                  << ".log)\n";
-        failed = true;
-      }
-    if (failed) break;
+    if (exited_before_run(ps, logs, failed)) break;
   }
   if (missing.empty()) {
     std::printf("discovery: all %zu processes matched their peers in %.2f s\n", expected.size(), elapsed());
@@ -480,13 +492,7 @@ std::optional<std::int64_t> await_leader_start(std::vector<Process>& ps, const s
          !runtime::stop_requested()) {
     if (auto e = runtime::read_epoch(dir); e && wall_ns() < *e + static_cast<std::int64_t>(run_wall * 1e9))
       return e;
-    for (auto& p : ps)
-      if (!poll(p) && !failed) {
-        std::cerr << "formation run: " << p.name << " exited before the run (see " << logs << "/" << p.name
-                  << ".log)\n";
-        failed = true;
-      }
-    if (failed) return std::nullopt;
+    if (exited_before_run(ps, logs, failed)) return std::nullopt;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   return std::nullopt;
@@ -720,9 +726,12 @@ Command add_run_command(CLI::App& app) {
     if (a->host >= 0) {
       std::vector<Process> local;
       for (auto& p : ps) {
-        if (p.robot == static_cast<std::size_t>(a->host)) local.push_back(p);
-        else if (p.handshake && p.nodes.empty()) remote.push_back(p.name);
-        else if (p.handshake) remote.insert(remote.end(), p.nodes.begin(), p.nodes.end());
+        if (p.robot == static_cast<std::size_t>(a->host)) {
+          local.push_back(p);
+        } else {
+          const auto names = handshake_names(p);
+          remote.insert(remote.end(), names.begin(), names.end());
+        }
       }
       ps = std::move(local);
       std::cout << "host " << a->host << ": " << ps.size() << " of the run's " << processes_in_run

@@ -30,8 +30,7 @@ std::optional<std::string> GroupConfig::validate() const {
   if (!service.security.empty())
     return "--security: a group's participant hosts several robots, and DDS Security identities are per robot; "
            "run secured robots as separate services";
-  if (substeps < 1 || substeps > 1000) return "--substeps must be in [1, 1000] (got " + std::to_string(substeps) + ")";
-  return std::nullopt;
+  return std::nullopt;  // the rest (--substeps, ...) each node's own config checks
 }
 
 GroupNode::GroupNode(const GroupConfig& config)
