@@ -2,6 +2,7 @@
 
 #include "formation/netem/netem.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -134,6 +135,11 @@ void publish_epoch(const std::string& dir, std::int64_t epoch_ns) {
 std::size_t join_step(const SimClock& clock, double tc) {
   const double now = clock.now();
   return now > 20.0 * tc ? static_cast<std::size_t>(std::ceil(now / tc)) : 0;
+}
+
+bool heartbeat_due(std::size_t k, double tc, std::size_t phase) {
+  const std::size_t every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / tc)));
+  return (k + phase) % every == 0;
 }
 
 void install_signal_handlers() {

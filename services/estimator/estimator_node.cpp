@@ -322,7 +322,6 @@ std::uint64_t EstimatorNode::commands_written() const {
 }
 
 int EstimatorNode::run() {
-  const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / sc_.tc)));
   auto health = [&](double t) {
     transport::HealthCounters c;
     {
@@ -374,7 +373,7 @@ int EstimatorNode::run() {
       std::lock_guard<std::mutex> lock(mutex_);
       for (double& t : last_frame_) t = std::max(t, clock_.now());
     }
-    if (k % heartbeat_every == 0) health(k * sc_.tc);
+    if (runtime::heartbeat_due(k, sc_.tc)) health(k * sc_.tc);
   }
   const transport::HealthCounters c = health(clock_.now());
   std::uint64_t frames = 0;

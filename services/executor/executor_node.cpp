@@ -169,9 +169,7 @@ void ExecutorNode::publish_pose(double t) {
   pose_writer_.write(m);
 }
 
-int ExecutorNode::run() {
-  const double tc = sc_.tc;
-  const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / tc)));
+void ExecutorNode::start() {
   // The estimator; the leader's camera and this robot's own.
   const int cameras = (cfg_.robot == 0 ? 1 : 2) + (cfg_.service.recorder ? 1 : 0);
   // The first heartbeat, before the run, opens the transport to every peer (a
@@ -191,46 +189,46 @@ int ExecutorNode::run() {
         std::lock_guard<std::mutex> lock(mutex_);
         heartbeat_.publish(std::min(0.0, clock_.now()), counters_);
       });
-  // A (re)start after the epoch joins at the current step.
-  const std::size_t first = runtime::join_step(clock_, tc);
+}
+
+void ExecutorNode::begin(std::size_t first) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  applying_ = static_cast<long>(first);
+  last_arrival_ = first * sc_.tc;
+}
+
+void ExecutorNode::publish_step(std::size_t k) {
+  const double t = k * sc_.tc;
+  publish_pose(t);
+  if (runtime::heartbeat_due(k, sc_.tc, 2 * static_cast<std::size_t>(cfg_.robot))) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    counters_.published = pose_writer_.written();
+    counters_.missed_deadlines = late_;
+    heartbeat_.publish(t, counters_);
+  }
+}
+
+void ExecutorNode::apply_step(std::size_t k) {
+  const double tc = sc_.tc;
+  const long step = static_cast<long>(k);
+  bool on_time;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    applying_ = static_cast<long>(first);
-    last_arrival_ = first * tc;
+    on_time = commands_.count(step) > 0;
+    auto a = arrivals_.find(step);
+    applied_ = a != arrivals_.end() ? a->second : std::make_pair<std::uint64_t, std::uint64_t>(0, 0);
+    arrivals_.erase(arrivals_.begin(), arrivals_.upper_bound(step));
   }
-  for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
-    const double t = k * tc;
-    clock_.sleep_until(t);
-    publish_pose(t);
-    if (k % heartbeat_every == 0) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      counters_.published = pose_writer_.written();
-      counters_.missed_deadlines = late_;
-      heartbeat_.publish(t, counters_);
-    }
-    if (k == sc_.steps()) break;
-    const long step = static_cast<long>(k);
-    if (cfg_.actuation == Actuation::kIdeal) {
-      clock_.sleep_until(t + tc);
-      bool on_time;
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        on_time = commands_.count(step) > 0;
-        auto a = arrivals_.find(step);
-        applied_ = a != arrivals_.end() ? a->second : std::make_pair<std::uint64_t, std::uint64_t>(0, 0);
-        arrivals_.erase(arrivals_.begin(), arrivals_.upper_bound(step));
-      }
-      late_ += !on_time;
-      driver_->apply(guarded(command_for(step), t + tc), tc);
-    } else {
-      const int n = cfg_.substeps;
-      for (int s = 1; s <= n && !runtime::stop_requested(); ++s) {
-        const core::Velocity u = guarded(newest_command(), clock_.now());
-        driver_->apply(u, tc / n);
-        clock_.sleep_until(t + s * tc / n);
-      }
-    }
-  }
+  late_ += !on_time;
+  driver_->apply(guarded(command_for(step), (k + 1) * tc), tc);
+}
+
+void ExecutorNode::apply_substep() {
+  const core::Velocity u = guarded(newest_command(), clock_.now());
+  driver_->apply(u, sc_.tc / cfg_.substeps);
+}
+
+void ExecutorNode::finish() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     counters_.published = pose_writer_.written();
@@ -240,6 +238,30 @@ int ExecutorNode::run() {
   std::cout << "executor " << cfg_.robot << ": published " << pose_writer_.written() << " poses, received "
             << counters_.received << " commands, rejected " << counters_.rejected << ", late " << late_
             << ", safety events (saturations, watchdog stops) " << counters_.safety_events << "\n";
+}
+
+int ExecutorNode::run() {
+  const double tc = sc_.tc;
+  start();
+  // A (re)start after the epoch joins at the current step.
+  const std::size_t first = runtime::join_step(clock_, tc);
+  begin(first);
+  for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
+    const double t = k * tc;
+    clock_.sleep_until(t);
+    publish_step(k);
+    if (k == sc_.steps()) break;
+    if (cfg_.actuation == Actuation::kIdeal) {
+      clock_.sleep_until(t + tc);
+      apply_step(k);
+    } else {
+      for (int s = 1; s <= cfg_.substeps && !runtime::stop_requested(); ++s) {
+        apply_substep();
+        clock_.sleep_until(t + s * tc / cfg_.substeps);
+      }
+    }
+  }
+  finish();
   return 0;
 }
 

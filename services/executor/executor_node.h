@@ -85,6 +85,28 @@ class ExecutorNode {
   /// Runs the scenario's steps (or until a stop request); returns the exit code.
   int run();
 
+  // The steps of run(), for a process that drives many nodes from one thread
+  // (formation_group). One caller; the command listener runs concurrently.
+
+  /// Discovery and the run's start handshake (blocks until the run starts).
+  void start();
+  /// Before the first step: the run (or a restart) joins at step first.
+  void begin(std::size_t first);
+  /// At t_k = k Tc: publishes the robot's pose (and, every 0.5 s simulated, the node's heartbeat).
+  void publish_step(std::size_t k);
+  /// At t_k + Tc (Actuation::kIdeal): applies step k's command over [t_k, t_k + Tc).
+  void apply_step(std::size_t k);
+  /// At each of the substeps of a period (Actuation::kOnArrival): applies the
+  /// newest command (or a watchdog stop) over Tc / substeps.
+  void apply_substep();
+  /// The last heartbeat and the node's report on stdout.
+  void finish();
+  const runtime::SimClock& clock() const { return clock_; }
+  Actuation actuation() const { return cfg_.actuation; }
+  double tc() const { return sc_.tc; }
+  std::size_t steps() const { return sc_.steps(); }
+  int substeps() const { return cfg_.substeps; }
+
  private:
   void on_command(const msg::VelocityCommand& c);
   void publish_pose(double t);

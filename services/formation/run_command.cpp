@@ -4,6 +4,9 @@
 // run record.
 
 #include <fcntl.h>
+#include <pthread.h>
+#include <sched.h>
+#include <cerrno>
 #include <cstring>
 #include <signal.h>
 #include <sys/resource.h>
@@ -59,7 +62,47 @@ struct Process {
   std::size_t robot = 0;  ///< the robot (host) it runs on: 0 the leader
   /// The nodes it hosts, by handshake name, when not just itself (formation_group).
   std::vector<std::string> nodes;
+  /// > 0: runs SCHED_FIFO at this priority once the run has started (--realtime: the control path).
+  int rt_priority = 0;
+  std::int64_t spawned_ns = 0;  ///< wall clock of its last start
+  bool rt_warned = false;       ///< SCHED_FIFO was refused (said once)
 };
+
+/// Puts every thread of process pid that is not yet SCHED_FIFO there at
+/// priority (threads come and go: called again, it catches the new ones);
+/// false when the kernel refused one.
+bool make_realtime(pid_t pid, int priority) {
+  std::error_code ec;
+  bool ok = true;
+  for (const auto& t : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
+    const pid_t tid = std::atoi(t.path().filename().c_str());
+    if (tid <= 0 || ::sched_getscheduler(tid) == SCHED_FIFO) continue;
+    sched_param sp{};
+    sp.sched_priority = priority;
+    if (::sched_setscheduler(tid, SCHED_FIFO, &sp) != 0 && errno != ESRCH) ok = false;
+  }
+  return ok;
+}
+
+/// Why SCHED_FIFO at priority is refused here (tried on a probe thread), or nothing.
+std::optional<std::string> realtime_refused(int priority) {
+  const int lo = ::sched_get_priority_min(SCHED_FIFO), hi = ::sched_get_priority_max(SCHED_FIFO);
+  if (priority < lo || priority > hi)
+    return "--realtime must be a SCHED_FIFO priority in [" + std::to_string(lo) + ", " + std::to_string(hi) +
+           "] (got " + std::to_string(priority) + ")";
+  int rc = 0;
+  std::thread probe([&] {
+    sched_param sp{};
+    sp.sched_priority = priority;
+    rc = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &sp);
+  });
+  probe.join();
+  if (rc != 0)
+    return "--realtime " + std::to_string(priority) + ": SCHED_FIFO refused (" + std::strerror(rc) +
+           "): it needs root or CAP_SYS_NICE (a container: --cap-add SYS_NICE), or an RLIMIT_RTPRIO of at least " +
+           std::to_string(priority) + " (ulimit -r)";
+  return std::nullopt;
+}
 
 /// --kill NAME@T[+R]: SIGKILL process NAME at simulated time T; restart it R s later.
 struct Kill {
@@ -94,6 +137,7 @@ void spawn(Process& p, const std::string& log_dir) {
   const std::string log = log_dir + "/" + p.name + (p.starts > 0 ? ".restart" + std::to_string(p.starts) : "") + ".log";
   ++p.starts;
   p.exited = false;
+  p.spawned_ns = runtime::SimClock::wall_ns();
   p.pid = ::fork();
   if (p.pid < 0) throw std::runtime_error("fork failed for " + p.name);
   if (p.pid == 0) {
@@ -526,6 +570,7 @@ Command add_run_command(CLI::App& app) {
     std::uint32_t socket_buffer = 4u << 20;
     int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
     int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
+    int realtime = 0;  ///< > 0: the control path's processes run SCHED_FIFO at this priority
     std::string start_dir;
   };
   auto a = std::make_shared<Args>();
@@ -575,6 +620,11 @@ Command add_run_command(CLI::App& app) {
                   "(formation_group: one participant per group, each robot its own writers and readers), "
                   "for large q on few cores")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--realtime", a->realtime,
+                  "Run the control path (cameras, executors, groups, the estimator/controller) SCHED_FIFO at "
+                  "priority P, the recorder and extra processes at normal priority: the loop's period-start "
+                  "burst is served before the recording (needs root or CAP_SYS_NICE; 0: off)")
+      ->capture_default_str();
   cmd->add_option("--stagger", a->stagger,
                   "Wall seconds between starting one process and the next; default 0, or 0.3 with --security");
   cmd->add_option("--start-dir", a->start_dir,
@@ -595,6 +645,8 @@ Command add_run_command(CLI::App& app) {
       if (auto e = transport::check_discovery_server(a->discovery_server)) throw std::invalid_argument(*e);
     if (!a->profiles.empty())
       if (auto e = transport::check_profiles_file(a->profiles)) throw std::invalid_argument("--profiles: " + *e);
+    if (a->realtime != 0)
+      if (auto e = realtime_refused(a->realtime)) throw std::invalid_argument(*e);
     if (!a->security.empty())
       if (auto e = transport::check_security_dir(a->security, static_cast<std::uint32_t>(sc.follower_count())))
         throw std::invalid_argument(*e);
@@ -665,6 +717,7 @@ Command add_run_command(CLI::App& app) {
       p.argv.push_back(bin + "/" + exe);
       p.argv.insert(p.argv.end(), common.begin(), common.end());
       p.argv.insert(p.argv.end(), extra.begin(), extra.end());
+      p.rt_priority = a->realtime;
       ps.push_back(p);
     };
     auto with_faults = [&](std::vector<std::string> v) {
@@ -702,6 +755,7 @@ Command add_run_command(CLI::App& app) {
       argv.erase(argv.begin());
       add("extra" + std::to_string(i) + "-" + exe, exe, argv);
       ps.back().handshake = false;  // a tool of the user's: not waited for
+      ps.back().rt_priority = 0;
     }
     std::vector<std::string> recorder_args = {"--out", a->out + "/record.pb"};
     for (const auto& p : ps) {
@@ -710,6 +764,7 @@ Command add_run_command(CLI::App& app) {
       recorder_args.insert(recorder_args.end(), {"--process", line});
     }
     add("recorder", "formation_recorder", recorder_args);
+    ps.back().rt_priority = 0;  // keeps up between the bursts; its readers keep every sample
     std::cout << "formation run: " << sc.name << ", " << q << " follower(s), " << ps.size()
               << " processes, time scale " << a->time_scale << "\n";
     for (const auto& k : plan) {
@@ -769,6 +824,7 @@ Command add_run_command(CLI::App& app) {
 
     const std::int64_t give_up_ns = epoch + static_cast<std::int64_t>((end_sim / a->time_scale + 15.0) * 1e9);
     auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
+    bool realtime_applied = false;
     std::vector<std::string> died_after_end;
     for (;;) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
@@ -819,7 +875,20 @@ Command add_run_command(CLI::App& app) {
       if (sim_t >= 0.0)
         for (auto& p : ps)
           if (!p.cpu_at_epoch && !p.exited) p.cpu_at_epoch = cpu_seconds(p.pid).value_or(0.0);
-      if (std::chrono::steady_clock::now() - last_progress > std::chrono::seconds(2)) {
+      const bool tick = std::chrono::steady_clock::now() - last_progress > std::chrono::seconds(2);
+      // --realtime: the control path goes SCHED_FIFO once the run has started,
+      // not before (discovery under SCHED_FIFO starves every other process:
+      // at q = 16 nothing matched in 18 s); a restarted process after 3 s to
+      // rejoin; every 2 s again for the threads Fast DDS made since.
+      if (sim_t >= 0.0 && (tick || !realtime_applied))
+        for (auto& p : ps)
+          if (p.rt_priority > 0 && !p.exited && (p.starts == 1 || wall_ns() - p.spawned_ns > 3'000'000'000LL) &&
+              !make_realtime(p.pid, p.rt_priority) && !p.rt_warned) {
+            std::cerr << "formation run: warning: " << p.name << ": SCHED_FIFO refused for a thread\n";
+            p.rt_warned = true;
+          }
+      realtime_applied = realtime_applied || sim_t >= 0.0;
+      if (tick) {
         last_progress = std::chrono::steady_clock::now();
         // Memory over the run (soak tests: it must stay flat), from a settled start.
         for (auto& p : ps)
@@ -880,6 +949,7 @@ Command add_run_command(CLI::App& app) {
                   static_cast<unsigned long long>(*udp_drops_after - *udp_drops_before));
     }
     extra["socket_buffer"] = a->socket_buffer;
+    extra["realtime_priority"] = a->realtime;
     extra["died_after_end"] = died_after_end;
     nlohmann::json health = nlohmann::json::object();
     for (const auto& [name, h] : r.health)

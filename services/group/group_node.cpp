@@ -57,24 +57,72 @@ GroupNode::GroupNode(const GroupConfig& config)
 }
 
 int GroupNode::run() {
+  // Discovery: every node at once (each waits for its own matches and the
+  // run's start), then one thread steps them all.
   std::atomic<int> failed{0};
-  std::vector<std::thread> threads;
-  auto spawn = [&](auto* node, std::string name) {
-    threads.emplace_back([node, name, &failed] {
-      try {
-        if (node->run() != 0) ++failed;
-      } catch (const std::exception& e) {
-        std::cerr << name << ": error: " << e.what() << "\n";
-        ++failed;
-      }
-    });
-  };
-  for (std::size_t i = 0; i < cameras_.size(); ++i) {
-    spawn(cameras_[i].get(), "vision" + std::to_string(cfg_.first + static_cast<int>(i)));
-    spawn(executors_[i].get(), "executor" + std::to_string(cfg_.first + static_cast<int>(i)));
+  {
+    std::vector<std::thread> threads;
+    auto spawn = [&](auto* node, std::string name) {
+      threads.emplace_back([node, name, &failed] {
+        try {
+          node->start();
+        } catch (const std::exception& e) {
+          std::cerr << name << ": error: " << e.what() << "\n";
+          ++failed;
+        }
+      });
+    };
+    for (std::size_t i = 0; i < cameras_.size(); ++i) {
+      spawn(cameras_[i].get(), "vision" + std::to_string(cfg_.first + static_cast<int>(i)));
+      spawn(executors_[i].get(), "executor" + std::to_string(cfg_.first + static_cast<int>(i)));
+    }
+    for (auto& t : threads) t.join();
   }
-  for (auto& t : threads) t.join();
-  return failed.load() == 0 ? 0 : 1;
+  if (failed.load() != 0) return 1;
+  try {
+    step_all();
+  } catch (const std::exception& e) {
+    std::cerr << "group" << cfg_.first << "-" << cfg_.last << ": error: " << e.what() << "\n";
+    return 1;
+  }
+  for (auto& c : cameras_) c->finish();
+  for (auto& e : executors_) e->finish();
+  return 0;
+}
+
+void GroupNode::step_all() {
+  // One thread for every robot of the group: a period costs one timer wake-up
+  // and one wait for the leader's pose, not two wake-ups per robot (on this
+  // machine, thread wake-ups, not the robots' work, are what a node costs).
+  // The order within a step is the separate services': poses at t_k, then the
+  // frames that draw them, then at t_k + Tc the commands of step k.
+  ExecutorNode& lead = *executors_.front();
+  const runtime::SimClock& clock = lead.clock();
+  const double tc = lead.tc();
+  const std::size_t steps = lead.steps();
+  const bool ideal = lead.actuation() == Actuation::kIdeal;
+  const int n = lead.substeps();
+  const std::size_t first = runtime::join_step(clock, tc);  // a restart joins now
+  for (auto& e : executors_) e->begin(first);
+  for (std::size_t k = first; k <= steps && !runtime::stop_requested(); ++k) {
+    const double t = k * tc;
+    clock.sleep_until(t);
+    for (auto& e : executors_) e->publish_step(k);  // the group's cameras get these in this thread
+    if (!ideal && k < steps)
+      for (auto& e : executors_) e->apply_substep();
+    for (auto& c : cameras_) c->await_poses(k);  // one deadline, t_k + Tc/2, for all
+    for (auto& c : cameras_) c->capture(k);
+    if (k == steps) break;
+    if (ideal) {
+      clock.sleep_until(t + tc);
+      for (auto& e : executors_) e->apply_step(k);
+    } else {
+      for (int s = 2; s <= n && !runtime::stop_requested(); ++s) {
+        clock.sleep_until(t + (s - 1) * tc / n);
+        for (auto& e : executors_) e->apply_substep();
+      }
+    }
+  }
 }
 
 }  // namespace formation

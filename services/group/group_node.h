@@ -34,11 +34,14 @@ class GroupNode {
  public:
   /// Creates the participant and every robot's nodes; throws on failure.
   explicit GroupNode(const GroupConfig& config);
-  /// Runs every node (one thread each) until the scenario ends or a stop
-  /// request; returns 0, or 1 when a node failed (its error on stderr).
+  /// Runs every node until the scenario ends or a stop request: their
+  /// discovery in parallel, then their steps from one thread; returns 0, or 1
+  /// when a node failed (its error on stderr).
   int run();
 
  private:
+  void step_all();
+
   GroupConfig cfg_;
   std::shared_ptr<transport::Participant> participant_;
   std::vector<std::unique_ptr<VisionNode>> cameras_;

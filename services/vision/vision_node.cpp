@@ -98,10 +98,7 @@ void VisionNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) {
   pose_arrived_.notify_one();
 }
 
-int VisionNode::run() {
-  const double period = sc_.tc;  // one frame per control period (the paper's assumption)
-  const auto last = static_cast<std::uint32_t>(sc_.follower_count());
-  const std::size_t heartbeat_every = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 / period)));
+void VisionNode::start() {
   // The first heartbeat, before the run, opens the transport to every peer (a
   // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
   // must not fall on the first frame.
@@ -118,51 +115,73 @@ int VisionNode::run() {
         return std::nullopt;
       },
       [&] { heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{}); });
-  const std::size_t first = runtime::join_step(clock_, period);  // a restart joins now
-  for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
-    const double t = k * period;
-    msg::Observations m;
-    std::vector<core::Pose> poses;
-    double capture = t;
-    bool ok;
-    {
-      // Frame k is taken once every robot's pose at t is in (event-driven), or
-      // half a period late with the newest poses held (counted as missed).
-      std::unique_lock<std::mutex> lock(mutex_);
-      const bool complete = clock_.wait_until(pose_arrived_, lock, t + 0.5 * period, [&] {
-        for (std::uint32_t j = 0; j <= last; ++j) {
-          const auto* e = poses_.find(j);
-          if (needs_pose(j) && (!e || e->time < t - 0.25 * period)) return false;
-        }
-        return true;
-      });
-      counters_.missed_deadlines += !complete;
-      ok = snapshot(poses, capture);
+}
+
+bool VisionNode::await_poses(std::size_t k) {
+  const double period = sc_.tc;
+  const double t = k * period;
+  const auto last = static_cast<std::uint32_t>(sc_.follower_count());
+  // Frame k is taken once every robot's pose at t is in (event-driven), or
+  // half a period late with the newest poses held (counted as missed).
+  std::unique_lock<std::mutex> lock(mutex_);
+  const bool complete = clock_.wait_until(pose_arrived_, lock, t + 0.5 * period, [&] {
+    for (std::uint32_t j = 0; j <= last; ++j) {
+      const auto* e = poses_.find(j);
+      if (needs_pose(j) && (!e || e->time < t - 0.25 * period)) return false;
     }
-    if (k % heartbeat_every == 0) {
-      transport::HealthCounters c;
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        c = counters_;
-      }
-      c.published = writer_.written();
-      heartbeat_.publish(t, c);
-    }
-    if (!ok) continue;
-    m.capture_time(capture);
-    if (cfg_.source == "geometric")
-      observe_geometric(poses, m);
-    else
-      observe_image(poses, m);  // outside the lock: the pose listener must not wait for a render
-    m.robot(static_cast<std::uint32_t>(cfg_.robot));
-    stamp_(m.header(), m.capture_time());
-    writer_.write(m);
+    return true;
+  });
+  counters_.missed_deadlines += !complete;
+  return complete;
+}
+
+void VisionNode::capture(std::size_t k) {
+  const double period = sc_.tc;
+  msg::Observations m;
+  std::vector<core::Pose> poses;
+  double capture = k * period;
+  bool ok;
+  transport::HealthCounters c;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ok = snapshot(poses, capture);
+    c = counters_;
   }
-  transport::HealthCounters c = counters_;
+  if (runtime::heartbeat_due(k, period, 2 * static_cast<std::size_t>(cfg_.robot) + 1)) {
+    c.published = writer_.written();
+    heartbeat_.publish(k * period, c);
+  }
+  if (!ok) return;
+  m.capture_time(capture);
+  if (cfg_.source == "geometric")
+    observe_geometric(poses, m);
+  else
+    observe_image(poses, m);  // outside the lock: the pose listener must not wait for a render
+  m.robot(static_cast<std::uint32_t>(cfg_.robot));
+  stamp_(m.header(), m.capture_time());
+  writer_.write(m);
+}
+
+void VisionNode::finish() {
+  transport::HealthCounters c;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    c = counters_;
+  }
   c.published = writer_.written();
   heartbeat_.publish(clock_.now(), c);
   std::cout << "vision " << cfg_.robot << ": published " << writer_.written() << " frames, late "
             << c.missed_deadlines << ", rejected " << c.rejected << "\n";
+}
+
+int VisionNode::run() {
+  start();
+  const std::size_t first = runtime::join_step(clock_, sc_.tc);  // a restart joins now
+  for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
+    await_poses(k);
+    capture(k);
+  }
+  finish();
   return 0;
 }
 

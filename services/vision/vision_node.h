@@ -43,7 +43,24 @@ class VisionNode {
   /// (one node per participant needs to: Heartbeat).
   explicit VisionNode(const VisionConfig& config, std::shared_ptr<transport::Participant> shared = nullptr,
                       bool listen = true);
+  /// Runs the scenario's frames (or until a stop request): start(), then
+  /// await_poses(k) and capture(k) for every step, then finish(); returns the exit code.
   int run();
+
+  // The steps of run(), for a process that drives many nodes from one thread
+  // (formation_group). Not thread-safe against each other: one caller.
+
+  /// Discovery and the run's start handshake (blocks until the run starts).
+  void start();
+  /// Waits until the poses frame k draws (those at t_k = k Tc) are in, at most
+  /// until t_k + Tc/2 (simulated time); false: the deadline passed (counted late).
+  bool await_poses(std::size_t k);
+  /// Takes frame k from the newest poses held and publishes it (and, every
+  /// 0.5 s simulated, the node's heartbeat); no frame while a pose is missing.
+  void capture(std::size_t k);
+  /// The last heartbeat and the node's report on stdout.
+  void finish();
+  const runtime::SimClock& clock() const { return clock_; }
 
  private:
   /// A sample from robot topic_robot's pose topic.

@@ -15,7 +15,7 @@ discovery) and writes OUT/scale.csv and OUT/scale.png. Figures, not
 pass/fail (label bench).
 
 Usage: scale_sweep.py BIN_DIR OUT_DIR [--q 1,2,4,8,16,32] [--group G] [--discovery multicast|server]
-                      [--time-scale X] [--tc S] [--vision geometric|render] [--socket-buffer BYTES] [--duration 10] [--domain 70]
+                      [--time-scale X] [--tc S] [--vision geometric|render] [--socket-buffer BYTES] [--realtime P] [--duration 10] [--domain 70]
 """
 import argparse
 import csv
@@ -55,7 +55,8 @@ def label(a):
     mode = f"grouped{a.group}" if a.group else "separate"
     return f"{mode}-{a.discovery}" + (f"-x{a.time_scale:g}" if a.time_scale != 1.0 else "") + \
         (f"-{a.vision}-tc{a.tc:g}" if a.vision != "geometric" or a.tc != 0.01 else "") + \
-        (f"-sockbuf{a.socket_buffer}" if a.socket_buffer is not None else "")
+        (f"-sockbuf{a.socket_buffer}" if a.socket_buffer is not None else "") + \
+        (f"-rt{a.realtime}" if a.realtime else "")
 
 
 def hop(hops, name, stat):
@@ -82,6 +83,8 @@ def run(bin_dir, out, q, a, domain):
         cmd += ["--group", str(a.group)]
     if a.socket_buffer is not None:
         cmd += ["--socket-buffer", str(a.socket_buffer)]
+    if a.realtime:
+        cmd += ["--realtime", str(a.realtime)]
     if a.discovery == "server":
         cmd += ["--discovery-server", f"127.0.0.1:{11800 + domain}"]
     rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
@@ -135,6 +138,7 @@ def main():
     ap.add_argument("--tc", type=float, default=0.01, help="control and camera period [s]")
     ap.add_argument("--vision", choices=["geometric", "render"], default="geometric")
     ap.add_argument("--socket-buffer", type=int, default=None, help="formation run --socket-buffer (bytes; 0: OS default)")
+    ap.add_argument("--realtime", type=int, default=0, help="formation run --realtime P (SCHED_FIFO control path; 0: off)")
     ap.add_argument("--replot", action="store_true", help="only redraw OUT/scale.png and scale.csv from OUT/scale.json")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)

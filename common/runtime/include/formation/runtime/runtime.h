@@ -71,6 +71,11 @@ bool SimClock::wait_until(std::condition_variable& cv, std::unique_lock<std::mut
 /// (more than 20 periods late), which joins the run where it is.
 std::size_t join_step(const SimClock& clock, double tc);
 
+/// Whether control step k (period tc [s]) carries a node's heartbeat: one every
+/// 0.5 s simulated, at the node's own phase (in steps) within those 0.5 s, so
+/// that the nodes of a run spread theirs instead of all publishing at one step.
+bool heartbeat_due(std::size_t k, double tc, std::size_t phase = 0);
+
 /// How far [s] a sample's simulated stamp may be from now before a receiver
 /// refuses it as forged or implausible: 100 control periods (tc [s]) and a
 /// second of clock offset between hosts (deploy/TOPICS.md, "What receivers refuse").
