@@ -911,6 +911,9 @@ Command add_run_command(CLI::App& app) {
       }
     }
     stop_all(ps, 2.0);
+    // From the epoch to the last process's end: longer than the scenario's
+    // duration when the processes could not keep up (CPU per run-second is over this).
+    const double run_wall = (wall_ns() - epoch) * 1e-9;
     const auto udp_drops_after = udp_receive_buffer_errors();
     if (failed) throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
     const double sim_wall = sc.duration / a->time_scale;
@@ -929,6 +932,7 @@ Command add_run_command(CLI::App& app) {
     extra["mode"] = "run";
     extra["time_scale"] = a->time_scale;
     extra["processes"] = processes_in_run;
+    extra["run_wall_seconds"] = run_wall;
     if (a->host >= 0) extra["host"] = a->host;
     extra["actuation"] = a->actuation;
     extra["estimator"] = a->estimator;

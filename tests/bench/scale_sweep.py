@@ -98,7 +98,9 @@ def run(bin_dir, out, q, a, domain):
     est_missed = health.get("estimator", {}).get("missed_deadlines", steps)
     late = [h["missed_deadlines"] for n, h in health.items() if n.startswith("executor")]
     cpu, rss = defaultdict(list), defaultdict(list)
-    wall = duration / a.time_scale
+    # The run's own wall time (epoch to the last process's end): longer than the
+    # scenario when the processes fell behind, and what their CPU was spent over.
+    wall = s.get("run_wall_seconds", duration / a.time_scale)
     preempted = sum(r.get("involuntary_switches", 0) for r in s["resources"].values()) / wall
     for name, r in s["resources"].items():
         # The run's own CPU (from the epoch), else everything since the start.

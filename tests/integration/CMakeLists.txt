@@ -19,6 +19,11 @@ formation_distributed_test(integration paper_distributed 31 paper_simulation.pbt
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
 # machine keeps up) end in the simulator's formation.
 formation_distributed_test(integration wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
+# Grouped mode: the eight followers' cameras and executors in two processes of
+# four robots, each process stepping its robots from one thread (formation_group):
+# the same formation as the simulator, every sample recorded.
+formation_distributed_test(integration wedge8_grouped 45 wedge8.pbtxt 1 --error-ratio 0 --final-window 2
+                           --final-tol 0.01 --lossless -- --group 4)
 # A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.
