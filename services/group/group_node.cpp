@@ -91,7 +91,7 @@ int GroupNode::run() {
 }
 
 void GroupNode::step_all() {
-  // One thread for every robot of the group: a period costs one timer wake-up
+  // One thread steps every robot of the group: a period costs one timer wake-up
   // and one wait for the leader's pose, not two wake-ups per robot (on this
   // machine, thread wake-ups, not the robots' work, are what a node costs).
   // The order within a step is the separate services': poses at t_k, then the
