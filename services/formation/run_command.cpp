@@ -66,6 +66,7 @@ struct Process {
   int rt_priority = 0;
   std::int64_t spawned_ns = 0;  ///< wall clock of its last start
   bool rt_warned = false;       ///< SCHED_FIFO was refused (said once)
+  bool rt_done = false;         ///< its threads were put in SCHED_FIFO
 };
 
 /// Puts every thread of process pid that is not yet SCHED_FIFO there at
@@ -882,10 +883,13 @@ Command add_run_command(CLI::App& app) {
       // rejoin; every 2 s again for the threads Fast DDS made since.
       if (sim_t >= 0.0 && (tick || !realtime_applied))
         for (auto& p : ps)
-          if (p.rt_priority > 0 && !p.exited && (p.starts == 1 || wall_ns() - p.spawned_ns > 3'000'000'000LL) &&
-              !make_realtime(p.pid, p.rt_priority) && !p.rt_warned) {
-            std::cerr << "formation run: warning: " << p.name << ": SCHED_FIFO refused for a thread\n";
-            p.rt_warned = true;
+          if (p.rt_priority > 0 && !p.exited && (p.starts == 1 || wall_ns() - p.spawned_ns > 3'000'000'000LL)) {
+            if (make_realtime(p.pid, p.rt_priority)) {
+              p.rt_done = true;
+            } else if (!p.rt_warned) {
+              std::cerr << "formation run: warning: " << p.name << ": SCHED_FIFO refused for a thread\n";
+              p.rt_warned = true;
+            }
           }
       realtime_applied = realtime_applied || sim_t >= 0.0;
       if (tick) {
@@ -954,6 +958,10 @@ Command add_run_command(CLI::App& app) {
     }
     extra["socket_buffer"] = a->socket_buffer;
     extra["realtime_priority"] = a->realtime;
+    std::vector<std::string> realtime;
+    for (const auto& p : ps)
+      if (p.rt_done) realtime.push_back(p.name);
+    extra["realtime_processes"] = realtime;
     extra["died_after_end"] = died_after_end;
     nlohmann::json health = nlohmann::json::object();
     for (const auto& [name, h] : r.health)

@@ -24,6 +24,16 @@ formation_distributed_test(integration wedge8_distributed 32 wedge8.pbtxt 0.5 --
 # the same formation as the simulator, every sample recorded.
 formation_distributed_test(integration wedge8_grouped 45 wedge8.pbtxt 1 --error-ratio 0 --final-window 2
                            --final-tol 0.01 --lossless -- --group 4)
+# The control path SCHED_FIFO from the run's start (--realtime), the recorder not:
+# the paper's formation, every sample recorded.
+formation_distributed_test(integration paper_realtime 46 paper_simulation.pbtxt 1 --lossless --expect-realtime
+                           -- --realtime 10)
+# A priority outside SCHED_FIFO's range is refused before anything starts, by name.
+add_test(NAME integration.realtime_priority_checked
+  COMMAND ${CMAKE_BINARY_DIR}/bin/formation run ${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt
+          --realtime 500 --out ${CMAKE_BINARY_DIR}/test-out/realtime_priority_checked)
+set_tests_properties(integration.realtime_priority_checked PROPERTIES LABELS integration
+  PASS_REGULAR_EXPRESSION "--realtime must be a SCHED_FIFO priority in \\[1, 99\\] \\(got 500\\)")
 # A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.

@@ -41,6 +41,8 @@ def main():
                     help="the record holds every sample each process reports it published")
     ap.add_argument("--expect-rejections", action="store_true",
                     help="estimator, executors and cameras must all report refused samples")
+    ap.add_argument("--expect-realtime", action="store_true",
+                    help="the control path ran SCHED_FIFO (formation run --realtime), the recorder did not")
     a = ap.parse_args()
 
     run = json.load(open(f"{a.run}/summary.json"))
@@ -80,6 +82,12 @@ def main():
             counts = ", ".join("%s %d" % (k, v["rejected"]) for k, v in sorted(nodes.items()))
             check(nodes and all(v["rejected"] > 0 for v in nodes.values()),
                   f"{role}: every process counted refused samples ({counts})")
+    if a.expect_realtime:
+        rt = set(run.get("realtime_processes", []))
+        control = {k for k in run["resources"] if k.startswith(("estimator", "vision", "executor", "group"))}
+        check(control and control <= rt and "recorder" not in rt,
+              f"SCHED_FIFO: {len(control & rt)} of {len(control)} control processes, recorder "
+              + ("too" if "recorder" in rt else "not"))
     with open(f"{a.run}/states.csv") as f:
         finite = all(math.isfinite(float(x)) for r in csv.DictReader(f)
                      for k, x in r.items() if k in ("rho_hat", "psi_hat", "beta_hat", "nees"))

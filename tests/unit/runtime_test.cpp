@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <vector>
 #include <thread>
 
 #include "formation/runtime/runtime.h"
@@ -135,6 +136,24 @@ TEST(StartHandshake, ANodeStartedAfterTheEpochJoinsWithoutAnnouncing) {
   EXPECT_EQ(clock.epoch_ns(), epoch);
   EXPECT_NEAR(clock.now(), 2.0, 0.5);
   EXPECT_TRUE(ready_nodes(dir).empty());
+}
+
+TEST(HeartbeatDue, OncePerHalfSecondAtTheNodesPhase) {
+  // Arrange: Tc = 10 ms, so one heartbeat every 50 steps.
+  const double tc = 0.01;
+  // Act: the steps each phase publishes at over 2 s.
+  std::vector<std::size_t> at0, at3;
+  for (std::size_t k = 0; k < 200; ++k) {
+    if (heartbeat_due(k, tc, 0)) at0.push_back(k);
+    if (heartbeat_due(k, tc, 3)) at3.push_back(k);
+  }
+  // Assert: every 0.5 s, node phases apart.
+  EXPECT_EQ(at0, (std::vector<std::size_t>{0, 50, 100, 150}));
+  EXPECT_EQ(at3, (std::vector<std::size_t>{47, 97, 147, 197}));
+}
+
+TEST(HeartbeatDue, EveryStepWhenThePeriodIsLongerThanHalfASecond) {
+  for (std::size_t k = 0; k < 5; ++k) EXPECT_TRUE(heartbeat_due(k, 1.0, 7));
 }
 
 }  // namespace
