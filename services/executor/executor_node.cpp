@@ -200,12 +200,14 @@ void ExecutorNode::begin(std::size_t first) {
 void ExecutorNode::publish_step(std::size_t k) {
   const double t = k * sc_.tc;
   publish_pose(t);
-  if (runtime::heartbeat_due(k, sc_.tc, 2 * static_cast<std::size_t>(cfg_.robot))) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    counters_.published = pose_writer_.written();
-    counters_.missed_deadlines = late_;
-    heartbeat_.publish(t, counters_);
-  }
+  if (runtime::heartbeat_due(k, sc_.tc, 2 * static_cast<std::size_t>(cfg_.robot))) publish_health(t);
+}
+
+void ExecutorNode::publish_health(double t) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  counters_.published = pose_writer_.written();
+  counters_.missed_deadlines = late_;
+  heartbeat_.publish(t, counters_);
 }
 
 void ExecutorNode::apply_step(std::size_t k) {
@@ -229,12 +231,7 @@ void ExecutorNode::apply_substep() {
 }
 
 void ExecutorNode::finish() {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    counters_.published = pose_writer_.written();
-    counters_.missed_deadlines = late_;
-    heartbeat_.publish(clock_.now(), counters_);
-  }
+  publish_health(clock_.now());
   std::cout << "executor " << cfg_.robot << ": published " << pose_writer_.written() << " poses, received "
             << counters_.received << " commands, rejected " << counters_.rejected << ", late " << late_
             << ", safety events (saturations, watchdog stops) " << counters_.safety_events << "\n";

@@ -110,6 +110,8 @@ class ExecutorNode {
  private:
   void on_command(const msg::VelocityCommand& c);
   void publish_pose(double t);
+  /// The node's heartbeat stamped t, with its counters (published poses, late commands).
+  void publish_health(double t);
   /// kIdeal: the command of step (or the newest older one) and forgets those up to it.
   core::Velocity command_for(long step);
   /// kOnArrival: the newest command received so far.

@@ -138,7 +138,7 @@ void spawn(Process& p, const std::string& log_dir) {
   const std::string log = log_dir + "/" + p.name + (p.starts > 0 ? ".restart" + std::to_string(p.starts) : "") + ".log";
   ++p.starts;
   p.exited = false;
-  p.spawned_ns = runtime::SimClock::wall_ns();
+  p.spawned_ns = wall_ns();
   p.pid = ::fork();
   if (p.pid < 0) throw std::runtime_error("fork failed for " + p.name);
   if (p.pid == 0) {

@@ -141,16 +141,11 @@ void VisionNode::capture(std::size_t k) {
   std::vector<core::Pose> poses;
   double capture = k * period;
   bool ok;
-  transport::HealthCounters c;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     ok = snapshot(poses, capture);
-    c = counters_;
   }
-  if (runtime::heartbeat_due(k, period, 2 * static_cast<std::size_t>(cfg_.robot) + 1)) {
-    c.published = writer_.written();
-    heartbeat_.publish(k * period, c);
-  }
+  if (runtime::heartbeat_due(k, period, 2 * static_cast<std::size_t>(cfg_.robot) + 1)) publish_health(k * period);
   if (!ok) return;
   m.capture_time(capture);
   if (cfg_.source == "geometric")
@@ -162,15 +157,20 @@ void VisionNode::capture(std::size_t k) {
   writer_.write(m);
 }
 
-void VisionNode::finish() {
+transport::HealthCounters VisionNode::publish_health(double t) {
   transport::HealthCounters c;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     c = counters_;
   }
   c.published = writer_.written();
-  heartbeat_.publish(clock_.now(), c);
-  std::cout << "vision " << cfg_.robot << ": published " << writer_.written() << " frames, late "
+  heartbeat_.publish(t, c);
+  return c;
+}
+
+void VisionNode::finish() {
+  const transport::HealthCounters c = publish_health(clock_.now());
+  std::cout << "vision " << cfg_.robot << ": published " << c.published << " frames, late "
             << c.missed_deadlines << ", rejected " << c.rejected << "\n";
 }
 

@@ -70,6 +70,8 @@ class VisionNode {
   bool snapshot(std::vector<core::Pose>& poses, double& capture) const;
   /// Whether this camera's frames depend on robot's pose.
   bool needs_pose(std::size_t robot) const;
+  /// The node's heartbeat stamped t, with its counters (published frames); returns them.
+  transport::HealthCounters publish_health(double t);
   void observe_geometric(const std::vector<core::Pose>& poses, msg::Observations& m);
   void observe_image(const std::vector<core::Pose>& poses, msg::Observations& m);
 
