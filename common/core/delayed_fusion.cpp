@@ -33,29 +33,47 @@ DelayAwareEkf::Fusion DelayAwareEkf::fuse(std::size_t taken_at, const Output& y)
   }
   // Late: back to the prior of its step, fuse there, and redo every step since.
   slot.y = y;
-  f_.reset(slot.prior_s, slot.prior_p);
-  bool ok = true;
-  const std::size_t start = taken_at - first_;
+  const bool ok = replay(taken_at - first_);
+  ++stats_.late;
+  return ok ? Fusion::kFused : Fusion::kSingular;
+}
+
+bool DelayAwareEkf::replay(std::size_t start) {
+  f_.reset(slots_[start].prior_s, slots_[start].prior_p);
+  bool fused = true;
   for (std::size_t i = start; i < slots_.size(); ++i) {
     Slot& s = slots_[i];
     if (i > start) {
       s.prior_s = f_.state();
       s.prior_p = f_.covariance();
     }
-    if (s.y) {
-      const bool applied = f_.update(*s.y).status == UpdateStatus::kApplied;
-      if (i == start && !applied) {
-        s.y.reset();
-        ok = false;
-      }
+    if (s.y && f_.update(*s.y).status != UpdateStatus::kApplied) {
+      s.y.reset();
+      if (i == start) fused = false;
     }
     if (i + 1 < slots_.size()) {
       f_.predict(input_matrix(f_.state(), f_.params().d), s.u_f, s.u_l);
       ++stats_.replayed_steps;
     }
   }
-  ++stats_.late;
-  return ok ? Fusion::kFused : Fusion::kSingular;
+  return fused;
+}
+
+bool DelayAwareEkf::revise_follower_input(std::size_t from, const Velocity& u_f) {
+  const std::size_t now = step();
+  if (from >= now) return true;  // no time update taken yet from there
+  const bool whole = from >= first_;
+  const std::size_t start = whole ? from - first_ : 0;
+  for (std::size_t i = start; i + 1 < slots_.size(); ++i) slots_[i].u_f = u_f;
+  replay(start);
+  return whole;
+}
+
+void DelayAwareEkf::reset(const State& s0, const Eigen::Matrix3d& p0, std::size_t step) {
+  f_.reset(s0, p0);
+  first_ = step;
+  slots_.clear();
+  slots_.push_back(Slot{f_.state(), f_.covariance(), std::nullopt});
 }
 
 Linearization DelayAwareEkf::predict(const InputMatrix& g, const Velocity& u_f, const Velocity& u_l) {

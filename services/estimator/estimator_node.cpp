@@ -23,7 +23,15 @@ std::optional<std::string> EstimatorConfig::validate() const {
 namespace {
 constexpr std::uint32_t kEstimatorSource = 0;
 constexpr double kMaxSetpointRange = 1000.0;  ///< [m]: beyond any camera's reach
+constexpr const char* kExecutorSilent = "executor silent";
 }  // namespace
+
+std::size_t EstimatorNode::filter_history() const {
+  // A silent executor is noticed lost_timeout after its last pose (plus a late
+  // cycle or two): the steps since must still be held to be redone.
+  const auto rewind = static_cast<std::size_t>(std::ceil(2.0 * sc_.lost_timeout / sc_.tc)) + 2;
+  return cfg_.delay_aware ? std::max(cfg_.history, rewind) : rewind;
+}
 
 EstimatorNode::EstimatorNode(const EstimatorConfig& config)
     : cfg_(runtime::validated(config)),
@@ -40,15 +48,15 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       estimate_writer_(participant_, transport::topics::kEstimate, transport::QosKind::kStream, 256),
       heartbeat_(participant_, transport::Role::kEstimator, 0) {
   for (const auto& f : sc_.followers) {
-    filters_.emplace_back(sc_.ekf_params(), f.initial_estimate, sc_.p0());
     desired_.push_back(f.desired);
-    if (cfg_.delay_aware) aware_.emplace_back(filters_.back(), cfg_.history);
+    bank_.emplace_back(core::FollowerEkf(sc_.ekf_params(), f.initial_estimate, sc_.p0()), filter_history());
   }
   halves_.resize(sc_.follower_count());
   last_fused_.assign(sc_.follower_count(), {-1e300, -1e300});
   lost_.assign(sc_.follower_count(), false);
   last_frame_.assign(sc_.follower_count() + 1, 0.0);
   last_pose_.assign(sc_.follower_count() + 1, -1e300);
+  last_pose_step_.assign(sc_.follower_count() + 1, 0);
   const auto& faults = participant_.config().faults;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
     // A camera whose frames are delayed on purpose is not waited for.
@@ -118,6 +126,8 @@ void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) 
     return;
   }
   last_pose_[p.robot()] = clock_.now();
+  last_pose_step_[p.robot()] = std::max(last_pose_step_[p.robot()],
+                                        static_cast<std::size_t>(std::max(0L, std::lround(p.header().sim_time() / sc_.tc))));
 }
 
 void EstimatorNode::on_setpoint(const msg::FormationSetpoint& s) {
@@ -194,6 +204,7 @@ void EstimatorNode::cycle(std::size_t k) {
   std::vector<CycleInputs> in(q);
   std::vector<core::Setpoint> desired;
   std::vector<const char*> silent(q, nullptr);  // why a follower is lost, if it is
+  std::vector<std::size_t> pose_step(q);         // of its executor's newest pose
   std::uint64_t safety = 0;
   {
     std::unique_lock<std::mutex> lock(mutex_);
@@ -212,8 +223,9 @@ void EstimatorNode::cycle(std::size_t k) {
     // simulated camera draws from the executor's poses, so it falls silent too.
     const double now = clock_.now();
     for (std::size_t i = 0; i < q && k > first_step_; ++i) {
+      pose_step[i] = last_pose_step_[i + 1];
       if (last_pose_[i + 1] > -1e299 && now - last_pose_[i + 1] > sc_.lost_timeout)
-        silent[i] = "executor silent";
+        silent[i] = kExecutorSilent;
       else if (now - last_frame_[0] > sc_.lost_timeout || now - last_frame_[i + 1] > sc_.lost_timeout)
         silent[i] = "camera silent";
     }
@@ -225,14 +237,25 @@ void EstimatorNode::cycle(std::size_t k) {
     if (silent[i] && !lost_[i]) {
       lost_[i] = true;
       ++safety;
-      std::cout << "estimator: follower " << robot << " lost at t = " << t << " s (" << silent[i] << "): stopping it\n";
+      std::cout << "estimator: follower " << robot << " lost at t = " << t << " s (" << silent[i] << "): stopping it";
+      if (silent[i] == kExecutorSilent) {
+        // Since its last pose the filter has predicted it moving on the commands
+        // sent, while its executor was dead and the robot standing (stopped by
+        // its watchdog, within command_timeout): redo those steps stopped, or the
+        // range it is re-initialised with when back is off by v x lost_timeout.
+        const std::size_t from = pose_step[i] + 1;
+        const bool whole = bank_[i].revise_follower_input(from, core::Velocity::Zero());
+        std::cout << "; its filter re-predicted from t = " << from * tc << " s with the robot stopped"
+                  << (whole ? "" : " (from the oldest step held: the history is shorter)");
+      }
+      std::cout << "\n";
     } else if (!silent[i] && lost_[i]) {
       // Back: re-initialise from its first fresh measurement (range kept: a
       // single frame does not observe it), then fuse as usual.
       std::optional<core::Output> y = in[i].y;
       if (!in[i].late.empty()) y = in[i].late.back().second;
       if (y) {
-        const core::State& last = cfg_.delay_aware ? aware_[i].state() : filters_[i].state();
+        const core::State& last = bank_[i].state();
         reinitialise(i, core::State(last(0), (*y)(0), (*y)(1)), k);
         lost_[i] = false;
         ++safety;
@@ -248,7 +271,7 @@ void EstimatorNode::cycle(std::size_t k) {
       // Nothing to fuse; the robot is told to stop (below).
     } else if (cfg_.delay_aware) {
       for (const auto& [step, y] : in[i].late) {
-        const auto r = aware_[i].fuse(step, y);
+        const auto r = bank_[i].fuse(step, y);
         measured |= r == core::DelayAwareEkf::Fusion::kFused;
         if (r == core::DelayAwareEkf::Fusion::kTooOld) {
           ++too_old_;
@@ -257,10 +280,11 @@ void EstimatorNode::cycle(std::size_t k) {
         }
       }
     } else {
-      measured = in[i].y && filters_[i].update(*in[i].y).status == core::UpdateStatus::kApplied;
+      // Fused as current whenever it was taken (the paper's rule).
+      measured = in[i].y && bank_[i].fuse(bank_[i].step(), *in[i].y) == core::DelayAwareEkf::Fusion::kFused;
     }
-    const core::State est = cfg_.delay_aware ? aware_[i].state() : filters_[i].state();
-    const Eigen::Matrix3d p = cfg_.delay_aware ? aware_[i].covariance() : filters_[i].covariance();
+    const core::State est = bank_[i].state();
+    const Eigen::Matrix3d p = bank_[i].covariance();
     const core::InputMatrix g = core::input_matrix(est, d);
     core::Velocity uf;
     if (lost_[i]) {
@@ -285,12 +309,12 @@ void EstimatorNode::cycle(std::size_t k) {
     e.eoj_sigma_min(core::observability(est, uf, ul, d).sigma_min);
     // The prediction to t + Tc under the inputs applied over this period gives psi_dot for det(Jbar).
     const core::Velocity pf = expected_inputs_[robot].applied(k), pl = expected_inputs_[0].applied(k);
-    const core::Linearization lin = cfg_.delay_aware ? aware_[i].predict(g, pf, pl) : filters_[i].predict(g, pf, pl);
+    const core::Linearization lin = bank_[i].predict(g, pf, pl);
     e.det_j(core::det_jbar_from_rate(est, lin.rate, pl));
     // The covariance must stay symmetric positive definite; if numerics broke
     // it, start again from the current state with P0 (counted).
-    if (!(cfg_.delay_aware ? aware_[i].filter() : filters_[i]).covariance_ok()) {
-      reinitialise(i, cfg_.delay_aware ? aware_[i].state() : filters_[i].state(), k + 1);
+    if (!bank_[i].filter().covariance_ok()) {
+      reinitialise(i, bank_[i].state(), k + 1);
       ++safety;
       std::cout << "estimator: follower " << robot << " covariance not positive definite at t = " << t
                 << " s: filter reset\n";
@@ -311,8 +335,7 @@ void EstimatorNode::cycle(std::size_t k) {
 }
 
 void EstimatorNode::reinitialise(std::size_t i, const core::State& s0, std::size_t step) {
-  filters_[i].reset(s0, sc_.p0());
-  if (cfg_.delay_aware) aware_[i] = core::DelayAwareEkf(filters_[i], cfg_.history, step);
+  bank_[i].reset(s0, sc_.p0(), step);
 }
 
 std::uint64_t EstimatorNode::commands_written() const {

@@ -68,6 +68,8 @@ class EstimatorNode {
   void publish_command(std::size_t robot, const core::Velocity& u, double t);
   void cycle(std::size_t k);
   std::uint64_t commands_written() const;
+  /// Steps each filter keeps: --history (delay-aware), and at least 2 lost_timeout.
+  std::size_t filter_history() const;
   /// Restarts follower i's filter at s0 with P0, at control step `step`.
   void reinitialise(std::size_t i, const core::State& s0, std::size_t step);
 
@@ -75,8 +77,10 @@ class EstimatorNode {
   scenario::Scenario sc_;
   runtime::SimClock clock_;
   core::FormationController ctrl_;
-  std::vector<core::FollowerEkf> filters_;
-  std::vector<core::DelayAwareEkf> aware_;         ///< delay-aware mode: one per follower
+  /// One filter per follower. It keeps the last filter_history() steps: the
+  /// delay-aware mode fuses late frames there; both modes redo the steps a
+  /// follower's executor was dead for when they find out.
+  std::vector<core::DelayAwareEkf> bank_;
   std::vector<core::InputDelay> expected_inputs_;  ///< per robot: as the filter expects them applied
   std::vector<std::map<std::size_t, Halves>> halves_;  ///< per follower, by step (guarded by mutex_)
   std::vector<bool> wait_for_camera_;              ///< cameras expected on time (no injected obs delay)
@@ -90,6 +94,7 @@ class EstimatorNode {
   /// Per robot: sim time its executor's last pose arrived; negative until the
   /// first (a deployment without pose topics is not watched). Guarded by mutex_.
   std::vector<double> last_pose_;
+  std::vector<std::size_t> last_pose_step_;  ///< per robot: step of its newest pose (guarded by mutex_)
   std::vector<core::Setpoint> desired_;  ///< guarded by mutex_ (setpoints arrive at run time)
   mutable std::mutex mutex_;
   std::condition_variable frame_arrived_;

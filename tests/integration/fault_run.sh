@@ -7,6 +7,7 @@
 #             in formation within 2 s of the restart (its robot resumes where it stopped).
 #  executor:  the same with follower 2's executor alone (its camera keeps
 #             seeing): the estimator marks it lost for its silent executor.
+#             Both: the range follower 2 is re-initialised with is within 3 cm of the truth.
 #  estimator: SIGKILL the estimator/controller at t = 8 s, restart it 1 s later:
 #             every robot stops within the watchdog timeout (3 Tc), from the true
 #             poses; after the restart the formation recovers.
@@ -22,7 +23,7 @@ esac
 "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" --udp-only \
   --out "$out/run" "${kills[@]}"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$kind" <<'PY'
-import csv, sys
+import csv, re, sys
 from collections import defaultdict
 run, kind = sys.argv[1], sys.argv[2]
 tc, rho_des, timeout = 0.01, 0.3, 0.03  # the paper scenario; command_timeout defaults to 3 tc
@@ -36,6 +37,13 @@ if kind in ("follower", "executor"):
     log = open(f"{run}/logs/estimator.log").read()
     reason = "executor silent"  # its poses stop (with its camera killed too, that is seen first)
     check(f"follower 2 lost" in log and reason in log, f"the estimator marks follower 2 lost ({reason})")
+    # Its filter redid the steps since the executor's last pose with the robot
+    # standing: the range it is re-initialised with is the true one, not the
+    # leader's travel over lost_timeout (8 cm) short of it.
+    back = re.search(r"follower 2 back .*range kept at ([0-9.]+) m, true ([0-9.]+) m", log)
+    check(back is not None and abs(float(back[1]) - float(back[2])) < 0.03,
+          "follower 2 re-initialised with its range within 3 cm of the truth: "
+          + (f"{back[1]} m, true {back[2]} m" if back else "no re-initialisation logged"))
     e, n = formation_error(1, 6.5, 9.5)
     check(n > 0 and e < 0.01, f"follower 1 keeps formation while follower 2 is down: {e:.4f} m ({n} steps)")
     e, n = formation_error(2, 9.5, 10.5)

@@ -219,6 +219,86 @@ TEST(DelayAwareEkf, RefusesWhatIsOlderThanItsHistoryOrTwiceTheSameStep) {
   EXPECT_EQ(f.fuse(11, Output(2.0, 0.9)), core::DelayAwareEkf::Fusion::kFuture);
 }
 
+/// Runs f over steps [0, n): fuse the measurement of the truth at each step
+/// (if `measured`), then predict with u_f(k); the truth moves with what the
+/// robot really applied, real(k).
+template <typename Assumed, typename Real>
+void run(core::DelayAwareEkf& f, std::size_t n, Assumed u_f, Real real, bool measured = true) {
+  State truth(0.3, 2.3, 1.0);
+  for (std::size_t k = 0; k < n; ++k) {
+    if (measured) f.fuse(k, measure(truth));
+    f.predict(core::input_matrix(f.state(), 0.1), u_f(k), kUl);
+    truth = core::euler_step(truth, real(k), kUl, 0.1, 0.01);
+  }
+}
+
+TEST(DelayAwareEkf, RevisedFollowerInputsEndWhereHavingPredictedWithThemWould) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf assumed_moving(start, 50), knew_it_stopped(start, 50);
+  auto stops_at_12 = [](std::size_t k) { return k < 12 ? kUf : Velocity::Zero(); };
+  run(assumed_moving, 30, [](std::size_t) { return kUf; }, stops_at_12);
+  run(knew_it_stopped, 30, stops_at_12, stops_at_12);
+
+  const bool whole = assumed_moving.revise_follower_input(12, Velocity::Zero());
+
+  EXPECT_TRUE(whole);
+  EXPECT_EQ(assumed_moving.step(), 30u);
+  EXPECT_TRUE(test::near(assumed_moving.state(), knew_it_stopped.state(), 1e-12));
+  EXPECT_TRUE(test::near(assumed_moving.covariance(), knew_it_stopped.covariance(), 1e-12));
+}
+
+TEST(DelayAwareEkf, RevisingMovesTheEstimateWithoutMeasurements) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf f(start, 50), reference(start, 50);
+  auto moving = [](std::size_t) { return kUf; };
+  auto stops_at_5 = [](std::size_t k) { return k < 5 ? kUf : Velocity::Zero(); };
+  run(f, 25, moving, stops_at_5, false);
+  run(reference, 25, stops_at_5, stops_at_5, false);
+  const double before = (f.state() - reference.state()).norm();
+
+  f.revise_follower_input(5, Velocity::Zero());
+
+  EXPECT_GT(before, 1e-3);  // the wrong inputs did move it
+  EXPECT_TRUE(test::near(f.state(), reference.state(), 1e-12));
+}
+
+TEST(DelayAwareEkf, RevisingBeyondTheHistoryStartsAtTheOldestStepHeld) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf f(start, 5), reference(start, 5);
+  run(f, 10, [](std::size_t) { return kUf; }, [](std::size_t) { return kUf; });
+  auto stops_at_5 = [](std::size_t k) { return k < 5 ? kUf : Velocity::Zero(); };
+  run(reference, 10, stops_at_5, [](std::size_t) { return kUf; });  // same measurements as f
+
+  const bool whole = f.revise_follower_input(2, Velocity::Zero());
+
+  EXPECT_FALSE(whole);
+  EXPECT_TRUE(test::near(f.state(), reference.state(), 1e-12));
+}
+
+TEST(DelayAwareEkf, RevisingFromNowOnChangesNothing) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf f(start, 5);
+  run(f, 10, [](std::size_t) { return kUf; }, [](std::size_t) { return kUf; });
+  const State before = f.state();
+
+  EXPECT_TRUE(f.revise_follower_input(10, Velocity::Zero()));
+  EXPECT_EQ(f.state(), before);
+}
+
+TEST(DelayAwareEkf, ResetStartsAtTheGivenStepWithNoHistory) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf f(start, 5);
+  run(f, 10, [](std::size_t) { return kUf; }, [](std::size_t) { return kUf; });
+  const Eigen::Matrix3d p0 = Eigen::Matrix3d::Identity() * 4e-2;
+
+  f.reset(State(0.6, 1.0, 0.2), p0, 40);
+
+  EXPECT_EQ(f.step(), 40u);
+  EXPECT_TRUE(test::near(f.state(), State(0.6, 1.0, 0.2), 0.0));
+  EXPECT_TRUE(test::near(f.covariance(), p0, 0.0));
+  EXPECT_EQ(f.fuse(39, Output(1.0, 0.2)), core::DelayAwareEkf::Fusion::kTooOld);
+}
+
 TEST(InputDelay, AppliesEachCommandLagStepsAfterItWasIssued) {
   core::InputDelay d(3);
   for (int k = 0; k < 10; ++k) d.issue(Velocity(k, -k));

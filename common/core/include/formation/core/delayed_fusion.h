@@ -9,6 +9,9 @@
 // step. For the EKF this is exact: the same operations as if the measurement
 // had come on time (the linearisation points downstream of j move with it).
 // With no late measurement it performs exactly the FollowerEkf's operations.
+// The same history corrects inputs found afterwards to have been other than
+// assumed (a robot whose executor died stopped while the filter predicted it
+// moving on its commands): revise_follower_input redoes the window.
 
 #include <cstdint>
 #include <deque>
@@ -46,6 +49,16 @@ class DelayAwareEkf {
   /// (as FollowerEkf::predict; g = input_matrix(state(), d)).
   Linearization predict(const InputMatrix& g, const Velocity& u_f, const Velocity& u_l);
 
+  /// The follower applied u_f over every step from `from` to the current one,
+  /// not what predict() was told: the time updates from there are redone with
+  /// it (the leader's inputs and the measurements fused since as stored).
+  /// A `from` older than the history revises from the oldest step held and
+  /// returns false; from > step() changes nothing (true).
+  bool revise_follower_input(std::size_t from, const Velocity& u_f);
+
+  /// Restarts at control step `step` from s0 = s(step|step-1), P0 (the history is dropped).
+  void reset(const State& s0, const Eigen::Matrix3d& p0, std::size_t step);
+
   std::size_t step() const { return first_ + slots_.size() - 1; }
   const State& state() const { return f_.state(); }
   const Eigen::Matrix3d& covariance() const { return f_.covariance(); }
@@ -59,6 +72,12 @@ class DelayAwareEkf {
     std::optional<Output> y;
     Velocity u_f = Velocity::Zero(), u_l = Velocity::Zero();  ///< applied over [step, step + 1)
   };
+
+  /// Back to the prior of slots_[start] and forward through every slot since
+  /// (update with its measurement, predict with its inputs). A measurement
+  /// the update now refuses is dropped from its slot. Returns whether
+  /// slots_[start]'s measurement (if any) was fused.
+  bool replay(std::size_t start);
 
   FollowerEkf f_;
   std::size_t history_;
