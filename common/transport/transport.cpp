@@ -57,7 +57,10 @@ FORMATION_TYPE(Health)
 }  // namespace
 
 std::string qos_profile_name(QosKind kind, bool writer) {
-  const char* k = kind == QosKind::kStream ? "stream" : kind == QosKind::kState ? "state" : "record";
+  const char* k = kind == QosKind::kStream  ? "stream"
+                  : kind == QosKind::kState ? "state"
+                  : kind == QosKind::kTap   ? "tap"
+                                            : "record";
   return std::string("formation_") + k + (writer ? "_writer" : "_reader");
 }
 
@@ -541,6 +544,11 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.resource_limits().max_samples = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       qos.resource_limits().max_instances = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+      break;
+    case QosKind::kTap:
+      qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
+      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+      qos.history().depth = depth;
       break;
   }
   dds::DataReaderQos from_xml;

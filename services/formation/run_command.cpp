@@ -572,6 +572,7 @@ Command add_run_command(CLI::App& app) {
     int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
     int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
     int realtime = 0;  ///< > 0: the control path's processes run SCHED_FIFO at this priority
+    std::string record = "reliable";  ///< the recorder's control-stream readers: reliable | best-effort
     std::string start_dir;
   };
   auto a = std::make_shared<Args>();
@@ -625,6 +626,12 @@ Command add_run_command(CLI::App& app) {
                   "Run the control path (cameras, executors, groups, the estimator/controller) SCHED_FIFO at "
                   "priority P, the recorder and extra processes at normal priority: the loop's period-start "
                   "burst is served before the recording (needs root or CAP_SYS_NICE; 0: off)")
+      ->capture_default_str();
+  cmd->add_option("--record", a->record,
+                  "The recorder's readers of the control streams: reliable (every sample; a recorder that falls "
+                  "behind holds the writers back) | best-effort (never holds them back; what it misses is "
+                  "counted by seq in the summary's lossless section): for scaling runs")
+      ->check(CLI::IsMember({"reliable", "best-effort"}))
       ->capture_default_str();
   cmd->add_option("--stagger", a->stagger,
                   "Wall seconds between starting one process and the next; default 0, or 0.3 with --security");
@@ -759,6 +766,7 @@ Command add_run_command(CLI::App& app) {
       ps.back().rt_priority = 0;
     }
     std::vector<std::string> recorder_args = {"--out", a->out + "/record.pb"};
+    if (a->record == "best-effort") recorder_args.push_back("--best-effort");
     for (const auto& p : ps) {
       std::string line;
       for (const auto& s : p.argv) line += (line.empty() ? "" : " ") + s;
@@ -958,6 +966,7 @@ Command add_run_command(CLI::App& app) {
     }
     extra["socket_buffer"] = a->socket_buffer;
     extra["realtime_priority"] = a->realtime;
+    extra["record_reliability"] = a->record;
     std::vector<std::string> realtime;
     for (const auto& p : ps)
       if (p.rt_done) realtime.push_back(p.name);
@@ -981,6 +990,18 @@ Command add_run_command(CLI::App& app) {
       return s == t->second.end() ? 0 : s->second;
     };
     bool complete = true;
+    // Every camera and executor, and the estimator, says what it published in
+    // its heartbeats: one never heard from leaves the record unaccounted for.
+    for (std::uint32_t j = 0; j <= sc.follower_count(); ++j) {
+      if (!r.health.count("executor" + std::to_string(j)))
+        lossless["executor" + std::to_string(j)] = {{"published", nullptr}, {"recorded", recorded("pose", j)}};
+      if (!r.health.count("vision" + std::to_string(j)))
+        lossless["vision" + std::to_string(j)] = {{"published", nullptr}, {"recorded", recorded("observations", j)}};
+    }
+    if (!r.health.count("estimator"))
+      lossless["estimator"] = {{"published", nullptr},
+                               {"recorded", recorded("command", 0) + recorded("leader_input", 0) + recorded("estimate", 0)}};
+    complete &= lossless.empty();
     for (const auto& [name, h] : r.health) {
       const std::uint32_t role = h.node() / 1000, robot = h.node() % 1000;
       std::uint64_t rec = 0;

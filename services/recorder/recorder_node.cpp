@@ -53,9 +53,11 @@ struct RecorderNode::Impl {
     write(e);
     using transport::QosKind;
     namespace tp = transport::topics;
+    const QosKind streams = cfg.best_effort ? QosKind::kTap : QosKind::kRecord;
+    constexpr int kTapDepth = 64;  // [samples] waiting per stream for the listener; it takes each on arrival
     const auto q = static_cast<std::uint32_t>(sc_.follower_count());
     for (std::uint32_t j = 0; j <= q; ++j)
-      poses_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(participant_, tp::pose(j), QosKind::kRecord,
+      poses_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(participant_, tp::pose(j), streams,
         [this](const msg::RobotPose& m) {
           pb::RecordEntry e;
           auto* r = e.mutable_pose();
@@ -67,9 +69,9 @@ struct RecorderNode::Impl {
           r->set_applied_command_ns(m.applied_command_ns());
           r->set_command_arrival_ns(m.command_arrival_ns());
           write(e);
-        }));
+        }, kTapDepth));
     for (std::uint32_t j = 0; j <= q; ++j)
-      obs_.push_back(std::make_unique<transport::Reader<msg::Observations>>(participant_, tp::observations(j), QosKind::kRecord,
+      obs_.push_back(std::make_unique<transport::Reader<msg::Observations>>(participant_, tp::observations(j), streams,
         [this](const msg::Observations& m) {
           pb::RecordEntry e;
           auto* r = e.mutable_observations();
@@ -85,9 +87,9 @@ struct RecorderNode::Impl {
             v->set_seen(a.seen());
           }
           write(e);
-        }));
+        }, kTapDepth));
     for (std::uint32_t j = 0; j <= q; ++j)
-      cmds_.push_back(std::make_unique<transport::Reader<msg::VelocityCommand>>(participant_, tp::command(j), QosKind::kRecord,
+      cmds_.push_back(std::make_unique<transport::Reader<msg::VelocityCommand>>(participant_, tp::command(j), streams,
         [this](const msg::VelocityCommand& m) {
           pb::RecordEntry e;
           auto* r = e.mutable_command();
@@ -96,8 +98,8 @@ struct RecorderNode::Impl {
           r->set_v(m.v());
           r->set_omega(m.omega());
           write(e);
-        }));
-    leader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(participant_, tp::kLeaderInput, QosKind::kRecord,
+        }, kTapDepth));
+    leader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(participant_, tp::kLeaderInput, streams,
         [this](const msg::LeaderInput& m) {
           pb::RecordEntry e;
           auto* r = e.mutable_leader_input();
@@ -105,8 +107,8 @@ struct RecorderNode::Impl {
           r->set_v(m.v());
           r->set_omega(m.omega());
           write(e);
-        });
-    est_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(participant_, tp::kEstimate, QosKind::kRecord,
+        }, kTapDepth);
+    est_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(participant_, tp::kEstimate, streams,
         [this](const msg::FollowerEstimate& m) {
           pb::RecordEntry e;
           auto* r = e.mutable_estimate();
@@ -126,7 +128,7 @@ struct RecorderNode::Impl {
           r->set_psi_des(m.psi_des());
           r->set_leader_omega(m.leader_omega());
           write(e);
-        });
+        }, kTapDepth);
     setpoints_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(participant_, tp::kSetpoint, QosKind::kRecord,
         [this](const msg::FormationSetpoint& m) {
           pb::RecordEntry e;

@@ -57,7 +57,8 @@ def label(a):
         (f"-{a.vision}-tc{a.tc:g}" if a.vision != "geometric" or a.tc != 0.01 else "") + \
         (f"-sockbuf{a.socket_buffer}" if a.socket_buffer is not None else "") + \
         (f"-rt{a.realtime}" if a.realtime else "") + \
-        (f"-{os.path.splitext(os.path.basename(a.profiles))[0]}" if a.profiles else "")
+        (f"-{os.path.splitext(os.path.basename(a.profiles))[0]}" if a.profiles else "") + \
+        ("-berecord" if a.record == "best-effort" else "")
 
 
 def hop(hops, name, stat):
@@ -88,6 +89,8 @@ def run(bin_dir, out, q, a, domain):
         cmd += ["--realtime", str(a.realtime)]
     if a.profiles:
         cmd += ["--profiles", os.path.abspath(a.profiles)]
+    if a.record != "reliable":
+        cmd += ["--record", a.record]
     if a.discovery == "server":
         cmd += ["--discovery-server", f"127.0.0.1:{11800 + domain}"]
     rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
@@ -144,6 +147,8 @@ def main():
     ap.add_argument("--vision", choices=["geometric", "render"], default="geometric")
     ap.add_argument("--socket-buffer", type=int, default=None, help="formation run --socket-buffer (bytes; 0: OS default)")
     ap.add_argument("--realtime", type=int, default=0, help="formation run --realtime P (SCHED_FIFO control path; 0: off)")
+    ap.add_argument("--record", choices=["reliable", "best-effort"], default="reliable",
+                    help="formation run --record (the recorder's control-stream readers)")
     ap.add_argument("--profiles", default=None, help="formation run --profiles FILE (Fast DDS XML QoS profiles)")
     ap.add_argument("--replot", action="store_true", help="only redraw OUT/scale.png and scale.csv from OUT/scale.json")
     a = ap.parse_args()

@@ -28,6 +28,11 @@ formation_distributed_test(integration wedge8_grouped 45 wedge8.pbtxt 1 --error-
 # the paper's formation, every sample recorded.
 formation_distributed_test(integration paper_realtime 46 paper_simulation.pbtxt 1 --lossless --expect-realtime
                            -- --realtime 10)
+# The recorder best-effort (--record best-effort: it never holds the control
+# loop's writers back): the paper's formation, and what it recorded is nearly
+# all (no load to lose samples to here).
+formation_distributed_test(integration paper_record_best_effort 47 paper_simulation.pbtxt 2 --record-at-least 0.99
+                           -- --record best-effort)
 # A priority outside SCHED_FIFO's range is refused before anything starts, by name.
 add_test(NAME integration.realtime_priority_checked
   COMMAND ${CMAKE_BINARY_DIR}/bin/formation run ${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt

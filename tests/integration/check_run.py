@@ -39,6 +39,9 @@ def main():
     ap.add_argument("--final-tol", type=float, default=0.01, help="[m]")
     ap.add_argument("--lossless", action="store_true",
                     help="the record holds every sample each process reports it published")
+    ap.add_argument("--record-at-least", type=float, default=None, metavar="F",
+                    help="a best-effort record (formation run --record best-effort): the record holds at least "
+                         "fraction F of what each process reports it published")
     ap.add_argument("--expect-rejections", action="store_true",
                     help="estimator, executors and cameras must all report refused samples")
     ap.add_argument("--expect-realtime", action="store_true",
@@ -76,6 +79,15 @@ def main():
         check(run.get("lossless") and not lost,
               f"record lossless over {len(run.get('lossless', {}))} processes"
               + ("" if not lost else f": {lost}"))
+    if a.record_at_least is not None:
+        entries = run.get("lossless", {})
+        short = {k: v for k, v in entries.items()
+                 if v["published"] is None or v["recorded"] < a.record_at_least * v["published"]}
+        got = sum(v["recorded"] for v in entries.values())
+        want = sum(v["published"] or 0 for v in entries.values())
+        check(run.get("record_reliability") == "best-effort" and entries and not short,
+              f"{run.get('record_reliability')} record: {got} of {want} samples over {len(entries)} processes, "
+              f"each at least {a.record_at_least:.0%}" + ("" if not short else f": {short}"))
     if a.expect_rejections:
         for role in ("estimator", "executor", "vision"):
             nodes = {k: v for k, v in health.items() if k.startswith(role)}

@@ -102,6 +102,7 @@ TEST(Transport, EachKindGetsItsDocumentedQos) {
   Writer<msg::RobotPose> stream_writer(participant, topics::pose(1), QosKind::kStream, 256);
   Reader<msg::RobotPose> stream_reader(participant, topics::pose(1), QosKind::kStream, [](const msg::RobotPose&) {}, 8);
   Reader<msg::RobotPose> record_reader(participant, topics::pose(1), QosKind::kRecord, [](const msg::RobotPose&) {});
+  Reader<msg::RobotPose> tap_reader(participant, topics::pose(1), QosKind::kTap, [](const msg::RobotPose&) {}, 64);
   Writer<msg::FormationSetpoint> state_writer(participant, topics::kSetpoint, QosKind::kState, 8);
   EXPECT_TRUE(stream_writer.qos().reliable);
   EXPECT_EQ(stream_writer.qos().depth, 256);
@@ -109,6 +110,9 @@ TEST(Transport, EachKindGetsItsDocumentedQos) {
   EXPECT_EQ(stream_reader.qos().depth, 8);
   EXPECT_TRUE(record_reader.qos().reliable);
   EXPECT_TRUE(record_reader.qos().keep_all);
+  EXPECT_FALSE(tap_reader.qos().reliable);
+  EXPECT_FALSE(tap_reader.qos().keep_all);
+  EXPECT_EQ(tap_reader.qos().depth, 64);
   EXPECT_TRUE(state_writer.qos().transient_local);
 }
 

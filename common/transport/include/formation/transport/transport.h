@@ -42,9 +42,15 @@ enum class QosKind {
   kState,
   /// The recorder: RELIABLE KEEP_ALL reader (and TRANSIENT_LOCAL for state topics).
   kRecord,
+  /// A recorder that never holds a writer back: BEST_EFFORT KEEP_LAST(depth)
+  /// reader. A reliable reader that falls behind makes every stream writer
+  /// keep (and re-send) its samples until it acknowledges them, and blocks
+  /// their writes when their histories fill; this one only loses samples
+  /// (each stream's seq shows which).
+  kTap,
 };
 
-/// XML profile name that overrides a QoS kind: formation_{stream,state,record}_{writer,reader}.
+/// XML profile name that overrides a QoS kind: formation_{stream,state,record,tap}_{writer,reader}.
 std::string qos_profile_name(QosKind kind, bool writer);
 
 /// The QoS an entity ended up with (after any XML override).
