@@ -937,7 +937,12 @@ Command add_run_command(CLI::App& app) {
     }
 
     const RecordAnalysis r = analyse_record(a->out + "/record.pb", sc, a->time_scale);
-    if (r.rows.empty()) throw std::runtime_error(a->out + "/record.pb: no complete control steps recorded");
+    if (r.rows.empty())
+      throw std::runtime_error(a->out + "/record.pb: no complete control steps recorded" +
+                               (a->record == "best-effort"
+                                    ? std::string(" (the best-effort recorder lost too much: --record reliable "
+                                                  "records every sample)")
+                                    : std::string()));
     sim::Summary s = sim::summarize(r.rows, 1, q);
     s.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     nlohmann::json extra;
