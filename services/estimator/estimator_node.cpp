@@ -15,6 +15,10 @@ std::optional<std::string> EstimatorConfig::validate() const {
   if (!(frame_wait > 0.0 && frame_wait < 1.0))
     return "--frame-wait must be in (0, 1) control periods (got " + std::to_string(frame_wait) + ")";
   if (history < 1 || history > 100000) return "--history must be in [1, 100000] steps (got " + std::to_string(history) + ")";
+  if (!(settle_range_sd > 0.0 && settle_range_sd <= 1.0))
+    return "--settle-range-sd must be in (0, 1] (got " + std::to_string(settle_range_sd) + ")";
+  if (!(settle_max >= 0.0 && settle_max <= 60.0))
+    return "--settle-max must be in [0, 60] s (got " + std::to_string(settle_max) + ")";
   if (!(observable_threshold >= 0.0))
     return "--observable-threshold must be >= 0 (got " + std::to_string(observable_threshold) + ")";
   return std::nullopt;
@@ -54,6 +58,7 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   halves_.resize(sc_.follower_count());
   last_fused_.assign(sc_.follower_count(), {-1e300, -1e300});
   lost_.assign(sc_.follower_count(), false);
+  settle_until_.assign(sc_.follower_count(), 0);
   last_frame_.assign(sc_.follower_count() + 1, 0.0);
   last_pose_.assign(sc_.follower_count() + 1, -1e300);
   last_pose_step_.assign(sc_.follower_count() + 1, 0);
@@ -258,6 +263,7 @@ void EstimatorNode::cycle(std::size_t k) {
         const core::State& last = bank_[i].state();
         reinitialise(i, core::State(last(0), (*y)(0), (*y)(1)), k);
         lost_[i] = false;
+        settle_until_[i] = k + static_cast<std::size_t>(std::ceil(cfg_.settle_max / tc));
         ++safety;
         in[i].late.clear();
         in[i].y.reset();
@@ -286,8 +292,18 @@ void EstimatorNode::cycle(std::size_t k) {
     const core::State est = bank_[i].state();
     const Eigen::Matrix3d p = bank_[i].covariance();
     const core::InputMatrix g = core::input_matrix(est, d);
+    if (settle_until_[i] > 0) {
+      const double sd = std::sqrt(p(0, 0));
+      if (sd <= cfg_.settle_range_sd * est(0) || k >= settle_until_[i]) {
+        std::cout << "estimator: follower " << robot << " range " << (k >= settle_until_[i] ? "not settled" : "settled")
+                  << " at t = " << t << " s (sd " << sd << " m of " << est(0) << " m"
+                  << (in[i].truth ? ", true " + std::to_string((*in[i].truth)(0)) + " m" : std::string())
+                  << "): the controller takes it\n";
+        settle_until_[i] = 0;
+      }
+    }
     core::Velocity uf;
-    if (lost_[i]) {
+    if (lost_[i] || settle_until_[i] > 0) {
       uf = core::Velocity::Zero();
     } else if (expected_inputs_[robot].lag() > 0) {
       // The command acts lag steps from now: apply the law to the state forecast for then.

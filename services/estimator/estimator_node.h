@@ -36,6 +36,14 @@ struct EstimatorConfig {
   /// --inject faults on cmd); false: the paper's fuse-on-arrival.
   bool delay_aware = false;
   std::size_t history = 100;  ///< delay-aware: steps back a frame may be fused
+  /// A follower back from lost is re-initialised with its range unobserved
+  /// (P = P0): it stands (u_F = 0) while the leader's motion makes the range
+  /// observable, until the range's standard deviation is at most this
+  /// fraction of the range estimate, or settle_max has passed. The law's first
+  /// commands on an unsettled range (metres per second, far from formation)
+  /// could send the filter off before it had converged.
+  double settle_range_sd = 0.07;
+  double settle_max = 1.0;  ///< [s], simulated
 
   std::optional<std::string> validate() const;
 };
@@ -90,6 +98,9 @@ class EstimatorNode {
   std::size_t first_step_ = 0;       ///< the step the loop started at (0, or later after a restart)
   bool hold_leader_ = false;         ///< restarted: the leader waits for its followers
   std::vector<bool> lost_;           ///< per follower: its camera (or the leader's), or its executor, went silent
+  /// Per follower: back from lost, it stands until this step at the latest
+  /// (EstimatorConfig::settle_range_sd); 0: not settling.
+  std::vector<std::size_t> settle_until_;
   std::vector<double> last_frame_;   ///< per camera: sim time its last frame arrived (guarded by mutex_)
   /// Per robot: sim time its executor's last pose arrived; negative until the
   /// first (a deployment without pose topics is not watched). Guarded by mutex_.

@@ -8,6 +8,11 @@ int main(int argc, char** argv) {
   cfg.service.add_to(app);
   app.add_option("--frame-wait", cfg.frame_wait, "Longest wait for a cycle's frames [control periods]")
       ->capture_default_str();
+  app.add_option("--settle-range-sd", cfg.settle_range_sd,
+                 "Back from lost, the follower stands until its range sd is at most this fraction of the range")
+      ->capture_default_str();
+  app.add_option("--settle-max", cfg.settle_max, "Back from lost, the longest the follower stands for that [s]")
+      ->capture_default_str();
   app.add_option("--observable-threshold", cfg.observable_threshold, "|det Jbar| flagged observable above this")
       ->capture_default_str();
   std::string estimator = "naive";

@@ -53,7 +53,7 @@ class DelayAwareEkf {
   /// not what predict() was told: the time updates from there are redone with
   /// it (the leader's inputs and the measurements fused since as stored).
   /// A `from` older than the history revises from the oldest step held and
-  /// returns false; from > step() changes nothing (true).
+  /// returns false; from >= step() changes nothing (true: no time update from there yet).
   bool revise_follower_input(std::size_t from, const Velocity& u_f);
 
   /// Restarts at control step `step` from s0 = s(step|step-1), P0 (the history is dropped).
