@@ -125,4 +125,9 @@ void JointEkf::update(const Eigen::VectorXd& y) {
   p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
 }
 
+bool range_settled(const FollowerEkf& f, double rel_sd) {
+  assert(rel_sd > 0.0 && rel_sd <= 1.0);
+  return std::sqrt(f.covariance()(0, 0)) <= rel_sd * f.state()(0);
+}
+
 }  // namespace formation::core

@@ -293,9 +293,10 @@ void EstimatorNode::cycle(std::size_t k) {
     const Eigen::Matrix3d p = bank_[i].covariance();
     const core::InputMatrix g = core::input_matrix(est, d);
     if (settle_until_[i] > 0) {
-      const double sd = std::sqrt(p(0, 0));
-      if (sd <= cfg_.settle_range_sd * est(0) || k >= settle_until_[i]) {
-        std::cout << "estimator: follower " << robot << " range " << (k >= settle_until_[i] ? "not settled" : "settled")
+      const bool settled = core::range_settled(bank_[i].filter(), cfg_.settle_range_sd);
+      if (settled || k >= settle_until_[i]) {
+        const double sd = std::sqrt(p(0, 0));
+        std::cout << "estimator: follower " << robot << " range " << (settled ? "settled" : "not settled")
                   << " at t = " << t << " s (sd " << sd << " m of " << est(0) << " m"
                   << (in[i].truth ? ", true " + std::to_string((*in[i].truth)(0)) + " m" : std::string())
                   << "): the controller takes it\n";

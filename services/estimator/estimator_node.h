@@ -42,8 +42,8 @@ struct EstimatorConfig {
   /// fraction of the range estimate, or settle_max has passed. The law's first
   /// commands on an unsettled range (metres per second, far from formation)
   /// could send the filter off before it had converged.
-  double settle_range_sd = 0.07;
-  double settle_max = 1.0;  ///< [s], simulated
+  double settle_range_sd = 0.05;
+  double settle_max = 1.2;  ///< [s], simulated
 
   std::optional<std::string> validate() const;
 };

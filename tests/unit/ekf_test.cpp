@@ -140,5 +140,52 @@ TEST(Ekf, CovarianceCheckCatchesWhatIsNotPositiveDefinite) {
   EXPECT_FALSE(f.covariance_ok());
 }
 
+/// A follower re-initialised from one frame (psi, beta exact, the range
+/// `range_error` off, P = P0 of the paper) that stands while the leader moves
+/// with ul. Returns the step its range settled at (rel_sd 5 %, the
+/// estimator's default), `steps` if it did not, and the range error and sd then.
+struct Settle {
+  int step;
+  double error, sd;
+};
+Settle settle(double psi, double range_error, const Velocity& ul, int steps) {
+  State truth(0.6, psi, 0.3);
+  core::FollowerEkf f(paper_params(), State(truth(0) + range_error, truth(1), truth(2)),
+                      Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal());
+  std::mt19937 rng(3);
+  std::normal_distribution<double> n(0.0, 0.0096);  // sqrt(r)
+  const Velocity standing = Velocity::Zero();
+  int k = 0;
+  for (; k < steps && !core::range_settled(f, 0.05); ++k) {
+    f.update(core::Output(truth(1) + n(rng), truth(2) + n(rng)));
+    f.predict(standing, ul);
+    truth = core::euler_step(truth, standing, ul, 0.1, 0.01);
+  }
+  return {k, std::abs(f.state()(0) - truth(0)), std::sqrt(f.covariance()(0, 0))};
+}
+
+TEST(RangeSettled, NotRightAfterAReinitialisationWithP0) {
+  const core::FollowerEkf f(paper_params(), State(0.6, 2.356, 0.3), Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal());
+  EXPECT_FALSE(core::range_settled(f, 0.05));  // sd 0.1 m of 0.6 m
+  EXPECT_TRUE(core::range_settled(f, 0.2));
+}
+
+TEST(RangeSettled, AStandingFollowersRangeSettlesNearTheTruthWhileTheLeaderTurns) {
+  for (double psi : {2.356, 3.1416, 3.927})
+    for (double range_error : {-0.05, 0.05}) {
+      const Settle s = settle(psi, range_error, Velocity(0.3, kPi / 8), 300);
+      SCOPED_TRACE("psi " + std::to_string(psi) + ", range error " + std::to_string(range_error));
+      EXPECT_LT(s.step, 120);  // within the estimator's settle_max (1.2 s)
+      EXPECT_LT(s.error, 0.08);        // [m]
+      EXPECT_LT(s.error, 3.0 * s.sd);  // the filter's own sd is not far off
+    }
+}
+
+TEST(RangeSettled, NeverWhenNothingMoves) {
+  const Settle s = settle(2.356, -0.05, Velocity::Zero(), 300);
+  EXPECT_EQ(s.step, 300);  // unobservable: why the estimator also bounds the wait (settle_max)
+  EXPECT_GT(s.error, 0.04);
+}
+
 }  // namespace
 }  // namespace formation

@@ -85,6 +85,13 @@ class FollowerEkf {
   Eigen::Matrix3d p_ = Eigen::Matrix3d::Identity();
 };
 
+/// Whether the range of a filter started with it unobserved (P = P0 after a
+/// re-initialisation from one frame, which gives psi and beta only) is now
+/// known well enough to act on: sqrt(P(0,0)) <= rel_sd * rho_hat, rel_sd in
+/// (0, 1]. The range becomes observable only through relative motion
+/// (det J = (psi_dot + omega_L) / rho, Eq. 14): with nothing moving it never settles.
+bool range_settled(const FollowerEkf& f, double rel_sd);
+
 /// The paper's joint EKF over all q followers: 3q states, 2q outputs, general
 /// dense algebra (no use of the block structure). Reference implementation.
 class JointEkf {
