@@ -994,26 +994,29 @@ Command add_run_command(CLI::App& app) {
       auto s = t->second.find(source);
       return s == t->second.end() ? 0 : s->second;
     };
+    // What the record holds from a node (role * 1000 + robot, Role), by the
+    // topics it writes; nullopt: a role that publishes none of the streams.
+    auto recorded_from = [&](std::uint32_t role, std::uint32_t robot) -> std::optional<std::uint64_t> {
+      if (role == 1) return recorded("pose", robot);
+      if (role == 2) return recorded("observations", robot);
+      if (role == 3) return recorded("command", 0) + recorded("leader_input", 0) + recorded("estimate", 0);
+      return std::nullopt;
+    };
     bool complete = true;
     // Every camera and executor, and the estimator, says what it published in
     // its heartbeats: one never heard from leaves the record unaccounted for.
-    for (std::uint32_t j = 0; j <= sc.follower_count(); ++j) {
-      if (!r.health.count("executor" + std::to_string(j)))
-        lossless["executor" + std::to_string(j)] = {{"published", nullptr}, {"recorded", recorded("pose", j)}};
-      if (!r.health.count("vision" + std::to_string(j)))
-        lossless["vision" + std::to_string(j)] = {{"published", nullptr}, {"recorded", recorded("observations", j)}};
-    }
+    for (std::uint32_t j = 0; j <= sc.follower_count(); ++j)
+      for (std::uint32_t role : {1u, 2u})
+        if (const std::string name = node_name(role * 1000 + j); !r.health.count(name))
+          lossless[name] = {{"published", nullptr}, {"recorded", *recorded_from(role, j)}};
     if (!r.health.count("estimator"))
-      lossless["estimator"] = {{"published", nullptr},
-                               {"recorded", recorded("command", 0) + recorded("leader_input", 0) + recorded("estimate", 0)}};
+      lossless["estimator"] = {{"published", nullptr}, {"recorded", *recorded_from(3, 0)}};
     complete &= lossless.empty();
     for (const auto& [name, h] : r.health) {
       const std::uint32_t role = h.node() / 1000, robot = h.node() % 1000;
-      std::uint64_t rec = 0;
-      if (role == 1) rec = recorded("pose", robot);
-      else if (role == 2) rec = recorded("observations", robot);
-      else if (role == 3) rec = recorded("command", 0) + recorded("leader_input", 0) + recorded("estimate", 0);
-      else continue;
+      const std::optional<std::uint64_t> held = recorded_from(role, robot);
+      if (!held) continue;
+      const std::uint64_t rec = *held;
       lossless[name] = {{"published", h.published()}, {"recorded", rec}};
       if (role == 2 && rec != h.published()) {
         // Which of its samples the record lacks (seq counts from 1 per writer).
