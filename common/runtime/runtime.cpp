@@ -162,6 +162,9 @@ void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--socket-buffer", socket_buffer,
                  "UDP socket send/receive buffer [bytes] (Linux caps it at net.core.rmem_max/wmem_max); 0: OS default")
       ->capture_default_str();
+  app.add_option("--announce-period", announce_period,
+                 "Period of the participant's discovery announcements after its start-up burst [s, wall]")
+      ->capture_default_str();
   app.add_option("--inject", inject,
                  "Link fault on what this process receives: LINK[:robot=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
                  "[:reorder] (links pose, obs, xi, eta, cmd, leader_input, estimate, setpoint, health)");
@@ -184,6 +187,8 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (epoch_ns < 0) return "--epoch-ns must be >= 0";
   if (socket_buffer != 0 && socket_buffer < 65536)
     return "--socket-buffer must be 0 (the OS default) or >= 65536 bytes (got " + std::to_string(socket_buffer) + ")";
+  if (!(announce_period >= 0.05) || announce_period > 10.0)
+    return "--announce-period must be in [0.05, 10] s (got " + std::to_string(announce_period) + ")";
   for (const auto& spec : inject) {
     try {
       netem::parse_link_fault(spec);

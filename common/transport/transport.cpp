@@ -60,6 +60,7 @@ std::string qos_profile_name(QosKind kind, bool writer) {
   const char* k = kind == QosKind::kStream  ? "stream"
                   : kind == QosKind::kState ? "state"
                   : kind == QosKind::kTap   ? "tap"
+                  : kind == QosKind::kPresence ? "presence"
                                             : "record";
   return std::string("formation_") + k + (writer ? "_writer" : "_reader");
 }
@@ -96,7 +97,7 @@ Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot, b
       peers_(std::make_unique<Peers>()) {
   if (!listen) return;
   reader_ = std::make_unique<Reader<msg::Health>>(
-      participant, topics::kHealth, QosKind::kState,
+      participant, topics::kHealth, QosKind::kPresence,
       [peers = peers_.get(), self = node_](const msg::Health& h) {
         if (h.node() == self) return;
         std::lock_guard<std::mutex> lock(peers->mutex);
@@ -159,6 +160,8 @@ std::optional<std::string> ParticipantConfig::validate() const {
   if (domain < 0 || domain > 232) return "domain must be in [0, 232] (got " + std::to_string(domain) + ")";
   if (name.empty()) return "participant name must not be empty";
   if (!(time_scale > 0.0)) return "time scale must be > 0 (got " + std::to_string(time_scale) + ")";
+  if (!(announce_period >= 0.05) || announce_period > 10.0)
+    return "announce period must be in [0.05, 10] s (got " + std::to_string(announce_period) + ")";
   for (const auto& f : faults)
     if (auto e = f.validate()) return "--inject " + f.to_string() + ": " + *e;
   if (!discovery_server.empty())
@@ -199,6 +202,7 @@ ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std
   c.profiles_file = o.profiles;
   c.udp_only = o.udp_only;
   c.socket_buffer = o.socket_buffer;
+  c.announce_period = o.announce_period;
   c.discovery_server = o.discovery_server;
   c.time_scale = o.time_scale;
   c.fault_seed = o.inject_seed;
@@ -252,16 +256,17 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     dds::DomainParticipantQos qos;
     check(factory->get_default_participant_qos(qos), "get_default_participant_qos");
     qos.name(config.name);
-    // A burst of announcements at start-up and then four a second: a process
-    // that starts while the others are busy, or is restarted after a crash,
-    // finds its peers within a fraction of a second (the default, one every
-    // 3 s after 5, left some runs without a peer at start and made a restarted
-    // camera wait seconds). A crashed participant is dropped after 5 s.
+    // A burst of announcements at start-up, then one every announce_period: a
+    // process that starts while the others are busy, or is restarted after a
+    // crash, finds its peers within a fraction of a second (the default, one
+    // every 3 s after 5, left some runs without a peer at start and made a
+    // restarted camera wait seconds). A crashed participant is dropped after
+    // 20 periods, at least 5 s.
     auto& discovery = qos.wire_protocol().builtin.discovery_config;
     discovery.initial_announcements.count = 20;
     discovery.initial_announcements.period = eprosima::fastrtps::Duration_t(0, 50000000);
-    discovery.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(0, 250000000);
-    discovery.leaseDuration = eprosima::fastrtps::Duration_t(5, 0);
+    discovery.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(config.announce_period);
+    discovery.leaseDuration = eprosima::fastrtps::Duration_t(std::max(5.0, 20.0 * config.announce_period));
     if (!config.security_dir.empty()) {
       // The builtin plugins: PKI-DH authentication, access control from the
       // signed governance and this robot's permissions, AES-GCM-GMAC crypto.
@@ -546,6 +551,7 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       break;
     case QosKind::kTap:
+    case QosKind::kPresence:
       qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
       qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
       qos.history().depth = depth;

@@ -569,6 +569,7 @@ Command add_run_command(CLI::App& app) {
     std::string security;
     std::uint64_t inject_seed = 1;
     std::uint32_t socket_buffer = 4u << 20;
+    double announce_period = 0.25;  ///< every process's discovery announcement period [s]
     int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
     int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
     int realtime = 0;  ///< > 0: the control path's processes run SCHED_FIFO at this priority
@@ -590,6 +591,11 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--profiles", a->profiles, "Fast DDS XML profiles file");
   cmd->add_option("--socket-buffer", a->socket_buffer,
                   "Every process's UDP socket send/receive buffer [bytes]; 0: the OS default")
+      ->capture_default_str();
+  cmd->add_option("--announce-period", a->announce_period,
+                  "Every process's discovery announcement period after its start-up burst [s, wall]: N "
+                  "participants on a host exchange N (N - 1) / period announcements a second")
+      ->check(CLI::Range(0.05, 10.0))
       ->capture_default_str();
   cmd->add_option("--inject", a->inject,
                   "Link fault on the robots' links, LINK[:robot=N|follower=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
@@ -692,6 +698,7 @@ Command add_run_command(CLI::App& app) {
                                        std::to_string(a->time_scale), "--recorder"};
     if (a->udp_only) common.push_back("--udp-only");
     common.insert(common.end(), {"--socket-buffer", std::to_string(a->socket_buffer)});
+    common.insert(common.end(), {"--announce-period", std::to_string(a->announce_period)});
     if (!a->profiles.empty()) common.insert(common.end(), {"--profiles", a->profiles});
     if (!a->security.empty()) common.insert(common.end(), {"--security", a->security});
     std::vector<std::string> faults;
@@ -970,6 +977,7 @@ Command add_run_command(CLI::App& app) {
                   static_cast<unsigned long long>(*udp_drops_after - *udp_drops_before));
     }
     extra["socket_buffer"] = a->socket_buffer;
+    extra["announce_period"] = a->announce_period;
     extra["realtime_priority"] = a->realtime;
     extra["record_reliability"] = a->record;
     std::vector<std::string> realtime;
@@ -980,7 +988,9 @@ Command add_run_command(CLI::App& app) {
     nlohmann::json health = nlohmann::json::object();
     for (const auto& [name, h] : r.health)
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
-                      {"missed_deadlines", h.missed_deadlines()}, {"safety_events", h.safety_events()}};
+                      {"missed_deadlines", h.missed_deadlines()}, {"safety_events", h.safety_events()},
+                      // How far into the run these counts go: the heartbeat's simulated time [s].
+                      {"sim_time", h.stamp().sim_time()}};
     extra["health"] = health;
     nlohmann::json quarters = nlohmann::json::object();
     for (const auto& [name, series] : r.missed) quarters[name] = missed_by_quarter(series, sc.duration);

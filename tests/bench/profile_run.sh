@@ -17,6 +17,8 @@ for _ in $(seq 1 600); do [[ -f $out/run/start/epoch ]] && break; sleep 0.1; don
 sleep 1
 perf record -o "$out/perf.data" -a -g -F 499 -- sleep "$secs" >"$out/perf.log" 2>&1
 wait $run || echo "$0: the run failed (see $out/run.log)" >&2
+# head closes the pipes early: perf report's SIGPIPE is not a failure.
+set +o pipefail
 perf report -i "$out/perf.data" --no-children --sort comm,dso --stdio 2>/dev/null | grep -v "^$" |
   grep -E "^ +[0-9]" | head -40 >"$out/profile_by_dso.txt"
 perf report -i "$out/perf.data" --no-children --sort dso,sym --stdio -g none 2>/dev/null | grep -v "^$" |

@@ -20,6 +20,7 @@ Usage: scale_sweep.py BIN_DIR OUT_DIR [--q 1,2,4,8,16,32] [--group G] [--discove
 import argparse
 import csv
 import json
+import math
 import os
 import re
 import subprocess
@@ -57,6 +58,7 @@ def label(a):
         (f"-{a.vision}-tc{a.tc:g}" if a.vision != "geometric" or a.tc != 0.01 else "") + \
         (f"-sockbuf{a.socket_buffer}" if a.socket_buffer is not None else "") + \
         (f"-rt{a.realtime}" if a.realtime else "") + \
+        (f"-announce{a.announce_period:g}" if a.announce_period is not None else "") + \
         (f"-{os.path.splitext(os.path.basename(a.profiles))[0]}" if a.profiles else "") + \
         ("-berecord" if a.record == "best-effort" else "")
 
@@ -87,6 +89,10 @@ def run(bin_dir, out, q, a, domain):
         cmd += ["--socket-buffer", str(a.socket_buffer)]
     if a.realtime:
         cmd += ["--realtime", str(a.realtime)]
+    if a.startup is not None:
+        cmd += ["--startup", str(a.startup)]
+    if a.announce_period is not None:
+        cmd += ["--announce-period", str(a.announce_period)]
     if a.profiles:
         cmd += ["--profiles", os.path.abspath(a.profiles)]
     if a.record != "reliable":
@@ -101,8 +107,23 @@ def run(bin_dir, out, q, a, domain):
     s = json.load(open(os.path.join(d, "run", "summary.json")))
     steps = round(duration / a.tc)
     health = s["health"]
-    est_missed = health.get("estimator", {}).get("missed_deadlines", steps)
-    late = [h["missed_deadlines"] for n, h in health.items() if n.startswith("executor")]
+
+    def covered(h):
+        # Steps a process's last recorded heartbeat accounts for (the one at
+        # step k counts steps 0..k); a run whose loop never ran has them from t = 0.
+        return min(steps, max(0, math.floor(h.get("sim_time", duration) / a.tc + 1e-6) + 1))
+
+    est = health.get("estimator", {"published": 0, "missed_deadlines": 0, "sim_time": 0.0})
+    if est["published"] == 0 or covered(est) < 0.9 * steps:
+        why = (f"the control loop did not run: the estimator published {est['published']} samples, its last "
+               f"heartbeat at t = {est.get('sim_time', 0.0):.2f} s of {duration:g} s")
+        if s.get("started_without"):
+            why += f"; started without {len(s['started_without'])} processes (discovery incomplete)"
+        return {**base, "processes": s["processes"], "failed": f"{why} (see {d}/run.log)"}
+    # Cycles and commands not accounted for by a heartbeat count as missed.
+    est_missed = est["missed_deadlines"] + (steps - covered(est))
+    executors = [h for n, h in health.items() if n.startswith("executor")]
+    late = [h["missed_deadlines"] + (steps - covered(h)) for h in executors]
     cpu, rss = defaultdict(list), defaultdict(list)
     # The run's own wall time (epoch to the last process's end): longer than the
     # scenario when the processes fell behind, and what their CPU was spent over.
@@ -119,6 +140,7 @@ def run(bin_dir, out, q, a, domain):
         "estimator_cycles_on_time": max(0.0, 1.0 - est_missed / steps),
         "commands_on_time": 1.0 - sum(late) / max(1, len(late) * steps),
         "discovery_seconds": s.get("discovery_seconds"),
+        "started_without": len(s.get("started_without") or []),  # processes not matched at the start
         "rho_error_curved_m": s["phases"]["curved"]["rho_error_mean_abs"],
         "record_complete": s.get("record_complete"),
         "cpu_percent_of_a_core": {k: sum(v) / len(v) for k, v in cpu.items()},  # CPU seconds in the run / its wall duration
@@ -146,6 +168,10 @@ def main():
     ap.add_argument("--tc", type=float, default=0.01, help="control and camera period [s]")
     ap.add_argument("--vision", choices=["geometric", "render"], default="geometric")
     ap.add_argument("--socket-buffer", type=int, default=None, help="formation run --socket-buffer (bytes; 0: OS default)")
+    ap.add_argument("--announce-period", type=float, default=None,
+                    help="formation run --announce-period S (discovery announcements; default the run's)")
+    ap.add_argument("--startup", type=float, default=None,
+                    help="formation run --startup S (most wall seconds for discovery; default 10 + 0.5 q)")
     ap.add_argument("--realtime", type=int, default=0, help="formation run --realtime P (SCHED_FIFO control path; 0: off)")
     ap.add_argument("--record", choices=["reliable", "best-effort"], default="reliable",
                     help="formation run --record (the recorder's control-stream readers)")
@@ -208,7 +234,9 @@ def main():
         ax[2].plot(qs, [100 * r["estimator_cycles_on_time"] for r in rs], "o-", color=c, label=f"{name}: cycles")
         ax[2].plot(qs, [100 * r["commands_on_time"] for r in rs], "s--", color=c, label=f"{name}: commands")
         ax[3].plot(qs, [r["discovery_seconds"] for r in rs], "o-", color=c, label=name)
-    ax[0].set(xscale="log", yscale="log", xlabel="followers q", ylabel="ms", title="frame -> command (hop)")
+    hops = [hop(r["hops_ms"], "frame_to_command", p) for r in ok for p in ("p50_ms", "p99_ms")]
+    ax[0].set(xscale="log", yscale="log" if any(h > 0 for h in hops) else "linear", xlabel="followers q",
+              ylabel="ms", title="frame -> command (hop)")
     ax[1].axhline(200, color="grey", lw=0.8, ls=":")
     ax[1].set(xscale="log", xlabel="followers q", ylabel="% of one core (2 cores: 200 %)", title="CPU")
     ax[2].axhline(99.9, color="grey", lw=0.8, ls=":")

@@ -99,6 +99,8 @@ struct ServiceOptions {
   bool udp_only = false;      ///< UDPv4 only (separate hosts)
   /// UDP socket send and receive buffers [bytes] (transport::ParticipantConfig); 0: the OS default.
   std::uint32_t socket_buffer = 4u << 20;
+  /// Discovery announcement period [s] (transport::ParticipantConfig::announce_period).
+  double announce_period = 0.25;
   std::string profiles;       ///< Fast DDS XML profiles file
   /// Link faults on what this process receives (netem::parse_link_fault specs).
   std::vector<std::string> inject;

@@ -48,6 +48,13 @@ enum class QosKind {
   /// their writes when their histories fill; this one only loses samples
   /// (each stream's seq shows which).
   kTap,
+  /// Who is alive (the services' own readers of formation/health): BEST_EFFORT
+  /// VOLATILE KEEP_LAST(depth) reader. A reliable one acknowledges every
+  /// heartbeat of every node: each of N participants answered the heartbeats
+  /// of all N nodes' health writers, 10 a second each, which took most of a
+  /// grouped process's CPU at q = 256 (docs/scaling.md); a best-effort reader
+  /// sends nothing back, and the next heartbeat replaces a lost one.
+  kPresence,
 };
 
 /// XML profile name that overrides a QoS kind: formation_{stream,state,record,tap}_{writer,reader}.
@@ -76,6 +83,12 @@ struct ParticipantConfig {
   /// participants from overflowing the receive queues (the kernel's UDP
   /// RcvbufErrors), which lost discovery and security handshake messages here.
   std::uint32_t socket_buffer = 4u << 20;
+  /// Period [s, wall time] of the participant's periodic discovery
+  /// announcements (SPDP) after its start-up burst (20 at 50 ms). Every
+  /// announcement reaches every other participant on the host, so N
+  /// participants exchange N (N - 1) / period of them a second; a participant
+  /// is dropped after 20 periods (at least 5 s) without one.
+  double announce_period = 0.25;
   /// Discovery Server client (IP:PORT[;IP:PORT...], server i with Fast DDS's
   /// default GUID prefix for id i, as `fast-discovery-server -i i` makes); empty: multicast discovery.
   std::string discovery_server;
@@ -216,7 +229,8 @@ struct HealthCounters {
 
 /// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1).
 ///
-/// Every heartbeat also subscribes to the health topic, for two reasons: a node
+/// Every heartbeat also subscribes to the health topic (best effort:
+/// QosKind::kPresence), for two reasons: a node
 /// knows which peers are alive (peers_heard), and a heartbeat published before
 /// the run reaches every participant this node will write to. With Fast DDS's
 /// shared-memory transport the first message to a participant opens that
