@@ -93,7 +93,7 @@ Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot, b
     : node_(node_id(role, robot)),
       role_(role),
       stamp_(node_),
-      writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kState, 1)),
+      writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kPresence, 1)),
       peers_(std::make_unique<Peers>()) {
   if (!listen) return;
   reader_ = std::make_unique<Reader<msg::Health>>(
@@ -373,14 +373,15 @@ Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind ki
   // Streams are volatile: a late joiner must not be handed old samples as new
   // (Fast DDS gives a transient-local writer's history even to best-effort
   // readers). The recorder is waited for instead (ServiceOptions::recorder).
-  qos.durability().kind = kind == QosKind::kState ? dds::TRANSIENT_LOCAL_DURABILITY_QOS
-                                                  : dds::VOLATILE_DURABILITY_QOS;
+  qos.durability().kind = kind == QosKind::kState || kind == QosKind::kPresence ? dds::TRANSIENT_LOCAL_DURABILITY_QOS
+                                                                                : dds::VOLATILE_DURABILITY_QOS;
   // Never stall the control loop for a slow reader.
   qos.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(0, 1000000);
   // Heartbeats every 0.1 s (default 3 s): a sample the recorder missed (a full
   // shared-memory queue) is asked for again while it is still in the writer's
   // keep-last history; with 3 s, a 100 Hz writer had overwritten it.
-  qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 100000000);
+  qos.reliable_writer_qos().times.heartbeatPeriod =
+      kind == QosKind::kPresence ? eprosima::fastrtps::Duration_t(5, 0) : eprosima::fastrtps::Duration_t(0, 100000000);
   qos.publish_mode().kind = dds::SYNCHRONOUS_PUBLISH_MODE;
   // An XML profile of the kind's name replaces the built-in QoS (not found: keep it).
   dds::DataWriterQos from_xml;
@@ -434,7 +435,11 @@ PeerSet Writer<T>::matched_peers() const {
 
 template <class T>
 QosInfo Writer<T>::qos() const {
-  return info_of(impl_->writer->get_qos());
+  const dds::DataWriterQos q = impl_->writer->get_qos();
+  QosInfo i = info_of(q);
+  const auto& hb = q.reliable_writer_qos().times.heartbeatPeriod;
+  i.heartbeat_period_s = hb.seconds + hb.nanosec * 1e-9;
+  return i;
 }
 
 // ---- Reader ----
@@ -536,12 +541,6 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
       qos.history().depth = depth;
       break;
-    case QosKind::kState:
-      qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
-      qos.durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
-      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
-      qos.history().depth = depth;
-      break;
     case QosKind::kRecord:
       qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
       qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;
@@ -550,8 +549,18 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.resource_limits().max_instances = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       break;
-    case QosKind::kTap:
+    case QosKind::kState:
     case QosKind::kPresence:
+      // Reliable: a best-effort presence reader sends nothing back, which cost
+      // less still, but then the warm-up heartbeat no longer spared the first
+      // poses the shared-memory port's 1/3 s block at q = 8 (Heartbeat;
+      // docs/scaling.md).
+      qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+      qos.durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
+      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+      qos.history().depth = depth;
+      break;
+    case QosKind::kTap:
       qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
       qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
       qos.history().depth = depth;

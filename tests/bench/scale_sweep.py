@@ -115,8 +115,11 @@ def run(bin_dir, out, q, a, domain):
 
     est = health.get("estimator", {"published": 0, "missed_deadlines": 0, "sim_time": 0.0})
     if est["published"] == 0 or covered(est) < 0.9 * steps:
-        why = (f"the control loop did not run: the estimator published {est['published']} samples, its last "
-               f"heartbeat at t = {est.get('sim_time', 0.0):.2f} s of {duration:g} s")
+        if est["published"] == 0:
+            why = "the control loop did not run: the estimator published nothing"
+        else:  # its figures would cover only part of the run
+            why = (f"the record's estimator heartbeats end at t = {est.get('sim_time', 0.0):.2f} s of {duration:g} s "
+                   f"(the recorder fell behind; --record best-effort never holds the loop back)")
         if s.get("started_without"):
             why += f"; started without {len(s['started_without'])} processes (discovery incomplete)"
         return {**base, "processes": s["processes"], "failed": f"{why} (see {d}/run.log)"}

@@ -48,12 +48,13 @@ enum class QosKind {
   /// their writes when their histories fill; this one only loses samples
   /// (each stream's seq shows which).
   kTap,
-  /// Who is alive (the services' own readers of formation/health): BEST_EFFORT
-  /// VOLATILE KEEP_LAST(depth) reader. A reliable one acknowledges every
-  /// heartbeat of every node: each of N participants answered the heartbeats
-  /// of all N nodes' health writers, 10 a second each, which took most of a
-  /// grouped process's CPU at q = 256 (docs/scaling.md); a best-effort reader
-  /// sends nothing back, and the next heartbeat replaces a lost one.
+  /// Who is alive (formation/health between the services): as kState, but
+  /// the writer's periodic RTPS heartbeats are 5 s apart instead of 0.1 s.
+  /// Each of N nodes' health writers is matched with a reader in each of the
+  /// N participants; at 10 heartbeats a second each, answered by an
+  /// acknowledgement, that N^2 traffic took four fifths of a grouped process's
+  /// CPU at q = 256 (docs/scaling.md). A sample (every 0.5 s) still asks for
+  /// its acknowledgement, so the last one reaches the recorder at exit.
   kPresence,
 };
 
@@ -66,6 +67,7 @@ struct QosInfo {
   bool transient_local = false;
   bool keep_all = false;
   int depth = 0;
+  double heartbeat_period_s = 0.0;  ///< a writer's periodic RTPS heartbeats [s]; 0 for readers
 };
 
 struct ParticipantConfig {
@@ -229,8 +231,8 @@ struct HealthCounters {
 
 /// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1).
 ///
-/// Every heartbeat also subscribes to the health topic (best effort:
-/// QosKind::kPresence), for two reasons: a node
+/// Every heartbeat also subscribes to the health topic (QosKind::kPresence),
+/// for two reasons: a node
 /// knows which peers are alive (peers_heard), and a heartbeat published before
 /// the run reaches every participant this node will write to. With Fast DDS's
 /// shared-memory transport the first message to a participant opens that
