@@ -93,7 +93,7 @@ Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot, b
     : node_(node_id(role, robot)),
       role_(role),
       stamp_(node_),
-      writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kPresence, 1)),
+      writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kState, 1)),
       peers_(std::make_unique<Peers>()) {
   if (!listen) return;
   reader_ = std::make_unique<Reader<msg::Health>>(
@@ -334,6 +334,7 @@ QosInfo info_of(const Q& q) {
   i.transient_local = q.durability().kind == dds::TRANSIENT_LOCAL_DURABILITY_QOS;
   i.keep_all = q.history().kind == dds::KEEP_ALL_HISTORY_QOS;
   i.depth = q.history().depth;
+  i.data_sharing = q.data_sharing().kind() != dds::DataSharingKind::OFF;
   return i;
 }
 
@@ -373,15 +374,14 @@ Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind ki
   // Streams are volatile: a late joiner must not be handed old samples as new
   // (Fast DDS gives a transient-local writer's history even to best-effort
   // readers). The recorder is waited for instead (ServiceOptions::recorder).
-  qos.durability().kind = kind == QosKind::kState || kind == QosKind::kPresence ? dds::TRANSIENT_LOCAL_DURABILITY_QOS
-                                                                                : dds::VOLATILE_DURABILITY_QOS;
+  qos.durability().kind = kind == QosKind::kState ? dds::TRANSIENT_LOCAL_DURABILITY_QOS
+                                                  : dds::VOLATILE_DURABILITY_QOS;
   // Never stall the control loop for a slow reader.
   qos.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(0, 1000000);
   // Heartbeats every 0.1 s (default 3 s): a sample the recorder missed (a full
   // shared-memory queue) is asked for again while it is still in the writer's
   // keep-last history; with 3 s, a 100 Hz writer had overwritten it.
-  qos.reliable_writer_qos().times.heartbeatPeriod =
-      kind == QosKind::kPresence ? eprosima::fastrtps::Duration_t(5, 0) : eprosima::fastrtps::Duration_t(0, 100000000);
+  qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 100000000);
   qos.publish_mode().kind = dds::SYNCHRONOUS_PUBLISH_MODE;
   // An XML profile of the kind's name replaces the built-in QoS (not found: keep it).
   dds::DataWriterQos from_xml;
@@ -435,11 +435,7 @@ PeerSet Writer<T>::matched_peers() const {
 
 template <class T>
 QosInfo Writer<T>::qos() const {
-  const dds::DataWriterQos q = impl_->writer->get_qos();
-  QosInfo i = info_of(q);
-  const auto& hb = q.reliable_writer_qos().times.heartbeatPeriod;
-  i.heartbeat_period_s = hb.seconds + hb.nanosec * 1e-9;
-  return i;
+  return info_of(impl_->writer->get_qos());
 }
 
 // ---- Reader ----
@@ -550,22 +546,24 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       break;
     case QosKind::kState:
-    case QosKind::kPresence:
-      // Reliable: a best-effort presence reader sends nothing back, which cost
-      // less still, but then the warm-up heartbeat no longer spared the first
-      // poses the shared-memory port's 1/3 s block at q = 8 (Heartbeat;
-      // docs/scaling.md).
       qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
       qos.durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
       qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
       qos.history().depth = depth;
       break;
     case QosKind::kTap:
+    case QosKind::kPresence:
       qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
       qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
       qos.history().depth = depth;
       break;
   }
+  // Best-effort readers take their samples through the transport, not Fast
+  // DDS's data sharing: the warm-up heartbeat (Heartbeat) opens the transport
+  // to each peer, but the first data-shared sample still blocked its writer
+  // about 1/3 s (every camera lost its first 34 steps at q = 8 once the
+  // heartbeat listeners were best effort; docs/scaling.md).
+  if (qos.reliability().kind == dds::BEST_EFFORT_RELIABILITY_QOS) qos.data_sharing().off();
   dds::DataReaderQos from_xml;
   if (impl_->p->subscriber->get_datareader_qos_from_profile(qos_profile_name(kind, false), from_xml) ==
       ReturnCode_t::RETCODE_OK)

@@ -89,9 +89,13 @@ TEST(Transport, AHeartbeatReachesAPeerOnceThePeersHeartbeatIsMatched) {
 TEST(Transport, AHeartbeatHearsItsPeersButNotItself) {
   Participant a(config()), b(config());
   Heartbeat beat_a(a, Role::kExecutor, 2), beat_b(b, Role::kVision, 2);
-  beat_a.publish(0.0, HealthCounters{});
-  beat_b.publish(0.0, HealthCounters{});
-  ASSERT_TRUE(eventually([&] { return beat_a.peers_heard() == 1 && beat_b.peers_heard() == 1; }));
+  // Best-effort and volatile: a heartbeat sent before the peer's reader matched
+  // is not kept for it; the next one (every 0.5 s in a run) gets there.
+  ASSERT_TRUE(eventually([&] {
+    beat_a.publish(0.0, HealthCounters{});
+    beat_b.publish(0.0, HealthCounters{});
+    return beat_a.peers_heard() == 1 && beat_b.peers_heard() == 1;
+  }));
   beat_a.publish(0.5, HealthCounters{});  // its own heartbeat again: still one peer
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_EQ(beat_a.peers_heard(), 1u);
@@ -104,7 +108,6 @@ TEST(Transport, EachKindGetsItsDocumentedQos) {
   Reader<msg::RobotPose> record_reader(participant, topics::pose(1), QosKind::kRecord, [](const msg::RobotPose&) {});
   Reader<msg::RobotPose> tap_reader(participant, topics::pose(1), QosKind::kTap, [](const msg::RobotPose&) {}, 64);
   Writer<msg::FormationSetpoint> state_writer(participant, topics::kSetpoint, QosKind::kState, 8);
-  Writer<msg::Health> presence_writer(participant, topics::kHealth, QosKind::kPresence, 1);
   Reader<msg::Health> presence_reader(participant, topics::kHealth, QosKind::kPresence, [](const msg::Health&) {}, 1);
   EXPECT_TRUE(stream_writer.qos().reliable);
   EXPECT_EQ(stream_writer.qos().depth, 256);
@@ -116,12 +119,13 @@ TEST(Transport, EachKindGetsItsDocumentedQos) {
   EXPECT_FALSE(tap_reader.qos().keep_all);
   EXPECT_EQ(tap_reader.qos().depth, 64);
   EXPECT_TRUE(state_writer.qos().transient_local);
-  EXPECT_TRUE(presence_writer.qos().reliable);
-  EXPECT_TRUE(presence_writer.qos().transient_local);
-  EXPECT_EQ(presence_writer.qos().heartbeat_period_s, 5.0);
-  EXPECT_TRUE(presence_reader.qos().reliable);
-  EXPECT_TRUE(presence_reader.qos().transient_local);
+  EXPECT_FALSE(presence_reader.qos().reliable);
+  EXPECT_FALSE(presence_reader.qos().transient_local);
   EXPECT_EQ(presence_reader.qos().depth, 1);
+  // Best-effort readers through the transport, never data sharing.
+  EXPECT_FALSE(stream_reader.qos().data_sharing);
+  EXPECT_FALSE(tap_reader.qos().data_sharing);
+  EXPECT_FALSE(presence_reader.qos().data_sharing);
 }
 
 TEST(Transport, AnXmlProfileOfTheKindsNameReplacesItsQos) {

@@ -38,7 +38,7 @@ enum class QosKind {
   /// RELIABLE KEEP_LAST(depth) so a reliable recorder can take every sample;
   /// control-loop readers BEST_EFFORT KEEP_LAST(1): the newest sample only.
   kStream,
-  /// State that must arrive (setpoints, health): RELIABLE, TRANSIENT_LOCAL, KEEP_LAST(depth).
+  /// State that must arrive (setpoints): RELIABLE, TRANSIENT_LOCAL, KEEP_LAST(depth).
   kState,
   /// The recorder: RELIABLE KEEP_ALL reader (and TRANSIENT_LOCAL for state topics).
   kRecord,
@@ -48,13 +48,12 @@ enum class QosKind {
   /// their writes when their histories fill; this one only loses samples
   /// (each stream's seq shows which).
   kTap,
-  /// Who is alive (formation/health between the services): as kState, but
-  /// the writer's periodic RTPS heartbeats are 5 s apart instead of 0.1 s.
-  /// Each of N nodes' health writers is matched with a reader in each of the
-  /// N participants; at 10 heartbeats a second each, answered by an
-  /// acknowledgement, that N^2 traffic took four fifths of a grouped process's
-  /// CPU at q = 256 (docs/scaling.md). A sample (every 0.5 s) still asks for
-  /// its acknowledgement, so the last one reaches the recorder at exit.
+  /// Who is alive (the services' own readers of formation/health): BEST_EFFORT
+  /// VOLATILE KEEP_LAST(depth) reader. A reliable one acknowledges every node's
+  /// health writer: with a reader in each of N participants and N writers
+  /// sending periodic RTPS heartbeats 10 times a second, that N^2 traffic took
+  /// four fifths of a grouped process's CPU at q = 256 (docs/scaling.md). A
+  /// best-effort reader sends nothing back; the next heartbeat replaces a lost one.
   kPresence,
 };
 
@@ -67,7 +66,9 @@ struct QosInfo {
   bool transient_local = false;
   bool keep_all = false;
   int depth = 0;
-  double heartbeat_period_s = 0.0;  ///< a writer's periodic RTPS heartbeats [s]; 0 for readers
+  /// Fast DDS's data-sharing delivery allowed (same-host readers of bounded
+  /// types get it by default); off for every best-effort reader (Reader).
+  bool data_sharing = true;
 };
 
 struct ParticipantConfig {
@@ -231,8 +232,8 @@ struct HealthCounters {
 
 /// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1).
 ///
-/// Every heartbeat also subscribes to the health topic (QosKind::kPresence),
-/// for two reasons: a node
+/// Every heartbeat also subscribes to the health topic (best effort:
+/// QosKind::kPresence), for two reasons: a node
 /// knows which peers are alive (peers_heard), and a heartbeat published before
 /// the run reaches every participant this node will write to. With Fast DDS's
 /// shared-memory transport the first message to a participant opens that
