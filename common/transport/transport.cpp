@@ -90,20 +90,29 @@ struct Heartbeat::Peers {
 };
 
 Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot, bool listen)
-    : node_(node_id(role, robot)),
+    : participant_(participant),
+      node_(node_id(role, robot)),
       role_(role),
       stamp_(node_),
       writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kState, 1)),
       peers_(std::make_unique<Peers>()) {
-  if (!listen) return;
+  if (listen) listen_as(QosKind::kState);
+}
+
+void Heartbeat::listen_as(QosKind kind) {
+  reader_.reset();  // one health reader per heartbeat
   reader_ = std::make_unique<Reader<msg::Health>>(
-      participant, topics::kHealth, QosKind::kPresence,
+      participant_, topics::kHealth, kind,
       [peers = peers_.get(), self = node_](const msg::Health& h) {
         if (h.node() == self) return;
         std::lock_guard<std::mutex> lock(peers->mutex);
         peers->heard.insert(h.node());
       },
       1);
+}
+
+void Heartbeat::quiet() {
+  if (reader_ && reader_->qos().reliable) listen_as(QosKind::kPresence);
 }
 
 Heartbeat::~Heartbeat() = default;
@@ -334,7 +343,6 @@ QosInfo info_of(const Q& q) {
   i.transient_local = q.durability().kind == dds::TRANSIENT_LOCAL_DURABILITY_QOS;
   i.keep_all = q.history().kind == dds::KEEP_ALL_HISTORY_QOS;
   i.depth = q.history().depth;
-  i.data_sharing = q.data_sharing().kind() != dds::DataSharingKind::OFF;
   return i;
 }
 
@@ -558,12 +566,6 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.history().depth = depth;
       break;
   }
-  // Best-effort readers take their samples through the transport, not Fast
-  // DDS's data sharing: the warm-up heartbeat (Heartbeat) opens the transport
-  // to each peer, but the first data-shared sample still blocked its writer
-  // about 1/3 s (every camera lost its first 34 steps at q = 8 once the
-  // heartbeat listeners were best effort; docs/scaling.md).
-  if (qos.reliability().kind == dds::BEST_EFFORT_RELIABILITY_QOS) qos.data_sharing().off();
   dds::DataReaderQos from_xml;
   if (impl_->p->subscriber->get_datareader_qos_from_profile(qos_profile_name(kind, false), from_xml) ==
       ReturnCode_t::RETCODE_OK)

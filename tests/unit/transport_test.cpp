@@ -89,16 +89,29 @@ TEST(Transport, AHeartbeatReachesAPeerOnceThePeersHeartbeatIsMatched) {
 TEST(Transport, AHeartbeatHearsItsPeersButNotItself) {
   Participant a(config()), b(config());
   Heartbeat beat_a(a, Role::kExecutor, 2), beat_b(b, Role::kVision, 2);
-  // Best-effort and volatile: a heartbeat sent before the peer's reader matched
-  // is not kept for it; the next one (every 0.5 s in a run) gets there.
-  ASSERT_TRUE(eventually([&] {
-    beat_a.publish(0.0, HealthCounters{});
-    beat_b.publish(0.0, HealthCounters{});
-    return beat_a.peers_heard() == 1 && beat_b.peers_heard() == 1;
-  }));
+  beat_a.publish(0.0, HealthCounters{});
+  beat_b.publish(0.0, HealthCounters{});
+  ASSERT_TRUE(eventually([&] { return beat_a.peers_heard() == 1 && beat_b.peers_heard() == 1; }));
   beat_a.publish(0.5, HealthCounters{});  // its own heartbeat again: still one peer
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_EQ(beat_a.peers_heard(), 1u);
+}
+
+TEST(Transport, AQuietHeartbeatStillHearsAndReachesItsPeers) {
+  Participant a(config()), b(config());
+  Heartbeat beat_a(a, Role::kExecutor, 3), beat_b(b, Role::kVision, 3);
+  beat_a.quiet();
+  beat_b.quiet();
+  // Best-effort and volatile now: a heartbeat sent before the peer's reader
+  // matched is not kept for it; the next one (every 0.5 s in a run) gets there.
+  ASSERT_TRUE(eventually([&] {
+    beat_b.publish(0.0, HealthCounters{});
+    return beat_a.peers_heard() == 1;
+  }));
+  Writer<msg::RobotPose> writer(a, topics::pose(3), QosKind::kStream);
+  Reader<msg::RobotPose> reader(b, topics::pose(3), QosKind::kStream, [](const msg::RobotPose&) {});
+  ASSERT_TRUE(eventually([&] { return writer.matched() == 1; }));
+  EXPECT_TRUE(eventually([&] { return beat_a.reaches(peers_of(writer)); }));
 }
 
 TEST(Transport, EachKindGetsItsDocumentedQos) {
@@ -122,10 +135,6 @@ TEST(Transport, EachKindGetsItsDocumentedQos) {
   EXPECT_FALSE(presence_reader.qos().reliable);
   EXPECT_FALSE(presence_reader.qos().transient_local);
   EXPECT_EQ(presence_reader.qos().depth, 1);
-  // Best-effort readers through the transport, never data sharing.
-  EXPECT_FALSE(stream_reader.qos().data_sharing);
-  EXPECT_FALSE(tap_reader.qos().data_sharing);
-  EXPECT_FALSE(presence_reader.qos().data_sharing);
 }
 
 TEST(Transport, AnXmlProfileOfTheKindsNameReplacesItsQos) {

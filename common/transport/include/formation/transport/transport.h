@@ -48,12 +48,13 @@ enum class QosKind {
   /// their writes when their histories fill; this one only loses samples
   /// (each stream's seq shows which).
   kTap,
-  /// Who is alive (the services' own readers of formation/health): BEST_EFFORT
-  /// VOLATILE KEEP_LAST(depth) reader. A reliable one acknowledges every node's
-  /// health writer: with a reader in each of N participants and N writers
-  /// sending periodic RTPS heartbeats 10 times a second, that N^2 traffic took
-  /// four fifths of a grouped process's CPU at q = 256 (docs/scaling.md). A
-  /// best-effort reader sends nothing back; the next heartbeat replaces a lost one.
+  /// Who is alive, during the run (the services' own readers of
+  /// formation/health, Heartbeat::quiet): BEST_EFFORT VOLATILE KEEP_LAST(depth)
+  /// reader. A reliable one acknowledges every node's health writer: with a
+  /// reader in each of N participants and N writers sending periodic RTPS
+  /// heartbeats 10 times a second, that N^2 traffic took four fifths of a
+  /// grouped process's CPU at q = 256 (docs/scaling.md). A best-effort reader
+  /// sends nothing back; the next heartbeat replaces a lost one.
   kPresence,
 };
 
@@ -66,9 +67,6 @@ struct QosInfo {
   bool transient_local = false;
   bool keep_all = false;
   int depth = 0;
-  /// Fast DDS's data-sharing delivery allowed (same-host readers of bounded
-  /// types get it by default); off for every best-effort reader (Reader).
-  bool data_sharing = true;
 };
 
 struct ParticipantConfig {
@@ -232,8 +230,7 @@ struct HealthCounters {
 
 /// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1).
 ///
-/// Every heartbeat also subscribes to the health topic (best effort:
-/// QosKind::kPresence), for two reasons: a node
+/// Every heartbeat also subscribes to the health topic, for two reasons: a node
 /// knows which peers are alive (peers_heard), and a heartbeat published before
 /// the run reaches every participant this node will write to. With Fast DDS's
 /// shared-memory transport the first message to a participant opens that
@@ -254,10 +251,19 @@ class Heartbeat {
   /// True when every participant in peers has a health reader matched with
   /// this heartbeat (so a heartbeat opens the transport to each of them).
   bool reaches(const PeerSet& peers) const;
+  /// From now on listens best effort (QosKind::kPresence), if it listens: for
+  /// the run, once the warm-up heartbeats are out. The reliable reader the
+  /// warm-up needs (with best-effort readers every camera lost its first 34
+  /// steps to the 1/3 s block in some runs) acknowledges every node's
+  /// heartbeats, N^2 traffic that took most of the CPU at q = 256 grouped.
+  void quiet();
   /// Distinct nodes (other than this one) whose heartbeat this node has received (0 without listen).
   std::size_t peers_heard() const;
 
  private:
+  void listen_as(QosKind kind);
+
+  Participant& participant_;
   std::uint32_t node_;
   Role role_;
   Stamper stamp_;
