@@ -58,7 +58,7 @@ enum class QosKind {
   kPresence,
 };
 
-/// XML profile name that overrides a QoS kind: formation_{stream,state,record,tap}_{writer,reader}.
+/// XML profile name that overrides a QoS kind: formation_{stream,state,record,tap,presence}_{writer,reader}.
 std::string qos_profile_name(QosKind kind, bool writer);
 
 /// The QoS an entity ended up with (after any XML override).
