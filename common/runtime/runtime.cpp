@@ -180,6 +180,11 @@ void ServiceOptions::add_to(CLI::App& app) {
                  "from DIR/epoch (replaces --epoch-ns)");
 }
 
+std::optional<std::string> check_announce_period(double s) {
+  if (s >= 0.05 && s <= 10.0) return std::nullopt;
+  return "--announce-period must be in [0.05, 10] s (got " + std::to_string(s) + ")";
+}
+
 std::optional<std::string> ServiceOptions::validate() const {
   if (domain < 0 || domain > 232) return "--domain must be in [0, 232] (got " + std::to_string(domain) + ")";
   if (!(time_scale > 0.0) || time_scale > 1000.0)
@@ -187,8 +192,7 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (epoch_ns < 0) return "--epoch-ns must be >= 0";
   if (socket_buffer != 0 && socket_buffer < 65536)
     return "--socket-buffer must be 0 (the OS default) or >= 65536 bytes (got " + std::to_string(socket_buffer) + ")";
-  if (!(announce_period >= 0.05) || announce_period > 10.0)
-    return "--announce-period must be in [0.05, 10] s (got " + std::to_string(announce_period) + ")";
+  if (auto e = check_announce_period(announce_period)) return e;
   for (const auto& spec : inject) {
     try {
       netem::parse_link_fault(spec);

@@ -169,8 +169,7 @@ std::optional<std::string> ParticipantConfig::validate() const {
   if (domain < 0 || domain > 232) return "domain must be in [0, 232] (got " + std::to_string(domain) + ")";
   if (name.empty()) return "participant name must not be empty";
   if (!(time_scale > 0.0)) return "time scale must be > 0 (got " + std::to_string(time_scale) + ")";
-  if (!(announce_period >= 0.05) || announce_period > 10.0)
-    return "announce period must be in [0.05, 10] s (got " + std::to_string(announce_period) + ")";
+  if (auto e = runtime::check_announce_period(announce_period)) return e;
   for (const auto& f : faults)
     if (auto e = f.validate()) return "--inject " + f.to_string() + ": " + *e;
   if (!discovery_server.empty())
@@ -545,6 +544,12 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
       qos.history().depth = depth;
       break;
+    case QosKind::kState:
+      qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+      qos.durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
+      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+      qos.history().depth = depth;
+      break;
     case QosKind::kRecord:
       qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
       qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;
@@ -552,12 +557,6 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.resource_limits().max_samples = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       qos.resource_limits().max_instances = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
-      break;
-    case QosKind::kState:
-      qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
-      qos.durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
-      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
-      qos.history().depth = depth;
       break;
     case QosKind::kTap:
     case QosKind::kPresence:

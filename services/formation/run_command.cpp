@@ -595,7 +595,6 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--announce-period", a->announce_period,
                   "Every process's discovery announcement period after its start-up burst [s, wall]: N "
                   "participants on a host exchange N (N - 1) / period announcements a second")
-      ->check(CLI::Range(0.05, 10.0))
       ->capture_default_str();
   cmd->add_option("--inject", a->inject,
                   "Link fault on the robots' links, LINK[:robot=N|follower=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
@@ -652,6 +651,7 @@ Command add_run_command(CLI::App& app) {
       throw std::invalid_argument("--time-scale must be in (0, 1000] (got " + std::to_string(a->time_scale) + ")");
     if (a->vision != "geometric" && a->vision != "render")
       throw std::invalid_argument("--vision must be geometric or render (got " + a->vision + ")");
+    if (auto e = runtime::check_announce_period(a->announce_period)) throw std::invalid_argument(*e);
     for (const auto& spec : a->inject) netem::parse_link_fault(spec);  // named errors before any process starts
     const scenario::Scenario sc = scenario::load_scenario(a->scenario);
 #ifdef FORMATION_HAS_TRANSPORT

@@ -90,6 +90,11 @@ const Config& validated(const Config& c) {
   return c;
 }
 
+/// An error naming --announce-period when s [s, wall] is not a usable
+/// discovery announcement period, [0.05, 10] (transport::ParticipantConfig,
+/// the services' and `formation run`'s option); nullopt when it is.
+std::optional<std::string> check_announce_period(double s);
+
 /// Options every service takes.
 struct ServiceOptions {
   std::string scenario;
