@@ -368,6 +368,23 @@ struct Writer<T>::Impl : public dds::DataWriterListener {
   }
 };
 
+namespace {
+constexpr int kMaxInstances = 4096;  ///< keys of one topic: followers, or nodes on formation/health
+
+/// Keep-last depth per instance, and room for every instance at that depth.
+/// Fast DDS's default caps on top (5000 samples in all) made a keyed writer
+/// refuse every write once its instances had filled them: the estimate, one
+/// instance per follower at depth 256, from 20 followers on.
+template <class Q>
+void keep_last(Q& qos, int depth) {
+  qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+  qos.history().depth = depth;
+  qos.resource_limits().max_samples_per_instance = depth;
+  qos.resource_limits().max_instances = kMaxInstances;
+  qos.resource_limits().max_samples = depth * kMaxInstances;
+}
+}  // namespace
+
 template <class T>
 Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind kind, int depth)
     : impl_(std::make_unique<Impl>()) {
@@ -376,8 +393,7 @@ Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind ki
   dds::DataWriterQos qos;
   check(impl_->p->publisher->get_default_datawriter_qos(qos), "get_default_datawriter_qos");
   qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
-  qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
-  qos.history().depth = depth;
+  keep_last(qos, depth);
   // Streams are volatile: a late joiner must not be handed old samples as new
   // (Fast DDS gives a transient-local writer's history even to best-effort
   // readers). The recorder is waited for instead (ServiceOptions::recorder).
@@ -541,14 +557,12 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
   switch (kind) {
     case QosKind::kStream:
       qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
-      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
-      qos.history().depth = depth;
+      keep_last(qos, depth);
       break;
     case QosKind::kState:
       qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
       qos.durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
-      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
-      qos.history().depth = depth;
+      keep_last(qos, depth);
       break;
     case QosKind::kRecord:
       qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
@@ -561,8 +575,7 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
     case QosKind::kTap:
     case QosKind::kPresence:
       qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
-      qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;
-      qos.history().depth = depth;
+      keep_last(qos, depth);
       break;
   }
   dds::DataReaderQos from_xml;

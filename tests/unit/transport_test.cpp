@@ -114,6 +114,27 @@ TEST(Transport, AQuietHeartbeatStillHearsAndReachesItsPeers) {
   EXPECT_TRUE(eventually([&] { return beat_a.reaches(peers_of(writer)); }));
 }
 
+TEST(Transport, AKeyedStreamWriterKeepsItsDepthPerInstanceWithoutRefusing) {
+  // The estimate: one instance per follower, keep-last 256 each. Fast DDS's
+  // default cap of 5000 samples in all made the writer refuse every write
+  // (after blocking 1 ms) once 20 or more followers had filled it.
+  Participant participant(config());
+  Writer<msg::FollowerEstimate> writer(participant, topics::kEstimate, QosKind::kStream, 256);
+  Reader<msg::FollowerEstimate> reader(participant, topics::kEstimate, QosKind::kStream,
+                                       [](const msg::FollowerEstimate&) {}, 8);
+  ASSERT_TRUE(eventually([&] { return writer.matched() == 1; }));
+  constexpr std::uint32_t kFollowers = 40;
+  constexpr int kRounds = 300;  // beyond the depth: every instance drops its oldest
+  msg::FollowerEstimate e;
+  for (int k = 0; k < kRounds; ++k)
+    for (std::uint32_t f = 1; f <= kFollowers; ++f) {
+      e.follower(f);
+      writer.write(e);
+    }
+  EXPECT_EQ(writer.failed(), 0u);
+  EXPECT_EQ(writer.written(), static_cast<std::uint64_t>(kFollowers) * kRounds);
+}
+
 TEST(Transport, EachKindGetsItsDocumentedQos) {
   Participant participant(config());
   Writer<msg::RobotPose> stream_writer(participant, topics::pose(1), QosKind::kStream, 256);
