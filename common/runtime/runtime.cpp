@@ -185,6 +185,11 @@ std::optional<std::string> check_announce_period(double s) {
   return "--announce-period must be in [0.05, 10] s (got " + std::to_string(s) + ")";
 }
 
+double auto_announce_period(std::size_t participants) {
+  const double n = static_cast<double>(participants);
+  return std::clamp(n * (n - 1.0) / 1600.0, 0.25, 10.0);
+}
+
 std::optional<std::string> ServiceOptions::validate() const {
   if (domain < 0 || domain > 232) return "--domain must be in [0, 232] (got " + std::to_string(domain) + ")";
   if (!(time_scale > 0.0) || time_scale > 1000.0)

@@ -269,12 +269,12 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     // crash, finds its peers within a fraction of a second (the default, one
     // every 3 s after 5, left some runs without a peer at start and made a
     // restarted camera wait seconds). A crashed participant is dropped after
-    // 20 periods, at least 5 s.
+    // 10 periods, at least 5 s.
     auto& discovery = qos.wire_protocol().builtin.discovery_config;
     discovery.initial_announcements.count = 20;
     discovery.initial_announcements.period = eprosima::fastrtps::Duration_t(0, 50000000);
     discovery.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(config.announce_period);
-    discovery.leaseDuration = eprosima::fastrtps::Duration_t(std::max(5.0, 20.0 * config.announce_period));
+    discovery.leaseDuration = eprosima::fastrtps::Duration_t(std::max(5.0, 10.0 * config.announce_period));
     if (!config.security_dir.empty()) {
       // The builtin plugins: PKI-DH authentication, access control from the
       // signed governance and this robot's permissions, AES-GCM-GMAC crypto.

@@ -569,7 +569,7 @@ Command add_run_command(CLI::App& app) {
     std::string security;
     std::uint64_t inject_seed = 1;
     std::uint32_t socket_buffer = 4u << 20;
-    double announce_period = 0.25;  ///< every process's discovery announcement period [s]
+    double announce_period = 0.0;  ///< every process's discovery announcement period [s]; 0: auto
     int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
     int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
     int realtime = 0;  ///< > 0: the control path's processes run SCHED_FIFO at this priority
@@ -594,7 +594,8 @@ Command add_run_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--announce-period", a->announce_period,
                   "Every process's discovery announcement period after its start-up burst [s, wall]: N "
-                  "participants on a host exchange N (N - 1) / period announcements a second")
+                  "participants on a host exchange N (N - 1) / period announcements a second; 0 (default): "
+                  "N (N - 1) / 1600 for the run's N participants, at least 0.25 s (up to 20), at most 10 s")
       ->capture_default_str();
   cmd->add_option("--inject", a->inject,
                   "Link fault on the robots' links, LINK[:robot=N|follower=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
@@ -651,7 +652,8 @@ Command add_run_command(CLI::App& app) {
       throw std::invalid_argument("--time-scale must be in (0, 1000] (got " + std::to_string(a->time_scale) + ")");
     if (a->vision != "geometric" && a->vision != "render")
       throw std::invalid_argument("--vision must be geometric or render (got " + a->vision + ")");
-    if (auto e = runtime::check_announce_period(a->announce_period)) throw std::invalid_argument(*e);
+    if (a->announce_period != 0.0)
+      if (auto e = runtime::check_announce_period(a->announce_period)) throw std::invalid_argument(*e);
     for (const auto& spec : a->inject) netem::parse_link_fault(spec);  // named errors before any process starts
     const scenario::Scenario sc = scenario::load_scenario(a->scenario);
 #ifdef FORMATION_HAS_TRANSPORT
@@ -698,6 +700,13 @@ Command add_run_command(CLI::App& app) {
                                        std::to_string(a->time_scale), "--recorder"};
     if (a->udp_only) common.push_back("--udp-only");
     common.insert(common.end(), {"--socket-buffer", std::to_string(a->socket_buffer)});
+    if (a->announce_period == 0.0) {
+      // Every process of the run, whichever host: the estimator, the recorder,
+      // the extras, and each robot's camera and executor (or a group's one).
+      const std::size_t g = static_cast<std::size_t>(std::max(0, a->group));
+      const std::size_t robots = g > 0 ? 2 + (q + g - 1) / g : 2 * (q + 1);
+      a->announce_period = runtime::auto_announce_period(2 + a->extra.size() + robots);
+    }
     common.insert(common.end(), {"--announce-period", std::to_string(a->announce_period)});
     if (!a->profiles.empty()) common.insert(common.end(), {"--profiles", a->profiles});
     if (!a->security.empty()) common.insert(common.end(), {"--security", a->security});

@@ -16,6 +16,7 @@ pass/fail (label bench).
 
 Usage: scale_sweep.py BIN_DIR OUT_DIR [--q 1,2,4,8,16,32] [--group G] [--discovery multicast|server]
                       [--time-scale X] [--tc S] [--vision geometric|render] [--socket-buffer BYTES] [--realtime P] [--duration 10] [--domain 70]
+                      [--damon keep|off]
 """
 import argparse
 import csv
@@ -60,7 +61,32 @@ def label(a):
         (f"-rt{a.realtime}" if a.realtime else "") + \
         (f"-announce{a.announce_period:g}" if a.announce_period is not None else "") + \
         (f"-{os.path.splitext(os.path.basename(a.profiles))[0]}" if a.profiles else "") + \
-        ("-berecord" if a.record == "best-effort" else "")
+        ("-berecord" if a.record == "best-effort" else "") + \
+        ("-nodamon" if a.damon == "off" else "")
+
+
+DAMON = "/sys/kernel/mm/damon/admin/kdamonds"
+
+
+def damon_states():
+    """The kernel's DAMON monitors (kdamond threads) and whether each runs: {path: "on"|"off"}.
+
+    On this VM one runs a physical-address reclaim scheme (sampling every 0.5 s),
+    whose thread takes the CPU in bursts of 50-70 ms every 0.55 s: the periodic
+    late frames of docs/scaling.md. A row records what was running."""
+    out = {}
+    if os.path.isdir(DAMON):
+        for k in sorted(os.listdir(DAMON)):
+            state = os.path.join(DAMON, k, "state")
+            if k.isdigit() and os.path.exists(state):
+                out[state] = open(state).read().strip()
+    return out
+
+
+def set_damon(states):
+    for path, value in states.items():
+        with open(path, "w") as f:
+            f.write(value)
 
 
 def hop(hops, name, stat):
@@ -99,9 +125,11 @@ def run(bin_dir, out, q, a, domain):
         cmd += ["--record", a.record]
     if a.discovery == "server":
         cmd += ["--discovery-server", f"127.0.0.1:{11800 + domain}"]
+    kdamond = ",".join(damon_states().values()) or "absent"  # during the run
     rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
     base = {"q": q, "mode": "grouped" if a.group else "separate", "group": a.group, "discovery": a.discovery,
-            "time_scale": a.time_scale, "tc": a.tc, "vision": a.vision, "label": label(a)}
+            "time_scale": a.time_scale, "tc": a.tc, "vision": a.vision, "label": label(a),
+            "kdamond": kdamond}
     if rc != 0:
         return {**base, "processes": processes(q, a.group), "failed": f"exit code {rc} (see {d}/run.log)"}
     s = json.load(open(os.path.join(d, "run", "summary.json")))
@@ -179,11 +207,25 @@ def main():
     ap.add_argument("--record", choices=["reliable", "best-effort"], default="reliable",
                     help="formation run --record (the recorder's control-stream readers)")
     ap.add_argument("--profiles", default=None, help="formation run --profiles FILE (Fast DDS XML QoS profiles)")
+    ap.add_argument("--damon", choices=["keep", "off"], default="keep",
+                    help="off: stop the kernel's DAMON monitors (kdamond) for the sweep and start them again after "
+                         "(root; /sys/kernel/mm/damon); keep: leave them as they are")
     ap.add_argument("--replot", action="store_true", help="only redraw OUT/scale.png and scale.csv from OUT/scale.json")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     path = os.path.join(a.out, "scale.json")
     rows = json.load(open(path)) if os.path.exists(path) else []
+    before = damon_states()
+    if a.damon == "off" and not a.replot:
+        set_damon({path: "off" for path, v in before.items() if v == "on"})
+    try:
+        rows = sweep(a, rows, path)
+    finally:
+        set_damon({path: v for path, v in before.items() if a.damon == "off" and v == "on"})
+    write_outputs(a, rows)
+
+
+def sweep(a, rows, path):
     for q in [] if a.replot else [int(x) for x in a.q.split(",")]:
         print(f"{label(a)}, q = {q}: {processes(q, a.group)} processes ...", flush=True)
         r = run(a.bin_dir, a.out, q, a, a.domain)
@@ -198,6 +240,10 @@ def main():
               f"p99 {h.get('p99_ms', float('nan')):.3f} ms, CPU {r['cpu_percent_total']:.0f} % of a core, "
               f"discovery {r['discovery_seconds']} s, curved range error {1000 * r['rho_error_curved_m']:.1f} mm",
               flush=True)
+    return rows
+
+
+def write_outputs(a, rows):
     ok = sorted((r for r in rows if "failed" not in r), key=lambda r: (r.get("label", "separate-multicast"), r["q"]))
     with open(os.path.join(a.out, "scale.csv"), "w", newline="") as f:
         w = csv.writer(f)
@@ -205,7 +251,7 @@ def main():
                     "frame_to_command_p99_ms", "pose_to_command_p50_ms", "pose_to_command_p99_ms", "cpu_percent_total",
                     "cpu_estimator", "cpu_vision", "cpu_executor", "cpu_recorder", "rss_vision_mib",
                     "rss_estimator_mib", "discovery_seconds", "rho_error_curved_m", "involuntary_switches_per_s",
-                    "e2e_capture_to_applied_p50_ms", "e2e_capture_to_applied_p99_ms"])
+                    "e2e_capture_to_applied_p50_ms", "e2e_capture_to_applied_p99_ms", "kdamond"])
         for r in ok:
             h, c, m = r["hops_ms"], r["cpu_percent_of_a_core"], r["peak_rss_mib"]
             w.writerow([r.get("label", "separate-multicast"), r["q"], r["processes"], r["estimator_cycles_on_time"], r["commands_on_time"],
@@ -215,7 +261,7 @@ def main():
                         m.get("vision", m.get("group")), m.get("estimator"), r["discovery_seconds"],
                         r["rho_error_curved_m"], r.get("involuntary_switches_per_s"),
                         h.get("e2e_capture_to_applied", {}).get("p50_ms"),
-                        h.get("e2e_capture_to_applied", {}).get("p99_ms")])
+                        h.get("e2e_capture_to_applied", {}).get("p99_ms"), r.get("kdamond", "")])
     try:
         import matplotlib
         matplotlib.use("Agg")

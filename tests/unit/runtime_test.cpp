@@ -138,6 +138,24 @@ TEST(StartHandshake, ANodeStartedAfterTheEpochJoinsWithoutAnnouncing) {
   EXPECT_TRUE(ready_nodes(dir).empty());
 }
 
+TEST(AutoAnnouncePeriod, StaysAtAQuarterSecondForSmallRuns) {
+  EXPECT_DOUBLE_EQ(auto_announce_period(1), 0.25);
+  EXPECT_DOUBLE_EQ(auto_announce_period(20), 0.25);  // q = 8 separate
+}
+
+TEST(AutoAnnouncePeriod, KeepsAHostsAnnouncementsNear1600ASecond) {
+  for (std::size_t n : {36u, 68u, 100u}) {
+    const double p = auto_announce_period(n);
+    EXPECT_NEAR(n * (n - 1) / p, 1600.0, 1e-9) << n << " participants";
+    EXPECT_TRUE(!check_announce_period(p).has_value()) << n << " participants";
+  }
+}
+
+TEST(AutoAnnouncePeriod, IsCappedAtTheLongestAllowed) {
+  EXPECT_DOUBLE_EQ(auto_announce_period(1000), 10.0);
+  EXPECT_FALSE(check_announce_period(auto_announce_period(1000)).has_value());
+}
+
 TEST(HeartbeatDue, OncePerHalfSecondAtTheNodesPhase) {
   // Arrange: Tc = 10 ms, so one heartbeat every 50 steps.
   const double tc = 0.01;

@@ -95,6 +95,15 @@ const Config& validated(const Config& c) {
 /// the services' and `formation run`'s option); nullopt when it is.
 std::optional<std::string> check_announce_period(double s);
 
+/// The discovery announcement period [s, wall] for a run of `participants`
+/// DDS participants in one domain: each hears the other N - 1 every period, so
+/// a host running all of them handles N (N - 1) / period announcements a
+/// second (twice over: Fast DDS receives each on UDP and on shared memory).
+/// Keeps that near 1600 a second: N (N - 1) / 1600, at least 0.25 s (up to 20
+/// participants), at most 10 s. Measured: at q = 16 separate (36 processes)
+/// 0.25 s took 300 of a process's 630 wake-ups a second.
+double auto_announce_period(std::size_t participants);
+
 /// Options every service takes.
 struct ServiceOptions {
   std::string scenario;
