@@ -60,7 +60,6 @@ std::string qos_profile_name(QosKind kind, bool writer) {
   const char* k = kind == QosKind::kStream  ? "stream"
                   : kind == QosKind::kState ? "state"
                   : kind == QosKind::kTap   ? "tap"
-                  : kind == QosKind::kPresence ? "presence"
                                             : "record";
   return std::string("formation_") + k + (writer ? "_writer" : "_reader");
 }
@@ -90,19 +89,15 @@ struct Heartbeat::Peers {
 };
 
 Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot, bool listen)
-    : participant_(participant),
-      node_(node_id(role, robot)),
+    : node_(node_id(role, robot)),
       role_(role),
       stamp_(node_),
       writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kState, 1)),
+      hello_writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHello, QosKind::kState, 1)),
       peers_(std::make_unique<Peers>()) {
-  if (listen) listen_as(QosKind::kState);
-}
-
-void Heartbeat::listen_as(QosKind kind) {
-  reader_.reset();  // one health reader per heartbeat
-  reader_ = std::make_unique<Reader<msg::Health>>(
-      participant_, topics::kHealth, kind,
+  if (!listen) return;
+  hello_reader_ = std::make_unique<Reader<msg::Health>>(
+      participant, topics::kHello, QosKind::kState,
       [peers = peers_.get(), self = node_](const msg::Health& h) {
         if (h.node() == self) return;
         std::lock_guard<std::mutex> lock(peers->mutex);
@@ -111,14 +106,10 @@ void Heartbeat::listen_as(QosKind kind) {
       1);
 }
 
-void Heartbeat::quiet() {
-  if (reader_ && reader_->qos().reliable) listen_as(QosKind::kPresence);
-}
-
 Heartbeat::~Heartbeat() = default;
 
 bool Heartbeat::reaches(const PeerSet& peers) const {
-  const PeerSet mine = writer_->matched_peers();
+  const PeerSet mine = hello_writer_->matched_peers();
   return std::includes(mine.begin(), mine.end(), peers.begin(), peers.end());
 }
 
@@ -126,6 +117,8 @@ std::size_t Heartbeat::peers_heard() const {
   std::lock_guard<std::mutex> lock(peers_->mutex);
   return peers_->heard.size();
 }
+
+int Heartbeat::health_readers() const { return writer_->matched(); }
 
 void Heartbeat::publish(double t, const HealthCounters& c) {
   msg::Health h;
@@ -138,6 +131,7 @@ void Heartbeat::publish(double t, const HealthCounters& c) {
   h.missed_deadlines(c.missed_deadlines);
   h.safety_events(c.safety_events);
   writer_->write(h);
+  if (!said_hello_) said_hello_ = hello_writer_->write(h);
 }
 
 namespace {
@@ -573,7 +567,6 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
       break;
     case QosKind::kTap:
-    case QosKind::kPresence:
       qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
       keep_last(qos, depth);
       break;

@@ -9,8 +9,8 @@
 #                                discovery, liveliness and payload encrypted
 #   DIR/robot<j>/permissions.smime  least privilege (below)
 # Permissions: follower j may write only its own pose and observations (and
-# health), read only its own commands, the leader's pose and its own (its
-# camera). The leader may write every command, the leader input, estimates and
+# its health and hello), read only its own commands, the leader's pose and its
+# own (its camera), and the others' hellos. The leader may write every command, the leader input, estimates and
 # setpoints, and read everything.
 # Usage: make_security.sh DIR FOLLOWERS [--ca-name NAME]   (NAME: another CA, for tests)
 set -euo pipefail
@@ -69,11 +69,11 @@ for ((j = 0; j <= q; j++)); do
   rm "robot$j/req.pem"
   if ((j == 0)); then
     publish=$(topics "formation/robot*/command" formation/leader_input formation/estimate formation/setpoint \
-      formation/robot0/pose formation/robot0/observations formation/health)
+      formation/robot0/pose formation/robot0/observations formation/health formation/hello)
     subscribe=$(topics "formation/*")
   else
-    publish=$(topics "formation/robot$j/pose" "formation/robot$j/observations" formation/health)
-    subscribe=$(topics "formation/robot$j/command" formation/robot0/pose "formation/robot$j/pose" formation/health)
+    publish=$(topics "formation/robot$j/pose" "formation/robot$j/observations" formation/health formation/hello)
+    subscribe=$(topics "formation/robot$j/command" formation/robot0/pose "formation/robot$j/pose" formation/hello)
   fi
   cat > "robot$j/permissions.xml" <<XML
 <?xml version="1.0" encoding="UTF-8"?>

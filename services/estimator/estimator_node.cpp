@@ -389,7 +389,6 @@ int EstimatorNode::run() {
     if (!heartbeat_.reaches(peers)) return std::string("heartbeat: not every peer's health reader");
     return std::nullopt;
   }, [&] { health(std::min(0.0, clock_.now())); });
-  heartbeat_.quiet();  // the warm-up is out (Heartbeat::quiet)
   const std::size_t first = runtime::join_step(clock_, sc_.tc);
   first_step_ = first;
   if (first > 0 && first < sc_.steps()) {

@@ -189,7 +189,6 @@ void ExecutorNode::start() {
         std::lock_guard<std::mutex> lock(mutex_);
         heartbeat_.publish(std::min(0.0, clock_.now()), counters_);
       });
-  heartbeat_.quiet();  // the warm-up is out (Heartbeat::quiet)
 }
 
 void ExecutorNode::begin(std::size_t first) {

@@ -153,6 +153,11 @@ struct RecorderNode::Impl {
           r->set_safety_events(m.safety_events());
           write(e);
         });
+    // Not recorded (a hello is a node's first heartbeat, which is): read so
+    // that the nodes' hellos open their transport to this participant and
+    // their warm-up does not wait for it (transport::Heartbeat).
+    hello_ = std::make_unique<transport::Reader<msg::Health>>(participant_, tp::kHello, QosKind::kState,
+                                                              [](const msg::Health&) {}, 1);
   }
 
   int run() {
@@ -179,7 +184,7 @@ struct RecorderNode::Impl {
     // Let the last samples in flight arrive, then stop the readers before closing.
     runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
     wall.sleep_until(0.3);
-    poses_.clear(); obs_.clear(); cmds_.clear(); leader_.reset(); est_.reset(); setpoints_.reset(); health_.reset();
+    poses_.clear(); obs_.clear(); cmds_.clear(); leader_.reset(); est_.reset(); setpoints_.reset(); health_.reset(); hello_.reset();
     std::lock_guard<std::mutex> lock(mutex_);
     file_.flush();
     std::cout << "recorder: " << entries_ << " entries\n";
@@ -209,6 +214,7 @@ struct RecorderNode::Impl {
   std::unique_ptr<transport::Reader<msg::FollowerEstimate>> est_;
   std::unique_ptr<transport::Reader<msg::FormationSetpoint>> setpoints_;
   std::unique_ptr<transport::Reader<msg::Health>> health_;
+  std::unique_ptr<transport::Reader<msg::Health>> hello_;
 };
 
 RecorderNode::RecorderNode(const RecorderConfig& config) : impl_(std::make_unique<Impl>(config)) {}

@@ -115,7 +115,6 @@ void VisionNode::start() {
         return std::nullopt;
       },
       [&] { heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{}); });
-  heartbeat_.quiet();  // the warm-up is out (Heartbeat::quiet)
 }
 
 bool VisionNode::await_poses(std::size_t k) {

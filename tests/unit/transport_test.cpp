@@ -81,7 +81,7 @@ TEST(Transport, AHeartbeatReachesAPeerOnceThePeersHeartbeatIsMatched) {
   Reader<msg::RobotPose> reader(b, topics::pose(1), QosKind::kStream, [](const msg::RobotPose&) {});
   ASSERT_TRUE(eventually([&] { return writer.matched() == 1; }));
   const PeerSet peers = peers_of(writer);
-  EXPECT_FALSE(beat_a.reaches(peers));  // b has no health reader yet
+  EXPECT_FALSE(beat_a.reaches(peers));  // b has no hello reader yet
   Heartbeat beat_b(b, Role::kVision, 1);
   EXPECT_TRUE(eventually([&] { return beat_a.reaches(peers); }));
 }
@@ -97,21 +97,28 @@ TEST(Transport, AHeartbeatHearsItsPeersButNotItself) {
   EXPECT_EQ(beat_a.peers_heard(), 1u);
 }
 
-TEST(Transport, AQuietHeartbeatStillHearsAndReachesItsPeers) {
+TEST(Transport, AHeartbeatSaysHelloOnceAndTheServicesDoNotReadHealth) {
   Participant a(config()), b(config());
   Heartbeat beat_a(a, Role::kExecutor, 3), beat_b(b, Role::kVision, 3);
-  beat_a.quiet();
-  beat_b.quiet();
-  // Best-effort and volatile now: a heartbeat sent before the peer's reader
-  // matched is not kept for it; the next one (every 0.5 s in a run) gets there.
-  ASSERT_TRUE(eventually([&] {
-    beat_b.publish(0.0, HealthCounters{});
-    return beat_a.peers_heard() == 1;
-  }));
   Writer<msg::RobotPose> writer(a, topics::pose(3), QosKind::kStream);
   Reader<msg::RobotPose> reader(b, topics::pose(3), QosKind::kStream, [](const msg::RobotPose&) {});
-  ASSERT_TRUE(eventually([&] { return writer.matched() == 1; }));
-  EXPECT_TRUE(eventually([&] { return beat_a.reaches(peers_of(writer)); }));
+  ASSERT_TRUE(eventually([&] { return writer.matched() == 1 && beat_a.reaches(peers_of(writer)); }));
+  for (int k = 0; k < 5; ++k) beat_b.publish(0.5 * k, HealthCounters{});
+  ASSERT_TRUE(eventually([&] { return beat_a.peers_heard() == 1; }));
+  // Both heartbeats' endpoints are matched by now; health reaches no service.
+  EXPECT_EQ(beat_a.health_readers(), 0);
+  EXPECT_EQ(beat_b.health_readers(), 0);
+  Reader<msg::Health> recorder(b, topics::kHealth, QosKind::kRecord, [](const msg::Health&) {});
+  EXPECT_TRUE(eventually([&] { return beat_a.health_readers() == 1; }));
+}
+
+TEST(Transport, AHeartbeatStartedLateHearsTheHellosSaidBeforeIt) {
+  Participant a(config()), b(config());
+  Heartbeat beat_a(a, Role::kExecutor, 4, false);
+  beat_a.publish(0.0, HealthCounters{});
+  beat_a.publish(0.5, HealthCounters{});
+  Heartbeat beat_b(b, Role::kVision, 4);  // a restart mid-run
+  EXPECT_TRUE(eventually([&] { return beat_b.peers_heard() == 1; }));
 }
 
 TEST(Transport, AKeyedStreamWriterKeepsItsDepthPerInstanceWithoutRefusing) {
@@ -142,7 +149,6 @@ TEST(Transport, EachKindGetsItsDocumentedQos) {
   Reader<msg::RobotPose> record_reader(participant, topics::pose(1), QosKind::kRecord, [](const msg::RobotPose&) {});
   Reader<msg::RobotPose> tap_reader(participant, topics::pose(1), QosKind::kTap, [](const msg::RobotPose&) {}, 64);
   Writer<msg::FormationSetpoint> state_writer(participant, topics::kSetpoint, QosKind::kState, 8);
-  Reader<msg::Health> presence_reader(participant, topics::kHealth, QosKind::kPresence, [](const msg::Health&) {}, 1);
   EXPECT_TRUE(stream_writer.qos().reliable);
   EXPECT_EQ(stream_writer.qos().depth, 256);
   EXPECT_FALSE(stream_reader.qos().reliable);
@@ -153,9 +159,6 @@ TEST(Transport, EachKindGetsItsDocumentedQos) {
   EXPECT_FALSE(tap_reader.qos().keep_all);
   EXPECT_EQ(tap_reader.qos().depth, 64);
   EXPECT_TRUE(state_writer.qos().transient_local);
-  EXPECT_FALSE(presence_reader.qos().reliable);
-  EXPECT_FALSE(presence_reader.qos().transient_local);
-  EXPECT_EQ(presence_reader.qos().depth, 1);
 }
 
 TEST(Transport, AnXmlProfileOfTheKindsNameReplacesItsQos) {

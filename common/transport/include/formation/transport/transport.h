@@ -48,17 +48,9 @@ enum class QosKind {
   /// their writes when their histories fill; this one only loses samples
   /// (each stream's seq shows which).
   kTap,
-  /// Who is alive, during the run (the services' own readers of
-  /// formation/health, Heartbeat::quiet): BEST_EFFORT VOLATILE KEEP_LAST(depth)
-  /// reader. A reliable one acknowledges every node's health writer: with a
-  /// reader in each of N participants and N writers sending periodic RTPS
-  /// heartbeats 10 times a second, that N^2 traffic took four fifths of a
-  /// grouped process's CPU at q = 256 (docs/scaling.md). A best-effort reader
-  /// sends nothing back; the next heartbeat replaces a lost one.
-  kPresence,
 };
 
-/// XML profile name that overrides a QoS kind: formation_{stream,state,record,tap,presence}_{writer,reader}.
+/// XML profile name that overrides a QoS kind: formation_{stream,state,record,tap}_{writer,reader}.
 std::string qos_profile_name(QosKind kind, bool writer);
 
 /// The QoS an entity ended up with (after any XML override).
@@ -228,49 +220,55 @@ struct HealthCounters {
   std::uint64_t safety_events = 0;     ///< watchdog stops, saturations, followers lost, filter resets
 };
 
-/// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1).
+/// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1),
+/// read by the recorder and user nodes, not by the other services.
 ///
-/// Every heartbeat also subscribes to the health topic, for two reasons: a node
-/// knows which peers are alive (peers_heard), and a heartbeat published before
-/// the run reaches every participant this node will write to. With Fast DDS's
+/// Its first publish() also says hello on formation/hello (the same message,
+/// RELIABLE TRANSIENT_LOCAL keep-last 1), which the listening heartbeats read
+/// (one per participant is enough: formation_group), for two reasons: a node
+/// knows which peers are alive (peers_heard), and the hello, published before
+/// the run, reaches every participant this node will write to. With Fast DDS's
 /// shared-memory transport the first message to a participant opens that
 /// participant's port, and the port's health check blocks the writing thread
 /// about 1/3 s (measured here: a robot's first pose took 0.34 s, so the
 /// cameras and the estimator lost the first 34 steps; eProsima/Fast-DDS#6535).
 /// A node therefore waits, during discovery, until reaches() holds for the
-/// peers of its data writers, and publishes one heartbeat before the epoch.
+/// peers of its data writers, and publishes one heartbeat before the epoch; so
+/// a participant that reads the services' data reads hello too (the recorder
+/// does), or their warm-up waits for it until the run's start limit.
+///
+/// Hello is written once per process, so nothing flows on it during the run.
+/// The services used to listen to formation/health itself: N nodes each
+/// publishing twice a second to a reader in each of N participants, N^2
+/// traffic (with reliable listeners their acknowledgements took four fifths of
+/// a grouped process's CPU at q = 256; docs/scaling.md). A process restarted
+/// mid-run gets every peer's hello (transient local), and its own reaches them.
 class Heartbeat {
  public:
-  /// listen: also subscribe to the others' heartbeats (peers_heard, and the
-  /// health reader that lets other nodes' heartbeats open their transport to
-  /// this participant: one per participant is enough, see formation_group).
+  /// listen: also read the others' hellos (peers_heard; and the reader that
+  /// lets other nodes' hellos open their transport to this participant).
   Heartbeat(Participant& participant, Role role, std::uint32_t robot, bool listen = true);
   ~Heartbeat();
-  /// Publishes the counters as of simulated time t.
+  /// Publishes the counters as of simulated time t; the first call also says hello.
   void publish(double t, const HealthCounters& counters);
-  /// True when every participant in peers has a health reader matched with
-  /// this heartbeat (so a heartbeat opens the transport to each of them).
+  /// True when every participant in peers has a hello reader matched with
+  /// this heartbeat's hello writer (so the hello opens the transport to each).
   bool reaches(const PeerSet& peers) const;
-  /// From now on listens best effort (QosKind::kPresence), if it listens: for
-  /// the run, once the warm-up heartbeats are out. The reliable reader the
-  /// warm-up needs (with best-effort readers every camera lost its first 34
-  /// steps to the 1/3 s block in some runs) acknowledges every node's
-  /// heartbeats, N^2 traffic that took most of the CPU at q = 256 grouped.
-  void quiet();
-  /// Distinct nodes (other than this one) whose heartbeat this node has received (0 without listen).
+  /// Distinct nodes (other than this one) whose hello this node has received (0 without listen).
   std::size_t peers_heard() const;
+  /// Readers matched with the health writer (the recorder's, user nodes'; not the services').
+  int health_readers() const;
 
  private:
-  void listen_as(QosKind kind);
-
-  Participant& participant_;
   std::uint32_t node_;
   Role role_;
   Stamper stamp_;
   std::unique_ptr<Writer<msg::Health>> writer_;
+  std::unique_ptr<Writer<msg::Health>> hello_writer_;
+  bool said_hello_ = false;
   struct Peers;
   std::unique_ptr<Peers> peers_;
-  std::unique_ptr<Reader<msg::Health>> reader_;
+  std::unique_ptr<Reader<msg::Health>> hello_reader_;
 };
 
 /// The union of the matched peers of several writers (for Heartbeat::reaches).
@@ -294,6 +292,7 @@ inline constexpr const char* kLeaderInput = "formation/leader_input";
 inline constexpr const char* kEstimate = "formation/estimate";
 inline constexpr const char* kSetpoint = "formation/setpoint";
 inline constexpr const char* kHealth = "formation/health";
+inline constexpr const char* kHello = "formation/hello";
 }  // namespace topics
 
 }  // namespace formation::transport
