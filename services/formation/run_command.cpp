@@ -850,7 +850,10 @@ Command add_run_command(CLI::App& app) {
     const std::int64_t give_up_ns = epoch + static_cast<std::int64_t>((end_sim / a->time_scale + 15.0) * 1e9);
     auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
     bool realtime_applied = false;
-    std::vector<std::string> died_after_end;
+    std::vector<std::string> died_after_end, hung_after_end;
+    const std::int64_t end_ns = epoch + static_cast<std::int64_t>(sc.duration / a->time_scale * 1e9);
+    std::int64_t last_exit_ns = 0;  // wall clock of the latest process exit seen
+    int last_alive = static_cast<int>(ps.size());
     for (;;) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
       const double sim_t = (wall_ns() - epoch) * 1e-9 * a->time_scale;
@@ -932,7 +935,23 @@ Command add_run_command(CLI::App& app) {
       const bool restarts_due = std::any_of(plan.begin(), plan.end(), [](const Kill& k) {
         return k.restart_after && !k.restarted;
       });
+      if (alive < last_alive) last_exit_ns = wall_ns();
+      last_alive = alive;
       if ((running == 0 && !restarts_due) || failed) break;
+      // Winding down, and nobody has exited for 5 s: those left are stuck in
+      // their teardown (Fast DDS 2.9 can deadlock there: its event thread's
+      // participant lease check waits for the discovery lock, held by a thread
+      // removing a leaving participant that waits for the event thread). Their
+      // part is done (the recorder flushes as it goes); they are stopped.
+      if (!restarts_due && sim_t >= sc.duration && last_exit_ns > end_ns && wall_ns() - last_exit_ns > 5'000'000'000LL) {
+        for (auto& p : ps)
+          if (!p.exited && !p.daemon) hung_after_end.push_back(p.name);
+        std::string names;
+        for (const auto& n : hung_after_end) names += (names.empty() ? "" : ", ") + n;
+        std::cerr << "formation run: warning: " << names
+                  << " still running 5 s after the others ended (stuck in teardown); stopping them\n";
+        break;
+      }
       if (wall_ns() > give_up_ns) {
         std::cerr << "formation run: processes still running past the run's end; stopping them\n";
         break;
@@ -940,8 +959,9 @@ Command add_run_command(CLI::App& app) {
     }
     stop_all(ps, 2.0);
     // From the epoch to the last process's end: longer than the scenario's
-    // duration when the processes could not keep up (CPU per run-second is over this).
-    const double run_wall = (wall_ns() - epoch) * 1e-9;
+    // duration when the processes could not keep up (CPU per run-second is over
+    // this); processes stopped stuck in their teardown end it at the last exit.
+    const double run_wall = ((hung_after_end.empty() ? wall_ns() : last_exit_ns) - epoch) * 1e-9;
     const auto udp_drops_after = udp_receive_buffer_errors();
     if (failed) throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
     const double sim_wall = sc.duration / a->time_scale;
@@ -994,6 +1014,7 @@ Command add_run_command(CLI::App& app) {
       if (p.rt_done) realtime.push_back(p.name);
     extra["realtime_processes"] = realtime;
     extra["died_after_end"] = died_after_end;
+    extra["hung_after_end"] = hung_after_end;
     nlohmann::json health = nlohmann::json::object();
     for (const auto& [name, h] : r.health)
       health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
