@@ -366,9 +366,9 @@ namespace {
 constexpr int kMaxInstances = 4096;  ///< keys of one topic: followers, or nodes on formation/health
 
 /// Keep-last depth per instance, and room for every instance at that depth.
-/// Fast DDS's default caps on top (5000 samples in all) made a keyed writer
-/// refuse every write once its instances had filled them: the estimate, one
-/// instance per follower at depth 256, from 20 followers on.
+/// Fast DDS's default caps on top (10 instances, 5000 samples in all) made a
+/// keyed writer refuse every write of an eleventh instance: the estimate, one
+/// instance per follower, was published for followers 1-10 only.
 template <class Q>
 void keep_last(Q& qos, int depth) {
   qos.history().kind = dds::KEEP_LAST_HISTORY_QOS;

@@ -123,8 +123,8 @@ TEST(Transport, AHeartbeatStartedLateHearsTheHellosSaidBeforeIt) {
 
 TEST(Transport, AKeyedStreamWriterKeepsItsDepthPerInstanceWithoutRefusing) {
   // The estimate: one instance per follower, keep-last 256 each. Fast DDS's
-  // default cap of 5000 samples in all made the writer refuse every write
-  // (after blocking 1 ms) once 20 or more followers had filled it.
+  // default caps (10 instances, 5000 samples) made the writer refuse every
+  // write of followers 11 and up (3000 of these 12000 got out).
   Participant participant(config());
   Writer<msg::FollowerEstimate> writer(participant, topics::kEstimate, QosKind::kStream, 256);
   Reader<msg::FollowerEstimate> reader(participant, topics::kEstimate, QosKind::kStream,
