@@ -85,8 +85,9 @@ def damon_states():
 
 def set_damon(states):
     for path, value in states.items():
-        with open(path, "w") as f:
-            f.write(value)
+        if open(path).read().strip() != value:  # the kernel refuses "on" for a running monitor (EBUSY)
+            with open(path, "w") as f:
+                f.write(value)
 
 
 def hop(hops, name, stat):
