@@ -216,13 +216,14 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     path = os.path.join(a.out, "scale.json")
     rows = json.load(open(path)) if os.path.exists(path) else []
-    before = damon_states()
-    if a.damon == "off" and not a.replot:
-        set_damon({path: "off" for path, v in before.items() if v == "on"})
+    # The monitors this sweep stops, and starts again however it ends.
+    stopped = {state: "on" for state, v in damon_states().items() if v == "on"} \
+        if a.damon == "off" and not a.replot else {}
+    set_damon({state: "off" for state in stopped})
     try:
         rows = sweep(a, rows, path)
     finally:
-        set_damon({path: v for path, v in before.items() if a.damon == "off" and v == "on"})
+        set_damon(stopped)
     write_outputs(a, rows)
 
 
