@@ -7,6 +7,7 @@
 // (from the scenario's trajectory) and the estimates.
 
 #include <condition_variable>
+#include <limits>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -108,7 +109,12 @@ class EstimatorNode {
   std::vector<std::size_t> last_pose_step_;  ///< per robot: step of its newest pose (guarded by mutex_)
   std::vector<core::Setpoint> desired_;  ///< guarded by mutex_ (setpoints arrive at run time)
   mutable std::mutex mutex_;
+  /// Signalled once the frames the control cycle waits for are all in, not
+  /// on each frame: at q followers that was q + 1 wake-ups of the cycle's
+  /// thread per period, each to find a frame still missing.
   std::condition_variable frame_arrived_;
+  double awaited_ = std::numeric_limits<double>::quiet_NaN();  ///< capture time the cycle waits for; NaN: none
+  std::size_t awaited_missing_ = 0;  ///< waited-for cameras without a frame of awaited_ yet (guarded by mutex_)
   runtime::StampedBoard<Frame> frames_;
   runtime::StampedBoard<core::Pose> poses_;
   transport::HealthCounters counters_;

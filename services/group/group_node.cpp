@@ -104,6 +104,7 @@ void GroupNode::step_all() {
   const int n = lead.substeps();
   const std::size_t first = runtime::join_step(clock, tc);  // a restart joins now
   for (auto& e : executors_) e->begin(first);
+  for (auto& c : cameras_) c->begin(first);
   for (std::size_t k = first; k <= steps && !runtime::stop_requested(); ++k) {
     const double t = k * tc;
     clock.sleep_until(t);

@@ -83,19 +83,56 @@ VisionNode::VisionNode(const VisionConfig& config, std::shared_ptr<transport::Pa
 }
 
 void VisionNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  ++counters_.received;
-  if (!core::is_plausible({p.x(), p.y(), p.theta()}) || p.robot() != topic_robot ||
-      p.header().source() != p.robot()) {
-    ++counters_.rejected;
-    return;
+  std::size_t k;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++counters_.received;
+    if (!core::is_plausible({p.x(), p.y(), p.theta()}) || p.robot() != topic_robot ||
+        p.header().source() != p.robot()) {
+      ++counters_.rejected;
+      return;
+    }
+    if (poses_.offer(p.robot(), core::Pose{p.x(), p.y(), p.theta()}, p.header().sim_time(), clock_.now()) !=
+        runtime::Offer::kAccepted) {
+      ++counters_.rejected;
+      return;
+    }
+    if (next_frame_ > sc_.steps() || !poses_in(next_frame_)) return;
+    k = next_frame_;
   }
-  if (poses_.offer(p.robot(), core::Pose{p.x(), p.y(), p.theta()}, p.header().sim_time(), clock_.now()) !=
-      runtime::Offer::kAccepted) {
-    ++counters_.rejected;
-    return;
+  take_frame(k, false);
+}
+
+bool VisionNode::poses_in(std::size_t k) const {
+  const double t = k * sc_.tc;
+  const auto last = static_cast<std::uint32_t>(sc_.follower_count());
+  for (std::uint32_t j = 0; j <= last; ++j) {
+    const auto* e = poses_.find(j);
+    if (needs_pose(j) && (!e || e->time < t - 0.25 * sc_.tc)) return false;
   }
-  pose_arrived_.notify_one();
+  return true;
+}
+
+void VisionNode::take_frame(std::size_t k, bool at_deadline) {
+  std::lock_guard<std::mutex> frame_lock(frame_mutex_);
+  std::vector<core::Pose> poses;
+  double capture = k * sc_.tc;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    // Another thread may have taken it since (or the listener, frame k + 1).
+    if (next_frame_ > k || (!at_deadline && !poses_in(k))) return;
+    next_frame_ = k + 1;
+    if (!snapshot(poses, capture)) return;
+  }
+  msg::Observations m;
+  m.capture_time(capture);
+  if (cfg_.source == "geometric")
+    observe_geometric(poses, m);
+  else
+    observe_image(poses, m);  // outside mutex_: the pose listener must not wait for a render
+  m.robot(static_cast<std::uint32_t>(cfg_.robot));
+  stamp_(m.header(), m.capture_time());
+  writer_.write(m);
 }
 
 void VisionNode::start() {
@@ -117,44 +154,28 @@ void VisionNode::start() {
       [&] { heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{}); });
 }
 
+void VisionNode::begin(std::size_t first) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  next_frame_ = first;
+}
+
 bool VisionNode::await_poses(std::size_t k) {
-  const double period = sc_.tc;
-  const double t = k * period;
-  const auto last = static_cast<std::uint32_t>(sc_.follower_count());
-  // Frame k is taken once every robot's pose at t is in (event-driven), or
-  // half a period late with the newest poses held (counted as missed).
-  std::unique_lock<std::mutex> lock(mutex_);
-  const bool complete = clock_.wait_until(pose_arrived_, lock, t + 0.5 * period, [&] {
-    for (std::uint32_t j = 0; j <= last; ++j) {
-      const auto* e = poses_.find(j);
-      if (needs_pose(j) && (!e || e->time < t - 0.25 * period)) return false;
-    }
-    return true;
-  });
+  auto taken = [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return next_frame_ > k;
+  };
+  // Nobody signals a frame taken: this thread sleeps to the deadline (Tc/2 at
+  // most), a wake-up off the frame's path instead of one on it.
+  if (!taken()) clock_.sleep_until((k + 0.5) * sc_.tc);
+  const bool complete = taken();
+  std::lock_guard<std::mutex> lock(mutex_);
   counters_.missed_deadlines += !complete;
   return complete;
 }
 
 void VisionNode::capture(std::size_t k) {
-  const double period = sc_.tc;
-  msg::Observations m;
-  std::vector<core::Pose> poses;
-  double capture = k * period;
-  bool ok;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    ok = snapshot(poses, capture);
-  }
-  if (runtime::heartbeat_due(k, period, 2 * static_cast<std::size_t>(cfg_.robot) + 1)) publish_health(k * period);
-  if (!ok) return;
-  m.capture_time(capture);
-  if (cfg_.source == "geometric")
-    observe_geometric(poses, m);
-  else
-    observe_image(poses, m);  // outside the lock: the pose listener must not wait for a render
-  m.robot(static_cast<std::uint32_t>(cfg_.robot));
-  stamp_(m.header(), m.capture_time());
-  writer_.write(m);
+  if (runtime::heartbeat_due(k, sc_.tc, 2 * static_cast<std::size_t>(cfg_.robot) + 1)) publish_health(k * sc_.tc);
+  take_frame(k, true);
 }
 
 transport::HealthCounters VisionNode::publish_health(double t) {
@@ -177,6 +198,7 @@ void VisionNode::finish() {
 int VisionNode::run() {
   start();
   const std::size_t first = runtime::join_step(clock_, sc_.tc);  // a restart joins now
+  begin(first);
   for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
     await_poses(k);
     capture(k);

@@ -8,7 +8,7 @@
 
 #include <opencv2/core.hpp>
 
-#include <condition_variable>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -43,28 +43,42 @@ class VisionNode {
   /// (one node per participant needs to: Heartbeat).
   explicit VisionNode(const VisionConfig& config, std::shared_ptr<transport::Participant> shared = nullptr,
                       bool listen = true);
-  /// Runs the scenario's frames (or until a stop request): start(), then
-  /// await_poses(k) and capture(k) for every step, then finish(); returns the exit code.
+  /// Runs the scenario's frames (or until a stop request): start(), begin(),
+  /// then await_poses(k) and capture(k) for every step, then finish(); returns the exit code.
   int run();
 
   // The steps of run(), for a process that drives many nodes from one thread
   // (formation_group). Not thread-safe against each other: one caller.
+  //
+  // Frame k is taken by the pose listener itself, as soon as the last pose it
+  // draws (those at t_k = k Tc) is in: no hand-off to the caller's thread,
+  // whose wake-up behind the period-start burst of every other process was
+  // part of each frame's latency. The caller only polices the deadline.
 
   /// Discovery and the run's start handshake (blocks until the run starts).
   void start();
-  /// Waits until the poses frame k draws (those at t_k = k Tc) are in, at most
-  /// until t_k + Tc/2 (simulated time); false: the deadline passed (counted late).
+  /// From now on the pose listener takes the frames from step first on.
+  void begin(std::size_t first);
+  /// Returns once frame k is taken, or at t_k + Tc/2 (simulated time), its
+  /// deadline: false when it was not taken by then (counted late).
   bool await_poses(std::size_t k);
-  /// Takes frame k from the newest poses held and publishes it (and, every
-  /// 0.5 s simulated, the node's heartbeat); no frame while a pose is missing.
+  /// Publishes the node's heartbeat every 0.5 s simulated; and frame k, from
+  /// the newest poses held, if the listener has not taken it (no frame while a
+  /// pose is missing).
   void capture(std::size_t k);
   /// The last heartbeat and the node's report on stdout.
   void finish();
   const runtime::SimClock& clock() const { return clock_; }
 
  private:
-  /// A sample from robot topic_robot's pose topic.
+  /// A sample from robot topic_robot's pose topic; takes the next frame if it
+  /// completes the poses that frame draws.
   void on_pose(const msg::RobotPose& p, std::uint32_t topic_robot);
+  /// Whether every pose frame k draws is in (stamped t_k - Tc/4 or later). Called with mutex_ held.
+  bool poses_in(std::size_t k) const;
+  /// Takes frame k if it is still to be taken (next_frame_ <= k) and, unless
+  /// at_deadline, only once poses_in(k): publishes it from the newest poses.
+  void take_frame(std::size_t k, bool at_deadline);
   /// Copies every robot's newest pose and this camera's pose time (the frame's
   /// capture time); false if a robot has none yet. Called with mutex_ held.
   bool snapshot(std::vector<core::Pose>& poses, double& capture) const;
@@ -79,8 +93,12 @@ class VisionNode {
   scenario::Scenario sc_;
   runtime::SimClock clock_;
   std::mt19937_64 rng_;
+  /// Held while a frame is taken (the pose listener's threads and the
+  /// caller's): one at a time, in step order. Taken before mutex_.
+  std::mutex frame_mutex_;
   std::mutex mutex_;
-  std::condition_variable pose_arrived_;
+  /// The next step whose frame is to be taken; none before begin().
+  std::size_t next_frame_ = std::numeric_limits<std::size_t>::max();
   runtime::StampedBoard<core::Pose> poses_;
   transport::HealthCounters counters_;
   std::unique_ptr<vision::SyntheticCamera> camera_;
