@@ -45,6 +45,7 @@ VisionNode::VisionNode(const VisionConfig& config, std::shared_ptr<transport::Pa
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       rng_(cfg_.seed * 7919 + static_cast<std::uint64_t>(cfg_.robot)),
+      listener_takes_(cfg_.source == "geometric"),
       poses_(runtime::stamp_horizon(sc_.tc)),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
       participant_(shared ? shared
@@ -99,8 +100,24 @@ void VisionNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) {
     }
     if (next_frame_ > sc_.steps() || !poses_in(next_frame_)) return;
     k = next_frame_;
+    if (!listener_takes_) {
+      poses_ready_.notify_one();
+      return;
+    }
   }
-  take_frame(k, false);
+  try {
+    take_frame(k, false);
+  } catch (...) {
+    // Not into Fast DDS's thread, where it would abort the process: the
+    // caller's thread rethrows it and the service exits with the error.
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!failure_) failure_ = std::current_exception();
+  }
+}
+
+void VisionNode::rethrow_failure() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (failure_) std::rethrow_exception(failure_);
 }
 
 bool VisionNode::poses_in(std::size_t k) const {
@@ -166,7 +183,16 @@ bool VisionNode::await_poses(std::size_t k) {
   };
   // Nobody signals a frame taken: this thread sleeps to the deadline (Tc/2 at
   // most), a wake-up off the frame's path instead of one on it.
-  if (!taken()) clock_.sleep_until((k + 0.5) * sc_.tc);
+  rethrow_failure();
+  const double deadline = (k + 0.5) * sc_.tc;
+  if (!listener_takes_) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    const bool complete = clock_.wait_until(poses_ready_, lock, deadline, [&] { return poses_in(k); });
+    counters_.missed_deadlines += !complete;
+    return complete;
+  }
+  if (!taken()) clock_.sleep_until(deadline);
+  rethrow_failure();
   const bool complete = taken();
   std::lock_guard<std::mutex> lock(mutex_);
   counters_.missed_deadlines += !complete;

@@ -8,6 +8,8 @@
 
 #include <opencv2/core.hpp>
 
+#include <condition_variable>
+#include <exception>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -50,20 +52,25 @@ class VisionNode {
   // The steps of run(), for a process that drives many nodes from one thread
   // (formation_group). Not thread-safe against each other: one caller.
   //
-  // Frame k is taken by the pose listener itself, as soon as the last pose it
-  // draws (those at t_k = k Tc) is in: no hand-off to the caller's thread,
-  // whose wake-up behind the period-start burst of every other process was
-  // part of each frame's latency. The caller only polices the deadline.
+  // A geometric camera's frame k is taken by the pose listener itself, as soon
+  // as the last pose it draws (those at t_k = k Tc) is in: no hand-off to the
+  // caller's thread, whose wake-up behind the period-start burst of every
+  // other process was part of each frame's latency; the caller only polices
+  // the deadline. A rendered or video frame (milliseconds of work; a device
+  // read that blocks) is never taken in Fast DDS's thread: the listener wakes
+  // the caller once the poses are in, and the caller takes it.
 
   /// Discovery and the run's start handshake (blocks until the run starts).
   void start();
-  /// From now on the pose listener takes the frames from step first on.
+  /// Frames are taken from step first on.
   void begin(std::size_t first);
-  /// Returns once frame k is taken, or at t_k + Tc/2 (simulated time), its
-  /// deadline: false when it was not taken by then (counted late).
+  /// Returns once frame k is taken (geometric) or its poses are in (render,
+  /// video), or at t_k + Tc/2 (simulated time), its deadline: false when that
+  /// came first (counted late). Throws what taking a frame in the pose
+  /// listener threw.
   bool await_poses(std::size_t k);
   /// Publishes the node's heartbeat every 0.5 s simulated; and frame k, from
-  /// the newest poses held, if the listener has not taken it (no frame while a
+  /// the newest poses held, unless the listener has taken it (no frame while a
   /// pose is missing).
   void capture(std::size_t k);
   /// The last heartbeat and the node's report on stdout.
@@ -79,6 +86,8 @@ class VisionNode {
   /// Takes frame k if it is still to be taken (next_frame_ <= k) and, unless
   /// at_deadline, only once poses_in(k): publishes it from the newest poses.
   void take_frame(std::size_t k, bool at_deadline);
+  /// Rethrows, in the caller's thread, the first exception a frame taken by the pose listener threw.
+  void rethrow_failure();
   /// Copies every robot's newest pose and this camera's pose time (the frame's
   /// capture time); false if a robot has none yet. Called with mutex_ held.
   bool snapshot(std::vector<core::Pose>& poses, double& capture) const;
@@ -97,8 +106,13 @@ class VisionNode {
   /// caller's): one at a time, in step order. Taken before mutex_.
   std::mutex frame_mutex_;
   std::mutex mutex_;
+  /// Whether the pose listener takes the frames (the geometric source).
+  bool listener_takes_;
+  /// Render and video sources: signalled once the poses of next_frame_ are in.
+  std::condition_variable poses_ready_;
   /// The next step whose frame is to be taken; none before begin().
   std::size_t next_frame_ = std::numeric_limits<std::size_t>::max();
+  std::exception_ptr failure_;  ///< thrown while the pose listener took a frame
   runtime::StampedBoard<core::Pose> poses_;
   transport::HealthCounters counters_;
   std::unique_ptr<vision::SyntheticCamera> camera_;

@@ -55,6 +55,12 @@ add_test(NAME integration.inject_eta_delay
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inject_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 34
           ${CMAKE_BINARY_DIR}/test-out/inject_eta_delay)
 set_tests_properties(integration.inject_eta_delay PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
+# A video source that runs out (six frames) fails the run with an error that
+# names it, from the camera's own thread (not an abort in Fast DDS's).
+add_test(NAME integration.video_source_ends
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/video_end_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 52
+          ${CMAKE_BINARY_DIR}/test-out/video_source_ends)
+set_tests_properties(integration.video_source_ends PROPERTIES LABELS integration TIMEOUT 120 RUN_SERIAL TRUE)
 # Faults (label fault): SIGKILL and restart of a follower's processes, of its
 # executor alone, and of the estimator.
 set(fault_domain_follower 35)
