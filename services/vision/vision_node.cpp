@@ -181,8 +181,6 @@ bool VisionNode::await_poses(std::size_t k) {
     std::lock_guard<std::mutex> lock(mutex_);
     return next_frame_ > k;
   };
-  // Nobody signals a frame taken: this thread sleeps to the deadline (Tc/2 at
-  // most), a wake-up off the frame's path instead of one on it.
   rethrow_failure();
   const double deadline = (k + 0.5) * sc_.tc;
   if (!listener_takes_) {
@@ -191,6 +189,8 @@ bool VisionNode::await_poses(std::size_t k) {
     counters_.missed_deadlines += !complete;
     return complete;
   }
+  // Nobody signals a frame taken: this thread sleeps to the deadline (Tc/2 at
+  // most), a wake-up off the frame's path instead of one on it.
   if (!taken()) clock_.sleep_until(deadline);
   rethrow_failure();
   const bool complete = taken();
