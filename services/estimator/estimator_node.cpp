@@ -99,9 +99,7 @@ void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t to
   counters_.rejected += in.rejected;
   Frame& fr = in.angles;
   // Whether this camera's frame of the awaited step is in yet (before the offer).
-  const double fresh = awaited_ - 0.25 * sc_.tc;
-  const auto* held = frames_.find(o.robot());
-  const bool was_in = held && held->time >= fresh;
+  const bool was_in = frame_in(o.robot(), awaited_);
   if (cfg_.delay_aware && std::isfinite(o.capture_time()) && std::abs(o.capture_time() - clock_.now()) <= runtime::stamp_horizon(sc_.tc)) {
     // Keep each step's halves until both are in, whatever their order of arrival.
     const auto step = static_cast<std::size_t>(std::max(0L, std::lround(o.capture_time() / sc_.tc)));
@@ -121,9 +119,14 @@ void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t to
     std::cout << "estimator: camera " << o.robot() << " frames again at t = " << now << " s (capture "
               << o.capture_time() << " s)\n";
   last_frame_[o.robot()] = now;
-  if (!was_in && o.capture_time() >= fresh && wait_for_camera_[o.robot()] && awaited_missing_ > 0 &&
+  if (!was_in && frame_in(o.robot(), awaited_) && wait_for_camera_[o.robot()] && awaited_missing_ > 0 &&
       --awaited_missing_ == 0)
     frame_arrived_.notify_one();
+}
+
+bool EstimatorNode::frame_in(std::uint32_t camera, double t) const {
+  const auto* e = frames_.find(camera);
+  return e && e->time >= t - 0.25 * sc_.tc;
 }
 
 void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) {
@@ -221,10 +224,7 @@ void EstimatorNode::cycle(std::size_t k) {
     std::unique_lock<std::mutex> lock(mutex_);
     awaited_ = t;
     awaited_missing_ = 0;
-    for (std::uint32_t j = 0; j <= q; ++j) {
-      const auto* e = frames_.find(j);
-      awaited_missing_ += wait_for_camera_[j] && (!e || e->time < t - 0.25 * tc);
-    }
+    for (std::uint32_t j = 0; j <= q; ++j) awaited_missing_ += wait_for_camera_[j] && !frame_in(j, t);
     const bool complete =
         clock_.wait_until(frame_arrived_, lock, t + cfg_.frame_wait * tc, [&] { return awaited_missing_ == 0; });
     awaited_ = std::numeric_limits<double>::quiet_NaN();

@@ -72,6 +72,9 @@ class EstimatorNode {
   /// Samples from robot topic_robot's topic; anything else in them is refused.
   void on_observations(const msg::Observations& o, std::uint32_t topic_robot);
   void on_pose(const msg::RobotPose& p, std::uint32_t topic_robot);
+  /// Whether camera's newest frame holds for capture time t (stamped t - Tc/4
+  /// or later); false for a NaN t. Called with mutex_ held.
+  bool frame_in(std::uint32_t camera, double t) const;
   void on_setpoint(const msg::FormationSetpoint& s);
   CycleInputs inputs(std::size_t robot, double t);  // takes the complete halves (delay-aware)
   void publish_command(std::size_t robot, const core::Velocity& u, double t);

@@ -55,8 +55,8 @@ add_test(NAME integration.inject_eta_delay
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inject_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 34
           ${CMAKE_BINARY_DIR}/test-out/inject_eta_delay)
 set_tests_properties(integration.inject_eta_delay PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
-# A video source that runs out (six frames) fails the run with an error that
-# names it, from the camera's own thread (not an abort in Fast DDS's).
+# A video source that runs out (six frames) fails the run with the camera's
+# error naming it (exit code 1, not an abort).
 add_test(NAME integration.video_source_ends
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/video_end_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 52
           ${CMAKE_BINARY_DIR}/test-out/video_source_ends)

@@ -1,8 +1,7 @@
 #!/bin/bash
 # A camera whose video source runs out fails cleanly: the vision service exits
-# with an error naming the source. Its frames are taken in the pose listener's
-# thread, which must hand the error to the service's own thread instead of
-# letting it escape into Fast DDS's (an abort). The camera is an extra one for
+# with an error naming the source (exit code 1, not an abort: a video frame is
+# taken in the camera's own thread, never in Fast DDS's). The camera is an extra one for
 # robot 1 in the paper's run (formation run --vision takes geometric or render
 # only), reading the six frames of `formation vision-demo` as a video.
 # Usage: video_end_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
