@@ -8,10 +8,15 @@
 #include <fstream>
 #include <optional>
 #include <csignal>
+#include <cstdlib>
+#include <cstring>
 #include <ctime>
 #include <iostream>
 #include <stdexcept>
 #include <thread>
+
+#include <sched.h>
+#include <unistd.h>
 
 namespace formation::runtime {
 namespace {
@@ -56,8 +61,11 @@ std::optional<std::int64_t> read_epoch(const std::string& dir) {
   return std::nullopt;
 }
 
-void await_discovery(const std::string& node, SimClock& clock, const std::string& start_dir,
-                     const Unmatched& unmatched, const std::function<void()>& once_ready) {
+namespace {
+
+/// await_discovery without the switch to SCHED_FIFO.
+void discover(const std::string& node, SimClock& clock, const std::string& start_dir, const Unmatched& unmatched,
+              const std::function<void()>& once_ready) {
   std::optional<std::string> missing = std::string("nothing checked yet");
   auto ready = [&] {
     missing = unmatched();
@@ -102,6 +110,41 @@ void await_discovery(const std::string& node, SimClock& clock, const std::string
               << missing.value_or("-") << ")\n";
   std::cout.flush();
   finish();
+}
+
+}  // namespace
+
+void await_discovery(const std::string& node, SimClock& clock, const std::string& start_dir,
+                     const Unmatched& unmatched, const std::function<void()>& once_ready, int realtime) {
+  discover(node, clock, start_dir, unmatched, once_ready);
+  if (realtime <= 0 || stop_requested()) return;
+  if (auto e = make_realtime(0, realtime))
+    throw std::runtime_error(node + ": --realtime " + std::to_string(realtime) + ": " + *e);
+  std::cout << node << ": SCHED_FIFO at priority " << realtime << " from here on\n";
+  std::cout.flush();
+}
+
+std::vector<int> threads_of(int pid) {
+  std::vector<int> tids;
+  std::error_code ec;
+  const std::string dir = pid > 0 ? "/proc/" + std::to_string(pid) + "/task" : "/proc/self/task";
+  for (const auto& t : std::filesystem::directory_iterator(dir, ec))
+    if (const int tid = std::atoi(t.path().filename().c_str()); tid > 0) tids.push_back(tid);
+  return tids;
+}
+
+std::optional<std::string> make_realtime(int pid, int priority) {
+  const std::vector<int> tids = threads_of(pid);
+  if (tids.empty()) return "no threads listed for process " + std::to_string(pid > 0 ? pid : ::getpid());
+  for (const int tid : tids) {
+    if (::sched_getscheduler(tid) == SCHED_FIFO) continue;
+    sched_param sp{};
+    sp.sched_priority = priority;
+    // A thread that ended since the listing is not a failure.
+    if (::sched_setscheduler(tid, SCHED_FIFO, &sp) != 0 && errno != ESRCH)
+      return "SCHED_FIFO refused for thread " + std::to_string(tid) + " (" + std::strerror(errno) + ")";
+  }
+  return std::nullopt;
 }
 
 std::vector<std::string> ready_nodes(const std::string& dir) {
@@ -175,6 +218,10 @@ void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--security", security,
                  "DDS Security (authentication, access control, encryption) with the material in DIR "
                  "(deploy/security/make_security.sh)");
+  app.add_option("--realtime", realtime,
+                 "Once discovery is done, every thread of the process runs SCHED_FIFO at this priority (needs root "
+                 "or CAP_SYS_NICE); 0: unchanged")
+      ->capture_default_str();
   app.add_option("--start-dir", start_dir,
                  "Start handshake with the launcher: announce DIR/<node>.ready after discovery, take the epoch "
                  "from DIR/epoch (replaces --epoch-ns)");
@@ -198,6 +245,9 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (socket_buffer != 0 && socket_buffer < 65536)
     return "--socket-buffer must be 0 (the OS default) or >= 65536 bytes (got " + std::to_string(socket_buffer) + ")";
   if (auto e = check_announce_period(announce_period)) return e;
+  if (realtime != 0 && (realtime < ::sched_get_priority_min(SCHED_FIFO) || realtime > ::sched_get_priority_max(SCHED_FIFO)))
+    return "--realtime must be 0 (off) or a SCHED_FIFO priority in [" + std::to_string(::sched_get_priority_min(SCHED_FIFO)) +
+           ", " + std::to_string(::sched_get_priority_max(SCHED_FIFO)) + "] (got " + std::to_string(realtime) + ")";
   for (const auto& spec : inject) {
     try {
       netem::parse_link_fault(spec);

@@ -396,7 +396,7 @@ int EstimatorNode::run() {
     for (const auto& w : command_writers_) peers.merge(w->matched_peers());
     if (!heartbeat_.reaches(peers)) return std::string("heartbeat: not every peer's health reader");
     return std::nullopt;
-  }, [&] { health(std::min(0.0, clock_.now())); });
+  }, [&] { health(std::min(0.0, clock_.now())); }, cfg_.service.realtime);
   const std::size_t first = runtime::join_step(clock_, sc_.tc);
   first_step_ = first;
   if (first > 0 && first < sc_.steps()) {

@@ -188,7 +188,8 @@ void ExecutorNode::start() {
       [&] {
         std::lock_guard<std::mutex> lock(mutex_);
         heartbeat_.publish(std::min(0.0, clock_.now()), counters_);
-      });
+      },
+      cfg_.service.realtime);
 }
 
 void ExecutorNode::begin(std::size_t first) {

@@ -62,28 +62,13 @@ struct Process {
   std::size_t robot = 0;  ///< the robot (host) it runs on: 0 the leader
   /// The nodes it hosts, by handshake name, when not just itself (formation_group).
   std::vector<std::string> nodes;
-  /// > 0: runs SCHED_FIFO at this priority once the run has started (--realtime: the control path).
+  /// > 0: runs SCHED_FIFO at this priority once its discovery is done
+  /// (--realtime: the control path; the process switches itself).
   int rt_priority = 0;
   std::int64_t spawned_ns = 0;  ///< wall clock of its last start
-  bool rt_warned = false;       ///< SCHED_FIFO was refused (said once)
-  bool rt_done = false;         ///< its threads were put in SCHED_FIFO
+  bool rt_warned = false;       ///< it was not SCHED_FIFO in the run (said once)
+  bool rt_done = false;         ///< seen SCHED_FIFO in the run
 };
-
-/// Puts every thread of process pid that is not yet SCHED_FIFO there at
-/// priority (threads come and go: called again, it catches the new ones);
-/// false when the kernel refused one.
-bool make_realtime(pid_t pid, int priority) {
-  std::error_code ec;
-  bool ok = true;
-  for (const auto& t : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
-    const pid_t tid = std::atoi(t.path().filename().c_str());
-    if (tid <= 0 || ::sched_getscheduler(tid) == SCHED_FIFO) continue;
-    sched_param sp{};
-    sp.sched_priority = priority;
-    if (::sched_setscheduler(tid, SCHED_FIFO, &sp) != 0 && errno != ESRCH) ok = false;
-  }
-  return ok;
-}
 
 /// Why SCHED_FIFO at priority is refused here (tried on a probe thread), or nothing.
 std::optional<std::string> realtime_refused(int priority) {
@@ -630,8 +615,9 @@ Command add_run_command(CLI::App& app) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--realtime", a->realtime,
                   "Run the control path (cameras, executors, groups, the estimator/controller) SCHED_FIFO at "
-                  "priority P, the recorder and extra processes at normal priority: the loop's period-start "
-                  "burst is served before the recording (needs root or CAP_SYS_NICE; 0: off)")
+                  "priority P, each process from the end of its own discovery (it is given --realtime P), the "
+                  "recorder and extra processes at normal priority: the loop's period-start burst is served "
+                  "before the recording (needs root or CAP_SYS_NICE; 0: off)")
       ->capture_default_str();
   cmd->add_option("--record", a->record,
                   "The recorder's readers of the control streams: reliable (every sample; a recorder that falls "
@@ -781,6 +767,8 @@ Command add_run_command(CLI::App& app) {
       ps.back().handshake = false;  // a tool of the user's: not waited for
       ps.back().rt_priority = 0;
     }
+    for (auto& p : ps)
+      if (p.rt_priority > 0) p.argv.insert(p.argv.end(), {"--realtime", std::to_string(p.rt_priority)});
     std::vector<std::string> recorder_args = {"--out", a->out + "/record.pb"};
     if (a->record == "best-effort") recorder_args.push_back("--best-effort");
     for (const auto& p : ps) {
@@ -849,7 +837,6 @@ Command add_run_command(CLI::App& app) {
 
     const std::int64_t give_up_ns = epoch + static_cast<std::int64_t>((end_sim / a->time_scale + 15.0) * 1e9);
     auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
-    bool realtime_applied = false;
     std::vector<std::string> died_after_end, hung_after_end;
     const std::int64_t end_ns = epoch + static_cast<std::int64_t>(sc.duration / a->time_scale * 1e9);
     std::int64_t last_exit_ns = 0;  // wall clock of the latest process exit seen
@@ -904,21 +891,22 @@ Command add_run_command(CLI::App& app) {
         for (auto& p : ps)
           if (!p.cpu_at_epoch && !p.exited) p.cpu_at_epoch = cpu_seconds(p.pid).value_or(0.0);
       const bool tick = std::chrono::steady_clock::now() - last_progress > std::chrono::seconds(2);
-      // --realtime: the control path goes SCHED_FIFO once the run has started,
-      // not before (discovery under SCHED_FIFO starves every other process:
-      // at q = 16 nothing matched in 18 s); a restarted process after 3 s to
-      // rejoin; every 2 s again for the threads Fast DDS made since.
-      if (sim_t >= 0.0 && (tick || !realtime_applied))
-        for (auto& p : ps)
-          if (p.rt_priority > 0 && !p.exited && (p.starts == 1 || wall_ns() - p.spawned_ns > 3'000'000'000LL)) {
-            if (make_realtime(p.pid, p.rt_priority)) {
-              p.rt_done = true;
-            } else if (!p.rt_warned) {
-              std::cerr << "formation run: warning: " << p.name << ": SCHED_FIFO refused for a thread\n";
-              p.rt_warned = true;
-            }
+      // --realtime: each control process switches itself to SCHED_FIFO at the
+      // end of its own discovery (runtime::await_discovery); here it is only
+      // seen to (not through a launch prefix: its pid is not the service's).
+      if (sim_t >= 0.0 && tick && a->launch_prefix.empty())
+        for (auto& p : ps) {
+          if (p.rt_priority <= 0 || p.exited) continue;
+          const std::vector<int> tids = runtime::threads_of(p.pid);
+          p.rt_done = !tids.empty() && std::all_of(tids.begin(), tids.end(), [](int t) {
+            const int policy = ::sched_getscheduler(t);
+            return policy == SCHED_FIFO || (policy < 0 && errno == ESRCH);  // or ended since
+          });
+          if (!p.rt_done && !p.rt_warned && wall_ns() - p.spawned_ns > 5'000'000'000LL) {
+            std::cerr << "formation run: warning: " << p.name << " is not SCHED_FIFO (see its log)\n";
+            p.rt_warned = true;
           }
-      realtime_applied = realtime_applied || sim_t >= 0.0;
+        }
       if (tick) {
         last_progress = std::chrono::steady_clock::now();
         // Memory over the run (soak tests: it must stay flat), from a settled start.

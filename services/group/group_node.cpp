@@ -41,6 +41,7 @@ GroupNode::GroupNode(const GroupConfig& config)
   for (int j = cfg_.first; j <= cfg_.last; ++j) {
     VisionConfig v;
     v.service = cfg_.service;
+    v.service.realtime = 0;  // the group's, once all its nodes are matched (run)
     v.robot = j;
     v.source = cfg_.source;
     v.seed = cfg_.seed;
@@ -48,6 +49,7 @@ GroupNode::GroupNode(const GroupConfig& config)
     cameras_.push_back(std::make_unique<VisionNode>(v, participant_, j == cfg_.first));
     ExecutorConfig e;
     e.service = cfg_.service;
+    e.service.realtime = 0;
     e.robot = j;
     e.actuation = cfg_.actuation;
     e.substeps = cfg_.substeps;
@@ -80,6 +82,9 @@ int GroupNode::run() {
   }
   if (failed.load() != 0) return 1;
   try {
+    if (cfg_.service.realtime > 0 && !runtime::stop_requested())
+      if (auto e = runtime::make_realtime(0, cfg_.service.realtime))
+        throw std::runtime_error("--realtime " + std::to_string(cfg_.service.realtime) + ": " + *e);
     step_all();
   } catch (const std::exception& e) {
     std::cerr << "group" << cfg_.first << "-" << cfg_.last << ": error: " << e.what() << "\n";

@@ -168,7 +168,7 @@ void VisionNode::start() {
         if (!heartbeat_.reaches(writer_.matched_peers())) return "heartbeat: not every peer's health reader";
         return std::nullopt;
       },
-      [&] { heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{}); });
+      [&] { heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{}); }, cfg_.service.realtime);
 }
 
 void VisionNode::begin(std::size_t first) {

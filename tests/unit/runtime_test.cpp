@@ -1,8 +1,13 @@
 // The services' runtime: the newest-sample board's stamp rules and the clock's
 // deadline waits.
 #include <gtest/gtest.h>
+#include <pthread.h>
+#include <sched.h>
 
 #include <cmath>
+#include <condition_variable>
+#include <cstdlib>
+#include <mutex>
 #include <filesystem>
 #include <limits>
 #include <vector>
@@ -136,6 +141,68 @@ TEST(StartHandshake, ANodeStartedAfterTheEpochJoinsWithoutAnnouncing) {
   EXPECT_EQ(clock.epoch_ns(), epoch);
   EXPECT_NEAR(clock.now(), 2.0, 0.5);
   EXPECT_TRUE(ready_nodes(dir).empty());
+}
+
+bool fifo_refused() {
+  int rc = 0;
+  std::thread probe([&] {
+    sched_param sp{};
+    sp.sched_priority = 5;
+    rc = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &sp);
+  });
+  probe.join();
+  return rc != 0;
+}
+
+/// In a child process (death-test style, so that this one stays SCHED_OTHER):
+/// exits 0 when every thread, one made before the switch and one after, runs
+/// SCHED_FIFO at 5 once await_discovery(..., realtime 5) returns.
+void discover_with_realtime_then_check(const std::string& dir) {
+  std::mutex m;
+  std::condition_variable cv;
+  bool done = false;
+  std::thread before([&] {
+    std::unique_lock<std::mutex> lock(m);
+    cv.wait(lock, [&] { return done; });
+  });
+  SimClock clock(0, 1.0);
+  await_discovery("executor2", clock, dir, [] { return std::optional<std::string>(); }, {}, 5);
+  int code = 0;
+  for (const int tid : threads_of(0)) {
+    sched_param sp{};
+    if (::sched_getscheduler(tid) != SCHED_FIFO || ::sched_getparam(tid, &sp) != 0 || sp.sched_priority != 5) code = 1;
+  }
+  int after_policy = -1;
+  std::thread after([&] { after_policy = ::sched_getscheduler(0); });
+  after.join();
+  if (after_policy != SCHED_FIFO) code |= 2;
+  {
+    std::lock_guard<std::mutex> lock(m);
+    done = true;
+  }
+  cv.notify_one();
+  before.join();
+  std::exit(code);
+}
+
+TEST(StartHandshake, WithRealtimeEveryThreadRunsFifoOnceDiscoveryIsDone) {
+  if (fifo_refused()) GTEST_SKIP() << "SCHED_FIFO needs root or CAP_SYS_NICE here";
+  const std::string dir = start_dir("realtime");
+  publish_epoch(dir, SimClock::wall_ns() - 1000000000LL);  // a run that has begun: the node joins at once
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  EXPECT_EXIT(discover_with_realtime_then_check(dir), ::testing::ExitedWithCode(0), "");
+}
+
+TEST(ServiceOptions, RealtimeOutsideSchedFifoRangeIsRefusedByName) {
+  ServiceOptions o;
+  o.scenario = "x.pbtxt";
+  o.realtime = 100;
+  const auto e = o.validate();
+  ASSERT_TRUE(e.has_value());
+  EXPECT_NE(e->find("--realtime must be 0 (off) or a SCHED_FIFO priority in [1, 99] (got 100)"), std::string::npos)
+      << *e;
+  o.realtime = 0;
+  EXPECT_FALSE(o.validate().has_value());
 }
 
 TEST(AutoAnnouncePeriod, StaysAtAQuarterSecondForSmallRuns) {

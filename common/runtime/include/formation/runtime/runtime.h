@@ -133,6 +133,9 @@ struct ServiceOptions {
   /// DDS Security material (deploy/security/make_security.sh): the process
   /// authenticates as the robot it runs on (DIR/robot<j>); empty: no security.
   std::string security;
+  /// > 0: every thread of the process runs SCHED_FIFO at this priority once
+  /// discovery is done (await_discovery); 0: the scheduling is left as it is.
+  int realtime = 0;
 
   void add_to(CLI::App& app);
   std::optional<std::string> validate() const;
@@ -152,8 +155,24 @@ using Unmatched = std::function<std::optional<std::string>()>;
 /// With a start_dir (ServiceOptions::start_dir) the run's start is not known
 /// yet: the process announces DIR/<node>.ready once matched and once_ready is
 /// done, and sets clock's epoch from DIR/epoch when the launcher writes it.
+///
+/// realtime > 0 (ServiceOptions::realtime): then every thread of the process
+/// goes SCHED_FIFO at that priority (make_realtime), each process its own at
+/// the end of its own discovery, not before (discovery under SCHED_FIFO
+/// starves the processes still discovering) and not after the start (a
+/// launcher switching 68 processes one by one is itself starved by the first
+/// ones and leaves the last on normal priority for the first steps). Throws
+/// std::runtime_error, naming the node, when the kernel refuses.
 void await_discovery(const std::string& node, SimClock& clock, const std::string& start_dir,
-                     const Unmatched& unmatched, const std::function<void()>& once_ready = {});
+                     const Unmatched& unmatched, const std::function<void()>& once_ready = {}, int realtime = 0);
+
+/// The thread ids of process pid (0: this one), from /proc; empty when it is gone.
+std::vector<int> threads_of(int pid);
+
+/// Puts every thread of process pid (0: this one) that is not SCHED_FIFO yet
+/// there at priority; threads a SCHED_FIFO thread makes later inherit it. An
+/// error naming the thread and the kernel's reason when one is refused.
+std::optional<std::string> make_realtime(int pid, int priority);
 
 /// The launcher's side of the start handshake: the processes (by node name)
 /// in dir that have announced they are ready.
