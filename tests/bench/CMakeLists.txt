@@ -10,6 +10,9 @@ add_test(NAME bench.vision_320x240 COMMAND formation vision-eval --frames 2000 -
 add_test(NAME bench.vision_640x480 COMMAND formation vision-eval --frames 1000 --width 640 --height 480
   --out ${CMAKE_BINARY_DIR}/bench/vision_640x480)
 set_tests_properties(bench.vision_320x240 bench.vision_640x480 PROPERTIES LABELS bench)
+# The machine's own stalls next to a run (scale_sweep.py --probe): per-CPU SCHED_FIFO samples.
+add_executable(formation_machine_probe machine_probe.cpp)
+target_link_libraries(formation_machine_probe PRIVATE CLI11::CLI11 Threads::Threads)
 # Scaling sweep of the distributed system (q = 1 .. 32 followers as separate processes).
 add_test(NAME bench.scale COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scale_sweep.py ${CMAKE_BINARY_DIR}/bin
   ${CMAKE_BINARY_DIR}/bench/scale)

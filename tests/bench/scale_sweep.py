@@ -16,7 +16,7 @@ pass/fail (label bench).
 
 Usage: scale_sweep.py BIN_DIR OUT_DIR [--q 1,2,4,8,16,32] [--group G] [--discovery multicast|server]
                       [--time-scale X] [--tc S] [--vision geometric|render] [--socket-buffer BYTES] [--realtime P] [--duration 10] [--domain 70]
-                      [--damon keep|off]
+                      [--damon keep|off] [--probe]
 """
 import argparse
 import csv
@@ -99,6 +99,37 @@ def processes(q, group):
     return 4 + (-(-q // group) if group else 2 * q)
 
 
+def probe_figures(path, epoch_ns, wall_s, duration_s, threshold_us=1000.0):
+    """The machine probe's samples (formation_machine_probe CSV) within the run,
+    [epoch, epoch + wall]: stalls (a wake-up or the fixed work late by
+    threshold_us or more) counted per quarter of the run, like the summary's
+    missed_deadlines_by_quarter, and the work's p50/p99 (calibrated to 50 us:
+    above it, the CPU ran slower or was taken away)."""
+    end = epoch_ns + wall_s * 1e9
+    base = {}  # per CPU: the fastest work, the undisturbed time
+    rows = []
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            t, cpu = int(r["wall_ns"]), r["cpu"]
+            wake, work = float(r["wake_us"]), float(r["work_us"])
+            base[cpu] = min(base.get(cpu, work), work)
+            if epoch_ns <= t <= end:
+                rows.append((t, cpu, wake, work))
+    if not rows:
+        return {"probe_samples": 0}
+    quarters, stalled_ms, worst = [0, 0, 0, 0], 0.0, 0.0
+    for t, cpu, wake, work in rows:
+        late = max(wake, work - base[cpu])
+        worst = max(worst, late)
+        if late >= threshold_us:
+            quarters[min(3, int(4 * (t - epoch_ns) / 1e9 / (duration_s or wall_s)))] += 1
+            stalled_ms += late / 1e3
+    works = sorted(r[3] for r in rows)
+    return {"probe_samples": len(rows), "probe_stalls_by_quarter": quarters, "probe_stalled_ms": stalled_ms,
+            "probe_worst_ms": worst / 1e3, "probe_work_p50_us": works[len(works) // 2],
+            "probe_work_p99_us": works[int(0.99 * (len(works) - 1))]}
+
+
 def run(bin_dir, out, q, a, domain):
     d = os.path.join(out, label(a), f"q{q}")
     os.makedirs(d, exist_ok=True)
@@ -127,7 +158,17 @@ def run(bin_dir, out, q, a, domain):
     if a.discovery == "server":
         cmd += ["--discovery-server", f"127.0.0.1:{11800 + domain}"]
     kdamond = ",".join(damon_states().values()) or "absent"  # during the run
-    rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
+    probe = None
+    if a.probe:
+        probe = subprocess.Popen([os.path.join(bin_dir, "formation_machine_probe"), "--duration", "100000",
+                                  "--out", os.path.join(d, "probe.csv")],
+                                 stdout=open(os.path.join(d, "probe.log"), "w"), stderr=subprocess.STDOUT)
+    try:
+        rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
+    finally:
+        if probe:
+            probe.terminate()
+            probe.wait()
     base = {"q": q, "mode": "grouped" if a.group else "separate", "group": a.group, "discovery": a.discovery,
             "time_scale": a.time_scale, "tc": a.tc, "vision": a.vision, "label": label(a),
             "kdamond": kdamond}
@@ -183,7 +224,15 @@ def run(bin_dir, out, q, a, domain):
         "udp_receive_buffer_errors": s.get("udp_receive_buffer_errors"),
         "hops_ms": s["hops"],
         "latency_to_recorder_ms": s["latency_to_recorder"],
+        "estimator_missed_by_quarter": s.get("missed_deadlines_by_quarter", {}).get("estimator"),
     }
+    if probe:
+        if probe.returncode != 0:
+            row["probe_failed"] = f"exit code {probe.returncode} (see {d}/probe.log)"
+        else:
+            with open(os.path.join(d, "run", "start", "epoch")) as f:
+                epoch = int(f.read().split()[0])
+            row.update(probe_figures(os.path.join(d, "probe.csv"), epoch, wall, duration / a.time_scale))
     return row
 
 
@@ -211,6 +260,9 @@ def main():
     ap.add_argument("--damon", choices=["keep", "off"], default="keep",
                     help="off: stop the kernel's DAMON monitors (kdamond) for the sweep and start them again after "
                          "(root; /sys/kernel/mm/damon); keep: leave them as they are")
+    ap.add_argument("--probe", action="store_true",
+                    help="run formation_machine_probe next to each run: the machine's own stalls, by quarter of "
+                         "the run, next to the estimator's missed cycles (probe.csv in the row's directory)")
     ap.add_argument("--replot", action="store_true", help="only redraw OUT/scale.png and scale.csv from OUT/scale.json")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
@@ -242,6 +294,11 @@ def sweep(a, rows, path):
               f"p99 {h.get('p99_ms', float('nan')):.3f} ms, CPU {r['cpu_percent_total']:.0f} % of a core, "
               f"discovery {r['discovery_seconds']} s, curved range error {1000 * r['rho_error_curved_m']:.1f} mm",
               flush=True)
+        if "probe_stalls_by_quarter" in r:
+            print(f"  missed cycles by quarter {r['estimator_missed_by_quarter']}; machine stalls >= 1 ms by quarter "
+                  f"{r['probe_stalls_by_quarter']} ({r['probe_stalled_ms']:.1f} ms, worst {r['probe_worst_ms']:.1f} ms), "
+                  f"probe work p50 {r['probe_work_p50_us']:.0f} p99 {r['probe_work_p99_us']:.0f} us (50 calibrated)",
+                  flush=True)
     return rows
 
 
@@ -253,7 +310,8 @@ def write_outputs(a, rows):
                     "frame_to_command_p99_ms", "pose_to_command_p50_ms", "pose_to_command_p99_ms", "cpu_percent_total",
                     "cpu_estimator", "cpu_vision", "cpu_executor", "cpu_recorder", "rss_vision_mib",
                     "rss_estimator_mib", "discovery_seconds", "rho_error_curved_m", "involuntary_switches_per_s",
-                    "e2e_capture_to_applied_p50_ms", "e2e_capture_to_applied_p99_ms", "kdamond"])
+                    "e2e_capture_to_applied_p50_ms", "e2e_capture_to_applied_p99_ms", "kdamond",
+                    "probe_stalls", "probe_stalled_ms", "probe_work_p50_us"])
         for r in ok:
             h, c, m = r["hops_ms"], r["cpu_percent_of_a_core"], r["peak_rss_mib"]
             w.writerow([r.get("label", "separate-multicast"), r["q"], r["processes"], r["estimator_cycles_on_time"], r["commands_on_time"],
@@ -263,7 +321,9 @@ def write_outputs(a, rows):
                         m.get("vision", m.get("group")), m.get("estimator"), r["discovery_seconds"],
                         r["rho_error_curved_m"], r.get("involuntary_switches_per_s"),
                         h.get("e2e_capture_to_applied", {}).get("p50_ms"),
-                        h.get("e2e_capture_to_applied", {}).get("p99_ms"), r.get("kdamond", "")])
+                        h.get("e2e_capture_to_applied", {}).get("p99_ms"), r.get("kdamond", ""),
+                        sum(r["probe_stalls_by_quarter"]) if "probe_stalls_by_quarter" in r else "",
+                        r.get("probe_stalled_ms", ""), r.get("probe_work_p50_us", "")])
     try:
         import matplotlib
         matplotlib.use("Agg")

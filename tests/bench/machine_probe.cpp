@@ -1,0 +1,198 @@
+// formation_machine_probe: what the machine itself does to a real-time loop,
+// next to a run (scale_sweep.py --probe).
+//
+// One thread per CPU, pinned to it, SCHED_FIFO at --priority (above the
+// control path's --realtime, so nothing of the run's delays it): every
+// --period-us it sleeps to an absolute time and then does a fixed piece of
+// work calibrated to --work-us. Its wake-up latency is how late the CPU came
+// back to it; its work's wall time against the calibrated one is how much
+// of that time the CPU was taken away while running (on a VM: the vCPU
+// stopped by the host; the thread's own CPU clock runs on through it). A
+// sample either way late by --threshold-us or more is a stall.
+//
+// Writes every sample to --out (CSV: wall_ns,cpu,wake_us,work_us,thread_cpu_us;
+// wall_ns is CLOCK_REALTIME, the runs' epoch clock) as it goes, so a probe
+// stopped with SIGINT/SIGTERM keeps what it measured, and prints a summary.
+#include <pthread.h>
+#include <sched.h>
+#include <time.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <csignal>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <iostream>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+void on_signal(int) { g_stop.store(true); }
+
+std::int64_t now_ns(clockid_t c) {
+  timespec t{};
+  clock_gettime(c, &t);
+  return static_cast<std::int64_t>(t.tv_sec) * 1000000000LL + t.tv_nsec;
+}
+
+/// A fixed amount of integer work (xorshift); the result is returned so the
+/// compiler keeps it.
+std::uint64_t work(long iterations) {
+  std::uint64_t x = 88172645463325252ULL;
+  for (long i = 0; i < iterations; ++i) {
+    x ^= x << 13;
+    x ^= x >> 7;
+    x ^= x << 17;
+  }
+  return x;
+}
+
+/// Iterations of work() that take work_us on this CPU: the fastest of a few
+/// tries (the least disturbed), scaled.
+long calibrate(double work_us) {
+  const long trial = 20000;
+  double best = 1e18;
+  volatile std::uint64_t sink = 0;
+  for (int i = 0; i < 20; ++i) {
+    const std::int64_t a = now_ns(CLOCK_MONOTONIC);
+    sink = sink + work(trial);
+    best = std::min(best, (now_ns(CLOCK_MONOTONIC) - a) / 1e3);
+  }
+  return std::max(1L, static_cast<long>(trial * work_us / best));
+}
+
+struct Config {
+  double duration = 60.0;    ///< [s]; the probe also ends on SIGINT/SIGTERM
+  int period_us = 5000;      ///< one sample per CPU every period
+  double work_us = 50.0;     ///< the work per sample, calibrated at the start
+  double threshold_us = 1000.0;
+  int priority = 99;         ///< SCHED_FIFO; 0: normal scheduling
+  std::string out;
+
+  std::optional<std::string> validate() const {
+    if (!(duration > 0.0)) return "--duration must be > 0 s";
+    if (period_us < 100) return "--period-us must be >= 100 (got " + std::to_string(period_us) + ")";
+    if (!(work_us > 0.0) || work_us >= period_us)
+      return "--work-us must be in (0, --period-us) (got " + std::to_string(work_us) + ")";
+    if (priority < 0 || priority > 99) return "--priority must be in [0, 99] (got " + std::to_string(priority) + ")";
+    if (out.empty()) return "--out is required";
+    return std::nullopt;
+  }
+};
+
+struct Totals {
+  long samples = 0, stalls = 0;
+  double stalled_ms = 0.0, worst_us = 0.0;
+  std::vector<double> wake_us, work_us;
+};
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(p * static_cast<double>(v.size() - 1))];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Config cfg;
+  CLI::App app{"Per-CPU SCHED_FIFO probe of the machine's own stalls (wake-up latency, stolen run time)"};
+  app.add_option("--duration", cfg.duration, "Seconds to probe (SIGINT/SIGTERM end it early)")->capture_default_str();
+  app.add_option("--period-us", cfg.period_us, "One sample per CPU every this many us")->capture_default_str();
+  app.add_option("--work-us", cfg.work_us, "Fixed work per sample [us], calibrated at the start")->capture_default_str();
+  app.add_option("--threshold-us", cfg.threshold_us, "A sample this much late (wake-up or work) is a stall")
+      ->capture_default_str();
+  app.add_option("--priority", cfg.priority, "SCHED_FIFO priority of the probe threads (0: normal)")
+      ->capture_default_str();
+  app.add_option("--out", cfg.out, "CSV of every sample: wall_ns,cpu,wake_us,work_us,thread_cpu_us")->required();
+  CLI11_PARSE(app, argc, argv);
+  try {
+    if (auto e = cfg.validate()) throw std::invalid_argument(*e);
+    std::FILE* out = std::fopen(cfg.out.c_str(), "w");
+    if (!out) throw std::runtime_error("cannot write " + cfg.out + ": " + std::strerror(errno));
+    std::fprintf(out, "wall_ns,cpu,wake_us,work_us,thread_cpu_us\n");
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+    const int cpus = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    std::mutex out_mutex;
+    std::vector<Totals> totals(static_cast<std::size_t>(cpus));
+    std::vector<std::string> errors(static_cast<std::size_t>(cpus));
+    std::vector<std::thread> threads;
+    for (int c = 0; c < cpus; ++c)
+      threads.emplace_back([&, c] {
+        cpu_set_t set;
+        CPU_ZERO(&set);
+        CPU_SET(c, &set);
+        if (int rc = pthread_setaffinity_np(pthread_self(), sizeof set, &set); rc != 0) {
+          errors[c] = "cannot pin to CPU " + std::to_string(c) + ": " + std::strerror(rc);
+          return;
+        }
+        if (cfg.priority > 0) {
+          sched_param sp{};
+          sp.sched_priority = cfg.priority;
+          if (int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp); rc != 0) {
+            errors[c] = "SCHED_FIFO " + std::to_string(cfg.priority) + " refused (" + std::strerror(rc) +
+                        "): run as root, or with --priority 0";
+            return;
+          }
+        }
+        const long iterations = calibrate(cfg.work_us);
+        double base_us = 1e18;  // the fastest work seen: the undisturbed time
+        Totals& t = totals[c];
+        volatile std::uint64_t sink = 0;
+        const std::int64_t start = now_ns(CLOCK_MONOTONIC);
+        std::int64_t next = start;
+        while (!g_stop.load() && now_ns(CLOCK_MONOTONIC) - start < static_cast<std::int64_t>(cfg.duration * 1e9)) {
+          next += cfg.period_us * 1000LL;
+          const timespec ts{static_cast<time_t>(next / 1000000000LL), static_cast<long>(next % 1000000000LL)};
+          clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+          const std::int64_t woke = now_ns(CLOCK_MONOTONIC), wall = now_ns(CLOCK_REALTIME);
+          const std::int64_t cpu0 = now_ns(CLOCK_THREAD_CPUTIME_ID);
+          sink = sink + work(iterations);
+          const std::int64_t done = now_ns(CLOCK_MONOTONIC), cpu1 = now_ns(CLOCK_THREAD_CPUTIME_ID);
+          const double wake_us = (woke - next) / 1e3, work_us = (done - woke) / 1e3;
+          base_us = std::min(base_us, work_us);
+          ++t.samples;
+          t.wake_us.push_back(wake_us);
+          t.work_us.push_back(work_us);
+          const double late_us = std::max(wake_us, work_us - base_us);
+          if (late_us >= cfg.threshold_us) {
+            ++t.stalls;
+            t.stalled_ms += late_us / 1e3;
+          }
+          t.worst_us = std::max(t.worst_us, late_us);
+          {
+            std::lock_guard<std::mutex> lock(out_mutex);
+            std::fprintf(out, "%lld,%d,%.1f,%.1f,%.1f\n", static_cast<long long>(wall), c, wake_us, work_us,
+                         (cpu1 - cpu0) / 1e3);
+          }
+          // A stall longer than a period: the missed ones are not made up.
+          if (done - next > 2LL * cfg.period_us * 1000LL) next = done;
+        }
+      });
+    for (auto& th : threads) th.join();
+    std::fclose(out);
+    for (const auto& e : errors)
+      if (!e.empty()) throw std::runtime_error(e);
+    for (int c = 0; c < cpus; ++c) {
+      const Totals& t = totals[c];
+      std::printf("cpu %d: %ld samples, wake-up p50 %.0f p99 %.0f us, work p50 %.0f p99 %.0f us; %ld stalls >= %.0f us "
+                  "(%.1f ms in all), worst %.0f us\n",
+                  c, t.samples, percentile(t.wake_us, 0.5), percentile(t.wake_us, 0.99), percentile(t.work_us, 0.5),
+                  percentile(t.work_us, 0.99), t.stalls, cfg.threshold_us, t.stalled_ms, t.worst_us);
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    std::cerr << "formation_machine_probe: error: " << e.what() << "\n";
+    return 1;
+  }
+}
