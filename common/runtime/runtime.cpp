@@ -245,9 +245,10 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (socket_buffer != 0 && socket_buffer < 65536)
     return "--socket-buffer must be 0 (the OS default) or >= 65536 bytes (got " + std::to_string(socket_buffer) + ")";
   if (auto e = check_announce_period(announce_period)) return e;
-  if (realtime != 0 && (realtime < ::sched_get_priority_min(SCHED_FIFO) || realtime > ::sched_get_priority_max(SCHED_FIFO)))
-    return "--realtime must be 0 (off) or a SCHED_FIFO priority in [" + std::to_string(::sched_get_priority_min(SCHED_FIFO)) +
-           ", " + std::to_string(::sched_get_priority_max(SCHED_FIFO)) + "] (got " + std::to_string(realtime) + ")";
+  const int fifo_min = ::sched_get_priority_min(SCHED_FIFO), fifo_max = ::sched_get_priority_max(SCHED_FIFO);
+  if (realtime != 0 && (realtime < fifo_min || realtime > fifo_max))
+    return "--realtime must be 0 (off) or a SCHED_FIFO priority in [" + std::to_string(fifo_min) + ", " +
+           std::to_string(fifo_max) + "] (got " + std::to_string(realtime) + ")";
   for (const auto& spec : inject) {
     try {
       netem::parse_link_fault(spec);

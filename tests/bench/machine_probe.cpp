@@ -74,7 +74,7 @@ struct Config {
   double duration = 60.0;    ///< [s]; the probe also ends on SIGINT/SIGTERM
   int period_us = 5000;      ///< one sample per CPU every period
   double work_us = 50.0;     ///< the work per sample, calibrated at the start
-  double threshold_us = 1000.0;
+  double threshold_us = 1000.0;  ///< a sample this much late (wake-up or work) is a stall
   int priority = 99;         ///< SCHED_FIFO; 0: normal scheduling
   std::string out;
 
@@ -83,23 +83,37 @@ struct Config {
     if (period_us < 100) return "--period-us must be >= 100 (got " + std::to_string(period_us) + ")";
     if (!(work_us > 0.0) || work_us >= period_us)
       return "--work-us must be in (0, --period-us) (got " + std::to_string(work_us) + ")";
+    if (!(threshold_us > 0.0)) return "--threshold-us must be > 0 (got " + std::to_string(threshold_us) + ")";
     if (priority < 0 || priority > 99) return "--priority must be in [0, 99] (got " + std::to_string(priority) + ")";
     if (out.empty()) return "--out is required";
     return std::nullopt;
   }
 };
 
+/// Durations in 1 us bins up to 100 ms (the last bin holds the rest): its
+/// memory does not grow with the probe's duration.
+class Histogram {
+ public:
+  void add(double us) { ++bins_[static_cast<std::size_t>(std::clamp(us, 0.0, kMaxUs))]; ++n_; }
+  /// The smallest bin [us] below which a fraction p of the samples lie.
+  double percentile(double p) const {
+    long seen = 0;
+    for (std::size_t i = 0; i < bins_.size(); ++i)
+      if ((seen += bins_[i]) > static_cast<long>(p * static_cast<double>(n_ - 1))) return static_cast<double>(i);
+    return kMaxUs;
+  }
+
+ private:
+  static constexpr double kMaxUs = 100000.0;
+  std::vector<long> bins_ = std::vector<long>(static_cast<std::size_t>(kMaxUs) + 1, 0);
+  long n_ = 0;
+};
+
 struct Totals {
   long samples = 0, stalls = 0;
   double stalled_ms = 0.0, worst_us = 0.0;
-  std::vector<double> wake_us, work_us;
+  Histogram wake_us, work_us;
 };
-
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[static_cast<std::size_t>(p * static_cast<double>(v.size() - 1))];
-}
 
 }  // namespace
 
@@ -108,7 +122,8 @@ int main(int argc, char** argv) {
   CLI::App app{"Per-CPU SCHED_FIFO probe of the machine's own stalls (wake-up latency, stolen run time)"};
   app.add_option("--duration", cfg.duration, "Seconds to probe (SIGINT/SIGTERM end it early)")->capture_default_str();
   app.add_option("--period-us", cfg.period_us, "One sample per CPU every this many us")->capture_default_str();
-  app.add_option("--work-us", cfg.work_us, "Fixed work per sample [us], calibrated at the start")->capture_default_str();
+  app.add_option("--work-us", cfg.work_us, "Fixed work per sample [us], calibrated at the start")
+      ->capture_default_str();
   app.add_option("--threshold-us", cfg.threshold_us, "A sample this much late (wake-up or work) is a stall")
       ->capture_default_str();
   app.add_option("--priority", cfg.priority, "SCHED_FIFO priority of the probe threads (0: normal)")
@@ -162,8 +177,8 @@ int main(int argc, char** argv) {
           const double wake_us = (woke - next) / 1e3, work_us = (done - woke) / 1e3;
           base_us = std::min(base_us, work_us);
           ++t.samples;
-          t.wake_us.push_back(wake_us);
-          t.work_us.push_back(work_us);
+          t.wake_us.add(wake_us);
+          t.work_us.add(work_us);
           const double late_us = std::max(wake_us, work_us - base_us);
           if (late_us >= cfg.threshold_us) {
             ++t.stalls;
@@ -187,8 +202,8 @@ int main(int argc, char** argv) {
       const Totals& t = totals[c];
       std::printf("cpu %d: %ld samples, wake-up p50 %.0f p99 %.0f us, work p50 %.0f p99 %.0f us; %ld stalls >= %.0f us "
                   "(%.1f ms in all), worst %.0f us\n",
-                  c, t.samples, percentile(t.wake_us, 0.5), percentile(t.wake_us, 0.99), percentile(t.work_us, 0.5),
-                  percentile(t.work_us, 0.99), t.stalls, cfg.threshold_us, t.stalled_ms, t.worst_us);
+                  c, t.samples, t.wake_us.percentile(0.5), t.wake_us.percentile(0.99), t.work_us.percentile(0.5),
+                  t.work_us.percentile(0.99), t.stalls, cfg.threshold_us, t.stalled_ms, t.worst_us);
     }
     return 0;
   } catch (const std::exception& e) {
