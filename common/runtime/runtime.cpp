@@ -15,8 +15,8 @@
 #include <stdexcept>
 #include <thread>
 
+#include <pthread.h>
 #include <sched.h>
-#include <unistd.h>
 
 namespace formation::runtime {
 namespace {
@@ -117,11 +117,7 @@ void discover(const std::string& node, SimClock& clock, const std::string& start
 void await_discovery(const std::string& node, SimClock& clock, const std::string& start_dir,
                      const Unmatched& unmatched, const std::function<void()>& once_ready, int realtime) {
   discover(node, clock, start_dir, unmatched, once_ready);
-  if (realtime <= 0 || stop_requested()) return;
-  if (auto e = make_realtime(0, realtime))
-    throw std::runtime_error(node + ": --realtime " + std::to_string(realtime) + ": " + *e);
-  std::cout << node << ": SCHED_FIFO at priority " << realtime << " from here on\n";
-  std::cout.flush();
+  if (realtime > 0 && !stop_requested()) enter_realtime(node, realtime);
 }
 
 std::vector<int> threads_of(int pid) {
@@ -133,17 +129,42 @@ std::vector<int> threads_of(int pid) {
   return tids;
 }
 
-std::optional<std::string> make_realtime(int pid, int priority) {
-  const std::vector<int> tids = threads_of(pid);
-  if (tids.empty()) return "no threads listed for process " + std::to_string(pid > 0 ? pid : ::getpid());
+void enter_realtime(const std::string& node, int priority) {
+  const std::vector<int> tids = threads_of(0);
+  if (tids.empty()) throw std::runtime_error(node + ": --realtime: no threads listed in /proc/self/task");
   for (const int tid : tids) {
     if (::sched_getscheduler(tid) == SCHED_FIFO) continue;
     sched_param sp{};
     sp.sched_priority = priority;
     // A thread that ended since the listing is not a failure.
     if (::sched_setscheduler(tid, SCHED_FIFO, &sp) != 0 && errno != ESRCH)
-      return "SCHED_FIFO refused for thread " + std::to_string(tid) + " (" + std::strerror(errno) + ")";
+      throw std::runtime_error(node + ": --realtime " + std::to_string(priority) + ": SCHED_FIFO refused for thread " +
+                               std::to_string(tid) + " (" + std::strerror(errno) + ")");
   }
+  std::cout << node << ": SCHED_FIFO at priority " << priority << " from here on\n";
+  std::cout.flush();
+}
+
+std::optional<std::string> check_realtime_priority(int priority) {
+  const int lo = ::sched_get_priority_min(SCHED_FIFO), hi = ::sched_get_priority_max(SCHED_FIFO);
+  if (priority >= lo && priority <= hi) return std::nullopt;
+  return "--realtime must be a SCHED_FIFO priority in [" + std::to_string(lo) + ", " + std::to_string(hi) + "] (got " +
+         std::to_string(priority) + ")";
+}
+
+std::optional<std::string> realtime_refused(int priority) {
+  if (auto e = check_realtime_priority(priority)) return e;
+  int rc = 0;
+  std::thread probe([&] {
+    sched_param sp{};
+    sp.sched_priority = priority;
+    rc = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &sp);
+  });
+  probe.join();
+  if (rc != 0)
+    return "--realtime " + std::to_string(priority) + ": SCHED_FIFO refused (" + std::strerror(rc) +
+           "): it needs root or CAP_SYS_NICE (a container: --cap-add SYS_NICE), or an RLIMIT_RTPRIO of at least " +
+           std::to_string(priority) + " (ulimit -r)";
   return std::nullopt;
 }
 
@@ -245,10 +266,8 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (socket_buffer != 0 && socket_buffer < 65536)
     return "--socket-buffer must be 0 (the OS default) or >= 65536 bytes (got " + std::to_string(socket_buffer) + ")";
   if (auto e = check_announce_period(announce_period)) return e;
-  const int fifo_min = ::sched_get_priority_min(SCHED_FIFO), fifo_max = ::sched_get_priority_max(SCHED_FIFO);
-  if (realtime != 0 && (realtime < fifo_min || realtime > fifo_max))
-    return "--realtime must be 0 (off) or a SCHED_FIFO priority in [" + std::to_string(fifo_min) + ", " +
-           std::to_string(fifo_max) + "] (got " + std::to_string(realtime) + ")";
+  if (realtime != 0)
+    if (auto e = check_realtime_priority(realtime)) return *e + "; 0: off";
   for (const auto& spec : inject) {
     try {
       netem::parse_link_fault(spec);

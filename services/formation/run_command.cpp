@@ -4,10 +4,8 @@
 // run record.
 
 #include <fcntl.h>
-#include <pthread.h>
 #include <sched.h>
 #include <cerrno>
-#include <cstring>
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -69,26 +67,6 @@ struct Process {
   bool rt_warned = false;       ///< it was not SCHED_FIFO in the run (said once)
   bool rt_done = false;         ///< seen SCHED_FIFO in the run
 };
-
-/// Why SCHED_FIFO at priority is refused here (tried on a probe thread), or nothing.
-std::optional<std::string> realtime_refused(int priority) {
-  const int lo = ::sched_get_priority_min(SCHED_FIFO), hi = ::sched_get_priority_max(SCHED_FIFO);
-  if (priority < lo || priority > hi)
-    return "--realtime must be a SCHED_FIFO priority in [" + std::to_string(lo) + ", " + std::to_string(hi) +
-           "] (got " + std::to_string(priority) + ")";
-  int rc = 0;
-  std::thread probe([&] {
-    sched_param sp{};
-    sp.sched_priority = priority;
-    rc = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &sp);
-  });
-  probe.join();
-  if (rc != 0)
-    return "--realtime " + std::to_string(priority) + ": SCHED_FIFO refused (" + std::strerror(rc) +
-           "): it needs root or CAP_SYS_NICE (a container: --cap-add SYS_NICE), or an RLIMIT_RTPRIO of at least " +
-           std::to_string(priority) + " (ulimit -r)";
-  return std::nullopt;
-}
 
 /// --kill NAME@T[+R]: SIGKILL process NAME at simulated time T; restart it R s later.
 struct Kill {
@@ -648,7 +626,7 @@ Command add_run_command(CLI::App& app) {
     if (!a->profiles.empty())
       if (auto e = transport::check_profiles_file(a->profiles)) throw std::invalid_argument("--profiles: " + *e);
     if (a->realtime != 0)
-      if (auto e = realtime_refused(a->realtime)) throw std::invalid_argument(*e);
+      if (auto e = runtime::realtime_refused(a->realtime)) throw std::invalid_argument(*e);
     if (!a->security.empty())
       if (auto e = transport::check_security_dir(a->security, static_cast<std::uint32_t>(sc.follower_count())))
         throw std::invalid_argument(*e);

@@ -82,12 +82,9 @@ int GroupNode::run() {
   }
   if (failed.load() != 0) return 1;
   try {
-    if (cfg_.service.realtime > 0 && !runtime::stop_requested()) {
-      if (auto e = runtime::make_realtime(0, cfg_.service.realtime))
-        throw std::runtime_error("--realtime " + std::to_string(cfg_.service.realtime) + ": " + *e);
-      std::cout << "group" << cfg_.first << "-" << cfg_.last << ": SCHED_FIFO at priority " << cfg_.service.realtime
-                << " from here on" << std::endl;
-    }
+    if (cfg_.service.realtime > 0 && !runtime::stop_requested())
+      runtime::enter_realtime("group" + std::to_string(cfg_.first) + "-" + std::to_string(cfg_.last),
+                              cfg_.service.realtime);
     step_all();
   } catch (const std::exception& e) {
     std::cerr << "group" << cfg_.first << "-" << cfg_.last << ": error: " << e.what() << "\n";

@@ -1,7 +1,6 @@
 // The services' runtime: the newest-sample board's stamp rules and the clock's
 // deadline waits.
 #include <gtest/gtest.h>
-#include <pthread.h>
 #include <sched.h>
 
 #include <cmath>
@@ -143,17 +142,6 @@ TEST(StartHandshake, ANodeStartedAfterTheEpochJoinsWithoutAnnouncing) {
   EXPECT_TRUE(ready_nodes(dir).empty());
 }
 
-bool fifo_refused() {
-  int rc = 0;
-  std::thread probe([&] {
-    sched_param sp{};
-    sp.sched_priority = 5;
-    rc = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &sp);
-  });
-  probe.join();
-  return rc != 0;
-}
-
 /// In a child process (death-test style, so that this one stays SCHED_OTHER):
 /// exits 0 when every thread, one made before the switch and one after, runs
 /// SCHED_FIFO at 5 once await_discovery(..., realtime 5) returns.
@@ -186,7 +174,7 @@ void discover_with_realtime_then_check(const std::string& dir) {
 }
 
 TEST(StartHandshake, WithRealtimeEveryThreadRunsFifoOnceDiscoveryIsDone) {
-  if (fifo_refused()) GTEST_SKIP() << "SCHED_FIFO needs root or CAP_SYS_NICE here";
+  if (auto refused = realtime_refused(5)) GTEST_SKIP() << *refused;
   const std::string dir = start_dir("realtime");
   publish_epoch(dir, SimClock::wall_ns() - 1000000000LL);  // a run that has begun: the node joins at once
   GTEST_FLAG_SET(death_test_style, "threadsafe");
@@ -199,8 +187,7 @@ TEST(ServiceOptions, RealtimeOutsideSchedFifoRangeIsRefusedByName) {
   o.realtime = 100;
   const auto e = o.validate();
   ASSERT_TRUE(e.has_value());
-  EXPECT_NE(e->find("--realtime must be 0 (off) or a SCHED_FIFO priority in [1, 99] (got 100)"), std::string::npos)
-      << *e;
+  EXPECT_NE(e->find("--realtime must be a SCHED_FIFO priority in [1, 99] (got 100); 0: off"), std::string::npos) << *e;
   o.realtime = 0;
   EXPECT_FALSE(o.validate().has_value());
 }

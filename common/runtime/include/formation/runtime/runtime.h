@@ -157,22 +157,30 @@ using Unmatched = std::function<std::optional<std::string>()>;
 /// done, and sets clock's epoch from DIR/epoch when the launcher writes it.
 ///
 /// realtime > 0 (ServiceOptions::realtime): then every thread of the process
-/// goes SCHED_FIFO at that priority (make_realtime), each process its own at
+/// goes SCHED_FIFO at that priority (enter_realtime), each process its own at
 /// the end of its own discovery, not before (discovery under SCHED_FIFO
 /// starves the processes still discovering) and not after the start (a
 /// launcher switching 68 processes one by one is itself starved by the first
-/// ones and leaves the last on normal priority for the first steps). Throws
-/// std::runtime_error, naming the node, when the kernel refuses.
+/// ones and leaves the last on normal priority for the first steps).
 void await_discovery(const std::string& node, SimClock& clock, const std::string& start_dir,
                      const Unmatched& unmatched, const std::function<void()>& once_ready = {}, int realtime = 0);
 
 /// The thread ids of process pid (0: this one), from /proc; empty when it is gone.
 std::vector<int> threads_of(int pid);
 
-/// Puts every thread of process pid (0: this one) that is not SCHED_FIFO yet
-/// there at priority; threads a SCHED_FIFO thread makes later inherit it. An
-/// error naming the thread and the kernel's reason when one is refused.
-std::optional<std::string> make_realtime(int pid, int priority);
+/// Puts every thread of this process that is not SCHED_FIFO yet there at
+/// priority (threads a SCHED_FIFO thread makes later inherit it) and says so
+/// on stdout as node. Throws std::runtime_error naming node, the thread and
+/// the kernel's reason when one is refused.
+void enter_realtime(const std::string& node, int priority);
+
+/// An error naming --realtime when priority is outside SCHED_FIFO's range
+/// here; nullopt when inside.
+std::optional<std::string> check_realtime_priority(int priority);
+
+/// Why SCHED_FIFO at priority is refused to this process (the range, then the
+/// kernel, tried on a probe thread), or nothing.
+std::optional<std::string> realtime_refused(int priority);
 
 /// The launcher's side of the start handshake: the processes (by node name)
 /// in dir that have announced they are ready.
