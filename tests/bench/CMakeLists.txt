@@ -13,6 +13,10 @@ set_tests_properties(bench.vision_320x240 bench.vision_640x480 PROPERTIES LABELS
 # The machine's own stalls next to a run (scale_sweep.py --probe): per-CPU SCHED_FIFO samples.
 add_executable(formation_machine_probe machine_probe.cpp)
 target_link_libraries(formation_machine_probe PRIVATE CLI11::CLI11 Threads::Threads)
+# What one sample's wake-up costs on this machine: a futex hand-off between two CPUs and on one.
+add_test(NAME bench.machine_handoff COMMAND formation_machine_probe --handoff --duration 10
+  --out ${CMAKE_CURRENT_BINARY_DIR}/machine_handoff.csv)
+set_tests_properties(bench.machine_handoff PROPERTIES LABELS bench RUN_SERIAL TRUE)
 # Scaling sweep of the distributed system (q = 1 .. 32 followers as separate processes).
 add_test(NAME bench.scale COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scale_sweep.py ${CMAKE_BINARY_DIR}/bin
   ${CMAKE_BINARY_DIR}/bench/scale)

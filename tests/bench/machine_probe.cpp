@@ -13,9 +13,19 @@
 // Writes every sample to --out (CSV: wall_ns,cpu,wake_us,work_us,thread_cpu_us;
 // wall_ns is CLOCK_REALTIME, the runs' epoch clock) as it goes, so a probe
 // stopped with SIGINT/SIGTERM keeps what it measured, and prints a summary.
+//
+// --handoff measures instead what one sample between two processes' threads
+// costs at the least: a thread wakes another that sleeps in a futex, which
+// wakes it back, once every --period-us, for a pair on two CPUs and a pair on
+// one (CSV: wall_ns,pair,handoff_us, half the round trip; pair "cross" or
+// "same"). Every sample of the run wakes a reader's thread this way (Fast DDS's
+// shared-memory ports signal a futex), on whichever CPU the reader sleeps.
+#include <linux/futex.h>
 #include <pthread.h>
 #include <sched.h>
+#include <sys/syscall.h>
 #include <time.h>
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
@@ -25,7 +35,9 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <future>
 #include <iostream>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <stdexcept>
@@ -76,6 +88,7 @@ struct Config {
   double work_us = 50.0;     ///< the work per sample, calibrated at the start
   double threshold_us = 1000.0;  ///< a sample this much late (wake-up or work) is a stall
   int priority = 99;         ///< SCHED_FIFO; 0: normal scheduling
+  bool handoff = false;      ///< measure thread-to-thread wake-ups instead of stalls
   std::string out;
 
   std::optional<std::string> validate() const {
@@ -90,23 +103,84 @@ struct Config {
   }
 };
 
-/// Durations in 1 us bins up to 100 ms (the last bin holds the rest): its
-/// memory does not grow with the probe's duration.
+/// Durations in bins of bin_us, 100000 of them (the last holds the rest: up
+/// to 100 ms at 1 us): its memory does not grow with the probe's duration.
 class Histogram {
  public:
-  void add(double us) { ++bins_[static_cast<std::size_t>(std::clamp(us, 0.0, kMaxUs))]; ++n_; }
+  explicit Histogram(double bin_us = 1.0) : bin_us_(bin_us) {}
+  void add(double us) { ++bins_[static_cast<std::size_t>(std::clamp(us / bin_us_, 0.0, kBins))]; ++n_; }
   /// The smallest bin [us] below which a fraction p of the samples lie.
   double percentile(double p) const {
     long seen = 0;
     for (std::size_t i = 0; i < bins_.size(); ++i)
-      if ((seen += bins_[i]) > static_cast<long>(p * static_cast<double>(n_ - 1))) return static_cast<double>(i);
-    return kMaxUs;
+      if ((seen += bins_[i]) > static_cast<long>(p * static_cast<double>(n_ - 1)))
+        return static_cast<double>(i) * bin_us_;
+    return kBins * bin_us_;
   }
 
  private:
-  static constexpr double kMaxUs = 100000.0;
-  std::vector<long> bins_ = std::vector<long>(static_cast<std::size_t>(kMaxUs) + 1, 0);
+  static constexpr double kBins = 100000.0;
+  double bin_us_;
+  std::vector<long> bins_ = std::vector<long>(static_cast<std::size_t>(kBins) + 1, 0);
   long n_ = 0;
+};
+
+/// Pins the calling thread to CPU c and, with priority > 0, makes it SCHED_FIFO: an error, or "".
+std::string pin_and_raise(int c, int priority) {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(c, &set);
+  if (int rc = pthread_setaffinity_np(pthread_self(), sizeof set, &set); rc != 0)
+    return "cannot pin to CPU " + std::to_string(c) + ": " + std::strerror(rc);
+  if (priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = priority;
+    if (int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp); rc != 0)
+      return "SCHED_FIFO " + std::to_string(priority) + " refused (" + std::strerror(rc) +
+             "): run as root, or with --priority 0";
+  }
+  return "";
+}
+
+/// Two threads that wake each other through one futex word: ping() from the
+/// first returns when the second (echo(), its loop) has been woken and has
+/// woken it back. The word counts the hand-offs: odd after a ping, even after
+/// the echo's answer; -1 stops the echo.
+class FutexPair {
+  // The futex system call takes the word's address as an int.
+  static_assert(sizeof(std::atomic<int>) == sizeof(int) && std::atomic<int>::is_always_lock_free);
+
+ public:
+  /// One round trip [ns]: wake the echo, sleep until it answers.
+  std::int64_t ping() {
+    const std::int64_t a = now_ns(CLOCK_MONOTONIC);
+    const int sent = word_.fetch_add(1) + 1;
+    wake();
+    while (word_.load() == sent) wait(sent);
+    return now_ns(CLOCK_MONOTONIC) - a;
+  }
+  /// The echo's loop, until stop().
+  void echo() {
+    int seen = 0;
+    for (;;) {
+      while (word_.load() == seen) wait(seen);
+      seen = word_.load();
+      if (seen < 0) return;
+      if (seen % 2 == 1) {
+        seen = word_.fetch_add(1) + 1;
+        wake();
+      }
+    }
+  }
+  void stop() {
+    word_.store(-1);
+    wake();
+  }
+
+ private:
+  void wait(int expected) { syscall(SYS_futex, &word_, FUTEX_WAIT_PRIVATE, expected, nullptr, nullptr, 0); }
+  void wake() { syscall(SYS_futex, &word_, FUTEX_WAKE_PRIVATE, 1, nullptr, nullptr, 0); }
+  std::atomic<int> word_{0};
 };
 
 struct Totals {
@@ -114,6 +188,65 @@ struct Totals {
   double stalled_ms = 0.0, worst_us = 0.0;
   Histogram wake_us, work_us;
 };
+
+/// --handoff: one thread on CPU 0 wakes an echo thread on CPU 1 (pair
+/// "cross", with two or more CPUs) and one on CPU 0 ("same"), once each per
+/// period, every sample to out; prints the percentiles.
+void run_handoffs(const Config& cfg, std::FILE* out, int cpus) {
+  struct Pair {
+    Pair(const char* n, int cpu) : name(n), echo_cpu(cpu) {}
+    const char* name;
+    int echo_cpu;
+    FutexPair futex;
+    Histogram handoff_us{0.1};  // a same-CPU hand-off takes about a microsecond
+    double cpu_us = 0.0;        ///< the pinging thread's own CPU time in its round trips
+    long rounds = 0;
+    std::thread echo;
+  };
+  std::vector<std::unique_ptr<Pair>> pairs;
+  if (cpus >= 2) pairs.push_back(std::make_unique<Pair>("cross", 1));
+  pairs.push_back(std::make_unique<Pair>("same", 0));
+  std::string error;
+  for (auto& p : pairs) {
+    std::promise<std::string> pinned;
+    std::future<std::string> result = pinned.get_future();
+    p->echo = std::thread([&cfg, pair = p.get(), &pinned] {
+      pinned.set_value(pin_and_raise(pair->echo_cpu, cfg.priority));
+      pair->futex.echo();  // pinned or not, it answers until stopped
+    });
+    if (std::string e = result.get(); !e.empty() && error.empty()) error = e;
+  }
+  if (error.empty()) error = pin_and_raise(0, cfg.priority);
+  if (error.empty()) {
+    const std::int64_t start = now_ns(CLOCK_MONOTONIC);
+    std::int64_t next = start;
+    while (!g_stop.load() && now_ns(CLOCK_MONOTONIC) - start < static_cast<std::int64_t>(cfg.duration * 1e9)) {
+      next += cfg.period_us * 1000LL;
+      const timespec ts{static_cast<time_t>(next / 1000000000LL), static_cast<long>(next % 1000000000LL)};
+      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+      for (auto& p : pairs) {
+        const std::int64_t cpu0 = now_ns(CLOCK_THREAD_CPUTIME_ID);
+        const double handoff_us = p->futex.ping() / 2e3;  // a round trip is two hand-offs
+        p->cpu_us += (now_ns(CLOCK_THREAD_CPUTIME_ID) - cpu0) / 1e3;
+        ++p->rounds;
+        p->handoff_us.add(handoff_us);
+        std::fprintf(out, "%lld,%s,%.2f\n", static_cast<long long>(now_ns(CLOCK_REALTIME)), p->name, handoff_us);
+      }
+      if (now_ns(CLOCK_MONOTONIC) - next > 2LL * cfg.period_us * 1000LL) next = now_ns(CLOCK_MONOTONIC);
+    }
+  }
+  for (auto& p : pairs) {
+    p->futex.stop();
+    p->echo.join();
+  }
+  if (!error.empty()) throw std::runtime_error(error);
+  for (const auto& p : pairs)
+    std::printf("%s-CPU hand-off (CPU 0 -> %d): p10 %.1f p50 %.1f p90 %.1f p99 %.1f us; the waking thread's own "
+                "CPU per round trip %.1f us (mean of %ld)\n",
+                p->name, p->echo_cpu, p->handoff_us.percentile(0.1), p->handoff_us.percentile(0.5),
+                p->handoff_us.percentile(0.9), p->handoff_us.percentile(0.99),
+                p->rounds ? p->cpu_us / static_cast<double>(p->rounds) : 0.0, p->rounds);
+}
 
 }  // namespace
 
@@ -128,37 +261,39 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--priority", cfg.priority, "SCHED_FIFO priority of the probe threads (0: normal)")
       ->capture_default_str();
+  app.add_flag("--handoff", cfg.handoff,
+               "Measure instead one thread waking another through a futex, on two CPUs and on one (CSV: "
+               "wall_ns,pair,handoff_us)");
   app.add_option("--out", cfg.out, "CSV of every sample: wall_ns,cpu,wake_us,work_us,thread_cpu_us")->required();
   CLI11_PARSE(app, argc, argv);
   try {
     if (auto e = cfg.validate()) throw std::invalid_argument(*e);
     std::FILE* out = std::fopen(cfg.out.c_str(), "w");
     if (!out) throw std::runtime_error("cannot write " + cfg.out + ": " + std::strerror(errno));
-    std::fprintf(out, "wall_ns,cpu,wake_us,work_us,thread_cpu_us\n");
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
     const int cpus = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    if (cfg.handoff) {
+      std::fprintf(out, "wall_ns,pair,handoff_us\n");
+      try {
+        run_handoffs(cfg, out, cpus);
+      } catch (...) {
+        std::fclose(out);
+        throw;
+      }
+      std::fclose(out);
+      return 0;
+    }
+    std::fprintf(out, "wall_ns,cpu,wake_us,work_us,thread_cpu_us\n");
     std::mutex out_mutex;
     std::vector<Totals> totals(static_cast<std::size_t>(cpus));
     std::vector<std::string> errors(static_cast<std::size_t>(cpus));
     std::vector<std::thread> threads;
     for (int c = 0; c < cpus; ++c)
       threads.emplace_back([&, c] {
-        cpu_set_t set;
-        CPU_ZERO(&set);
-        CPU_SET(c, &set);
-        if (int rc = pthread_setaffinity_np(pthread_self(), sizeof set, &set); rc != 0) {
-          errors[c] = "cannot pin to CPU " + std::to_string(c) + ": " + std::strerror(rc);
+        if (std::string e = pin_and_raise(c, cfg.priority); !e.empty()) {
+          errors[c] = e;
           return;
-        }
-        if (cfg.priority > 0) {
-          sched_param sp{};
-          sp.sched_priority = cfg.priority;
-          if (int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp); rc != 0) {
-            errors[c] = "SCHED_FIFO " + std::to_string(cfg.priority) + " refused (" + std::strerror(rc) +
-                        "): run as root, or with --priority 0";
-            return;
-          }
         }
         const long iterations = calibrate(cfg.work_us);
         double base_us = 1e18;  // the fastest work seen: the undisturbed time
