@@ -125,6 +125,34 @@ class Histogram {
   long n_ = 0;
 };
 
+/// Ticks every period on CLOCK_MONOTONIC, at absolute times, for a duration
+/// (or until SIGINT/SIGTERM).
+class Ticker {
+ public:
+  Ticker(int period_us, double duration_s)
+      : period_ns_(period_us * 1000LL),
+        next_(now_ns(CLOCK_MONOTONIC)),
+        end_(next_ + static_cast<std::int64_t>(duration_s * 1e9)) {}
+  /// Sleeps to the next tick; false once the duration is over or a signal came.
+  bool wait() {
+    if (g_stop.load() || now_ns(CLOCK_MONOTONIC) >= end_) return false;
+    next_ += period_ns_;
+    const timespec ts{static_cast<time_t>(next_ / 1000000000LL), static_cast<long>(next_ % 1000000000LL)};
+    clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+    return true;
+  }
+  /// The time [ns, CLOCK_MONOTONIC] the last tick was due.
+  std::int64_t due() const { return next_; }
+  /// After a stall of more than two periods the missed ticks are not made up:
+  /// the next one is a period after now.
+  void resync(std::int64_t now) {
+    if (now - next_ > 2 * period_ns_) next_ = now;
+  }
+
+ private:
+  std::int64_t period_ns_, next_, end_;
+};
+
 /// Pins the calling thread to CPU c and, with priority > 0, makes it SCHED_FIFO: an error, or "".
 std::string pin_and_raise(int c, int priority) {
   cpu_set_t set;
@@ -218,12 +246,8 @@ void run_handoffs(const Config& cfg, std::FILE* out, int cpus) {
   }
   if (error.empty()) error = pin_and_raise(0, cfg.priority);
   if (error.empty()) {
-    const std::int64_t start = now_ns(CLOCK_MONOTONIC);
-    std::int64_t next = start;
-    while (!g_stop.load() && now_ns(CLOCK_MONOTONIC) - start < static_cast<std::int64_t>(cfg.duration * 1e9)) {
-      next += cfg.period_us * 1000LL;
-      const timespec ts{static_cast<time_t>(next / 1000000000LL), static_cast<long>(next % 1000000000LL)};
-      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+    Ticker tick(cfg.period_us, cfg.duration);
+    while (tick.wait()) {
       for (auto& p : pairs) {
         const std::int64_t cpu0 = now_ns(CLOCK_THREAD_CPUTIME_ID);
         const double handoff_us = p->futex.ping() / 2e3;  // a round trip is two hand-offs
@@ -232,7 +256,7 @@ void run_handoffs(const Config& cfg, std::FILE* out, int cpus) {
         p->handoff_us.add(handoff_us);
         std::fprintf(out, "%lld,%s,%.2f\n", static_cast<long long>(now_ns(CLOCK_REALTIME)), p->name, handoff_us);
       }
-      if (now_ns(CLOCK_MONOTONIC) - next > 2LL * cfg.period_us * 1000LL) next = now_ns(CLOCK_MONOTONIC);
+      tick.resync(now_ns(CLOCK_MONOTONIC));
     }
   }
   for (auto& p : pairs) {
@@ -299,12 +323,9 @@ int main(int argc, char** argv) {
         double base_us = 1e18;  // the fastest work seen: the undisturbed time
         Totals& t = totals[c];
         volatile std::uint64_t sink = 0;
-        const std::int64_t start = now_ns(CLOCK_MONOTONIC);
-        std::int64_t next = start;
-        while (!g_stop.load() && now_ns(CLOCK_MONOTONIC) - start < static_cast<std::int64_t>(cfg.duration * 1e9)) {
-          next += cfg.period_us * 1000LL;
-          const timespec ts{static_cast<time_t>(next / 1000000000LL), static_cast<long>(next % 1000000000LL)};
-          clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+        Ticker tick(cfg.period_us, cfg.duration);
+        while (tick.wait()) {
+          const std::int64_t next = tick.due();
           const std::int64_t woke = now_ns(CLOCK_MONOTONIC), wall = now_ns(CLOCK_REALTIME);
           const std::int64_t cpu0 = now_ns(CLOCK_THREAD_CPUTIME_ID);
           sink = sink + work(iterations);
@@ -325,8 +346,7 @@ int main(int argc, char** argv) {
             std::fprintf(out, "%lld,%d,%.1f,%.1f,%.1f\n", static_cast<long long>(wall), c, wake_us, work_us,
                          (cpu1 - cpu0) / 1e3);
           }
-          // A stall longer than a period: the missed ones are not made up.
-          if (done - next > 2LL * cfg.period_us * 1000LL) next = done;
+          tick.resync(done);
         }
       });
     for (auto& th : threads) th.join();
