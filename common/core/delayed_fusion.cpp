@@ -69,6 +69,23 @@ bool DelayAwareEkf::revise_follower_input(std::size_t from, const Velocity& u_f)
   return whole;
 }
 
+DelayAwareEkf::Revision DelayAwareEkf::revise_applied(std::size_t at, const std::optional<Velocity>& u_f,
+                                                      const std::optional<Velocity>& u_l, double tol) {
+  if (at >= step()) return Revision::kNotYet;
+  if (at < first_) return Revision::kTooOld;
+  Slot& slot = slots_[at - first_];
+  auto differs = [tol](const std::optional<Velocity>& u, const Velocity& had) {
+    return u && ((*u - had).cwiseAbs().array() > tol).any();
+  };
+  const bool f = differs(u_f, slot.u_f), l = differs(u_l, slot.u_l);
+  if (!f && !l) return Revision::kUnchanged;
+  if (f) slot.u_f = *u_f;
+  if (l) slot.u_l = *u_l;
+  replay(at - first_);
+  ++stats_.revised;
+  return Revision::kRevised;
+}
+
 void DelayAwareEkf::reset(const State& s0, const Eigen::Matrix3d& p0, std::size_t step) {
   f_.reset(s0, p0);
   first_ = step;

@@ -61,6 +61,9 @@ void BadActorNode::burst(std::size_t i, double now) {
   p.x(bad_value(i));
   p.y(bad_value(i + 1));
   p.theta(bad_value(i + 2));
+  p.applied_valid(true);  // and what it moved with
+  p.applied_v(bad_value(i + 3));
+  p.applied_omega(bad_value(i + 4));
   p.header().source(i % 5 == 4 ? kSource : topic);  // as the robot's executor, mostly
   pose_[topic]->write(p);
 

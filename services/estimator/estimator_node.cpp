@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
+#include <set>
 
 #include "formation/core/angles.h"
 #include "formation/core/nees.h"
@@ -62,6 +63,7 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   last_frame_.assign(sc_.follower_count() + 1, 0.0);
   last_pose_.assign(sc_.follower_count() + 1, -1e300);
   last_pose_step_.assign(sc_.follower_count() + 1, 0);
+  moved_.assign(sc_.follower_count() + 1, {});
   const auto& faults = participant_.config().faults;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
     // A camera whose frames are delayed on purpose is not waited for.
@@ -132,7 +134,9 @@ bool EstimatorNode::frame_in(std::uint32_t camera, double t) const {
 void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
-  if (!core::is_plausible({p.x(), p.y(), p.theta()}) || p.robot() != topic_robot ||
+  const bool moved_ok =
+      !p.applied_valid() || core::is_plausible(core::Velocity(p.applied_v(), p.applied_omega()), sc_.v_max, sc_.omega_max);
+  if (!core::is_plausible({p.x(), p.y(), p.theta()}) || !moved_ok || p.robot() != topic_robot ||
       p.header().source() != p.robot() ||
       poses_.offer(p.robot(), core::Pose{p.x(), p.y(), p.theta()}, p.header().sim_time(), clock_.now()) !=
           runtime::Offer::kAccepted) {
@@ -140,8 +144,21 @@ void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) 
     return;
   }
   last_pose_[p.robot()] = clock_.now();
-  last_pose_step_[p.robot()] = std::max(last_pose_step_[p.robot()],
-                                        static_cast<std::size_t>(std::max(0L, std::lround(p.header().sim_time() / sc_.tc))));
+  const auto step = static_cast<std::size_t>(std::max(0L, std::lround(p.header().sim_time() / sc_.tc)));
+  last_pose_step_[p.robot()] = std::max(last_pose_step_[p.robot()], step);
+  if (cfg_.applied_inputs && p.applied_valid() && step > 0) {
+    auto& m = moved_[p.robot()];
+    m[step - 1] = core::Velocity(p.applied_v(), p.applied_omega());
+    // Taken out every cycle; bounded for a run whose cycles have not begun.
+    while (m.size() > filter_history()) m.erase(m.begin());
+  }
+}
+
+std::map<std::size_t, core::Velocity> EstimatorNode::take_moved(std::size_t robot, std::size_t k) {
+  auto& m = moved_[robot];
+  std::map<std::size_t, core::Velocity> out(m.begin(), m.lower_bound(k));
+  m.erase(m.begin(), m.lower_bound(k));
+  return out;
 }
 
 void EstimatorNode::on_setpoint(const msg::FormationSetpoint& s) {
@@ -219,6 +236,7 @@ void EstimatorNode::cycle(std::size_t k) {
   std::vector<core::Setpoint> desired;
   std::vector<const char*> silent(q, nullptr);  // why a follower is lost, if it is
   std::vector<std::size_t> pose_step(q);         // of its executor's newest pose
+  std::vector<std::map<std::size_t, core::Velocity>> moved(q + 1);  // per robot, the steps before k
   std::uint64_t safety = 0;
   {
     std::unique_lock<std::mutex> lock(mutex_);
@@ -230,6 +248,7 @@ void EstimatorNode::cycle(std::size_t k) {
     awaited_ = std::numeric_limits<double>::quiet_NaN();
     counters_.missed_deadlines += !complete;
     for (std::size_t i = 0; i < q; ++i) in[i] = inputs(i + 1, t);
+    for (std::size_t j = 0; j <= q; ++j) moved[j] = take_moved(j, k);
     desired = desired_;
     // A follower is lost when its executor (once heard from), or its camera
     // or the leader's, has been silent too long. The executor first: a
@@ -247,6 +266,17 @@ void EstimatorNode::cycle(std::size_t k) {
   for (std::size_t i = 0; i < q; ++i) {
     const std::size_t robot = i + 1;
     bool measured = false;
+    // What the robots moved with over the steps since the last cycle, in place of what was assumed.
+    auto each = [](const std::map<std::size_t, core::Velocity>& m, std::size_t step) {
+      auto it = m.find(step);
+      return it == m.end() ? std::nullopt : std::optional<core::Velocity>(it->second);
+    };
+    std::set<std::size_t> steps;
+    for (const auto& [m, u] : moved[robot]) steps.insert(m);
+    for (const auto& [m, u] : moved[0]) steps.insert(m);
+    for (std::size_t m : steps)
+      revised_steps_ += bank_[i].revise_applied(m, each(moved[robot], m), each(moved[0], m)) ==
+                        core::DelayAwareEkf::Revision::kRevised;
     if (silent[i] && !lost_[i]) {
       lost_[i] = true;
       ++safety;
@@ -428,7 +458,8 @@ int EstimatorNode::run() {
   for (const auto& r : obs_readers_) frames += r->received();
   std::cout << "estimator: " << estimate_writer_.written() << " estimates, " << commands_written()
             << " commands, " << frames << " observation frames, rejected " << c.rejected
-            << ", missed deadlines " << c.missed_deadlines << ", frames older than the history " << too_old_ << "\n";
+            << ", missed deadlines " << c.missed_deadlines << ", frames older than the history " << too_old_
+            << ", filter steps whose inputs the executors' reports changed " << revised_steps_ << "\n";
   return 0;
 }
 

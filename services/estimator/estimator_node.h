@@ -45,6 +45,12 @@ struct EstimatorConfig {
   /// could send the filter off before it had converged.
   double settle_range_sd = 0.05;
   double settle_max = 1.2;  ///< [s], simulated
+  /// Each step's inputs in the filters are replaced by the velocities the
+  /// executors report their robots moved with (RobotPose::applied_v,
+  /// applied_omega: a late command's step runs on the one before, a watchdog
+  /// stop, a saturation); false: the commands sent, as the paper (which has
+  /// them applied exactly).
+  bool applied_inputs = true;
 
   std::optional<std::string> validate() const;
 };
@@ -72,6 +78,8 @@ class EstimatorNode {
   /// Samples from robot topic_robot's topic; anything else in them is refused.
   void on_observations(const msg::Observations& o, std::uint32_t topic_robot);
   void on_pose(const msg::RobotPose& p, std::uint32_t topic_robot);
+  /// Robot's reported velocities of the steps before k, taken out of moved_. Called with mutex_ held.
+  std::map<std::size_t, core::Velocity> take_moved(std::size_t robot, std::size_t k);
   /// Whether camera's newest frame holds for capture time t (stamped t - Tc/4
   /// or later); false for a NaN t. Called with mutex_ held.
   bool frame_in(std::uint32_t camera, double t) const;
@@ -110,6 +118,10 @@ class EstimatorNode {
   /// first (a deployment without pose topics is not watched). Guarded by mutex_.
   std::vector<double> last_pose_;
   std::vector<std::size_t> last_pose_step_;  ///< per robot: step of its newest pose (guarded by mutex_)
+  /// Per robot, by control step m: the velocity its executor reports it moved
+  /// with over [m, m + 1), not yet put into the filters (guarded by mutex_).
+  std::vector<std::map<std::size_t, core::Velocity>> moved_;
+  std::uint64_t revised_steps_ = 0;  ///< filter steps whose inputs the reports changed
   std::vector<core::Setpoint> desired_;  ///< guarded by mutex_ (setpoints arrive at run time)
   mutable std::mutex mutex_;
   /// Signalled once the frames the control cycle waits for are all in, not

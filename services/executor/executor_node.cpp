@@ -166,6 +166,13 @@ void ExecutorNode::publish_pose(double t) {
   m.applied_command_ns(applied_.first);
   m.command_arrival_ns(applied_.second);
   applied_ = {0, 0};
+  m.applied_valid(moved_time_ > 0.0);
+  if (moved_time_ > 0.0) {
+    m.applied_v(moved_(0) / moved_time_);
+    m.applied_omega(moved_(1) / moved_time_);
+  }
+  moved_ = core::Velocity::Zero();
+  moved_time_ = 0.0;
   pose_writer_.write(m);
 }
 
@@ -223,12 +230,17 @@ void ExecutorNode::apply_step(std::size_t k) {
     arrivals_.erase(arrivals_.begin(), arrivals_.upper_bound(step));
   }
   late_ += !on_time;
-  driver_->apply(guarded(command_for(step), (k + 1) * tc), tc);
+  move(guarded(command_for(step), (k + 1) * tc), tc);
 }
 
 void ExecutorNode::apply_substep() {
-  const core::Velocity u = guarded(newest_command(), clock_.now());
-  driver_->apply(u, sc_.tc / cfg_.substeps);
+  move(guarded(newest_command(), clock_.now()), sc_.tc / cfg_.substeps);
+}
+
+void ExecutorNode::move(const core::Velocity& u, double dt) {
+  driver_->apply(u, dt);
+  moved_ += u * dt;
+  moved_time_ += dt;
 }
 
 void ExecutorNode::finish() {

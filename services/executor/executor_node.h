@@ -118,6 +118,8 @@ class ExecutorNode {
   core::Velocity newest_command();
   /// u, or a stop when no command has come for the scenario's command_timeout before t.
   core::Velocity guarded(const core::Velocity& u, double t);
+  /// Drives the robot with u for dt [s] and adds it to what the next pose reports applied.
+  void move(const core::Velocity& u, double dt);
 
   ExecutorConfig cfg_;
   scenario::Scenario sc_;
@@ -129,6 +131,10 @@ class ExecutorNode {
   std::map<long, std::pair<std::uint64_t, std::uint64_t>> arrivals_;
   /// The command the next pose results from (RobotPose::applied_command_ns, command_arrival_ns).
   std::pair<std::uint64_t, std::uint64_t> applied_{0, 0};
+  /// Integral of the velocity applied since the last pose [m, rad] over moved_time_ [s]
+  /// (RobotPose::applied_v, applied_omega: its mean).
+  core::Velocity moved_ = core::Velocity::Zero();
+  double moved_time_ = 0.0;
   core::Velocity last_ = core::Velocity::Zero();
   long applying_ = 0;  ///< step being integrated: older commands are stale
   double last_arrival_ = 0.0;  ///< sim time the last accepted command arrived (the run starts at 0)

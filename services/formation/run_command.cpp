@@ -527,6 +527,7 @@ Command add_run_command(CLI::App& app) {
     bool udp_only = false;
     std::vector<std::string> extra, inject, kill;
     std::string estimator = "naive";
+    std::string inputs = "applied";
     std::string launch_prefix;
     std::string discovery_server;
     std::string security;
@@ -566,6 +567,11 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--inject-seed", a->inject_seed, "Seed of the link faults")->capture_default_str();
   cmd->add_option("--estimator", a->estimator, "naive (the paper's: fuse on arrival) | delay-aware")
       ->check(CLI::IsMember({"naive", "delay-aware"}))
+      ->capture_default_str();
+  cmd->add_option("--inputs", a->inputs,
+                  "The estimator's filter inputs: applied (what the executors report their robots moved with: a "
+                  "late command's step on the one before, a watchdog stop) | commanded (the commands sent, as the paper)")
+      ->check(CLI::IsMember({"applied", "commanded"}))
       ->capture_default_str();
   cmd->add_option("--kill", a->kill,
                   "Fault plan: SIGKILL process NAME (estimator, vision2, executor1, ...) at simulated time T, and "
@@ -712,7 +718,7 @@ Command add_run_command(CLI::App& app) {
       v.insert(v.end(), faults.begin(), faults.end());
       return v;
     };
-    add("estimator", "formation_estimator", with_faults({"--estimator", a->estimator}));
+    add("estimator", "formation_estimator", with_faults({"--estimator", a->estimator, "--inputs", a->inputs}));
     for (std::size_t j = 0; j <= q; ++j) {
       if (a->group > 0 && j > 0) {
         if ((j - 1) % static_cast<std::size_t>(a->group) != 0) continue;

@@ -68,6 +68,9 @@ struct RecorderNode::Impl {
           r->set_theta(m.theta());
           r->set_applied_command_ns(m.applied_command_ns());
           r->set_command_arrival_ns(m.command_arrival_ns());
+          r->set_applied_valid(m.applied_valid());
+          r->set_applied_v(m.applied_v());
+          r->set_applied_omega(m.applied_omega());
           write(e);
         }, kTapDepth));
     for (std::uint32_t j = 0; j <= q; ++j)

@@ -285,6 +285,75 @@ TEST(DelayAwareEkf, RevisingFromNowOnChangesNothing) {
   EXPECT_EQ(f.state(), before);
 }
 
+/// Over [0, n): fuse the true measurement, predict with the inputs assumed
+/// (u_f(k), u_l(k)), move the truth with those applied (f_real(k), l_real(k)).
+template <typename F, typename L, typename FR, typename LR>
+void run_both(core::DelayAwareEkf& f, std::size_t n, F u_f, L u_l, FR f_real, LR l_real) {
+  State truth(0.3, 2.3, 1.0);
+  for (std::size_t k = 0; k < n; ++k) {
+    f.fuse(k, measure(truth));
+    f.predict(core::input_matrix(f.state(), 0.1), u_f(k), u_l(k));
+    truth = core::euler_step(truth, f_real(k), l_real(k), 0.1, 0.01);
+  }
+}
+
+TEST(DelayAwareEkf, AppliedInputsReportedAfterwardsEndWhereKnowingThemWould) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf assumed(start, 50), knew(start, 50);
+  // The follower ran step 8 on step 7's command and stood over 9-11 (its
+  // watchdog); the leader stood over 10.
+  const Velocity stale(0.25, -0.1);
+  auto f_real = [&](std::size_t k) { return k == 8 ? stale : (k >= 9 && k <= 11) ? Velocity::Zero() : kUf; };
+  auto l_real = [](std::size_t k) { return k == 10 ? Velocity::Zero() : kUl; };
+  run_both(assumed, 30, [](std::size_t) { return kUf; }, [](std::size_t) { return kUl; }, f_real, l_real);
+  run_both(knew, 30, f_real, l_real, f_real, l_real);
+  const double before = (assumed.state() - knew.state()).norm();
+
+  for (std::size_t k = 0; k < 30; ++k) assumed.revise_applied(k, f_real(k), l_real(k));
+
+  EXPECT_GT(before, 1e-4);
+  EXPECT_TRUE(test::near(assumed.state(), knew.state(), 1e-12));
+  EXPECT_TRUE(test::near(assumed.covariance(), knew.covariance(), 1e-12));
+  EXPECT_EQ(assumed.stats().revised, 4u);  // steps 8, 9, 10, 11
+}
+
+TEST(DelayAwareEkf, AReportOfTheInputsAssumedRedoesNothing) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf f(start, 50);
+  run(f, 20, [](std::size_t) { return kUf; }, [](std::size_t) { return kUf; });
+  const State before = f.state();
+  const auto replayed = f.stats().replayed_steps;
+
+  const auto r = f.revise_applied(12, Velocity(kUf(0) + 1e-12, kUf(1)), std::nullopt);
+
+  EXPECT_EQ(r, core::DelayAwareEkf::Revision::kUnchanged);
+  EXPECT_EQ(f.state(), before);  // bit for bit
+  EXPECT_EQ(f.stats().replayed_steps, replayed);
+}
+
+TEST(DelayAwareEkf, AReportOnlyOfTheLeaderRevisesOnlyItsInput) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf f(start, 50), knew(start, 50);
+  auto l_real = [](std::size_t k) { return k == 6 ? Velocity::Zero() : kUl; };
+  auto moving = [](std::size_t) { return kUf; };
+  run_both(f, 15, moving, [](std::size_t) { return kUl; }, moving, l_real);
+  run_both(knew, 15, moving, l_real, moving, l_real);
+
+  EXPECT_EQ(f.revise_applied(6, std::nullopt, Velocity::Zero()), core::DelayAwareEkf::Revision::kRevised);
+  EXPECT_TRUE(test::near(f.state(), knew.state(), 1e-12));
+}
+
+TEST(DelayAwareEkf, AReportBeyondTheHistoryOrOfAStepNotYetPredictedIsRefused) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf f(start, 5);
+  run(f, 10, [](std::size_t) { return kUf; }, [](std::size_t) { return kUf; });
+  const State before = f.state();
+
+  EXPECT_EQ(f.revise_applied(4, Velocity::Zero(), std::nullopt), core::DelayAwareEkf::Revision::kTooOld);
+  EXPECT_EQ(f.revise_applied(10, Velocity::Zero(), std::nullopt), core::DelayAwareEkf::Revision::kNotYet);
+  EXPECT_EQ(f.state(), before);
+}
+
 TEST(DelayAwareEkf, ResetStartsAtTheGivenStepWithNoHistory) {
   const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
   core::DelayAwareEkf f(start, 5);

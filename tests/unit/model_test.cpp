@@ -1,6 +1,8 @@
 // Kinematic model (Eq. 1-2): conventions, analytic Jacobian, inverse map.
 #include "formation/core/model.h"
 
+#include <limits>
+
 #include "test_support.h"
 
 namespace formation {
@@ -105,6 +107,17 @@ TEST(Model, BetaEqualsMinusXiPlusEtaPlusPi) {
     const double eta = core::view_angle(f, {l.x, l.y});
     EXPECT_NEAR(core::wrap_angle(-xi + eta + kPi - (l.theta - f.theta)), 0.0, 1e-12);
   }
+}
+
+TEST(Model, APlausibleVelocityIsFiniteAndWithinTheLimits) {
+  const double inf = std::numeric_limits<double>::infinity(), nan = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_TRUE(core::is_plausible(core::Velocity(0.5, -1.0), 0.5, 1.0));  // at the limits
+  EXPECT_FALSE(core::is_plausible(core::Velocity(0.51, 0.0), 0.5, 1.0));
+  EXPECT_FALSE(core::is_plausible(core::Velocity(0.0, -1.01), 0.5, 1.0));
+  EXPECT_FALSE(core::is_plausible(core::Velocity(nan, 0.0), inf, inf));
+  EXPECT_FALSE(core::is_plausible(core::Velocity(0.0, inf), inf, inf));
+  EXPECT_FALSE(core::is_plausible(core::Velocity(1e300, 0.0), inf, inf));  // no limits: still bounded
+  EXPECT_TRUE(core::is_plausible(core::Velocity(3.0, 20.0), inf, inf));
 }
 
 }  // namespace

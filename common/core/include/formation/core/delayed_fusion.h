@@ -11,7 +11,10 @@
 // With no late measurement it performs exactly the FollowerEkf's operations.
 // The same history corrects inputs found afterwards to have been other than
 // assumed (a robot whose executor died stopped while the filter predicted it
-// moving on its commands): revise_follower_input redoes the window.
+// moving on its commands): revise_follower_input redoes the window, and
+// revise_applied puts in, step by step, the velocities the robots report they
+// moved with (a late command's step runs on the one before, a watchdog stops
+// the robot, a command beyond its limits is saturated).
 
 #include <cstdint>
 #include <deque>
@@ -30,12 +33,19 @@ class DelayAwareEkf {
     kDuplicate,  ///< that step already has a measurement: dropped
     kFuture,     ///< taken after the current step: refused
   };
+  enum class Revision {
+    kUnchanged,  ///< the step's inputs were those reported: nothing redone
+    kRevised,    ///< replaced, and the time updates from that step redone
+    kTooOld,     ///< before the oldest step held: dropped
+    kNotYet,     ///< no time update over that step yet (at >= step()): nothing to revise
+  };
   struct Stats {
     std::uint64_t on_time = 0;   ///< fused at the current step
     std::uint64_t late = 0;      ///< fused at an earlier step
     std::uint64_t too_old = 0;
     std::uint64_t duplicate = 0;
-    std::uint64_t replayed_steps = 0;  ///< predict/update steps redone for late measurements
+    std::uint64_t replayed_steps = 0;  ///< predict/update steps redone (late measurements, revised inputs)
+    std::uint64_t revised = 0;         ///< revise_applied calls that changed a step's inputs
   };
 
   /// filter: at control step `step` (its state is the prior s(step|step-1));
@@ -55,6 +65,14 @@ class DelayAwareEkf {
   /// A `from` older than the history revises from the oldest step held and
   /// returns false; from >= step() changes nothing (true: no time update from there yet).
   bool revise_follower_input(std::size_t from, const Velocity& u_f);
+
+  /// The velocities the follower (u_f) and the leader (u_l) report they moved
+  /// with over control step `at`, [at, at + 1) (each [m/s, rad/s]; nullopt: not
+  /// reported). Where one differs from what predict() was given by more than
+  /// tol in a component, it replaces it and the time updates from `at` on are
+  /// redone (the measurements fused since as stored).
+  Revision revise_applied(std::size_t at, const std::optional<Velocity>& u_f, const std::optional<Velocity>& u_l,
+                          double tol = 1e-9);
 
   /// Restarts at control step `step` from s0 = s(step|step-1), P0 (the history is dropped).
   void reset(const State& s0, const Eigen::Matrix3d& p0, std::size_t step);

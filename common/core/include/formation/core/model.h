@@ -2,6 +2,7 @@
 // Leader-follower kinematic model, Eq. (1)-(2) of Mariottini et al. (T-RO 2009),
 // with the frame conventions of shared/model.md.
 
+#include <algorithm>
 #include <cmath>
 
 #include <Eigen/Core>
@@ -79,6 +80,13 @@ Output output_from_view_angles(double psi, double xi, double eta);
 /// A pose a robot can have: finite, within max_abs_position [m] of the origin.
 inline bool is_plausible(const Pose& p, double max_abs_position = 1e6) {
   return std::isfinite(p.theta) && std::abs(p.x) <= max_abs_position && std::abs(p.y) <= max_abs_position;
+}
+
+/// A velocity u = (v, omega) a robot can have moved with: finite, within its
+/// limits v_max [m/s] and omega_max [rad/s], and within max_abs of zero in
+/// each component (a limit may be infinite).
+inline bool is_plausible(const Velocity& u, double v_max, double omega_max, double max_abs = 1e3) {
+  return std::abs(u(0)) <= std::min(v_max, max_abs) && std::abs(u(1)) <= std::min(omega_max, max_abs);
 }
 
 /// Ids of what a camera sees (the view-angle protocol, deploy/TOPICS.md): robot
