@@ -47,6 +47,13 @@ formation_distributed_test(integration bad_input 33 paper_simulation.pbtxt 1 --e
 # Discovery through a Fast DDS Discovery Server (no multicast discovery): four followers converge.
 formation_distributed_test(integration discovery_server 42 wedge4.pbtxt 1 --error-ratio 0 --final-window 2
                            --final-tol 0.01 --lossless -- --discovery-server 127.0.0.1:11842)
+# Half the commands lost (seeded): an executor runs a step on its last command,
+# or its watchdog stops the robot. The estimator's filters take what the
+# executors report their robots moved with (--inputs applied): four followers
+# end in the simulator's formation (measured 3.8 mm worst; with --inputs
+# commanded, the paper's, the filters predict moves not made: 40 mm).
+formation_distributed_test(integration cmd_loss_applied_inputs 48 wedge4.pbtxt 1 --error-ratio 0 --final-window 2
+                           --final-tol 0.01 -- --inject cmd:drop=0.5)
 # Lossless recording at full rate with q = 8 (19 processes on 2 cores, some
 # cycles late): every sample each process published is in the record.
 formation_distributed_test(fault lossless_q8 37 wedge8.pbtxt 1 --error-ratio 0 --lossless)
