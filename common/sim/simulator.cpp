@@ -141,6 +141,8 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
   frame.psi.resize(q);
   frame.xi.resize(q);
   std::vector<State> truth(q);
+  std::vector<Velocity> issued(q);             // this step's command to each follower
+  std::vector<core::InputMatrix> g_est(q);     // at this step's estimate
   for (std::size_t k = 0; k < steps; ++k) {
     const double t = static_cast<double>(k) * tc, due = t + 0.5 * tc;
     const Velocity ul = sc.leader_input(k);
@@ -207,15 +209,15 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
     for (std::size_t i = 0; i < q; ++i) {
       const State& est = state_of(i);
       const core::Setpoint& des = sc.followers[i].desired;
-      const core::InputMatrix g_est = core::input_matrix(est, d);
-      Velocity uf;
+      g_est[i] = core::input_matrix(est, d);
+      Velocity& uf = issued[i];
       if (opt.control_on_truth) {
         uf = ctrl.command(truth[i], des, zero_rate, ul);
       } else if (aware && expected[i + 1].lag() > 0) {
         const State s = core::forecast(est, k, expected[i + 1], expected[0], d, tc);
         uf = ctrl.command(s, core::input_matrix(s, d), des, zero_rate, ul);
       } else {
-        uf = ctrl.command(est, g_est, des, zero_rate, ul);
+        uf = ctrl.command(est, g_est[i], des, zero_rate, ul);
       }
       if (aware) expected[i + 1].issue(uf);
       cmd_link[i + 1].send(t, CommandSample{k, uf}, cmd_line[i + 1], on_command(i + 1));
@@ -231,12 +233,19 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       r.nees = core::nees(core::estimation_error(truth[i], est), cov_of(i));
       r.omega_l = ul(1);
       r.desired = des;
-      // The filter's time update: with the commands as issued (naive) or as applied.
-      const Velocity pf = aware ? expected[i + 1].applied(k) : uf, pl = aware ? expected[0].applied(k) : ul;
-      const core::Linearization lin = aware ? dekf[i].predict(g_est, pf, pl) : ekf[i].predict(g_est, pf, pl);
-      r.det_j = core::det_jbar_from_rate(r.estimate, lin.rate, pl);
     }
     for (std::size_t r = 0; r <= q; ++r) cmd_line[r].pop_due(due, on_command(r));
+    // The filter's time update over [k, k + 1): with the inputs the robots apply
+    // over it (the distributed estimator has them from the poses at k + 1,
+    // before its next update), or the commands as issued (naive) or as expected
+    // applied (delay-aware).
+    for (std::size_t i = 0; i < q; ++i) {
+      const Velocity pf = opt.applied_inputs ? applied[i + 1] : aware ? expected[i + 1].applied(k) : issued[i];
+      const Velocity pl = opt.applied_inputs ? applied[0] : aware ? expected[0].applied(k) : ul;
+      const core::Linearization lin = aware ? dekf[i].predict(g_est[i], pf, pl) : ekf[i].predict(g_est[i], pf, pl);
+      StepRow& r = rows[k * q + i];
+      r.det_j = core::det_jbar_from_rate(r.estimate, lin.rate, pl);
+    }
     for (std::size_t i = 0; i < q; ++i) fp[i] = core::unicycle_step(fp[i], applied[i + 1], tc);
     leader = core::unicycle_step(leader, applied[0], tc);
   }

@@ -395,11 +395,12 @@ TEST(InputDelay, ForecastFollowsTheInputsOnTheirWay) {
   EXPECT_TRUE(test::near(core::forecast(s, 4, f, l, 0.1, 0.01), expected, 1e-15));
 }
 
-sim::SimOptions study(sim::EstimatorKind kind, const std::string& fault) {
+sim::SimOptions study(sim::EstimatorKind kind, const std::string& fault, bool applied_inputs = true) {
   sim::SimOptions o;
   o.trials = 3;
   o.seed = 1;
   o.estimator = kind;
+  o.applied_inputs = applied_inputs;
   if (!fault.empty()) o.faults.push_back(netem::parse_link_fault(fault));
   return o;
 }
@@ -425,10 +426,28 @@ TEST(DelaySim, DelayAwareRecoversTheFormationUnderEtaDelay) {
   EXPECT_LT(aware.curved.rho_error_mean_abs, 0.5 * naive.curved.rho_error_mean_abs);
 }
 
-TEST(DelaySim, DelayAwareRecoversTheFormationUnderCommandDelay) {
-  const auto naive = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "cmd:delay=100ms")).summary;
-  const auto aware = sim::simulate(paper(), study(sim::EstimatorKind::kDelayAware, "cmd:delay=100ms")).summary;
+TEST(DelaySim, DelayAwareRecoversTheFormationUnderCommandDelayWithTheCommandsAsInputs) {
+  // The paper's filter predicts with the commands as issued, moves not made yet.
+  const auto naive = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "cmd:delay=100ms", false)).summary;
+  const auto aware = sim::simulate(paper(), study(sim::EstimatorKind::kDelayAware, "cmd:delay=100ms", false)).summary;
   EXPECT_LT(aware.curved.rho_error_mean_abs, 0.5 * naive.curved.rho_error_mean_abs);
+}
+
+TEST(DelaySim, TheAppliedInputsTakeTheCommandDelaysErrorOutOfTheNaiveFilter) {
+  const auto commanded = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "cmd:delay=50ms", false)).summary;
+  const auto applied = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "cmd:delay=50ms", true)).summary;
+  EXPECT_LT(applied.curved.rho_estimate_error_mean_abs, 0.2 * commanded.curved.rho_estimate_error_mean_abs);
+  EXPECT_LT(applied.curved.rho_error_mean_abs, 0.2 * commanded.curved.rho_error_mean_abs);
+}
+
+TEST(DelaySim, BeyondTheLoopsDelayMarginOnlyThePredictorHoldsTheFormation) {
+  // 200 ms = 20 periods of command delay: the law on the current state (right,
+  // from the applied inputs) acts too late and the loop diverges; the
+  // delay-aware law on the state forecast for when its command acts holds.
+  const auto naive = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "cmd:delay=200ms")).summary;
+  const auto aware = sim::simulate(paper(), study(sim::EstimatorKind::kDelayAware, "cmd:delay=200ms")).summary;
+  EXPECT_LT(aware.curved.rho_error_mean_abs, 0.005);
+  EXPECT_GT(naive.curved.rho_error_mean_abs, 0.1);
 }
 
 TEST(DelaySim, DroppedSamplesAreCounted) {

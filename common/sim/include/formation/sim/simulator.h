@@ -36,6 +36,11 @@ struct SimOptions {
   std::vector<netem::LinkFault> faults;
   EstimatorKind estimator = EstimatorKind::kNaive;
   std::size_t history_steps = 100;  ///< kDelayAware: how many steps back a measurement may be fused
+  /// The filters' time update over [k, k + 1) with the inputs the robots
+  /// applied (the newest command that reached each; what an executor reports
+  /// with its next pose, estimator --inputs applied); false: the commands as
+  /// issued (kNaive, the paper's) or as kDelayAware expects them applied.
+  bool applied_inputs = true;
 
   std::optional<std::string> validate() const;
 };
