@@ -263,14 +263,14 @@ void EstimatorNode::cycle(std::size_t k) {
     }
   }
   expected_inputs_[0].issue(ul);
+  auto each = [](const std::map<std::size_t, core::Velocity>& m, std::size_t step) {
+    auto it = m.find(step);
+    return it == m.end() ? std::nullopt : std::optional<core::Velocity>(it->second);
+  };
   for (std::size_t i = 0; i < q; ++i) {
     const std::size_t robot = i + 1;
     bool measured = false;
     // What the robots moved with over the steps since the last cycle, in place of what was assumed.
-    auto each = [](const std::map<std::size_t, core::Velocity>& m, std::size_t step) {
-      auto it = m.find(step);
-      return it == m.end() ? std::nullopt : std::optional<core::Velocity>(it->second);
-    };
     std::set<std::size_t> steps;
     for (const auto& [m, u] : moved[robot]) steps.insert(m);
     for (const auto& [m, u] : moved[0]) steps.insert(m);
