@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
-#include <set>
 
 #include "formation/core/angles.h"
 #include "formation/core/nees.h"
@@ -64,6 +63,7 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   last_pose_.assign(sc_.follower_count() + 1, -1e300);
   last_pose_step_.assign(sc_.follower_count() + 1, 0);
   moved_.assign(sc_.follower_count() + 1, {});
+  moved_now_.assign(sc_.follower_count() + 1, {});
   const auto& faults = participant_.config().faults;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
     // A camera whose frames are delayed on purpose is not waited for.
@@ -148,17 +148,10 @@ void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) 
   last_pose_step_[p.robot()] = std::max(last_pose_step_[p.robot()], step);
   if (cfg_.applied_inputs && p.applied_valid() && step > 0) {
     auto& m = moved_[p.robot()];
-    m[step - 1] = core::Velocity(p.applied_v(), p.applied_omega());
+    m.push_back({step - 1, core::Velocity(p.applied_v(), p.applied_omega())});
     // Taken out every cycle; bounded for a run whose cycles have not begun.
-    while (m.size() > filter_history()) m.erase(m.begin());
+    if (m.size() > filter_history()) m.erase(m.begin());
   }
-}
-
-std::map<std::size_t, core::Velocity> EstimatorNode::take_moved(std::size_t robot, std::size_t k) {
-  auto& m = moved_[robot];
-  std::map<std::size_t, core::Velocity> out(m.begin(), m.lower_bound(k));
-  m.erase(m.begin(), m.lower_bound(k));
-  return out;
 }
 
 void EstimatorNode::on_setpoint(const msg::FormationSetpoint& s) {
@@ -236,7 +229,6 @@ void EstimatorNode::cycle(std::size_t k) {
   std::vector<core::Setpoint> desired;
   std::vector<const char*> silent(q, nullptr);  // why a follower is lost, if it is
   std::vector<std::size_t> pose_step(q);         // of its executor's newest pose
-  std::vector<std::map<std::size_t, core::Velocity>> moved(q + 1);  // per robot, the steps before k
   std::uint64_t safety = 0;
   {
     std::unique_lock<std::mutex> lock(mutex_);
@@ -248,7 +240,12 @@ void EstimatorNode::cycle(std::size_t k) {
     awaited_ = std::numeric_limits<double>::quiet_NaN();
     counters_.missed_deadlines += !complete;
     for (std::size_t i = 0; i < q; ++i) in[i] = inputs(i + 1, t);
-    for (std::size_t j = 0; j <= q; ++j) moved[j] = take_moved(j, k);
+    for (std::size_t j = 0; j <= q; ++j) {
+      auto& all = moved_[j];
+      const auto due = std::find_if(all.begin(), all.end(), [k](const estimator::MovedReport& r) { return r.step >= k; });
+      moved_now_[j].assign(all.begin(), due);
+      all.erase(all.begin(), due);
+    }
     desired = desired_;
     // A follower is lost when its executor (once heard from), or its camera
     // or the leader's, has been silent too long. The executor first: a
@@ -263,20 +260,11 @@ void EstimatorNode::cycle(std::size_t k) {
     }
   }
   expected_inputs_[0].issue(ul);
-  auto each = [](const std::map<std::size_t, core::Velocity>& m, std::size_t step) {
-    auto it = m.find(step);
-    return it == m.end() ? std::nullopt : std::optional<core::Velocity>(it->second);
-  };
   for (std::size_t i = 0; i < q; ++i) {
     const std::size_t robot = i + 1;
     bool measured = false;
     // What the robots moved with over the steps since the last cycle, in place of what was assumed.
-    std::set<std::size_t> steps;
-    for (const auto& [m, u] : moved[robot]) steps.insert(m);
-    for (const auto& [m, u] : moved[0]) steps.insert(m);
-    for (std::size_t m : steps)
-      revised_steps_ += bank_[i].revise_applied(m, each(moved[robot], m), each(moved[0], m)) ==
-                        core::DelayAwareEkf::Revision::kRevised;
+    revised_steps_ += estimator::put_moved(bank_[i], moved_now_[robot], moved_now_[0]);
     if (silent[i] && !lost_[i]) {
       lost_[i] = true;
       ++safety;

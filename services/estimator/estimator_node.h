@@ -78,8 +78,6 @@ class EstimatorNode {
   /// Samples from robot topic_robot's topic; anything else in them is refused.
   void on_observations(const msg::Observations& o, std::uint32_t topic_robot);
   void on_pose(const msg::RobotPose& p, std::uint32_t topic_robot);
-  /// Robot's reported velocities of the steps before k, taken out of moved_. Called with mutex_ held.
-  std::map<std::size_t, core::Velocity> take_moved(std::size_t robot, std::size_t k);
   /// Whether camera's newest frame holds for capture time t (stamped t - Tc/4
   /// or later); false for a NaN t. Called with mutex_ held.
   bool frame_in(std::uint32_t camera, double t) const;
@@ -118,9 +116,12 @@ class EstimatorNode {
   /// first (a deployment without pose topics is not watched). Guarded by mutex_.
   std::vector<double> last_pose_;
   std::vector<std::size_t> last_pose_step_;  ///< per robot: step of its newest pose (guarded by mutex_)
-  /// Per robot, by control step m: the velocity its executor reports it moved
-  /// with over [m, m + 1), not yet put into the filters (guarded by mutex_).
-  std::vector<std::map<std::size_t, core::Velocity>> moved_;
+  /// Per robot: (m, the velocity its executor reports it moved with over
+  /// control step [m, m + 1)) in step order (a pose older than the newest is
+  /// refused), not yet put into the filters (guarded by mutex_).
+  std::vector<std::vector<estimator::MovedReport>> moved_;
+  /// Per robot: this cycle's share of moved_, the steps before it (the control thread's).
+  std::vector<std::vector<estimator::MovedReport>> moved_now_;
   std::uint64_t revised_steps_ = 0;  ///< filter steps whose inputs the reports changed
   std::vector<core::Setpoint> desired_;  ///< guarded by mutex_ (setpoints arrive at run time)
   mutable std::mutex mutex_;
