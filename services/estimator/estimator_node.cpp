@@ -112,8 +112,10 @@ void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t to
       halves_[o.robot() - 1][step].eta = eta;
     }
   }
-  if (frames_.offer(o.robot(), std::move(fr), o.capture_time(), clock_.now()) != runtime::Offer::kAccepted) {
+  if (const auto r = frames_.offer(o.robot(), std::move(fr), o.capture_time(), clock_.now());
+      r != runtime::Offer::kAccepted) {
     if (!cfg_.delay_aware) ++counters_.rejected;  // stale, duplicate, or an implausible capture time
+    ++(r == runtime::Offer::kStale ? refused_.stale_frames : refused_.implausible_frames);
     return;
   }
   const double now = clock_.now();
@@ -137,10 +139,15 @@ void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) 
   const bool moved_ok =
       !p.applied_valid() || core::is_plausible(core::Velocity(p.applied_v(), p.applied_omega()), sc_.v_max, sc_.omega_max);
   if (!core::is_plausible({p.x(), p.y(), p.theta()}) || !moved_ok || p.robot() != topic_robot ||
-      p.header().source() != p.robot() ||
-      poses_.offer(p.robot(), core::Pose{p.x(), p.y(), p.theta()}, p.header().sim_time(), clock_.now()) !=
-          runtime::Offer::kAccepted) {
+      p.header().source() != p.robot()) {
     ++counters_.rejected;
+    ++refused_.bad_poses;
+    return;
+  }
+  if (const auto r = poses_.offer(p.robot(), core::Pose{p.x(), p.y(), p.theta()}, p.header().sim_time(), clock_.now());
+      r != runtime::Offer::kAccepted) {
+    ++counters_.rejected;
+    ++(r == runtime::Offer::kStale ? refused_.stale_poses : refused_.bad_poses);
     return;
   }
   last_pose_[p.robot()] = clock_.now();
@@ -447,7 +454,9 @@ int EstimatorNode::run() {
   std::cout << "estimator: " << estimate_writer_.written() << " estimates, " << commands_written()
             << " commands, " << frames << " observation frames, rejected " << c.rejected
             << ", missed deadlines " << c.missed_deadlines << ", frames older than the history " << too_old_
-            << ", filter steps whose inputs the executors' reports changed " << revised_steps_ << "\n";
+            << " (frames: " << refused_.stale_frames << " not newer than the one held, " << refused_.implausible_frames
+            << " implausibly stamped; poses: " << refused_.stale_poses << " not newer, " << refused_.bad_poses
+            << " bad), filter steps whose inputs the executors' reports changed " << revised_steps_ << "\n";
   return 0;
 }
 

@@ -140,6 +140,12 @@ void VisionNode::take_frame(std::size_t k, bool at_deadline) {
     if (next_frame_ > k || (!at_deadline && !poses_in(k))) return;
     next_frame_ = k + 1;
     if (!snapshot(poses, capture)) return;
+    // At the deadline without this step's pose of its own robot, a drawn frame
+    // would repeat the last one's poses and capture time: receivers refuse a
+    // frame no newer than the one they hold, so it is not sent (the step is
+    // counted a missed deadline). A video frame is new whatever the poses.
+    if (!video_ && capture <= last_capture_) return;
+    last_capture_ = capture;
   }
   msg::Observations m;
   m.capture_time(capture);

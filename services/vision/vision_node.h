@@ -112,6 +112,7 @@ class VisionNode {
   std::condition_variable poses_ready_;
   /// The next step whose frame is to be taken; none before begin().
   std::size_t next_frame_ = std::numeric_limits<std::size_t>::max();
+  double last_capture_ = -std::numeric_limits<double>::infinity();  ///< of the last frame sent [s]
   std::exception_ptr failure_;  ///< thrown while the pose listener took a frame
   runtime::StampedBoard<core::Pose> poses_;
   transport::HealthCounters counters_;
