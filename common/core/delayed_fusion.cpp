@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <limits>
 
 namespace formation::core {
 
@@ -103,6 +104,21 @@ Linearization DelayAwareEkf::predict(const InputMatrix& g, const Velocity& u_f, 
     ++first_;
   }
   return lin;
+}
+
+std::size_t revise_applied(DelayAwareEkf& filter, const std::vector<AppliedReport>& follower,
+                           const std::vector<AppliedReport>& leader) {
+  std::size_t revised = 0, a = 0, b = 0;
+  constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
+  while (a < follower.size() || b < leader.size()) {
+    const std::size_t m =
+        std::min(a < follower.size() ? follower[a].step : kNone, b < leader.size() ? leader[b].step : kNone);
+    std::optional<Velocity> uf, ul;
+    if (a < follower.size() && follower[a].step == m) uf = follower[a++].u;
+    if (b < leader.size() && leader[b].step == m) ul = leader[b++].u;
+    revised += filter.revise_applied(m, uf, ul) == DelayAwareEkf::Revision::kRevised;
+  }
+  return revised;
 }
 
 std::size_t action_lag(double delay, double tc) {

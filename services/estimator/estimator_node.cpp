@@ -249,7 +249,7 @@ void EstimatorNode::cycle(std::size_t k) {
     for (std::size_t i = 0; i < q; ++i) in[i] = inputs(i + 1, t);
     for (std::size_t j = 0; j <= q; ++j) {
       auto& all = moved_[j];
-      const auto due = std::find_if(all.begin(), all.end(), [k](const estimator::MovedReport& r) { return r.step >= k; });
+      const auto due = std::find_if(all.begin(), all.end(), [k](const core::AppliedReport& r) { return r.step >= k; });
       moved_now_[j].assign(all.begin(), due);
       all.erase(all.begin(), due);
     }
@@ -271,7 +271,7 @@ void EstimatorNode::cycle(std::size_t k) {
     const std::size_t robot = i + 1;
     bool measured = false;
     // What the robots moved with over the steps since the last cycle, in place of what was assumed.
-    revised_steps_ += estimator::put_moved(bank_[i], moved_now_[robot], moved_now_[0]);
+    revised_steps_ += core::revise_applied(bank_[i], moved_now_[robot], moved_now_[0]);
     if (silent[i] && !lost_[i]) {
       lost_[i] = true;
       ++safety;

@@ -119,9 +119,9 @@ class EstimatorNode {
   /// Per robot: (m, the velocity its executor reports it moved with over
   /// control step [m, m + 1)) in step order (a pose older than the newest is
   /// refused), not yet put into the filters (guarded by mutex_).
-  std::vector<std::vector<estimator::MovedReport>> moved_;
+  std::vector<std::vector<core::AppliedReport>> moved_;
   /// Per robot: this cycle's share of moved_, the steps before it (the control thread's).
-  std::vector<std::vector<estimator::MovedReport>> moved_now_;
+  std::vector<std::vector<core::AppliedReport>> moved_now_;
   std::uint64_t revised_steps_ = 0;  ///< filter steps whose inputs the reports changed
   /// Samples refused on receipt, by kind (for the final report; guarded by mutex_).
   struct Refused {

@@ -1,8 +1,6 @@
 #include "intake.h"
 
-#include <algorithm>
 #include <cmath>
-#include <limits>
 
 #include "formation/core/angles.h"
 
@@ -40,20 +38,6 @@ std::optional<core::Output> output_of(const Frame& leader, const Frame& follower
   const auto f = follower_half(follower);
   if (!l || !f) return std::nullopt;
   return core::output_from_view_angles(l->first, l->second, *f);
-}
-
-std::size_t put_moved(core::DelayAwareEkf& filter, const std::vector<MovedReport>& follower,
-                      const std::vector<MovedReport>& leader) {
-  std::size_t revised = 0, a = 0, b = 0;
-  constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
-  while (a < follower.size() || b < leader.size()) {
-    const std::size_t m = std::min(a < follower.size() ? follower[a].step : kNone, b < leader.size() ? leader[b].step : kNone);
-    std::optional<core::Velocity> uf, ul;
-    if (a < follower.size() && follower[a].step == m) uf = follower[a++].u;
-    if (b < leader.size() && leader[b].step == m) ul = leader[b++].u;
-    revised += filter.revise_applied(m, uf, ul) == core::DelayAwareEkf::Revision::kRevised;
-  }
-  return revised;
 }
 
 }  // namespace formation::estimator

@@ -8,10 +8,7 @@
 #include <optional>
 #include <utility>
 
-#include <vector>
-
 #include "formation.h"
-#include "formation/core/delayed_fusion.h"
 #include "formation/core/model.h"
 
 namespace formation::estimator {
@@ -35,17 +32,5 @@ std::optional<std::pair<double, double>> leader_half(const Frame& leader, int fo
 std::optional<double> follower_half(const Frame& follower);
 /// Follower i's output y = (psi, beta) from the two frames (eq. 3), if both halves are there.
 std::optional<core::Output> output_of(const Frame& leader, const Frame& follower, int i);
-
-/// What an executor reports its robot moved with over control step [step, step + 1).
-struct MovedReport {
-  std::size_t step;
-  core::Velocity u;  ///< (v [m/s], omega [rad/s])
-};
-
-/// Puts one follower's reports and the leader's (each in step order) into its
-/// filter, step by step (DelayAwareEkf::revise_applied); returns how many
-/// steps' inputs they changed.
-std::size_t put_moved(core::DelayAwareEkf& filter, const std::vector<MovedReport>& follower,
-                      const std::vector<MovedReport>& leader);
 
 }  // namespace formation::estimator

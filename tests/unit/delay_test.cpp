@@ -354,6 +354,24 @@ TEST(DelayAwareEkf, AReportBeyondTheHistoryOrOfAStepNotYetPredictedIsRefused) {
   EXPECT_EQ(f.state(), before);
 }
 
+TEST(DelayAwareEkf, InterleavedReportsOfFollowerAndLeaderEndWhereKnowingThemWould) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf assumed(start, 50), knew(start, 50);
+  // The follower stood over steps 8 and 9, the leader over 9 and 10.
+  auto f_real = [](std::size_t k) { return k == 8 || k == 9 ? Velocity::Zero() : kUf; };
+  auto l_real = [](std::size_t k) { return k == 9 || k == 10 ? Velocity::Zero() : kUl; };
+  run_both(assumed, 20, [](std::size_t) { return kUf; }, [](std::size_t) { return kUl; }, f_real, l_real);
+  run_both(knew, 20, f_real, l_real, f_real, l_real);
+  const std::vector<core::AppliedReport> follower{{7, kUf}, {8, Velocity::Zero()}, {9, Velocity::Zero()}};
+  const std::vector<core::AppliedReport> leader{{9, Velocity::Zero()}, {10, Velocity::Zero()}, {11, kUl}};
+
+  const std::size_t revised = core::revise_applied(assumed, follower, leader);
+
+  EXPECT_EQ(revised, 3u);  // steps 8, 9 (both at once) and 10; 7 and 11 as assumed
+  EXPECT_TRUE(test::near(assumed.state(), knew.state(), 1e-12));
+  EXPECT_TRUE(test::near(assumed.covariance(), knew.covariance(), 1e-12));
+}
+
 TEST(DelayAwareEkf, ResetStartsAtTheGivenStepWithNoHistory) {
   const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
   core::DelayAwareEkf f(start, 5);

@@ -19,6 +19,7 @@
 #include <cstdint>
 #include <deque>
 #include <optional>
+#include <vector>
 
 #include "formation/core/ekf.h"
 
@@ -103,6 +104,18 @@ class DelayAwareEkf {
   std::deque<Slot> slots_;  ///< slots_.back() is the current step
   Stats stats_;
 };
+
+/// What a robot reports it moved with over control step [step, step + 1).
+struct AppliedReport {
+  std::size_t step;
+  Velocity u;  ///< (v [m/s], omega [rad/s])
+};
+
+/// Puts a follower's reports and the leader's (each in step order) into the
+/// follower's filter, step by step (DelayAwareEkf::revise_applied, with both
+/// where both report a step); returns how many steps' inputs they changed.
+std::size_t revise_applied(DelayAwareEkf& filter, const std::vector<AppliedReport>& follower,
+                           const std::vector<AppliedReport>& leader);
 
 /// Steps from issue to action of a command delayed by `delay` [s]: it acts from
 /// the first control step whose start (plus half a period) it has reached.
