@@ -72,6 +72,7 @@ bool DelayAwareEkf::revise_follower_input(std::size_t from, const Velocity& u_f)
 
 DelayAwareEkf::Revision DelayAwareEkf::revise_applied(std::size_t at, const std::optional<Velocity>& u_f,
                                                       const std::optional<Velocity>& u_l, double tol) {
+  assert((!u_f || u_f->allFinite()) && (!u_l || u_l->allFinite()) && "reports are checked on receipt");
   if (at >= step()) return Revision::kNotYet;
   if (at < first_) return Revision::kTooOld;
   Slot& slot = slots_[at - first_];
