@@ -439,8 +439,9 @@ bool exited_before_run(std::vector<Process>& ps, const std::string& logs, bool& 
 /// announced it matched its peers (extras do not take part), at most `limit`
 /// wall seconds, then sets the epoch 0.3 s ahead. One of its own processes
 /// failing meanwhile sets `failed`. With `restart_after` > 0, its own
-/// processes not matched by then are restarted once (a new participant: new
-/// discovery and authentication with every peer).
+/// processes not matched by then are restarted (a new participant: new
+/// discovery and authentication with every peer), and again every
+/// restart_after while some are not, up to kMaxRestartRounds times.
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
                    double limit, double restart_after, const std::string& logs, bool& failed) {
   std::vector<std::string> expected = remote;
@@ -451,23 +452,25 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   std::vector<std::string> missing = expected;
-  bool restarted = false;
+  constexpr int kMaxRestartRounds = 3;
+  int rounds = 0;
   while (!missing.empty() && elapsed() < limit && !runtime::stop_requested()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     const auto ready = runtime::ready_nodes(dir);
     missing.clear();
     for (const auto& n : expected)
       if (std::find(ready.begin(), ready.end(), n) == ready.end()) missing.push_back(n);
-    if (restart_after > 0 && !restarted && elapsed() > restart_after && !missing.empty()) {
-      restarted = true;
+    if (restart_after > 0 && rounds < kMaxRestartRounds && elapsed() > (rounds + 1) * restart_after &&
+        !missing.empty()) {
+      ++rounds;
       for (auto& p : ps) {
         const auto names = handshake_names(p);
         if (std::none_of(names.begin(), names.end(), [&](const std::string& n) {
               return std::find(missing.begin(), missing.end(), n) != missing.end();
             }))
           continue;
-        std::printf("discovery: %s has not matched its peers after %.1f s; restarting it\n", p.name.c_str(),
-                    elapsed());
+        std::printf("discovery: %s has not matched its peers after %.1f s; restarting it (round %d of %d)\n",
+                    p.name.c_str(), elapsed(), rounds, kMaxRestartRounds);
         ::kill(p.pid, SIGKILL);
         while (poll(p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
         spawn(p, logs);
@@ -547,7 +550,8 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--domain", a->domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
   cmd->add_option("--vision", a->vision, "Camera source: geometric | render")->capture_default_str();
   cmd->add_option("--startup", a->startup,
-                  "Most wall seconds to wait for every process to discover its peers before the run; 0: 10 + 0.5 q");
+                  "Most wall seconds to wait for every process to discover its peers before the run; 0: 10 + 0.5 q "
+                  "(twice that with --security)");
   cmd->add_option("--actuation", a->actuation, "Executors: ideal (command k over [t_k, t_k+Tc)) | on-arrival")
       ->check(CLI::IsMember({"ideal", "on-arrival"}))
       ->capture_default_str();
@@ -656,7 +660,8 @@ Command add_run_command(CLI::App& app) {
     std::filesystem::remove_all(a->out + "/robots");
     std::filesystem::create_directories(a->out + "/robots");
     const std::string bin = executable_dir();
-    const double startup = a->startup > 0 ? a->startup : 10.0 + 0.5 * q;
+    // Secured, room for restart rounds (start_run): a stalled handshake was seen to stall again once.
+    const double startup = a->startup > 0 ? a->startup : (10.0 + 0.5 * q) * (a->security.empty() ? 1.0 : 2.0);
     // Start handshake: each process announces it has matched its peers; the
     // epoch is set once all have (or at the startup limit), so a loaded machine
     // that starts its processes slowly still starts the run with everyone.
@@ -804,9 +809,9 @@ Command add_run_command(CLI::App& app) {
     bool failed = false;
     RunStart run_start;
     if (leader_host) {
-      // Secured: a pair of participants whose handshake stalled gets a second
-      // chance with a fresh participant, half-way to the startup limit.
-      run_start = start_run(ps, remote, start_dir, startup, a->security.empty() ? 0.0 : 0.5 * startup,
+      // Secured: a pair of participants whose handshake stalled gets further
+      // chances with a fresh participant, every quarter of the startup limit.
+      run_start = start_run(ps, remote, start_dir, startup, a->security.empty() ? 0.0 : 0.25 * startup,
                             a->out + "/logs", failed);
     } else if (auto e = await_leader_start(ps, start_dir, end_sim / a->time_scale + 15.0, startup + 30.0,
                                            a->out + "/logs", failed)) {
