@@ -216,6 +216,16 @@ void install_signal_handlers() {
 
 bool stop_requested() { return g_stop.load(); }
 
+CLI::Option* add_inputs_option(CLI::App& app, bool& applied) {
+  return app
+      .add_option_function<std::string>(
+          "--inputs", [&applied](const std::string& v) { applied = v == inputs_name(true); },
+          "The estimator's filter inputs: applied (what the executors report their robots moved with: a late "
+          "command's step on the one before, a watchdog stop) | commanded (the commands sent, as the paper)")
+      ->check(CLI::IsMember({inputs_name(true), inputs_name(false)}))
+      ->default_str(inputs_name(applied));
+}
+
 void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--scenario", scenario, "Scenario file (.pbtxt)")->required();
   app.add_option("--domain", domain, "DDS domain id")->capture_default_str();

@@ -28,6 +28,8 @@ namespace {
 constexpr std::uint32_t kEstimatorSource = 0;
 constexpr double kMaxSetpointRange = 1000.0;  ///< [m]: beyond any camera's reach
 constexpr const char* kExecutorSilent = "executor silent";
+/// The control step of a sample stamped t [s] (a finite t within the stamp horizon), 0 before the run.
+std::size_t step_at(double t, double tc) { return static_cast<std::size_t>(std::max(0L, std::lround(t / tc))); }
 }  // namespace
 
 std::size_t EstimatorNode::filter_history() const {
@@ -104,7 +106,7 @@ void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t to
   const bool was_in = frame_in(o.robot(), awaited_);
   if (cfg_.delay_aware && std::isfinite(o.capture_time()) && std::abs(o.capture_time() - clock_.now()) <= runtime::stamp_horizon(sc_.tc)) {
     // Keep each step's halves until both are in, whatever their order of arrival.
-    const auto step = static_cast<std::size_t>(std::max(0L, std::lround(o.capture_time() / sc_.tc)));
+    const std::size_t step = step_at(o.capture_time(), sc_.tc);
     if (o.robot() == 0) {
       for (std::size_t i = 0; i < halves_.size(); ++i)
         if (auto l = estimator::leader_half(fr, static_cast<int>(i + 1))) halves_[i][step].leader = l;
@@ -151,7 +153,7 @@ void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) 
     return;
   }
   last_pose_[p.robot()] = clock_.now();
-  const auto step = static_cast<std::size_t>(std::max(0L, std::lround(p.header().sim_time() / sc_.tc)));
+  const std::size_t step = step_at(p.header().sim_time(), sc_.tc);
   last_pose_step_[p.robot()] = std::max(last_pose_step_[p.robot()], step);
   if (cfg_.applied_inputs && p.applied_valid() && step > 0) {
     auto& m = moved_[p.robot()];
@@ -271,7 +273,7 @@ void EstimatorNode::cycle(std::size_t k) {
     const std::size_t robot = i + 1;
     bool measured = false;
     // What the robots moved with over the steps since the last cycle, in place of what was assumed.
-    revised_steps_ += core::revise_applied(bank_[i], moved_now_[robot], moved_now_[0]);
+    core::revise_applied(bank_[i], moved_now_[robot], moved_now_[0]);
     if (silent[i] && !lost_[i]) {
       lost_[i] = true;
       ++safety;
@@ -451,12 +453,14 @@ int EstimatorNode::run() {
   const transport::HealthCounters c = health(clock_.now());
   std::uint64_t frames = 0;
   for (const auto& r : obs_readers_) frames += r->received();
+  std::uint64_t revised = 0;
+  for (const auto& f : bank_) revised += f.stats().revised;
   std::cout << "estimator: " << estimate_writer_.written() << " estimates, " << commands_written()
             << " commands, " << frames << " observation frames, rejected " << c.rejected
             << ", missed deadlines " << c.missed_deadlines << ", frames older than the history " << too_old_
             << " (frames: " << refused_.stale_frames << " not newer than the one held, " << refused_.implausible_frames
             << " implausibly stamped; poses: " << refused_.stale_poses << " not newer, " << refused_.bad_poses
-            << " bad), filter steps whose inputs the executors' reports changed " << revised_steps_ << "\n";
+            << " bad), filter steps whose inputs the executors' reports changed " << revised << "\n";
   return 0;
 }
 

@@ -122,7 +122,6 @@ class EstimatorNode {
   std::vector<std::vector<core::AppliedReport>> moved_;
   /// Per robot: this cycle's share of moved_, the steps before it (the control thread's).
   std::vector<std::vector<core::AppliedReport>> moved_now_;
-  std::uint64_t revised_steps_ = 0;  ///< filter steps whose inputs the reports changed
   /// Samples refused on receipt, by kind (for the final report; guarded by mutex_).
   struct Refused {
     std::uint64_t stale_frames = 0, implausible_frames = 0, stale_poses = 0, bad_poses = 0;

@@ -20,15 +20,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"naive", "delay-aware"}))
       ->capture_default_str();
   app.add_option("--history", cfg.history, "Delay-aware: steps back a frame may be fused")->capture_default_str();
-  std::string inputs = "applied";
-  app.add_option("--inputs", inputs,
-                 "Filter inputs: applied (what the executors report their robots moved with) | commanded "
-                 "(the commands sent, as the paper)")
-      ->check(CLI::IsMember({"applied", "commanded"}))
-      ->capture_default_str();
+  formation::runtime::add_inputs_option(app, cfg.applied_inputs);
   CLI11_PARSE(app, argc, argv);
   cfg.delay_aware = estimator == "delay-aware";
-  cfg.applied_inputs = inputs == "applied";
   return formation::runtime::run_service("formation_estimator", cfg.service, [&] {
     formation::EstimatorNode node(cfg);
     return node.run();

@@ -12,6 +12,7 @@
 
 #include "commands.h"
 #include "formation/netem/netem.h"
+#include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/sim/simulator.h"
 
@@ -53,7 +54,7 @@ Command add_delay_sweep_command(CLI::App& app) {
     int trials = 10;
     std::uint64_t seed = 1;
     std::size_t history = 100;
-    std::string inputs = "applied";
+    bool applied_inputs = true;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("scenario", a->scenario, "Scenario file (.pbtxt)")->required();
@@ -64,11 +65,7 @@ Command add_delay_sweep_command(CLI::App& app) {
   cmd->add_option("--trials", a->trials, "Monte Carlo trials per point")->capture_default_str();
   cmd->add_option("--seed", a->seed, "Seed")->capture_default_str();
   cmd->add_option("--history", a->history, "Delay-aware history [steps]")->capture_default_str();
-  cmd->add_option("--inputs", a->inputs,
-                  "The filters' inputs: applied (what each robot moved with) | commanded (the commands sent, as "
-                  "the paper)")
-      ->check(CLI::IsMember({"applied", "commanded"}))
-      ->capture_default_str();
+  runtime::add_inputs_option(*cmd, a->applied_inputs);
   cmd->add_option("--out", a->out, "Output directory")->capture_default_str();
   return {cmd, [a]() {
     const scenario::Scenario sc = scenario::load_scenario(a->scenario);
@@ -88,7 +85,7 @@ Command add_delay_sweep_command(CLI::App& app) {
           o.seed = a->seed;
           o.estimator = kind;
           o.history_steps = a->history;
-          o.applied_inputs = a->inputs == "applied";
+          o.applied_inputs = a->applied_inputs;
           std::ostringstream spec;
           spec << link << ":delay=" << delay << ":jitter=" << a->jitter << ":drop=" << a->drop;
           o.faults.push_back(netem::parse_link_fault(spec.str()));
@@ -118,7 +115,7 @@ Command add_delay_sweep_command(CLI::App& app) {
       }
     }
     nlohmann::json doc = {{"scenario", sc.name}, {"trials", a->trials}, {"seed", a->seed},
-                          {"jitter", a->jitter}, {"drop", a->drop}, {"inputs", a->inputs}, {"phase", "curved"}, {"rows", rows}};
+                          {"jitter", a->jitter}, {"drop", a->drop}, {"inputs", runtime::inputs_name(a->applied_inputs)}, {"phase", "curved"}, {"rows", rows}};
     const std::string path = a->out + "/delay.json";
     std::ofstream(path) << rows.dump(2) << "\n";
     std::ofstream(a->out + "/delay_meta.json") << doc.dump(2) << "\n";

@@ -530,7 +530,7 @@ Command add_run_command(CLI::App& app) {
     bool udp_only = false;
     std::vector<std::string> extra, inject, kill;
     std::string estimator = "naive";
-    std::string inputs = "applied";
+    bool applied_inputs = true;
     std::string launch_prefix;
     std::string discovery_server;
     std::string security;
@@ -572,11 +572,7 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--estimator", a->estimator, "naive (the paper's: fuse on arrival) | delay-aware")
       ->check(CLI::IsMember({"naive", "delay-aware"}))
       ->capture_default_str();
-  cmd->add_option("--inputs", a->inputs,
-                  "The estimator's filter inputs: applied (what the executors report their robots moved with: a "
-                  "late command's step on the one before, a watchdog stop) | commanded (the commands sent, as the paper)")
-      ->check(CLI::IsMember({"applied", "commanded"}))
-      ->capture_default_str();
+  runtime::add_inputs_option(*cmd, a->applied_inputs);
   cmd->add_option("--kill", a->kill,
                   "Fault plan: SIGKILL process NAME (estimator, vision2, executor1, ...) at simulated time T, and "
                   "restart it R s later: NAME@T[+R]");
@@ -723,7 +719,7 @@ Command add_run_command(CLI::App& app) {
       v.insert(v.end(), faults.begin(), faults.end());
       return v;
     };
-    add("estimator", "formation_estimator", with_faults({"--estimator", a->estimator, "--inputs", a->inputs}));
+    add("estimator", "formation_estimator", with_faults({"--estimator", a->estimator, "--inputs", runtime::inputs_name(a->applied_inputs)}));
     for (std::size_t j = 0; j <= q; ++j) {
       if (a->group > 0 && j > 0) {
         if ((j - 1) % static_cast<std::size_t>(a->group) != 0) continue;

@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
+#include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/sim/simulator.h"
 
@@ -18,7 +19,6 @@ Command add_sim_command(CLI::App& app) {
     sim::SimOptions options;
     std::vector<std::string> inject;
     std::string estimator = "naive";
-    std::string inputs = "applied";
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("scenario", args->scenario, "Scenario file (.pbtxt)")->required();
@@ -36,11 +36,7 @@ Command add_sim_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--history", args->options.history_steps, "Delay-aware: steps back a measurement may be fused")
       ->capture_default_str();
-  cmd->add_option("--inputs", args->inputs,
-                  "The filters' inputs: applied (what each robot moved with: a late command's step on the one "
-                  "before) | commanded (the commands sent, as the paper)")
-      ->check(CLI::IsMember({"applied", "commanded"}))
-      ->capture_default_str();
+  runtime::add_inputs_option(*cmd, args->options.applied_inputs);
   return {cmd, [args]() {
     const scenario::Scenario sc = scenario::load_scenario(args->scenario);
     std::vector<std::string> inject = sc.inject;  // the scenario's faults, then the command line's
@@ -48,7 +44,6 @@ Command add_sim_command(CLI::App& app) {
     for (const auto& spec : inject) args->options.faults.push_back(netem::parse_link_fault(spec));
     args->options.estimator =
         args->estimator == "naive" ? sim::EstimatorKind::kNaive : sim::EstimatorKind::kDelayAware;
-    args->options.applied_inputs = args->inputs == "applied";
     if (auto err = args->options.validate()) throw std::invalid_argument(*err);
     std::filesystem::create_directories(args->out);
     std::cout << "scenario " << sc.name << ": " << sc.follower_count() << " follower(s), "
@@ -58,7 +53,7 @@ Command add_sim_command(CLI::App& app) {
     const std::string dir = args->out;
     sim::write_states_csv(dir + "/states.csv", res.rows);
     nlohmann::json extra = {{"mode", "sim"}, {"seed", args->options.seed}, {"estimator", args->estimator},
-                            {"inputs", args->inputs}};
+                            {"inputs", runtime::inputs_name(args->options.applied_inputs)}};
     extra["inject"] = inject;
     extra["links"] = {{"sent", res.links.sent}, {"dropped", res.links.dropped}, {"too_old", res.links.too_old},
                       {"late_fused", res.links.late_fused}};

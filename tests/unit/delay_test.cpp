@@ -220,16 +220,23 @@ TEST(DelayAwareEkf, RefusesWhatIsOlderThanItsHistoryOrTwiceTheSameStep) {
 }
 
 /// Runs f over steps [0, n): fuse the measurement of the truth at each step
-/// (if `measured`), then predict with u_f(k); the truth moves with what the
-/// robot really applied, real(k).
-template <typename Assumed, typename Real>
-void run(core::DelayAwareEkf& f, std::size_t n, Assumed u_f, Real real, bool measured = true) {
+/// (if `measured`), then predict with the inputs assumed (u_f(k), u_l(k));
+/// the truth moves with those the robots really applied (f_real(k), l_real(k)).
+template <typename F, typename L, typename FR, typename LR>
+void run_both(core::DelayAwareEkf& f, std::size_t n, F u_f, L u_l, FR f_real, LR l_real, bool measured = true) {
   State truth(0.3, 2.3, 1.0);
   for (std::size_t k = 0; k < n; ++k) {
     if (measured) f.fuse(k, measure(truth));
-    f.predict(core::input_matrix(f.state(), 0.1), u_f(k), kUl);
-    truth = core::euler_step(truth, real(k), kUl, 0.1, 0.01);
+    f.predict(core::input_matrix(f.state(), 0.1), u_f(k), u_l(k));
+    truth = core::euler_step(truth, f_real(k), l_real(k), 0.1, 0.01);
   }
+}
+
+/// run_both with the leader on kUl throughout.
+template <typename Assumed, typename Real>
+void run(core::DelayAwareEkf& f, std::size_t n, Assumed u_f, Real real, bool measured = true) {
+  auto leader = [](std::size_t) { return kUl; };
+  run_both(f, n, u_f, leader, real, leader, measured);
 }
 
 TEST(DelayAwareEkf, RevisedFollowerInputsEndWhereHavingPredictedWithThemWould) {
@@ -283,18 +290,6 @@ TEST(DelayAwareEkf, RevisingFromNowOnChangesNothing) {
 
   EXPECT_TRUE(f.revise_follower_input(10, Velocity::Zero()));
   EXPECT_EQ(f.state(), before);
-}
-
-/// Over [0, n): fuse the true measurement, predict with the inputs assumed
-/// (u_f(k), u_l(k)), move the truth with those applied (f_real(k), l_real(k)).
-template <typename F, typename L, typename FR, typename LR>
-void run_both(core::DelayAwareEkf& f, std::size_t n, F u_f, L u_l, FR f_real, LR l_real) {
-  State truth(0.3, 2.3, 1.0);
-  for (std::size_t k = 0; k < n; ++k) {
-    f.fuse(k, measure(truth));
-    f.predict(core::input_matrix(f.state(), 0.1), u_f(k), u_l(k));
-    truth = core::euler_step(truth, f_real(k), l_real(k), 0.1, 0.01);
-  }
 }
 
 TEST(DelayAwareEkf, AppliedInputsReportedAfterwardsEndWhereKnowingThemWould) {

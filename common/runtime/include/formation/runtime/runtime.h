@@ -141,6 +141,14 @@ struct ServiceOptions {
   std::optional<std::string> validate() const;
 };
 
+/// Adds --inputs applied|commanded to app (formation_estimator, formation run,
+/// sim and delay-sweep): whether the estimator's filters take the velocities
+/// the robots report they moved with (applied = true) or the commands sent, as
+/// the paper (docs/model-notes.md).
+CLI::Option* add_inputs_option(CLI::App& app, bool& applied);
+/// The --inputs value naming `applied`.
+inline const char* inputs_name(bool applied) { return applied ? "applied" : "commanded"; }
+
 /// What a node still waits for in discovery: the first endpoint (or peer) not
 /// matched yet, e.g. "command writer 2: 1 of 2 readers"; nullopt when all are.
 using Unmatched = std::function<std::optional<std::string>()>;
