@@ -5,6 +5,7 @@
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -140,6 +141,9 @@ void generate_pattern(const Checker& c, const pb::Pattern& p, double init_factor
     return;
   }
   if (!p.has_count() || p.count() < 1) c.fail("pattern.count", "must be >= 1");
+  // Checked before generating: a huge count must not allocate before it is refused.
+  if (p.count() > kMaxFollowers - std::min(out.size(), kMaxFollowers))
+    c.fail("pattern.count", "makes more than " + std::to_string(kMaxFollowers) + " followers");
   const double offset = c.finite_or("pattern.initial_offset", p.has_initial_offset(),
                                     p.initial_offset(), 0.2);
   if (offset <= -1.0) c.fail("pattern.initial_offset", "must be > -1");
@@ -212,6 +216,8 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   s.q_diag = c.diag<3>("estimator.q_diag", e.q_diag(), s.q_diag, true);
   s.r_diag = c.diag<2>("estimator.r_diag", e.r_diag(), s.r_diag, false);
 
+  if (static_cast<std::size_t>(m.follower_size()) > kMaxFollowers)
+    c.fail("follower", "has more than " + std::to_string(kMaxFollowers) + " followers");
   for (int i = 0; i < m.follower_size(); ++i) {
     const auto& pf = m.follower(i);
     const std::string f = "follower[" + std::to_string(i) + "]";
@@ -232,7 +238,8 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   }
   generate_pattern(c, m.pattern(), init_factor, s.followers);
   if (s.followers.empty()) c.fail("follower", "needs at least one follower (or a pattern)");
-  if (s.followers.size() > 4096) c.fail("follower", "has more than 4096 followers");
+  if (s.followers.size() > kMaxFollowers)
+    c.fail("follower", "has more than " + std::to_string(kMaxFollowers) + " followers");
 
   s.k1 = c.positive("controller.k1", m.controller().has_k1(), m.controller().k1());
   s.k2 = c.positive("controller.k2", m.controller().has_k2(), m.controller().k2());

@@ -107,6 +107,17 @@ TEST(Scenario, PatternWithoutSpacingIsRejected) {
             "t.pbtxt: pattern.spacing is required");
 }
 
+TEST(Scenario, PatternCountBeyondTheFollowerLimitIsRejectedBeforeGenerating) {
+  EXPECT_EQ(error_of(std::string(kMinimal) + "pattern { kind: LINE count: 4000000000 spacing: 1 }"),
+            "t.pbtxt: pattern.count makes more than 4096 followers");
+}
+
+TEST(Scenario, PatternCountThatFillsTheLimitWithListedFollowersIsAccepted) {
+  const auto s = scenario::parse_scenario(std::string(kMinimal) +
+                                          "pattern { kind: LINE count: 4095 spacing: 1 }");
+  EXPECT_EQ(s.follower_count(), scenario::kMaxFollowers);
+}
+
 TEST(Scenario, MissingFileIsReported) {
   EXPECT_THROW(scenario::load_scenario("/nonexistent.pbtxt"), ScenarioError);
 }
