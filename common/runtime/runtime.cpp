@@ -226,6 +226,15 @@ CLI::Option* add_inputs_option(CLI::App& app, bool& applied) {
       ->default_str(inputs_name(applied));
 }
 
+CLI::Option* add_estimator_option(CLI::App& app, bool& delay_aware) {
+  return app
+      .add_option_function<std::string>(
+          "--estimator", [&delay_aware](const std::string& v) { delay_aware = v == estimator_name(true); },
+          "naive (the paper's: fuse each frame on arrival) | delay-aware (fuse it at its capture step)")
+      ->check(CLI::IsMember({estimator_name(false), estimator_name(true)}))
+      ->default_str(estimator_name(delay_aware));
+}
+
 void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--scenario", scenario, "Scenario file (.pbtxt)")->required();
   app.add_option("--domain", domain, "DDS domain id")->capture_default_str();

@@ -15,14 +15,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--observable-threshold", cfg.observable_threshold, "|det Jbar| flagged observable above this")
       ->capture_default_str();
-  std::string estimator = "naive";
-  app.add_option("--estimator", estimator, "naive (the paper's: fuse on arrival) | delay-aware")
-      ->check(CLI::IsMember({"naive", "delay-aware"}))
-      ->capture_default_str();
+  formation::runtime::add_estimator_option(app, cfg.delay_aware);
   app.add_option("--history", cfg.history, "Delay-aware: steps back a frame may be fused")->capture_default_str();
   formation::runtime::add_inputs_option(app, cfg.applied_inputs);
   CLI11_PARSE(app, argc, argv);
-  cfg.delay_aware = estimator == "delay-aware";
   return formation::runtime::run_service("formation_estimator", cfg.service, [&] {
     formation::EstimatorNode node(cfg);
     return node.run();

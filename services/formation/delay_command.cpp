@@ -96,7 +96,7 @@ Command add_delay_sweep_command(CLI::App& app) {
           if (naive) naive_error = c.rho_error_mean_abs;
           rows.push_back({{"link", link},
                           {"delay_ms", delay * 1e3},
-                          {"estimator", naive ? "naive" : "delay_aware"},
+                          {"estimator", runtime::estimator_name(!naive)},
                           {"rho_error_mean_abs", c.rho_error_mean_abs},
                           {"rho_estimate_error_mean_abs", c.rho_estimate_error_mean_abs},
                           {"nees_in_band_fraction", c.nees_in_band_fraction},
@@ -105,7 +105,7 @@ Command add_delay_sweep_command(CLI::App& app) {
                           {"too_old", r.links.too_old},
                           {"trials", a->trials}});
           std::printf("%-5s %9.1f  %-12s %12.4f m %14.4f m %12.1f%% %8llu", link.c_str(), delay * 1e3,
-                      naive ? "naive" : "delay_aware", c.rho_error_mean_abs, c.rho_estimate_error_mean_abs,
+                      runtime::estimator_name(!naive), c.rho_error_mean_abs, c.rho_estimate_error_mean_abs,
                       100.0 * c.nees_in_band_fraction,
                       static_cast<unsigned long long>(r.links.dropped + r.links.too_old));
           if (!naive && c.rho_error_mean_abs > 0)

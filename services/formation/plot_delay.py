@@ -18,7 +18,7 @@ def main(out):
         for r_i, (key, label) in enumerate([("rho_error_mean_abs", "|rho - rho_des| [m]"),
                                             ("rho_estimate_error_mean_abs", "|rho_hat - rho| [m]")]):
             ax = axes[r_i][c]
-            for est, style in (("naive", "o-"), ("delay_aware", "s-")):
+            for est, style in (("naive", "o-"), ("delay-aware", "s-")):
                 pts = sorted((r["delay_ms"], r[key]) for r in rows if r["link"] == link and r["estimator"] == est)
                 ax.plot([p[0] for p in pts], [max(p[1], 1e-5) for p in pts], style, label=est.replace("_", "-"))
             ax.set_yscale("log")

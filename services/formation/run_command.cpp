@@ -529,7 +529,7 @@ Command add_run_command(CLI::App& app) {
     int domain = 0;
     bool udp_only = false;
     std::vector<std::string> extra, inject, kill;
-    std::string estimator = "naive";
+    bool delay_aware = false;
     bool applied_inputs = true;
     std::string launch_prefix;
     std::string discovery_server;
@@ -569,9 +569,7 @@ Command add_run_command(CLI::App& app) {
                   "Link fault on the robots' links, LINK[:robot=N|follower=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
                   "[:reorder], applied where the link is received (the recorder sees the links as they are)");
   cmd->add_option("--inject-seed", a->inject_seed, "Seed of the link faults")->capture_default_str();
-  cmd->add_option("--estimator", a->estimator, "naive (the paper's: fuse on arrival) | delay-aware")
-      ->check(CLI::IsMember({"naive", "delay-aware"}))
-      ->capture_default_str();
+  runtime::add_estimator_option(*cmd, a->delay_aware);
   runtime::add_inputs_option(*cmd, a->applied_inputs);
   cmd->add_option("--kill", a->kill,
                   "Fault plan: SIGKILL process NAME (estimator, vision2, executor1, ...) at simulated time T, and "
@@ -719,7 +717,7 @@ Command add_run_command(CLI::App& app) {
       v.insert(v.end(), faults.begin(), faults.end());
       return v;
     };
-    add("estimator", "formation_estimator", with_faults({"--estimator", a->estimator, "--inputs", runtime::inputs_name(a->applied_inputs)}));
+    add("estimator", "formation_estimator", with_faults({"--estimator", runtime::estimator_name(a->delay_aware), "--inputs", runtime::inputs_name(a->applied_inputs)}));
     for (std::size_t j = 0; j <= q; ++j) {
       if (a->group > 0 && j > 0) {
         if ((j - 1) % static_cast<std::size_t>(a->group) != 0) continue;
@@ -961,7 +959,7 @@ Command add_run_command(CLI::App& app) {
     extra["run_wall_seconds"] = run_wall;
     if (a->host >= 0) extra["host"] = a->host;
     extra["actuation"] = a->actuation;
-    extra["estimator"] = a->estimator;
+    extra["estimator"] = runtime::estimator_name(a->delay_aware);
     extra["kill"] = a->kill;
     extra["inject"] = a->inject;
     extra["discovery"] = a->discovery_server.empty() ? "multicast" : "server " + a->discovery_server;

@@ -18,7 +18,7 @@ Command add_sim_command(CLI::App& app) {
     std::string out = "out/sim";
     sim::SimOptions options;
     std::vector<std::string> inject;
-    std::string estimator = "naive";
+    bool delay_aware = false;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("scenario", args->scenario, "Scenario file (.pbtxt)")->required();
@@ -31,9 +31,7 @@ Command add_sim_command(CLI::App& app) {
   cmd->add_option("--inject", args->inject,
                   "Link fault LINK[:follower=N][:delay=T][:jitter=T][:dist=uniform|normal|exponential][:drop=P]"
                   "[:reorder], links obs, xi, eta, cmd; e.g. eta:follower=2:delay=80ms:jitter=20ms:drop=0.05");
-  cmd->add_option("--estimator", args->estimator, "naive (the paper's: fuse on arrival) | delay-aware")
-      ->check(CLI::IsMember({"naive", "delay-aware"}))
-      ->capture_default_str();
+  runtime::add_estimator_option(*cmd, args->delay_aware);
   cmd->add_option("--history", args->options.history_steps, "Delay-aware: steps back a measurement may be fused")
       ->capture_default_str();
   runtime::add_inputs_option(*cmd, args->options.applied_inputs);
@@ -42,8 +40,7 @@ Command add_sim_command(CLI::App& app) {
     std::vector<std::string> inject = sc.inject;  // the scenario's faults, then the command line's
     inject.insert(inject.end(), args->inject.begin(), args->inject.end());
     for (const auto& spec : inject) args->options.faults.push_back(netem::parse_link_fault(spec));
-    args->options.estimator =
-        args->estimator == "naive" ? sim::EstimatorKind::kNaive : sim::EstimatorKind::kDelayAware;
+    args->options.estimator = args->delay_aware ? sim::EstimatorKind::kDelayAware : sim::EstimatorKind::kNaive;
     if (auto err = args->options.validate()) throw std::invalid_argument(*err);
     std::filesystem::create_directories(args->out);
     std::cout << "scenario " << sc.name << ": " << sc.follower_count() << " follower(s), "
@@ -52,7 +49,7 @@ Command add_sim_command(CLI::App& app) {
     sim::print_summary(res.summary);
     const std::string dir = args->out;
     sim::write_states_csv(dir + "/states.csv", res.rows);
-    nlohmann::json extra = {{"mode", "sim"}, {"seed", args->options.seed}, {"estimator", args->estimator},
+    nlohmann::json extra = {{"mode", "sim"}, {"seed", args->options.seed}, {"estimator", runtime::estimator_name(args->delay_aware)},
                             {"inputs", runtime::inputs_name(args->options.applied_inputs)}};
     extra["inject"] = inject;
     extra["links"] = {{"sent", res.links.sent}, {"dropped", res.links.dropped}, {"too_old", res.links.too_old},

@@ -32,3 +32,12 @@ endif()
 add_test(NAME Deploy.ComposeFileIsGeneratorOutput
   COMMAND bash -c "bash '${PROJECT_SOURCE_DIR}/docker/make_compose.sh' 2 | diff -u '${PROJECT_SOURCE_DIR}/docker/compose.yaml' -")
 set_tests_properties(Deploy.ComposeFileIsGeneratorOutput PROPERTIES LABELS unit)
+# formation delay-sweep writes its table and plot; at 50 ms on eta the
+# delay-aware filter keeps the formation closer than fusing on arrival.
+add_test(NAME Cli.DelaySweepWritesItsTableAndTheDelayAwareFilterWinsAt50ms
+  COMMAND bash -c "set -e; out='${CMAKE_BINARY_DIR}/test-out/delay_sweep'; rm -rf \"$out\"
+    '${CMAKE_BINARY_DIR}/bin/formation' delay-sweep '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' \
+      --links eta --delays 50ms --trials 2 --out \"$out\"
+    test -s \"$out/delay.png\"
+    /usr/bin/python3 -c \"import json, sys; rows = {r['estimator']: r['rho_error_mean_abs'] for r in json.load(open(sys.argv[1]))}; print(rows); sys.exit(0 if rows['delay-aware'] < 0.5 * rows['naive'] else 1)\" \"$out/delay.json\"")
+set_tests_properties(Cli.DelaySweepWritesItsTableAndTheDelayAwareFilterWinsAt50ms PROPERTIES LABELS unit)

@@ -149,6 +149,13 @@ CLI::Option* add_inputs_option(CLI::App& app, bool& applied);
 /// The --inputs value naming `applied`.
 inline const char* inputs_name(bool applied) { return applied ? "applied" : "commanded"; }
 
+/// Adds --estimator naive|delay-aware to app (formation_estimator, formation
+/// run and sim): fuse each frame on arrival, as the paper (delay_aware =
+/// false), or at its capture step (core::DelayAwareEkf).
+CLI::Option* add_estimator_option(CLI::App& app, bool& delay_aware);
+/// The --estimator value naming `delay_aware`.
+inline const char* estimator_name(bool delay_aware) { return delay_aware ? "delay-aware" : "naive"; }
+
 /// What a node still waits for in discovery: the first endpoint (or peer) not
 /// matched yet, e.g. "command writer 2: 1 of 2 readers"; nullopt when all are.
 using Unmatched = std::function<std::optional<std::string>()>;
