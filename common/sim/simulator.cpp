@@ -10,6 +10,7 @@
 #include "formation/core/delayed_fusion.h"
 #include "formation/core/ekf.h"
 #include "formation/core/observability.h"
+#include "formation/core/watchdog.h"
 
 namespace formation::sim {
 
@@ -30,12 +31,12 @@ namespace {
 /// One link instance (a fault applied to one robot's stream), or a perfect link.
 struct Link {
   std::optional<netem::LinkModel> model;
-  /// Sends a sample at t: a perfect link hands it over at once, a faulty one
-  /// puts it in flight on `line` (or loses it).
+  /// Sends a sample at t: a perfect link hands it over at once
+  /// (handle(sample, t)), a faulty one puts it in flight on `line` (or loses it).
   template <class T, class F>
   void send(double t, const T& sample, netem::DelayLine<T>& line, F&& handle) {
     if (!model) {
-      handle(sample);
+      handle(sample, t);
     } else if (const auto at = model->deliver_time(t)) {
       line.push(*at, sample);
     }
@@ -113,9 +114,12 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
   netem::DelayLine<LeaderFrame> leader_line;
   std::vector<netem::DelayLine<EtaSample>> eta_line(q + 1);
   std::vector<netem::DelayLine<CommandSample>> cmd_line(q + 1);
-  // Per robot (0 = leader): the command in force and the step it was issued at.
+  // Per robot (0 = leader): the command in force, the step it was issued at,
+  // the executor's watchdog over the arrivals, and what the robot moves with.
+  std::vector<Velocity> in_force(q + 1, Velocity::Zero());
+  std::vector<long> in_force_step(q + 1, -1);
+  std::vector<core::CommandWatchdog> watchdog(q + 1, core::CommandWatchdog(sc.command_timeout));
   std::vector<Velocity> applied(q + 1, Velocity::Zero());
-  std::vector<long> applied_step(q + 1, -1);
   // Per robot: the inputs as the delay-aware filter expects them applied.
   std::vector<core::InputDelay> expected;
   for (std::size_t i = 0; i <= q; ++i)
@@ -153,7 +157,7 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       frame.psi[i] = truth[i](1) + psi_std * normal(rng);
       frame.xi[i] = core::view_angle(leader, {fp[i].x, fp[i].y}) + half_beta_std * normal(rng);
       const double eta = core::view_angle(fp[i], {leader.x, leader.y}) + half_beta_std * normal(rng);
-      auto on_eta = [&in = inbox[i], aware](const EtaSample& e) {
+      auto on_eta = [&in = inbox[i], aware](const EtaSample& e, double) {
         in.eta = e.eta;
         in.new_eta = true;
         if (aware) in.parts[e.step].second = e.eta;
@@ -161,7 +165,7 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       eta_link[i + 1].send(t, EtaSample{k, eta}, eta_line[i + 1], on_eta);
       eta_line[i + 1].pop_due(due, on_eta);  // what has reached the leader by this cycle
     }
-    auto on_frame = [&](const LeaderFrame& f) {
+    auto on_frame = [&](const LeaderFrame& f, double) {
       for (std::size_t i = 0; i < q; ++i) {
         const std::pair<double, double> pe{f.psi[i], f.xi[i]};
         inbox[i].leader = pe;
@@ -195,12 +199,14 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       }
     }
     // Commands: the law on the estimate (delay-aware: on the state predicted for when it acts).
-    // Each robot applies the newest command that has reached it (zero-order hold).
+    // Each robot applies the newest command that has reached it (zero-order
+    // hold); older ones are refused as stale, as the executor does.
     auto on_command = [&](std::size_t r) {
-      return [&, r](const CommandSample& c) {
-        if (static_cast<long>(c.step) > applied_step[r]) {
-          applied[r] = c.u;
-          applied_step[r] = static_cast<long>(c.step);
+      return [&, r](const CommandSample& c, double at) {
+        if (static_cast<long>(c.step) > in_force_step[r]) {
+          in_force[r] = c.u;
+          in_force_step[r] = static_cast<long>(c.step);
+          watchdog[r].arrived(at);
         }
       };
     };
@@ -234,7 +240,10 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       r.omega_l = ul(1);
       r.desired = des;
     }
-    for (std::size_t r = 0; r <= q; ++r) cmd_line[r].pop_due(due, on_command(r));
+    for (std::size_t r = 0; r <= q; ++r) {
+      cmd_line[r].pop_due(due, on_command(r));
+      applied[r] = watchdog[r].guard(in_force[r], t + tc);  // checked where the executor checks it
+    }
     // The filter's time update over [k, k + 1): with the inputs the robots apply
     // over it (the distributed estimator has them from the poses at k + 1,
     // before its next update), or the commands as issued (naive) or as expected
@@ -263,6 +272,7 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
       }
   if (aware)
     for (const auto& f : dekf) counts.late_fused += f.stats().late;
+  for (const auto& w : watchdog) counts.watchdog_stops += w.stops();
 }
 
 }  // namespace

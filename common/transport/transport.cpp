@@ -526,7 +526,7 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
         continue;
       }
       std::vector<T> ready;
-      line.pop_due(wall_now(), [&](T s) { ready.push_back(std::move(s)); });
+      line.pop_due(wall_now(), [&](T s, double) { ready.push_back(std::move(s)); });
       lock.unlock();
       for (const auto& s : ready) callback(s);
       lock.lock();

@@ -77,6 +77,7 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
     : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
+      watchdog_(sc_.command_timeout),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
       participant_(shared ? shared
                           : std::make_shared<transport::Participant>(transport::participant_config(
@@ -119,16 +120,15 @@ void ExecutorNode::on_command(const msg::VelocityCommand& c) {
   counters_.safety_events += (v != c.v() || w != c.omega());
   commands_.emplace(step, core::Velocity(v, w));
   arrivals_.emplace(step, std::make_pair(c.header().stamp_ns(), static_cast<std::uint64_t>(runtime::SimClock::wall_ns())));
-  last_arrival_ = clock_.now();
+  watchdog_.arrived(clock_.now());
 }
 
 core::Velocity ExecutorNode::guarded(const core::Velocity& u, double t) {
   std::lock_guard<std::mutex> lock(mutex_);
-  // Watchdog: no command for command_timeout stops the robot until fresh ones come.
-  const bool silent = t - last_arrival_ > sc_.command_timeout;
-  if (silent && !stopped_) ++counters_.safety_events;
-  stopped_ = silent;
-  return silent ? core::Velocity::Zero() : u;
+  const std::uint64_t stops = watchdog_.stops();
+  const core::Velocity g = watchdog_.guard(u, t);
+  counters_.safety_events += watchdog_.stops() - stops;
+  return g;
 }
 
 core::Velocity ExecutorNode::command_for(long step) {
@@ -202,7 +202,7 @@ void ExecutorNode::start() {
 void ExecutorNode::begin(std::size_t first) {
   std::lock_guard<std::mutex> lock(mutex_);
   applying_ = static_cast<long>(first);
-  last_arrival_ = first * sc_.tc;
+  watchdog_.reset(first * sc_.tc);
 }
 
 void ExecutorNode::publish_step(std::size_t k) {

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "formation/core/model.h"
+#include "formation/core/watchdog.h"
 #include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/transport/transport.h"
@@ -137,8 +138,7 @@ class ExecutorNode {
   double moved_time_ = 0.0;
   core::Velocity last_ = core::Velocity::Zero();
   long applying_ = 0;  ///< step being integrated: older commands are stale
-  double last_arrival_ = 0.0;  ///< sim time the last accepted command arrived (the run starts at 0)
-  bool stopped_ = false;       ///< the watchdog holds the robot
+  core::CommandWatchdog watchdog_;  ///< over the accepted commands' arrivals (sim time)
   transport::HealthCounters counters_;
   std::uint64_t late_ = 0;
   transport::Stamper stamp_;

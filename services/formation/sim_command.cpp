@@ -53,11 +53,12 @@ Command add_sim_command(CLI::App& app) {
                             {"inputs", runtime::inputs_name(args->options.applied_inputs)}};
     extra["inject"] = inject;
     extra["links"] = {{"sent", res.links.sent}, {"dropped", res.links.dropped}, {"too_old", res.links.too_old},
-                      {"late_fused", res.links.late_fused}};
+                      {"late_fused", res.links.late_fused}, {"watchdog_stops", res.links.watchdog_stops}};
     sim::write_summary_json(dir + "/summary.json", res.summary, sc.name, sc.tc, extra.dump());
     if (!inject.empty())
       std::cout << "links: " << res.links.sent << " samples sent, " << res.links.dropped << " dropped, "
-                << res.links.late_fused << " fused late, " << res.links.too_old << " too old\n";
+                << res.links.late_fused << " fused late, " << res.links.too_old << " too old; the robots' watchdogs "
+                << "stopped them " << res.links.watchdog_stops << " times\n";
     std::cout << "wrote " << dir << "/states.csv, " << dir << "/summary.json\n";
     return 0;
   }};

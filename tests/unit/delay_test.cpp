@@ -131,8 +131,13 @@ TEST(DelayLine, DeliversInTimeOrderAndOnlyWhenDue) {
   line.push(0.1, 1);
   line.push(0.2, 2);
   std::vector<int> got;
-  line.pop_due(0.25, [&](int v) { got.push_back(v); });
+  std::vector<double> at;
+  line.pop_due(0.25, [&](int v, double when) {
+    got.push_back(v);
+    at.push_back(when);
+  });
   EXPECT_EQ(got, (std::vector<int>{1, 2}));
+  EXPECT_EQ(at, (std::vector<double>{0.1, 0.2}));
   ASSERT_TRUE(line.next_due().has_value());
   EXPECT_DOUBLE_EQ(*line.next_due(), 0.3);
 }
@@ -467,6 +472,19 @@ TEST(DelaySim, DroppedSamplesAreCounted) {
   const auto r = sim::simulate(paper(), study(sim::EstimatorKind::kDelayAware, "eta:drop=0.1"));
   EXPECT_GT(r.links.dropped, 0u);
   EXPECT_NEAR(static_cast<double>(r.links.dropped) / r.links.sent, 0.1, 0.01);
+}
+
+TEST(DelaySim, APerfectCommandLinkNeverStopsARobot) {
+  EXPECT_EQ(sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "")).links.watchdog_stops, 0u);
+}
+
+TEST(DelaySim, LostCommandsStopTheRobotsAsOftenAsTheirWatchdogSays) {
+  // The paper's command_timeout is 3 Tc: a robot moving at step k - 1 stops at
+  // step k when commands k - 2, k - 1 and k are lost and k - 3 was not (p^3 (1 - p)
+  // per robot and step); 3 robots, 4000 steps, 3 trials.
+  const auto r = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "cmd:drop=0.5"));
+  const double expected = 3 * 4000 * 3 * 0.5 * 0.5 * 0.5 * 0.5;
+  EXPECT_NEAR(static_cast<double>(r.links.watchdog_stops), expected, 0.15 * expected);
 }
 
 TEST(DelaySim, RefusesALinkItDoesNotModel) {

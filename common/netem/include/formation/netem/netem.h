@@ -79,13 +79,13 @@ template <class T>
 class DelayLine {
  public:
   void push(double deliver_at, T sample) { q_.push(Item{deliver_at, next_++, std::move(sample)}); }
-  /// Calls f(sample) for every sample due by t, in delivery order.
+  /// Calls f(sample, delivery time) for every sample due by t, in delivery order.
   template <class F>
   void pop_due(double t, F&& f) {
     while (!q_.empty() && q_.top().at <= t) {
       Item it = q_.top();
       q_.pop();
-      f(std::move(it.sample));
+      f(std::move(it.sample), it.at);
     }
   }
   /// Delivery time of the next sample, if any.

@@ -37,9 +37,10 @@ struct SimOptions {
   EstimatorKind estimator = EstimatorKind::kNaive;
   std::size_t history_steps = 100;  ///< kDelayAware: how many steps back a measurement may be fused
   /// The filters' time update over [k, k + 1) with the inputs the robots
-  /// applied (the newest command that reached each; what an executor reports
-  /// with its next pose, estimator --inputs applied); false: the commands as
-  /// issued (kNaive, the paper's) or as kDelayAware expects them applied.
+  /// applied (the newest command that reached each, or the executor's
+  /// watchdog stop: what an executor reports with its next pose, estimator
+  /// --inputs applied); false: the commands as issued (kNaive, the paper's) or
+  /// as kDelayAware expects them applied.
   bool applied_inputs = true;
 
   std::optional<std::string> validate() const;
@@ -51,6 +52,8 @@ struct LinkCounts {
   std::uint64_t dropped = 0;  ///< lost on a link
   std::uint64_t too_old = 0;  ///< arrived later than the delay-aware history reaches
   std::uint64_t late_fused = 0;
+  /// Times a robot's watchdog stopped it (no command for the scenario's command_timeout).
+  std::uint64_t watchdog_stops = 0;
 };
 
 struct SimResult {
