@@ -16,18 +16,8 @@ using core::kPi;
 using core::State;
 using core::Velocity;
 
-core::EkfParams paper_params() {
-  core::EkfParams p;
-  p.d = 0.1;
-  p.tc = 0.01;
-  const double r = 0.9187e-4;
-  p.q = Eigen::Vector3d(3e-5, r, r).asDiagonal();
-  p.r = Eigen::Vector2d(r, r).asDiagonal();
-  return p;
-}
-
 TEST(Ekf, BankEqualsJointFilterWithBlockDiagonalCovariances) {
-  const core::EkfParams p = paper_params();
+  const core::EkfParams p = test::paper_ekf_params();
   const std::vector<State> s0 = {State(0.39, 2.183, 1.047), State(0.55, -1.884, 0.524),
                                  State(0.8, 0.3, -0.2)};
   const std::size_t q = s0.size();
@@ -69,7 +59,7 @@ TEST(Ekf, BankEqualsJointFilterWithBlockDiagonalCovariances) {
 }
 
 TEST(Ekf, InnovationIsWrappedAcrossPi) {
-  core::FollowerEkf f(paper_params(), State(0.5, kPi - 0.01, 0.0), Eigen::Matrix3d::Identity() * 1e-2);
+  core::FollowerEkf f(test::paper_ekf_params(), State(0.5, kPi - 0.01, 0.0), Eigen::Matrix3d::Identity() * 1e-2);
   const core::UpdateResult r = f.update(core::Output(-kPi + 0.01, 0.0));
   ASSERT_EQ(r.status, core::UpdateStatus::kApplied);
   EXPECT_NEAR(r.innovation(0), 0.02, 1e-12);
@@ -77,7 +67,7 @@ TEST(Ekf, InnovationIsWrappedAcrossPi) {
 }
 
 TEST(Ekf, CovarianceStaysSymmetricPositiveDefinite) {
-  core::FollowerEkf f(paper_params(), State(0.5, 1.0, 0.2), Eigen::Matrix3d::Identity() * 1e-2);
+  core::FollowerEkf f(test::paper_ekf_params(), State(0.5, 1.0, 0.2), Eigen::Matrix3d::Identity() * 1e-2);
   for (int k = 0; k < 2000; ++k) {
     f.update(core::Output(1.0, 0.2));
     f.predict(Velocity(0.3, 0.1), Velocity(0.3, 0.0));
@@ -88,7 +78,7 @@ TEST(Ekf, CovarianceStaysSymmetricPositiveDefinite) {
 }
 
 TEST(Ekf, SingularInnovationCovarianceLeavesStateUntouched) {
-  core::EkfParams p = paper_params();
+  core::EkfParams p = test::paper_ekf_params();
   p.r.setZero();
   Eigen::Matrix3d p0 = Eigen::Matrix3d::Zero();
   p0(0, 0) = 1.0;
@@ -101,7 +91,7 @@ TEST(Ekf, SingularInnovationCovarianceLeavesStateUntouched) {
 TEST(Ekf, RangeConvergesWhenLeaderTurns) {
   // The range is observable on curved motion (Sec. III-B): a wrong initial range
   // is corrected from angles alone.
-  const core::EkfParams p = paper_params();
+  const core::EkfParams p = test::paper_ekf_params();
   State truth(0.3, 2.356, 0.0);
   core::FollowerEkf f(p, State(0.45, 2.356, 0.0), Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal());
   const core::FormationController ctrl({p.d, 6.0, 6.0});
@@ -116,7 +106,7 @@ TEST(Ekf, RangeConvergesWhenLeaderTurns) {
 }
 
 TEST(Ekf, GateRefusesAnOutlierAndLeavesTheStateAlone) {
-  core::EkfParams p = paper_params();
+  core::EkfParams p = test::paper_ekf_params();
   p.gate_nis = 13.82;
   core::FollowerEkf f(p, State(0.3, 2.0, 0.5), Eigen::Matrix3d::Identity() * 1e-4);
   const State before = f.state();
@@ -128,7 +118,7 @@ TEST(Ekf, GateRefusesAnOutlierAndLeavesTheStateAlone) {
 }
 
 TEST(Ekf, CovarianceCheckCatchesWhatIsNotPositiveDefinite) {
-  core::FollowerEkf f(paper_params(), State(0.3, 2.0, 0.5), Eigen::Matrix3d::Identity() * 1e-2);
+  core::FollowerEkf f(test::paper_ekf_params(), State(0.3, 2.0, 0.5), Eigen::Matrix3d::Identity() * 1e-2);
   EXPECT_TRUE(f.covariance_ok());
   Eigen::Matrix3d bad = Eigen::Matrix3d::Identity() * 1e-2;
   bad(2, 2) = -1e-3;
@@ -150,7 +140,7 @@ struct Settle {
 };
 Settle settle(double psi, double range_error, const Velocity& ul, int steps) {
   State truth(0.6, psi, 0.3);
-  core::FollowerEkf f(paper_params(), State(truth(0) + range_error, truth(1), truth(2)),
+  core::FollowerEkf f(test::paper_ekf_params(), State(truth(0) + range_error, truth(1), truth(2)),
                       Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal());
   std::mt19937 rng(3);
   std::normal_distribution<double> n(0.0, 0.0096);  // sqrt(r)
@@ -165,7 +155,7 @@ Settle settle(double psi, double range_error, const Velocity& ul, int steps) {
 }
 
 TEST(RangeSettled, NotRightAfterAReinitialisationWithP0) {
-  const core::FollowerEkf f(paper_params(), State(0.6, 2.356, 0.3), Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal());
+  const core::FollowerEkf f(test::paper_ekf_params(), State(0.6, 2.356, 0.3), Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal());
   EXPECT_FALSE(core::range_settled(f, 0.05));  // sd 0.1 m of 0.6 m
   EXPECT_TRUE(core::range_settled(f, 0.2));
 }

@@ -39,12 +39,7 @@ TEST(Nees, WrapsAngleErrors) {
 /// z ~ N(0, Q), y = C s + v, s_hat(0) - s(0) ~ N(0, P0). Returns, per step, the
 /// trial-mean of the joint NEES of q = 2 followers.
 std::vector<double> mean_nees(double omega_l, int trials, int steps, unsigned seed) {
-  core::EkfParams p;
-  p.d = 0.1;
-  p.tc = 0.01;
-  const double r = 0.9187e-4;
-  p.q = Eigen::Vector3d(3e-5, r, r).asDiagonal();
-  p.r = Eigen::Vector2d(r, r).asDiagonal();
+  const core::EkfParams p = test::paper_ekf_params();
   const Eigen::Matrix3d p0 = Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal();
   const core::FormationController ctrl({p.d, 6.0, 6.0});
   const std::vector<State> s0 = {State(0.3, 3 * kPi / 4, 0.0), State(0.3, -3 * kPi / 4, 0.0)};
@@ -61,7 +56,7 @@ std::vector<double> mean_nees(double omega_l, int trials, int steps, unsigned se
     for (const State& s : s0) f.emplace_back(p, s + draw(lp), p0);
     for (int k = 0; k < steps; ++k) {
       for (std::size_t i = 0; i < truth.size(); ++i) {
-        const core::Output y(truth[i](1) + std::sqrt(r) * n(rng), truth[i](2) + std::sqrt(r) * n(rng));
+        const core::Output y(truth[i](1) + std::sqrt(p.r(0, 0)) * n(rng), truth[i](2) + std::sqrt(p.r(0, 0)) * n(rng));
         f[i].update(y);
         mean[k] += core::nees(core::estimation_error(truth[i], f[i].state()), f[i].covariance()) / trials;
         const Velocity uf = ctrl.command(f[i].state(), s0[i].head<2>(), core::Setpoint::Zero(), ul);

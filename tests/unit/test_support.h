@@ -8,9 +8,22 @@
 #include <random>
 
 #include "formation/core/angles.h"
+#include "formation/core/ekf.h"
 #include "formation/core/model.h"
 
 namespace formation::test {
+
+/// The filter of the paper's simulation (Sec. V-A): d = 0.1 m, Tc = 10 ms,
+/// Q = diag(3e-5, r, r), R = diag(r, r), r = 0.9187e-4 rad^2 (sigma 0.55 deg).
+inline core::EkfParams paper_ekf_params() {
+  core::EkfParams p;
+  p.d = 0.1;
+  p.tc = 0.01;
+  const double r = 0.9187e-4;
+  p.q = Eigen::Vector3d(3e-5, r, r).asDiagonal();
+  p.r = Eigen::Vector2d(r, r).asDiagonal();
+  return p;
+}
 
 /// Central-difference Jacobian of f: R^n -> R^m at x.
 template <int M, int N, typename F>
