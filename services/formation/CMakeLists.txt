@@ -5,6 +5,8 @@ add_executable(formation
   plot_command.cpp
   vision_commands.cpp
   run_command.cpp
+  launcher.cpp
+  record_analysis.cpp
   delay_command.cpp
   check_command.cpp)
 target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario

@@ -1,0 +1,111 @@
+#pragma once
+// The `formation run` launcher's processes: starting them (fork/exec, each
+// with its log), watching and stopping them (wait4, /proc), what they cost
+// (CPU, memory), and the start handshake with them (the services' side is
+// runtime::await_discovery).
+
+#include <sys/resource.h>
+#include <sys/types.h>
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace formation::cli {
+
+/// One process of a run, as the launcher starts, watches and accounts for it.
+struct Process {
+  std::string name;
+  std::vector<std::string> argv;
+  pid_t pid = -1;
+  rusage usage{};  ///< the OS's accounting of the finished process (CPU, peak RSS)
+  int status = 0;
+  bool exited = false;
+  bool killed_by_plan = false;  ///< a --kill of the fault plan: its exit is expected
+  int starts = 0;
+  std::optional<double> rss_start, rss_end;  ///< [MiB] sampled once the run has settled, and last
+  std::optional<double> cpu_at_epoch;        ///< [s] CPU time used before the run (start-up, discovery)
+  bool handshake = true;  ///< takes part in the start handshake (the services do; extras may not)
+  bool daemon = false;    ///< runs until stopped (the discovery server): the run ends without it
+  bool reported = false;  ///< its abnormal exit has been reported
+  std::size_t robot = 0;  ///< the robot (host) it runs on: 0 the leader
+  /// The nodes it hosts, by handshake name, when not just itself (formation_group).
+  std::vector<std::string> nodes;
+  /// > 0: runs SCHED_FIFO at this priority once its discovery is done
+  /// (--realtime: the control path; the process switches itself).
+  int rt_priority = 0;
+  std::int64_t spawned_ns = 0;  ///< wall clock of its last start
+  bool rt_warned = false;       ///< it was not SCHED_FIFO in the run (said once)
+  bool rt_done = false;         ///< seen SCHED_FIFO in the run
+};
+
+/// --kill NAME@T[+R]: SIGKILL process NAME at simulated time T; restart it R s later.
+struct Kill {
+  std::string name;
+  double at = 0.0;
+  std::optional<double> restart_after;
+  bool killed = false, restarted = false;
+};
+
+/// Parses a --kill NAME@T[+R]; throws std::invalid_argument naming what is wrong.
+Kill parse_kill(const std::string& spec);
+
+/// The wall clock (CLOCK_REALTIME) [ns].
+std::int64_t wall_ns();
+
+/// Starts p (its argv; stdout and stderr to LOG_DIR/NAME.log, or
+/// NAME.restartN.log for a restart); throws if fork fails.
+void spawn(Process& p, const std::string& log_dir);
+/// Whether p is still running (reaps it, with its rusage, once it has exited).
+bool poll(Process& p);
+/// Stops every process still running: SIGINT, then SIGTERM, then SIGKILL,
+/// each given grace_s seconds.
+void stop_all(std::vector<Process>& ps, double grace_s);
+
+/// CPU time (user + system) a running process has used so far [s] (/proc/PID/stat), if readable.
+std::optional<double> cpu_seconds(pid_t pid);
+/// Resident memory of a running process [MiB] (/proc/PID/status VmRSS), if readable.
+std::optional<double> resident_mib(pid_t pid);
+/// The kernel's count of UDP datagrams dropped for a full socket receive
+/// buffer (/proc/net/snmp, Udp RcvbufErrors; host-wide), if readable.
+std::optional<std::uint64_t> udp_receive_buffer_errors();
+/// CPU and peak memory of each finished process, from the OS (wait4), printed
+/// and as summary.json's "resources"; `run_wall` [s] the run's wall duration.
+nlohmann::json resources_of(const std::vector<Process>& ps, double run_wall);
+
+/// The words of a --launch-prefix template for a process on robot `robot`.
+std::vector<std::string> launch_prefix(const std::string& tmpl, std::size_t robot);
+
+/// How the run started (the leader's launcher's start handshake).
+struct RunStart {
+  std::int64_t epoch_ns = 0;
+  double discovery_seconds = 0.0;    ///< until every process had matched its peers (or the limit)
+  std::vector<std::string> missing;  ///< processes that had not when the run started
+};
+
+/// The names under which a process announces itself in the start handshake:
+/// its nodes' (formation_group), or its own; none if it takes no part.
+std::vector<std::string> handshake_names(const Process& p);
+
+/// The leader's launcher's side of the start handshake (runtime::await_discovery):
+/// waits until every process, its own (`ps`) and other hosts' (`remote`), has
+/// announced it matched its peers (extras do not take part), at most `limit`
+/// wall seconds, then sets the epoch 0.3 s ahead. One of its own processes
+/// failing meanwhile sets `failed`. With `restart_after` > 0, its own
+/// processes not matched by then are restarted (a new participant: new
+/// discovery and authentication with every peer), and again every
+/// restart_after while some are not, up to three rounds.
+RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
+                   double limit, double restart_after, const std::string& logs, bool& failed);
+
+/// Another host's launcher (--host j > 0): the leader's launcher sets the
+/// run's start in the shared start directory; waits for it at most `limit`
+/// wall seconds. A start directory left from an earlier, finished run (its
+/// epoch over `run_wall` seconds ago) is not this run's: it waits for the
+/// leader to clear it. A process of its own failing meanwhile sets `failed`.
+std::optional<std::int64_t> await_leader_start(std::vector<Process>& ps, const std::string& dir, double run_wall,
+                                               double limit, const std::string& logs, bool& failed);
+
+}  // namespace formation::cli

@@ -1,0 +1,196 @@
+#include "record_analysis.h"
+
+#include <google/protobuf/io/zero_copy_stream_impl.h>
+#include <google/protobuf/util/delimited_message_util.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <stdexcept>
+
+namespace formation::cli {
+namespace {
+
+namespace pb = ::formation::proto;
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(std::min<double>(v.size() - 1, std::floor(q * (v.size() - 1) + 0.5)))];
+}
+
+}  // namespace
+
+std::vector<std::uint64_t> missed_by_quarter(const std::vector<std::pair<double, std::uint64_t>>& series,
+                                             double duration) {
+  std::vector<std::uint64_t> out(4, 0);
+  std::uint64_t prev = 0;
+  for (const auto& [t, n] : series) {
+    const auto q = static_cast<std::size_t>(std::clamp(t / duration * 4.0, 0.0, 3.0));
+    out[q] += n >= prev ? n - prev : n;
+    prev = n;
+  }
+  return out;
+}
+
+void write_poses_csv(const std::string& path, const std::map<std::pair<uint32_t, long>, core::Pose>& poses, double tc) {
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error(path + ": cannot open for writing");
+  out << "robot,t,x,y,theta\n";
+  char line[160];
+  for (const auto& [key, p] : poses) {
+    std::snprintf(line, sizeof line, "%u,%.4f,%.6f,%.6f,%.6f\n", key.first, key.second * tc, p.x, p.y, p.theta);
+    out << line;
+  }
+}
+
+std::string node_name(std::uint32_t node) {
+  static const char* roles[] = {"node", "executor", "vision", "estimator", "recorder", "tool"};
+  const std::uint32_t role = node / 1000, robot = node % 1000;
+  const std::string name = role < 6 ? roles[role] : "node";
+  return role == 3 || role == 4 ? name : name + std::to_string(role < 6 ? robot : node);
+}
+
+RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario& sc, double time_scale) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open record");
+  google::protobuf::io::IstreamInputStream stream(&in);
+  RecordAnalysis a;
+  auto& poses = a.poses;  // (robot, step)
+  std::vector<pb::EstimateRec> estimates;
+  std::map<std::string, std::vector<double>> lat;
+  // Source stamps [ns] per (robot, step): the pose, the camera frame, the command.
+  std::map<std::pair<uint32_t, long>, std::int64_t> pose_ns, frame_ns, command_ns;
+  // Per (robot, step) of a pose: the command it results from, and that command's arrival [ns].
+  std::map<std::pair<uint32_t, long>, std::pair<std::int64_t, std::int64_t>> applied;
+  std::int64_t epoch_ns = 0;
+  auto step_of = [&](double sim_time) { return std::isfinite(sim_time) ? std::lround(sim_time / sc.tc) : -1L; };
+  pb::RecordEntry e;
+  bool clean_eof = false;
+  // ParseDelimited merges into the message: clear it, or proto3's unwritten zeros
+  // (robot 0, the leader) would keep the previous entry's values.
+  while ((e.Clear(), google::protobuf::util::ParseDelimitedFromZeroCopyStream(&e, &stream, &clean_eof))) {
+    auto note = [&](const char* topic, const pb::Stamp& s) {
+      ++a.counts[topic];
+      ++a.by_source[topic][s.source()];
+      a.seqs[topic][s.source()].push_back(s.seq());
+      lat[topic].push_back((e.receive_ns() - static_cast<std::int64_t>(s.stamp_ns())) * 1e-6);
+    };
+    switch (e.kind_case()) {
+      case pb::RecordEntry::kPose:
+        note("pose", e.pose().stamp());
+        // Only the robot's executor, with a sane pose and time (fault tests put others on the wire).
+        if (e.pose().stamp().source() != e.pose().robot() ||
+            !core::is_plausible({e.pose().x(), e.pose().y(), e.pose().theta()}) ||
+            !(std::abs(e.pose().stamp().sim_time()) <= sc.duration + 1.0))
+          break;
+        poses[{e.pose().robot(), std::lround(e.pose().stamp().sim_time() / sc.tc)}] =
+            core::Pose{e.pose().x(), e.pose().y(), e.pose().theta()};
+        pose_ns[{e.pose().robot(), step_of(e.pose().stamp().sim_time())}] = e.pose().stamp().stamp_ns();
+        if (e.pose().applied_command_ns() != 0)
+          applied[{e.pose().robot(), step_of(e.pose().stamp().sim_time())}] = {
+              static_cast<std::int64_t>(e.pose().applied_command_ns()),
+              static_cast<std::int64_t>(e.pose().command_arrival_ns())};
+        break;
+      case pb::RecordEntry::kObservations:
+        note("observations", e.observations().stamp());
+        if (e.observations().stamp().source() == e.observations().robot())
+          frame_ns.emplace(std::make_pair(e.observations().robot(), step_of(e.observations().capture_time())),
+                           e.observations().stamp().stamp_ns());
+        break;
+      case pb::RecordEntry::kCommand:
+        note("command", e.command().stamp());
+        if (e.command().stamp().source() == 0)
+          command_ns.emplace(std::make_pair(e.command().robot(), step_of(e.command().stamp().sim_time())),
+                             e.command().stamp().stamp_ns());
+        break;
+      case pb::RecordEntry::kLeaderInput: note("leader_input", e.leader_input().stamp()); break;
+      case pb::RecordEntry::kEstimate:
+        note("estimate", e.estimate().stamp());
+        if (e.estimate().stamp().source() == 0) estimates.push_back(e.estimate());  // the estimator's
+        break;
+      case pb::RecordEntry::kSetpoint: note("setpoint", e.setpoint().stamp()); break;
+      case pb::RecordEntry::kStart: epoch_ns = e.start().epoch_ns(); break;
+      case pb::RecordEntry::kHealth: {
+        note("health", e.health().stamp());
+        pb::HealthRec& h = a.health[node_name(e.health().node())];
+        if (e.health().stamp().stamp_ns() >= h.stamp().stamp_ns()) h = e.health();  // the newest (seq restarts with a process)
+        a.missed[node_name(e.health().node())].emplace_back(e.health().stamp().sim_time(),
+                                                            e.health().missed_deadlines());
+        break;
+      }
+      default: break;
+    }
+  }
+  if (!clean_eof) std::cerr << "warning: " << path << " ends with a truncated entry (ignored)\n";
+  for (const auto& est : estimates) {
+    const long step = std::lround(est.stamp().sim_time() / sc.tc);
+    auto l = poses.find({0, step}), f = poses.find({est.follower(), step});
+    if (l == poses.end() || f == poses.end()) continue;
+    sim::StepRow r;
+    r.trial = 0;  // one run: the first trial (0-based; trial 1 in states.csv)
+    r.step = static_cast<std::size_t>(step);
+    r.t = step * sc.tc;
+    r.follower = static_cast<int>(est.follower());
+    r.leader = l->second;
+    r.follower_pose = f->second;
+    r.truth = core::relative_state(r.leader, r.follower_pose, sc.d);
+    r.estimate = core::State(est.rho(), est.psi(), est.beta());
+    r.det_j = est.det_j();
+    r.nees = est.nees();
+    r.omega_l = est.leader_omega();
+    r.desired = core::Setpoint(est.rho_des(), est.psi_des());
+    a.rows.push_back(r);
+  }
+  std::sort(a.rows.begin(), a.rows.end(), [](const sim::StepRow& x, const sim::StepRow& y) {
+    return x.step != y.step ? x.step < y.step : x.follower < y.follower;
+  });
+  for (auto& [topic, v] : lat)
+    a.latency[topic] = {{"p50_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}, {"samples", v.size()}};
+  // Hops of step k: robot j's pose -> camera j's frame (the camera waits for
+  // every pose it draws); the later of the leader's and follower j's frames ->
+  // follower j's command (the estimator's wait, EKF and controller); pose ->
+  // command, the loop up to the executor.
+  std::map<std::string, std::vector<double>> hop;
+  for (const auto& [key, f] : frame_ns) {
+    auto p = pose_ns.find(key);
+    if (p != pose_ns.end()) hop["pose_to_frame"].push_back((f - p->second) * 1e-6);
+  }
+  for (const auto& [key, c] : command_ns) {
+    if (key.first == 0) continue;  // the leader's command does not wait for frames
+    auto fl = frame_ns.find({0, key.second}), ff = frame_ns.find(key);
+    if (fl != frame_ns.end() && ff != frame_ns.end())
+      hop["frame_to_command"].push_back((c - std::max(fl->second, ff->second)) * 1e-6);
+    auto p = pose_ns.find(key);
+    if (p != pose_ns.end()) hop["pose_to_command"].push_back((c - p->second) * 1e-6);
+  }
+  // End to end, frame k to its command applied (ideal actuation: at the end of
+  // period k, when pose k+1 is published), split into the parts: the nominal
+  // capture instant t_k -> the frames out (camera) -> command (estimator) ->
+  // arrival at the executor (transport) -> applied (the hold until the
+  // period's end: a sampling delay, not a cost).
+  const double ns_per_sim_s = 1e9 / time_scale;
+  for (const auto& [key, c] : command_ns) {
+    if (key.first == 0 || epoch_ns == 0) continue;
+    auto fl = frame_ns.find({0, key.second}), ff = frame_ns.find(key);
+    auto ap = applied.find({key.first, key.second + 1});
+    auto pp = pose_ns.find({key.first, key.second + 1});
+    if (fl == frame_ns.end() || ff == frame_ns.end() || ap == applied.end() || pp == pose_ns.end() ||
+        ap->second.first != c)
+      continue;  // late, or another command applied
+    const double t_k = static_cast<double>(epoch_ns) + key.second * sc.tc * ns_per_sim_s;
+    const double frames = static_cast<double>(std::max(fl->second, ff->second));
+    hop["e2e_capture_to_frames"].push_back((frames - t_k) * 1e-6);
+    hop["e2e_command_to_executor"].push_back((ap->second.second - c) * 1e-6);
+    hop["e2e_hold_until_applied"].push_back((pp->second - ap->second.second) * 1e-6);
+    hop["e2e_capture_to_applied"].push_back((pp->second - t_k) * 1e-6);
+    hop["e2e_frames_to_arrival"].push_back((ap->second.second - frames) * 1e-6);
+  }
+  for (auto& [name, v] : hop)
+    a.hops[name] = {{"p50_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}, {"samples", v.size()}};
+  return a;
+}
+
+}  // namespace formation::cli
