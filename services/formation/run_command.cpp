@@ -32,29 +32,470 @@
 
 namespace formation::cli {
 
+namespace {
+
+/// `formation run`'s options, as the command line gives them (defaults here).
+struct RunArgs {
+  std::string scenario, out = "out/run", vision = "geometric", profiles, actuation = "ideal";
+  double time_scale = 1.0, startup = 0.0, stagger = -1.0;
+  int domain = 0;
+  bool udp_only = false;
+  std::vector<std::string> extra, inject, kill;
+  bool delay_aware = false;
+  bool applied_inputs = true;
+  std::string launch_prefix;
+  std::string discovery_server;
+  std::string security;
+  std::uint64_t inject_seed = 1;
+  std::uint32_t socket_buffer = 4u << 20;
+  double announce_period = 0.0;  ///< every process's discovery announcement period [s]; 0: auto
+  int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
+  int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
+  int realtime = 0;  ///< > 0: the control path's processes run SCHED_FIFO at this priority
+  std::string record = "reliable";  ///< the recorder's control-stream readers: reliable | best-effort
+  std::string start_dir;
+
+  /// What makes no run of the scenario sc (one line naming the option), or nullopt.
+  std::optional<std::string> validate(const scenario::Scenario& sc) const;
+};
+
+std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const {
+  if (!(time_scale > 0.0) || time_scale > 1000.0)
+    return "--time-scale must be in (0, 1000] (got " + std::to_string(time_scale) + ")";
+  if (vision != "geometric" && vision != "render")
+    return "--vision must be geometric or render (got " + vision + ")";
+  if (announce_period != 0.0)
+    if (auto e = runtime::check_announce_period(announce_period)) return *e;
+  for (const auto& spec : inject) {
+    try {
+      netem::parse_link_fault(spec);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+  }
+#ifdef FORMATION_HAS_TRANSPORT
+  if (!discovery_server.empty())
+    if (auto e = transport::check_discovery_server(discovery_server)) return *e;
+  if (!profiles.empty())
+    if (auto e = transport::check_profiles_file(profiles)) return "--profiles: " + *e;
+  if (realtime != 0)
+    if (auto e = runtime::realtime_refused(realtime)) return *e;
+  if (!security.empty())
+    if (auto e = transport::check_security_dir(security, static_cast<std::uint32_t>(sc.follower_count())))
+      return *e;
+#endif
+  const std::size_t q = sc.follower_count();
+  if (host > static_cast<int>(q))
+    return "--host " + std::to_string(host) + ": the scenario has robots 0.." + std::to_string(q);
+  if (group > 0 && host >= 0)
+    return std::string("--group hosts several robots in one process; --host runs one robot's");
+  if (group > 0 && !security.empty())
+    return std::string("--group: DDS Security identities are per robot; run secured robots ungrouped");
+  if (host >= 0 && start_dir.empty())
+    return std::string("--host needs --start-dir, a directory every host's launcher shares");
+  return std::nullopt;
+}
+
+/// The run's processes, every host's, in start order, and their start handshake.
+struct RunPlan {
+  std::vector<Process> ps;
+  std::string start_dir;  ///< of the start handshake (runtime::await_discovery)
+  double startup = 0.0;   ///< most wall seconds for discovery before the run starts anyway
+};
+
+/// Lays out the run: the Discovery Server (if asked for), the estimator, each
+/// robot's camera and executor (or a group's process), the extras, and the
+/// recorder last (it keeps the others' command lines in the record). Fills in
+/// a.announce_period when it is left to the run. Empties the start directory
+/// on the leader's host; throws std::invalid_argument naming a bad --extra.
+RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
+  const std::size_t q = sc.follower_count();
+  RunPlan plan;
+  const std::string bin = executable_dir();
+  // Secured, room for restart rounds (start_run): a stalled handshake was seen to stall again once.
+  plan.startup = a.startup > 0 ? a.startup : (10.0 + 0.5 * q) * (a.security.empty() ? 1.0 : 2.0);
+  // Start handshake: each process announces it has matched its peers; the
+  // epoch is set once all have (or at the startup limit), so a loaded machine
+  // that starts its processes slowly still starts the run with everyone.
+  plan.start_dir = a.start_dir.empty() ? a.out + "/start" : a.start_dir;
+  // The leader's launcher empties it for this run; another host's processes
+  // cannot announce themselves before it does (they need the leader's peers).
+  if (a.host <= 0) runtime::clear_start_dir(plan.start_dir);
+  else std::filesystem::create_directories(plan.start_dir);
+  std::vector<std::string> common = {"--scenario", a.scenario, "--domain", std::to_string(a.domain),
+                                     "--start-dir", plan.start_dir, "--time-scale",
+                                     std::to_string(a.time_scale), "--recorder"};
+  if (a.udp_only) common.push_back("--udp-only");
+  common.insert(common.end(), {"--socket-buffer", std::to_string(a.socket_buffer)});
+  if (a.announce_period == 0.0) {
+    // Every process of the run, whichever host: the estimator, the recorder,
+    // the extras, and each robot's camera and executor (or a group's one).
+    const std::size_t g = static_cast<std::size_t>(std::max(0, a.group));
+    const std::size_t robots = g > 0 ? 2 + (q + g - 1) / g : 2 * (q + 1);
+    a.announce_period = runtime::auto_announce_period(2 + a.extra.size() + robots);
+  }
+  common.insert(common.end(), {"--announce-period", std::to_string(a.announce_period)});
+  if (!a.profiles.empty()) common.insert(common.end(), {"--profiles", a.profiles});
+  if (!a.security.empty()) common.insert(common.end(), {"--security", a.security});
+  std::vector<std::string> faults;
+  for (const auto& spec : a.inject) faults.insert(faults.end(), {"--inject", spec});
+  if (!a.inject.empty()) faults.insert(faults.end(), {"--inject-seed", std::to_string(a.inject_seed)});
+  std::vector<Process>& ps = plan.ps;
+  if (!a.discovery_server.empty()) {
+    // The server first, on the leader's host; every process is its client.
+    const std::string first = a.discovery_server.substr(0, a.discovery_server.find(';'));
+    const auto colon = first.rfind(':');
+    if (colon == std::string::npos) throw std::invalid_argument("--discovery-server must be IP:PORT (got " + first + ")");
+    Process server;
+    server.name = "discovery";
+    server.argv = launch_prefix(a.launch_prefix, 0);
+    server.argv.insert(server.argv.end(), {"fast-discovery-server", "-i", "0", "-l", first.substr(0, colon), "-p",
+                                           first.substr(colon + 1)});
+    server.handshake = false;
+    server.daemon = true;
+    server.robot = 0;
+    ps.push_back(server);
+    common.insert(common.end(), {"--discovery-server", a.discovery_server});
+  }
+  // The robot a process runs on (its host): robot 0, the leader, hosts the
+  // estimator/controller, the recorder and any extra process.
+  auto add = [&](const std::string& name, const std::string& exe, std::vector<std::string> extra,
+                 std::size_t robot = 0) {
+    Process p;
+    p.name = name;
+    p.robot = robot;
+    p.argv = launch_prefix(a.launch_prefix, robot);
+    p.argv.push_back(bin + "/" + exe);
+    p.argv.insert(p.argv.end(), common.begin(), common.end());
+    p.argv.insert(p.argv.end(), extra.begin(), extra.end());
+    p.rt_priority = a.realtime;
+    ps.push_back(p);
+  };
+  auto with_faults = [&](std::vector<std::string> v) {
+    v.insert(v.end(), faults.begin(), faults.end());
+    return v;
+  };
+  add("estimator", "formation_estimator", with_faults({"--estimator", runtime::estimator_name(a.delay_aware), "--inputs", runtime::inputs_name(a.applied_inputs)}));
+  for (std::size_t j = 0; j <= q; ++j) {
+    if (a.group > 0 && j > 0) {
+      if ((j - 1) % static_cast<std::size_t>(a.group) != 0) continue;
+      const std::size_t last = std::min(q, j + static_cast<std::size_t>(a.group) - 1);
+      const std::string range = std::to_string(j) + "-" + std::to_string(last);
+      add("group" + range, "formation_group",
+          with_faults({"--robots", range, "--source", a.vision, "--actuation", a.actuation,
+                       "--robot-state-dir", a.out + "/robots"}),
+          j);
+      for (std::size_t i = j; i <= last; ++i)
+        ps.back().nodes.insert(ps.back().nodes.end(), {"vision" + std::to_string(i), "executor" + std::to_string(i)});
+      continue;
+    }
+    add("vision" + std::to_string(j), "formation_vision",
+        with_faults({"--robot", std::to_string(j), "--source", a.vision}), j);
+    add("executor" + std::to_string(j), "formation_executor",
+        with_faults({"--robot", std::to_string(j), "--actuation", a.actuation, "--robot-state",
+                     a.out + "/robots/robot" + std::to_string(j) + ".state"}),
+        j);
+  }
+  for (std::size_t i = 0; i < a.extra.size(); ++i) {
+    std::istringstream words(a.extra[i]);
+    std::vector<std::string> argv{std::istream_iterator<std::string>(words), std::istream_iterator<std::string>()};
+    if (argv.empty()) throw std::invalid_argument("--extra must name an executable (got an empty string)");
+    if (argv[0].find('/') != std::string::npos || !std::filesystem::exists(bin + "/" + argv[0]))
+      throw std::invalid_argument("--extra: no executable " + argv[0] + " in " + bin);
+    const std::string exe = argv[0];
+    argv.erase(argv.begin());
+    add("extra" + std::to_string(i) + "-" + exe, exe, argv);
+    ps.back().handshake = false;  // a tool of the user's: not waited for
+    ps.back().rt_priority = 0;
+  }
+  for (auto& p : ps)
+    if (p.rt_priority > 0) p.argv.insert(p.argv.end(), {"--realtime", std::to_string(p.rt_priority)});
+  std::vector<std::string> recorder_args = {"--out", a.out + "/record.pb"};
+  if (a.record == "best-effort") recorder_args.push_back("--best-effort");
+  for (const auto& p : ps) {
+    std::string line;
+    for (const auto& s : p.argv) line += (line.empty() ? "" : " ") + s;
+    recorder_args.insert(recorder_args.end(), {"--process", line});
+  }
+  add("recorder", "formation_recorder", recorder_args);
+  ps.back().rt_priority = 0;  // keeps up between the bursts; its readers keep every sample
+  return plan;
+}
+
+/// How the run's processes ended.
+struct RunEnd {
+  bool failed = false;                      ///< one failed before the run's end (reported on stderr)
+  std::vector<std::string> died_after_end;  ///< crashed in their teardown (Fast DDS 2.9), "NAME (how)"
+  std::vector<std::string> hung_after_end;  ///< stuck in their teardown, stopped
+  std::int64_t last_exit_ns = 0;            ///< wall clock of the latest exit seen
+};
+
+/// Watches the run from its epoch to its end, every 10 ms: carries out the
+/// fault plan (--kill), reports a process that fails (and ends the run), and
+/// notes each process's CPU at the epoch, its resident memory and whether it
+/// went SCHED_FIFO. Ends when every process the run waits for has exited, when
+/// those left are stuck in their teardown, or 15 s past the run's end.
+RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArgs& a, const scenario::Scenario& sc,
+                 std::int64_t epoch, bool failed_at_start) {
+  const double end_sim = sc.duration + 5 * sc.tc;
+  RunEnd end;
+  bool& failed = end.failed;
+  failed = failed_at_start;
+  auto& died_after_end = end.died_after_end;
+  auto& hung_after_end = end.hung_after_end;
+  std::int64_t& last_exit_ns = end.last_exit_ns;
+  const std::int64_t give_up_ns = epoch + static_cast<std::int64_t>((end_sim / a.time_scale + 15.0) * 1e9);
+  auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
+  const std::int64_t end_ns = epoch + static_cast<std::int64_t>(sc.duration / a.time_scale * 1e9);
+  int last_alive = static_cast<int>(ps.size());
+  for (;;) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    const double sim_t = (wall_ns() - epoch) * 1e-9 * a.time_scale;
+    for (auto& k : plan) {
+      auto p = std::find_if(ps.begin(), ps.end(), [&](const Process& x) { return x.name == k.name; });
+      if (!k.killed && sim_t >= k.at) {
+        k.killed = true;
+        if (poll(*p)) {
+          p->killed_by_plan = true;
+          ::kill(p->pid, SIGKILL);
+          std::printf("  t = %6.2f s: killed %s (SIGKILL)\n", sim_t, p->name.c_str());
+        }
+      }
+      if (k.killed && !k.restarted && k.restart_after && sim_t >= k.at + *k.restart_after) {
+        k.restarted = true;
+        while (poll(*p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        p->killed_by_plan = false;
+        spawn(*p, a.out + "/logs");
+        std::printf("  t = %6.2f s: restarted %s\n", sim_t, p->name.c_str());
+      }
+    }
+    int alive = 0, running = 0;  // processes; of them, those the run waits for (not daemons)
+    for (auto& p : ps) {
+      const bool up = poll(p);
+      alive += up;
+      running += up && !p.daemon;
+      if (p.exited && !p.killed_by_plan && !p.reported && (!WIFEXITED(p.status) || WEXITSTATUS(p.status) != 0)) {
+        p.reported = true;
+        const std::string how = WIFSIGNALED(p.status) ? std::string("signal ") + strsignal(WTERMSIG(p.status))
+                                                      : "exit code " + std::to_string(WEXITSTATUS(p.status));
+        const std::string log = a.out + "/logs/" + p.name +
+                                (p.starts > 1 ? ".restart" + std::to_string(p.starts - 1) : "") + ".log";
+        if (sim_t >= sc.duration) {
+          // Its part is done: a crash in the teardown (Fast DDS 2.9 can abort in
+          // its participant lease check while many participants leave at once,
+          // PDP.cpp:1140) does not void the run; the record shows what it lacks.
+          std::cerr << "formation run: warning: " << p.name << " died after the run's end (" << how << "; see "
+                    << log << ")\n";
+          died_after_end.push_back(p.name + " (" + how + ")");
+        } else if (!failed) {
+          std::cerr << "formation run: " << p.name << " failed (" << how << "; see " << log << ")\n";
+          failed = true;
+        }
+      }
+    }
+    // CPU used before the epoch: the run's own share is the rest.
+    if (sim_t >= 0.0)
+      for (auto& p : ps)
+        if (!p.cpu_at_epoch && !p.exited) p.cpu_at_epoch = cpu_seconds(p.pid).value_or(0.0);
+    const bool tick = std::chrono::steady_clock::now() - last_progress > std::chrono::seconds(2);
+    // --realtime: each control process switches itself to SCHED_FIFO at the
+    // end of its own discovery (runtime::await_discovery); here it is only
+    // seen to (not through a launch prefix: its pid is not the service's).
+    if (sim_t >= 0.0 && tick && a.launch_prefix.empty())
+      for (auto& p : ps) {
+        if (p.rt_priority <= 0 || p.exited) continue;
+        const std::vector<int> tids = runtime::threads_of(p.pid);
+        p.rt_done = !tids.empty() && std::all_of(tids.begin(), tids.end(), [](int t) {
+          const int policy = ::sched_getscheduler(t);
+          return policy == SCHED_FIFO || (policy < 0 && errno == ESRCH);  // or ended since
+        });
+        if (!p.rt_done && !p.rt_warned && wall_ns() - p.spawned_ns > 5'000'000'000LL) {
+          std::cerr << "formation run: warning: " << p.name << " is not SCHED_FIFO (see its log)\n";
+          p.rt_warned = true;
+        }
+      }
+    if (tick) {
+      last_progress = std::chrono::steady_clock::now();
+      // Memory over the run (soak tests: it must stay flat), from a settled start.
+      for (auto& p : ps)
+        if (!p.exited && sim_t >= std::min(10.0, 0.25 * sc.duration))
+          if (auto m = resident_mib(p.pid)) {
+            if (!p.rss_start) p.rss_start = m;
+            p.rss_end = m;
+          }
+      std::printf("  t = %6.2f s of %.0f s, processes alive %d/%zu\n", std::max(0.0, sim_t), sc.duration, alive,
+                  ps.size());
+    }
+    std::fflush(stdout);
+    const bool restarts_due = std::any_of(plan.begin(), plan.end(), [](const Kill& k) {
+      return k.restart_after && !k.restarted;
+    });
+    if (alive < last_alive) last_exit_ns = wall_ns();
+    last_alive = alive;
+    if ((running == 0 && !restarts_due) || failed) break;
+    // Winding down, and nobody has exited for 5 s: those left are stuck in
+    // their teardown (Fast DDS 2.9 can deadlock there: its event thread's
+    // participant lease check waits for the discovery lock, held by a thread
+    // removing a leaving participant that waits for the event thread). Their
+    // part is done (the recorder flushes as it goes); they are stopped.
+    if (!restarts_due && sim_t >= sc.duration && last_exit_ns > end_ns && wall_ns() - last_exit_ns > 5'000'000'000LL) {
+      for (auto& p : ps)
+        if (!p.exited && !p.daemon) hung_after_end.push_back(p.name);
+      std::string names;
+      for (const auto& n : hung_after_end) names += (names.empty() ? "" : ", ") + n;
+      std::cerr << "formation run: warning: " << names
+                << " still running 5 s after the others ended (stuck in teardown); stopping them\n";
+      break;
+    }
+    if (wall_ns() > give_up_ns) {
+      std::cerr << "formation run: processes still running past the run's end; stopping them\n";
+      break;
+    }
+  }
+  return end;
+}
+
+/// The leader's host's outputs, from the record: summary.json (the figures of
+/// `formation sim`, then the run's: hops, latencies, resources, heartbeats, the
+/// record's completeness), states.csv and poses.csv; and the report on stdout.
+void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vector<Process>& ps,
+                   std::size_t processes_in_run, const RunStart& run_start, const RunEnd& end, double run_wall,
+                   std::optional<std::uint64_t> udp_drops, std::chrono::steady_clock::time_point started) {
+  const std::size_t q = sc.follower_count();
+  const double sim_wall = sc.duration / a.time_scale;
+  const RecordAnalysis r = analyse_record(a.out + "/record.pb", sc, a.time_scale);
+  if (r.rows.empty())
+    throw std::runtime_error(a.out + "/record.pb: no complete control steps recorded" +
+                             (a.record == "best-effort"
+                                  ? std::string(" (the best-effort recorder lost too much: --record reliable "
+                                                "records every sample)")
+                                  : std::string()));
+  sim::Summary s = sim::summarize(r.rows, 1, q);
+  s.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  nlohmann::json extra;
+  extra["mode"] = "run";
+  extra["time_scale"] = a.time_scale;
+  extra["processes"] = processes_in_run;
+  extra["run_wall_seconds"] = run_wall;
+  if (a.host >= 0) extra["host"] = a.host;
+  extra["actuation"] = a.actuation;
+  extra["estimator"] = runtime::estimator_name(a.delay_aware);
+  extra["kill"] = a.kill;
+  extra["inject"] = a.inject;
+  extra["discovery"] = a.discovery_server.empty() ? "multicast" : "server " + a.discovery_server;
+  extra["discovery_seconds"] = run_start.discovery_seconds;
+  extra["started_without"] = run_start.missing;
+  extra["latency_to_recorder"] = r.latency;
+  extra["hops"] = r.hops;
+  extra["samples"] = r.counts;
+  extra["steps_expected"] = sc.steps() * q;
+  extra["resources"] = resources_of(ps, sim_wall);  // this host's processes
+  if (udp_drops) {
+    // Host-wide: datagrams the kernel dropped for full receive buffers during the run.
+    extra["udp_receive_buffer_errors"] = *udp_drops;
+    std::printf("UDP datagrams dropped by the kernel for full receive buffers (host-wide): %llu\n",
+                static_cast<unsigned long long>(*udp_drops));
+  }
+  extra["socket_buffer"] = a.socket_buffer;
+  extra["announce_period"] = a.announce_period;
+  extra["realtime_priority"] = a.realtime;
+  extra["record_reliability"] = a.record;
+  std::vector<std::string> realtime;
+  for (const auto& p : ps)
+    if (p.rt_done) realtime.push_back(p.name);
+  extra["realtime_processes"] = realtime;
+  extra["died_after_end"] = end.died_after_end;
+  extra["hung_after_end"] = end.hung_after_end;
+  nlohmann::json health = nlohmann::json::object();
+  for (const auto& [name, h] : r.health)
+    health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
+                    {"missed_deadlines", h.missed_deadlines()}, {"safety_events", h.safety_events()},
+                    // How far into the run these counts go: the heartbeat's simulated time [s].
+                    {"sim_time", h.stamp().sim_time()}};
+  extra["health"] = health;
+  nlohmann::json quarters = nlohmann::json::object();
+  for (const auto& [name, series] : r.missed) quarters[name] = missed_by_quarter(series, sc.duration);
+  extra["missed_deadlines_by_quarter"] = quarters;
+  // Lossless recording: what each process says it published (its last
+  // heartbeat, sent at exit) against what the record holds from it.
+  nlohmann::json lossless = nlohmann::json::object();
+  auto recorded = [&](const char* topic, std::uint32_t source) -> std::uint64_t {
+    auto t = r.by_source.find(topic);
+    if (t == r.by_source.end()) return 0;
+    auto s = t->second.find(source);
+    return s == t->second.end() ? 0 : s->second;
+  };
+  // What the record holds from a node (role * 1000 + robot, Role), by the
+  // topics it writes; nullopt: a role that publishes none of the streams.
+  auto recorded_from = [&](std::uint32_t role, std::uint32_t robot) -> std::optional<std::uint64_t> {
+    if (role == 1) return recorded("pose", robot);
+    if (role == 2) return recorded("observations", robot);
+    if (role == 3) return recorded("command", 0) + recorded("leader_input", 0) + recorded("estimate", 0);
+    return std::nullopt;
+  };
+  bool complete = true;
+  // Every camera and executor, and the estimator, says what it published in
+  // its heartbeats: one never heard from leaves the record unaccounted for.
+  for (std::uint32_t j = 0; j <= sc.follower_count(); ++j)
+    for (std::uint32_t role : {1u, 2u})
+      if (const std::string name = node_name(role * 1000 + j); !r.health.count(name))
+        lossless[name] = {{"published", nullptr}, {"recorded", *recorded_from(role, j)}};
+  if (!r.health.count("estimator"))
+    lossless["estimator"] = {{"published", nullptr}, {"recorded", *recorded_from(3, 0)}};
+  complete &= lossless.empty();
+  for (const auto& [name, h] : r.health) {
+    const std::uint32_t role = h.node() / 1000, robot = h.node() % 1000;
+    const std::optional<std::uint64_t> held = recorded_from(role, robot);
+    if (!held) continue;
+    const std::uint64_t rec = *held;
+    lossless[name] = {{"published", h.published()}, {"recorded", rec}};
+    if (role == 2 && rec != h.published()) {
+      // Which of its samples the record lacks (seq counts from 1 per writer).
+      std::vector<std::uint64_t> v;  // none at all from it: every seq is missing
+      if (auto t = r.seqs.find("observations"); t != r.seqs.end())
+        if (auto from = t->second.find(robot); from != t->second.end()) v = from->second;
+      std::sort(v.begin(), v.end());
+      nlohmann::json gaps = nlohmann::json::array();
+      std::uint64_t expect = 1;
+      for (auto s : v) {
+        for (; expect < s && gaps.size() < 20; ++expect) gaps.push_back(expect);
+        expect = s + 1;
+      }
+      for (; expect <= h.published() && gaps.size() < 20; ++expect) gaps.push_back(expect);
+      lossless[name]["missing_seq"] = gaps;
+    }
+    complete &= rec == h.published();
+  }
+  extra["lossless"] = lossless;
+  extra["record_complete"] = complete;
+  sim::print_summary(s, false);
+  std::cout << "latency, source stamp to recorder (ms):\n";
+  for (auto& [topic, v] : r.latency.items())
+    std::printf("  %-14s p50 %7.3f  p99 %7.3f  (%llu samples)\n", topic.c_str(), v["p50_ms"].get<double>(),
+                v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
+  std::cout << "control-loop hops, between source stamps of one step (ms):\n";
+  for (auto& [name, v] : r.hops.items())
+    std::printf("  %-17s p50 %7.3f  p99 %7.3f  (%llu samples)\n", name.c_str(), v["p50_ms"].get<double>(),
+                v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
+  std::cout << "record: " << (complete ? "every sample the processes published is in it"
+                                       : "SAMPLES MISSING (see summary.json: lossless)") << "\n";
+  std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines / safety events\n";
+  for (const auto& [name, h] : r.health)
+    std::printf("  %-12s %8llu %8llu %6llu %6llu %6llu\n", name.c_str(),
+                static_cast<unsigned long long>(h.published()), static_cast<unsigned long long>(h.received()),
+                static_cast<unsigned long long>(h.rejected()), static_cast<unsigned long long>(h.missed_deadlines()),
+                static_cast<unsigned long long>(h.safety_events()));
+  sim::write_states_csv(a.out + "/states.csv", r.rows);
+  write_poses_csv(a.out + "/poses.csv", r.poses, sc.tc);
+  sim::write_summary_json(a.out + "/summary.json", s, sc.name, sc.tc, extra.dump());
+  std::cout << "wrote " << a.out << "/summary.json, states.csv, poses.csv, record.pb\n";
+}
+
+}  // namespace
+
 Command add_run_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("run", "Run a scenario as separate processes over Fast DDS");
-  struct Args {
-    std::string scenario, out = "out/run", vision = "geometric", profiles, actuation = "ideal";
-    double time_scale = 1.0, startup = 0.0, stagger = -1.0;
-    int domain = 0;
-    bool udp_only = false;
-    std::vector<std::string> extra, inject, kill;
-    bool delay_aware = false;
-    bool applied_inputs = true;
-    std::string launch_prefix;
-    std::string discovery_server;
-    std::string security;
-    std::uint64_t inject_seed = 1;
-    std::uint32_t socket_buffer = 4u << 20;
-    double announce_period = 0.0;  ///< every process's discovery announcement period [s]; 0: auto
-    int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
-    int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
-    int realtime = 0;  ///< > 0: the control path's processes run SCHED_FIFO at this priority
-    std::string record = "reliable";  ///< the recorder's control-stream readers: reliable | best-effort
-    std::string start_dir;
-  };
-  auto a = std::make_shared<Args>();
+  auto a = std::make_shared<RunArgs>();
   cmd->add_option("scenario", a->scenario, "Scenario file (.pbtxt)")->required();
   cmd->add_option("--out", a->out, "Output directory")->capture_default_str();
   cmd->add_option("--time-scale", a->time_scale, "Simulated seconds per wall second")->capture_default_str();
@@ -127,36 +568,10 @@ Command add_run_command(CLI::App& app) {
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
                   "--scenario, --domain, --start-dir, --time-scale), e.g. \"formation_badactor --rate 200\"");
   return {cmd, [a]() {
-    if (!(a->time_scale > 0.0) || a->time_scale > 1000.0)
-      throw std::invalid_argument("--time-scale must be in (0, 1000] (got " + std::to_string(a->time_scale) + ")");
-    if (a->vision != "geometric" && a->vision != "render")
-      throw std::invalid_argument("--vision must be geometric or render (got " + a->vision + ")");
-    if (a->announce_period != 0.0)
-      if (auto e = runtime::check_announce_period(a->announce_period)) throw std::invalid_argument(*e);
-    for (const auto& spec : a->inject) netem::parse_link_fault(spec);  // named errors before any process starts
     const scenario::Scenario sc = scenario::load_scenario(a->scenario);
-#ifdef FORMATION_HAS_TRANSPORT
-    if (!a->discovery_server.empty())
-      if (auto e = transport::check_discovery_server(a->discovery_server)) throw std::invalid_argument(*e);
-    if (!a->profiles.empty())
-      if (auto e = transport::check_profiles_file(a->profiles)) throw std::invalid_argument("--profiles: " + *e);
-    if (a->realtime != 0)
-      if (auto e = runtime::realtime_refused(a->realtime)) throw std::invalid_argument(*e);
-    if (!a->security.empty())
-      if (auto e = transport::check_security_dir(a->security, static_cast<std::uint32_t>(sc.follower_count())))
-        throw std::invalid_argument(*e);
-#endif
+    if (auto e = a->validate(sc)) throw std::invalid_argument(*e);
     a->inject.insert(a->inject.begin(), sc.inject.begin(), sc.inject.end());  // the scenario's first
     const std::size_t q = sc.follower_count();
-    if (a->host > static_cast<int>(q))
-      throw std::invalid_argument("--host " + std::to_string(a->host) + ": the scenario has robots 0.." +
-                                  std::to_string(q));
-    if (a->group > 0 && a->host >= 0)
-      throw std::invalid_argument("--group hosts several robots in one process; --host runs one robot's");
-    if (a->group > 0 && !a->security.empty())
-      throw std::invalid_argument("--group: DDS Security identities are per robot; run secured robots ungrouped");
-    if (a->host >= 0 && a->start_dir.empty())
-      throw std::invalid_argument("--host needs --start-dir, a directory every host's launcher shares");
     const bool leader_host = a->host <= 0;
     std::vector<Kill> plan;
     for (const auto& spec : a->kill) plan.push_back(parse_kill(spec));
@@ -164,114 +579,8 @@ Command add_run_command(CLI::App& app) {
     // The simulated robots' state (their pose outlives an executor restart): fresh for each run.
     std::filesystem::remove_all(a->out + "/robots");
     std::filesystem::create_directories(a->out + "/robots");
-    const std::string bin = executable_dir();
-    // Secured, room for restart rounds (start_run): a stalled handshake was seen to stall again once.
-    const double startup = a->startup > 0 ? a->startup : (10.0 + 0.5 * q) * (a->security.empty() ? 1.0 : 2.0);
-    // Start handshake: each process announces it has matched its peers; the
-    // epoch is set once all have (or at the startup limit), so a loaded machine
-    // that starts its processes slowly still starts the run with everyone.
-    const std::string start_dir = a->start_dir.empty() ? a->out + "/start" : a->start_dir;
-    // The leader's launcher empties it for this run; another host's processes
-    // cannot announce themselves before it does (they need the leader's peers).
-    if (leader_host) runtime::clear_start_dir(start_dir);
-    else std::filesystem::create_directories(start_dir);
-    std::vector<std::string> common = {"--scenario", a->scenario, "--domain", std::to_string(a->domain),
-                                       "--start-dir", start_dir, "--time-scale",
-                                       std::to_string(a->time_scale), "--recorder"};
-    if (a->udp_only) common.push_back("--udp-only");
-    common.insert(common.end(), {"--socket-buffer", std::to_string(a->socket_buffer)});
-    if (a->announce_period == 0.0) {
-      // Every process of the run, whichever host: the estimator, the recorder,
-      // the extras, and each robot's camera and executor (or a group's one).
-      const std::size_t g = static_cast<std::size_t>(std::max(0, a->group));
-      const std::size_t robots = g > 0 ? 2 + (q + g - 1) / g : 2 * (q + 1);
-      a->announce_period = runtime::auto_announce_period(2 + a->extra.size() + robots);
-    }
-    common.insert(common.end(), {"--announce-period", std::to_string(a->announce_period)});
-    if (!a->profiles.empty()) common.insert(common.end(), {"--profiles", a->profiles});
-    if (!a->security.empty()) common.insert(common.end(), {"--security", a->security});
-    std::vector<std::string> faults;
-    for (const auto& spec : a->inject) faults.insert(faults.end(), {"--inject", spec});
-    if (!a->inject.empty()) faults.insert(faults.end(), {"--inject-seed", std::to_string(a->inject_seed)});
-    std::vector<Process> ps;
-    if (!a->discovery_server.empty()) {
-      // The server first, on the leader's host; every process is its client.
-      const std::string first = a->discovery_server.substr(0, a->discovery_server.find(';'));
-      const auto colon = first.rfind(':');
-      if (colon == std::string::npos) throw std::invalid_argument("--discovery-server must be IP:PORT (got " + first + ")");
-      Process server;
-      server.name = "discovery";
-      server.argv = launch_prefix(a->launch_prefix, 0);
-      server.argv.insert(server.argv.end(), {"fast-discovery-server", "-i", "0", "-l", first.substr(0, colon), "-p",
-                                             first.substr(colon + 1)});
-      server.handshake = false;
-      server.daemon = true;
-      server.robot = 0;
-      ps.push_back(server);
-      common.insert(common.end(), {"--discovery-server", a->discovery_server});
-    }
-    // The robot a process runs on (its host): robot 0, the leader, hosts the
-    // estimator/controller, the recorder and any extra process.
-    auto add = [&](const std::string& name, const std::string& exe, std::vector<std::string> extra,
-                   std::size_t robot = 0) {
-      Process p;
-      p.name = name;
-      p.robot = robot;
-      p.argv = launch_prefix(a->launch_prefix, robot);
-      p.argv.push_back(bin + "/" + exe);
-      p.argv.insert(p.argv.end(), common.begin(), common.end());
-      p.argv.insert(p.argv.end(), extra.begin(), extra.end());
-      p.rt_priority = a->realtime;
-      ps.push_back(p);
-    };
-    auto with_faults = [&](std::vector<std::string> v) {
-      v.insert(v.end(), faults.begin(), faults.end());
-      return v;
-    };
-    add("estimator", "formation_estimator", with_faults({"--estimator", runtime::estimator_name(a->delay_aware), "--inputs", runtime::inputs_name(a->applied_inputs)}));
-    for (std::size_t j = 0; j <= q; ++j) {
-      if (a->group > 0 && j > 0) {
-        if ((j - 1) % static_cast<std::size_t>(a->group) != 0) continue;
-        const std::size_t last = std::min(q, j + static_cast<std::size_t>(a->group) - 1);
-        const std::string range = std::to_string(j) + "-" + std::to_string(last);
-        add("group" + range, "formation_group",
-            with_faults({"--robots", range, "--source", a->vision, "--actuation", a->actuation,
-                         "--robot-state-dir", a->out + "/robots"}),
-            j);
-        for (std::size_t i = j; i <= last; ++i)
-          ps.back().nodes.insert(ps.back().nodes.end(), {"vision" + std::to_string(i), "executor" + std::to_string(i)});
-        continue;
-      }
-      add("vision" + std::to_string(j), "formation_vision",
-          with_faults({"--robot", std::to_string(j), "--source", a->vision}), j);
-      add("executor" + std::to_string(j), "formation_executor",
-          with_faults({"--robot", std::to_string(j), "--actuation", a->actuation, "--robot-state",
-                       a->out + "/robots/robot" + std::to_string(j) + ".state"}),
-          j);
-    }
-    for (std::size_t i = 0; i < a->extra.size(); ++i) {
-      std::istringstream words(a->extra[i]);
-      std::vector<std::string> argv{std::istream_iterator<std::string>(words), std::istream_iterator<std::string>()};
-      if (argv.empty()) throw std::invalid_argument("--extra must name an executable (got an empty string)");
-      if (argv[0].find('/') != std::string::npos || !std::filesystem::exists(bin + "/" + argv[0]))
-        throw std::invalid_argument("--extra: no executable " + argv[0] + " in " + bin);
-      const std::string exe = argv[0];
-      argv.erase(argv.begin());
-      add("extra" + std::to_string(i) + "-" + exe, exe, argv);
-      ps.back().handshake = false;  // a tool of the user's: not waited for
-      ps.back().rt_priority = 0;
-    }
-    for (auto& p : ps)
-      if (p.rt_priority > 0) p.argv.insert(p.argv.end(), {"--realtime", std::to_string(p.rt_priority)});
-    std::vector<std::string> recorder_args = {"--out", a->out + "/record.pb"};
-    if (a->record == "best-effort") recorder_args.push_back("--best-effort");
-    for (const auto& p : ps) {
-      std::string line;
-      for (const auto& s : p.argv) line += (line.empty() ? "" : " ") + s;
-      recorder_args.insert(recorder_args.end(), {"--process", line});
-    }
-    add("recorder", "formation_recorder", recorder_args);
-    ps.back().rt_priority = 0;  // keeps up between the bursts; its readers keep every sample
+    RunPlan run = plan_run(*a, sc);
+    std::vector<Process>& ps = run.ps;
     std::cout << "formation run: " << sc.name << ", " << q << " follower(s), " << ps.size()
               << " processes, time scale " << a->time_scale << "\n";
     for (const auto& k : plan) {
@@ -316,273 +625,38 @@ Command add_run_command(CLI::App& app) {
     if (leader_host) {
       // Secured: a pair of participants whose handshake stalled gets further
       // chances with a fresh participant, every quarter of the startup limit.
-      run_start = start_run(ps, remote, start_dir, startup, a->security.empty() ? 0.0 : 0.25 * startup,
+      run_start = start_run(ps, remote, run.start_dir, run.startup, a->security.empty() ? 0.0 : 0.25 * run.startup,
                             a->out + "/logs", failed);
-    } else if (auto e = await_leader_start(ps, start_dir, end_sim / a->time_scale + 15.0, startup + 30.0,
+    } else if (auto e = await_leader_start(ps, run.start_dir, end_sim / a->time_scale + 15.0, run.startup + 30.0,
                                            a->out + "/logs", failed)) {
       run_start.epoch_ns = *e;
       std::cout << "host " << a->host << ": the leader started the run\n";
     } else if (!failed && !runtime::stop_requested()) {
       stop_all(ps, 2.0);
-      throw std::runtime_error("no run start from the leader's host in " + start_dir + "/epoch within " +
-                               std::to_string(static_cast<int>(startup + 30.0)) + " s");
+      throw std::runtime_error("no run start from the leader's host in " + run.start_dir + "/epoch within " +
+                               std::to_string(static_cast<int>(run.startup + 30.0)) + " s");
     }
     const std::int64_t epoch = run_start.epoch_ns;
 
-    const std::int64_t give_up_ns = epoch + static_cast<std::int64_t>((end_sim / a->time_scale + 15.0) * 1e9);
-    auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
-    std::vector<std::string> died_after_end, hung_after_end;
-    const std::int64_t end_ns = epoch + static_cast<std::int64_t>(sc.duration / a->time_scale * 1e9);
-    std::int64_t last_exit_ns = 0;  // wall clock of the latest process exit seen
-    int last_alive = static_cast<int>(ps.size());
-    for (;;) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-      const double sim_t = (wall_ns() - epoch) * 1e-9 * a->time_scale;
-      for (auto& k : plan) {
-        auto p = std::find_if(ps.begin(), ps.end(), [&](const Process& x) { return x.name == k.name; });
-        if (!k.killed && sim_t >= k.at) {
-          k.killed = true;
-          if (poll(*p)) {
-            p->killed_by_plan = true;
-            ::kill(p->pid, SIGKILL);
-            std::printf("  t = %6.2f s: killed %s (SIGKILL)\n", sim_t, p->name.c_str());
-          }
-        }
-        if (k.killed && !k.restarted && k.restart_after && sim_t >= k.at + *k.restart_after) {
-          k.restarted = true;
-          while (poll(*p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-          p->killed_by_plan = false;
-          spawn(*p, a->out + "/logs");
-          std::printf("  t = %6.2f s: restarted %s\n", sim_t, p->name.c_str());
-        }
-      }
-      int alive = 0, running = 0;  // processes; of them, those the run waits for (not daemons)
-      for (auto& p : ps) {
-        const bool up = poll(p);
-        alive += up;
-        running += up && !p.daemon;
-        if (p.exited && !p.killed_by_plan && !p.reported && (!WIFEXITED(p.status) || WEXITSTATUS(p.status) != 0)) {
-          p.reported = true;
-          const std::string how = WIFSIGNALED(p.status) ? std::string("signal ") + strsignal(WTERMSIG(p.status))
-                                                        : "exit code " + std::to_string(WEXITSTATUS(p.status));
-          const std::string log = a->out + "/logs/" + p.name +
-                                  (p.starts > 1 ? ".restart" + std::to_string(p.starts - 1) : "") + ".log";
-          if (sim_t >= sc.duration) {
-            // Its part is done: a crash in the teardown (Fast DDS 2.9 can abort in
-            // its participant lease check while many participants leave at once,
-            // PDP.cpp:1140) does not void the run; the record shows what it lacks.
-            std::cerr << "formation run: warning: " << p.name << " died after the run's end (" << how << "; see "
-                      << log << ")\n";
-            died_after_end.push_back(p.name + " (" + how + ")");
-          } else if (!failed) {
-            std::cerr << "formation run: " << p.name << " failed (" << how << "; see " << log << ")\n";
-            failed = true;
-          }
-        }
-      }
-      // CPU used before the epoch: the run's own share is the rest.
-      if (sim_t >= 0.0)
-        for (auto& p : ps)
-          if (!p.cpu_at_epoch && !p.exited) p.cpu_at_epoch = cpu_seconds(p.pid).value_or(0.0);
-      const bool tick = std::chrono::steady_clock::now() - last_progress > std::chrono::seconds(2);
-      // --realtime: each control process switches itself to SCHED_FIFO at the
-      // end of its own discovery (runtime::await_discovery); here it is only
-      // seen to (not through a launch prefix: its pid is not the service's).
-      if (sim_t >= 0.0 && tick && a->launch_prefix.empty())
-        for (auto& p : ps) {
-          if (p.rt_priority <= 0 || p.exited) continue;
-          const std::vector<int> tids = runtime::threads_of(p.pid);
-          p.rt_done = !tids.empty() && std::all_of(tids.begin(), tids.end(), [](int t) {
-            const int policy = ::sched_getscheduler(t);
-            return policy == SCHED_FIFO || (policy < 0 && errno == ESRCH);  // or ended since
-          });
-          if (!p.rt_done && !p.rt_warned && wall_ns() - p.spawned_ns > 5'000'000'000LL) {
-            std::cerr << "formation run: warning: " << p.name << " is not SCHED_FIFO (see its log)\n";
-            p.rt_warned = true;
-          }
-        }
-      if (tick) {
-        last_progress = std::chrono::steady_clock::now();
-        // Memory over the run (soak tests: it must stay flat), from a settled start.
-        for (auto& p : ps)
-          if (!p.exited && sim_t >= std::min(10.0, 0.25 * sc.duration))
-            if (auto m = resident_mib(p.pid)) {
-              if (!p.rss_start) p.rss_start = m;
-              p.rss_end = m;
-            }
-        std::printf("  t = %6.2f s of %.0f s, processes alive %d/%zu\n", std::max(0.0, sim_t), sc.duration, alive,
-                    ps.size());
-      }
-      std::fflush(stdout);
-      const bool restarts_due = std::any_of(plan.begin(), plan.end(), [](const Kill& k) {
-        return k.restart_after && !k.restarted;
-      });
-      if (alive < last_alive) last_exit_ns = wall_ns();
-      last_alive = alive;
-      if ((running == 0 && !restarts_due) || failed) break;
-      // Winding down, and nobody has exited for 5 s: those left are stuck in
-      // their teardown (Fast DDS 2.9 can deadlock there: its event thread's
-      // participant lease check waits for the discovery lock, held by a thread
-      // removing a leaving participant that waits for the event thread). Their
-      // part is done (the recorder flushes as it goes); they are stopped.
-      if (!restarts_due && sim_t >= sc.duration && last_exit_ns > end_ns && wall_ns() - last_exit_ns > 5'000'000'000LL) {
-        for (auto& p : ps)
-          if (!p.exited && !p.daemon) hung_after_end.push_back(p.name);
-        std::string names;
-        for (const auto& n : hung_after_end) names += (names.empty() ? "" : ", ") + n;
-        std::cerr << "formation run: warning: " << names
-                  << " still running 5 s after the others ended (stuck in teardown); stopping them\n";
-        break;
-      }
-      if (wall_ns() > give_up_ns) {
-        std::cerr << "formation run: processes still running past the run's end; stopping them\n";
-        break;
-      }
-    }
+    const RunEnd end = supervise(ps, plan, *a, sc, epoch, failed);
     stop_all(ps, 2.0);
     // From the epoch to the last process's end: longer than the scenario's
     // duration when the processes could not keep up (CPU per run-second is over
     // this); processes stopped stuck in their teardown end it at the last exit.
-    const double run_wall = ((hung_after_end.empty() ? wall_ns() : last_exit_ns) - epoch) * 1e-9;
+    const double run_wall = ((end.hung_after_end.empty() ? wall_ns() : end.last_exit_ns) - epoch) * 1e-9;
     const auto udp_drops_after = udp_receive_buffer_errors();
-    if (failed) throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
-    const double sim_wall = sc.duration / a->time_scale;
+    if (end.failed) throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
     if (!leader_host) {
       // The record and the run's outputs are the leader's host's.
-      resources_of(ps, sim_wall);
+      resources_of(ps, sc.duration / a->time_scale);
       std::cout << "host " << a->host << ": its processes finished\n";
       return 0;
     }
-
-    const RecordAnalysis r = analyse_record(a->out + "/record.pb", sc, a->time_scale);
-    if (r.rows.empty())
-      throw std::runtime_error(a->out + "/record.pb: no complete control steps recorded" +
-                               (a->record == "best-effort"
-                                    ? std::string(" (the best-effort recorder lost too much: --record reliable "
-                                                  "records every sample)")
-                                    : std::string()));
-    sim::Summary s = sim::summarize(r.rows, 1, q);
-    s.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    nlohmann::json extra;
-    extra["mode"] = "run";
-    extra["time_scale"] = a->time_scale;
-    extra["processes"] = processes_in_run;
-    extra["run_wall_seconds"] = run_wall;
-    if (a->host >= 0) extra["host"] = a->host;
-    extra["actuation"] = a->actuation;
-    extra["estimator"] = runtime::estimator_name(a->delay_aware);
-    extra["kill"] = a->kill;
-    extra["inject"] = a->inject;
-    extra["discovery"] = a->discovery_server.empty() ? "multicast" : "server " + a->discovery_server;
-    extra["discovery_seconds"] = run_start.discovery_seconds;
-    extra["started_without"] = run_start.missing;
-    extra["latency_to_recorder"] = r.latency;
-    extra["hops"] = r.hops;
-    extra["samples"] = r.counts;
-    extra["steps_expected"] = sc.steps() * q;
-    extra["resources"] = resources_of(ps, sim_wall);  // this host's processes
-    if (udp_drops_before && udp_drops_after) {
-      // Host-wide: datagrams the kernel dropped for full receive buffers during the run.
-      extra["udp_receive_buffer_errors"] = *udp_drops_after - *udp_drops_before;
-      std::printf("UDP datagrams dropped by the kernel for full receive buffers (host-wide): %llu\n",
-                  static_cast<unsigned long long>(*udp_drops_after - *udp_drops_before));
-    }
-    extra["socket_buffer"] = a->socket_buffer;
-    extra["announce_period"] = a->announce_period;
-    extra["realtime_priority"] = a->realtime;
-    extra["record_reliability"] = a->record;
-    std::vector<std::string> realtime;
-    for (const auto& p : ps)
-      if (p.rt_done) realtime.push_back(p.name);
-    extra["realtime_processes"] = realtime;
-    extra["died_after_end"] = died_after_end;
-    extra["hung_after_end"] = hung_after_end;
-    nlohmann::json health = nlohmann::json::object();
-    for (const auto& [name, h] : r.health)
-      health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
-                      {"missed_deadlines", h.missed_deadlines()}, {"safety_events", h.safety_events()},
-                      // How far into the run these counts go: the heartbeat's simulated time [s].
-                      {"sim_time", h.stamp().sim_time()}};
-    extra["health"] = health;
-    nlohmann::json quarters = nlohmann::json::object();
-    for (const auto& [name, series] : r.missed) quarters[name] = missed_by_quarter(series, sc.duration);
-    extra["missed_deadlines_by_quarter"] = quarters;
-    // Lossless recording: what each process says it published (its last
-    // heartbeat, sent at exit) against what the record holds from it.
-    nlohmann::json lossless = nlohmann::json::object();
-    auto recorded = [&](const char* topic, std::uint32_t source) -> std::uint64_t {
-      auto t = r.by_source.find(topic);
-      if (t == r.by_source.end()) return 0;
-      auto s = t->second.find(source);
-      return s == t->second.end() ? 0 : s->second;
-    };
-    // What the record holds from a node (role * 1000 + robot, Role), by the
-    // topics it writes; nullopt: a role that publishes none of the streams.
-    auto recorded_from = [&](std::uint32_t role, std::uint32_t robot) -> std::optional<std::uint64_t> {
-      if (role == 1) return recorded("pose", robot);
-      if (role == 2) return recorded("observations", robot);
-      if (role == 3) return recorded("command", 0) + recorded("leader_input", 0) + recorded("estimate", 0);
-      return std::nullopt;
-    };
-    bool complete = true;
-    // Every camera and executor, and the estimator, says what it published in
-    // its heartbeats: one never heard from leaves the record unaccounted for.
-    for (std::uint32_t j = 0; j <= sc.follower_count(); ++j)
-      for (std::uint32_t role : {1u, 2u})
-        if (const std::string name = node_name(role * 1000 + j); !r.health.count(name))
-          lossless[name] = {{"published", nullptr}, {"recorded", *recorded_from(role, j)}};
-    if (!r.health.count("estimator"))
-      lossless["estimator"] = {{"published", nullptr}, {"recorded", *recorded_from(3, 0)}};
-    complete &= lossless.empty();
-    for (const auto& [name, h] : r.health) {
-      const std::uint32_t role = h.node() / 1000, robot = h.node() % 1000;
-      const std::optional<std::uint64_t> held = recorded_from(role, robot);
-      if (!held) continue;
-      const std::uint64_t rec = *held;
-      lossless[name] = {{"published", h.published()}, {"recorded", rec}};
-      if (role == 2 && rec != h.published()) {
-        // Which of its samples the record lacks (seq counts from 1 per writer).
-        std::vector<std::uint64_t> v;  // none at all from it: every seq is missing
-        if (auto t = r.seqs.find("observations"); t != r.seqs.end())
-          if (auto from = t->second.find(robot); from != t->second.end()) v = from->second;
-        std::sort(v.begin(), v.end());
-        nlohmann::json gaps = nlohmann::json::array();
-        std::uint64_t expect = 1;
-        for (auto s : v) {
-          for (; expect < s && gaps.size() < 20; ++expect) gaps.push_back(expect);
-          expect = s + 1;
-        }
-        for (; expect <= h.published() && gaps.size() < 20; ++expect) gaps.push_back(expect);
-        lossless[name]["missing_seq"] = gaps;
-      }
-      complete &= rec == h.published();
-    }
-    extra["lossless"] = lossless;
-    extra["record_complete"] = complete;
-    sim::print_summary(s, false);
-    std::cout << "latency, source stamp to recorder (ms):\n";
-    for (auto& [topic, v] : r.latency.items())
-      std::printf("  %-14s p50 %7.3f  p99 %7.3f  (%llu samples)\n", topic.c_str(), v["p50_ms"].get<double>(),
-                  v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
-    std::cout << "control-loop hops, between source stamps of one step (ms):\n";
-    for (auto& [name, v] : r.hops.items())
-      std::printf("  %-17s p50 %7.3f  p99 %7.3f  (%llu samples)\n", name.c_str(), v["p50_ms"].get<double>(),
-                  v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
-    std::cout << "record: " << (complete ? "every sample the processes published is in it"
-                                         : "SAMPLES MISSING (see summary.json: lossless)") << "\n";
-    std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines / safety events\n";
-    for (const auto& [name, h] : r.health)
-      std::printf("  %-12s %8llu %8llu %6llu %6llu %6llu\n", name.c_str(),
-                  static_cast<unsigned long long>(h.published()), static_cast<unsigned long long>(h.received()),
-                  static_cast<unsigned long long>(h.rejected()), static_cast<unsigned long long>(h.missed_deadlines()),
-                  static_cast<unsigned long long>(h.safety_events()));
-    sim::write_states_csv(a->out + "/states.csv", r.rows);
-    write_poses_csv(a->out + "/poses.csv", r.poses, sc.tc);
-    sim::write_summary_json(a->out + "/summary.json", s, sc.name, sc.tc, extra.dump());
-    std::cout << "wrote " << a->out << "/summary.json, states.csv, poses.csv, record.pb\n";
+    std::optional<std::uint64_t> udp_drops;
+    if (udp_drops_before && udp_drops_after) udp_drops = *udp_drops_after - *udp_drops_before;
+    write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started);
     return 0;
   }};
 }
 
 }  // namespace formation::cli
-
