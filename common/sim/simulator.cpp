@@ -4,6 +4,7 @@
 #include <chrono>
 #include <map>
 #include <random>
+#include <stdexcept>
 
 #include "formation/core/angles.h"
 #include "formation/core/controller.h"
@@ -281,6 +282,12 @@ SimResult simulate(const scenario::Scenario& sc, const SimOptions& opt) {
   SimResult out;
   const std::size_t q = sc.follower_count();
   const std::size_t per_trial = sc.steps() * q;
+  const double rows = static_cast<double>(per_trial) * opt.trials;
+  if (rows > static_cast<double>(kMaxRows))
+    throw std::length_error(sc.source + ": " + std::to_string(sc.steps()) + " steps x " + std::to_string(q) +
+                            " followers x " + std::to_string(opt.trials) + " trials is " +
+                            std::to_string(static_cast<long long>(rows)) + " rows to hold, more than " +
+                            std::to_string(kMaxRows) + ": shorten duration, or run fewer trials or followers");
   // Sized (and its pages touched) before the clock starts: the loop only fills it.
   out.rows.resize(static_cast<std::size_t>(opt.trials) * per_trial);
   const auto t0 = std::chrono::steady_clock::now();

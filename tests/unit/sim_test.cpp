@@ -41,6 +41,18 @@ TEST(Simulator, RowsCoverEveryTrialStepAndFollower) {
   EXPECT_NEAR(r.rows.back().t, 39.99, 1e-9);
 }
 
+TEST(Simulator, RefusesMoreRowsThanItHoldsNamingWhatToShorten) {
+  scenario::Scenario sc = paper();
+  sc.duration = 1e6;  // 1e8 steps x 2 followers
+  try {
+    sim::simulate(sc, trials(1, 1));
+    FAIL() << "no error";
+  } catch (const std::length_error& e) {
+    EXPECT_NE(std::string(e.what()).find("100000000 steps x 2 followers x 1 trials"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("shorten duration"), std::string::npos) << e.what();
+  }
+}
+
 TEST(PaperScenario, DetJbarCollapsesOnStraightTracts) {
   const auto s = sim::simulate(paper(), trials(15, 1)).summary;
   EXPECT_LT(s.straight.det_j_median_abs, 0.1 * s.curved.det_j_median_abs)

@@ -63,6 +63,11 @@ struct SimResult {
 };
 
 /// Runs options.trials independent trials of the scenario.
+/// Every row is held in memory: at most kMaxRows (steps x followers x trials,
+/// about 170 bytes each, 8 GiB), else it throws std::length_error saying how
+/// many it would be and what to shorten.
 SimResult simulate(const scenario::Scenario& scenario, const SimOptions& options);
+
+inline constexpr std::size_t kMaxRows = 50'000'000;
 
 }  // namespace formation::sim
