@@ -1,4 +1,5 @@
-# Core library: kinematic model, EKF, observability monitor, controller, NEES.
+# Core library: kinematic model, EKF, observability monitor, controller, NEES,
+# delay-aware fusion, a follower's standing (lost, back, settling).
 # Eigen (and Boost.Math's chi-square quantile) only: no DDS, no OpenCV, no clock.
 add_library(formation_core STATIC
   model.cpp
@@ -6,6 +7,7 @@ add_library(formation_core STATIC
   observability.cpp
   controller.cpp
   nees.cpp
-  delayed_fusion.cpp)
+  delayed_fusion.cpp
+  standing.cpp)
 target_include_directories(formation_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(formation_core PUBLIC Eigen3::Eigen PRIVATE Boost::headers)

@@ -59,8 +59,9 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   }
   halves_.resize(sc_.follower_count());
   last_fused_.assign(sc_.follower_count(), {-1e300, -1e300});
-  lost_.assign(sc_.follower_count(), false);
-  settle_until_.assign(sc_.follower_count(), 0);
+  standing_.assign(sc_.follower_count(),
+                   core::FollowerStanding(static_cast<std::size_t>(std::ceil(cfg_.settle_max / sc_.tc)),
+                                          cfg_.settle_range_sd));
   last_frame_.assign(sc_.follower_count() + 1, 0.0);
   last_pose_.assign(sc_.follower_count() + 1, -1e300);
   last_pose_step_.assign(sc_.follower_count() + 1, 0);
@@ -222,7 +223,8 @@ void EstimatorNode::cycle(std::size_t k) {
   const double tc = sc_.tc, d = sc_.d, t = k * tc;
   const std::size_t q = sc_.follower_count();
   // After a restart the leader holds until every follower is tracked again.
-  if (hold_leader_ && std::none_of(lost_.begin(), lost_.end(), [](bool l) { return l; })) {
+  if (hold_leader_ &&
+      std::none_of(standing_.begin(), standing_.end(), [](const core::FollowerStanding& f) { return f.lost(); })) {
     hold_leader_ = false;
     std::cout << "estimator: every follower tracked at t = " << t << " s: the leader goes on\n";
   }
@@ -274,8 +276,12 @@ void EstimatorNode::cycle(std::size_t k) {
     bool measured = false;
     // What the robots moved with over the steps since the last cycle, in place of what was assumed.
     core::revise_applied(bank_[i], moved_now_[robot], moved_now_[0]);
-    if (silent[i] && !lost_[i]) {
-      lost_[i] = true;
+    // Back: re-initialised from its first fresh measurement (range kept: a
+    // single frame does not observe it), then fused as usual.
+    std::optional<core::Output> y = in[i].y;
+    if (!in[i].late.empty()) y = in[i].late.back().second;
+    const auto change = standing_[i].on_cycle(k, silent[i] != nullptr, y.has_value());
+    if (change == core::FollowerStanding::Change::kLost) {
       ++safety;
       std::cout << "estimator: follower " << robot << " lost at t = " << t << " s (" << silent[i] << "): stopping it";
       if (silent[i] == kExecutorSilent) {
@@ -289,26 +295,18 @@ void EstimatorNode::cycle(std::size_t k) {
                   << (whole ? "" : " (from the oldest step held: the history is shorter)");
       }
       std::cout << "\n";
-    } else if (!silent[i] && lost_[i]) {
-      // Back: re-initialise from its first fresh measurement (range kept: a
-      // single frame does not observe it), then fuse as usual.
-      std::optional<core::Output> y = in[i].y;
-      if (!in[i].late.empty()) y = in[i].late.back().second;
-      if (y) {
-        const core::State& last = bank_[i].state();
-        reinitialise(i, core::State(last(0), (*y)(0), (*y)(1)), k);
-        lost_[i] = false;
-        settle_until_[i] = k + static_cast<std::size_t>(std::ceil(cfg_.settle_max / tc));
-        ++safety;
-        in[i].late.clear();
-        in[i].y.reset();
-        measured = true;
-        std::cout << "estimator: follower " << robot << " back at t = " << t
-                  << " s: filter re-initialised (range kept at " << last(0) << " m"
-                  << (in[i].truth ? ", true " + std::to_string((*in[i].truth)(0)) + " m" : std::string()) << ")\n";
-      }
+    } else if (change == core::FollowerStanding::Change::kBack) {
+      const core::State& last = bank_[i].state();
+      reinitialise(i, core::State(last(0), (*y)(0), (*y)(1)), k);
+      ++safety;
+      in[i].late.clear();
+      in[i].y.reset();
+      measured = true;
+      std::cout << "estimator: follower " << robot << " back at t = " << t
+                << " s: filter re-initialised (range kept at " << last(0) << " m"
+                << (in[i].truth ? ", true " + std::to_string((*in[i].truth)(0)) + " m" : std::string()) << ")\n";
     }
-    if (lost_[i]) {
+    if (standing_[i].lost()) {
       // Nothing to fuse; the robot is told to stop (below).
     } else if (cfg_.delay_aware) {
       for (const auto& [step, y] : in[i].late) {
@@ -327,19 +325,16 @@ void EstimatorNode::cycle(std::size_t k) {
     const core::State est = bank_[i].state();
     const Eigen::Matrix3d p = bank_[i].covariance();
     const core::InputMatrix g = core::input_matrix(est, d);
-    if (settle_until_[i] > 0) {
-      const bool settled = core::range_settled(bank_[i].filter(), cfg_.settle_range_sd);
-      if (settled || k >= settle_until_[i]) {
-        const double sd = std::sqrt(p(0, 0));
-        std::cout << "estimator: follower " << robot << " range " << (settled ? "settled" : "not settled")
-                  << " at t = " << t << " s (sd " << sd << " m of " << est(0) << " m"
-                  << (in[i].truth ? ", true " + std::to_string((*in[i].truth)(0)) + " m" : std::string())
-                  << "): the controller takes it\n";
-        settle_until_[i] = 0;
-      }
+    if (const auto settle = standing_[i].on_filtered(k, bank_[i].filter());
+        settle != core::FollowerStanding::Change::kNone) {
+      std::cout << "estimator: follower " << robot << " range "
+                << (settle == core::FollowerStanding::Change::kSettled ? "settled" : "not settled") << " at t = " << t
+                << " s (sd " << std::sqrt(p(0, 0)) << " m of " << est(0) << " m"
+                << (in[i].truth ? ", true " + std::to_string((*in[i].truth)(0)) + " m" : std::string())
+                << "): the controller takes it\n";
     }
     core::Velocity uf;
-    if (lost_[i] || settle_until_[i] > 0) {
+    if (!standing_[i].driven()) {
       uf = core::Velocity::Zero();
     } else if (expected_inputs_[robot].lag() > 0) {
       // The command acts lag steps from now: apply the law to the state forecast for then.
@@ -371,7 +366,7 @@ void EstimatorNode::cycle(std::size_t k) {
       std::cout << "estimator: follower " << robot << " covariance not positive definite at t = " << t
                 << " s: filter reset\n";
     }
-    e.lost(lost_[i]);
+    e.lost(standing_[i].lost());
     e.observable(std::abs(e.det_j()) > cfg_.observable_threshold);
     e.measured(measured);
     e.nees_valid(in[i].truth.has_value());
@@ -431,9 +426,9 @@ int EstimatorNode::run() {
     // (stopped) and is re-initialised from its first frames, its range from
     // the setpoint (the robots were stopped in formation by their watchdogs).
     std::cout << "estimator: joining at t = " << first * sc_.tc << " s; followers re-initialise from fresh frames\n";
-    for (std::size_t i = 0; i < lost_.size(); ++i) {
+    for (std::size_t i = 0; i < standing_.size(); ++i) {
       reinitialise(i, core::State(desired_[i](0), desired_[i](1), 0.0), first);
-      lost_[i] = true;
+      standing_[i].set_lost();
     }
     hold_leader_ = true;
     for (std::size_t j = 0; j < expected_inputs_.size(); ++j)

@@ -18,6 +18,7 @@
 #include "formation/core/controller.h"
 #include "formation/core/delayed_fusion.h"
 #include "formation/core/ekf.h"
+#include "formation/core/standing.h"
 #include "formation/runtime/runtime.h"
 #include "formation/runtime/stamped_board.h"
 #include "formation/scenario/scenario.h"
@@ -107,10 +108,9 @@ class EstimatorNode {
   std::vector<std::pair<double, double>> last_fused_;
   std::size_t first_step_ = 0;       ///< the step the loop started at (0, or later after a restart)
   bool hold_leader_ = false;         ///< restarted: the leader waits for its followers
-  std::vector<bool> lost_;           ///< per follower: its camera (or the leader's), or its executor, went silent
-  /// Per follower: back from lost, it stands until this step at the latest
-  /// (EstimatorConfig::settle_range_sd); 0: not settling.
-  std::vector<std::size_t> settle_until_;
+  /// Per follower: tracked, lost (its camera or the leader's, or its executor,
+  /// went silent) or settling (EstimatorConfig::settle_range_sd, settle_max).
+  std::vector<core::FollowerStanding> standing_;
   std::vector<double> last_frame_;   ///< per camera: sim time its last frame arrived (guarded by mutex_)
   /// Per robot: sim time its executor's last pose arrived; negative until the
   /// first (a deployment without pose topics is not watched). Guarded by mutex_.
