@@ -278,9 +278,9 @@ void EstimatorNode::cycle(std::size_t k) {
     core::revise_applied(bank_[i], moved_now_[robot], moved_now_[0]);
     // Back: re-initialised from its first fresh measurement (range kept: a
     // single frame does not observe it), then fused as usual.
-    std::optional<core::Output> y = in[i].y;
-    if (!in[i].late.empty()) y = in[i].late.back().second;
-    const auto change = standing_[i].on_cycle(k, silent[i] != nullptr, y.has_value());
+    std::optional<core::Output> fresh = in[i].y;
+    if (!in[i].late.empty()) fresh = in[i].late.back().second;
+    const auto change = standing_[i].on_cycle(k, silent[i] != nullptr, fresh.has_value());
     if (change == core::FollowerStanding::Change::kLost) {
       ++safety;
       std::cout << "estimator: follower " << robot << " lost at t = " << t << " s (" << silent[i] << "): stopping it";
@@ -297,7 +297,7 @@ void EstimatorNode::cycle(std::size_t k) {
       std::cout << "\n";
     } else if (change == core::FollowerStanding::Change::kBack) {
       const core::State& last = bank_[i].state();
-      reinitialise(i, core::State(last(0), (*y)(0), (*y)(1)), k);
+      reinitialise(i, core::State(last(0), (*fresh)(0), (*fresh)(1)), k);
       ++safety;
       in[i].late.clear();
       in[i].y.reset();

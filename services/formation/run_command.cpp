@@ -106,8 +106,8 @@ struct RunPlan {
 /// Lays out the run: the Discovery Server (if asked for), the estimator, each
 /// robot's camera and executor (or a group's process), the extras, and the
 /// recorder last (it keeps the others' command lines in the record). Fills in
-/// a.announce_period when it is left to the run. Empties the start directory
-/// on the leader's host; throws std::invalid_argument naming a bad --extra.
+/// a.announce_period when it is left to the run; throws std::invalid_argument
+/// naming a bad --extra. Touches no file.
 RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
   const std::size_t q = sc.follower_count();
   RunPlan plan;
@@ -118,10 +118,6 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
   // epoch is set once all have (or at the startup limit), so a loaded machine
   // that starts its processes slowly still starts the run with everyone.
   plan.start_dir = a.start_dir.empty() ? a.out + "/start" : a.start_dir;
-  // The leader's launcher empties it for this run; another host's processes
-  // cannot announce themselves before it does (they need the leader's peers).
-  if (a.host <= 0) runtime::clear_start_dir(plan.start_dir);
-  else std::filesystem::create_directories(plan.start_dir);
   std::vector<std::string> common = {"--scenario", a.scenario, "--domain", std::to_string(a.domain),
                                      "--start-dir", plan.start_dir, "--time-scale",
                                      std::to_string(a.time_scale), "--recorder"};
@@ -575,10 +571,6 @@ Command add_run_command(CLI::App& app) {
     const bool leader_host = a->host <= 0;
     std::vector<Kill> plan;
     for (const auto& spec : a->kill) plan.push_back(parse_kill(spec));
-    std::filesystem::create_directories(a->out + "/logs");
-    // The simulated robots' state (their pose outlives an executor restart): fresh for each run.
-    std::filesystem::remove_all(a->out + "/robots");
-    std::filesystem::create_directories(a->out + "/robots");
     RunPlan run = plan_run(*a, sc);
     std::vector<Process>& ps = run.ps;
     std::cout << "formation run: " << sc.name << ", " << q << " follower(s), " << ps.size()
@@ -590,6 +582,16 @@ Command add_run_command(CLI::App& app) {
         throw std::invalid_argument("--kill: " + k.name + " runs on host " + std::to_string(p->robot) +
                                     ", not on this one (--host " + std::to_string(a->host) + ")");
     }
+    // Every option checked: from here on the output directory is this run's.
+    std::filesystem::create_directories(a->out + "/logs");
+    // The simulated robots' state (their pose outlives an executor restart): fresh for each run.
+    std::filesystem::remove_all(a->out + "/robots");
+    std::filesystem::create_directories(a->out + "/robots");
+    // The leader's launcher empties the start directory for this run; another
+    // host's processes cannot announce themselves before it does (they need
+    // the leader's peers).
+    if (leader_host) runtime::clear_start_dir(run.start_dir);
+    else std::filesystem::create_directories(run.start_dir);
     const std::size_t processes_in_run = ps.size();
     // With --host, this launcher runs its host's share; the others' take part
     // in the handshake from their hosts.

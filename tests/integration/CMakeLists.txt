@@ -39,6 +39,19 @@ add_test(NAME integration.realtime_priority_checked
           --realtime 500 --out ${CMAKE_BINARY_DIR}/test-out/realtime_priority_checked)
 set_tests_properties(integration.realtime_priority_checked PROPERTIES LABELS integration
   PASS_REGULAR_EXPRESSION "--realtime must be a SCHED_FIFO priority in \\[1, 99\\] \\(got 500\\)")
+# formation run's options are checked with the scenario before anything
+# starts, the error naming the option.
+add_test(NAME integration.run_host_beyond_the_scenario_refused
+  COMMAND ${CMAKE_BINARY_DIR}/bin/formation run ${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt
+          --host 3 --start-dir ${CMAKE_BINARY_DIR}/test-out/run_host_refused/start
+          --out ${CMAKE_BINARY_DIR}/test-out/run_host_refused)
+set_tests_properties(integration.run_host_beyond_the_scenario_refused PROPERTIES LABELS integration
+  PASS_REGULAR_EXPRESSION "--host 3: the scenario has robots 0..2")
+add_test(NAME integration.run_kill_of_an_unknown_process_refused
+  COMMAND ${CMAKE_BINARY_DIR}/bin/formation run ${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt
+          --kill vision7@1 --out ${CMAKE_BINARY_DIR}/test-out/run_kill_refused)
+set_tests_properties(integration.run_kill_of_an_unknown_process_refused PROPERTIES LABELS integration
+  PASS_REGULAR_EXPRESSION "--kill: no process vision7 in this run")
 # A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.
