@@ -237,9 +237,8 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
     s.followers.push_back(fs);
   }
   generate_pattern(c, m.pattern(), init_factor, s.followers);
+  // At most kMaxFollowers: the listed ones are checked before they are read, a pattern's before it is generated.
   if (s.followers.empty()) c.fail("follower", "needs at least one follower (or a pattern)");
-  if (s.followers.size() > kMaxFollowers)
-    c.fail("follower", "has more than " + std::to_string(kMaxFollowers) + " followers");
 
   s.k1 = c.positive("controller.k1", m.controller().has_k1(), m.controller().k1());
   s.k2 = c.positive("controller.k2", m.controller().has_k2(), m.controller().k2());

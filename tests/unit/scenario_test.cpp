@@ -118,6 +118,13 @@ TEST(Scenario, PatternCountThatFillsTheLimitWithListedFollowersIsAccepted) {
   EXPECT_EQ(s.follower_count(), scenario::kMaxFollowers);
 }
 
+TEST(Scenario, MoreListedFollowersThanTheLimitAreRejected) {
+  std::string t = kMinimal;
+  for (std::size_t i = 0; i < scenario::kMaxFollowers; ++i)
+    t += "follower { initial { rho: 0.3 psi: 2 beta: 0 } desired { rho: 0.3 psi: 2 } }\n";
+  EXPECT_EQ(error_of(t), "t.pbtxt: follower has more than 4096 followers");
+}
+
 TEST(Scenario, MissingFileIsReported) {
   EXPECT_THROW(scenario::load_scenario("/nonexistent.pbtxt"), ScenarioError);
 }
