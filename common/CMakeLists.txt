@@ -1,5 +1,6 @@
 add_subdirectory(core)
 add_subdirectory(scenario)
+add_subdirectory(loop)
 add_subdirectory(sim)
 add_subdirectory(vision)
 add_subdirectory(runtime)

@@ -1,5 +1,7 @@
 #include "formation/netem/netem.h"
 
+#include "formation/core/keyed_noise.h"
+
 #include <algorithm>
 #include <cmath>
 #include <sstream>
@@ -129,26 +131,41 @@ void check_links(const std::vector<LinkFault>& faults, const std::vector<std::st
   }
 }
 
-LinkModel::LinkModel(const LinkFault& fault, std::uint64_t seed) : fault_(fault), rng_(seed) {}
+LinkModel::LinkModel(const LinkFault& fault, std::uint64_t seed, std::uint32_t robot, std::uint32_t trial)
+    : fault_(fault), seed_(seed), robot_(robot), trial_(trial), link_id_(0x811C9DC5u) {
+  for (const char c : fault_.link) link_id_ = (link_id_ ^ static_cast<unsigned char>(c)) * 0x01000193u;  // FNV-1a
+}
 
 std::optional<double> LinkModel::deliver_time(double t) {
-  ++sent_;
-  if (fault_.drop > 0.0 && std::uniform_real_distribution<double>(0.0, 1.0)(rng_) < fault_.drop) {
+  core::NoiseKey key;
+  key.seed = seed_;
+  key.trial = trial_;
+  key.robot = robot_;
+  key.step = sent_++;
+  key.index = link_id_;
+  key.stream = core::NoiseStream::kLinkDrop;
+  if (fault_.drop > 0.0 && core::keyed_uniform(key) < fault_.drop) {
     ++dropped_;
     return std::nullopt;
   }
+  key.stream = core::NoiseStream::kLinkDelay;
   double extra = 0.0;
   if (fault_.jitter > 0.0) {
     switch (fault_.dist) {
-      case Jitter::kUniform: extra = std::uniform_real_distribution<double>(-fault_.jitter, fault_.jitter)(rng_); break;
-      case Jitter::kNormal: extra = std::normal_distribution<double>(0.0, fault_.jitter)(rng_); break;
-      case Jitter::kExponential: extra = std::exponential_distribution<double>(1.0 / fault_.jitter)(rng_); break;
+      case Jitter::kUniform: extra = fault_.jitter * (2.0 * core::keyed_uniform(key) - 1.0); break;
+      case Jitter::kNormal: extra = fault_.jitter * core::keyed_normal(key); break;
+      case Jitter::kExponential: extra = -fault_.jitter * std::log(core::keyed_uniform(key)); break;
     }
   }
   double at = t + std::max(0.0, fault_.delay + extra);
   if (!fault_.reorder) at = std::max(at, last_delivery_);  // FIFO: never overtake
   last_delivery_ = std::max(last_delivery_, at);
   return at;
+}
+
+double nominal_delay(const LinkFault* f) {
+  if (!f) return 0.0;
+  return f->delay + (f->dist == Jitter::kExponential ? f->jitter : 0.0);
 }
 
 const LinkFault* find_fault(const std::vector<LinkFault>& faults, const std::string& link, std::uint32_t robot) {

@@ -2,6 +2,9 @@
 
 #include "formation/netem/netem.h"
 
+#include <spdlog/sinks/stdout_sinks.h>
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -88,8 +91,7 @@ void discover(const std::string& node, SimClock& clock, const std::string& start
       if (!done && ready()) {
         finish();
         std::ofstream(start_dir + "/" + node + ".ready") << waited() << "\n";
-        std::cout << node << ": discovery complete in " << waited() << " s; waiting for the run's start\n";
-        std::cout.flush();
+        spdlog::info("{}: discovery complete in {} s; waiting for the run's start", node, waited());
       }
       std::this_thread::sleep_for(std::chrono::duration<double>(done ? 0.005 : poll_s));
       poll_s = std::min(0.1, poll_s * 1.25);
@@ -104,11 +106,10 @@ void discover(const std::string& node, SimClock& clock, const std::string& start
   const double until = std::max(0.0, clock.now() + 3.0 * clock.scale());
   const bool ok = clock.poll_until(clock.now() < 0.0 ? 0.0 : until, ready);
   if (ok)
-    std::cout << node << ": discovery complete in " << waited() << " s\n";
+    spdlog::info("{}: discovery complete in {} s", node, waited());
   else
-    std::cout << node << ": discovery incomplete at the run's start (waited " << waited() << " s; unmatched: "
-              << missing.value_or("-") << ")\n";
-  std::cout.flush();
+    spdlog::warn("{}: discovery incomplete at the run's start (waited {} s; unmatched: {})", node, waited(),
+                 missing.value_or("-"));
   finish();
 }
 
@@ -141,8 +142,7 @@ void enter_realtime(const std::string& node, int priority) {
       throw std::runtime_error(node + ": --realtime " + std::to_string(priority) + ": SCHED_FIFO refused for thread " +
                                std::to_string(tid) + " (" + std::strerror(errno) + ")");
   }
-  std::cout << node << ": SCHED_FIFO at priority " << priority << " from here on\n";
-  std::cout.flush();
+  spdlog::info("{}: SCHED_FIFO at priority {} from here on", node, priority);
 }
 
 std::optional<std::string> check_realtime_priority(int priority) {
@@ -262,6 +262,7 @@ void ServiceOptions::add_to(CLI::App& app) {
                  "Once discovery is done, every thread of the process runs SCHED_FIFO at this priority (needs root "
                  "or CAP_SYS_NICE); 0: unchanged")
       ->capture_default_str();
+  app.add_option("--log-level", log_level, "Log level: trace, debug, info, warn, error, off")->capture_default_str();
   app.add_option("--start-dir", start_dir,
                  "Start handshake with the launcher: announce DIR/<node>.ready after discovery, take the epoch "
                  "from DIR/epoch (replaces --epoch-ns)");
@@ -287,6 +288,8 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (auto e = check_announce_period(announce_period)) return e;
   if (realtime != 0)
     if (auto e = check_realtime_priority(realtime)) return *e + "; 0: off";
+  if (spdlog::level::from_str(log_level) == spdlog::level::off && log_level != "off")
+    return "--log-level must be trace, debug, info, warn, error or off (got " + log_level + ")";
   for (const auto& spec : inject) {
     try {
       netem::parse_link_fault(spec);
@@ -297,13 +300,25 @@ std::optional<std::string> ServiceOptions::validate() const {
   return std::nullopt;
 }
 
+void init_logging(const std::string& level) {
+  const auto l = spdlog::level::from_str(level);
+  if (l == spdlog::level::off && level != "off")
+    throw std::invalid_argument("log level must be trace, debug, info, warn, error or off (got " + level + ")");
+  auto logger = std::make_shared<spdlog::logger>("formation", std::make_shared<spdlog::sinks::stdout_sink_mt>());
+  logger->set_pattern("[%l] %v");
+  logger->set_level(l);
+  logger->flush_on(spdlog::level::trace);
+  spdlog::set_default_logger(logger);
+}
+
 int run_service(const char* program, const ServiceOptions& opt, const std::function<int()>& body) {
   try {
     if (auto err = opt.validate()) throw std::invalid_argument(*err);
+    init_logging(opt.log_level);
     install_signal_handlers();
     return body();
   } catch (const std::exception& e) {
-    std::cerr << program << ": error: " << e.what() << "\n";
+    spdlog::error("{}: error: {}", program, e.what());
     return 1;
   }
 }

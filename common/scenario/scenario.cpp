@@ -306,6 +306,22 @@ core::Velocity Scenario::leader_input(std::size_t k) const {
   return leader_input_at((static_cast<double>(k) + 0.5) * tc);
 }
 
+loop::LoopConfig Scenario::loop_config(bool delay_aware, std::size_t history) const {
+  loop::LoopConfig c;
+  c.ekf = ekf_params();
+  c.p0 = p0();
+  c.controller = controller_config();
+  c.delay_aware = delay_aware;
+  c.history = loop::filter_history(delay_aware, history, lost_timeout, tc);
+  return c;
+}
+
+std::vector<core::State> Scenario::initial_estimates() const {
+  std::vector<core::State> s;
+  for (const auto& f : followers) s.push_back(f.initial_estimate);
+  return s;
+}
+
 core::EkfParams Scenario::ekf_params() const {
   core::EkfParams p;
   p.d = d;

@@ -1,5 +1,6 @@
 # In-process simulator and the run outputs shared with the distributed run.
 add_library(formation_sim STATIC simulator.cpp run_data.cpp)
 target_include_directories(formation_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(formation_sim PUBLIC formation_scenario formation_core formation_netem
-  PRIVATE nlohmann_json::nlohmann_json Boost::headers)
+add_library(formation::sim ALIAS formation_sim)
+target_link_libraries(formation_sim PUBLIC formation_scenario formation_core formation_loop formation_netem
+  PRIVATE nlohmann_json::nlohmann_json)

@@ -1,9 +1,11 @@
 #include "formation/sim/run_data.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
@@ -55,10 +57,11 @@ Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t foll
   std::size_t steps = 0;
   for (const StepRow& r : rows) steps = std::max(steps, r.step + 1);
   s.mean_nees.assign(steps, 0.0);
-  std::vector<char> straight(steps, 0), seen(steps, 0);
+  std::vector<char> straight(steps, 0), seen(steps, 0), nees_missing(steps, 0);
   PhaseAccumulator acc[2];  // 0 straight, 1 curved
   for (const StepRow& r : rows) {
-    s.mean_nees[r.step] += r.nees / trials;
+    if (std::isnan(r.nees)) nees_missing[r.step] = 1;
+    else s.mean_nees[r.step] += r.nees / trials;
     straight[r.step] = r.omega_l == 0.0;
     seen[r.step] = 1;
     PhaseAccumulator& a = acc[r.omega_l == 0.0 ? 0 : 1];
@@ -71,6 +74,10 @@ Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t foll
     if (!seen[k]) continue;
     PhaseAccumulator& a = acc[straight[k] ? 0 : 1];
     ++a.steps;
+    if (nees_missing[k]) {
+      s.mean_nees[k] = std::numeric_limits<double>::quiet_NaN();  // without the truth, no NEES
+      continue;
+    }
     if (s.band.contains(s.mean_nees[k])) ++a.in_band;
   }
   s.straight = acc[0].finish();
@@ -78,21 +85,57 @@ Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t foll
   return s;
 }
 
+namespace {
+/// Appends v to a row buffer: fixed with `digits` decimals, or general with
+/// `digits` significant ones; nothing for a value that does not exist (NaN).
+char* put(char* p, char* end, double v, std::chars_format fmt, int digits) {
+  if (std::isnan(v)) return p;
+  return std::to_chars(p, end, v, fmt, digits).ptr;
+}
+}  // namespace
+
 void write_states_csv(const std::string& path, const std::vector<StepRow>& rows) {
   std::FILE* f = std::fopen(path.c_str(), "w");
   if (!f) throw std::runtime_error(path + ": cannot open for writing");
   std::fputs(
       "trial,t,follower,x_l,y_l,theta_l,x_f,y_f,theta_f,rho,psi,beta,rho_hat,psi_hat,beta_hat,"
-      "det_j,nees\n",
+      "det_j,nees,rho_des,psi_des\n",
       f);
+  // std::to_chars into one buffer, written in large blocks: about 10x faster
+  // than fprintf's locale-aware formatting per field.
+  std::vector<char> buf(1 << 20);
+  constexpr std::size_t kRowMax = 512;  // 19 fields, each at most about 25 characters
+  char* p = buf.data();
+  char* const end = buf.data() + buf.size();
+  const auto fixed = std::chars_format::fixed, general = std::chars_format::general;
   for (const StepRow& r : rows) {
-    std::fprintf(f, "%d,%.4f,%d,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6g,%.6g\n",
-                 r.trial + 1, r.t, r.follower, r.leader.x, r.leader.y, r.leader.theta,
-                 r.follower_pose.x, r.follower_pose.y, r.follower_pose.theta, r.truth(0),
-                 r.truth(1), r.truth(2), r.estimate(0), r.estimate(1), r.estimate(2), r.det_j,
-                 r.nees);
+    if (static_cast<std::size_t>(end - p) < kRowMax) {
+      std::fwrite(buf.data(), 1, static_cast<std::size_t>(p - buf.data()), f);
+      p = buf.data();
+    }
+    p = std::to_chars(p, end, r.trial + 1).ptr;
+    *p++ = ',';
+    p = put(p, end, r.t, fixed, 4);
+    *p++ = ',';
+    p = std::to_chars(p, end, r.follower).ptr;
+    for (const double v : {r.leader.x, r.leader.y, r.leader.theta, r.follower_pose.x, r.follower_pose.y,
+                           r.follower_pose.theta, r.truth(0), r.truth(1), r.truth(2), r.estimate(0), r.estimate(1),
+                           r.estimate(2)}) {
+      *p++ = ',';
+      p = put(p, end, v, fixed, 6);
+    }
+    for (const double v : {r.det_j, r.nees}) {
+      *p++ = ',';
+      p = put(p, end, v, general, 6);
+    }
+    for (const double v : {r.desired(0), r.desired(1)}) {
+      *p++ = ',';
+      p = put(p, end, v, fixed, 6);
+    }
+    *p++ = '\n';
   }
-  if (std::fclose(f) != 0) throw std::runtime_error(path + ": write failed");
+  std::fwrite(buf.data(), 1, static_cast<std::size_t>(p - buf.data()), f);
+  if (std::ferror(f) || std::fclose(f) != 0) throw std::runtime_error(path + ": write failed");
 }
 
 void write_summary_json(const std::string& path, const Summary& s, const std::string& scenario_name,

@@ -1,7 +1,7 @@
 #include "badactor_node.h"
 
 #include <cmath>
-#include <iostream>
+#include <spdlog/spdlog.h>
 #include <limits>
 
 #include "formation/core/model.h"
@@ -122,7 +122,7 @@ int BadActorNode::run() {
   }
   std::uint64_t n = setpoint_.written();
   for (std::size_t j = 0; j < pose_.size(); ++j) n += pose_[j]->written() + obs_[j]->written() + cmd_[j]->written();
-  std::cout << "badactor: " << i << " bursts, " << n << " bad samples\n";
+  spdlog::info("badactor: {} bursts, {} bad samples", i, n);
   return 0;
 }
 

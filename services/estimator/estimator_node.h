@@ -15,10 +15,10 @@
 #include <string>
 #include <vector>
 
-#include "formation/core/controller.h"
 #include "formation/core/delayed_fusion.h"
-#include "formation/core/ekf.h"
-#include "formation/core/standing.h"
+#include "formation/loop/leader_loop.h"
+#include "formation/loop/liveness.h"
+#include "formation/loop/pairing.h"
 #include "formation/runtime/runtime.h"
 #include "formation/runtime/stamped_board.h"
 #include "formation/scenario/scenario.h"
@@ -30,7 +30,7 @@ namespace formation {
 struct EstimatorConfig {
   runtime::ServiceOptions service;
   /// Longest wait for a cycle's frames, in control periods after t_k.
-  double frame_wait = 0.6;
+  double frame_wait = loop::kFrameWait;
   /// |det(Jbar)| above which a follower's range is flagged observable.
   double observable_threshold = 0.05;
   /// Fuse late frames at the step they were taken (core::DelayAwareEkf) and
@@ -64,18 +64,6 @@ class EstimatorNode {
  private:
   using Frame = estimator::Frame;
 
-  /// One follower's inputs of a cycle, copied out under the lock.
-  struct CycleInputs {
-    std::optional<core::Output> y;      ///< (psi, beta), when both frames are fresh (naive)
-    std::vector<std::pair<std::size_t, core::Output>> late;  ///< (step taken, y) to fuse (delay-aware)
-    std::optional<core::State> truth;   ///< from the true poses, when known
-  };
-  /// Delay-aware: the halves of one step's measurement of one follower.
-  struct Halves {
-    std::optional<std::pair<double, double>> leader;  ///< (psi, xi)
-    std::optional<double> eta;
-  };
-
   /// Samples from robot topic_robot's topic; anything else in them is refused.
   void on_observations(const msg::Observations& o, std::uint32_t topic_robot);
   void on_pose(const msg::RobotPose& p, std::uint32_t topic_robot);
@@ -83,45 +71,37 @@ class EstimatorNode {
   /// or later); false for a NaN t. Called with mutex_ held.
   bool frame_in(std::uint32_t camera, double t) const;
   void on_setpoint(const msg::FormationSetpoint& s);
-  CycleInputs inputs(std::size_t robot, double t);  // takes the complete halves (delay-aware)
+  /// Waits (mutex_ held by lock) until every awaited camera's frame of t is in,
+  /// at most frame_wait periods; returns whether they all came.
+  bool await_frames(std::unique_lock<std::mutex>& lock, double t);
+  /// Cycle k's inputs into in_ and leader_moved_ (mutex_ held).
+  void gather(std::size_t k, double t);
   void publish_command(std::size_t robot, const core::Velocity& u, double t);
+  void publish_estimate(std::size_t follower, const loop::FollowerStep& s, const core::Velocity& ul, double t);
+  /// Logs what the loop reported and counts its safety events.
+  void report(const std::vector<loop::LoopEvent>& events);
   void cycle(std::size_t k);
   std::uint64_t commands_written() const;
-  /// Steps each filter keeps: --history (delay-aware), and at least 2 lost_timeout.
-  std::size_t filter_history() const;
-  /// Restarts follower i's filter at s0 with P0, at control step `step`.
-  void reinitialise(std::size_t i, const core::State& s0, std::size_t step);
 
   EstimatorConfig cfg_;
   scenario::Scenario sc_;
   runtime::SimClock clock_;
-  core::FormationController ctrl_;
-  /// One filter per follower. It keeps the last filter_history() steps: the
-  /// delay-aware mode fuses late frames there; both modes redo the steps a
-  /// follower's executor was dead for when they find out.
-  std::vector<core::DelayAwareEkf> bank_;
-  std::vector<core::InputDelay> expected_inputs_;  ///< per robot: as the filter expects them applied
-  std::vector<std::map<std::size_t, Halves>> halves_;  ///< per follower, by step (guarded by mutex_)
-  std::vector<bool> wait_for_camera_;              ///< cameras expected on time (no injected obs delay)
-  std::uint64_t too_old_ = 0;
-  /// Naive: capture times of the (leader, follower) frames last fused, per follower.
-  std::vector<std::pair<double, double>> last_fused_;
-  std::size_t first_step_ = 0;       ///< the step the loop started at (0, or later after a restart)
-  bool hold_leader_ = false;         ///< restarted: the leader waits for its followers
-  /// Per follower: tracked, lost (its camera or the leader's, or its executor,
-  /// went silent) or settling (EstimatorConfig::settle_range_sd, settle_max).
-  std::vector<core::FollowerStanding> standing_;
-  std::vector<double> last_frame_;   ///< per camera: sim time its last frame arrived (guarded by mutex_)
-  /// Per robot: sim time its executor's last pose arrived; negative until the
-  /// first (a deployment without pose topics is not watched). Guarded by mutex_.
-  std::vector<double> last_pose_;
-  std::vector<std::size_t> last_pose_step_;  ///< per robot: step of its newest pose (guarded by mutex_)
+  /// The leader's loop (its filters, standings, law): the control thread's.
+  loop::LeaderLoop loop_;
+  std::vector<loop::FollowerInputs> in_;           ///< this cycle's, per follower
+  std::vector<core::AppliedReport> leader_moved_;  ///< this cycle's share of moved_[0]
+  std::vector<loop::FollowerStep> out_;
+  std::vector<loop::LoopEvent> events_;
+  std::vector<bool> wait_for_camera_;  ///< cameras expected on time (no injected obs delay)
+  std::size_t first_step_ = 0;         ///< the step the loop started at (0, or later after a restart)
+  /// Per follower: the halves of its measurements (guarded by mutex_).
+  std::vector<loop::MeasurementPairing> pairing_;
+  /// When a follower counts as silent (guarded by mutex_).
+  loop::Liveness liveness_;
   /// Per robot: (m, the velocity its executor reports it moved with over
   /// control step [m, m + 1)) in step order (a pose older than the newest is
   /// refused), not yet put into the filters (guarded by mutex_).
   std::vector<std::vector<core::AppliedReport>> moved_;
-  /// Per robot: this cycle's share of moved_, the steps before it (the control thread's).
-  std::vector<std::vector<core::AppliedReport>> moved_now_;
   /// Samples refused on receipt, by kind (for the final report; guarded by mutex_).
   struct Refused {
     std::uint64_t stale_frames = 0, implausible_frames = 0, stale_poses = 0, bad_poses = 0;

@@ -7,7 +7,7 @@
 
 #include <cmath>
 #include <cstdio>
-#include <iostream>
+#include <spdlog/spdlog.h>
 
 namespace formation {
 
@@ -77,7 +77,7 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
     : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
-      watchdog_(sc_.command_timeout),
+      hold_(sc_.v_max, sc_.omega_max, sc_.command_timeout),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
       participant_(shared ? shared
                           : std::make_shared<transport::Participant>(transport::participant_config(
@@ -92,8 +92,8 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
   auto driver = std::make_unique<SimulatedUnicycle>(
       cfg_.robot == 0 ? sc_.leader_initial_pose : sc_.follower_initial_pose(cfg_.robot - 1), cfg_.state_file);
   if (driver->resumed())
-    std::cout << "executor" << cfg_.robot << ": robot resumed at (" << driver->pose().x << ", " << driver->pose().y
-              << ", " << driver->pose().theta << ") from " << cfg_.state_file << "\n";
+    spdlog::info("executor{}: robot resumed at ({}, {}, {}) from {}", cfg_.robot, driver->pose().x, driver->pose().y,
+                 driver->pose().theta, cfg_.state_file);
   driver_ = std::move(driver);
 }
 
@@ -110,49 +110,18 @@ void ExecutorNode::on_command(const msg::VelocityCommand& c) {
     ++counters_.rejected;  // never apply a non-finite command, nor one with a forged time
     return;
   }
-  const long step = std::lround(t / sc_.tc);
-  if (step < applying_ || commands_.count(step)) {
-    ++counters_.rejected;  // stale, or a duplicate of the step's command
+  const auto step = static_cast<std::size_t>(std::max(0L, std::lround(t / sc_.tc)));
+  if (hold_.offer(step, core::Velocity(c.v(), c.omega()), clock_.now()) != loop::CommandHold::Offer::kAccepted) {
+    ++counters_.rejected;  // overtaken by a newer one, or a duplicate of the step's command
     return;
   }
-  // Saturated to the robot's limits (counted: the law asked for more than the robot has).
-  const double v = std::clamp(c.v(), -sc_.v_max, sc_.v_max), w = std::clamp(c.omega(), -sc_.omega_max, sc_.omega_max);
-  counters_.safety_events += (v != c.v() || w != c.omega());
-  commands_.emplace(step, core::Velocity(v, w));
   arrivals_.emplace(step, std::make_pair(c.header().stamp_ns(), static_cast<std::uint64_t>(runtime::SimClock::wall_ns())));
-  watchdog_.arrived(clock_.now());
 }
 
-core::Velocity ExecutorNode::guarded(const core::Velocity& u, double t) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  const std::uint64_t stops = watchdog_.stops();
-  const core::Velocity g = watchdog_.guard(u, t);
-  counters_.safety_events += watchdog_.stops() - stops;
-  return g;
-}
-
-core::Velocity ExecutorNode::command_for(long step) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = commands_.find(step);
-  if (it != commands_.end()) {
-    last_ = it->second;
-  } else if (!commands_.empty() && commands_.begin()->first < step) {
-    last_ = std::prev(commands_.lower_bound(step))->second;  // the newest older one
-  }
-  commands_.erase(commands_.begin(), commands_.upper_bound(step));
-  applying_ = step + 1;
-  return last_;
-}
-
-core::Velocity ExecutorNode::newest_command() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!commands_.empty()) {
-    last_ = commands_.rbegin()->second;
-    applying_ = commands_.rbegin()->first + 1;  // anything older arriving now is out of order
-    commands_.clear();
-    arrivals_.clear();  // on arrival: no period a command is the result of
-  }
-  return last_;
+core::Velocity ExecutorNode::applied(const loop::CommandHold::Applied& a, std::uint64_t stops_before) {
+  // Safety events: a step on a saturated command (the law asked for more than the robot has), a watchdog stop.
+  counters_.safety_events += a.saturated + (hold_.watchdog_stops() - stops_before);
+  return a.u;
 }
 
 void ExecutorNode::publish_pose(double t) {
@@ -201,8 +170,7 @@ void ExecutorNode::start() {
 
 void ExecutorNode::begin(std::size_t first) {
   std::lock_guard<std::mutex> lock(mutex_);
-  applying_ = static_cast<long>(first);
-  watchdog_.reset(first * sc_.tc);
+  hold_.restart(first, first * sc_.tc);
 }
 
 void ExecutorNode::publish_step(std::size_t k) {
@@ -219,22 +187,29 @@ void ExecutorNode::publish_health(double t) {
 }
 
 void ExecutorNode::apply_step(std::size_t k) {
-  const double tc = sc_.tc;
-  const long step = static_cast<long>(k);
-  bool on_time;
+  core::Velocity u;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    on_time = commands_.count(step) > 0;
-    auto a = arrivals_.find(step);
+    auto a = arrivals_.find(k);
     applied_ = a != arrivals_.end() ? a->second : std::make_pair<std::uint64_t, std::uint64_t>(0, 0);
-    arrivals_.erase(arrivals_.begin(), arrivals_.upper_bound(step));
+    arrivals_.erase(arrivals_.begin(), arrivals_.upper_bound(k));
+    const std::uint64_t stops = hold_.watchdog_stops();
+    const loop::CommandHold::Applied step = hold_.for_step(k, (k + 1) * sc_.tc);
+    late_ += !step.on_time;
+    u = applied(step, stops);
   }
-  late_ += !on_time;
-  move(guarded(command_for(step), (k + 1) * tc), tc);
+  move(u, sc_.tc);
 }
 
 void ExecutorNode::apply_substep() {
-  move(guarded(newest_command(), clock_.now()), sc_.tc / cfg_.substeps);
+  core::Velocity u;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    arrivals_.clear();  // on arrival: no period a command is the result of
+    const std::uint64_t stops = hold_.watchdog_stops();
+    u = applied(hold_.newest(clock_.now()), stops);
+  }
+  move(u, sc_.tc / cfg_.substeps);
 }
 
 void ExecutorNode::move(const core::Velocity& u, double dt) {
@@ -245,9 +220,10 @@ void ExecutorNode::move(const core::Velocity& u, double dt) {
 
 void ExecutorNode::finish() {
   publish_health(clock_.now());
-  std::cout << "executor " << cfg_.robot << ": published " << pose_writer_.written() << " poses, received "
-            << counters_.received << " commands, rejected " << counters_.rejected << ", late " << late_
-            << ", safety events (saturations, watchdog stops) " << counters_.safety_events << "\n";
+  spdlog::info("executor {}: published {} poses, received {} commands, rejected {}, late {}, saturated steps {}, "
+               "watchdog stops {}",
+               cfg_.robot, pose_writer_.written(), counters_.received, counters_.rejected, late_,
+               hold_.saturated_steps(), hold_.watchdog_stops());
 }
 
 int ExecutorNode::run() {

@@ -10,7 +10,7 @@
 #include <string>
 
 #include "formation/core/model.h"
-#include "formation/core/watchdog.h"
+#include "formation/loop/command_hold.h"
 #include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/transport/transport.h"
@@ -113,12 +113,8 @@ class ExecutorNode {
   void publish_pose(double t);
   /// The node's heartbeat stamped t, with its counters (published poses, late commands).
   void publish_health(double t);
-  /// kIdeal: the command of step (or the newest older one) and forgets those up to it.
-  core::Velocity command_for(long step);
-  /// kOnArrival: the newest command received so far.
-  core::Velocity newest_command();
-  /// u, or a stop when no command has come for the scenario's command_timeout before t.
-  core::Velocity guarded(const core::Velocity& u, double t);
+  /// Counts what the command rule applied (saturation, watchdog stop) and returns its velocity.
+  core::Velocity applied(const loop::CommandHold::Applied& a, std::uint64_t stops_before);
   /// Drives the robot with u for dt [s] and adds it to what the next pose reports applied.
   void move(const core::Velocity& u, double dt);
 
@@ -127,18 +123,17 @@ class ExecutorNode {
   runtime::SimClock clock_;
   std::unique_ptr<Driver> driver_;
   std::mutex mutex_;
-  std::map<long, core::Velocity> commands_;  ///< by control step, the pending ones
+  /// The command rule (loop::CommandHold, as `formation sim`'s robots): newest
+  /// first, saturated to the robot's limits, stopped by the watchdog.
+  loop::CommandHold hold_;
   /// By control step, the pending commands' source stamps and arrival times [wall ns].
-  std::map<long, std::pair<std::uint64_t, std::uint64_t>> arrivals_;
+  std::map<std::size_t, std::pair<std::uint64_t, std::uint64_t>> arrivals_;
   /// The command the next pose results from (RobotPose::applied_command_ns, command_arrival_ns).
   std::pair<std::uint64_t, std::uint64_t> applied_{0, 0};
   /// Integral of the velocity applied since the last pose [m, rad] over moved_time_ [s]
   /// (RobotPose::applied_v, applied_omega: its mean).
   core::Velocity moved_ = core::Velocity::Zero();
   double moved_time_ = 0.0;
-  core::Velocity last_ = core::Velocity::Zero();
-  long applying_ = 0;  ///< step being integrated: older commands are stale
-  core::CommandWatchdog watchdog_;  ///< over the accepted commands' arrivals (sim time)
   transport::HealthCounters counters_;
   std::uint64_t late_ = 0;
   transport::Stamper stamp_;

@@ -1,5 +1,7 @@
 #include "record_analysis.h"
 
+#include <limits>
+
 #include <google/protobuf/io/zero_copy_stream_impl.h>
 #include <google/protobuf/util/delimited_message_util.h>
 
@@ -139,7 +141,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
     r.truth = core::relative_state(r.leader, r.follower_pose, sc.d);
     r.estimate = core::State(est.rho(), est.psi(), est.beta());
     r.det_j = est.det_j();
-    r.nees = est.nees();
+    r.nees = est.nees_valid() ? est.nees() : std::numeric_limits<double>::quiet_NaN();
     r.omega_l = est.leader_omega();
     r.desired = core::Setpoint(est.rho_des(), est.psi_des());
     a.rows.push_back(r);

@@ -1,7 +1,7 @@
 #include "group_node.h"
 
 #include <atomic>
-#include <iostream>
+#include <spdlog/spdlog.h>
 #include <thread>
 
 namespace formation {
@@ -69,7 +69,7 @@ int GroupNode::run() {
         try {
           node->start();
         } catch (const std::exception& e) {
-          std::cerr << name << ": error: " << e.what() << "\n";
+          spdlog::error("{}: error: {}", name, e.what());
           ++failed;
         }
       });
@@ -87,7 +87,7 @@ int GroupNode::run() {
                               cfg_.service.realtime);
     step_all();
   } catch (const std::exception& e) {
-    std::cerr << "group" << cfg_.first << "-" << cfg_.last << ": error: " << e.what() << "\n";
+    spdlog::error("group{}-{}: error: {}", cfg_.first, cfg_.last, e.what());
     return 1;
   }
   for (auto& c : cameras_) c->finish();

@@ -4,7 +4,7 @@
 #include <google/protobuf/util/delimited_message_util.h>
 
 #include <fstream>
-#include <iostream>
+#include <spdlog/spdlog.h>
 #include <mutex>
 
 #include "formation/runtime/runtime.h"
@@ -190,7 +190,7 @@ struct RecorderNode::Impl {
     poses_.clear(); obs_.clear(); cmds_.clear(); leader_.reset(); est_.reset(); setpoints_.reset(); health_.reset(); hello_.reset();
     std::lock_guard<std::mutex> lock(mutex_);
     file_.flush();
-    std::cout << "recorder: " << entries_ << " entries\n";
+    spdlog::info("recorder: {} entries", entries_);
     return file_ ? 0 : 1;
   }
 
@@ -199,7 +199,7 @@ struct RecorderNode::Impl {
     e.set_receive_ns(runtime::SimClock::wall_ns());
     std::lock_guard<std::mutex> lock(mutex_);
     if (!google::protobuf::util::SerializeDelimitedToOstream(e, &file_))
-      std::cerr << "recorder: write failed\n";
+      spdlog::error("recorder: write failed");
     ++entries_;
   }
 

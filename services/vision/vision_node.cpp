@@ -1,7 +1,7 @@
 #include "vision_node.h"
 
 #include <cmath>
-#include <iostream>
+#include <spdlog/spdlog.h>
 
 #include "formation/core/angles.h"
 #include "formation/vision/scene.h"
@@ -44,7 +44,7 @@ VisionNode::VisionNode(const VisionConfig& config, std::shared_ptr<transport::Pa
     : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
-      rng_(cfg_.seed * 7919 + static_cast<std::uint64_t>(cfg_.robot)),
+      geometric_(sc_.d, loop::CameraNoise::from_variances(sc_.psi_noise_var, sc_.beta_noise_var), cfg_.seed),
       listener_takes_(cfg_.source == "geometric"),
       poses_(runtime::stamp_horizon(sc_.tc)),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
@@ -223,8 +223,8 @@ transport::HealthCounters VisionNode::publish_health(double t) {
 
 void VisionNode::finish() {
   const transport::HealthCounters c = publish_health(clock_.now());
-  std::cout << "vision " << cfg_.robot << ": published " << c.published << " frames, late "
-            << c.missed_deadlines << ", rejected " << c.rejected << "\n";
+  spdlog::info("vision {}: published {} frames, late {}, rejected {}", cfg_.robot, c.published, c.missed_deadlines,
+               c.rejected);
 }
 
 int VisionNode::run() {
@@ -257,17 +257,18 @@ bool VisionNode::needs_pose(std::size_t robot) const {
 }
 
 void VisionNode::observe_geometric(const std::vector<core::Pose>& poses, msg::Observations& m) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  const double psi_std = std::sqrt(sc_.psi_noise_var), half_beta_std = std::sqrt(sc_.beta_noise_var / 2.0);
+  // The step the frame is of keys its noise (the same draws as `formation sim`'s for this seed).
+  const auto k = static_cast<std::uint64_t>(std::max(0L, std::lround(m.capture_time() / sc_.tc)));
   const core::Pose& me = poses[cfg_.robot];
   if (cfg_.robot != 0) {
-    add(m, vision::body_id(0), core::view_angle(me, {poses[0].x, poses[0].y}) + half_beta_std * n(rng_), true, 0, 1);
+    const auto j = static_cast<std::uint32_t>(cfg_.robot);
+    add(m, vision::body_id(0), geometric_.follower_sees(me, poses[0], j, k), true, 0, 1);
     return;
   }
-  for (std::size_t j = 1; j < poses.size(); ++j) {
-    add(m, vision::body_id(j), core::view_angle(me, {poses[j].x, poses[j].y}) + half_beta_std * n(rng_), true, 0, 1);
-    add(m, vision::marker_id(j), core::view_angle(me, core::marker_position(poses[j], sc_.d)) + psi_std * n(rng_),
-        true, 0, 1);
+  for (std::uint32_t j = 1; j < poses.size(); ++j) {
+    const loop::LeaderSighting seen = geometric_.leader_sees(me, poses[j], j, k);
+    add(m, vision::body_id(j), seen.xi, true, 0, 1);
+    add(m, vision::marker_id(j), seen.psi, true, 0, 1);
   }
 }
 

@@ -18,6 +18,7 @@
 #include <string>
 
 #include "formation/core/model.h"
+#include "formation/loop/camera.h"
 #include "formation/runtime/runtime.h"
 #include "formation/runtime/stamped_board.h"
 #include "formation/scenario/scenario.h"
@@ -101,7 +102,7 @@ class VisionNode {
   VisionConfig cfg_;
   scenario::Scenario sc_;
   runtime::SimClock clock_;
-  std::mt19937_64 rng_;
+  loop::GeometricCamera geometric_;  ///< source geometric: the view-angles with keyed noise
   /// Held while a frame is taken (the pose listener's threads and the
   /// caller's): one at a time, in step order. Taken before mutex_.
   std::mutex frame_mutex_;

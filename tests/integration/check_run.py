@@ -102,7 +102,7 @@ def main():
               + ("too" if "recorder" in rt else "not"))
     with open(f"{a.run}/states.csv") as f:
         finite = all(math.isfinite(float(x)) for r in csv.DictReader(f)
-                     for k, x in r.items() if k in ("rho_hat", "psi_hat", "beta_hat", "nees"))
+                     for k, x in r.items() if k in ("rho_hat", "psi_hat", "beta_hat", "nees") and x != "")
     check(finite, "every estimate finite")
     check.exit()
 

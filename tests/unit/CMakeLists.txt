@@ -39,7 +39,7 @@ set_tests_properties(Deploy.ComposeFileIsGeneratorOutput PROPERTIES LABELS unit)
 add_test(NAME Cli.DelaySweepWritesItsTableAndTheDelayAwareFilterWinsAt50ms
   COMMAND bash -c "set -e; out='${CMAKE_BINARY_DIR}/test-out/delay_sweep'; rm -rf \"$out\"
     '${CMAKE_BINARY_DIR}/bin/formation' delay-sweep '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' \
-      --links eta --delays 50ms --trials 2 --out \"$out\"
+      --links eta --delays 50ms --trials 5 --out \"$out\"
     test -s \"$out/delay.png\"
     /usr/bin/python3 -c \"import json, sys; rows = {r['estimator']: r['rho_error_mean_abs'] for r in json.load(open(sys.argv[1]))}; print(rows); sys.exit(0 if rows['delay-aware'] < 0.5 * rows['naive'] else 1)\" \"$out/delay.json\"")
 set_tests_properties(Cli.DelaySweepWritesItsTableAndTheDelayAwareFilterWinsAt50ms PROPERTIES LABELS unit)

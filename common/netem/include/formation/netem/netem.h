@@ -9,7 +9,6 @@
 #include <cstdint>
 #include <optional>
 #include <queue>
-#include <random>
 #include <string>
 #include <vector>
 
@@ -54,11 +53,14 @@ LinkFault parse_link_fault(const std::string& spec);
 /// Throws std::invalid_argument naming the first unknown link.
 void check_links(const std::vector<LinkFault>& faults, const std::vector<std::string>& known, const char* who);
 
-/// One link's fault applied to its stream of samples, seeded for repeatability.
+/// One link's fault applied to its stream of samples. Its draws are keyed
+/// (core::keyed_noise) by (seed, trial, robot, the link, the sample's number on
+/// the link): the n-th sample of a link has the same fate wherever it is sent.
 class LinkModel {
  public:
-  LinkModel(const LinkFault& fault, std::uint64_t seed);
-  /// A sample sent at simulated time t: when it is delivered, or nothing if lost.
+  /// robot: whose instance of the link this is (0: the leader); trial: the Monte Carlo trial.
+  LinkModel(const LinkFault& fault, std::uint64_t seed, std::uint32_t robot = 0, std::uint32_t trial = 0);
+  /// The next sample, sent at simulated time t: when it is delivered, or nothing if lost.
   std::optional<double> deliver_time(double t);
   const LinkFault& fault() const { return fault_; }
   std::uint64_t sent() const { return sent_; }
@@ -66,10 +68,15 @@ class LinkModel {
 
  private:
   LinkFault fault_;
-  std::mt19937_64 rng_;
+  std::uint64_t seed_;
+  std::uint32_t robot_, trial_, link_id_;
   double last_delivery_ = -1e300;
   std::uint64_t sent_ = 0, dropped_ = 0;
 };
+
+/// The delay [s] a receiver assumes for a link with this fault (nullptr: none):
+/// the fixed part, plus the mean of an exponential jitter.
+double nominal_delay(const LinkFault* fault);
 
 /// The first fault in faults that applies to (link, robot), or nullptr.
 const LinkFault* find_fault(const std::vector<LinkFault>& faults, const std::string& link, std::uint32_t robot);

@@ -136,10 +136,18 @@ struct ServiceOptions {
   /// > 0: every thread of the process runs SCHED_FIFO at this priority once
   /// discovery is done (await_discovery); 0: the scheduling is left as it is.
   int realtime = 0;
+  /// The logger's level: trace, debug, info, warn, error or off.
+  std::string log_level = "info";
 
   void add_to(CLI::App& app);
   std::optional<std::string> validate() const;
 };
+
+/// The process's one logger (spdlog's default, to stdout, each line flushed:
+/// the launcher keeps it in logs/<node>.log, and a killed process loses
+/// nothing it logged) at `level`; throws std::invalid_argument naming the
+/// level if it is not one of trace, debug, info, warn, error, off.
+void init_logging(const std::string& level);
 
 /// Adds --inputs applied|commanded to app (formation_estimator, formation run,
 /// sim and delay-sweep): whether the estimator's filters take the velocities

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "formation/core/controller.h"
+#include "formation/loop/leader_loop.h"
 #include "formation/core/ekf.h"
 #include "formation/core/model.h"
 
@@ -100,6 +101,11 @@ struct Scenario {
   /// Leader input at time t [s] (the tract holding t).
   core::Velocity leader_input_at(double t) const;
   core::EkfParams ekf_params() const;
+  /// The leader loop's configuration (filters, law, settling) for this scenario;
+  /// history: how far back the delay-aware estimator fuses [steps].
+  loop::LoopConfig loop_config(bool delay_aware, std::size_t history) const;
+  /// s_hat(0|-1) of every follower.
+  std::vector<core::State> initial_estimates() const;
   Eigen::Matrix3d p0() const { return p0_diag.asDiagonal(); }
   core::ControllerConfig controller_config() const { return {d, k1, k2}; }
   /// World pose of follower i at t = 0 from its true s(0).

@@ -24,7 +24,7 @@ struct StepRow {
   core::State truth;
   core::State estimate;
   double det_j = 0.0;      ///< det(Jbar) from the estimate and the applied input
-  double nees = 0.0;       ///< 3-dof NEES of this follower
+  double nees = 0.0;       ///< 3-dof NEES of this follower; NaN where the truth is unknown
   double omega_l = 0.0;    ///< leader's omega on this step: decides the phase
   core::Setpoint desired;  ///< s_r_des in force
 };
@@ -45,14 +45,15 @@ struct Summary {
   double wall_seconds = 0.0;       ///< the loop alone, no output
   core::NeesBand band;             ///< for trials x 3q dof
   PhaseStats straight, curved;
-  std::vector<double> mean_nees;   ///< per step: trial-mean of the joint (3q) NEES
+  std::vector<double> mean_nees;   ///< per step: trial-mean of the joint (3q) NEES; NaN where one is unknown
 };
 
 /// Computes the summary from rows ordered by (trial, step, follower), every trial
 /// holding the same steps. wall_seconds is left for the caller.
 Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t followers);
 
-/// Writes DIR/states.csv (header: trial,t,follower,x_l,...,det_j,nees).
+/// Writes DIR/states.csv (header: trial,t,follower,x_l,...,det_j,nees,rho_des,psi_des);
+/// a value that does not exist (NaN: the NEES without the truth) is left empty.
 void write_states_csv(const std::string& path, const std::vector<StepRow>& rows);
 
 /// Writes DIR/summary.json; extra holds further JSON members (already serialised

@@ -46,14 +46,18 @@ struct SimOptions {
   std::optional<std::string> validate() const;
 };
 
-/// What the links did, over all trials.
+/// What the links and the robots' command rules did, over all trials.
 struct LinkCounts {
   std::uint64_t sent = 0;
   std::uint64_t dropped = 0;  ///< lost on a link
   std::uint64_t too_old = 0;  ///< arrived later than the delay-aware history reaches
   std::uint64_t late_fused = 0;
+  std::uint64_t unpaired = 0;  ///< measurement halves whose partner never came
   /// Times a robot's watchdog stopped it (no command for the scenario's command_timeout).
   std::uint64_t watchdog_stops = 0;
+  /// Steps a robot moved on a command saturated to its limits (v_max, omega_max).
+  std::uint64_t saturated_steps = 0;
+  std::uint64_t lost = 0;  ///< times a follower was declared lost (its cameras silent)
 };
 
 struct SimResult {

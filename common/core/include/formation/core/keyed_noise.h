@@ -1,0 +1,67 @@
+#pragma once
+// Keyed random draws: every draw is a pure function of (seed, trial, robot,
+// step, stream, index), a counter-based generator in the manner of Random123
+// (Salmon et al., SC 2011): no engine state, so the same key gives the same
+// number in `formation sim`, in the services and in any order of evaluation.
+// A seed therefore means the same noise everywhere.
+
+#include <cmath>
+#include <cstdint>
+#include <utility>
+
+namespace formation::core {
+
+/// What a draw is for; part of its key, so streams never share numbers.
+enum class NoiseStream : std::uint32_t {
+  kLeaderCamera = 1,    ///< (psi_j, xi_j) seen by the leader's camera
+  kFollowerCamera = 2,  ///< eta_j seen by follower j's camera
+  kLinkDelay = 3,       ///< a link's jitter draw for one sample
+  kLinkDrop = 4,        ///< a link's loss draw for one sample
+  kInitial = 5,         ///< initial errors
+};
+
+struct NoiseKey {
+  std::uint64_t seed = 1;
+  std::uint32_t trial = 0;  ///< Monte Carlo trial (0 in a distributed run)
+  std::uint32_t robot = 0;  ///< 0: the leader, j: follower j; for a link, the robot whose instance it is
+  std::uint64_t step = 0;   ///< control step, or a link's sample number
+  NoiseStream stream = NoiseStream::kLeaderCamera;
+  std::uint32_t index = 0;  ///< several draws of one (robot, step, stream)
+};
+
+/// 64 well-mixed bits of the key (SplitMix64's finaliser chained over the fields).
+inline std::uint64_t keyed_bits(const NoiseKey& k) {
+  auto mix = [](std::uint64_t z) {
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+  };
+  constexpr std::uint64_t kGolden = 0x9E3779B97F4A7C15ULL;
+  std::uint64_t h = mix(k.seed + kGolden);
+  h = mix(h ^ (((static_cast<std::uint64_t>(k.trial) << 32) | k.robot) + kGolden));
+  h = mix(h ^ (k.step + kGolden));
+  h = mix(h ^ (((static_cast<std::uint64_t>(k.stream) << 32) | k.index) + kGolden));
+  return h;
+}
+
+/// Uniform on (0, 1) (53 bits, never 0 or 1).
+inline double keyed_uniform(const NoiseKey& k) {
+  return (static_cast<double>(keyed_bits(k) >> 11) + 0.5) * 0x1.0p-53;
+}
+
+/// Two independent standard normal draws (Box-Muller on two keyed uniforms,
+/// indices 2 index and 2 index + 1).
+inline std::pair<double, double> keyed_normal_pair(NoiseKey k) {
+  k.index *= 2;
+  const double u1 = keyed_uniform(k);
+  ++k.index;
+  const double u2 = keyed_uniform(k);
+  const double r = std::sqrt(-2.0 * std::log(u1));
+  constexpr double kTwoPi = 6.283185307179586476925286766559;
+  return {r * std::cos(kTwoPi * u2), r * std::sin(kTwoPi * u2)};
+}
+
+/// One standard normal draw.
+inline double keyed_normal(const NoiseKey& k) { return keyed_normal_pair(k).first; }
+
+}  // namespace formation::core

@@ -1,0 +1,167 @@
+#pragma once
+// The leader's loop, one control step at a time (docs/model.md, "The loop"):
+// for each follower its tracker (the EKF (15)-(16) with the history that fuses
+// late measurements and redoes steps whose inputs turn out otherwise, its
+// standing: tracked, lost, back, settling), the observability monitor
+// (13)-(14) and the control law (19)-(20) on the estimate; for the leader the
+// hold rule (after a restart it waits until every follower is tracked again).
+//
+// Pure: Eigen and formation::core only, no DDS, no clock, no printing. The
+// estimator service gathers each cycle's inputs from its topics, calls step()
+// and publishes what it returns; `formation sim` gathers them from its
+// simulated cameras and links and calls the very same code.
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "formation/core/controller.h"
+#include "formation/core/delayed_fusion.h"
+#include "formation/core/ekf.h"
+#include "formation/core/standing.h"
+#include "formation/loop/pairing.h"
+#include "formation/netem/netem.h"
+
+namespace formation::loop {
+
+/// Why a follower is silent this cycle.
+enum class Silence {
+  kNone,
+  kExecutor,  ///< its executor's poses stopped (once heard from)
+  kCamera,    ///< its camera's frames or the leader camera's stopped
+};
+const char* to_string(Silence s);
+
+/// Longest wait for a cycle's frames, in control periods after t_k = k Tc:
+/// the estimator service's deadline, and the simulator's (a frame delivered
+/// later is the next cycle's).
+inline constexpr double kFrameWait = 0.6;
+
+/// Steps each filter keeps: `history` when delay-aware, and at least what a
+/// silent executor's re-prediction needs (it is noticed lost_timeout [s] after
+/// its last pose, plus a late cycle or two).
+std::size_t filter_history(bool delay_aware, std::size_t history, double lost_timeout, double tc);
+
+/// Per robot (0 the leader, then followers 1..q): the steps a command takes to
+/// act as the delay-aware estimator assumes it (core::action_lag of the command
+/// link's nominal delay under `faults`); all 0 for the paper's estimator.
+std::vector<std::size_t> command_lags(const std::vector<netem::LinkFault>& faults, std::size_t followers, double tc,
+                                      bool delay_aware);
+
+struct LoopConfig {
+  core::EkfParams ekf;
+  Eigen::Matrix3d p0 = Eigen::Matrix3d::Identity() * 1e-2;  ///< P(0|-1), and after a reset
+  core::ControllerConfig controller;
+  /// Fuse each measurement at the step it was taken and command for the state
+  /// forecast to when the command acts (the delay-aware estimator); false:
+  /// the paper's, fused on arrival as current.
+  bool delay_aware = false;
+  /// Steps each filter keeps (>= 1): how far back a late measurement is fused,
+  /// and a dead executor's steps re-predicted.
+  std::size_t history = 100;
+  /// A follower back from lost is re-initialised with its range unobserved
+  /// (P = P0): it stands (u_F = 0) while the leader's motion makes the range
+  /// observable, until the range's standard deviation is at most
+  /// settle_range_sd (in (0, 1]) of the range estimate, or settle_max [s] has
+  /// passed. The law's first commands on an unsettled range (metres per
+  /// second, far from formation) could send the filter off before it converged.
+  double settle_range_sd = 0.05;
+  double settle_max = 1.2;
+  double observable_threshold = 0.05;  ///< |det Jbar| above which the range is flagged observable
+  bool control_on_truth = false;       ///< drive the law with the true state (tests, studies)
+
+  std::optional<std::string> validate() const;
+};
+
+/// One follower's inputs of one cycle.
+struct FollowerInputs {
+  MeasurementPairing::Taken measured;  ///< from its MeasurementPairing::take(k)
+  std::optional<core::State> truth;    ///< from the true poses, where known
+  core::Setpoint desired = core::Setpoint(1.0, 0.0);
+  Silence silence = Silence::kNone;
+  std::size_t last_pose_step = 0;  ///< kExecutor: the step of its executor's newest pose
+  /// What its executor reports it moved with over steps before k, in step order.
+  std::vector<core::AppliedReport> moved;
+};
+
+/// One follower's outputs of one cycle.
+struct FollowerStep {
+  core::Velocity command = core::Velocity::Zero();  ///< u_F for [k, k + 1) (zero while lost or settling)
+  core::State estimate = core::State::Zero();       ///< s_hat(k|k)
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  double det_j = 0.0;      ///< det Jbar (Eq. 13) at the estimate with the inputs expected over [k, k + 1)
+  double sigma_min = 0.0;  ///< smallest singular value of the extended output Jacobian (Eq. 14)
+  std::optional<double> nees;  ///< 3-dof NEES, where the truth is known
+  bool lost = false, observable = false, measured = false;
+};
+
+/// A change a cycle reports, for the caller to log or count.
+struct LoopEvent {
+  enum class Kind {
+    kLost,            ///< follower silent: stopped (repredicted_from: its filter redone stopped)
+    kBack,            ///< heard again: filter re-initialised from the fresh measurement, range kept
+    kSettled,         ///< its range settled: the law takes it
+    kSettleTimedOut,  ///< settling ran out: the law takes it anyway
+    kCovarianceReset, ///< covariance broke (not positive definite): filter restarted with P0
+    kLeaderResumes,   ///< after a restart, every follower is tracked: the leader goes on
+  };
+  Kind kind = Kind::kLost;
+  std::size_t follower = 0;  ///< 1-based; 0 for the leader
+  std::size_t step = 0;
+  Silence why = Silence::kNone;
+  std::optional<std::size_t> repredicted_from;  ///< kLost by kExecutor: first step redone
+  bool whole = true;                            ///< that redo reached back as far as asked
+  double range = 0.0, range_sd = 0.0;           ///< the filter's after the change [m]
+  std::optional<double> true_range;             ///< [m], where the truth is known
+};
+
+class LeaderLoop {
+ public:
+  /// initial: s_hat(0|-1) per follower; lags: per robot (0 the leader), the
+  /// steps a command takes to act (core::action_lag of the command link's
+  /// nominal delay; used by the delay-aware estimator, else 0).
+  LeaderLoop(const LoopConfig& config, const std::vector<core::State>& initial, const std::vector<std::size_t>& lags);
+
+  /// A loop (re)started at step first > 0 knows nothing of now: every follower
+  /// starts lost, its filter at (rho_des, psi_des, 0), the leader held.
+  void join(std::size_t first, const std::vector<core::Setpoint>& desired);
+
+  /// The leader's input for step k: the planned one, or a stop while held.
+  core::Velocity leader_command(std::size_t k, const core::Velocity& planned, std::vector<LoopEvent>& events);
+
+  /// Step k for every follower, with the leader's input ul (leader_command's)
+  /// and what the leader reports it moved with over steps before k.
+  /// in.size() == out.size() == followers().
+  void step(std::size_t k, const core::Velocity& ul, const std::vector<core::AppliedReport>& leader_moved,
+            const std::vector<FollowerInputs>& in, std::vector<FollowerStep>& out, std::vector<LoopEvent>& events);
+
+  std::size_t followers() const { return trackers_.size(); }
+  const core::DelayAwareEkf& filter(std::size_t i) const { return trackers_[i].filter; }
+  bool lost(std::size_t i) const { return trackers_[i].standing.lost(); }
+  bool holding_leader() const { return hold_leader_; }
+  /// Steps each filter keeps (LoopConfig::history).
+  std::size_t history() const { return cfg_.history; }
+  /// Measurements dropped as older than the history reaches.
+  std::uint64_t too_old() const { return too_old_; }
+
+ private:
+  struct Tracker {
+    core::DelayAwareEkf filter;
+    core::FollowerStanding standing;
+    core::InputDelay expected;  ///< its commands as the filter expects them applied
+  };
+  void step_one(std::size_t i, std::size_t k, const core::Velocity& ul,
+                const std::vector<core::AppliedReport>& leader_moved, const FollowerInputs& in, FollowerStep& out,
+                std::vector<LoopEvent>& events);
+
+  LoopConfig cfg_;
+  core::FormationController ctrl_;
+  std::vector<Tracker> trackers_;
+  core::InputDelay leader_expected_;
+  bool hold_leader_ = false;
+  std::uint64_t too_old_ = 0;
+};
+
+}  // namespace formation::loop

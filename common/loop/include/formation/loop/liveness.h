@@ -1,0 +1,42 @@
+#pragma once
+// When a follower counts as silent (lost): its executor's poses (once heard
+// from), or its camera's frames or the leader camera's, have not come for
+// longer than the scenario's lost_timeout. The executor first: a simulated
+// camera draws from the executor's poses, so it falls silent too. Times are
+// simulated seconds, given by the caller (the service's clock, or the
+// simulator's cycle deadline).
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "formation/loop/leader_loop.h"
+
+namespace formation::loop {
+
+class Liveness {
+ public:
+  /// followers >= 0; lost_timeout > 0 [s]; start [s]: cameras not heard from are timed from here.
+  Liveness(std::size_t followers, double lost_timeout, double start = 0.0);
+
+  /// A frame from camera (0: the leader's) arrived at t. Returns whether the
+  /// camera had been silent for longer than lost_timeout (it is heard again).
+  bool frame(std::uint32_t camera, double t);
+  /// A pose of robot's for control step `step` arrived at t.
+  void pose(std::uint32_t robot, std::size_t step, double t);
+  /// Cameras not heard from by t are timed from t (the first cycle can take a while).
+  void started(double t);
+
+  /// Follower j (1-based) at time now.
+  Silence of(std::size_t j, double now) const;
+  /// The step of robot's newest pose (0 before any).
+  std::size_t last_pose_step(std::size_t robot) const { return last_pose_step_[robot]; }
+
+ private:
+  double timeout_;
+  std::vector<double> last_frame_;  ///< per camera
+  std::vector<double> last_pose_;   ///< per robot; -inf until the first (a deployment without poses is not watched)
+  std::vector<std::size_t> last_pose_step_;
+};
+
+}  // namespace formation::loop

@@ -1,0 +1,39 @@
+#include "formation/loop/liveness.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <limits>
+
+namespace formation::loop {
+
+Liveness::Liveness(std::size_t followers, double lost_timeout, double start)
+    : timeout_(lost_timeout),
+      last_frame_(followers + 1, start),
+      last_pose_(followers + 1, -std::numeric_limits<double>::infinity()),
+      last_pose_step_(followers + 1, 0) {
+  assert(lost_timeout > 0.0);
+}
+
+bool Liveness::frame(std::uint32_t camera, double t) {
+  const bool was_silent = t - last_frame_[camera] > timeout_;
+  last_frame_[camera] = t;
+  return was_silent;
+}
+
+void Liveness::pose(std::uint32_t robot, std::size_t step, double t) {
+  last_pose_[robot] = t;
+  last_pose_step_[robot] = std::max(last_pose_step_[robot], step);
+}
+
+void Liveness::started(double t) {
+  for (double& f : last_frame_) f = std::max(f, t);
+}
+
+Silence Liveness::of(std::size_t j, double now) const {
+  if (std::isfinite(last_pose_[j]) && now - last_pose_[j] > timeout_) return Silence::kExecutor;
+  if (now - last_frame_[0] > timeout_ || now - last_frame_[j] > timeout_) return Silence::kCamera;
+  return Silence::kNone;
+}
+
+}  // namespace formation::loop
