@@ -52,9 +52,14 @@ Command add_sim_command(CLI::App& app) {
     nlohmann::json extra = {{"mode", "sim"}, {"seed", args->options.seed}, {"estimator", runtime::estimator_name(args->delay_aware)},
                             {"inputs", runtime::inputs_name(args->options.applied_inputs)}};
     extra["inject"] = inject;
-    extra["links"] = {{"sent", res.links.sent}, {"dropped", res.links.dropped}, {"too_old", res.links.too_old},
-                      {"late_fused", res.links.late_fused}, {"watchdog_stops", res.links.watchdog_stops}};
+    extra["links"] = {{"sent", res.links.sent},           {"dropped", res.links.dropped},
+                      {"too_old", res.links.too_old},     {"late_fused", res.links.late_fused},
+                      {"unpaired", res.links.unpaired},   {"watchdog_stops", res.links.watchdog_stops}};
+    extra["robots"] = {{"saturated_steps", res.links.saturated_steps}, {"watchdog_stops", res.links.watchdog_stops},
+                       {"followers_lost", res.links.lost}};
     sim::write_summary_json(dir + "/summary.json", res.summary, sc.name, sc.tc, extra.dump());
+    std::cout << "robots: " << res.links.saturated_steps << " steps on a saturated command, "
+              << res.links.watchdog_stops << " watchdog stops, followers lost " << res.links.lost << " times\n";
     if (!inject.empty())
       std::cout << "links: " << res.links.sent << " samples sent, " << res.links.dropped << " dropped, "
                 << res.links.late_fused << " fused late, " << res.links.too_old << " too old; the robots' watchdogs "

@@ -1,6 +1,6 @@
 #pragma once
 // Leader-follower kinematic model, Eq. (1)-(2) of Mariottini et al. (T-RO 2009),
-// with the frame conventions of shared/model.md.
+// with the frame conventions of docs/model.md.
 
 #include <algorithm>
 #include <cmath>
