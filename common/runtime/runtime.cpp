@@ -33,7 +33,10 @@ std::int64_t SimClock::wall_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
-double SimClock::now() const { return static_cast<double>(wall_ns() - epoch_ns_) * 1e-9 * scale_; }
+double SimClock::now() const {
+  if (lockstep_.load()) return lockstep_now_.load();
+  return static_cast<double>(wall_ns() - epoch_ns_) * 1e-9 * scale_;
+}
 
 std::chrono::system_clock::time_point SimClock::wall_time(double t) const {
   const std::int64_t ns = epoch_ns_ + static_cast<std::int64_t>(t / scale_ * 1e9);
@@ -42,6 +45,10 @@ std::chrono::system_clock::time_point SimClock::wall_time(double t) const {
 }
 
 void SimClock::sleep_until(double t) const {
+  if (lockstep_.load()) {
+    if (t > lockstep_now_.load()) lockstep_now_.store(t);  // one loop thread moves it
+    return;
+  }
   const std::int64_t target = epoch_ns_ + static_cast<std::int64_t>(t / scale_ * 1e9);
   timespec ts{static_cast<time_t>(target / 1000000000LL), static_cast<long>(target % 1000000000LL)};
   while (clock_nanosleep(CLOCK_REALTIME, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
@@ -262,6 +269,9 @@ void ServiceOptions::add_to(CLI::App& app) {
                  "Once discovery is done, every thread of the process runs SCHED_FIFO at this priority (needs root "
                  "or CAP_SYS_NICE); 0: unchanged")
       ->capture_default_str();
+  app.add_flag("--lockstep", lockstep,
+               "Advance step by step on the inputs, not the wall clock (formation run --lockstep); reliable streams, "
+               "link faults in whole steps");
   app.add_option("--log-level", log_level, "Log level: trace, debug, info, warn, error, off")->capture_default_str();
   app.add_option("--start-dir", start_dir,
                  "Start handshake with the launcher: announce DIR/<node>.ready after discovery, take the epoch "

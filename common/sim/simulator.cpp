@@ -7,6 +7,7 @@
 #include "formation/loop/camera.h"
 #include "formation/loop/command_hold.h"
 #include "formation/loop/leader_loop.h"
+#include "formation/loop/link.h"
 #include "formation/loop/liveness.h"
 #include "formation/loop/pairing.h"
 
@@ -25,33 +26,6 @@ std::optional<std::string> SimOptions::validate() const {
 }
 
 namespace {
-
-/// One link instance (a fault applied to one robot's stream), or a perfect link.
-struct Link {
-  std::optional<netem::LinkModel> model;
-  /// Sends a sample at t: a perfect link hands it over at once
-  /// (handle(sample, t)), a faulty one puts it in flight on `line` (or loses it).
-  template <class T, class F>
-  void send(double t, const T& sample, netem::DelayLine<T>& line, F&& handle) {
-    if (!model) {
-      handle(sample, t);
-    } else if (const auto at = model->deliver_time(t)) {
-      line.push(*at, sample);
-    }
-  }
-  void count(LinkCounts& c) const {
-    if (!model) return;
-    c.sent += model->sent();
-    c.dropped += model->dropped();
-  }
-};
-
-Link make_link(const std::vector<netem::LinkFault>& faults, const char* name, std::uint32_t robot, std::uint64_t seed,
-               int trial) {
-  Link l;
-  if (const auto* f = netem::find_fault(faults, name, robot)) l.model.emplace(*f, seed, robot, static_cast<std::uint32_t>(trial));
-  return l;
-}
 
 /// The leader camera's frame k: (psi_j, xi_j) of every follower.
 struct LeaderFrame {
@@ -91,8 +65,8 @@ class Trial {
   loop::Liveness liveness_;
   std::vector<loop::MeasurementPairing> pairing_;
   std::vector<loop::CommandHold> hold_;  ///< per robot, 0 the leader
-  Link leader_link_;
-  std::vector<Link> eta_link_, cmd_link_;
+  loop::Link leader_link_;
+  std::vector<loop::Link> eta_link_, cmd_link_;
   netem::DelayLine<LeaderFrame> leader_line_;
   std::vector<netem::DelayLine<EtaSample>> eta_line_;
   std::vector<netem::DelayLine<CommandSample>> cmd_line_;
@@ -127,7 +101,7 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial)
                                                                  : loop::MeasurementPairing::Rule::kNewest,
                                                              opt.history_steps)),
       hold_(sc.follower_count() + 1, loop::CommandHold(sc.v_max, sc.omega_max, sc.command_timeout)),
-      leader_link_(make_link(opt.faults, "obs", 0, opt.seed, trial)),
+      leader_link_(opt.faults, "obs", 0, opt.seed, static_cast<std::uint32_t>(trial)),
       leader_line_(),
       eta_line_(q_ + 1),
       cmd_line_(q_ + 1),
@@ -137,8 +111,8 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial)
       in_(q_),
       out_(q_) {
   for (std::uint32_t j = 0; j <= q_; ++j) {
-    eta_link_.push_back(make_link(opt.faults, "obs", j, opt.seed, trial));
-    cmd_link_.push_back(make_link(opt.faults, "cmd", j, opt.seed, trial));
+    eta_link_.emplace_back(opt.faults, "obs", j, opt.seed, static_cast<std::uint32_t>(trial));
+    cmd_link_.emplace_back(opt.faults, "cmd", j, opt.seed, static_cast<std::uint32_t>(trial));
   }
   for (std::size_t i = 0; i < q_; ++i) fp_.push_back(sc.follower_initial_pose(i));
 }
@@ -214,11 +188,14 @@ void Trial::fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const {
 }
 
 void Trial::count(LinkCounts& c) const {
-  leader_link_.count(c);
+  loop::LinkCounts links;
+  leader_link_.count(links);
   for (std::size_t j = 0; j <= q_; ++j) {
-    eta_link_[j].count(c);
-    cmd_link_[j].count(c);
+    eta_link_[j].count(links);
+    cmd_link_[j].count(links);
   }
+  c.sent += links.sent;
+  c.dropped += links.dropped;
   for (std::size_t i = 0; i < q_; ++i) {
     c.late_fused += loop_.filter(i).stats().late;
     c.unpaired += pairing_[i].unpaired();

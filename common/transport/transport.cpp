@@ -179,6 +179,7 @@ struct Participant::Impl {
   dds::Subscriber* subscriber = nullptr;
   std::mutex mutex;
   std::map<std::string, dds::Topic*> topics;
+  bool lockstep = false;  ///< ParticipantConfig::lockstep
 
   template <class T>
   dds::Topic* topic(const std::string& name) {
@@ -208,6 +209,7 @@ ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std
   c.discovery_server = o.discovery_server;
   c.time_scale = o.time_scale;
   c.fault_seed = o.inject_seed;
+  c.lockstep = o.lockstep;
   for (const auto& spec : o.inject) c.faults.push_back(netem::parse_link_fault(spec));
   return c;
 }
@@ -249,6 +251,7 @@ std::pair<std::string, std::uint32_t> link_of(const std::string& topic) {
 
 Participant::Participant(const ParticipantConfig& config) : impl_(std::make_unique<Impl>()), config_(config) {
   if (auto err = config.validate()) throw TransportError(*err);
+  impl_->lockstep = config.lockstep;
   auto* factory = dds::DomainParticipantFactory::get_instance();
   if (!config.profiles_file.empty())
     if (auto e = check_profiles_file(config.profiles_file)) throw TransportError(*e);
@@ -395,9 +398,15 @@ Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind ki
                                                   : dds::VOLATILE_DURABILITY_QOS;
   // Never stall the control loop for a slow reader.
   qos.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(0, 1000000);
-  // Heartbeats every 0.1 s (default 3 s): a sample the recorder missed (a full
-  // shared-memory queue) is asked for again while it is still in the writer's
-  // keep-last history; with 3 s, a 100 Hz writer had overwritten it.
+  if (participant.config().lockstep && kind == QosKind::kStream) {
+    // Lockstep: nothing may be lost; the loop may run ahead of a slow reader
+    // (the recorder), its samples kept until acknowledged. Data-sharing's
+    // preallocated pool cannot hold an unbounded history: off.
+    qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;
+    qos.resource_limits().max_samples = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+    qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+    qos.data_sharing().off();
+  }
   qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 100000000);
   qos.publish_mode().kind = dds::SYNCHRONOUS_PUBLISH_MODE;
   // An XML profile of the kind's name replaces the built-in QoS (not found: keep it).
@@ -413,8 +422,11 @@ Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind ki
 template <class T>
 Writer<T>::~Writer() {
   if (!impl_ || !impl_->writer) return;
-  // Reliable readers (the recorder) get the last samples before the writer goes.
-  if (impl_->writer->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(0, 500000000)) != ReturnCode_t::RETCODE_OK)
+  // Reliable readers (the recorder) get the last samples before the writer goes
+  // (lockstep: the recorder may be far behind the loop).
+  const eprosima::fastrtps::Duration_t ack_wait = impl_->p->lockstep ? eprosima::fastrtps::Duration_t(30, 0)
+                                                                    : eprosima::fastrtps::Duration_t(0, 500000000);
+  if (impl_->writer->wait_for_acknowledgments(ack_wait) != ReturnCode_t::RETCODE_OK)
     std::fprintf(stderr, "transport: %s: not every sample acknowledged at shutdown\n",
                  impl_->writer->get_topic()->get_name().c_str());
   impl_->writer->set_listener(nullptr);
@@ -541,7 +553,8 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
   impl_->callback = std::move(cb);
   const ParticipantConfig& pc = participant.config();
   const auto [link, robot] = link_of(topic);
-  if (const netem::LinkFault* f = netem::find_fault(pc.faults, link, robot)) {
+  // Lockstep: the receiving node applies its faults in whole control steps (loop::Link).
+  if (const netem::LinkFault* f = pc.lockstep ? nullptr : netem::find_fault(pc.faults, link, robot)) {
     impl_->fault.emplace(*f, pc.fault_seed * 1000003ULL + std::hash<std::string>{}(topic));
     impl_->time_scale = pc.time_scale;
   }
@@ -550,6 +563,15 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
   check(impl_->p->subscriber->get_default_datareader_qos(qos), "get_default_datareader_qos");
   switch (kind) {
     case QosKind::kStream:
+      if (pc.lockstep) {
+        // Lockstep: every sample of the loop, in order.
+        qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+        qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;
+        qos.resource_limits().max_samples = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+        qos.resource_limits().max_instances = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+        qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+        break;
+      }
       qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
       keep_last(qos, depth);
       break;

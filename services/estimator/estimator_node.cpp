@@ -51,6 +51,9 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
                                         cfg_.history)),
       liveness_(sc_.follower_count(), sc_.lost_timeout),
       moved_(sc_.follower_count() + 1),
+      cam_line_(sc_.follower_count() + 1),
+      frames_received_(sc_.follower_count() + 1, -1),
+      poses_received_(sc_.follower_count() + 1, -1),
       frames_(runtime::stamp_horizon(sc_.tc)),
       poses_(runtime::stamp_horizon(sc_.tc)),
       command_stamp_(kEstimatorSource),
@@ -61,9 +64,11 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       estimate_writer_(participant_, transport::topics::kEstimate, transport::QosKind::kStream, 256),
       heartbeat_(participant_, transport::Role::kEstimator, 0) {
   for (const auto& f : sc_.followers) desired_.push_back(f.desired);
-  for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j)
+  for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
     // A camera whose frames are delayed on purpose is not waited for.
     wait_for_camera_.push_back(netem::find_fault(participant_.config().faults, "obs", j) == nullptr);
+    cam_link_.emplace_back(participant_.config().faults, "obs", j, cfg_.service.inject_seed);
+  }
   // The readers last: their callbacks may run as soon as they exist, on the state above.
   using transport::QosKind;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
@@ -92,18 +97,21 @@ void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t to
   }
   counters_.rejected += in.rejected;
   Frame& fr = in.angles;
+  if (cfg_.service.lockstep) {
+    // Every frame comes (reliable); the camera link's fault is applied here in
+    // whole steps, as `formation sim` applies it; cycle k takes what is due.
+    if (!std::isfinite(o.capture_time())) return;
+    const std::size_t step = step_at(o.capture_time(), sc_.tc);
+    frames_received_[o.robot()] = std::max(frames_received_[o.robot()], static_cast<long>(step));
+    cam_link_[o.robot()].send(o.capture_time(), StepFrame{step, std::move(fr)}, cam_line_[o.robot()],
+                              [this, j = o.robot()](const StepFrame& f, double at) { deliver(j, f, at); });
+    frame_arrived_.notify_one();
+    return;
+  }
   // Whether this camera's frame of the awaited step is in yet (before the offer).
   const bool was_in = frame_in(o.robot(), awaited_);
-  if (std::isfinite(o.capture_time()) && std::abs(o.capture_time() - clock_.now()) <= runtime::stamp_horizon(sc_.tc)) {
-    // Each half to its follower's pairing, whatever the order of arrival (the pairing's rule decides).
-    const std::size_t step = step_at(o.capture_time(), sc_.tc);
-    if (o.robot() == 0) {
-      for (std::size_t i = 0; i < pairing_.size(); ++i)
-        if (auto l = estimator::leader_half(fr, static_cast<int>(i + 1))) pairing_[i].leader_half(step, l->first, l->second);
-    } else if (auto eta = estimator::follower_half(fr)) {
-      pairing_[o.robot() - 1].follower_half(step, *eta);
-    }
-  }
+  if (std::isfinite(o.capture_time()) && std::abs(o.capture_time() - clock_.now()) <= runtime::stamp_horizon(sc_.tc))
+    pair_halves(o.robot(), step_at(o.capture_time(), sc_.tc), fr);
   if (const auto r = frames_.offer(o.robot(), std::move(fr), o.capture_time(), clock_.now());
       r != runtime::Offer::kAccepted) {
     if (!cfg_.delay_aware) ++counters_.rejected;  // stale, duplicate, or an implausible capture time
@@ -116,6 +124,39 @@ void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t to
   if (!was_in && frame_in(o.robot(), awaited_) && wait_for_camera_[o.robot()] && awaited_missing_ > 0 &&
       --awaited_missing_ == 0)
     frame_arrived_.notify_one();
+}
+
+void EstimatorNode::pair_halves(std::uint32_t camera, std::size_t step, const Frame& fr) {
+  // Each half to its follower's pairing, whatever the order of arrival (the pairing's rule decides).
+  if (camera == 0) {
+    for (std::size_t i = 0; i < pairing_.size(); ++i)
+      if (auto l = estimator::leader_half(fr, static_cast<int>(i + 1))) pairing_[i].leader_half(step, l->first, l->second);
+  } else if (auto eta = estimator::follower_half(fr)) {
+    pairing_[camera - 1].follower_half(step, *eta);
+  }
+}
+
+void EstimatorNode::deliver(std::uint32_t camera, const StepFrame& f, double at) {
+  liveness_.frame(camera, at);
+  pair_halves(camera, f.step, f.frame);
+}
+
+double EstimatorNode::cycle_now(std::size_t k) const {
+  // Lockstep: the cycle's deadline, where `formation sim` takes what has come by.
+  return cfg_.service.lockstep ? (k + loop::kFrameWait) * sc_.tc : clock_.now();
+}
+
+bool EstimatorNode::await_lockstep(std::unique_lock<std::mutex>& lock, std::size_t k) {
+  const auto step = static_cast<long>(k);
+  const bool in = clock_.wait_until(frame_arrived_, lock, 0.0, [&] {
+    for (std::size_t j = 0; j < frames_received_.size(); ++j)
+      if (frames_received_[j] < step || poses_received_[j] < step) return false;
+    return true;
+  });
+  const double due = cycle_now(k);
+  for (std::uint32_t j = 0; j < cam_line_.size(); ++j)
+    cam_line_[j].pop_due(due, [this, j](const StepFrame& f, double at) { deliver(j, f, at); });
+  return in;
 }
 
 bool EstimatorNode::frame_in(std::uint32_t camera, double t) const {
@@ -142,6 +183,10 @@ void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) 
   }
   const std::size_t step = step_at(p.header().sim_time(), sc_.tc);
   liveness_.pose(p.robot(), step, clock_.now());
+  if (cfg_.service.lockstep) {
+    poses_received_[p.robot()] = std::max(poses_received_[p.robot()], static_cast<long>(step));
+    frame_arrived_.notify_one();
+  }
   if (cfg_.applied_inputs && p.applied_valid() && step > 0) {
     auto& m = moved_[p.robot()];
     m.push_back({step - 1, core::Velocity(p.applied_v(), p.applied_omega())});
@@ -179,7 +224,7 @@ void EstimatorNode::gather(std::size_t k, double t) {
     all.erase(all.begin(), end);
   };
   take(moved_[0], leader_moved_);
-  const double now = clock_.now(), tol = 0.5 * sc_.tc;
+  const double now = cycle_now(k), tol = 0.5 * sc_.tc;
   const core::Pose* pl = poses_.at(0, t, tol);
   for (std::size_t i = 0; i < in_.size(); ++i) {
     loop::FollowerInputs& in = in_[i];
@@ -267,17 +312,24 @@ void EstimatorNode::cycle(std::size_t k) {
   const double t = k * sc_.tc;
   events_.clear();
   const core::Velocity ul = loop_.leader_command(k, sc_.leader_input(k), events_);
-  publish_command(0, ul, t);
-  msg::LeaderInput li;
-  leader_stamp_(li.header(), t);
-  li.v(ul(0));
-  li.omega(ul(1));
-  leader_writer_.write(li);
+  auto publish_leader = [&] {
+    publish_command(0, ul, t);
+    msg::LeaderInput li;
+    leader_stamp_(li.header(), t);
+    li.v(ul(0));
+    li.omega(ul(1));
+    leader_writer_.write(li);
+  };
+  // Real time: the leader's command first, so it moves on time whatever the
+  // frames do. Lockstep: after the frames, or the leader would run a step
+  // ahead and its camera draw frame k from pose k + 1.
+  if (!cfg_.service.lockstep) publish_leader();
   {
     std::unique_lock<std::mutex> lock(mutex_);
-    counters_.missed_deadlines += !await_frames(lock, t);
+    counters_.missed_deadlines += !(cfg_.service.lockstep ? await_lockstep(lock, k) : await_frames(lock, t));
     gather(k, t);
   }
+  if (cfg_.service.lockstep) publish_leader();
   const std::uint64_t too_old = loop_.too_old();
   loop_.step(k, ul, leader_moved_, in_, out_, events_);
   for (std::size_t i = 0; i < out_.size(); ++i) {
@@ -287,7 +339,8 @@ void EstimatorNode::cycle(std::size_t k) {
   report(events_);
   std::lock_guard<std::mutex> lock(mutex_);
   counters_.rejected += loop_.too_old() - too_old;  // older than the history reaches
-  if (clock_.now() > t + sc_.tc) ++counters_.missed_deadlines;  // commands out after the period they are for
+  if (!cfg_.service.lockstep && clock_.now() > t + sc_.tc)
+    ++counters_.missed_deadlines;  // commands out after the period they are for
 }
 
 std::uint64_t EstimatorNode::commands_written() const {
@@ -324,6 +377,7 @@ int EstimatorNode::run() {
     if (!heartbeat_.reaches(peers)) return std::string("heartbeat: not every peer's health reader");
     return std::nullopt;
   }, [&] { health(std::min(0.0, clock_.now())); }, cfg_.service.realtime);
+  if (cfg_.service.lockstep) clock_.enter_lockstep();
   const std::size_t first = runtime::join_step(clock_, sc_.tc);
   first_step_ = first;
   if (first > 0 && first < sc_.steps()) {
@@ -341,7 +395,7 @@ int EstimatorNode::run() {
       // The first cycle can take a while (first writes to newly matched
       // readers): a camera not heard from yet is timed from its end, not the epoch.
       std::lock_guard<std::mutex> lock(mutex_);
-      liveness_.started(clock_.now());
+      liveness_.started(cycle_now(k));
     }
     if (runtime::heartbeat_due(k, sc_.tc)) health(k * sc_.tc);
   }

@@ -17,6 +17,7 @@
 
 #include "formation/core/delayed_fusion.h"
 #include "formation/loop/leader_loop.h"
+#include "formation/loop/link.h"
 #include "formation/loop/liveness.h"
 #include "formation/loop/pairing.h"
 #include "formation/runtime/runtime.h"
@@ -74,6 +75,22 @@ class EstimatorNode {
   /// Waits (mutex_ held by lock) until every awaited camera's frame of t is in,
   /// at most frame_wait periods; returns whether they all came.
   bool await_frames(std::unique_lock<std::mutex>& lock, double t);
+  /// Lockstep: a camera's frame of one step, in flight on its link.
+  struct StepFrame {
+    std::size_t step;
+    Frame frame;
+  };
+  /// A frame's halves into the pairings (mutex_ held).
+  void pair_halves(std::uint32_t camera, std::size_t step, const Frame& fr);
+  /// Lockstep: a frame handed over by its link at sim time `at` (mutex_ held).
+  void deliver(std::uint32_t camera, const StepFrame& f, double at);
+  /// Lockstep: waits (mutex_ held by lock) until every camera's frame k and
+  /// every robot's pose k are in, then takes what the links deliver by the
+  /// cycle's deadline. Returns false on a stop request.
+  bool await_lockstep(std::unique_lock<std::mutex>& lock, std::size_t k);
+  /// The time cycle k's inputs are judged at: the clock's now, or in lockstep
+  /// the cycle's frame deadline (as `formation sim`).
+  double cycle_now(std::size_t k) const;
   /// Cycle k's inputs into in_ and leader_moved_ (mutex_ held).
   void gather(std::size_t k, double t);
   void publish_command(std::size_t robot, const core::Velocity& u, double t);
@@ -102,6 +119,12 @@ class EstimatorNode {
   /// control step [m, m + 1)) in step order (a pose older than the newest is
   /// refused), not yet put into the filters (guarded by mutex_).
   std::vector<std::vector<core::AppliedReport>> moved_;
+  /// Lockstep, per camera: its link (obs faults in whole steps), the frames in
+  /// flight on it, and the newest step received; per robot, its newest pose's
+  /// step (guarded by mutex_).
+  std::vector<loop::Link> cam_link_;
+  std::vector<netem::DelayLine<StepFrame>> cam_line_;
+  std::vector<long> frames_received_, poses_received_;
   /// Samples refused on receipt, by kind (for the final report; guarded by mutex_).
   struct Refused {
     std::uint64_t stale_frames = 0, implausible_frames = 0, stale_poses = 0, bad_poses = 0;

@@ -13,6 +13,8 @@ namespace formation {
 
 std::optional<std::string> ExecutorConfig::validate() const {
   if (auto e = service.validate()) return e;
+  if (service.lockstep && actuation != Actuation::kIdeal)
+    return "--lockstep needs --actuation ideal (a command acting from its arrival has no step to wait for)";
   if (robot < 0) return "--robot must be >= 0 (got " + std::to_string(robot) + ")";
   if (substeps < 1 || substeps > 1000) return "--substeps must be in [1, 1000] (got " + std::to_string(substeps) + ")";
   return std::nullopt;
@@ -78,6 +80,8 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       hold_(sc_.v_max, sc_.omega_max, sc_.command_timeout),
+      cmd_link_(transport::participant_config(cfg_.service, "executor", cfg_.robot).faults, "cmd",
+                static_cast<std::uint32_t>(cfg_.robot), cfg_.service.inject_seed),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
       participant_(shared ? shared
                           : std::make_shared<transport::Participant>(transport::participant_config(
@@ -111,11 +115,22 @@ void ExecutorNode::on_command(const msg::VelocityCommand& c) {
     return;
   }
   const auto step = static_cast<std::size_t>(std::max(0L, std::lround(t / sc_.tc)));
-  if (hold_.offer(step, core::Velocity(c.v(), c.omega()), clock_.now()) != loop::CommandHold::Offer::kAccepted) {
-    ++counters_.rejected;  // overtaken by a newer one, or a duplicate of the step's command
-    return;
+  if (cfg_.service.lockstep) {
+    // The command link's fault in whole steps, as `formation sim` applies it
+    // (sent at its stamp's time); taken by the step it is due at (apply_step).
+    received_ = std::max(received_, static_cast<long>(step));
+    cmd_link_.send(t, Command{step, core::Velocity(c.v(), c.omega())}, cmd_line_,
+                   [this](const Command& cmd, double at) { offer(cmd, at); });
+    command_in_.notify_all();
+  } else {
+    offer(Command{step, core::Velocity(c.v(), c.omega())}, clock_.now());
   }
   arrivals_.emplace(step, std::make_pair(c.header().stamp_ns(), static_cast<std::uint64_t>(runtime::SimClock::wall_ns())));
+}
+
+void ExecutorNode::offer(const Command& c, double at) {
+  if (hold_.offer(c.step, c.u, at) != loop::CommandHold::Offer::kAccepted)
+    ++counters_.rejected;  // overtaken by a newer one, or a duplicate of the step's command
 }
 
 core::Velocity ExecutorNode::applied(const loop::CommandHold::Applied& a, std::uint64_t stops_before) {
@@ -136,12 +151,16 @@ void ExecutorNode::publish_pose(double t) {
   m.command_arrival_ns(applied_.second);
   applied_ = {0, 0};
   m.applied_valid(moved_time_ > 0.0);
+  // One move since the last pose (ideal actuation): its velocity itself, not
+  // the mean (u dt / dt is not always u to the last bit).
+  const core::Velocity mean = moves_ == 1 ? last_moved_ : core::Velocity(moved_ / std::max(moved_time_, 1e-300));
   if (moved_time_ > 0.0) {
-    m.applied_v(moved_(0) / moved_time_);
-    m.applied_omega(moved_(1) / moved_time_);
+    m.applied_v(mean(0));
+    m.applied_omega(mean(1));
   }
   moved_ = core::Velocity::Zero();
   moved_time_ = 0.0;
+  moves_ = 0;
   pose_writer_.write(m);
 }
 
@@ -166,6 +185,7 @@ void ExecutorNode::start() {
         heartbeat_.publish(std::min(0.0, clock_.now()), counters_);
       },
       cfg_.service.realtime);
+  if (cfg_.service.lockstep) clock_.enter_lockstep();
 }
 
 void ExecutorNode::begin(std::size_t first) {
@@ -189,7 +209,12 @@ void ExecutorNode::publish_health(double t) {
 void ExecutorNode::apply_step(std::size_t k) {
   core::Velocity u;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (cfg_.service.lockstep) {
+      // Step k moves once the estimator's command k is in (whatever the link does with it).
+      clock_.wait_until(command_in_, lock, 0.0, [&] { return received_ >= static_cast<long>(k); });
+      cmd_line_.pop_due((k + loop::kFrameWait) * sc_.tc, [this](const Command& cmd, double at) { offer(cmd, at); });
+    }
     auto a = arrivals_.find(k);
     applied_ = a != arrivals_.end() ? a->second : std::make_pair<std::uint64_t, std::uint64_t>(0, 0);
     arrivals_.erase(arrivals_.begin(), arrivals_.upper_bound(k));
@@ -216,6 +241,8 @@ void ExecutorNode::move(const core::Velocity& u, double dt) {
   driver_->apply(u, dt);
   moved_ += u * dt;
   moved_time_ += dt;
+  last_moved_ = u;
+  ++moves_;
 }
 
 void ExecutorNode::finish() {

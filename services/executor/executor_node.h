@@ -11,6 +11,8 @@
 
 #include "formation/core/model.h"
 #include "formation/loop/command_hold.h"
+#include "formation/loop/leader_loop.h"
+#include "formation/loop/link.h"
 #include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/transport/transport.h"
@@ -113,6 +115,12 @@ class ExecutorNode {
   void publish_pose(double t);
   /// The node's heartbeat stamped t, with its counters (published poses, late commands).
   void publish_health(double t);
+  struct Command {
+    std::size_t step;
+    core::Velocity u;
+  };
+  /// Puts a command into the rule, arrived at sim time `at` (mutex_ held).
+  void offer(const Command& c, double at);
   /// Counts what the command rule applied (saturation, watchdog stop) and returns its velocity.
   core::Velocity applied(const loop::CommandHold::Applied& a, std::uint64_t stops_before);
   /// Drives the robot with u for dt [s] and adds it to what the next pose reports applied.
@@ -126,6 +134,12 @@ class ExecutorNode {
   /// The command rule (loop::CommandHold, as `formation sim`'s robots): newest
   /// first, saturated to the robot's limits, stopped by the watchdog.
   loop::CommandHold hold_;
+  /// Lockstep: the command link's fault in whole steps, the commands in
+  /// flight on it, and the newest step received from the estimator.
+  loop::Link cmd_link_;
+  netem::DelayLine<Command> cmd_line_;
+  long received_ = -1;
+  std::condition_variable command_in_;
   /// By control step, the pending commands' source stamps and arrival times [wall ns].
   std::map<std::size_t, std::pair<std::uint64_t, std::uint64_t>> arrivals_;
   /// The command the next pose results from (RobotPose::applied_command_ns, command_arrival_ns).
@@ -134,6 +148,8 @@ class ExecutorNode {
   /// (RobotPose::applied_v, applied_omega: its mean).
   core::Velocity moved_ = core::Velocity::Zero();
   double moved_time_ = 0.0;
+  core::Velocity last_moved_ = core::Velocity::Zero();
+  int moves_ = 0;  ///< since the last pose
   transport::HealthCounters counters_;
   std::uint64_t late_ = 0;
   transport::Stamper stamp_;

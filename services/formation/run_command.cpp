@@ -46,7 +46,9 @@ struct RunArgs {
   std::string launch_prefix;
   std::string discovery_server;
   std::string security;
-  std::uint64_t inject_seed = 1;
+  std::uint64_t seed = 1;  ///< the cameras' noise and (unless --inject-seed) the link faults' draws
+  std::optional<std::uint64_t> inject_seed;
+  bool lockstep = false;
   std::uint32_t socket_buffer = 4u << 20;
   double announce_period = 0.0;  ///< every process's discovery announcement period [s]; 0: auto
   int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
@@ -64,6 +66,12 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     return "--time-scale must be in (0, 1000] (got " + std::to_string(time_scale) + ")";
   if (vision != "geometric" && vision != "render")
     return "--vision must be geometric or render (got " + vision + ")";
+  if (lockstep) {
+    if (actuation != "ideal") return "--lockstep needs --actuation ideal (on-arrival has no step to wait for)";
+    if (!kill.empty()) return "--lockstep runs have no wall-clock time to --kill at; run the fault plan in real time";
+    if (group > 0) return "--lockstep does not drive --group processes; run the robots' processes separately";
+    if (host >= 0) return "--lockstep runs every process from one launcher (no --host)";
+  }
   if (announce_period != 0.0)
     if (auto e = runtime::check_announce_period(announce_period)) return *e;
   for (const auto& spec : inject) {
@@ -122,6 +130,7 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
                                      "--start-dir", plan.start_dir, "--time-scale",
                                      std::to_string(a.time_scale), "--recorder"};
   if (a.udp_only) common.push_back("--udp-only");
+  if (a.lockstep) common.push_back("--lockstep");
   common.insert(common.end(), {"--socket-buffer", std::to_string(a.socket_buffer)});
   if (a.announce_period == 0.0) {
     // Every process of the run, whichever host: the estimator, the recorder,
@@ -135,7 +144,8 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
   if (!a.security.empty()) common.insert(common.end(), {"--security", a.security});
   std::vector<std::string> faults;
   for (const auto& spec : a.inject) faults.insert(faults.end(), {"--inject", spec});
-  if (!a.inject.empty()) faults.insert(faults.end(), {"--inject-seed", std::to_string(a.inject_seed)});
+  // The link faults' draws are keyed by this seed, as `formation sim --seed` keys them.
+  faults.insert(faults.end(), {"--inject-seed", std::to_string(a.inject_seed.value_or(a.seed))});
   std::vector<Process>& ps = plan.ps;
   if (!a.discovery_server.empty()) {
     // The server first, on the leader's host; every process is its client.
@@ -186,7 +196,7 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
       continue;
     }
     add("vision" + std::to_string(j), "formation_vision",
-        with_faults({"--robot", std::to_string(j), "--source", a.vision}), j);
+        with_faults({"--robot", std::to_string(j), "--source", a.vision, "--seed", std::to_string(a.seed)}), j);
     add("executor" + std::to_string(j), "formation_executor",
         with_faults({"--robot", std::to_string(j), "--actuation", a.actuation, "--robot-state",
                      a.out + "/robots/robot" + std::to_string(j) + ".state"}),
@@ -240,13 +250,32 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
   auto& died_after_end = end.died_after_end;
   auto& hung_after_end = end.hung_after_end;
   std::int64_t& last_exit_ns = end.last_exit_ns;
-  const std::int64_t give_up_ns = epoch + static_cast<std::int64_t>((end_sim / a.time_scale + 15.0) * 1e9);
+  // Lockstep: as fast as the CPUs allow; a run that does not end in 30 min is stuck.
+  const std::int64_t give_up_ns =
+      epoch + static_cast<std::int64_t>((a.lockstep ? 1800.0 : end_sim / a.time_scale + 15.0) * 1e9);
   auto last_progress = std::chrono::steady_clock::now() - std::chrono::seconds(10);
-  const std::int64_t end_ns = epoch + static_cast<std::int64_t>(sc.duration / a.time_scale * 1e9);
+  const std::int64_t end_ns = epoch + (a.lockstep ? 0 : static_cast<std::int64_t>(sc.duration / a.time_scale * 1e9));
   int last_alive = static_cast<int>(ps.size());
+  bool recorder_told = false;
   for (;;) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    const double sim_t = (wall_ns() - epoch) * 1e-9 * a.time_scale;
+    double sim_t = (wall_ns() - epoch) * 1e-9 * a.time_scale;
+    if (a.lockstep) {
+      // No wall-clock time: the run is over once the estimator has done its last cycle.
+      const auto est = std::find_if(ps.begin(), ps.end(), [](const Process& p) { return p.name == "estimator"; });
+      const bool done = est != ps.end() && est->exited && WIFEXITED(est->status) && WEXITSTATUS(est->status) == 0;
+      sim_t = done ? sc.duration : std::min(sim_t, 0.0);
+      // The recorder has every sample once the loop's writers are gone (each waits for its acknowledgements).
+      const bool loop_gone = std::all_of(ps.begin(), ps.end(), [](const Process& p) {
+        return p.exited || p.daemon || p.name == "recorder" || !p.handshake;
+      });
+      if (loop_gone && !recorder_told)
+        for (auto& p : ps)
+          if (p.name == "recorder" && !p.exited) {
+            ::kill(p.pid, SIGINT);
+            recorder_told = true;
+          }
+    }
     for (auto& k : plan) {
       auto p = std::find_if(ps.begin(), ps.end(), [&](const Process& x) { return x.name == k.name; });
       if (!k.killed && sim_t >= k.at) {
@@ -516,7 +545,15 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--inject", a->inject,
                   "Link fault on the robots' links, LINK[:robot=N|follower=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
                   "[:reorder], applied where the link is received (the recorder sees the links as they are)");
-  cmd->add_option("--inject-seed", a->inject_seed, "Seed of the link faults")->capture_default_str();
+  cmd->add_option("--seed", a->seed,
+                  "Seed of the cameras' noise and of the link faults' draws (keyed: the same as formation sim --seed "
+                  "with --trials 1)")
+      ->capture_default_str();
+  cmd->add_option("--inject-seed", a->inject_seed, "Seed of the link faults (default: --seed)");
+  cmd->add_flag("--lockstep", a->lockstep,
+                "Advance every process step by step on its inputs instead of the wall clock: reproducible on a "
+                "loaded machine, as fast as the CPUs allow; reliable streams, link faults in whole steps; its "
+                "states.csv equals formation sim's with --trials 1 and the same --seed");
   runtime::add_estimator_option(*cmd, a->delay_aware);
   runtime::add_inputs_option(*cmd, a->applied_inputs);
   cmd->add_option("--kill", a->kill,

@@ -36,6 +36,7 @@ struct RecorderNode::Impl {
       : sc_(scenario::load_scenario(cfg.service.scenario)),
         clock_(cfg.service.epoch_ns, cfg.service.time_scale),
         start_dir_(cfg.service.start_dir),
+        lockstep_(cfg.service.lockstep),
         file_(cfg.out, std::ios::binary | std::ios::trunc),
         participant_(transport::participant_config(cfg.service, "recorder")) {
     const runtime::ServiceOptions& opt = cfg.service;
@@ -179,7 +180,7 @@ struct RecorderNode::Impl {
     write(start);
     // Until the run is over (plus a margin for the last samples), or a signal.
     // The file is flushed as it goes: a crash (Fast DDS aborting) loses at most 50 ms of entries.
-    while (!runtime::stop_requested() && clock_.now() < sc_.duration + 5 * sc_.tc) {
+    while (!runtime::stop_requested() && (lockstep_ || clock_.now() < sc_.duration + 5 * sc_.tc)) {
       clock_.sleep_until(clock_.now() + 0.05 * clock_.scale());
       std::lock_guard<std::mutex> lock(mutex_);
       file_.flush();
@@ -206,6 +207,7 @@ struct RecorderNode::Impl {
   scenario::Scenario sc_;
   runtime::SimClock clock_;
   std::string start_dir_;
+  bool lockstep_ = false;  ///< no wall-clock end: the launcher stops it once the loop's writers are gone
   std::mutex mutex_;
   std::ofstream file_;
   std::uint64_t entries_ = 0;

@@ -45,7 +45,8 @@ VisionNode::VisionNode(const VisionConfig& config, std::shared_ptr<transport::Pa
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       geometric_(sc_.d, loop::CameraNoise::from_variances(sc_.psi_noise_var, sc_.beta_noise_var), cfg_.seed),
-      listener_takes_(cfg_.source == "geometric"),
+      // Lockstep: the loop's thread takes each frame once its poses are in (no deadline to sleep to).
+      listener_takes_(cfg_.source == "geometric" && !cfg_.service.lockstep),
       poses_(runtime::stamp_horizon(sc_.tc)),
       stamp_(static_cast<std::uint32_t>(cfg_.robot)),
       participant_(shared ? shared
@@ -175,6 +176,7 @@ void VisionNode::start() {
         return std::nullopt;
       },
       [&] { heartbeat_.publish(std::min(0.0, clock_.now()), transport::HealthCounters{}); }, cfg_.service.realtime);
+  if (cfg_.service.lockstep) clock_.enter_lockstep();
 }
 
 void VisionNode::begin(std::size_t first) {
@@ -232,6 +234,7 @@ int VisionNode::run() {
   const std::size_t first = runtime::join_step(clock_, sc_.tc);  // a restart joins now
   begin(first);
   for (std::size_t k = first; k <= sc_.steps() && !runtime::stop_requested(); ++k) {
+    if (clock_.lockstep()) clock_.sleep_until(k * sc_.tc);  // lockstep: now is step k
     await_poses(k);
     capture(k);
   }

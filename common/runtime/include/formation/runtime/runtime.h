@@ -33,6 +33,16 @@ class SimClock {
   double now() const;
   /// Sleeps until simulated time t (returns at once if past).
   void sleep_until(double t) const;
+  /// Lockstep (`formation run --lockstep`): from here on simulated time is the
+  /// node loop's own, not the wall clock's: sleep_until(t) moves now() to t at
+  /// once, and waits end on their condition alone (a stop request still ends
+  /// them). Called once discovery is done: it first sleeps to the run's
+  /// epoch, so that no node's loop starts before every node knows the epoch.
+  void enter_lockstep() {
+    sleep_until(0.0);
+    lockstep_.store(true);
+  }
+  bool lockstep() const { return lockstep_.load(); }
   static std::int64_t wall_ns();
   std::int64_t epoch_ns() const { return epoch_ns_.load(); }
   double scale() const { return scale_; }
@@ -40,8 +50,8 @@ class SimClock {
   std::chrono::system_clock::time_point wall_time(double t) const;
 
   /// Waits on cv (lock held, as for condition_variable::wait_until) until
-  /// ready() holds or simulated time t has come, waking at least every 20 ms to
-  /// see a stop request. Returns ready().
+  /// ready() holds or simulated time t has come (lockstep: until ready()),
+  /// waking at least every 20 ms to see a stop request. Returns ready().
   template <class Pred>
   bool wait_until(std::condition_variable& cv, std::unique_lock<std::mutex>& lock, double t, Pred ready) const;
 
@@ -52,6 +62,8 @@ class SimClock {
  private:
   std::atomic<std::int64_t> epoch_ns_;
   double scale_;
+  std::atomic<bool> lockstep_{false};
+  mutable std::atomic<double> lockstep_now_{0.0};  ///< [s], simulated: what the loop has reached
 };
 
 template <class Pred>
@@ -60,6 +72,11 @@ bool SimClock::wait_until(std::condition_variable& cv, std::unique_lock<std::mut
   const auto deadline = wall_time(t);
   while (!ready()) {
     const auto now = std::chrono::system_clock::now();
+    if (lockstep()) {
+      if (stop_requested()) return ready();
+      cv.wait_for(lock, std::chrono::milliseconds(20));
+      continue;
+    }
     if (now >= deadline || stop_requested()) return ready();
     cv.wait_until(lock, std::min(deadline, now + std::chrono::milliseconds(20)));
   }
@@ -136,6 +153,11 @@ struct ServiceOptions {
   /// > 0: every thread of the process runs SCHED_FIFO at this priority once
   /// discovery is done (await_discovery); 0: the scheduling is left as it is.
   int realtime = 0;
+  /// Lockstep: every process advances step by step on its inputs instead of
+  /// on the wall clock (SimClock::enter_lockstep), the loop's streams are
+  /// reliable, and link faults are applied in whole control steps by the
+  /// receiving node (loop::Link), as `formation sim` applies them.
+  bool lockstep = false;
   /// The logger's level: trace, debug, info, warn, error or off.
   std::string log_level = "info";
 

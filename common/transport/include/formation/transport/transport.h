@@ -95,6 +95,11 @@ struct ParticipantConfig {
   /// pose|obs|cmd of robot j; the others are named after the topic.
   std::vector<netem::LinkFault> faults;
   double time_scale = 1.0;     ///< simulated seconds per wall second (fault delays are simulated)
+  /// Lockstep (runtime::ServiceOptions::lockstep): stream readers RELIABLE
+  /// KEEP_ALL, stream writers RELIABLE KEEP_ALL (a write waits while a reader
+  /// is 4096 samples behind), and the readers apply no faults (the node does,
+  /// in whole steps).
+  bool lockstep = false;
   std::uint64_t fault_seed = 1;
 
   std::optional<std::string> validate() const;
