@@ -18,6 +18,18 @@ const char* to_string(Silence s) {
   return "?";
 }
 
+const char* to_string(LoopEvent::Kind kind) {
+  switch (kind) {
+    case LoopEvent::Kind::kLost: return "lost";
+    case LoopEvent::Kind::kBack: return "back";
+    case LoopEvent::Kind::kSettled: return "settled";
+    case LoopEvent::Kind::kSettleTimedOut: return "settle_timed_out";
+    case LoopEvent::Kind::kCovarianceReset: return "covariance_reset";
+    case LoopEvent::Kind::kLeaderResumes: return "leader_resumes";
+  }
+  return "?";
+}
+
 std::size_t filter_history(bool delay_aware, std::size_t history, double lost_timeout, double tc) {
   const auto rewind = static_cast<std::size_t>(std::ceil(2.0 * lost_timeout / tc)) + 2;
   return delay_aware ? std::max(history, rewind) : rewind;

@@ -16,7 +16,8 @@ const char* const kLinks[] = {"pose", "obs", "xi", "eta", "cmd", "leader_input",
   throw std::invalid_argument("--inject " + spec + ": " + what);
 }
 
-/// "80ms", "0.08s", "500us", "0.08" -> seconds.
+/// "80ms", "0.08s", "500us" -> seconds; a number without a unit is refused
+/// (80 read as seconds once made a run "succeed" with 80 s of delay).
 double parse_time(const std::string& spec, const std::string& key, const std::string& v) {
   std::size_t used = 0;
   double x = 0.0;
@@ -26,7 +27,9 @@ double parse_time(const std::string& spec, const std::string& key, const std::st
     fail(spec, key + " must be a time such as 80ms or 0.08s (got " + v + ")");
   }
   const std::string unit = v.substr(used);
-  if (unit.empty() || unit == "s") return x;
+  if (unit.empty())
+    fail(spec, key + "=" + v + " has no unit: give s, ms or us (e.g. " + key + "=" + v + "ms)");
+  if (unit == "s") return x;
   if (unit == "ms") return x * 1e-3;
   if (unit == "us") return x * 1e-6;
   fail(spec, key + " has an unknown unit " + unit + " (use s, ms or us)");
@@ -53,6 +56,8 @@ std::optional<std::string> LinkFault::validate() const {
   if (!(delay >= 0.0) || !std::isfinite(delay)) return "delay must be >= 0 (got " + std::to_string(delay) + " s)";
   if (!(jitter >= 0.0) || !std::isfinite(jitter)) return "jitter must be >= 0 (got " + std::to_string(jitter) + " s)";
   if (!(drop >= 0.0 && drop <= 1.0)) return "drop must be in [0, 1] (got " + std::to_string(drop) + ")";
+  if (!(from >= 0.0) || !std::isfinite(from)) return "from must be a time >= 0 (got " + std::to_string(from) + " s)";
+  if (!(until > from)) return "until must be after from (got from " + std::to_string(from) + " s, until " + std::to_string(until) + " s)";
   if (link == "xi" && robot && *robot != 0) return "xi is the leader's camera: robot must be 0";
   if (link == "eta" && robot && *robot == 0) return "eta is a follower's camera: follower must be >= 1";
   return std::nullopt;
@@ -67,6 +72,8 @@ std::string LinkFault::to_string() const {
   p << drop;
   s += ":drop=" + p.str();
   if (reorder) s += ":reorder";
+  if (from > 0.0) s += ":from=" + format_time(from);
+  if (std::isfinite(until)) s += ":until=" + format_time(until);
   return s;
 }
 
@@ -99,6 +106,10 @@ LinkFault parse_link_fault(const std::string& spec) {
       f.delay = parse_time(spec, key, value);
     } else if (key == "jitter") {
       f.jitter = parse_time(spec, key, value);
+    } else if (key == "from") {
+      f.from = parse_time(spec, key, value);
+    } else if (key == "until") {
+      f.until = parse_time(spec, key, value);
     } else if (key == "drop") {
       try {
         f.drop = std::stod(value);
@@ -111,7 +122,7 @@ LinkFault parse_link_fault(const std::string& spec) {
       else if (value == "exponential") f.dist = Jitter::kExponential;
       else fail(spec, "dist must be uniform, normal or exponential (got " + value + ")");
     } else {
-      fail(spec, "unknown field " + key + " (robot, follower, delay, jitter, dist, drop, reorder)");
+      fail(spec, "unknown field " + key + " (robot, follower, delay, jitter, dist, drop, reorder, from, until)");
     }
   }
   if (f.link.empty()) fail(spec, "must start with a link name");
@@ -137,6 +148,13 @@ LinkModel::LinkModel(const LinkFault& fault, std::uint64_t seed, std::uint32_t r
 }
 
 std::optional<double> LinkModel::deliver_time(double t) {
+  if (t < fault_.from || t >= fault_.until) {
+    // Outside the fault's window the link is perfect (in order: never before one sent earlier).
+    ++sent_;
+    const double at = std::max(t, last_delivery_);
+    last_delivery_ = at;
+    return at;
+  }
   core::NoiseKey key;
   key.seed = seed_;
   key.trial = trial_;

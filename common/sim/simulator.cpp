@@ -46,7 +46,8 @@ struct CommandSample {
 /// loop (loop::LeaderLoop), the very code the estimator service runs.
 class Trial {
  public:
-  Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial);
+  /// events: where the loop's events go (nullptr: only counted).
+  Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std::vector<loop::LoopEvent>* events);
   /// Control period k: the cameras at t = k Tc, what reached the leader by
   /// the frame deadline, its loop's cycle, the commands, the robots' motion.
   void step(std::size_t k, StepRow* rows);
@@ -78,9 +79,10 @@ class Trial {
   std::vector<loop::FollowerStep> out_;
   std::vector<loop::LoopEvent> events_;
   LinkCounts counts_;
+  std::vector<loop::LoopEvent>* events_out_;
 };
 
-Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial)
+Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std::vector<loop::LoopEvent>* events)
     : sc_(sc),
       opt_(opt),
       trial_(trial),
@@ -109,7 +111,8 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial)
       applied_(q_ + 1, core::Velocity::Zero()),
       truth_(q_),
       in_(q_),
-      out_(q_) {
+      out_(q_),
+      events_out_(events) {
   for (std::uint32_t j = 0; j <= q_; ++j) {
     eta_link_.emplace_back(opt.faults, "obs", j, opt.seed, static_cast<std::uint32_t>(trial));
     cmd_link_.emplace_back(opt.faults, "cmd", j, opt.seed, static_cast<std::uint32_t>(trial));
@@ -157,6 +160,7 @@ void Trial::step(std::size_t k, StepRow* rows) {
   loop_.step(k, ul, leader_moved, in_, out_, events_);
   if (k == 0) liveness_.started(due);
   for (const auto& e : events_) counts_.lost += e.kind == loop::LoopEvent::Kind::kLost;
+  if (events_out_) events_out_->insert(events_out_->end(), events_.begin(), events_.end());
   fill(k, ul, rows);
   // Each robot's command rule over [t, t + Tc): the commands that reached it by the deadline.
   for (std::size_t r = 0; r <= q_; ++r) {
@@ -210,8 +214,9 @@ void Trial::count(LinkCounts& c) const {
 
 /// One trial, filling rows[0, steps * q). Every draw is keyed by (seed,
 /// trial, ...), so trials are independent of how many run before them.
-void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, StepRow* rows, LinkCounts& counts) {
-  Trial run(sc, opt, trial);
+void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, StepRow* rows, LinkCounts& counts,
+               std::vector<loop::LoopEvent>* events) {
+  Trial run(sc, opt, trial, events);
   const std::size_t q = sc.follower_count();
   for (std::size_t k = 0; k < sc.steps(); ++k) run.step(k, rows + k * q);
   run.count(counts);
@@ -233,7 +238,8 @@ SimResult simulate(const scenario::Scenario& sc, const SimOptions& opt) {
   out.rows.resize(static_cast<std::size_t>(opt.trials) * per_trial);
   const auto t0 = std::chrono::steady_clock::now();
   for (int trial = 0; trial < opt.trials; ++trial)
-    run_trial(sc, opt, trial, out.rows.data() + static_cast<std::size_t>(trial) * per_trial, out.links);
+    run_trial(sc, opt, trial, out.rows.data() + static_cast<std::size_t>(trial) * per_trial, out.links,
+              trial == 0 ? &out.events : nullptr);
   const auto t1 = std::chrono::steady_clock::now();
   out.summary = summarize(out.rows, opt.trials, q);
   out.summary.wall_seconds = std::chrono::duration<double>(t1 - t0).count();

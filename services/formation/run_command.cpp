@@ -398,7 +398,9 @@ void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   sim::Summary s = sim::summarize(r.rows, 1, q);
   s.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   nlohmann::json extra;
-  extra["mode"] = "run";
+  extra["mode"] = a.lockstep ? "run-lockstep" : "run";
+  extra["lockstep"] = a.lockstep;
+  extra["seed"] = a.seed;
   extra["time_scale"] = a.time_scale;
   extra["processes"] = processes_in_run;
   extra["run_wall_seconds"] = run_wall;

@@ -57,6 +57,15 @@ Command add_sim_command(CLI::App& app) {
                       {"unpaired", res.links.unpaired},   {"watchdog_stops", res.links.watchdog_stops}};
     extra["robots"] = {{"saturated_steps", res.links.saturated_steps}, {"watchdog_stops", res.links.watchdog_stops},
                        {"followers_lost", res.links.lost}};
+    nlohmann::json events = nlohmann::json::array();
+    for (const auto& e : res.events) {
+      nlohmann::json j = {{"kind", loop::to_string(e.kind)}, {"follower", e.follower}, {"t", e.step * sc.tc},
+                          {"range", e.range}, {"range_sd", e.range_sd}};
+      if (e.kind == loop::LoopEvent::Kind::kLost) j["why"] = loop::to_string(e.why);
+      if (e.true_range) j["true_range"] = *e.true_range;
+      events.push_back(j);
+    }
+    extra["events_trial1"] = events;
     sim::write_summary_json(dir + "/summary.json", res.summary, sc.name, sc.tc, extra.dump());
     std::cout << "robots: " << res.links.saturated_steps << " steps on a saturated command, "
               << res.links.watchdog_stops << " watchdog stops, followers lost " << res.links.lost << " times\n";

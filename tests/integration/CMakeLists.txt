@@ -75,6 +75,24 @@ add_test(NAME integration.inject_eta_delay
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inject_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 34
           ${CMAKE_BINARY_DIR}/test-out/inject_eta_delay)
 set_tests_properties(integration.inject_eta_delay PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
+# One implementation, two runtimes: formation run --lockstep writes the states.csv
+# of formation sim --trials 1 with the same seed and faults (paper, wedge8, eta
+# delay, command delay and loss, the delay-aware estimator).
+add_test(NAME integration.lockstep_equals_sim
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/lockstep_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 60
+          ${CMAKE_BINARY_DIR}/test-out/lockstep_equals_sim)
+set_tests_properties(integration.lockstep_equals_sim PROPERTIES LABELS integration TIMEOUT 600 RUN_SERIAL TRUE)
+# Lockstep fault tests: a camera blacked out for a second; the estimator's logged
+# lost / back / settled events equal the simulator's, step for step.
+add_test(NAME fault.lockstep_camera_blackout
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/lockstep_fault_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 62
+          ${CMAKE_BINARY_DIR}/test-out/lockstep_camera_blackout)
+set_tests_properties(fault.lockstep_camera_blackout PROPERTIES LABELS fault TIMEOUT 300 RUN_SERIAL TRUE)
+# 50 ms on every command link: real time within 1.5x of formation sim.
+add_test(NAME integration.cmd_delay_realtime_vs_sim
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cmd_delay_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 61
+          ${CMAKE_BINARY_DIR}/test-out/cmd_delay_realtime_vs_sim)
+set_tests_properties(integration.cmd_delay_realtime_vs_sim PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
 # A video source that runs out (six frames) fails the run with the camera's
 # error naming it (exit code 1, not an abort).
 add_test(NAME integration.video_source_ends

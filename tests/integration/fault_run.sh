@@ -4,7 +4,8 @@
 # Usage: fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR follower|executor|estimator
 #  follower:  SIGKILL follower 2's executor and camera at t = 6.5 s, restart them
 #             1 s later: follower 1 keeps formation meanwhile; follower 2 is back
-#             in formation within 2 s of the restart (its robot resumes where it stopped).
+#             in formation within 6 s of the restart (its robot resumes where it
+#             stopped, and catches up at its base's 0.7 m/s).
 #  executor:  the same with follower 2's executor alone (its camera keeps
 #             seeing): the estimator marks it lost for its silent executor.
 #             Both: the range follower 2 is re-initialised with is within 3 cm of the truth.
@@ -46,8 +47,11 @@ if kind in ("follower", "executor"):
           + (f"{back[1]} m, true {back[2]} m" if back else "no re-initialisation logged"))
     e, n = formation_error(1, 6.5, 9.5)
     check(n > 0 and e < 0.01, f"follower 1 keeps formation while follower 2 is down: {e:.4f} m ({n} steps)")
-    e, n = formation_error(2, 9.5, 10.5)
-    check(n > 0 and e < 0.02, f"follower 2 back in formation 2 s after its restart: {e:.4f} m")
+    # Standing while down and while its range settles (about 1 s), it falls
+    # about 0.6 m behind the leader (0.3 m/s); a 0.7 m/s base (the scenario's
+    # limits) closes that at 0.2-0.4 m/s: back within 6 s of its restart.
+    e, n = formation_error(2, 13.0, 14.0)
+    check(n > 0 and e < 0.02, f"follower 2 back in formation 6 s after its restart: {e:.4f} m")
 else:
     poses = defaultdict(dict)
     for r in csv.DictReader(open(f"{run}/poses.csv")):

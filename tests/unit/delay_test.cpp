@@ -39,7 +39,8 @@ TEST(LinkFault, ParsesTheIssueExample) {
 }
 
 TEST(LinkFault, RoundTripsThroughItsSpecString) {
-  const auto f = netem::parse_link_fault("cmd:robot=0:delay=0.1:jitter=5ms:dist=exponential:drop=0.2:reorder");
+  const auto f =
+      netem::parse_link_fault("cmd:robot=0:delay=0.1s:jitter=5ms:dist=exponential:drop=0.2:reorder:from=2s:until=3s");
   const auto g = netem::parse_link_fault(f.to_string());
   EXPECT_EQ(g.link, f.link);
   EXPECT_EQ(*g.robot, 0u);
@@ -47,6 +48,24 @@ TEST(LinkFault, RoundTripsThroughItsSpecString) {
   EXPECT_NEAR(g.jitter, 0.005, 1e-12);
   EXPECT_EQ(g.dist, netem::Jitter::kExponential);
   EXPECT_TRUE(g.reorder);
+  EXPECT_NEAR(g.from, 2.0, 1e-12);
+  EXPECT_NEAR(g.until, 3.0, 1e-12);
+}
+
+TEST(LinkFault, ADurationWithoutAUnitIsRefusedNamingTheFieldAndTheUnits) {
+  const std::string e = parse_error("eta:delay=80");
+  EXPECT_NE(e.find("delay=80 has no unit"), std::string::npos) << e;
+  EXPECT_NE(e.find("s, ms or us"), std::string::npos) << e;
+  EXPECT_NE(parse_error("eta:jitter=5").find("jitter=5 has no unit"), std::string::npos);
+}
+
+TEST(LinkModel, AFaultWithAWindowActsOnlyOnTheSamplesSentInIt) {
+  netem::LinkModel link(netem::parse_link_fault("eta:drop=1:from=1s:until=2s"), 1);
+  EXPECT_EQ(link.deliver_time(0.99), std::optional<double>(0.99));
+  EXPECT_FALSE(link.deliver_time(1.0));
+  EXPECT_FALSE(link.deliver_time(1.99));
+  EXPECT_EQ(link.deliver_time(2.0), std::optional<double>(2.0));
+  EXPECT_EQ(link.dropped(), 2u);
 }
 
 TEST(LinkFault, ErrorsNameTheField) {
@@ -57,6 +76,7 @@ TEST(LinkFault, ErrorsNameTheField) {
   EXPECT_NE(parse_error("wormhole:delay=1ms").find("unknown link wormhole"), std::string::npos);
   EXPECT_NE(parse_error("eta:follower=0").find("follower must be a robot id"), std::string::npos);
   EXPECT_NE(parse_error("xi:robot=3").find("xi is the leader's camera"), std::string::npos);
+  EXPECT_NE(parse_error("eta:drop=1:from=2s:until=1s").find("until must be after from"), std::string::npos);
 }
 
 TEST(LinkFault, ObsCoversBothCamerasXiAndEtaOneEach) {

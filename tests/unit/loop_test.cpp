@@ -185,6 +185,17 @@ TEST(LeaderLoop, AfterAJoinTheLeaderHoldsUntilEveryFollowerIsTracked) {
   EXPECT_TRUE(run.saw(LoopEvent::Kind::kLeaderResumes));
 }
 
+TEST(LeaderLoop, ACovarianceNoLongerPositiveDefiniteRestartsTheFilterWithP0) {
+  loop::LoopConfig c = paper_loop();
+  c.ekf.q = -1e4 * Eigen::Matrix3d::Identity();  // numerics that break P: its time update makes it indefinite
+  LoopRun run(c);
+  run.step(false);
+  ASSERT_TRUE(run.saw(LoopEvent::Kind::kCovarianceReset));
+  EXPECT_TRUE(run.loop.filter(0).filter().covariance_ok());
+  EXPECT_TRUE(run.loop.filter(0).covariance().isApprox(c.p0, 1e-12));
+  EXPECT_EQ(run.loop.filter(0).step(), 1u);
+}
+
 TEST(LeaderLoop, TheSameInputsGiveTheSameOutputsToTheBit) {
   LoopRun a(paper_loop()), b(paper_loop());
   for (int i = 0; i < 300; ++i) {

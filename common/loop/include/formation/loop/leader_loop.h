@@ -117,6 +117,9 @@ struct LoopEvent {
   std::optional<double> true_range;             ///< [m], where the truth is known
 };
 
+/// lost, back, settled, settle_timed_out, covariance_reset, leader_resumes.
+const char* to_string(LoopEvent::Kind kind);
+
 class LeaderLoop {
  public:
   /// initial: s_hat(0|-1) per follower; lags: per robot (0 the leader), the

@@ -7,6 +7,7 @@
 // Carlo. No DDS, no clock: times are arguments, in simulated seconds.
 
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <queue>
 #include <string>
@@ -35,6 +36,11 @@ struct LinkFault {
   /// Samples may overtake each other when their delays allow; otherwise a
   /// sample is never delivered before one sent earlier on the link (FIFO).
   bool reorder = false;
+  /// The fault acts on the samples sent in [from, until) [s, simulated]; the
+  /// link is perfect before and after (e.g. a camera blacked out for a second:
+  /// obs:follower=2:drop=1:from=6.5s:until=7.5s).
+  double from = 0.0;
+  double until = std::numeric_limits<double>::infinity();
 
   /// Whether this fault applies to `link` for robot (robot 0: the leader).
   bool applies(const std::string& link_name, std::uint32_t robot_id) const;
@@ -44,7 +50,8 @@ struct LinkFault {
 };
 
 /// Parses "LINK[:follower=N|robot=N][:delay=T][:jitter=T][:dist=uniform|normal|exponential]
-/// [:drop=P][:reorder]", T in s, or with a unit: 80ms, 0.08s, 500us. Throws
+/// [:drop=P][:reorder][:from=T][:until=T]", T with its unit: 80ms, 0.08s, 500us (a
+/// number without one is refused). Throws
 /// std::invalid_argument naming the offending field, e.g.
 /// "--inject eta:delay=-5ms: delay must be >= 0 (got -0.005 s)".
 LinkFault parse_link_fault(const std::string& spec);

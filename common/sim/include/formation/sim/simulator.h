@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "formation/loop/leader_loop.h"
 #include "formation/netem/netem.h"
 #include "formation/scenario/scenario.h"
 #include "formation/sim/run_data.h"
@@ -62,6 +63,8 @@ struct LinkCounts {
 
 struct SimResult {
   std::vector<StepRow> rows;  ///< ordered by (trial, step, follower)
+  /// What the leader's loop reported in the first trial (lost, back, settled, ...), in order.
+  std::vector<loop::LoopEvent> events;
   Summary summary;
   LinkCounts links;
 };

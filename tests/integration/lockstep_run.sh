@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# Integration: one implementation, two runtimes. Each case runs the same
+# scenario, seed and faults as separate processes over Fast DDS in lockstep
+# (`formation run --lockstep`) and in one process (`formation sim --trials 1`),
+# and checks that the two states.csv are equal to 1e-9 in every column; it
+# prints the lockstep loop's follower-steps per second.
+# Usage: lockstep_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
+set -euo pipefail
+bin=$1 src=$2 domain=$3 out=$4
+rm -rf "$out"
+mkdir -p "$out"
+cases=(
+  "paper|paper_simulation.pbtxt|"
+  "wedge8|wedge8.pbtxt|"
+  "eta_delay|paper_simulation.pbtxt|--inject eta:delay=50ms"
+  "cmd_delay_drop|paper_simulation.pbtxt|--inject cmd:delay=30ms:drop=0.1"
+  "delay_aware|paper_simulation.pbtxt|--inject eta:delay=50ms:jitter=10ms --estimator delay-aware"
+)
+for c in "${cases[@]}"; do
+  IFS='|' read -r name scenario args <<<"$c"
+  # shellcheck disable=SC2086 # the case's options are words
+  "$bin/formation" run "$src/deploy/scenarios/$scenario" --lockstep --seed 7 --domain "$domain" \
+    --out "$out/$name/lockstep" $args > "$out/$name.run.log" 2>&1 || { tail -20 "$out/$name.run.log"; exit 1; }
+  # shellcheck disable=SC2086
+  "$bin/formation" sim "$src/deploy/scenarios/$scenario" --trials 1 --seed 7 --out "$out/$name/sim" $args \
+    > "$out/$name.sim.log"
+done
+PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out" "${cases[@]}" <<'PY'
+import csv, json, math, sys
+out, cases = sys.argv[1], [c.split("|")[0] for c in sys.argv[2:]]
+from checks import Checks
+check = Checks()
+for name in cases:
+    run = list(csv.DictReader(open(f"{out}/{name}/lockstep/states.csv")))
+    sim = list(csv.DictReader(open(f"{out}/{name}/sim/states.csv")))
+    worst, where = 0.0, None
+    for a, b in zip(run, sim):
+        for k, x in a.items():
+            y = b[k]
+            d = 0.0 if x == y else (abs(float(x) - float(y)) if x and y else math.inf)
+            if d > worst:
+                worst, where = d, f"{k} at t = {a['t']} s, follower {a['follower']}: {x} vs {y}"
+    summary = json.load(open(f"{out}/{name}/lockstep/summary.json"))
+    rate = summary["follower_steps"] / summary["run_wall_seconds"] if summary.get("run_wall_seconds") else float("nan")
+    check(len(run) == len(sim) and len(run) > 0 and worst <= 1e-9,
+          f"{name}: lockstep states.csv equals formation sim's ({len(run)} rows, largest difference {worst:.3g}"
+          + (f", {where}" if where else "") + f"); {rate:.0f} follower-steps/s")
+check.exit()
+PY
