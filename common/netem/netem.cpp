@@ -28,7 +28,7 @@ double parse_time(const std::string& spec, const std::string& key, const std::st
   }
   const std::string unit = v.substr(used);
   if (unit.empty())
-    fail(spec, key + "=" + v + " has no unit: give s, ms or us (e.g. " + key + "=" + v + "ms)");
+    fail(spec, key + "=" + v + " has no unit: give s, ms or us (e.g. " + key + "=80ms or " + key + "=0.08s)");
   if (unit == "s") return x;
   if (unit == "ms") return x * 1e-3;
   if (unit == "us") return x * 1e-6;

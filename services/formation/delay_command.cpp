@@ -87,7 +87,7 @@ Command add_delay_sweep_command(CLI::App& app) {
           o.history_steps = a->history;
           o.applied_inputs = a->applied_inputs;
           std::ostringstream spec;
-          spec << link << ":delay=" << delay << ":jitter=" << a->jitter << ":drop=" << a->drop;
+          spec << link << ":delay=" << delay << "s:jitter=" << a->jitter << ":drop=" << a->drop;
           o.faults.push_back(netem::parse_link_fault(spec.str()));
           if (auto e = o.validate()) throw std::invalid_argument(*e);
           const sim::SimResult r = sim::simulate(sc, o);

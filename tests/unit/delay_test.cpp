@@ -480,12 +480,14 @@ TEST(DelaySim, TheAppliedInputsTakeTheCommandDelaysErrorOutOfTheNaiveFilter) {
 
 TEST(DelaySim, BeyondTheLoopsDelayMarginOnlyThePredictorHoldsTheFormation) {
   // 200 ms = 20 periods of command delay: the law on the current state (right,
-  // from the applied inputs) acts too late and the loop diverges; the
-  // delay-aware law on the state forecast for when its command acts holds.
+  // from the applied inputs) acts too late and the loop oscillates, bounded
+  // only by the robots' limits (0.7 m/s): centimetres off; the delay-aware law
+  // on the state forecast for when its command acts holds the formation.
   const auto naive = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "cmd:delay=200ms")).summary;
   const auto aware = sim::simulate(paper(), study(sim::EstimatorKind::kDelayAware, "cmd:delay=200ms")).summary;
   EXPECT_LT(aware.curved.rho_error_mean_abs, 0.005);
-  EXPECT_GT(naive.curved.rho_error_mean_abs, 0.1);
+  EXPECT_GT(naive.curved.rho_error_mean_abs, 0.03);
+  EXPECT_GT(naive.curved.rho_error_mean_abs, 10.0 * aware.curved.rho_error_mean_abs);
 }
 
 TEST(DelaySim, DroppedSamplesAreCounted) {
