@@ -380,6 +380,14 @@ void keep_last(Q& qos, int depth) {
   qos.resource_limits().max_instances = kMaxInstances;
   qos.resource_limits().max_samples = depth * kMaxInstances;
 }
+/// RELIABLE KEEP_ALL with no limit on what waits (a reader that takes every sample).
+void keep_everything(dds::DataReaderQos& qos) {
+  qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+  qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;
+  qos.resource_limits().max_samples = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+  qos.resource_limits().max_instances = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+  qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+}
 }  // namespace
 
 template <class T>
@@ -564,12 +572,7 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
   switch (kind) {
     case QosKind::kStream:
       if (pc.lockstep) {
-        // Lockstep: every sample of the loop, in order.
-        qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
-        qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;
-        qos.resource_limits().max_samples = eprosima::fastdds::dds::LENGTH_UNLIMITED;
-        qos.resource_limits().max_instances = eprosima::fastdds::dds::LENGTH_UNLIMITED;
-        qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+        keep_everything(qos);  // lockstep: every sample of the loop, in order
         break;
       }
       qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;
@@ -581,12 +584,7 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       keep_last(qos, depth);
       break;
     case QosKind::kRecord:
-      qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
-      qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;
-      // The listener takes every sample as it arrives; no limit on what waits.
-      qos.resource_limits().max_samples = eprosima::fastdds::dds::LENGTH_UNLIMITED;
-      qos.resource_limits().max_instances = eprosima::fastdds::dds::LENGTH_UNLIMITED;
-      qos.resource_limits().max_samples_per_instance = eprosima::fastdds::dds::LENGTH_UNLIMITED;
+      keep_everything(qos);  // the listener takes every sample as it arrives; no limit on what waits
       break;
     case QosKind::kTap:
       qos.reliability().kind = dds::BEST_EFFORT_RELIABILITY_QOS;

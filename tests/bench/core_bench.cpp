@@ -5,6 +5,7 @@
 #include "formation/core/controller.h"
 #include "formation/core/ekf.h"
 #include "formation/core/observability.h"
+#include "formation/loop/leader_loop.h"
 #include "formation/sim/simulator.h"
 
 #include <vector>
@@ -51,27 +52,32 @@ void BM_ObservabilityMonitor(benchmark::State& st) {
 }
 BENCHMARK(BM_ObservabilityMonitor);
 
-// The estimator/controller's work in one control cycle for q followers, as the
-// service does it (services/estimator: update, control law, predict, det J,
-// the extended output Jacobian's smallest singular value), without the
-// transport. The complexity fit gives the cost per follower.
+// The leader's loop (loop::LeaderLoop, the estimator service's and formation
+// sim's) over one control cycle for q followers, each with a fresh measurement:
+// revision, standing, update, control law, sigma_min, predict, det J. The
+// complexity fit gives the cost per follower.
 void BM_EstimatorCycle(benchmark::State& st) {
   const auto q = static_cast<std::size_t>(st.range(0));
-  std::vector<core::FollowerEkf> bank;
-  for (std::size_t i = 0; i < q; ++i)
-    bank.emplace_back(params(), core::State(0.3 + 0.001 * i, 2.3, 0.1), Eigen::Matrix3d::Identity() * 1e-2);
-  const core::FormationController c({0.1, 6.0, 6.0});
+  loop::LoopConfig cfg;
+  cfg.ekf = params();
+  cfg.controller = {0.1, 6.0, 6.0};
+  cfg.history = 22;  // the paper estimator's: 2 lost_timeout + 2
+  std::vector<core::State> initial;
+  for (std::size_t i = 0; i < q; ++i) initial.emplace_back(0.3 + 0.001 * i, 2.3, 0.1);
+  loop::LeaderLoop bank(cfg, initial, std::vector<std::size_t>(q + 1, 0));
+  std::vector<loop::FollowerInputs> in(q);
+  for (auto& f : in) f.desired = core::Setpoint(0.3, 2.356);
+  std::vector<loop::FollowerStep> out;
+  std::vector<loop::LoopEvent> events;
   const core::Velocity ul(0.3, 0.39);
   double y = 2.3;
+  std::size_t k = 0;
   for (auto _ : st) {
-    for (auto& f : bank) {
-      f.update(core::Output(y, 0.1));
-      const core::InputMatrix g = core::input_matrix(f.state(), 0.1);
-      const core::Velocity uf = c.command(f.state(), g, {0.3, 2.356}, core::Setpoint::Zero(), ul);
-      benchmark::DoNotOptimize(core::observability(f.state(), uf, ul, 0.1).sigma_min);
-      const core::Linearization lin = f.predict(g, uf, ul);
-      benchmark::DoNotOptimize(core::det_jbar_from_rate(f.state(), lin.rate, ul));
-    }
+    for (auto& f : in) f.measured.newest = core::Output(y, 0.1);
+    const core::Velocity u = bank.leader_command(k, ul, events);
+    bank.step(k++, u, {}, in, out, events);
+    events.clear();
+    benchmark::DoNotOptimize(out.data());
     y += 1e-9;
   }
   st.SetComplexityN(static_cast<benchmark::IterationCount>(q));

@@ -14,6 +14,14 @@ function(formation_distributed_test label name domain scenario time_scale)
   endif()
 endfunction()
 
+# A test run by a script of this folder: SCRIPT BIN_DIR SOURCE_DIR DOMAIN OUT_DIR.
+function(formation_script_test label name script domain timeout)
+  add_test(NAME ${label}.${name}
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/${script} ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${domain}
+            ${CMAKE_BINARY_DIR}/test-out/${name} ${ARGN})
+  set_tests_properties(${label}.${name} PROPERTIES LABELS ${label} TIMEOUT ${timeout} RUN_SERIAL TRUE)
+endfunction()
+
 # The paper's scenario (q = 2) converges like the in-process simulator.
 formation_distributed_test(integration paper_distributed 31 paper_simulation.pbtxt 1 --lossless)
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
@@ -71,34 +79,19 @@ formation_distributed_test(integration cmd_loss_applied_inputs 48 wedge4.pbtxt 1
 # cycles late): every sample each process published is in the record.
 formation_distributed_test(fault lossless_q8 37 wedge8.pbtxt 1 --error-ratio 0 --lossless)
 # 100 ms on every eta link: fuse-on-arrival against delay-aware estimation.
-add_test(NAME integration.inject_eta_delay
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/inject_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 34
-          ${CMAKE_BINARY_DIR}/test-out/inject_eta_delay)
-set_tests_properties(integration.inject_eta_delay PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
+formation_script_test(integration inject_eta_delay inject_run.sh 34 180)
 # One implementation, two runtimes: formation run --lockstep writes the states.csv
 # of formation sim --trials 1 with the same seed and faults (paper, wedge8, eta
 # delay, command delay and loss, the delay-aware estimator).
-add_test(NAME integration.lockstep_equals_sim
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/lockstep_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 60
-          ${CMAKE_BINARY_DIR}/test-out/lockstep_equals_sim)
-set_tests_properties(integration.lockstep_equals_sim PROPERTIES LABELS integration TIMEOUT 600 RUN_SERIAL TRUE)
+formation_script_test(integration lockstep_equals_sim lockstep_run.sh 60 600)
 # Lockstep fault tests: a camera blacked out for a second; the estimator's logged
 # lost / back / settled events equal the simulator's, step for step.
-add_test(NAME fault.lockstep_camera_blackout
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/lockstep_fault_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 62
-          ${CMAKE_BINARY_DIR}/test-out/lockstep_camera_blackout)
-set_tests_properties(fault.lockstep_camera_blackout PROPERTIES LABELS fault TIMEOUT 300 RUN_SERIAL TRUE)
+formation_script_test(fault lockstep_camera_blackout lockstep_fault_run.sh 62 300)
 # 50 ms on every command link: real time within 1.5x of formation sim.
-add_test(NAME integration.cmd_delay_realtime_vs_sim
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cmd_delay_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 61
-          ${CMAKE_BINARY_DIR}/test-out/cmd_delay_realtime_vs_sim)
-set_tests_properties(integration.cmd_delay_realtime_vs_sim PROPERTIES LABELS integration TIMEOUT 180 RUN_SERIAL TRUE)
+formation_script_test(integration cmd_delay_realtime_vs_sim cmd_delay_run.sh 61 180)
 # A video source that runs out (six frames) fails the run with the camera's
 # error naming it (exit code 1, not an abort).
-add_test(NAME integration.video_source_ends
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/video_end_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 52
-          ${CMAKE_BINARY_DIR}/test-out/video_source_ends)
-set_tests_properties(integration.video_source_ends PROPERTIES LABELS integration TIMEOUT 120 RUN_SERIAL TRUE)
+formation_script_test(integration video_source_ends video_end_run.sh 52 120)
 # Faults (label fault): SIGKILL and restart of a follower's processes, of its
 # executor alone, and of the estimator.
 set(fault_domain_follower 35)
