@@ -21,21 +21,25 @@ CommandHold::Offer CommandHold::offer(std::size_t step, const core::Velocity& u,
     return newest_ && step == *newest_ ? Offer::kDuplicate : Offer::kStale;
   }
   newest_ = step;
-  pending_[step] = u;
+  pending_.emplace_back(step, u);
   ++accepted_;
   watchdog_.arrived(at);
   return Offer::kAccepted;
 }
 
 CommandHold::Applied CommandHold::for_step(std::size_t k, double t_end) {
-  const auto upto = pending_.upper_bound(k);
-  const bool on_time = pending_.count(k) > 0;
-  if (upto != pending_.begin()) {
-    const core::Velocity& u = std::prev(upto)->second;
+  bool on_time = false, taken = false;
+  core::Velocity u = core::Velocity::Zero();
+  while (!pending_.empty() && pending_.front().first <= k) {
+    on_time = pending_.front().first == k;
+    u = pending_.front().second;
+    taken = true;
+    pending_.pop_front();
+  }
+  if (taken) {
     const core::Velocity s(std::clamp(u(0), -v_max_, v_max_), std::clamp(u(1), -omega_max_, omega_max_));
     in_force_saturated_ = s != u;
     in_force_ = s;
-    pending_.erase(pending_.begin(), upto);
   }
   Applied a = apply(t_end);
   a.on_time = on_time;
@@ -43,7 +47,7 @@ CommandHold::Applied CommandHold::for_step(std::size_t k, double t_end) {
 }
 
 CommandHold::Applied CommandHold::newest(double t) {
-  if (!pending_.empty()) return for_step(pending_.rbegin()->first, t);
+  if (!pending_.empty()) return for_step(pending_.back().first, t);
   return apply(t);
 }
 

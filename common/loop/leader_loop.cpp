@@ -176,11 +176,15 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
   out.command = uf;
   out.estimate = est;
   out.covariance = p;
-  out.sigma_min = core::observability(est, uf, ul, d).sigma_min;
   // The prediction to k + 1 under the inputs expected over this period gives psi_dot for det Jbar.
   const core::Velocity pf = t.expected.applied(k), pl = leader_expected_.applied(k);
   const core::Linearization lin = t.filter.predict(g, pf, pl);
   out.det_j = core::det_jbar_from_rate(est, lin.rate, pl);
+  // The EOJ at the command just computed: from the prediction's linearisation when that is at the same inputs.
+  if (cfg_.sigma_min)
+    out.sigma_min = core::smallest_singular_value(pf == uf && pl == ul
+                                                      ? core::extended_output_jacobian(est, g, lin, uf, ul, d)
+                                                      : core::extended_output_jacobian(est, uf, ul, d));
   // The covariance must stay symmetric positive definite; if numerics broke
   // it, start again from the current state with P0 (reported).
   if (!t.filter.filter().covariance_ok()) {

@@ -220,16 +220,17 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
     c.fail("follower", "has more than " + std::to_string(kMaxFollowers) + " followers");
   for (int i = 0; i < m.follower_size(); ++i) {
     const auto& pf = m.follower(i);
-    const std::string f = "follower[" + std::to_string(i) + "]";
+    // Followers count from 1 in every message, as in states.csv and the summaries.
+    const std::string f = "follower " + std::to_string(i + 1) + ":";
     FollowerSpec fs;
     fs.name = pf.name().empty() ? "follower" + std::to_string(i + 1) : pf.name();
-    fs.initial = state(c, f + ".initial", pf.has_initial(), pf.initial());
-    if (!pf.has_desired()) c.fail(f + ".desired", "is required");
-    fs.desired = {c.positive(f + ".desired.rho", pf.desired().has_rho(), pf.desired().rho()),
-                  core::wrap_angle(c.finite(f + ".desired.psi", pf.desired().has_psi(),
+    fs.initial = state(c, f + " initial", pf.has_initial(), pf.initial());
+    if (!pf.has_desired()) c.fail(f + " desired", "is required");
+    fs.desired = {c.positive(f + " desired.rho", pf.desired().has_rho(), pf.desired().rho()),
+                  core::wrap_angle(c.finite(f + " desired.psi", pf.desired().has_psi(),
                                             pf.desired().psi()))};
     if (pf.has_initial_estimate()) {
-      fs.initial_estimate = state(c, f + ".initial_estimate", true, pf.initial_estimate());
+      fs.initial_estimate = state(c, f + " initial_estimate", true, pf.initial_estimate());
     } else {
       fs.initial_estimate = fs.initial;
       fs.initial_estimate(0) *= init_factor;
@@ -261,7 +262,7 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
     try {
       netem::parse_link_fault(m.inject(i));
     } catch (const std::invalid_argument& e) {
-      c.fail("inject[" + std::to_string(i) + "]", std::string("is not a link fault: ") + e.what());
+      c.fail("inject " + std::to_string(i + 1) + ":", std::string("is not a link fault: ") + e.what());
     }
     s.inject.push_back(m.inject(i));
   }

@@ -94,48 +94,66 @@ char* put(char* p, char* end, double v, std::chars_format fmt, int digits) {
 }
 }  // namespace
 
-void write_states_csv(const std::string& path, const std::vector<StepRow>& rows) {
-  std::FILE* f = std::fopen(path.c_str(), "w");
-  if (!f) throw std::runtime_error(path + ": cannot open for writing");
+StatesCsv::StatesCsv(const std::string& path) : path_(path), buf_(1 << 20) {
+  f_ = std::fopen(path.c_str(), "w");
+  if (!f_) throw std::runtime_error(path + ": cannot open for writing");
   std::fputs(
       "trial,t,follower,x_l,y_l,theta_l,x_f,y_f,theta_f,rho,psi,beta,rho_hat,psi_hat,beta_hat,"
       "det_j,nees,rho_des,psi_des\n",
-      f);
+      f_);
+}
+
+StatesCsv::~StatesCsv() {
+  if (f_) std::fclose(f_);
+}
+
+void StatesCsv::append(const StepRow* begin, const StepRow* end) {
   // std::to_chars into one buffer, written in large blocks: about 10x faster
   // than fprintf's locale-aware formatting per field.
-  std::vector<char> buf(1 << 20);
   constexpr std::size_t kRowMax = 512;  // 19 fields, each at most about 25 characters
-  char* p = buf.data();
-  char* const end = buf.data() + buf.size();
+  char* p = buf_.data();
+  char* const last = buf_.data() + buf_.size();
   const auto fixed = std::chars_format::fixed, general = std::chars_format::general;
-  for (const StepRow& r : rows) {
-    if (static_cast<std::size_t>(end - p) < kRowMax) {
-      std::fwrite(buf.data(), 1, static_cast<std::size_t>(p - buf.data()), f);
-      p = buf.data();
+  for (const StepRow* r = begin; r != end; ++r) {
+    if (static_cast<std::size_t>(last - p) < kRowMax) {
+      std::fwrite(buf_.data(), 1, static_cast<std::size_t>(p - buf_.data()), f_);
+      p = buf_.data();
     }
-    p = std::to_chars(p, end, r.trial + 1).ptr;
+    p = std::to_chars(p, last, r->trial + 1).ptr;
     *p++ = ',';
-    p = put(p, end, r.t, fixed, 4);
+    p = put(p, last, r->t, fixed, 4);
     *p++ = ',';
-    p = std::to_chars(p, end, r.follower).ptr;
-    for (const double v : {r.leader.x, r.leader.y, r.leader.theta, r.follower_pose.x, r.follower_pose.y,
-                           r.follower_pose.theta, r.truth(0), r.truth(1), r.truth(2), r.estimate(0), r.estimate(1),
-                           r.estimate(2)}) {
+    p = std::to_chars(p, last, r->follower).ptr;
+    for (const double v : {r->leader.x, r->leader.y, r->leader.theta, r->follower_pose.x, r->follower_pose.y,
+                           r->follower_pose.theta, r->truth(0), r->truth(1), r->truth(2), r->estimate(0),
+                           r->estimate(1), r->estimate(2)}) {
       *p++ = ',';
-      p = put(p, end, v, fixed, 6);
+      p = put(p, last, v, fixed, 6);
     }
-    for (const double v : {r.det_j, r.nees}) {
+    for (const double v : {r->det_j, r->nees}) {
       *p++ = ',';
-      p = put(p, end, v, general, 6);
+      p = put(p, last, v, general, 6);
     }
-    for (const double v : {r.desired(0), r.desired(1)}) {
+    for (const double v : {r->desired(0), r->desired(1)}) {
       *p++ = ',';
-      p = put(p, end, v, fixed, 6);
+      p = put(p, last, v, fixed, 6);
     }
     *p++ = '\n';
   }
-  std::fwrite(buf.data(), 1, static_cast<std::size_t>(p - buf.data()), f);
-  if (std::ferror(f) || std::fclose(f) != 0) throw std::runtime_error(path + ": write failed");
+  std::fwrite(buf_.data(), 1, static_cast<std::size_t>(p - buf_.data()), f_);
+}
+
+void StatesCsv::close() {
+  const bool failed = std::ferror(f_) != 0;
+  const bool closed = std::fclose(f_) == 0;
+  f_ = nullptr;
+  if (failed || !closed) throw std::runtime_error(path_ + ": write failed");
+}
+
+void write_states_csv(const std::string& path, const std::vector<StepRow>& rows) {
+  StatesCsv csv(path);
+  csv.append(rows.data(), rows.data() + rows.size());
+  csv.close();
 }
 
 void write_summary_json(const std::string& path, const Summary& s, const std::string& scenario_name,

@@ -78,6 +78,8 @@ class Trial {
   std::vector<loop::FollowerInputs> in_;
   std::vector<loop::FollowerStep> out_;
   std::vector<loop::LoopEvent> events_;
+  LeaderFrame frame_;                              ///< the leader camera's, this step
+  std::vector<core::AppliedReport> leader_moved_;  ///< this step's report of the leader's
   LinkCounts counts_;
   std::vector<loop::LoopEvent>* events_out_;
 };
@@ -94,6 +96,7 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
       loop_([&] {
         loop::LoopConfig c = sc.loop_config(opt.estimator == EstimatorKind::kDelayAware, opt.history_steps);
         c.control_on_truth = opt.control_on_truth;
+        c.sigma_min = false;  // no column of states.csv
         return c;
       }(), sc.initial_estimates(),
             loop::command_lags(opt.faults, sc.follower_count(), sc.tc, opt.estimator == EstimatorKind::kDelayAware)),
@@ -121,7 +124,9 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
 }
 
 void Trial::observe(std::size_t k, double t, double due) {
-  LeaderFrame frame{k, {}};
+  LeaderFrame& frame = frame_;
+  frame.step = k;
+  frame.seen.clear();
   for (std::uint32_t j = 1; j <= q_; ++j) {
     truth_[j - 1] = core::relative_state(leader_, fp_[j - 1], sc_.d);
     frame.seen.push_back(camera_.leader_sees(leader_, fp_[j - 1], j, k));
@@ -146,8 +151,8 @@ void Trial::step(std::size_t k, StepRow* rows) {
   events_.clear();
   const core::Velocity ul = loop_.leader_command(k, sc_.leader_input(k), events_);
   // What each robot reports it moved with over the last step (an executor's next pose).
-  std::vector<core::AppliedReport> leader_moved;
-  if (opt_.applied_inputs && k > 0) leader_moved.push_back({k - 1, applied_[0]});
+  leader_moved_.clear();
+  if (opt_.applied_inputs && k > 0) leader_moved_.push_back({k - 1, applied_[0]});
   for (std::size_t i = 0; i < q_; ++i) {
     loop::FollowerInputs& in = in_[i];
     in.measured = pairing_[i].take(k);
@@ -157,7 +162,7 @@ void Trial::step(std::size_t k, StepRow* rows) {
     in.moved.clear();
     if (opt_.applied_inputs && k > 0) in.moved.push_back({k - 1, applied_[i + 1]});
   }
-  loop_.step(k, ul, leader_moved, in_, out_, events_);
+  loop_.step(k, ul, leader_moved_, in_, out_, events_);
   if (k == 0) liveness_.started(due);
   for (const auto& e : events_) counts_.lost += e.kind == loop::LoopEvent::Kind::kLost;
   if (events_out_) events_out_->insert(events_out_->end(), events_.begin(), events_.end());
@@ -237,9 +242,11 @@ SimResult simulate(const scenario::Scenario& sc, const SimOptions& opt) {
   // Sized (and its pages touched) before the clock starts: the loop only fills it.
   out.rows.resize(static_cast<std::size_t>(opt.trials) * per_trial);
   const auto t0 = std::chrono::steady_clock::now();
-  for (int trial = 0; trial < opt.trials; ++trial)
-    run_trial(sc, opt, trial, out.rows.data() + static_cast<std::size_t>(trial) * per_trial, out.links,
-              trial == 0 ? &out.events : nullptr);
+  for (int trial = 0; trial < opt.trials; ++trial) {
+    StepRow* rows = out.rows.data() + static_cast<std::size_t>(trial) * per_trial;
+    run_trial(sc, opt, trial, rows, out.links, trial == 0 ? &out.events : nullptr);
+    if (opt.on_trial) opt.on_trial(trial, rows, per_trial);
+  }
   const auto t1 = std::chrono::steady_clock::now();
   out.summary = summarize(out.rows, opt.trials, q);
   out.summary.wall_seconds = std::chrono::duration<double>(t1 - t0).count();

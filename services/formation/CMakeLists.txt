@@ -11,6 +11,19 @@ add_executable(formation
   check_command.cpp)
 target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario
   CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs formation_proto formation_runtime formation_netem)
+# `formation --version`: the version, the git commit the build was configured
+# at (and whether the tree had changes) and the Fast DDS it was built with.
+execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD
+  OUTPUT_VARIABLE formation_commit OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} status --porcelain --untracked-files=no
+  OUTPUT_VARIABLE formation_dirty OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT formation_commit)
+  set(formation_commit "unknown (not a git checkout)")
+elseif(formation_dirty)
+  string(APPEND formation_commit " with local changes")
+endif()
+target_compile_definitions(formation PRIVATE FORMATION_VERSION="${PROJECT_VERSION}"
+  FORMATION_GIT_COMMIT="${formation_commit}")
 # The plotting script ships beside the binary.
 configure_file(plot_run.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot.py COPYONLY)
 configure_file(plot_delay.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot_delay.py COPYONLY)

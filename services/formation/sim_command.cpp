@@ -1,6 +1,11 @@
 // formation sim SCENARIO --trials N --seed S --out DIR
 
+#include <condition_variable>
+#include <deque>
+#include <exception>
 #include <filesystem>
+#include <mutex>
+#include <thread>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
@@ -19,6 +24,7 @@ Command add_sim_command(CLI::App& app) {
     sim::SimOptions options;
     std::vector<std::string> inject;
     bool delay_aware = false;
+    bool no_noise = false;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("scenario", args->scenario, "Scenario file (.pbtxt)")->required();
@@ -27,7 +33,7 @@ Command add_sim_command(CLI::App& app) {
   cmd->add_option("--out", args->out, "Output directory")->capture_default_str();
   cmd->add_flag("--control-on-truth", args->options.control_on_truth,
                 "Drive the controller with the true state instead of the estimate");
-  cmd->add_flag("!--noise", args->options.measurement_noise, "No measurement noise");
+  cmd->add_flag("--no-noise", args->no_noise, "Turn the cameras' measurement noise off");
   cmd->add_option("--inject", args->inject,
                   "Link fault LINK[:follower=N][:delay=T][:jitter=T][:dist=uniform|normal|exponential][:drop=P]"
                   "[:reorder], links obs, xi, eta, cmd; e.g. eta:follower=2:delay=80ms:jitter=20ms:drop=0.05");
@@ -40,15 +46,68 @@ Command add_sim_command(CLI::App& app) {
     std::vector<std::string> inject = sc.inject;  // the scenario's faults, then the command line's
     inject.insert(inject.end(), args->inject.begin(), args->inject.end());
     for (const auto& spec : inject) args->options.faults.push_back(netem::parse_link_fault(spec));
+    args->options.measurement_noise = !args->no_noise;
     args->options.estimator = args->delay_aware ? sim::EstimatorKind::kDelayAware : sim::EstimatorKind::kNaive;
     if (auto err = args->options.validate()) throw std::invalid_argument(*err);
     std::filesystem::create_directories(args->out);
     std::cout << "scenario " << sc.name << ": " << sc.follower_count() << " follower(s), "
               << sc.duration << " s at Tc = " << sc.tc << " s\n";
-    const sim::SimResult res = sim::simulate(sc, args->options);
-    sim::print_summary(res.summary);
     const std::string dir = args->out;
-    sim::write_states_csv(dir + "/states.csv", res.rows);
+    // states.csv is written by a second thread, each trial while the next one
+    // runs: the outputs of a Monte Carlo run cost little more than its loop.
+    sim::StatesCsv csv(dir + "/states.csv");
+    std::mutex m;
+    std::condition_variable ready;
+    std::deque<std::pair<const sim::StepRow*, std::size_t>> done;
+    bool finished = false;
+    std::exception_ptr write_error;
+    std::thread writer([&] {
+      try {
+        for (;;) {
+          std::unique_lock<std::mutex> lock(m);
+          ready.wait(lock, [&] { return finished || !done.empty(); });
+          if (done.empty()) break;
+          const auto [rows, n] = done.front();
+          done.pop_front();
+          lock.unlock();
+          csv.append(rows, rows + n);
+        }
+        csv.close();
+      } catch (...) {
+        write_error = std::current_exception();
+      }
+    });
+    const double total_trials = args->options.trials;
+    args->options.on_trial = [&](int trial, const sim::StepRow* rows, std::size_t n) {
+      {
+        std::lock_guard<std::mutex> lock(m);
+        done.emplace_back(rows, n);
+      }
+      ready.notify_one();
+      if (total_trials >= 50 && (trial + 1) % 50 == 0)
+        std::cerr << "  trial " << trial + 1 << " of " << total_trials << " done\n";
+    };
+    sim::SimResult res;
+    try {
+      res = sim::simulate(sc, args->options);
+    } catch (...) {
+      {
+        std::lock_guard<std::mutex> lock(m);
+        finished = true;
+      }
+      ready.notify_one();
+      writer.join();
+      throw;
+    }
+    {
+      std::lock_guard<std::mutex> lock(m);
+      finished = true;
+    }
+    ready.notify_one();
+    sim::print_summary(res.summary);
+    std::cout << "writing states.csv (" << res.rows.size() << " rows)..." << std::endl;
+    writer.join();
+    if (write_error) std::rethrow_exception(write_error);
     nlohmann::json extra = {{"mode", "sim"}, {"seed", args->options.seed}, {"estimator", runtime::estimator_name(args->delay_aware)},
                             {"inputs", runtime::inputs_name(args->options.applied_inputs)}};
     extra["inject"] = inject;

@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -154,7 +155,19 @@ Command add_vision_eval_command(CLI::App& app) {
     j["baseline_angle_rms_rad"] = base_angles ? std::sqrt(sq_base / base_angles) : 0.0;
     std::filesystem::create_directories(a->out);
     std::ofstream(a->out + "/vision.json") << j.dump(2) << "\n";
-    std::cout << j.dump(2) << "\nwrote " << a->out << "/vision.json\n";
+    const double rms = j["angle_rms_rad"], base_rms = j["baseline_angle_rms_rad"];
+    std::printf("vision-eval: %d frames of %dx%d, 3 target colours, seed %llu\n", a->frames, a->width, a->height,
+                static_cast<unsigned long long>(a->seed));
+    std::printf("  angle error (RMS)   %.4f rad (%.2f deg); plain OpenCV pipeline %.4f rad\n", rms,
+                rms * 180.0 / M_PI, base_rms);
+    std::printf("  detection rate      %.1f %% of %ld unoccluded targets\n", 100.0 * j["detection_rate"].get<double>(),
+                eligible);
+    std::printf("  false detections    %ld (%ld empty frames among them)\n", false_det, empty_frames);
+    std::printf("  occluded targets    %ld, of them mislocated by more than 0.05 rad %ld\n", occluded_targets,
+                mislocated);
+    std::printf("  frame rate          detector %.0f fps, plain OpenCV %.0f fps: %.2fx\n", a->frames / t_det,
+                a->frames / t_base, t_base / t_det);
+    std::printf("wrote %s/vision.json\n", a->out.c_str());
     return 0;
   }};
 }

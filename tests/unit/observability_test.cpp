@@ -37,6 +37,16 @@ TEST(Observability, EojRowsMatchFiniteDifferencesOfOutputDerivatives) {
   }
 }
 
+TEST(Observability, EojFromAFiltersLinearisationEqualsTheDirectOne) {
+  for (const auto& p : test::random_points(50)) {
+    const core::InputMatrix g = core::input_matrix(p.s, p.d);
+    const core::Linearization lin = core::linearize(p.s, g, p.uf, p.ul);
+    const auto direct = core::extended_output_jacobian(p.s, p.uf, p.ul, p.d);
+    const auto reused = core::extended_output_jacobian(p.s, g, lin, p.uf, p.ul, p.d);
+    EXPECT_TRUE(test::near(reused, direct, 1e-9 * (1.0 + direct.norm())));
+  }
+}
+
 TEST(Observability, DetJbarIsDeterminantOfRowsZeroOneThree) {
   for (const auto& p : test::random_points(30)) {
     const auto j = core::extended_output_jacobian(p.s, p.uf, p.ul, p.d);

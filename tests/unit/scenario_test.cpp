@@ -59,7 +59,7 @@ TEST(Scenario, MinimalScenarioGetsDefaults) {
 TEST(Scenario, NegativeDesiredRangeNamesTheField) {
   std::string t = kMinimal;
   t += "follower { initial { rho: 0.3 psi: 2 beta: 0 } desired { rho: -0.3 psi: 2 } }";
-  EXPECT_EQ(error_of(t), "t.pbtxt: follower[1].desired.rho must be > 0 (got -0.3)");
+  EXPECT_EQ(error_of(t), "t.pbtxt: follower 2: desired.rho must be > 0 (got -0.3)");
 }
 
 TEST(Scenario, ZeroMarkerOffsetIsRejectedForTheController) {
@@ -88,7 +88,7 @@ TEST(Scenario, SyntaxErrorGivesLineAndColumn) {
 TEST(Scenario, BetaAtPiViolatesProposition4) {
   std::string t = kMinimal;
   t.replace(t.find("beta: 0"), 7, "beta: 3.141592653589793");
-  EXPECT_NE(error_of(t).find("follower[0].initial.beta must satisfy |beta| < pi"), std::string::npos);
+  EXPECT_NE(error_of(t).find("follower 1: initial.beta must satisfy |beta| < pi"), std::string::npos);
 }
 
 TEST(Scenario, WedgePatternGeneratesFollowers) {
@@ -133,7 +133,7 @@ TEST(Scenario, LinkFaultsAreCheckedAtLoad) {
   const auto s = scenario::parse_scenario(std::string(kMinimal) + "inject: \"eta:delay=80ms\"", "t.pbtxt");
   ASSERT_EQ(s.inject.size(), 1u);
   EXPECT_EQ(s.inject[0], "eta:delay=80ms");
-  EXPECT_NE(error_of(std::string(kMinimal) + "inject: \"eta:delay=-1ms\"").find("t.pbtxt: inject[0] is not a link fault"),
+  EXPECT_NE(error_of(std::string(kMinimal) + "inject: \"eta:delay=-1ms\"").find("t.pbtxt: inject 1: is not a link fault"),
             std::string::npos);
 }
 

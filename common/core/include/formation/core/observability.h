@@ -18,6 +18,11 @@ namespace formation::core {
 Eigen::Matrix<double, 6, 3> extended_output_jacobian(const State& s, const Velocity& u_f,
                                                      const Velocity& u_l, double d);
 
+/// The same from what a filter's time update already has at s: g =
+/// input_matrix(s, d) and lin = linearize(s, g, u_f, u_l) (no trigonometry).
+Eigen::Matrix<double, 6, 3> extended_output_jacobian(const State& s, const InputMatrix& g, const Linearization& lin,
+                                                     const Velocity& u_f, const Velocity& u_l, double d);
+
 /// Hessian of psi'(s) = [G(s)u]_2 with respect to s, 3x3, analytic.
 Eigen::Matrix3d psi_rate_hessian(const State& s, const Velocity& u_f, const Velocity& u_l,
                                  double d);

@@ -9,7 +9,8 @@
 
 #include <cstddef>
 #include <cstdint>
-#include <map>
+#include <utility>
+#include <deque>
 #include <optional>
 
 #include "formation/core/model.h"
@@ -61,7 +62,8 @@ class CommandHold {
 
   double v_max_, omega_max_;
   core::CommandWatchdog watchdog_;
-  std::map<std::size_t, core::Velocity> pending_;  ///< taken, not yet in force, by step
+  /// Taken, not yet in force, in increasing step order (only newer ones are taken).
+  std::deque<std::pair<std::size_t, core::Velocity>> pending_;
   std::optional<std::size_t> newest_;              ///< step of the newest command taken
   core::Velocity in_force_ = core::Velocity::Zero();
   bool in_force_saturated_ = false;

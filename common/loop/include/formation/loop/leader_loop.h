@@ -71,6 +71,10 @@ struct LoopConfig {
   double settle_max = 1.2;
   double observable_threshold = 0.05;  ///< |det Jbar| above which the range is flagged observable
   bool control_on_truth = false;       ///< drive the law with the true state (tests, studies)
+  /// Compute FollowerStep::sigma_min (the EOJ's smallest singular value, a
+  /// diagnostic no rule uses; the estimator publishes it, formation sim's
+  /// states.csv has no column for it).
+  bool sigma_min = true;
 
   std::optional<std::string> validate() const;
 };
@@ -92,7 +96,7 @@ struct FollowerStep {
   core::State estimate = core::State::Zero();       ///< s_hat(k|k)
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
   double det_j = 0.0;      ///< det Jbar (Eq. 13) at the estimate with the inputs expected over [k, k + 1)
-  double sigma_min = 0.0;  ///< smallest singular value of the extended output Jacobian (Eq. 14)
+  double sigma_min = 0.0;  ///< smallest singular value of the extended output Jacobian (Eq. 14); 0 when not asked for
   std::optional<double> nees;  ///< 3-dof NEES, where the truth is known
   bool lost = false, observable = false, measured = false;
 };

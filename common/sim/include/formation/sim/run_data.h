@@ -4,6 +4,7 @@
 // the figures computed from it (summary.json, states.csv).
 
 #include <cstddef>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -51,6 +52,24 @@ struct Summary {
 /// Computes the summary from rows ordered by (trial, step, follower), every trial
 /// holding the same steps. wall_seconds is left for the caller.
 Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t followers);
+
+/// states.csv written in pieces (formation sim writes each trial while the next runs).
+class StatesCsv {
+ public:
+  /// Creates path and writes the header; throws std::runtime_error naming it.
+  explicit StatesCsv(const std::string& path);
+  ~StatesCsv();
+  StatesCsv(const StatesCsv&) = delete;
+  StatesCsv& operator=(const StatesCsv&) = delete;
+  void append(const StepRow* begin, const StepRow* end);
+  /// Flushes and closes; throws std::runtime_error naming the file if anything failed.
+  void close();
+
+ private:
+  std::string path_;
+  std::FILE* f_ = nullptr;
+  std::vector<char> buf_;
+};
 
 /// Writes DIR/states.csv (header: trial,t,follower,x_l,...,det_j,nees,rho_des,psi_des);
 /// a value that does not exist (NaN: the NEES without the truth) is left empty.

@@ -5,6 +5,7 @@
 // Deterministic for a given seed. No clock reads but the wall-time figure.
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "formation/loop/leader_loop.h"
@@ -43,6 +44,9 @@ struct SimOptions {
   /// --inputs applied); false: the commands as issued (kNaive, the paper's) or
   /// as kDelayAware expects them applied.
   bool applied_inputs = true;
+  /// Called (on the simulating thread) when a trial's rows are complete: the
+  /// trial and its rows (steps x followers), which stay where they are.
+  std::function<void(int trial, const StepRow* rows, std::size_t count)> on_trial;
 
   std::optional<std::string> validate() const;
 };
