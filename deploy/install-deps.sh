@@ -25,6 +25,10 @@ rest=(libgtest-dev libgmock-dev libbenchmark-dev
   podman runc debootstrap podman-compose)
 pkgs=("${build[@]}")
 if [[ $mode == all ]]; then pkgs+=("${rest[@]}"); fi
+echo "install-deps: apt-get update..."
 $SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends "${pkgs[@]}" >/dev/null
+echo "install-deps: installing ${#pkgs[@]} packages ($mode; a few minutes on a fresh machine; each one is named as it is set up)"
+# apt's own exit status is kept; only its "Setting up" lines are shown.
+$SUDO apt-get install -y -q --no-install-recommends "${pkgs[@]}" > >(grep --line-buffered '^Setting up' | cut -d' ' -f3) 2>&1
+wait $! 2>/dev/null || true  # the filter has printed everything
 echo "install-deps: done"

@@ -15,7 +15,9 @@ import numpy as np  # noqa: E402
 
 
 def load(run_dir):
-    data = np.genfromtxt(run_dir / "states.csv", delimiter=",", names=True)
+    path = run_dir / "states.csv"
+    print(f"reading {path} ({path.stat().st_size / 1e6:.1f} MB)...", flush=True)
+    data = np.genfromtxt(path, delimiter=",", names=True)
     if data.size == 0:
         sys.exit(f"{run_dir}/states.csv: no rows")
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -59,6 +61,7 @@ def main():
         sys.exit("usage: formation_plot.py RUN_DIR")
     run_dir = Path(sys.argv[1])
     d, summary = load(run_dir)
+    print(f"drawing Fig. 4 from {len(d)} rows...", flush=True)
     first = d[d["trial"] == d["trial"].min()]
     followers = sorted(set(first["follower"].astype(int)))
     f1 = first[first["follower"] == followers[0]]
