@@ -44,3 +44,26 @@ add_test(NAME Cli.DelaySweepWritesItsTableAndTheDelayAwareFilterWinsAt50ms
     test -s \"$out/delay.png\"
     /usr/bin/python3 -c \"import json, sys; rows = {r['estimator']: r['rho_error_mean_abs'] for r in json.load(open(sys.argv[1]))}; print(rows); sys.exit(0 if rows['delay-aware'] < 0.5 * rows['naive'] else 1)\" \"$out/delay.json\"")
 set_tests_properties(Cli.DelaySweepWritesItsTableAndTheDelayAwareFilterWinsAt50ms PROPERTIES LABELS unit)
+# The first ten minutes (what a new user trips on), each behaviour its own test:
+# `formation` alone shows its commands; --version names the commit and Fast DDS.
+add_test(NAME Cli.WithoutACommandItPrintsItsHelp
+  COMMAND bash -c "set -e; out=$('${CMAKE_BINARY_DIR}/bin/formation'); grep -q 'Subcommands:' <<<\"$out\"; grep -q 'sim' <<<\"$out\"")
+add_test(NAME Cli.VersionNamesTheCommitAndFastDds
+  COMMAND bash -c "'${CMAKE_BINARY_DIR}/bin/formation' --version | grep -Eq '^formation [0-9]+\\.[0-9]+\\.[0-9]+ \\(git [0-9a-f]{12}.*\\), Fast DDS 2\\.'")
+# The flag that turns the measurement noise off says so; the old one is gone.
+add_test(NAME Cli.NoNoiseTurnsTheNoiseOff
+  COMMAND bash -c "set -e; help=$('${CMAKE_BINARY_DIR}/bin/formation' sim --help); grep -q -- '--no-noise  *Turn the cameras' <<<\"$help\"
+    ! grep -q -- '--noise' <<<\"$help\"
+    out='${CMAKE_BINARY_DIR}/test-out/no_noise'
+    '${CMAKE_BINARY_DIR}/bin/formation' sim '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' --no-noise --out \"$out/off\" >/dev/null
+    '${CMAKE_BINARY_DIR}/bin/formation' sim '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' --out \"$out/on\" >/dev/null
+    /usr/bin/python3 -c \"import json, sys; e = [json.load(open(f))['phases']['curved']['rho_estimate_error_mean_abs'] for f in sys.argv[1:]]; print(e); sys.exit(0 if e[0] < 0.75 * e[1] else 1)\" \"$out/off/summary.json\" \"$out/on/summary.json\"")
+# A unitless duration is refused with the field and the units, before anything runs.
+add_test(NAME Cli.AUnitlessInjectedDelayIsRefused
+  COMMAND bash -c "out=$('${CMAKE_BINARY_DIR}/bin/formation' sim '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' --inject eta:delay=80 --out '${CMAKE_BINARY_DIR}/test-out/unitless' 2>&1); rc=$?; echo \"$out\"; [ $rc -ne 0 ] && grep -q 'delay=80 has no unit: give s, ms or us' <<<\"$out\"")
+# vision-eval prints the figures it measured, not only where it wrote them.
+add_test(NAME Cli.VisionEvalPrintsItsFigures
+  COMMAND bash -c "set -e; out=$('${CMAKE_BINARY_DIR}/bin/formation' vision-eval --frames 40 --out '${CMAKE_BINARY_DIR}/test-out/veval'); echo \"$out\"
+    for w in 'angle error (RMS)' 'detection rate' 'false detections' 'frame rate  *detector [0-9]* fps, plain OpenCV [0-9]* fps: [0-9.]*x'; do grep -q \"$w\" <<<\"$out\"; done")
+set_tests_properties(Cli.WithoutACommandItPrintsItsHelp Cli.VersionNamesTheCommitAndFastDds Cli.NoNoiseTurnsTheNoiseOff
+  Cli.AUnitlessInjectedDelayIsRefused Cli.VisionEvalPrintsItsFigures PROPERTIES LABELS unit)
