@@ -28,7 +28,8 @@ if [[ $mode == all ]]; then pkgs+=("${rest[@]}"); fi
 echo "install-deps: apt-get update..."
 $SUDO apt-get update -qq
 echo "install-deps: installing ${#pkgs[@]} packages ($mode; a few minutes on a fresh machine; each one is named as it is set up)"
-# apt's own exit status is kept; only its "Setting up" lines are shown.
-$SUDO apt-get install -y -q --no-install-recommends "${pkgs[@]}" > >(grep --line-buffered '^Setting up' | cut -d' ' -f3) 2>&1
-wait $! 2>/dev/null || true  # the filter has printed everything
+# Only apt's "Setting up" lines are shown; with pipefail a failing apt-get
+# still fails the script (the filter itself never does).
+$SUDO apt-get install -y -q --no-install-recommends "${pkgs[@]}" 2>&1 |
+  { grep --line-buffered '^Setting up' | cut -d' ' -f3 || true; }
 echo "install-deps: done"
