@@ -380,6 +380,18 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
   return end;
 }
 
+/// The record's latencies and control-loop hops, on stdout.
+void print_timing(const RecordAnalysis& r) {
+  std::cout << "latency, source stamp to recorder (ms):\n";
+  for (auto& [topic, v] : r.latency.items())
+    std::printf("  %-14s p50 %7.3f  p99 %7.3f  (%llu samples)\n", topic.c_str(), v["p50_ms"].get<double>(),
+                v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
+  std::cout << "control-loop hops, between source stamps of one step (ms):\n";
+  for (auto& [name, v] : r.hops.items())
+    std::printf("  %-17s p50 %7.3f  p99 %7.3f  (%llu samples)\n", name.c_str(), v["p50_ms"].get<double>(),
+                v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
+}
+
 /// The leader's host's outputs, from the record: summary.json (the figures of
 /// `formation sim`, then the run's: hops, latencies, resources, heartbeats, the
 /// record's completeness), states.csv and poses.csv; and the report on stdout.
@@ -412,8 +424,9 @@ void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   extra["discovery"] = a.discovery_server.empty() ? "multicast" : "server " + a.discovery_server;
   extra["discovery_seconds"] = run_start.discovery_seconds;
   extra["started_without"] = run_start.missing;
-  extra["latency_to_recorder"] = r.latency;
-  extra["hops"] = r.hops;
+  // Lockstep: a stamp is a simulated step's, ahead of the wall clock: no latency to measure.
+  extra["latency_to_recorder"] = a.lockstep ? nlohmann::json() : r.latency;
+  extra["hops"] = a.lockstep ? nlohmann::json() : r.hops;
   extra["samples"] = r.counts;
   extra["steps_expected"] = sc.steps() * q;
   extra["resources"] = resources_of(ps, sim_wall);  // this host's processes
@@ -496,14 +509,11 @@ void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   extra["lossless"] = lossless;
   extra["record_complete"] = complete;
   sim::print_summary(s, false);
-  std::cout << "latency, source stamp to recorder (ms):\n";
-  for (auto& [topic, v] : r.latency.items())
-    std::printf("  %-14s p50 %7.3f  p99 %7.3f  (%llu samples)\n", topic.c_str(), v["p50_ms"].get<double>(),
-                v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
-  std::cout << "control-loop hops, between source stamps of one step (ms):\n";
-  for (auto& [name, v] : r.hops.items())
-    std::printf("  %-17s p50 %7.3f  p99 %7.3f  (%llu samples)\n", name.c_str(), v["p50_ms"].get<double>(),
-                v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
+  if (a.lockstep)
+    std::cout << "latency and hops: not measured in lockstep (stamps are simulated steps, not wall time); "
+              << static_cast<long>(s.follower_steps / std::max(run_wall, 1e-9)) << " follower-steps/s\n";
+  else
+    print_timing(r);
   std::cout << "record: " << (complete ? "every sample the processes published is in it"
                                        : "SAMPLES MISSING (see summary.json: lossless)") << "\n";
   std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines / safety events\n";
