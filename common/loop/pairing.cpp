@@ -8,42 +8,33 @@ MeasurementPairing::MeasurementPairing(Rule rule, std::size_t history) : rule_(r
   assert(history >= 1);
 }
 
-void MeasurementPairing::leader_half(std::size_t step, double psi, double xi) {
+template <class V>
+void MeasurementPairing::offer(std::size_t step, const V& value, std::optional<V> Halves::*by_step,
+                               std::optional<Half>& newest_at, V& newest) {
   if (rule_ == Rule::kByStep) {
-    auto& h = parts_[step];
-    if (h.leader) {
+    std::optional<V>& slot = parts_[step].*by_step;
+    if (slot) {
       ++stale_;
       return;
     }
-    h.leader = std::make_pair(psi, xi);
+    slot = value;
     return;
   }
-  if (leader_at_ && step <= leader_at_->step) {
+  if (newest_at && step <= newest_at->step) {
     ++stale_;
     return;
   }
-  unpaired_ += leader_at_ && leader_at_->fresh;
-  leader_at_ = Half{step, true};
-  leader_ = {psi, xi};
+  unpaired_ += newest_at && newest_at->fresh;
+  newest_at = Half{step, true};
+  newest = value;
+}
+
+void MeasurementPairing::leader_half(std::size_t step, double psi, double xi) {
+  offer(step, std::make_pair(psi, xi), &Halves::leader, leader_at_, leader_);
 }
 
 void MeasurementPairing::follower_half(std::size_t step, double eta) {
-  if (rule_ == Rule::kByStep) {
-    auto& h = parts_[step];
-    if (h.eta) {
-      ++stale_;
-      return;
-    }
-    h.eta = eta;
-    return;
-  }
-  if (eta_at_ && step <= eta_at_->step) {
-    ++stale_;
-    return;
-  }
-  unpaired_ += eta_at_ && eta_at_->fresh;
-  eta_at_ = Half{step, true};
-  eta_ = eta;
+  offer(step, eta, &Halves::eta, eta_at_, eta_);
 }
 
 MeasurementPairing::Taken MeasurementPairing::take(std::size_t k) {

@@ -80,7 +80,7 @@ class Trial {
   std::vector<loop::LoopEvent> events_;
   LeaderFrame frame_;                              ///< the leader camera's, this step
   std::vector<core::AppliedReport> leader_moved_;  ///< this step's report of the leader's
-  LinkCounts counts_;
+  std::uint64_t lost_ = 0;  ///< followers declared lost
   std::vector<loop::LoopEvent>* events_out_;
 };
 
@@ -164,7 +164,7 @@ void Trial::step(std::size_t k, StepRow* rows) {
   }
   loop_.step(k, ul, leader_moved_, in_, out_, events_);
   if (k == 0) liveness_.started(due);
-  for (const auto& e : events_) counts_.lost += e.kind == loop::LoopEvent::Kind::kLost;
+  for (const auto& e : events_) lost_ += e.kind == loop::LoopEvent::Kind::kLost;
   if (events_out_) events_out_->insert(events_out_->end(), events_.begin(), events_.end());
   fill(k, ul, rows);
   // Each robot's command rule over [t, t + Tc): the commands that reached it by the deadline.
@@ -214,7 +214,7 @@ void Trial::count(LinkCounts& c) const {
     c.watchdog_stops += h.watchdog_stops();
     c.saturated_steps += h.saturated_steps();
   }
-  c.lost += counts_.lost;
+  c.lost += lost_;
 }
 
 /// One trial, filling rows[0, steps * q). Every draw is keyed by (seed,

@@ -87,23 +87,22 @@ Command add_sim_command(CLI::App& app) {
       if (total_trials >= 50 && (trial + 1) % 50 == 0)
         std::cerr << "  trial " << trial + 1 << " of " << total_trials << " done\n";
     };
-    sim::SimResult res;
-    try {
-      res = sim::simulate(sc, args->options);
-    } catch (...) {
+    auto no_more_trials = [&] {
       {
         std::lock_guard<std::mutex> lock(m);
         finished = true;
       }
       ready.notify_one();
+    };
+    sim::SimResult res;
+    try {
+      res = sim::simulate(sc, args->options);
+    } catch (...) {
+      no_more_trials();
       writer.join();
       throw;
     }
-    {
-      std::lock_guard<std::mutex> lock(m);
-      finished = true;
-    }
-    ready.notify_one();
+    no_more_trials();
     sim::print_summary(res.summary);
     std::cout << "writing states.csv (" << res.rows.size() << " rows)..." << std::endl;
     writer.join();

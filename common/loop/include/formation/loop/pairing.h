@@ -60,6 +60,11 @@ class MeasurementPairing {
     std::optional<double> eta;
   };
 
+  /// One half of either kind: into its step's slot (kByStep), or as the newest (kNewest).
+  template <class V>
+  void offer(std::size_t step, const V& value, std::optional<V> Halves::*by_step, std::optional<Half>& newest_at,
+             V& newest);
+
   Rule rule_;
   std::size_t history_;
   // kNewest
