@@ -6,6 +6,9 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cctype>
+#include <cstdio>
+#include <random>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -193,14 +196,28 @@ void clear_start_dir(const std::string& dir) {
   for (const auto& e : std::filesystem::directory_iterator(dir)) std::filesystem::remove_all(e.path());
 }
 
-void publish_epoch(const std::string& dir, std::int64_t epoch_ns) {
-  const std::string tmp = dir + "/epoch.tmp";
+namespace {
+/// Writes text as dir/name, atomically (a rename).
+void publish_file(const std::string& dir, const std::string& name, const std::string& text) {
+  const std::string tmp = dir + "/" + name + ".tmp";
   {
     std::ofstream f(tmp);
-    f << epoch_ns << "\n";
+    f << text << "\n";
     if (!f) throw std::runtime_error("cannot write " + tmp);
   }
-  std::filesystem::rename(tmp, dir + "/epoch");
+  std::filesystem::rename(tmp, dir + "/" + name);
+}
+}  // namespace
+
+void publish_epoch(const std::string& dir, std::int64_t epoch_ns) { publish_file(dir, "epoch", std::to_string(epoch_ns)); }
+
+void publish_run_id(const std::string& dir, std::uint32_t run) { publish_file(dir, "run", run_id_text(run)); }
+
+std::optional<std::uint32_t> read_run_id(const std::string& dir) {
+  std::ifstream f(dir + "/run");
+  std::string text;
+  if (f >> text) return parse_run_id(text);
+  return std::nullopt;
 }
 
 std::size_t join_step(const SimClock& clock, double tc) {
@@ -272,6 +289,9 @@ void ServiceOptions::add_to(CLI::App& app) {
   app.add_flag("--lockstep", lockstep,
                "Advance step by step on the inputs, not the wall clock (formation run --lockstep); reliable streams, "
                "link faults in whole steps");
+  app.add_option("--run", run,
+                 "Run id (8 hex digits, as formation run prints it): the run's DDS partition and stamp; samples of "
+                 "another run are refused");
   app.add_option("--log-level", log_level, "Log level: trace, debug, info, warn, error, off")->capture_default_str();
   app.add_option("--start-dir", start_dir,
                  "Start handshake with the launcher: announce DIR/<node>.ready after discovery, take the epoch "
@@ -293,6 +313,8 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (!(time_scale > 0.0) || time_scale > 1000.0)
     return "--time-scale must be in (0, 1000] (got " + std::to_string(time_scale) + ")";
   if (epoch_ns < 0) return "--epoch-ns must be >= 0";
+  if (!run.empty() && !parse_run_id(run))
+    return "--run must be 8 hex digits, not all zero, as formation run prints it (got \"" + run + "\")";
   if (socket_buffer != 0 && socket_buffer < 65536)
     return "--socket-buffer must be 0 (the OS default) or >= 65536 bytes (got " + std::to_string(socket_buffer) + ")";
   if (auto e = check_announce_period(announce_period)) return e;
@@ -309,6 +331,38 @@ std::optional<std::string> ServiceOptions::validate() const {
   }
   return std::nullopt;
 }
+
+std::uint32_t ServiceOptions::run_id() const { return run.empty() ? 0 : parse_run_id(run).value_or(0); }
+
+std::optional<std::uint32_t> parse_run_id(const std::string& text) {
+  if (text.size() != 8 || !std::all_of(text.begin(), text.end(), [](char c) { return std::isxdigit(static_cast<unsigned char>(c)); }))
+    return std::nullopt;
+  const auto id = static_cast<std::uint32_t>(std::stoul(text, nullptr, 16));
+  if (id == 0) return std::nullopt;
+  return id;
+}
+
+std::string run_id_text(std::uint32_t run) {
+  char buf[9];
+  std::snprintf(buf, sizeof buf, "%08x", run);
+  return buf;
+}
+
+std::uint32_t new_run_id() {
+  std::random_device rd;
+  std::uint32_t id = 0;
+  while (id == 0) id = static_cast<std::uint32_t>(rd());
+  return id;
+}
+
+std::string node_name(std::uint32_t node) {
+  static const char* roles[] = {"node", "executor", "vision", "estimator", "recorder", "tool"};
+  const std::uint32_t role = node / 1000, robot = node % 1000;
+  const std::string name = role < 6 ? roles[role] : "node";
+  return role == 3 || role == 4 ? name : name + std::to_string(role < 6 ? robot : node);
+}
+
+std::string run_partition(std::uint32_t run) { return "formation." + run_id_text(run); }
 
 void init_logging(const std::string& level) {
   const auto l = spdlog::level::from_str(level);

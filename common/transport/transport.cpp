@@ -71,6 +71,7 @@ void Stamper::operator()(msg::Stamp& h, double sim_time) {
       std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
           .count()));
   h.sim_time(sim_time);
+  h.run(run_);
 }
 
 namespace topics {
@@ -79,7 +80,26 @@ std::string observations(std::uint32_t robot) {
   return "formation/robot" + std::to_string(robot) + "/observations";
 }
 std::string command(std::uint32_t robot) { return "formation/robot" + std::to_string(robot) + "/command"; }
+std::string health(Role role, std::uint32_t robot) {
+  return std::string("formation/health/") + (role == Role::kTool ? "tool" : runtime::node_name(node_id(role, robot)));
+}
 }  // namespace topics
+
+GuidPrefix prefix_of(const Guid& writer) {
+  GuidPrefix p;
+  std::copy(writer.begin(), writer.begin() + p.size(), p.begin());
+  return p;
+}
+
+std::string to_string(const Guid& g) {
+  std::string s;
+  char b[4];
+  for (std::size_t i = 0; i < g.size(); ++i) {
+    std::snprintf(b, sizeof b, "%02x", g[i]);
+    s += (i == 0 ? "" : i == 12 ? "|" : ".") + std::string(b);
+  }
+  return s;
+}
 
 std::uint32_t node_id(Role role, std::uint32_t robot) { return static_cast<std::uint32_t>(role) * 1000 + robot; }
 
@@ -91,8 +111,8 @@ struct Heartbeat::Peers {
 Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot, bool listen)
     : node_(node_id(role, robot)),
       role_(role),
-      stamp_(node_),
-      writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHealth, QosKind::kState, 1)),
+      stamp_(node_, participant.config().run),
+      writer_(std::make_unique<Writer<msg::Health>>(participant, topics::health(role, robot), QosKind::kState, 1)),
       hello_writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHello, QosKind::kState, 1)),
       peers_(std::make_unique<Peers>()) {
   if (!listen) return;
@@ -130,6 +150,8 @@ void Heartbeat::publish(double t, const HealthCounters& c) {
   h.rejected(c.rejected);
   h.missed_deadlines(c.missed_deadlines);
   h.safety_events(c.safety_events);
+  h.foreign(c.foreign);
+  h.security_events(c.security_events);
   writer_->write(h);
   if (!said_hello_) said_hello_ = hello_writer_->write(h);
 }
@@ -180,6 +202,7 @@ struct Participant::Impl {
   std::mutex mutex;
   std::map<std::string, dds::Topic*> topics;
   bool lockstep = false;  ///< ParticipantConfig::lockstep
+  std::uint32_t run = 0;  ///< ParticipantConfig::run
 
   template <class T>
   dds::Topic* topic(const std::string& name) {
@@ -210,6 +233,7 @@ ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std
   c.time_scale = o.time_scale;
   c.fault_seed = o.inject_seed;
   c.lockstep = o.lockstep;
+  c.run = o.run_id();
   for (const auto& spec : o.inject) c.faults.push_back(netem::parse_link_fault(spec));
   return c;
 }
@@ -313,8 +337,16 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
   }
   if (!impl_->participant)
     throw TransportError("create_participant on domain " + std::to_string(config.domain) + " failed");
-  impl_->publisher = impl_->participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
-  impl_->subscriber = impl_->participant->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+  // The run's partition: entities of two runs on one domain never match.
+  dds::PublisherQos pub_qos = dds::PUBLISHER_QOS_DEFAULT;
+  dds::SubscriberQos sub_qos = dds::SUBSCRIBER_QOS_DEFAULT;
+  if (config.run != 0) {
+    pub_qos.partition().push_back(runtime::run_partition(config.run).c_str());
+    sub_qos.partition().push_back(runtime::run_partition(config.run).c_str());
+  }
+  impl_->run = config.run;
+  impl_->publisher = impl_->participant->create_publisher(pub_qos);
+  impl_->subscriber = impl_->participant->create_subscriber(sub_qos);
   if (!impl_->publisher || !impl_->subscriber) {
     impl_->participant->delete_contained_entities();
     factory->delete_participant(impl_->participant);
@@ -481,9 +513,24 @@ template <class T>
 struct Reader<T>::Impl : public dds::DataReaderListener {
   Participant::Impl* p = nullptr;
   dds::DataReader* reader = nullptr;
-  Callback callback;
+  OriginCallback callback;
   std::atomic<std::uint64_t> received{0};
   std::atomic<std::uint64_t> dropped{0};
+  std::atomic<std::uint64_t> foreign{0};
+  mutable std::mutex match_mutex;
+  std::map<GuidPrefix, int> writers;  ///< participant -> matched writers in it
+
+  void on_subscription_matched(dds::DataReader*, const dds::SubscriptionMatchedStatus& info) override {
+    GuidPrefix prefix;
+    for (std::size_t i = 0; i < prefix.size(); ++i) prefix[i] = info.last_publication_handle.value[i];
+    std::lock_guard<std::mutex> lock(match_mutex);
+    if (info.current_count_change > 0) {
+      ++writers[prefix];
+    } else if (info.current_count_change < 0) {
+      auto it = writers.find(prefix);
+      if (it != writers.end() && --it->second <= 0) writers.erase(it);
+    }
+  }
 
   // Injected link fault: samples wait in a delay line, a thread of the reader
   // hands them to the callback when due (wall clock, in seconds of the epoch).
@@ -491,7 +538,7 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
   double time_scale = 1.0;
   std::mutex mutex;
   std::condition_variable due;
-  netem::DelayLine<T> line;
+  netem::DelayLine<std::pair<T, Guid>> line;
   bool stopping = false;
   std::thread delivery;
 
@@ -505,8 +552,16 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
     while (r->take_next_sample(&sample, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
       ++received;
+      // Another run's sample that reached this partition anyway (a tool that
+      // joined it with a stale id, a forger): never handed on.
+      if (p->run != 0 && sample.header().run() != p->run) {
+        ++foreign;
+        continue;
+      }
+      Guid writer;
+      for (std::size_t i = 0; i < writer.size(); ++i) writer[i] = info.publication_handle.value[i];
       if (!fault) {
-        callback(sample);
+        callback(sample, writer);
         continue;
       }
       // The link model works in simulated time: scale its delay to the wall clock.
@@ -517,7 +572,7 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
         ++dropped;
         continue;
       }
-      line.push(*at / time_scale, sample);
+      line.push(*at / time_scale, std::make_pair(sample, writer));
       due.notify_one();
     }
   }
@@ -545,10 +600,10 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
         due.wait_for(lock, std::chrono::duration<double>(wait));
         continue;
       }
-      std::vector<T> ready;
-      line.pop_due(wall_now(), [&](T s, double) { ready.push_back(std::move(s)); });
+      std::vector<std::pair<T, Guid>> ready;
+      line.pop_due(wall_now(), [&](std::pair<T, Guid> s, double) { ready.push_back(std::move(s)); });
       lock.unlock();
-      for (const auto& s : ready) callback(s);
+      for (const auto& [s, w] : ready) callback(s, w);
       lock.lock();
     }
   }
@@ -556,6 +611,11 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
 
 template <class T>
 Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind kind, Callback cb, int depth)
+    : Reader(participant, topic, kind, OriginCallback([cb = std::move(cb)](const T& s, const Guid&) { cb(s); }),
+             depth) {}
+
+template <class T>
+Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind kind, OriginCallback cb, int depth)
     : impl_(std::make_unique<Impl>()) {
   impl_->p = &participant.impl();
   impl_->callback = std::move(cb);
@@ -629,6 +689,19 @@ std::uint64_t Reader<T>::received() const {
 template <class T>
 std::uint64_t Reader<T>::injected_drops() const {
   return impl_->dropped.load();
+}
+
+template <class T>
+std::uint64_t Reader<T>::foreign() const {
+  return impl_->foreign.load();
+}
+
+template <class T>
+PeerSet Reader<T>::matched_writer_peers() const {
+  std::lock_guard<std::mutex> lock(impl_->match_mutex);
+  PeerSet out;
+  for (const auto& [prefix, n] : impl_->writers) out.insert(prefix);
+  return out;
 }
 
 template <class T>

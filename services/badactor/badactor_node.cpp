@@ -18,7 +18,7 @@ BadActorNode::BadActorNode(const BadActorConfig& config)
     : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
-      stamp_(kSource),
+      stamp_(kSource, cfg_.service.run_id()),
       participant_(transport::participant_config(cfg_.service, "badactor")),
       setpoint_(participant_, transport::topics::kSetpoint, transport::QosKind::kState, 16) {
   using transport::QosKind;

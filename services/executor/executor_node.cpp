@@ -82,7 +82,7 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
       hold_(sc_.v_max, sc_.omega_max, sc_.command_timeout),
       cmd_link_(transport::participant_config(cfg_.service, "executor", cfg_.robot).faults, "cmd",
                 static_cast<std::uint32_t>(cfg_.robot), cfg_.service.inject_seed),
-      stamp_(static_cast<std::uint32_t>(cfg_.robot)),
+      stamp_(static_cast<std::uint32_t>(cfg_.robot), cfg_.service.run_id()),
       participant_(shared ? shared
                           : std::make_shared<transport::Participant>(transport::participant_config(
                                 cfg_.service, "executor" + std::to_string(cfg_.robot), cfg_.robot))),

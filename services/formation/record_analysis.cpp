@@ -12,6 +12,8 @@
 #include <iostream>
 #include <stdexcept>
 
+#include "formation/runtime/runtime.h"
+
 namespace formation::cli {
 namespace {
 
@@ -46,13 +48,6 @@ void write_poses_csv(const std::string& path, const std::map<std::pair<uint32_t,
     std::snprintf(line, sizeof line, "%u,%.4f,%.6f,%.6f,%.6f\n", key.first, key.second * tc, p.x, p.y, p.theta);
     out << line;
   }
-}
-
-std::string node_name(std::uint32_t node) {
-  static const char* roles[] = {"node", "executor", "vision", "estimator", "recorder", "tool"};
-  const std::uint32_t role = node / 1000, robot = node % 1000;
-  const std::string name = role < 6 ? roles[role] : "node";
-  return role == 3 || role == 4 ? name : name + std::to_string(role < 6 ? robot : node);
 }
 
 RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario& sc, double time_scale) {
@@ -117,9 +112,9 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
       case pb::RecordEntry::kStart: epoch_ns = e.start().epoch_ns(); break;
       case pb::RecordEntry::kHealth: {
         note("health", e.health().stamp());
-        pb::HealthRec& h = a.health[node_name(e.health().node())];
+        pb::HealthRec& h = a.health[runtime::node_name(e.health().node())];
         if (e.health().stamp().stamp_ns() >= h.stamp().stamp_ns()) h = e.health();  // the newest (seq restarts with a process)
-        a.missed[node_name(e.health().node())].emplace_back(e.health().stamp().sim_time(),
+        a.missed[runtime::node_name(e.health().node())].emplace_back(e.health().stamp().sim_time(),
                                                             e.health().missed_deadlines());
         break;
       }

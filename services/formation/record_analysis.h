@@ -41,9 +41,6 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
 /// DIR/poses.csv: every robot's true pose at every recorded step (robot 0 the leader).
 void write_poses_csv(const std::string& path, const std::map<std::pair<uint32_t, long>, core::Pose>& poses, double tc);
 
-/// "executor2", "vision0", "estimator", ... from a health node id (role * 1000 + robot).
-std::string node_name(std::uint32_t node);
-
 /// A process's missed deadlines in each quarter of the run, from its heartbeats
 /// (cumulative counts; a restarted process's count starts again from 0).
 std::vector<std::uint64_t> missed_by_quarter(const std::vector<std::pair<double, std::uint64_t>>& series,

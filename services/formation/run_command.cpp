@@ -56,6 +56,7 @@ struct RunArgs {
   int realtime = 0;  ///< > 0: the control path's processes run SCHED_FIFO at this priority
   std::string record = "reliable";  ///< the recorder's control-stream readers: reliable | best-effort
   std::string start_dir;
+  std::string run_id;  ///< 8 hex digits; empty: a fresh one (the leader's host), or the leader's (other hosts)
 
   /// What makes no run of the scenario sc (one line naming the option), or nullopt.
   std::optional<std::string> validate(const scenario::Scenario& sc) const;
@@ -99,6 +100,8 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     return std::string("--group hosts several robots in one process; --host runs one robot's");
   if (group > 0 && !security.empty())
     return std::string("--group: DDS Security identities are per robot; run secured robots ungrouped");
+  if (!run_id.empty() && !runtime::parse_run_id(run_id))
+    return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";
   if (host >= 0 && start_dir.empty())
     return std::string("--host needs --start-dir, a directory every host's launcher shares");
   return std::nullopt;
@@ -126,7 +129,7 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
   // epoch is set once all have (or at the startup limit), so a loaded machine
   // that starts its processes slowly still starts the run with everyone.
   plan.start_dir = a.start_dir.empty() ? a.out + "/start" : a.start_dir;
-  std::vector<std::string> common = {"--scenario", a.scenario, "--domain", std::to_string(a.domain),
+  std::vector<std::string> common = {"--scenario", a.scenario, "--domain", std::to_string(a.domain), "--run", a.run_id,
                                      "--start-dir", plan.start_dir, "--time-scale",
                                      std::to_string(a.time_scale), "--recorder"};
   if (a.udp_only) common.push_back("--udp-only");
@@ -411,6 +414,7 @@ void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   s.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   nlohmann::json extra;
   extra["mode"] = a.lockstep ? "run-lockstep" : "run";
+  extra["run_id"] = a.run_id;
   extra["lockstep"] = a.lockstep;
   extra["seed"] = a.seed;
   extra["time_scale"] = a.time_scale;
@@ -478,7 +482,7 @@ void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   // its heartbeats: one never heard from leaves the record unaccounted for.
   for (std::uint32_t j = 0; j <= sc.follower_count(); ++j)
     for (std::uint32_t role : {1u, 2u})
-      if (const std::string name = node_name(role * 1000 + j); !r.health.count(name))
+      if (const std::string name = runtime::node_name(role * 1000 + j); !r.health.count(name))
         lossless[name] = {{"published", nullptr}, {"recorded", *recorded_from(role, j)}};
   if (!r.health.count("estimator"))
     lossless["estimator"] = {{"published", nullptr}, {"recorded", *recorded_from(3, 0)}};
@@ -609,6 +613,9 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--start-dir", a->start_dir,
                   "Directory of the start handshake (default OUT/start); with --host, one shared by every host "
                   "(a volume)");
+  cmd->add_option("--run-id", a->run_id,
+                  "The run's id, 8 hex digits (its DDS partition formation.<id>, in every stamp): default a fresh "
+                  "random one, printed at the start; with --host the other hosts take the leader's from --start-dir");
   cmd->add_option("--extra", a->extra,
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
                   "--scenario, --domain, --start-dir, --time-scale), e.g. \"formation_badactor --rate 200\"");
@@ -620,10 +627,22 @@ Command add_run_command(CLI::App& app) {
     const bool leader_host = a->host <= 0;
     std::vector<Kill> plan;
     for (const auto& spec : a->kill) plan.push_back(parse_kill(spec));
+    if (a->run_id.empty() && leader_host) a->run_id = runtime::run_id_text(runtime::new_run_id());
+    if (a->run_id.empty()) {
+      // Another host: the run is the leader's, which its launcher writes into the shared start directory.
+      std::optional<std::uint32_t> id;
+      const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+      while (!(id = runtime::read_run_id(a->start_dir)) && std::chrono::steady_clock::now() < give_up &&
+             !runtime::stop_requested())
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      if (!id) throw std::runtime_error("no run id from the leader's host in " + a->start_dir + "/run within 60 s");
+      a->run_id = runtime::run_id_text(*id);
+    }
     RunPlan run = plan_run(*a, sc);
     std::vector<Process>& ps = run.ps;
     std::cout << "formation run: " << sc.name << ", " << q << " follower(s), " << ps.size()
-              << " processes, time scale " << a->time_scale << "\n";
+              << " processes, time scale " << a->time_scale << ", run " << a->run_id << " (DDS partition "
+              << runtime::run_partition(*runtime::parse_run_id(a->run_id)) << ", domain " << a->domain << ")\n";
     for (const auto& k : plan) {
       auto p = std::find_if(ps.begin(), ps.end(), [&](const Process& x) { return x.name == k.name; });
       if (p == ps.end()) throw std::invalid_argument("--kill: no process " + k.name + " in this run");
@@ -639,8 +658,12 @@ Command add_run_command(CLI::App& app) {
     // The leader's launcher empties the start directory for this run; another
     // host's processes cannot announce themselves before it does (they need
     // the leader's peers).
-    if (leader_host) runtime::clear_start_dir(run.start_dir);
-    else std::filesystem::create_directories(run.start_dir);
+    if (leader_host) {
+      runtime::clear_start_dir(run.start_dir);
+      runtime::publish_run_id(run.start_dir, *runtime::parse_run_id(a->run_id));
+    } else {
+      std::filesystem::create_directories(run.start_dir);
+    }
     const std::size_t processes_in_run = ps.size();
     // With --host, this launcher runs its host's share; the others' take part
     // in the handshake from their hosts.
@@ -691,6 +714,8 @@ Command add_run_command(CLI::App& app) {
 
     const RunEnd end = supervise(ps, plan, *a, sc, epoch, failed);
     stop_all(ps, 2.0);
+    // Over: another host's launcher must not take this run's id for its next run.
+    if (leader_host) std::filesystem::remove(run.start_dir + "/run");
     // From the epoch to the last process's end: longer than the scenario's
     // duration when the processes could not keep up (CPU per run-second is over
     // this); processes stopped stuck in their teardown end it at the last exit.

@@ -50,6 +50,7 @@ struct RecorderNode::Impl {
     h->set_epoch_ns(opt.epoch_ns);
     h->set_time_scale(opt.time_scale);
     h->set_followers(static_cast<uint32_t>(sc_.follower_count()));
+    h->set_run_id(opt.run);
     for (const auto& p : processes) h->add_processes(p);
     write(e);
     using transport::QosKind;
@@ -143,8 +144,11 @@ struct RecorderNode::Impl {
           r->set_psi(m.psi());
           write(e);
         });
-    health_ = std::make_unique<transport::Reader<msg::Health>>(participant_, tp::kHealth, QosKind::kRecord,
-        [this](const msg::Health& m) {
+    // Each process's own health topic (a process can report only its own
+    // counters when the permissions say so), and the tools' shared one.
+    auto health_topic = [this](const std::string& topic) {
+      health_.push_back(std::make_unique<transport::Reader<msg::Health>>(participant_, topic, QosKind::kRecord,
+        [this, topic](const msg::Health& m) {
           pb::RecordEntry e;
           auto* r = e.mutable_health();
           r->set_node(m.node());
@@ -155,8 +159,19 @@ struct RecorderNode::Impl {
           r->set_rejected(m.rejected());
           r->set_missed_deadlines(m.missed_deadlines());
           r->set_safety_events(m.safety_events());
+          r->set_foreign(m.foreign());
+          r->set_security_events(m.security_events());
+          r->set_topic(topic);
           write(e);
-        });
+        }));
+    };
+    using transport::Role;
+    health_topic(tp::health(Role::kEstimator, 0));
+    health_topic(tp::health(Role::kTool, 0));
+    for (std::uint32_t j = 0; j <= q; ++j) {
+      health_topic(tp::health(Role::kVision, j));
+      health_topic(tp::health(Role::kExecutor, j));
+    }
     // Not recorded (a hello is a node's first heartbeat, which is): read so
     // that the nodes' hellos open their transport to this participant and
     // their warm-up does not wait for it (transport::Heartbeat).
@@ -188,11 +203,24 @@ struct RecorderNode::Impl {
     // Let the last samples in flight arrive, then stop the readers before closing.
     runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
     wall.sleep_until(0.3);
-    poses_.clear(); obs_.clear(); cmds_.clear(); leader_.reset(); est_.reset(); setpoints_.reset(); health_.reset(); hello_.reset();
+    pb::RecordEntry last;
+    last.mutable_end()->set_foreign(foreign());
+    write(last);
+    poses_.clear(); obs_.clear(); cmds_.clear(); leader_.reset(); est_.reset(); setpoints_.reset(); health_.clear(); hello_.reset();
     std::lock_guard<std::mutex> lock(mutex_);
     file_.flush();
-    spdlog::info("recorder: {} entries", entries_);
+    spdlog::info("recorder: {} entries, {} samples of another run refused", entries_, last.end().foreign());
     return file_ ? 0 : 1;
+  }
+
+  /// Samples its readers refused as another run's.
+  std::uint64_t foreign() const {
+    std::uint64_t n = leader_->foreign() + est_->foreign() + setpoints_->foreign();
+    for (const auto& r : poses_) n += r->foreign();
+    for (const auto& r : obs_) n += r->foreign();
+    for (const auto& r : cmds_) n += r->foreign();
+    for (const auto& r : health_) n += r->foreign();
+    return n;
   }
 
   void write(const pb::RecordEntry& e_in) {
@@ -218,7 +246,7 @@ struct RecorderNode::Impl {
   std::unique_ptr<transport::Reader<msg::LeaderInput>> leader_;
   std::unique_ptr<transport::Reader<msg::FollowerEstimate>> est_;
   std::unique_ptr<transport::Reader<msg::FormationSetpoint>> setpoints_;
-  std::unique_ptr<transport::Reader<msg::Health>> health_;
+  std::vector<std::unique_ptr<transport::Reader<msg::Health>>> health_;  ///< one per process's topic
   std::unique_ptr<transport::Reader<msg::Health>> hello_;
 };
 

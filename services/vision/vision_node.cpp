@@ -48,7 +48,7 @@ VisionNode::VisionNode(const VisionConfig& config, std::shared_ptr<transport::Pa
       // Lockstep: the loop's thread takes each frame once its poses are in (no deadline to sleep to).
       listener_takes_(cfg_.source == "geometric" && !cfg_.service.lockstep),
       poses_(runtime::stamp_horizon(sc_.tc)),
-      stamp_(static_cast<std::uint32_t>(cfg_.robot)),
+      stamp_(static_cast<std::uint32_t>(cfg_.robot), cfg_.service.run_id()),
       participant_(shared ? shared
                           : std::make_shared<transport::Participant>(transport::participant_config(
                                 cfg_.service, "vision" + std::to_string(cfg_.robot), cfg_.robot))),

@@ -66,7 +66,7 @@ std::vector<double> ping(transport::Participant& p, const std::string& name, T s
   while ((writer.matched() < 1 || reader.matched() < 1) && std::chrono::steady_clock::now() < until)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the echo's own matching, the transports opened
-  transport::Stamper stamp(0);
+  transport::Stamper stamp(0, 0);
   const auto period = std::chrono::duration<double>(1.0 / rate);
   for (int i = 0; i < n + 20; ++i) {  // the first 20 warm up
     if (i == 20) {

@@ -48,7 +48,7 @@ class Security : public ::testing::Test {
     Reader<msg::RobotPose> reader(to, topics::pose(1), QosKind::kStream, [&](const msg::RobotPose&) { ++got; }, 64);
     Writer<msg::RobotPose> writer(from, topics::pose(1), QosKind::kStream);
     std::this_thread::sleep_for(std::chrono::seconds(2));  // discovery and the security handshake
-    Stamper stamp(1);
+    Stamper stamp(1, 0);
     for (int i = 0; i < n; ++i) {
       msg::RobotPose p;
       p.robot(1);

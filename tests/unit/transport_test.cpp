@@ -45,7 +45,7 @@ TEST(Transport, DeliversASampleWithItsStamp) {
                                       });
   Writer<msg::VelocityCommand> writer(participant, topics::command(3), QosKind::kStream, 8);
   ASSERT_TRUE(eventually([&] { return writer.matched() >= 1; }));
-  Stamper stamp(0);
+  Stamper stamp(0, 0);
   msg::VelocityCommand c;
   c.robot(3);
   stamp(c.header(), 1.25);
@@ -108,8 +108,83 @@ TEST(Transport, AHeartbeatSaysHelloOnceAndTheServicesDoNotReadHealth) {
   // Both heartbeats' endpoints are matched by now; health reaches no service.
   EXPECT_EQ(beat_a.health_readers(), 0);
   EXPECT_EQ(beat_b.health_readers(), 0);
-  Reader<msg::Health> recorder(b, topics::kHealth, QosKind::kRecord, [](const msg::Health&) {});
+  Reader<msg::Health> recorder(b, topics::health(Role::kExecutor, 3), QosKind::kRecord, [](const msg::Health&) {});
   EXPECT_TRUE(eventually([&] { return beat_a.health_readers() == 1; }));
+}
+
+ParticipantConfig run_config(std::uint32_t run) {
+  ParticipantConfig c = config();
+  c.run = run;
+  return c;
+}
+
+TEST(Transport, TwoRunsOnOneDomainNeverMatch) {
+  Participant run_a(run_config(0x0000a001)), run_b(run_config(0x0000b002));
+  Writer<msg::VelocityCommand> writer(run_a, topics::command(1), QosKind::kStream, 8);
+  Reader<msg::VelocityCommand> reader(run_b, topics::command(1), QosKind::kStream, [](const msg::VelocityCommand&) {});
+  Reader<msg::VelocityCommand> same_run(run_a, topics::command(1), QosKind::kStream,
+                                        [](const msg::VelocityCommand&) {});
+
+  ASSERT_TRUE(eventually([&] { return same_run.matched() == 1; }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // discovery has long seen the other run
+
+  EXPECT_EQ(reader.matched(), 0);
+  EXPECT_EQ(writer.matched(), 1);
+}
+
+TEST(Transport, AReaderRefusesAndCountsASampleStampedWithAnotherRun) {
+  Participant participant(run_config(0x0000c003));
+  std::atomic<int> delivered{0};
+  Reader<msg::VelocityCommand> reader(participant, topics::command(2), QosKind::kRecord,
+                                      [&](const msg::VelocityCommand&) { ++delivered; });
+  Writer<msg::VelocityCommand> writer(participant, topics::command(2), QosKind::kStream, 8);
+  ASSERT_TRUE(eventually([&] { return writer.matched() == 1; }));
+  Stamper own(0, 0x0000c003), stale(0, 0x0000d004);
+  msg::VelocityCommand c;
+
+  stale(c.header(), 0.1);
+  ASSERT_TRUE(writer.write(c));
+  own(c.header(), 0.2);
+  ASSERT_TRUE(writer.write(c));
+
+  ASSERT_TRUE(eventually([&] { return reader.received() == 2; }));
+  EXPECT_EQ(delivered.load(), 1);
+  EXPECT_EQ(reader.foreign(), 1u);
+}
+
+TEST(Transport, AReaderKnowsTheParticipantsOfItsMatchedWriters) {
+  Participant a(config()), b(config());
+  Reader<msg::Health> reader(a, topics::health(Role::kEstimator, 0), QosKind::kState, [](const msg::Health&) {});
+  auto writer = std::make_unique<Writer<msg::Health>>(b, topics::health(Role::kEstimator, 0), QosKind::kState, 1);
+  Writer<msg::RobotPose> from_b(b, topics::pose(5), QosKind::kStream);
+  Reader<msg::RobotPose> in_a(a, topics::pose(5), QosKind::kStream, [](const msg::RobotPose&) {});
+
+  ASSERT_TRUE(eventually([&] { return reader.matched_writer_peers().size() == 1 && from_b.matched() == 1; }));
+  EXPECT_EQ(reader.matched_writer_peers(), in_a.matched_writer_peers());  // both: participant b
+  writer.reset();
+  EXPECT_TRUE(eventually([&] { return reader.matched_writer_peers().empty(); }));
+}
+
+TEST(Transport, AReaderTellsTheWriterOfEachSample) {
+  Participant a(config()), b(config());
+  std::mutex m;
+  std::vector<Guid> writers;
+  Reader<msg::VelocityCommand> reader(a, topics::command(6), QosKind::kRecord,
+                                      Reader<msg::VelocityCommand>::OriginCallback(
+                                          [&](const msg::VelocityCommand&, const Guid& w) {
+                                            std::lock_guard<std::mutex> lock(m);
+                                            writers.push_back(w);
+                                          }));
+  Writer<msg::VelocityCommand> writer(b, topics::command(6), QosKind::kStream, 8);
+  ASSERT_TRUE(eventually([&] { return writer.matched() == 1; }));
+
+  ASSERT_TRUE(writer.write(msg::VelocityCommand{}));
+
+  ASSERT_TRUE(eventually([&] {
+    std::lock_guard<std::mutex> lock(m);
+    return writers.size() == 1;
+  }));
+  EXPECT_EQ(PeerSet{prefix_of(writers[0])}, reader.matched_writer_peers());
 }
 
 TEST(Transport, AHeartbeatStartedLateHearsTheHellosSaidBeforeIt) {
@@ -220,7 +295,7 @@ std::vector<std::pair<msg::VelocityCommand, std::int64_t>> send_through(const st
                                       }, 64);
   Writer<msg::VelocityCommand> writer(sender, topics::command(1), QosKind::kStream, 64);
   EXPECT_TRUE(eventually([&] { return writer.matched() >= 1 && reader.matched() >= 1; }));
-  Stamper stamp(0);
+  Stamper stamp(0, 0);
   const auto start = std::chrono::steady_clock::now();
   for (int i = 0; i < n; ++i) {
     std::this_thread::sleep_until(start + std::chrono::duration<double>(i * period));

@@ -121,6 +121,21 @@ std::optional<std::string> check_announce_period(double s);
 /// 0.25 s took 300 of a process's 630 wake-ups a second.
 double auto_announce_period(std::size_t participants);
 
+/// A run id from its text (exactly 8 hex digits, not all zero), or nullopt.
+std::optional<std::uint32_t> parse_run_id(const std::string& text);
+/// The text of a run id: 8 lowercase hex digits.
+std::string run_id_text(std::uint32_t run);
+/// A fresh run id (random_device; never 0).
+std::uint32_t new_run_id();
+/// The DDS partition of a run's entities: "formation.<8 hex digits>".
+std::string run_partition(std::uint32_t run);
+
+/// A process's name from its health node id (role * 1000 + robot; roles 1
+/// executor, 2 vision, 3 estimator, 4 recorder, 5 tool): "executor2",
+/// "vision0", "estimator", "recorder", "tool3". Its health topic is
+/// formation/health/<name> (tools share formation/health/tool).
+std::string node_name(std::uint32_t node);
+
 /// Options every service takes.
 struct ServiceOptions {
   std::string scenario;
@@ -160,6 +175,14 @@ struct ServiceOptions {
   bool lockstep = false;
   /// The logger's level: trace, debug, info, warn, error or off.
   std::string log_level = "info";
+  /// The run this process belongs to (8 hex digits, `formation run` draws it):
+  /// its DDS partition (run_partition) and the `run` of every Stamp it
+  /// writes; samples stamped with another run are refused and counted. Empty:
+  /// no run (the default partition, run 0), for a process started by hand.
+  std::string run;
+
+  /// The run id as a number (0: none); run is valid (validate()).
+  std::uint32_t run_id() const;
 
   void add_to(CLI::App& app);
   std::optional<std::string> validate() const;
@@ -235,6 +258,10 @@ std::optional<std::int64_t> read_epoch(const std::string& dir);
 /// Empties dir (creating it if needed) for a new run's handshake; keeps the
 /// directory itself, which may be a volume shared by several hosts' launchers.
 void clear_start_dir(const std::string& dir);
+/// Writes the run's id into dir (DIR/run, atomically) for the other hosts' launchers.
+void publish_run_id(const std::string& dir, std::uint32_t run);
+/// The run's id in dir, once the leader's launcher has written it (and it is valid).
+std::optional<std::uint32_t> read_run_id(const std::string& dir);
 /// Writes the run's epoch into dir for every process waiting on it (atomically: a rename).
 void publish_epoch(const std::string& dir, std::int64_t epoch_ns);
 

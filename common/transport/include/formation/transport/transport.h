@@ -101,6 +101,11 @@ struct ParticipantConfig {
   /// in whole steps).
   bool lockstep = false;
   std::uint64_t fault_seed = 1;
+  /// The run (runtime::ServiceOptions::run_id): every publisher and subscriber
+  /// of the participant is in the run's partition (runtime::run_partition), so
+  /// runs on one domain never match, and readers refuse (and count, foreign())
+  /// a sample whose Stamp carries another run. 0: the default partition, no check.
+  std::uint32_t run = 0;
 
   std::optional<std::string> validate() const;
 };
@@ -144,7 +149,14 @@ class Participant {
 
 /// Participants (their 12-byte GUID prefixes) that readers matched with a
 /// writer belong to.
-using PeerSet = std::set<std::array<std::uint8_t, 12>>;
+using GuidPrefix = std::array<std::uint8_t, 12>;
+using PeerSet = std::set<GuidPrefix>;
+/// A DDS writer's GUID (16 bytes: its participant's prefix, then its entity id).
+using Guid = std::array<std::uint8_t, 16>;
+/// The participant a writer belongs to.
+GuidPrefix prefix_of(const Guid& writer);
+/// "01.0f.a3.5c.…|0.0.3.3": a GUID as Fast DDS prints one, for log lines.
+std::string to_string(const Guid& writer);
 
 /// Writer of message type T on one topic.
 template <class T>
@@ -180,7 +192,11 @@ template <class T>
 class Reader {
  public:
   using Callback = std::function<void(const T&)>;
+  /// Also given the sample's writer (its GUID), for a receiver that must know
+  /// who sent it (the executor's command gate).
+  using OriginCallback = std::function<void(const T&, const Guid& writer)>;
   Reader(Participant& participant, const std::string& topic, QosKind qos, Callback on_sample, int depth = 1);
+  Reader(Participant& participant, const std::string& topic, QosKind qos, OriginCallback on_sample, int depth = 1);
   ~Reader();
   Reader(const Reader&) = delete;
   Reader& operator=(const Reader&) = delete;
@@ -190,6 +206,10 @@ class Reader {
   std::uint64_t received() const;
   /// Samples an injected fault dropped.
   std::uint64_t injected_drops() const;
+  /// Samples refused because their Stamp carries another run's id (ParticipantConfig::run).
+  std::uint64_t foreign() const;
+  /// The participants of the writers matched with this reader now.
+  PeerSet matched_writer_peers() const;
   QosInfo qos() const;
 
   struct Impl;
@@ -200,14 +220,16 @@ class Reader {
 
 /// Fills a message's Stamp: this writer's source id, the next sequence number
 /// (from 1), the wall clock now (CLOCK_REALTIME ns) and the data's simulated time.
+/// The run's id goes in every stamp (ParticipantConfig::run).
 class Stamper {
  public:
-  explicit Stamper(std::uint32_t source) : source_(source) {}
+  Stamper(std::uint32_t source, std::uint32_t run) : source_(source), run_(run) {}
   void operator()(msg::Stamp& header, double sim_time);
   std::uint64_t last_seq() const { return seq_; }
 
  private:
   std::uint32_t source_;
+  std::uint32_t run_;
   std::uint64_t seq_ = 0;
 };
 
@@ -223,10 +245,14 @@ struct HealthCounters {
   std::uint64_t rejected = 0;          ///< samples refused (bad values, stale or implausible stamps)
   std::uint64_t missed_deadlines = 0;  ///< cycles that did not have their inputs, or finished late
   std::uint64_t safety_events = 0;     ///< watchdog stops, saturations, followers lost, filter resets
+  std::uint64_t foreign = 0;           ///< samples refused as not this run's (another run id, a stranger's command)
+  std::uint64_t security_events = 0;   ///< a second command source, a conflict stop, a forged claim
 };
 
-/// A process's heartbeat on formation/health (RELIABLE TRANSIENT_LOCAL keep-last 1),
-/// read by the recorder and user nodes, not by the other services.
+/// A process's heartbeat on its own health topic (topics::health: one per
+/// process, so that DDS Security permissions let a process report only its
+/// own counters; RELIABLE TRANSIENT_LOCAL keep-last 1), read by the recorder
+/// and user nodes (and the estimator's by the executors: who commands them).
 ///
 /// Its first publish() also says hello on formation/hello (the same message,
 /// RELIABLE TRANSIENT_LOCAL keep-last 1), which the listening heartbeats read
@@ -296,7 +322,9 @@ std::string command(std::uint32_t robot);       ///< formation/robot<j>/command
 inline constexpr const char* kLeaderInput = "formation/leader_input";
 inline constexpr const char* kEstimate = "formation/estimate";
 inline constexpr const char* kSetpoint = "formation/setpoint";
-inline constexpr const char* kHealth = "formation/health";
+/// formation/health/<process>: estimator, recorder, vision<j>, executor<j>;
+/// every user tool (Role::kTool) shares formation/health/tool.
+std::string health(Role role, std::uint32_t robot);
 inline constexpr const char* kHello = "formation/hello";
 }  // namespace topics
 
