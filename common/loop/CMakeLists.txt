@@ -7,6 +7,7 @@ add_library(formation_loop STATIC
   leader_loop.cpp
   pairing.cpp
   command_hold.cpp
+  command_gate.cpp
   camera.cpp
   liveness.cpp)
 add_library(formation::loop ALIAS formation_loop)

@@ -282,6 +282,9 @@ void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--security", security,
                  "DDS Security (authentication, access control, encryption) with the material in DIR "
                  "(deploy/security/make_security.sh)");
+  app.add_option("--identity", identity,
+                 "With --security: the identity to authenticate as (estimator, recorder, tool, vision<j>, "
+                 "executor<j>) instead of this process's own");
   app.add_option("--realtime", realtime,
                  "Once discovery is done, every thread of the process runs SCHED_FIFO at this priority (needs root "
                  "or CAP_SYS_NICE); 0: unchanged")

@@ -157,18 +157,21 @@ void Heartbeat::publish(double t, const HealthCounters& c) {
 }
 
 namespace {
-/// The files of a robot's identity in a make_security.sh directory.
+/// The files of a process's identity in a make_security.sh directory: the
+/// host's bundle (DIR/host<j>: the CA certificates, the governance, the host's
+/// identities), never the CA keys.
 struct SecurityFiles {
   std::string identity_ca, permissions_ca, governance, certificate, private_key, permissions;
 
-  SecurityFiles(const std::string& dir, std::uint32_t robot) {
-    const std::string r = dir + "/robot" + std::to_string(robot);
-    identity_ca = dir + "/identity_ca.pem";
-    permissions_ca = dir + "/permissions_ca.pem";
-    governance = dir + "/governance.smime";
-    certificate = r + "/cert.pem";
-    private_key = r + "/key.pem";
-    permissions = r + "/permissions.smime";
+  SecurityFiles(const std::string& dir, std::uint32_t host, const std::string& identity) {
+    const std::string bundle = dir + "/host" + std::to_string(host);
+    const std::string id = bundle + "/" + identity;
+    identity_ca = bundle + "/identity_ca.pem";
+    permissions_ca = bundle + "/permissions_ca.pem";
+    governance = bundle + "/governance.smime";
+    certificate = id + "/cert.pem";
+    private_key = id + "/key.pem";
+    permissions = id + "/permissions.smime";
   }
   /// The first of them that is not a file, if any.
   std::optional<std::string> missing() const {
@@ -191,7 +194,9 @@ std::optional<std::string> ParticipantConfig::validate() const {
   if (!discovery_server.empty())
     if (auto e = check_discovery_server(discovery_server)) return e;
   if (!security_dir.empty())
-    if (auto f = SecurityFiles(security_dir, security_robot).missing()) return "--security " + security_dir + ": no " + *f;
+    if (auto f = SecurityFiles(security_dir, security_host, security_identity).missing())
+      return "--security " + security_dir + ": no " + *f + " (identity " + security_identity + " on host " +
+             std::to_string(security_host) + ")";
   return std::nullopt;
 }
 
@@ -222,7 +227,8 @@ struct Participant::Impl {
 ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std::string& name, std::uint32_t robot) {
   ParticipantConfig c;
   c.security_dir = o.security;
-  c.security_robot = robot;
+  c.security_host = robot;
+  c.security_identity = o.identity.empty() ? identity_of(name) : o.identity;
   c.domain = o.domain;
   c.name = name;
   c.profiles_file = o.profiles;
@@ -253,10 +259,32 @@ std::optional<std::string> check_discovery_server(const std::string& servers) {
   return std::nullopt;
 }
 
-std::optional<std::string> check_security_dir(const std::string& dir, std::uint32_t robots) {
-  for (std::uint32_t j = 0; j <= robots; ++j)
-    if (auto f = SecurityFiles(dir, j).missing())
-      return "--security " + dir + ": no " + *f + " (make it with deploy/security/make_security.sh)";
+std::string identity_of(const std::string& process) {
+  if (process == "estimator" || process == "recorder") return process;
+  for (const char* role : {"vision", "executor"}) {
+    const std::string r = role;
+    if (process.size() > r.size() && process.compare(0, r.size(), r) == 0 &&
+        std::all_of(process.begin() + r.size(), process.end(), [](char c) { return c >= '0' && c <= '9'; }))
+      return process;
+  }
+  return kToolIdentity;
+}
+
+std::vector<std::string> identities_of_host(std::uint32_t host) {
+  std::vector<std::string> ids;
+  if (host == 0) ids = {"estimator", "recorder", kToolIdentity};
+  ids.push_back("vision" + std::to_string(host));
+  ids.push_back("executor" + std::to_string(host));
+  return ids;
+}
+
+std::optional<std::string> check_security_dir(const std::string& dir, std::uint32_t robots, int host) {
+  for (std::uint32_t j = 0; j <= robots; ++j) {
+    if (host >= 0 && j != static_cast<std::uint32_t>(host)) continue;
+    for (const auto& id : identities_of_host(j))
+      if (auto f = SecurityFiles(dir, j, id).missing())
+        return "--security " + dir + ": no " + *f + " (make it with deploy/security/make_security.sh)";
+  }
   return std::nullopt;
 }
 
@@ -299,7 +327,8 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     if (!config.security_dir.empty()) {
       // The builtin plugins: PKI-DH authentication, access control from the
       // signed governance and this robot's permissions, AES-GCM-GMAC crypto.
-      const SecurityFiles f(std::filesystem::absolute(config.security_dir).string(), config.security_robot);
+      const SecurityFiles f(std::filesystem::absolute(config.security_dir).string(), config.security_host,
+                            config.security_identity);
       auto& props = qos.properties().properties();
       auto set = [&](const char* key, const std::string& value) { props.emplace_back(key, value); };
       set("dds.sec.auth.plugin", "builtin.PKI-DH");

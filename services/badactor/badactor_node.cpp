@@ -11,6 +11,8 @@ namespace formation {
 std::optional<std::string> BadActorConfig::validate() const {
   if (auto e = service.validate()) return e;
   if (!(rate > 0.0 && rate <= 10000.0)) return "--rate must be in (0, 10000] bursts/s (got " + std::to_string(rate) + ")";
+  if (rogue_robot < -1) return "--rogue-robot must be a robot id >= 0 (got " + std::to_string(rogue_robot) + ")";
+  if (!(rogue_from >= 0.0)) return "--rogue-from must be >= 0 s";
   return std::nullopt;
 }
 
@@ -108,7 +110,29 @@ void BadActorNode::burst(std::size_t i, double now) {
   setpoint_.write(s);
 }
 
+int BadActorNode::rogue() {
+  const auto robot = static_cast<std::uint32_t>(cfg_.rogue_robot);
+  if (robot >= cmd_.size() - 1) throw std::invalid_argument("--rogue-robot: the scenario has robots 0.." +
+                                                            std::to_string(cmd_.size() - 2));
+  runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
+  std::size_t k = static_cast<std::size_t>(std::ceil(cfg_.rogue_from / sc_.tc));
+  std::uint64_t sent = 0;
+  for (; k < sc_.steps() && !runtime::stop_requested(); ++k) {
+    clock_.sleep_until(k * sc_.tc + 0.1 * sc_.tc);  // just after the estimator's
+    msg::VelocityCommand c;
+    c.robot(robot);
+    stamp_(c.header(), k * sc_.tc);
+    c.header().source(0);  // as the estimator
+    c.v(0.5 * sc_.v_max);  // a plausible command, hard left
+    c.omega(0.5 * sc_.omega_max);
+    sent += cmd_[robot]->write(c);
+  }
+  spdlog::info("badactor: {} rogue commands to robot {}", sent, robot);
+  return 0;
+}
+
 int BadActorNode::run() {
+  if (cfg_.rogue_robot >= 0) return rogue();
   const double period = 1.0 / cfg_.rate;  // wall seconds
   runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
   runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });

@@ -18,6 +18,11 @@ namespace formation {
 struct BadActorConfig {
   runtime::ServiceOptions service;
   double rate = 100.0;  ///< bursts per wall second (each burst: one bad sample per topic)
+  /// >= 0: a rogue commander instead: plausible commands to this robot, as the
+  /// estimator would send them (source 0, stamped at each step), every Tc
+  /// from simulated time rogue_from on, from a writer of its own.
+  int rogue_robot = -1;
+  double rogue_from = 0.0;  ///< [s] simulated
 
   std::optional<std::string> validate() const;
 };
@@ -38,6 +43,8 @@ class BadActorNode {
   /// A time the receivers must refuse: NaN, +-1e300, or stale (well before now).
   double bad_time(std::size_t i, double now) const;
   void burst(std::size_t i, double now);
+  /// The rogue commander's loop (rogue_robot >= 0).
+  int rogue();
 
   BadActorConfig cfg_;
   scenario::Scenario sc_;

@@ -8,6 +8,9 @@ int main(int argc, char** argv) {
   formation::BadActorConfig cfg;
   cfg.service.add_to(app);
   app.add_option("--rate", cfg.rate, "Bursts per wall second")->capture_default_str();
+  app.add_option("--rogue-robot", cfg.rogue_robot,
+                 "Instead: a rogue commander, plausible commands to robot N as the estimator would send them");
+  app.add_option("--rogue-from", cfg.rogue_from, "Rogue commands from this simulated time [s]")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   return formation::runtime::run_service("formation_badactor", cfg.service, [&] {
     formation::BadActorNode node(cfg);

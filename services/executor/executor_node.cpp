@@ -80,6 +80,7 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       hold_(sc_.v_max, sc_.omega_max, sc_.command_timeout),
+      gate_(sc_.command_timeout, std::max(1.0, 10.0 * sc_.command_timeout)),
       cmd_link_(transport::participant_config(cfg_.service, "executor", cfg_.robot).faults, "cmd",
                 static_cast<std::uint32_t>(cfg_.robot), cfg_.service.inject_seed),
       stamp_(static_cast<std::uint32_t>(cfg_.robot), cfg_.service.run_id()),
@@ -88,8 +89,12 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
                                 cfg_.service, "executor" + std::to_string(cfg_.robot), cfg_.robot))),
       pose_writer_(*participant_, transport::topics::pose(cfg_.robot), transport::QosKind::kStream, 256),
       heartbeat_(*participant_, transport::Role::kExecutor, static_cast<std::uint32_t>(cfg_.robot), listen),
+      estimator_health_(*participant_, transport::topics::health(transport::Role::kEstimator, 0),
+                        transport::QosKind::kState, [](const msg::Health&) {}, 1),
       command_reader_(*participant_, transport::topics::command(cfg_.robot), transport::QosKind::kStream,
-                      [this](const msg::VelocityCommand& c) { on_command(c); }, 64) {
+                      transport::Reader<msg::VelocityCommand>::OriginCallback(
+                          [this](const msg::VelocityCommand& c, const transport::Guid& w) { on_command(c, w); }),
+                      64) {
   if (static_cast<std::size_t>(cfg_.robot) > sc_.follower_count())
     throw std::invalid_argument("--robot must be in [0, " + std::to_string(sc_.follower_count()) + "] (got " +
                                 std::to_string(cfg_.robot) + ")");
@@ -101,7 +106,33 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
   driver_ = std::move(driver);
 }
 
-void ExecutorNode::on_command(const msg::VelocityCommand& c) {
+bool ExecutorNode::gate(const msg::VelocityCommand& c, const transport::Guid& writer) {
+  const loop::CommandGate::Decision d = gate_.offer(writer, estimator_health_.matched_writer_peers(), clock_.now());
+  counters_.security_events += d.new_source + d.conflict_started + d.ambiguous;
+  if (d.ambiguous)
+    spdlog::error("executor{}: more than one participant writes the estimator's health topic: commands only from "
+                  "the one first seen",
+                  cfg_.robot);
+  if (d.repinned)
+    spdlog::warn("executor{}: the estimator's participant changed (a restart): commands now from writer {}",
+                 cfg_.robot, transport::to_string(writer));
+  if (d.new_source)
+    spdlog::error("executor{}: commands from writer {}, not the run's estimator: refused (a second command source)",
+                  cfg_.robot, transport::to_string(writer));
+  if (d.conflict_started)
+    spdlog::error("executor{}: two command sources at t = {:.3f} s (the estimator's and writer {}): robot stopped "
+                  "until the other is silent for {} s",
+                  cfg_.robot, c.header().sim_time(), transport::to_string(writer), std::max(1.0, 10.0 * sc_.command_timeout));
+  if (d.outcome == loop::CommandGate::Outcome::kPass) return true;
+  ++counters_.foreign;
+  return false;
+}
+
+core::Velocity ExecutorNode::gated(const core::Velocity& u) {
+  return gate_.stopped(clock_.now()) ? core::Velocity::Zero() : u;
+}
+
+void ExecutorNode::on_command(const msg::VelocityCommand& c, const transport::Guid& writer) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
   if (c.robot() != static_cast<std::uint32_t>(cfg_.robot) || c.header().source() != kCommandSource) {
@@ -114,6 +145,7 @@ void ExecutorNode::on_command(const msg::VelocityCommand& c) {
     ++counters_.rejected;  // never apply a non-finite command, nor one with a forged time
     return;
   }
+  if (!gate(c, writer)) return;
   const auto step = static_cast<std::size_t>(std::max(0L, std::lround(t / sc_.tc)));
   if (cfg_.service.lockstep) {
     // The command link's fault in whole steps, as `formation sim` applies it
@@ -174,6 +206,7 @@ void ExecutorNode::start() {
       "executor" + std::to_string(cfg_.robot), clock_, cfg_.service.start_dir,
       [&]() -> std::optional<std::string> {
         if (command_reader_.matched() < 1) return "command reader: no writer";
+        if (estimator_health_.matched() < 1) return "estimator's health: no writer (who commands this robot)";
         if (pose_writer_.matched() < cameras)
           return "pose writer: " + std::to_string(pose_writer_.matched()) + " of " + std::to_string(cameras) +
                  " readers";
@@ -221,7 +254,7 @@ void ExecutorNode::apply_step(std::size_t k) {
     const std::uint64_t stops = hold_.watchdog_stops();
     const loop::CommandHold::Applied step = hold_.for_step(k, (k + 1) * sc_.tc);
     late_ += !step.on_time;
-    u = applied(step, stops);
+    u = gated(applied(step, stops));
   }
   move(u, sc_.tc);
 }
@@ -232,7 +265,7 @@ void ExecutorNode::apply_substep() {
     std::lock_guard<std::mutex> lock(mutex_);
     arrivals_.clear();  // on arrival: no period a command is the result of
     const std::uint64_t stops = hold_.watchdog_stops();
-    u = applied(hold_.newest(clock_.now()), stops);
+    u = gated(applied(hold_.newest(clock_.now()), stops));
   }
   move(u, sc_.tc / cfg_.substeps);
 }
@@ -248,9 +281,9 @@ void ExecutorNode::move(const core::Velocity& u, double dt) {
 void ExecutorNode::finish() {
   publish_health(clock_.now());
   spdlog::info("executor {}: published {} poses, received {} commands, rejected {}, late {}, saturated steps {}, "
-               "watchdog stops {}",
+               "watchdog stops {}, foreign {}, conflict stops {}",
                cfg_.robot, pose_writer_.written(), counters_.received, counters_.rejected, late_,
-               hold_.saturated_steps(), hold_.watchdog_stops());
+               hold_.saturated_steps(), hold_.watchdog_stops(), counters_.foreign, gate_.conflicts());
 }
 
 int ExecutorNode::run() {

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "formation/core/model.h"
+#include "formation/loop/command_gate.h"
 #include "formation/loop/command_hold.h"
 #include "formation/loop/leader_loop.h"
 #include "formation/loop/link.h"
@@ -111,7 +112,11 @@ class ExecutorNode {
   int substeps() const { return cfg_.substeps; }
 
  private:
-  void on_command(const msg::VelocityCommand& c);
+  void on_command(const msg::VelocityCommand& c, const transport::Guid& writer);
+  /// Passes c's writer through the gate (mutex_ held): false when it is not the run's estimator.
+  bool gate(const msg::VelocityCommand& c, const transport::Guid& writer);
+  /// u, or a stop while the gate holds a conflict stop.
+  core::Velocity gated(const core::Velocity& u);
   void publish_pose(double t);
   /// The node's heartbeat stamped t, with its counters (published poses, late commands).
   void publish_health(double t);
@@ -134,6 +139,8 @@ class ExecutorNode {
   /// The command rule (loop::CommandHold, as `formation sim`'s robots): newest
   /// first, saturated to the robot's limits, stopped by the watchdog.
   loop::CommandHold hold_;
+  /// Who may command this robot (loop::CommandGate): the participant writing the estimator's health topic.
+  loop::CommandGate gate_;
   /// Lockstep: the command link's fault in whole steps, the commands in
   /// flight on it, and the newest step received from the estimator.
   loop::Link cmd_link_;
@@ -156,6 +163,8 @@ class ExecutorNode {
   std::shared_ptr<transport::Participant> participant_;
   transport::Writer<msg::RobotPose> pose_writer_;
   transport::Heartbeat heartbeat_;
+  /// The estimator's heartbeat: its writer's participant is the run's command source.
+  transport::Reader<msg::Health> estimator_health_;
   transport::Reader<msg::VelocityCommand> command_reader_;
 };
 

@@ -7,6 +7,7 @@ add_executable(formation
   run_command.cpp
   launcher.cpp
   record_analysis.cpp
+  live_health.cpp
   delay_command.cpp
   check_command.cpp)
 target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario

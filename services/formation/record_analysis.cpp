@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <set>
 #include <stdexcept>
 
 #include "formation/runtime/runtime.h"
@@ -50,6 +51,13 @@ void write_poses_csv(const std::string& path, const std::map<std::pair<uint32_t,
   }
 }
 
+std::optional<std::string> owner_of(const std::string& topic, std::uint32_t source) {
+  if (topic == "pose") return "executor" + std::to_string(source);
+  if (topic == "observations") return "vision" + std::to_string(source);
+  if ((topic == "command" || topic == "leader_input" || topic == "estimate") && source == 0) return "estimator";
+  return std::nullopt;
+}
+
 RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario& sc, double time_scale) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path + ": cannot open record");
@@ -64,6 +72,16 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   std::map<std::pair<uint32_t, long>, std::pair<std::int64_t, std::int64_t>> applied;
   std::int64_t epoch_ns = 0;
   auto step_of = [&](double sim_time) { return std::isfinite(sim_time) ? std::lround(sim_time / sc.tc) : -1L; };
+  // Every sample's (topic, source, seq, writer's participant), classified once
+  // the health entries have told which participant each process is.
+  struct Note {
+    std::string topic;
+    std::uint32_t source;
+    std::uint64_t seq;
+    std::string participant;
+  };
+  std::vector<Note> notes;
+  std::map<std::string, std::set<std::string>> participants_of;  // process name -> its participants
   pb::RecordEntry e;
   bool clean_eof = false;
   // ParseDelimited merges into the message: clear it, or proto3's unwritten zeros
@@ -71,8 +89,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   while ((e.Clear(), google::protobuf::util::ParseDelimitedFromZeroCopyStream(&e, &stream, &clean_eof))) {
     auto note = [&](const char* topic, const pb::Stamp& s) {
       ++a.counts[topic];
-      ++a.by_source[topic][s.source()];
-      a.seqs[topic][s.source()].push_back(s.seq());
+      notes.push_back({topic, s.source(), s.seq(), e.writer().substr(0, 12)});
       lat[topic].push_back((e.receive_ns() - static_cast<std::int64_t>(s.stamp_ns())) * 1e-6);
     };
     switch (e.kind_case()) {
@@ -106,13 +123,27 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
       case pb::RecordEntry::kLeaderInput: note("leader_input", e.leader_input().stamp()); break;
       case pb::RecordEntry::kEstimate:
         note("estimate", e.estimate().stamp());
-        if (e.estimate().stamp().source() == 0) estimates.push_back(e.estimate());  // the estimator's
+        if (e.estimate().stamp().source() == 0) {  // the estimator's
+          estimates.push_back(e.estimate());
+          ++a.estimates;
+          a.unmeasured += !e.estimate().measured();
+        }
         break;
       case pb::RecordEntry::kSetpoint: note("setpoint", e.setpoint().stamp()); break;
       case pb::RecordEntry::kStart: epoch_ns = e.start().epoch_ns(); break;
+      case pb::RecordEntry::kEnd: a.recorder_foreign = e.end().foreign(); break;
       case pb::RecordEntry::kHealth: {
         note("health", e.health().stamp());
-        pb::HealthRec& h = a.health[runtime::node_name(e.health().node())];
+        // A process's counters count only from its own topic (which, secured,
+        // only its identity may write): a claim on another's is a forgery.
+        const std::string& name = runtime::node_name(e.health().node());
+        const std::string own = "formation/health/" + (e.health().node() / 1000 == 5 ? std::string("tool") : name);
+        if (!e.health().topic().empty() && e.health().topic() != own) {
+          ++a.forged_health[e.health().topic()];
+          break;
+        }
+        if (!e.writer().empty()) participants_of[name].insert(e.writer().substr(0, 12));
+        pb::HealthRec& h = a.health[name];
         if (e.health().stamp().stamp_ns() >= h.stamp().stamp_ns()) h = e.health();  // the newest (seq restarts with a process)
         a.missed[runtime::node_name(e.health().node())].emplace_back(e.health().stamp().sim_time(),
                                                             e.health().missed_deadlines());
@@ -122,6 +153,19 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
     }
   }
   if (!clean_eof) std::cerr << "warning: " << path << " ends with a truncated entry (ignored)\n";
+  // A sample counts as its source's when its writer is in a participant that
+  // wrote that process's health topic (a process restarted has two); any other
+  // is an extra no process of the run published (a forger's).
+  for (const auto& n : notes) {
+    const std::optional<std::string> owner = owner_of(n.topic, n.source);
+    const auto known = owner ? participants_of.find(*owner) : participants_of.end();
+    if (known != participants_of.end() && !n.participant.empty() && !known->second.count(n.participant)) {
+      ++a.extra[n.topic][n.source];
+      continue;
+    }
+    ++a.by_source[n.topic][n.source];
+    a.seqs[n.topic][n.source].push_back(n.seq);
+  }
   for (const auto& est : estimates) {
     const long step = std::lround(est.stamp().sim_time() / sc.tc);
     auto l = poses.find({0, step}), f = poses.find({est.follower(), step});
@@ -188,6 +232,64 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   for (auto& [name, v] : hop)
     a.hops[name] = {{"p50_ms", percentile(v, 0.5)}, {"p99_ms", percentile(v, 0.99)}, {"samples", v.size()}};
   return a;
+}
+
+Verdict judge_run(const VerdictFacts& f) {
+  Verdict v;
+  const RecordAnalysis& r = *f.record;
+  const double steps = static_cast<double>(std::max<std::size_t>(f.steps, 1));
+  auto percent = [](double x) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.1f %%", 100.0 * x);
+    return std::string(b);
+  };
+  auto health = [&](const std::string& name) -> const proto::HealthRec* {
+    auto it = r.health.find(name);
+    return it == r.health.end() ? nullptr : &it->second;
+  };
+  if (const auto* e = health("estimator"); e && e->missed_deadlines() > 0.01 * steps)
+    v.reasons.push_back("estimator missed " + std::to_string(e->missed_deadlines()) + " of " +
+                        std::to_string(f.steps) + " cycles (" + percent(e->missed_deadlines() / steps) +
+                        ", above 1 %)");
+  for (std::size_t j = 0; j <= f.followers; ++j) {
+    const std::string cam = "vision" + std::to_string(j), exe = "executor" + std::to_string(j);
+    if (const auto* c = health(cam); c && c->published() < 0.99 * steps)
+      v.reasons.push_back(cam + " published " + std::to_string(c->published()) + " of " + std::to_string(f.steps) +
+                          " frames (" + percent(c->published() / steps) + ", below 99 %)");
+    if (const auto* x = health(exe); x && x->rejected() + x->missed_deadlines() > 0.01 * steps)
+      v.reasons.push_back(exe + ": " + std::to_string(x->rejected()) + " commands refused and " +
+                          std::to_string(x->missed_deadlines()) + " late of " + std::to_string(f.steps) + " steps (" +
+                          percent((x->rejected() + x->missed_deadlines()) / steps) + ", above 1 %)");
+  }
+  // Follower-steps the filters only predicted: no fresh frame pair fused (lost,
+  // late or never waited for, whichever the cause).
+  if (r.estimates > 0 && r.unmeasured > 0.01 * r.estimates)
+    v.reasons.push_back("estimator: " + std::to_string(r.unmeasured) + " of " + std::to_string(r.estimates) +
+                        " follower-steps without a fresh frame pair (" +
+                        percent(static_cast<double>(r.unmeasured) / r.estimates) + ", above 1 %)");
+  if (!f.record_complete) v.reasons.push_back("record not lossless (summary.json: lossless)");
+  if (!f.lockstep)
+    for (auto& [name, h] : r.hops.items())
+      if (h["p50_ms"].get<double>() < 0.0)
+        v.reasons.push_back("negative hop " + name + " (p50 " + std::to_string(h["p50_ms"].get<double>()) +
+                            " ms): commands stamped before the frames of their step (not waited for), or the hosts' clocks disagree");
+  std::uint64_t foreign = r.recorder_foreign, security = 0;
+  for (const auto& [name, h] : r.health) {
+    foreign += h.foreign();
+    security += h.security_events();
+  }
+  if (foreign > 0)
+    v.reasons.push_back(std::to_string(foreign) + " samples from outside the run refused (another run's id, "
+                        "or a command writer that is not the run's estimator)");
+  if (security > 0) v.reasons.push_back(std::to_string(security) + " security events (see the processes' logs)");
+  for (const auto& [topic, sources] : r.extra)
+    for (const auto& [source, n] : sources)
+      v.reasons.push_back(std::to_string(n) + " " + topic + " samples in the record carry " +
+                          owner_of(topic, source).value_or("source " + std::to_string(source)) +
+                          "'s source id but no process of the run wrote them (forged extras, not losses)");
+  for (const auto& [topic, n] : r.forged_health)
+    v.reasons.push_back(std::to_string(n) + " heartbeats on " + topic + " claimed another process's counters");
+  return v;
 }
 
 }  // namespace formation::cli

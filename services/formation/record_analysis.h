@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
@@ -24,13 +25,47 @@ struct RecordAnalysis {
   nlohmann::json latency;  ///< per topic: p50/p99 [ms] from source stamp to the recorder
   nlohmann::json hops;     ///< per hop of the control loop: p50/p99 [ms] between the stamps of one step
   std::map<std::string, std::uint64_t> counts;
-  std::map<std::string, std::map<std::uint32_t, std::uint64_t>> by_source;  ///< topic -> source -> samples
+  /// topic -> source -> samples its process wrote (its writers' participant wrote its health topic)
+  std::map<std::string, std::map<std::uint32_t, std::uint64_t>> by_source;
+  /// topic -> source -> samples with that source id from writers of no process of the run (forged extras)
+  std::map<std::string, std::map<std::uint32_t, std::uint64_t>> extra;
   std::map<std::string, std::map<std::uint32_t, std::vector<std::uint64_t>>> seqs;  ///< topic -> source -> seq
   std::map<std::string, proto::HealthRec> health;  ///< each process's last heartbeat, by name
   /// Each process's missed deadlines over time: (sim time [s], cumulative count), in arrival order.
   std::map<std::string, std::vector<std::pair<double, std::uint64_t>>> missed;
   std::map<std::pair<uint32_t, long>, core::Pose> poses;  ///< true poses by (robot, step)
+  /// Heartbeats that claimed another process's node id, by the topic they came on (not in health).
+  std::map<std::string, std::uint64_t> forged_health;
+  std::uint64_t recorder_foreign = 0;  ///< samples of another run the recorder refused (RecordEnd)
+  std::uint64_t estimates = 0;   ///< the estimator's estimates (follower-steps)
+  std::uint64_t unmeasured = 0;  ///< of them, predicted only: no fresh frame pair fused (FollowerEstimate::measured)
 };
+
+/// What the run's verdict rests on (`formation run`'s summary).
+struct VerdictFacts {
+  std::size_t steps = 0;      ///< control steps of the scenario
+  std::size_t followers = 0;  ///< q
+  bool lockstep = false;      ///< no wall-clock hops to check
+  bool record_complete = true;
+  const RecordAnalysis* record = nullptr;
+};
+
+/// A run's verdict: ok, or degraded with every reason, one line each
+/// (estimator cycles missed above 1 %, follower-steps without a fresh frame
+/// pair above 1 %, a camera's frames below 99 % of the
+/// steps, an executor's commands refused or late above 1 %, a record that is
+/// not lossless, a negative hop (clocks), samples from outside the run,
+/// security events, forged heartbeats).
+struct Verdict {
+  std::vector<std::string> reasons;
+  bool ok() const { return reasons.empty(); }
+};
+Verdict judge_run(const VerdictFacts& facts);
+
+/// The process whose samples (topic "pose", "observations", "command", ...)
+/// carry source id `source`: "executor<j>", "vision<j>", "estimator"; nullopt
+/// for topics any node may write (setpoints).
+std::optional<std::string> owner_of(const std::string& topic, std::uint32_t source);
 
 /// Reads the record at path (throws naming it if it cannot be opened; a
 /// truncated last entry, a recorder killed mid-write, is ignored with a

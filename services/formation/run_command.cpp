@@ -28,6 +28,7 @@
 #include "formation/transport/transport.h"
 #endif
 #include "launcher.h"
+#include "live_health.h"
 #include "record_analysis.h"
 
 namespace formation::cli {
@@ -90,7 +91,7 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
   if (realtime != 0)
     if (auto e = runtime::realtime_refused(realtime)) return *e;
   if (!security.empty())
-    if (auto e = transport::check_security_dir(security, static_cast<std::uint32_t>(sc.follower_count())))
+    if (auto e = transport::check_security_dir(security, static_cast<std::uint32_t>(sc.follower_count()), host))
       return *e;
 #endif
   const std::size_t q = sc.follower_count();
@@ -240,12 +241,13 @@ struct RunEnd {
 };
 
 /// Watches the run from its epoch to its end, every 10 ms: carries out the
-/// fault plan (--kill), reports a process that fails (and ends the run), and
+/// fault plan (--kill), prints progress every 2 s with the live rates from the
+/// processes' heartbeats (live), reports a process that fails (and ends the run), and
 /// notes each process's CPU at the epoch, its resident memory and whether it
 /// went SCHED_FIFO. Ends when every process the run waits for has exited, when
 /// those left are stuck in their teardown, or 15 s past the run's end.
 RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArgs& a, const scenario::Scenario& sc,
-                 std::int64_t epoch, bool failed_at_start) {
+                 std::int64_t epoch, bool failed_at_start, const LiveHealth& live) {
   const double end_sim = sc.duration + 5 * sc.tc;
   RunEnd end;
   bool& failed = end.failed;
@@ -260,6 +262,7 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
   const std::int64_t end_ns = epoch + (a.lockstep ? 0 : static_cast<std::int64_t>(sc.duration / a.time_scale * 1e9));
   int last_alive = static_cast<int>(ps.size());
   bool recorder_told = false;
+  HealthSnapshots last_health;
   for (;;) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     double sim_t = (wall_ns() - epoch) * 1e-9 * a.time_scale;
@@ -351,8 +354,11 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
             if (!p.rss_start) p.rss_start = m;
             p.rss_end = m;
           }
-      std::printf("  t = %6.2f s of %.0f s, processes alive %d/%zu\n", std::max(0.0, sim_t), sc.duration, alive,
-                  ps.size());
+      const HealthSnapshots health = live.snapshots();
+      const std::string rates = to_string(live_rates(last_health, health, sc.tc));
+      last_health = health;
+      std::printf("  t = %6.2f s of %.0f s, processes alive %d/%zu; %s\n", std::max(0.0, sim_t), sc.duration, alive,
+                  ps.size(), rates.c_str());
     }
     std::fflush(stdout);
     const bool restarts_due = std::any_of(plan.begin(), plan.end(), [](const Kill& k) {
@@ -398,7 +404,10 @@ void print_timing(const RecordAnalysis& r) {
 /// The leader's host's outputs, from the record: summary.json (the figures of
 /// `formation sim`, then the run's: hops, latencies, resources, heartbeats, the
 /// record's completeness), states.csv and poses.csv; and the report on stdout.
-void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vector<Process>& ps,
+/// Exit code of a run that ended but is degraded (summary.json: verdict).
+constexpr int kDegradedExit = 3;
+
+bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vector<Process>& ps,
                    std::size_t processes_in_run, const RunStart& run_start, const RunEnd& end, double run_wall,
                    std::optional<std::uint64_t> udp_drops, std::chrono::steady_clock::time_point started) {
   const std::size_t q = sc.follower_count();
@@ -454,6 +463,7 @@ void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   for (const auto& [name, h] : r.health)
     health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
                     {"missed_deadlines", h.missed_deadlines()}, {"safety_events", h.safety_events()},
+                    {"foreign", h.foreign()}, {"security_events", h.security_events()},
                     // How far into the run these counts go: the heartbeat's simulated time [s].
                     {"sim_time", h.stamp().sim_time()}};
   extra["health"] = health;
@@ -493,6 +503,12 @@ void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
     if (!held) continue;
     const std::uint64_t rec = *held;
     lossless[name] = {{"published", h.published()}, {"recorded", rec}};
+    std::uint64_t forged = 0;  // samples with its source id that no process of the run wrote
+    for (const char* topic : {"pose", "observations", "command", "leader_input", "estimate"})
+      if (auto t = r.extra.find(topic); t != r.extra.end())
+        for (const auto& [source, n] : t->second)
+          if (owner_of(topic, source) == name) forged += n;
+    if (forged > 0) lossless[name]["extra"] = forged;
     if (role == 2 && rec != h.published()) {
       // Which of its samples the record lacks (seq counts from 1 per writer).
       std::vector<std::uint64_t> v;  // none at all from it: every seq is missing
@@ -512,6 +528,17 @@ void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   }
   extra["lossless"] = lossless;
   extra["record_complete"] = complete;
+  if (r.recorder_foreign > 0) extra["recorder_foreign"] = r.recorder_foreign;
+  VerdictFacts facts;
+  facts.steps = sc.steps();
+  facts.followers = q;
+  facts.lockstep = a.lockstep;
+  facts.record_complete = complete;
+  facts.record = &r;
+  const Verdict verdict = judge_run(facts);
+  extra["unmeasured_follower_steps"] = r.unmeasured;
+  extra["verdict"] = verdict.ok() ? "ok" : "degraded";
+  extra["verdict_reasons"] = verdict.reasons;
   sim::print_summary(s, false);
   if (a.lockstep)
     std::cout << "latency and hops: not measured in lockstep (stamps are simulated steps, not wall time); "
@@ -520,16 +547,25 @@ void write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
     print_timing(r);
   std::cout << "record: " << (complete ? "every sample the processes published is in it"
                                        : "SAMPLES MISSING (see summary.json: lossless)") << "\n";
-  std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines / safety events\n";
+  std::cout << "processes (last heartbeat): published / received / rejected / missed deadlines / safety events / "
+               "foreign / security events\n";
   for (const auto& [name, h] : r.health)
-    std::printf("  %-12s %8llu %8llu %6llu %6llu %6llu\n", name.c_str(),
+    std::printf("  %-12s %8llu %8llu %6llu %6llu %6llu %6llu %6llu\n", name.c_str(),
                 static_cast<unsigned long long>(h.published()), static_cast<unsigned long long>(h.received()),
                 static_cast<unsigned long long>(h.rejected()), static_cast<unsigned long long>(h.missed_deadlines()),
-                static_cast<unsigned long long>(h.safety_events()));
+                static_cast<unsigned long long>(h.safety_events()), static_cast<unsigned long long>(h.foreign()),
+                static_cast<unsigned long long>(h.security_events()));
   sim::write_states_csv(a.out + "/states.csv", r.rows);
   write_poses_csv(a.out + "/poses.csv", r.poses, sc.tc);
   sim::write_summary_json(a.out + "/summary.json", s, sc.name, sc.tc, extra.dump());
   std::cout << "wrote " << a.out << "/summary.json, states.csv, poses.csv, record.pb\n";
+  if (verdict.ok()) {
+    std::cout << "verdict: ok\n";
+  } else {
+    std::cout << "verdict: DEGRADED (exit code " << kDegradedExit << ")\n";
+    for (const auto& why : verdict.reasons) std::cout << "  - " << why << "\n";
+  }
+  return verdict.ok();
 }
 
 }  // namespace
@@ -690,6 +726,17 @@ Command add_run_command(CLI::App& app) {
     // then sometimes never completes its PKI-DH handshake (nothing logged, no
     // datagram dropped; the two never match for the whole run).
     const double stagger = a->stagger >= 0 ? a->stagger : (a->security.empty() ? 0.0 : 0.3);
+    // The processes' heartbeats, for the live rates of the progress lines: a
+    // participant of the launcher's, in the run, before the processes start
+    // (its discovery, and secured its handshakes, go with theirs).
+    LiveHealth::Options live_options;
+    live_options.domain = a->domain;
+    live_options.run = *runtime::parse_run_id(a->run_id);
+    live_options.followers = q;
+    live_options.udp_only = a->udp_only;
+    live_options.discovery_server = a->discovery_server;
+    if (a->host <= 0) live_options.security = a->security;  // the tool identity is the leader host's
+    const LiveHealth live(live_options);
     for (std::size_t i = 0; i < ps.size(); ++i) {
       if (i > 0 && stagger > 0) std::this_thread::sleep_for(std::chrono::duration<double>(stagger));
       spawn(ps[i], a->out + "/logs");
@@ -712,7 +759,7 @@ Command add_run_command(CLI::App& app) {
     }
     const std::int64_t epoch = run_start.epoch_ns;
 
-    const RunEnd end = supervise(ps, plan, *a, sc, epoch, failed);
+    const RunEnd end = supervise(ps, plan, *a, sc, epoch, failed, live);
     stop_all(ps, 2.0);
     // Over: another host's launcher must not take this run's id for its next run.
     if (leader_host) std::filesystem::remove(run.start_dir + "/run");
@@ -730,8 +777,8 @@ Command add_run_command(CLI::App& app) {
     }
     std::optional<std::uint64_t> udp_drops;
     if (udp_drops_before && udp_drops_after) udp_drops = *udp_drops_after - *udp_drops_before;
-    write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started);
-    return 0;
+    return write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started) ? 0
+                                                                                                       : kDegradedExit;
   }};
 }
 

@@ -60,7 +60,7 @@ struct RecorderNode::Impl {
     const auto q = static_cast<std::uint32_t>(sc_.follower_count());
     for (std::uint32_t j = 0; j <= q; ++j)
       poses_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(participant_, tp::pose(j), streams,
-        [this](const msg::RobotPose& m) {
+        [this](const msg::RobotPose& m, const transport::Guid& w) {
           pb::RecordEntry e;
           auto* r = e.mutable_pose();
           r->set_robot(m.robot());
@@ -73,11 +73,11 @@ struct RecorderNode::Impl {
           r->set_applied_valid(m.applied_valid());
           r->set_applied_v(m.applied_v());
           r->set_applied_omega(m.applied_omega());
-          write(e);
+          write(e, w);
         }, kTapDepth));
     for (std::uint32_t j = 0; j <= q; ++j)
       obs_.push_back(std::make_unique<transport::Reader<msg::Observations>>(participant_, tp::observations(j), streams,
-        [this](const msg::Observations& m) {
+        [this](const msg::Observations& m, const transport::Guid& w) {
           pb::RecordEntry e;
           auto* r = e.mutable_observations();
           r->set_robot(m.robot());
@@ -91,30 +91,30 @@ struct RecorderNode::Impl {
             v->set_confidence(a.confidence());
             v->set_seen(a.seen());
           }
-          write(e);
+          write(e, w);
         }, kTapDepth));
     for (std::uint32_t j = 0; j <= q; ++j)
       cmds_.push_back(std::make_unique<transport::Reader<msg::VelocityCommand>>(participant_, tp::command(j), streams,
-        [this](const msg::VelocityCommand& m) {
+        [this](const msg::VelocityCommand& m, const transport::Guid& w) {
           pb::RecordEntry e;
           auto* r = e.mutable_command();
           r->set_robot(m.robot());
           copy(m.header(), r->mutable_stamp());
           r->set_v(m.v());
           r->set_omega(m.omega());
-          write(e);
+          write(e, w);
         }, kTapDepth));
     leader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(participant_, tp::kLeaderInput, streams,
-        [this](const msg::LeaderInput& m) {
+        [this](const msg::LeaderInput& m, const transport::Guid& w) {
           pb::RecordEntry e;
           auto* r = e.mutable_leader_input();
           copy(m.header(), r->mutable_stamp());
           r->set_v(m.v());
           r->set_omega(m.omega());
-          write(e);
+          write(e, w);
         }, kTapDepth);
     est_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(participant_, tp::kEstimate, streams,
-        [this](const msg::FollowerEstimate& m) {
+        [this](const msg::FollowerEstimate& m, const transport::Guid& w) {
           pb::RecordEntry e;
           auto* r = e.mutable_estimate();
           r->set_follower(m.follower());
@@ -132,23 +132,23 @@ struct RecorderNode::Impl {
           r->set_rho_des(m.rho_des());
           r->set_psi_des(m.psi_des());
           r->set_leader_omega(m.leader_omega());
-          write(e);
+          write(e, w);
         }, kTapDepth);
     setpoints_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(participant_, tp::kSetpoint, QosKind::kRecord,
-        [this](const msg::FormationSetpoint& m) {
+        [this](const msg::FormationSetpoint& m, const transport::Guid& w) {
           pb::RecordEntry e;
           auto* r = e.mutable_setpoint();
           r->set_follower(m.follower());
           copy(m.header(), r->mutable_stamp());
           r->set_rho(m.rho());
           r->set_psi(m.psi());
-          write(e);
+          write(e, w);
         });
     // Each process's own health topic (a process can report only its own
     // counters when the permissions say so), and the tools' shared one.
     auto health_topic = [this](const std::string& topic) {
       health_.push_back(std::make_unique<transport::Reader<msg::Health>>(participant_, topic, QosKind::kRecord,
-        [this, topic](const msg::Health& m) {
+        [this, topic](const msg::Health& m, const transport::Guid& w) {
           pb::RecordEntry e;
           auto* r = e.mutable_health();
           r->set_node(m.node());
@@ -162,7 +162,7 @@ struct RecorderNode::Impl {
           r->set_foreign(m.foreign());
           r->set_security_events(m.security_events());
           r->set_topic(topic);
-          write(e);
+          write(e, w);
         }));
     };
     using transport::Role;
@@ -223,9 +223,11 @@ struct RecorderNode::Impl {
     return n;
   }
 
-  void write(const pb::RecordEntry& e_in) {
+  /// Appends an entry, received now; writer: the sample's (none for the recorder's own entries).
+  void write(const pb::RecordEntry& e_in, const std::optional<transport::Guid>& writer = std::nullopt) {
     pb::RecordEntry e = e_in;
     e.set_receive_ns(runtime::SimClock::wall_ns());
+    if (writer) e.set_writer(std::string(writer->begin(), writer->end()));
     std::lock_guard<std::mutex> lock(mutex_);
     if (!google::protobuf::util::SerializeDelimitedToOstream(e, &file_))
       spdlog::error("recorder: write failed");

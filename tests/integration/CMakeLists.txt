@@ -122,3 +122,16 @@ add_test(NAME soak.q4_10min
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/soak_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} 39
           ${CMAKE_BINARY_DIR}/test-out/soak_q4)
 set_tests_properties(soak.q4_10min PROPERTIES LABELS soak TIMEOUT 900 RUN_SERIAL TRUE)
+
+# Run isolation: two runs of the paper scenario on one domain, 0.5 s apart, each
+# in its own partition: both ok, each with its own steps and the lone run's error.
+# At half speed (three 80 s runs): two runs at once at full speed on 2 cores
+# missed 1.5-2.1 % of the estimator's frame deadlines (6 ms), degraded by the
+# verdict's rule. Label heavy: run from .ci/run, not the README's command.
+formation_script_test(integration two_runs_one_domain two_runs_run.sh 63 600)
+set_tests_properties(integration.two_runs_one_domain PROPERTIES LABELS "integration;heavy")
+# An unsecured rogue that knows the run id commands robot 1: every rogue command
+# refused and counted, the robot stopped within 3 Tc, the run degraded (exit 3).
+formation_script_test(security rogue_command_unsecured rogue_command_run.sh 64 200)
+# A degraded run says so: verdict degraded with its reasons, exit code 3.
+formation_script_test(integration verdict_degraded verdict_run.sh 65 200)

@@ -6,9 +6,10 @@
 # Usage: cmd_delay_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
+source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 scenario="$src/deploy/scenarios/paper_simulation.pbtxt"
-"$bin/formation" run "$scenario" --time-scale 4 --domain "$domain" --inject cmd:delay=50ms --out "$out/run"
+formation_run "$bin/formation" run "$scenario" --time-scale 4 --domain "$domain" --inject cmd:delay=50ms --out "$out/run"
 "$bin/formation" sim "$scenario" --trials 1 --inject cmd:delay=50ms --out "$out/sim"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out" <<'PY'
 import json, sys

@@ -5,6 +5,7 @@
 #        [-- formation run options...]
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4 scenario=$5 scale=$6
+source "$src/tests/integration/run_lib.sh"
 shift 6
 checks=() run_opts=()
 while (($#)); do
@@ -26,7 +27,7 @@ elif [[ ${TESTBED:-} == container ]]; then
 else
   run=("$bin/formation" run)
 fi
-"${run[@]}" "$src/deploy/scenarios/$scenario" --time-scale "$scale" --domain "$domain" --out "$out/run" \
+formation_run "${run[@]}" "$src/deploy/scenarios/$scenario" --time-scale "$scale" --domain "$domain" --out "$out/run" \
   "${run_opts[@]}"
 "$bin/formation" sim "$src/deploy/scenarios/$scenario" --trials 15 --seed 1 --out "$out/sim" >/dev/null
 /usr/bin/python3 "$src/tests/integration/check_run.py" --run "$out/run" --sim "$out/sim" "${checks[@]}"

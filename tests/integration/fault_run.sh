@@ -14,6 +14,7 @@
 #             poses; after the restart the formation recovers.
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4 kind=$5
+source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 case $kind in
   follower) kills=(--kill executor2@6.5+1 --kill vision2@6.5+1) ;;
@@ -21,7 +22,7 @@ case $kind in
   estimator) kills=(--kill estimator@8+1) ;;
   *) echo "unknown fault $kind" >&2; exit 2 ;;
 esac
-"$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" --udp-only \
+formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" --udp-only \
   --out "$out/run" "${kills[@]}"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$kind" <<'PY'
 import csv, re, sys

@@ -7,9 +7,10 @@
 # Usage: inject_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
+source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 for est in naive delay-aware; do
-  "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" \
+  formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" \
     --out "$out/$est" --inject eta:delay=100ms --estimator "$est"
 done
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out" <<'PY'

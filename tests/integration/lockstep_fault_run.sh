@@ -8,12 +8,13 @@
 # Usage: lockstep_fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
+source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 mkdir -p "$out"
 scenario="$src/deploy/scenarios/paper_simulation.pbtxt"
 declare -A faults=([follower2]="eta:follower=2:drop=1:from=6.5s:until=7.5s" [leader]="xi:drop=1:from=6.5s:until=7.5s")
 for name in follower2 leader; do
-  "$bin/formation" run "$scenario" --lockstep --seed 5 --domain "$domain" --inject "${faults[$name]}" \
+  formation_run "$bin/formation" run "$scenario" --lockstep --seed 5 --domain "$domain" --inject "${faults[$name]}" \
     --out "$out/$name/lockstep" > "$out/$name.run.log" 2>&1 || { tail -20 "$out/$name.run.log"; exit 1; }
   "$bin/formation" sim "$scenario" --trials 1 --seed 5 --inject "${faults[$name]}" --out "$out/$name/sim" \
     > "$out/$name.sim.log"

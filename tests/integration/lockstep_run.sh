@@ -7,6 +7,7 @@
 # Usage: lockstep_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
+source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 mkdir -p "$out"
 cases=(
@@ -19,7 +20,7 @@ cases=(
 for c in "${cases[@]}"; do
   IFS='|' read -r name scenario args <<<"$c"
   # shellcheck disable=SC2086 # the case's options are words
-  "$bin/formation" run "$src/deploy/scenarios/$scenario" --lockstep --seed 7 --domain "$domain" \
+  formation_run "$bin/formation" run "$src/deploy/scenarios/$scenario" --lockstep --seed 7 --domain "$domain" \
     --out "$out/$name/lockstep" $args > "$out/$name.run.log" 2>&1 || { tail -20 "$out/$name.run.log"; exit 1; }
   # shellcheck disable=SC2086
   "$bin/formation" sim "$src/deploy/scenarios/$scenario" --trials 1 --seed 7 --out "$out/$name/sim" $args \

@@ -8,8 +8,9 @@
 # Prints the figures. Usage: soak_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
+source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
-"$bin/formation" run "$src/deploy/scenarios/soak_q4.pbtxt" --time-scale 1 --domain "$domain" --out "$out"
+formation_run "$bin/formation" run "$src/deploy/scenarios/soak_q4.pbtxt" --time-scale 1 --domain "$domain" --out "$out"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out" <<'PY'
 import json, sys
 r = json.load(open(f"{sys.argv[1]}/summary.json"))

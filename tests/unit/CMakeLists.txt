@@ -13,7 +13,8 @@ add_executable(unit_tests
   delay_test.cpp
   watchdog_test.cpp
   standing_test.cpp
-  loop_test.cpp)
+  loop_test.cpp
+  command_gate_test.cpp)
 target_link_libraries(unit_tests PRIVATE formation_sim formation_loop formation_vision formation_scenario formation_runtime
   formation_netem formation_core GTest::gtest_main)
 target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

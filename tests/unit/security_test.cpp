@@ -1,9 +1,12 @@
 // DDS Security with the project's material (deploy/security/make_security.sh):
-// authenticated robots exchange samples as their permissions allow; a
-// participant without certificates, or with another CA's, gets and delivers
-// nothing; a follower cannot write another follower's commands. Label security.
+// authenticated processes exchange samples as their permissions allow, in a
+// run's partition; a participant without certificates, or with another CA's,
+// gets and delivers nothing; a camera cannot write commands; a process cannot
+// write another's health; a host's bundle holds no CA key and no other host's
+// keys. Label security.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
@@ -26,19 +29,25 @@ class Security : public ::testing::Test {
     other_ = ::testing::TempDir() + "formation_security_other";
     for (const auto& [d, ca] : {std::pair{dir_, "formation"}, std::pair{other_, "intruder"}}) {
       std::filesystem::remove_all(d);
+      std::filesystem::remove_all(d + "-ca");
       const std::string cmd = "bash " FORMATION_SOURCE_DIR "/deploy/security/make_security.sh " + d + " 2 --ca-name " +
                               ca + " > /dev/null";
       ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
     }
   }
 
-  static ParticipantConfig config(const std::string& security_dir, std::uint32_t robot) {
+  static constexpr std::uint32_t kRun = 0x5ec00001;
+
+  /// The participant of `identity` from host `host`'s bundle, in run kRun.
+  static ParticipantConfig config(const std::string& security_dir, std::uint32_t host, const std::string& identity) {
     ParticipantConfig c;
     c.domain = kDomain;
     c.name = "security_test";
     c.udp_only = true;
+    c.run = kRun;
     c.security_dir = security_dir;
-    c.security_robot = robot;
+    c.security_host = host;
+    c.security_identity = identity;
     return c;
   }
 
@@ -48,7 +57,7 @@ class Security : public ::testing::Test {
     Reader<msg::RobotPose> reader(to, topics::pose(1), QosKind::kStream, [&](const msg::RobotPose&) { ++got; }, 64);
     Writer<msg::RobotPose> writer(from, topics::pose(1), QosKind::kStream);
     std::this_thread::sleep_for(std::chrono::seconds(2));  // discovery and the security handshake
-    Stamper stamp(1, 0);
+    Stamper stamp(1, kRun);
     for (int i = 0; i < n; ++i) {
       msg::RobotPose p;
       p.robot(1);
@@ -64,61 +73,68 @@ class Security : public ::testing::Test {
 };
 std::string Security::dir_, Security::other_;
 
-TEST_F(Security, AuthenticatedRobotsExchangeWhatTheyMay) {
-  Participant follower(config(dir_, 1)), leader(config(dir_, 0));
-  EXPECT_GT(poses_through(follower, leader), 40);  // follower 1's pose to the leader
+TEST_F(Security, AnExecutorsPoseReachesTheEstimator) {
+  Participant executor(config(dir_, 1, "executor1")), estimator(config(dir_, 0, "estimator"));
+  EXPECT_GT(poses_through(executor, estimator), 40);
 }
 
 TEST_F(Security, AParticipantWithoutCertificatesGetsNothing) {
-  Participant follower(config(dir_, 1)), stranger(config("", 0));
-  EXPECT_EQ(poses_through(follower, stranger), 0);
+  Participant executor(config(dir_, 1, "executor1")), stranger(config("", 0, ""));
+  EXPECT_EQ(poses_through(executor, stranger), 0);
 }
 
 TEST_F(Security, AParticipantWithoutCertificatesDeliversNothing) {
-  Participant stranger(config("", 0)), leader(config(dir_, 0));
-  EXPECT_EQ(poses_through(stranger, leader), 0);
+  Participant stranger(config("", 0, "")), estimator(config(dir_, 0, "estimator"));
+  EXPECT_EQ(poses_through(stranger, estimator), 0);
 }
 
 TEST_F(Security, ACertificateFromAnotherCaDeliversNothing) {
-  Participant intruder(config(other_, 1)), leader(config(dir_, 0));
-  EXPECT_EQ(poses_through(intruder, leader), 0);
+  Participant intruder(config(other_, 1, "executor1")), estimator(config(dir_, 0, "estimator"));
+  EXPECT_EQ(poses_through(intruder, estimator), 0);
 }
 
-TEST_F(Security, ProcessesSharingTheLeadersIdentityAllMatch) {
-  // The leader's estimator, recorder, camera and executor all authenticate as robot 0.
-  std::vector<std::unique_ptr<Participant>> leader;
-  for (int i = 0; i < 4; ++i) leader.push_back(std::make_unique<Participant>(config(dir_, 0)));
-  std::vector<std::unique_ptr<Writer<msg::LeaderInput>>> writers;
-  std::vector<std::unique_ptr<Reader<msg::LeaderInput>>> readers;
-  for (auto& p : leader) {
-    writers.push_back(std::make_unique<Writer<msg::LeaderInput>>(*p, topics::kLeaderInput, QosKind::kStream));
-    readers.push_back(std::make_unique<Reader<msg::LeaderInput>>(*p, topics::kLeaderInput, QosKind::kStream,
-                                                                 [](const msg::LeaderInput&) {}));
-  }
-  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(15);
-  auto all_matched = [&] {
-    for (const auto& w : writers)
-      if (w->matched() < 4) return false;
-    return true;
-  };
-  while (!all_matched() && std::chrono::steady_clock::now() < until)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  for (std::size_t i = 0; i < writers.size(); ++i) EXPECT_EQ(writers[i]->matched(), 4) << "participant " << i;
+TEST_F(Security, ACameraCannotCreateACommandWriter) {
+  Participant camera(config(dir_, 2, "vision2"));
+  EXPECT_THROW(Writer<msg::VelocityCommand>(camera, topics::command(2), QosKind::kStream), TransportError);
 }
 
-TEST_F(Security, AFollowerCannotWriteAnotherFollowersCommands) {
-  Participant follower(config(dir_, 1));
-  EXPECT_THROW(Writer<msg::VelocityCommand>(follower, topics::command(2), QosKind::kStream), TransportError);
+TEST_F(Security, AnExecutorCannotWriteItsOwnCommands) {
+  Participant executor(config(dir_, 1, "executor1"));
+  EXPECT_THROW(Writer<msg::VelocityCommand>(executor, topics::command(1), QosKind::kStream), TransportError);
 }
 
-TEST_F(Security, AFollowerCannotWriteItsOwnCommandsEither) {
-  Participant follower(config(dir_, 1));
-  EXPECT_THROW(Writer<msg::VelocityCommand>(follower, topics::command(1), QosKind::kStream), TransportError);
+TEST_F(Security, TheEstimatorMayWriteEveryCommand) {
+  Participant estimator(config(dir_, 0, "estimator"));
+  EXPECT_NO_THROW(Writer<msg::VelocityCommand>(estimator, topics::command(2), QosKind::kStream));
 }
 
-TEST_F(Security, TheLeaderMayWriteEveryCommand) {
-  Participant leader(config(dir_, 0));
-  EXPECT_NO_THROW(Writer<msg::VelocityCommand>(leader, topics::command(2), QosKind::kStream));
+TEST_F(Security, AFollowerCannotWriteAnotherProcesssHealth) {
+  Participant executor(config(dir_, 2, "executor2"));
+  EXPECT_THROW(Writer<msg::Health>(executor, topics::health(Role::kExecutor, 1), QosKind::kState, 1), TransportError);
+  EXPECT_THROW(Writer<msg::Health>(executor, topics::health(Role::kEstimator, 0), QosKind::kState, 1),
+               TransportError);
+}
+
+TEST_F(Security, AProcessMayWriteItsOwnHealth) {
+  Participant executor(config(dir_, 2, "executor2"));
+  EXPECT_NO_THROW(Heartbeat(executor, Role::kExecutor, 2));
+}
+
+TEST_F(Security, AToolMayWriteSetpointsButNoCommand) {
+  Participant tool(config(dir_, 0, kToolIdentity));
+  EXPECT_NO_THROW(Writer<msg::FormationSetpoint>(tool, topics::kSetpoint, QosKind::kState, 8));
+  EXPECT_THROW(Writer<msg::VelocityCommand>(tool, topics::command(1), QosKind::kStream), TransportError);
+}
+
+TEST_F(Security, AHostsBundleHoldsNoCaKeyAndNoOtherHostsKeys) {
+  std::vector<std::string> keys;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(dir_ + "/host1"))
+    if (e.path().filename().string().find("key") != std::string::npos)
+      keys.push_back(std::filesystem::relative(e.path(), dir_ + "/host1").string());
+  std::sort(keys.begin(), keys.end());
+
+  EXPECT_EQ(keys, (std::vector<std::string>{"executor1/key.pem", "vision1/key.pem"}));
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "-ca/identity_ca_key.pem"));  // beside the bundles, not in them
 }
 
 }  // namespace

@@ -163,8 +163,12 @@ struct ServiceOptions {
   /// IP:PORT[;IP:PORT...] (server i has Fast DDS's default GUID prefix for id i).
   std::string discovery_server;
   /// DDS Security material (deploy/security/make_security.sh): the process
-  /// authenticates as the robot it runs on (DIR/robot<j>); empty: no security.
+  /// authenticates with its own identity from the bundle of the robot it runs
+  /// on (DIR/host<j>/<process>); empty: no security.
   std::string security;
+  /// The security identity to take instead of the process's own (e.g. a
+  /// test tool posing as executor2); empty: its own (transport::identity_of).
+  std::string identity;
   /// > 0: every thread of the process runs SCHED_FIFO at this priority once
   /// discovery is done (await_discovery); 0: the scheduling is left as it is.
   int realtime = 0;

@@ -85,10 +85,14 @@ struct ParticipantConfig {
   /// Discovery Server client (IP:PORT[;IP:PORT...], server i with Fast DDS's
   /// default GUID prefix for id i, as `fast-discovery-server -i i` makes); empty: multicast discovery.
   std::string discovery_server;
-  /// DDS Security: the directory deploy/security/make_security.sh wrote and the
-  /// identity to take from it (DIR/robot<security_robot>); empty: unsecured.
+  /// DDS Security: the directory deploy/security/make_security.sh wrote, the
+  /// host whose bundle to read (DIR/host<security_host>: robot j's host holds
+  /// only its own processes' private keys) and the identity to take from it
+  /// (DIR/host<j>/<security_identity>: one per process, least privilege);
+  /// empty security_dir: unsecured.
   std::string security_dir;
-  std::uint32_t security_robot = 0;
+  std::uint32_t security_host = 0;
+  std::string security_identity;
   /// Link faults applied to what this participant's readers receive (the
   /// sample is held back or dropped; its stamps are untouched). A reader's link
   /// is its topic: formation/robot<j>/<pose|observations|command> is link
@@ -117,8 +121,22 @@ struct ParticipantConfig {
 ParticipantConfig participant_config(const runtime::ServiceOptions& options, const std::string& name,
                                      std::uint32_t robot = 0);
 
-/// Checks DDS Security material for robots 0..robots: an error naming the missing file, or nullopt.
-std::optional<std::string> check_security_dir(const std::string& dir, std::uint32_t robots);
+/// The identity of a user tool (Role::kTool) in a secured run: it may write
+/// setpoints and its health, and read everything.
+inline constexpr const char* kToolIdentity = "tool";
+
+/// The security identity of a process of this name: "estimator", "recorder",
+/// "vision<j>", "executor<j>" are their own; any other process is a tool.
+std::string identity_of(const std::string& process);
+
+/// The identities whose material host j's bundle holds: host 0 (the leader's)
+/// the estimator, the recorder, the tool, vision0 and executor0; host j > 0
+/// vision<j> and executor<j>.
+std::vector<std::string> identities_of_host(std::uint32_t host);
+
+/// Checks DDS Security material for every process of a run of robots 0..robots
+/// (host >= 0: only that host's bundle): an error naming the missing file, or nullopt.
+std::optional<std::string> check_security_dir(const std::string& dir, std::uint32_t robots, int host = -1);
 
 /// Checks a Fast DDS XML profiles file before anything uses it: an error
 /// naming the file if it is missing or Fast DDS cannot load it (Fast DDS's XML

@@ -1,0 +1,49 @@
+#include "formation/loop/command_gate.h"
+
+#include <algorithm>
+#include <cassert>
+
+namespace formation::loop {
+
+CommandGate::CommandGate(double hold, double release) : hold_(hold), release_(release) {
+  assert(hold > 0.0 && release >= hold);
+}
+
+CommandGate::Participant CommandGate::participant_of(const Writer& w) {
+  Participant p;
+  std::copy(w.begin(), w.begin() + p.size(), p.begin());
+  return p;
+}
+
+CommandGate::Decision CommandGate::offer(const Writer& writer, const Claimants& claimants, double now) {
+  Decision d;
+  if (claimants.size() > 1 && !ambiguous_reported_) d.ambiguous = ambiguous_reported_ = true;
+  if (!pinned_ && claimants.size() == 1) pinned_ = *claimants.begin();
+  const Participant from = participant_of(writer);
+  if (pinned_ && from == *pinned_) {
+    last_pinned_ = now;
+    d.outcome = Outcome::kPass;
+    return d;
+  }
+  const bool pinned_silent = now - last_pinned_ > hold_;
+  if (pinned_ && pinned_silent && claimants.count(from)) {
+    // The estimator's participant changed (a restart): its successor claims the
+    // estimator's health topic, and the old one has stopped commanding.
+    pinned_ = from;
+    last_pinned_ = now;
+    d.repinned = true;
+    d.outcome = Outcome::kPass;
+    return d;
+  }
+  d.outcome = Outcome::kForeign;
+  d.new_source = seen_.insert(writer).second;
+  if (pinned_ && !pinned_silent) {
+    // Two sources for the same steps: nobody can tell which is right; stop.
+    d.conflict_started = !stopped(now);
+    conflicts_ += d.conflict_started;
+    stop_until_ = now + release_;
+  }
+  return d;
+}
+
+}  // namespace formation::loop
