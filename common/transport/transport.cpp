@@ -228,7 +228,12 @@ ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std
   ParticipantConfig c;
   c.security_dir = o.security;
   c.security_host = robot;
-  c.security_identity = o.identity.empty() ? identity_of(name) : o.identity;
+  c.security_identity = identity_of(name);
+  if (!o.identity.empty()) {
+    // Another identity: from the bundle of the host that holds it.
+    c.security_identity = o.identity;
+    c.security_host = host_of_identity(o.identity);
+  }
   c.domain = o.domain;
   c.name = name;
   c.profiles_file = o.profiles;
@@ -268,6 +273,15 @@ std::string identity_of(const std::string& process) {
       return process;
   }
   return kToolIdentity;
+}
+
+std::uint32_t host_of_identity(const std::string& identity) {
+  for (const char* role : {"vision", "executor"}) {
+    const std::string r = role;
+    if (identity_of(identity) == identity && identity.compare(0, r.size(), r) == 0)
+      return static_cast<std::uint32_t>(std::stoul(identity.substr(r.size())));
+  }
+  return 0;
 }
 
 std::vector<std::string> identities_of_host(std::uint32_t host) {

@@ -21,9 +21,12 @@ BadActorNode::BadActorNode(const BadActorConfig& config)
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       stamp_(kSource, cfg_.service.run_id()),
-      participant_(transport::participant_config(cfg_.service, "badactor")),
-      setpoint_(participant_, transport::topics::kSetpoint, transport::QosKind::kState, 16) {
+      participant_(transport::participant_config(cfg_.service, "badactor")) {}
+
+void BadActorNode::make_burst_writers() {
   using transport::QosKind;
+  setpoint_ = std::make_unique<transport::Writer<msg::FormationSetpoint>>(participant_, transport::topics::kSetpoint,
+                                                                           QosKind::kState, 16);
   // Every robot's topics, and one robot beyond q (a topic nobody reads).
   for (std::uint32_t j = 0; j <= sc_.follower_count() + 1; ++j) {
     pose_.push_back(std::make_unique<transport::Writer<msg::RobotPose>>(participant_, transport::topics::pose(j),
@@ -107,13 +110,22 @@ void BadActorNode::burst(std::size_t i, double now) {
                                 std::numeric_limits<double>::infinity(), 1e300};
   s.rho(rhos[i % 5]);
   s.psi(bad_value(i));
-  setpoint_.write(s);
+  setpoint_->write(s);
 }
 
 int BadActorNode::rogue() {
   const auto robot = static_cast<std::uint32_t>(cfg_.rogue_robot);
-  if (robot >= cmd_.size() - 1) throw std::invalid_argument("--rogue-robot: the scenario has robots 0.." +
-                                                            std::to_string(cmd_.size() - 2));
+  if (robot > sc_.follower_count())
+    throw std::invalid_argument("--rogue-robot: the scenario has robots 0.." + std::to_string(sc_.follower_count()));
+  std::unique_ptr<transport::Writer<msg::VelocityCommand>> writer;
+  try {
+    writer = std::make_unique<transport::Writer<msg::VelocityCommand>>(participant_, transport::topics::command(robot),
+                                                                       transport::QosKind::kStream, 16);
+  } catch (const transport::TransportError& e) {
+    // What a secured run must do to a rogue of another identity: not an error of this tool.
+    spdlog::warn("badactor: no command writer for robot {} ({}): refused", robot, e.what());
+    return sit_out();
+  }
   runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
   std::size_t k = static_cast<std::size_t>(std::ceil(cfg_.rogue_from / sc_.tc));
   std::uint64_t sent = 0;
@@ -125,14 +137,54 @@ int BadActorNode::rogue() {
     c.header().source(0);  // as the estimator
     c.v(0.5 * sc_.v_max);  // a plausible command, hard left
     c.omega(0.5 * sc_.omega_max);
-    sent += cmd_[robot]->write(c);
+    sent += writer->write(c);
   }
   spdlog::info("badactor: {} rogue commands to robot {}", sent, robot);
   return 0;
 }
 
+int BadActorNode::sit_out() {
+  runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
+  clock_.sleep_until(sc_.duration);
+  return 0;
+}
+
+int BadActorNode::forge() {
+  const std::uint32_t node = cfg_.forge_node;
+  const std::string claimed = "formation/health/" + runtime::node_name(node);
+  const std::string own = "formation/health/" + participant_.config().security_identity;
+  std::unique_ptr<transport::Writer<msg::Health>> writer;
+  for (const std::string& topic : {claimed, own}) {
+    try {
+      writer = std::make_unique<transport::Writer<msg::Health>>(participant_, topic, transport::QosKind::kState, 1);
+      spdlog::info("badactor: forging node {}'s heartbeats on {}", node, topic);
+      break;
+    } catch (const transport::TransportError& e) {
+      spdlog::warn("badactor: no writer on {} ({}): refused", topic, e.what());
+    }
+  }
+  if (!writer) return sit_out();
+  runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
+  std::uint64_t sent = 0;
+  for (double t = 0.25; t < sc_.duration && !runtime::stop_requested(); t += 0.5) {
+    clock_.sleep_until(t);
+    msg::Health h;
+    h.node(node);
+    stamp_(h.header(), t);
+    h.header().source(node);
+    h.role(node / 1000);
+    h.published(1);
+    h.rejected(777);
+    sent += writer->write(h);
+  }
+  spdlog::info("badactor: {} forged heartbeats as node {}", sent, node);
+  return 0;
+}
+
 int BadActorNode::run() {
   if (cfg_.rogue_robot >= 0) return rogue();
+  if (cfg_.forge_node > 0) return forge();
+  make_burst_writers();
   const double period = 1.0 / cfg_.rate;  // wall seconds
   runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
   runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
@@ -144,7 +196,7 @@ int BadActorNode::run() {
     ++i;
     wall.sleep_until(start + i * period);
   }
-  std::uint64_t n = setpoint_.written();
+  std::uint64_t n = setpoint_->written();
   for (std::size_t j = 0; j < pose_.size(); ++j) n += pose_[j]->written() + obs_[j]->written() + cmd_[j]->written();
   spdlog::info("badactor: {} bursts, {} bad samples", i, n);
   return 0;

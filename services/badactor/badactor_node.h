@@ -23,6 +23,10 @@ struct BadActorConfig {
   /// from simulated time rogue_from on, from a writer of its own.
   int rogue_robot = -1;
   double rogue_from = 0.0;  ///< [s] simulated
+  /// > 0: a forger instead: heartbeats claiming this node id (e.g. 1001,
+  /// executor 1) with rejected = 777, on the claimed process's health topic
+  /// if DDS Security lets it write there, else on its own identity's.
+  std::uint32_t forge_node = 0;
 
   std::optional<std::string> validate() const;
 };
@@ -45,6 +49,13 @@ class BadActorNode {
   void burst(std::size_t i, double now);
   /// The rogue commander's loop (rogue_robot >= 0).
   int rogue();
+  /// The forger's loop (forge_node > 0).
+  int forge();
+  /// Refused everything it tried: stays in the run to its end, as an attacker would (an
+  /// extra process that leaves before the run ends is a failure of the run).
+  int sit_out();
+  /// The writers of the bursts: every robot's topics, one beyond q, setpoints.
+  void make_burst_writers();
 
   BadActorConfig cfg_;
   scenario::Scenario sc_;
@@ -54,7 +65,7 @@ class BadActorNode {
   std::vector<std::unique_ptr<transport::Writer<msg::RobotPose>>> pose_;  ///< by robot topic
   std::vector<std::unique_ptr<transport::Writer<msg::Observations>>> obs_;
   std::vector<std::unique_ptr<transport::Writer<msg::VelocityCommand>>> cmd_;
-  transport::Writer<msg::FormationSetpoint> setpoint_;
+  std::unique_ptr<transport::Writer<msg::FormationSetpoint>> setpoint_;
 };
 
 }  // namespace formation

@@ -11,6 +11,8 @@ int main(int argc, char** argv) {
   app.add_option("--rogue-robot", cfg.rogue_robot,
                  "Instead: a rogue commander, plausible commands to robot N as the estimator would send them");
   app.add_option("--rogue-from", cfg.rogue_from, "Rogue commands from this simulated time [s]")->capture_default_str();
+  app.add_option("--forge-health", cfg.forge_node,
+                 "Instead: a forger, heartbeats claiming node N (role * 1000 + robot, e.g. 1001) with rejected = 777");
   CLI11_PARSE(app, argc, argv);
   return formation::runtime::run_service("formation_badactor", cfg.service, [&] {
     formation::BadActorNode node(cfg);

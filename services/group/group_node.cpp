@@ -28,7 +28,7 @@ std::optional<std::string> GroupConfig::validate() const {
   if (first < 1 || last < first)
     return "--robots must name followers 1 <= A <= B (got " + std::to_string(first) + "-" + std::to_string(last) + ")";
   if (!service.security.empty())
-    return "--security: a group's participant hosts several robots, and DDS Security identities are per robot; "
+    return "--security: a group's participant hosts several robots, and DDS Security identities are per process; "
            "run secured robots as separate services";
   return std::nullopt;  // the rest (--substeps, ...) each node's own config checks
 }

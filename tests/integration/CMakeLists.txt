@@ -135,3 +135,6 @@ set_tests_properties(integration.two_runs_one_domain PROPERTIES LABELS "integrat
 formation_script_test(security rogue_command_unsecured rogue_command_run.sh 64 200)
 # A degraded run says so: verdict degraded with its reasons, exit code 3.
 formation_script_test(integration verdict_degraded verdict_run.sh 65 200)
+# Secured, least privilege per process: a follower identity cannot report
+# another process's counters, a camera identity cannot create a command writer.
+formation_script_test(security forged_health_and_camera_command security_forge_run.sh 66 300)

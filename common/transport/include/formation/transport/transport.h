@@ -129,6 +129,9 @@ inline constexpr const char* kToolIdentity = "tool";
 /// "vision<j>", "executor<j>" are their own; any other process is a tool.
 std::string identity_of(const std::string& process);
 
+/// The host whose bundle holds an identity: j for vision<j> and executor<j>, else 0 (the leader's).
+std::uint32_t host_of_identity(const std::string& identity);
+
 /// The identities whose material host j's bundle holds: host 0 (the leader's)
 /// the estimator, the recorder, the tool, vision0 and executor0; host j > 0
 /// vision<j> and executor<j>.
