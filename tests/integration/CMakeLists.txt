@@ -137,4 +137,6 @@ formation_script_test(security rogue_command_unsecured rogue_command_run.sh 64 2
 formation_script_test(integration verdict_degraded verdict_run.sh 65 200)
 # Secured, least privilege per process: a follower identity cannot report
 # another process's counters, a camera identity cannot create a command writer.
+# Label heavy too (a secured start takes 10 processes 0.3 s apart): from .ci/run.
 formation_script_test(security forged_health_and_camera_command security_forge_run.sh 66 300)
+set_tests_properties(security.forged_health_and_camera_command PROPERTIES LABELS "security;heavy")

@@ -26,11 +26,19 @@ if(FORMATION_BUILD_DDS)
   target_link_libraries(transport_tests PRIVATE formation_transport formation_runtime formation_netem GTest::gtest_main)
   target_compile_definitions(transport_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(transport_tests PROPERTIES LABELS unit RUN_SERIAL TRUE)
-  # DDS Security (label security): makes its material with deploy/security/make_security.sh.
+  # DDS Security (label security): its material (deploy/security/make_security.sh,
+  # our CA and an intruder's) made once per test run by the fixture test
+  # security.material, not once per test process.
+  set(security_material ${CMAKE_BINARY_DIR}/test-out/security-material)
   add_executable(security_tests security_test.cpp)
-  target_compile_definitions(security_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_compile_definitions(security_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    FORMATION_SECURITY_MATERIAL="${security_material}")
   target_link_libraries(security_tests PRIVATE formation_transport GTest::gtest_main)
-  gtest_discover_tests(security_tests PROPERTIES LABELS security RUN_SERIAL TRUE DISCOVERY_TIMEOUT 30)
+  add_test(NAME security.material COMMAND bash -c
+    "rm -rf '${security_material}' && bash '${PROJECT_SOURCE_DIR}/deploy/security/make_security.sh' '${security_material}/formation' 2 >/dev/null && bash '${PROJECT_SOURCE_DIR}/deploy/security/make_security.sh' '${security_material}/intruder' 2 --ca-name intruder >/dev/null")
+  set_tests_properties(security.material PROPERTIES LABELS security FIXTURES_SETUP security_material)
+  gtest_discover_tests(security_tests DISCOVERY_TIMEOUT 30
+    PROPERTIES LABELS security RUN_SERIAL TRUE FIXTURES_REQUIRED security_material)
 endif()
 # docker/compose.yaml is docker/make_compose.sh's output for the paper scenario's two followers.
 add_test(NAME Deploy.ComposeFileIsGeneratorOutput

@@ -20,14 +20,18 @@
 namespace formation::transport {
 namespace {
 
-constexpr int kDomain = 60;  // unique to this test program
+constexpr int kDomain = 67;  // unique to this test program
 
 class Security : public ::testing::Test {
  protected:
+  /// The material, made once for every test of the run (CTest fixture
+  /// security.material, FORMATION_SECURITY_MATERIAL) or, run by hand, here.
   static void SetUpTestSuite() {
-    dir_ = ::testing::TempDir() + "formation_security";
-    other_ = ::testing::TempDir() + "formation_security_other";
+    const std::string base = FORMATION_SECURITY_MATERIAL;
+    dir_ = base + "/formation";
+    other_ = base + "/intruder";
     for (const auto& [d, ca] : {std::pair{dir_, "formation"}, std::pair{other_, "intruder"}}) {
+      if (std::filesystem::exists(d + "/host2/executor2/permissions.smime")) continue;
       std::filesystem::remove_all(d);
       std::filesystem::remove_all(d + "-ca");
       const std::string cmd = "bash " FORMATION_SOURCE_DIR "/deploy/security/make_security.sh " + d + " 2 --ca-name " +
