@@ -419,24 +419,37 @@ QosInfo info_of(const Q& q) {
 
 // ---- Writer ----
 
+namespace {
+/// A match or unmatch (change > 0 or < 0) of the remote entity `handle` (its
+/// GUID: the first 12 bytes name its participant), counted per participant.
+void count_match(std::map<GuidPrefix, int>& per_participant, const dds::InstanceHandle_t& handle, int change) {
+  GuidPrefix prefix;
+  for (std::size_t i = 0; i < prefix.size(); ++i) prefix[i] = handle.value[i];
+  if (change > 0) {
+    ++per_participant[prefix];
+  } else if (change < 0) {
+    auto it = per_participant.find(prefix);
+    if (it != per_participant.end() && --it->second <= 0) per_participant.erase(it);
+  }
+}
+/// The participants counted in it.
+PeerSet participants_in(const std::map<GuidPrefix, int>& per_participant) {
+  PeerSet out;
+  for (const auto& [prefix, n] : per_participant) out.insert(prefix);
+  return out;
+}
+}  // namespace
+
 template <class T>
 struct Writer<T>::Impl : public dds::DataWriterListener {
   Participant::Impl* p = nullptr;
   dds::DataWriter* writer = nullptr;
   mutable std::mutex mutex;
-  std::map<std::array<std::uint8_t, 12>, int> peers;  ///< participant -> matched readers in it
+  std::map<GuidPrefix, int> peers;  ///< participant -> matched readers in it
 
   void on_publication_matched(dds::DataWriter*, const dds::PublicationMatchedStatus& info) override {
-    // A reader's handle is its GUID: the first 12 bytes name its participant.
-    std::array<std::uint8_t, 12> prefix;
-    for (std::size_t i = 0; i < prefix.size(); ++i) prefix[i] = info.last_subscription_handle.value[i];
     std::lock_guard<std::mutex> lock(mutex);
-    if (info.current_count_change > 0) {
-      ++peers[prefix];
-    } else if (info.current_count_change < 0) {
-      auto it = peers.find(prefix);
-      if (it != peers.end() && --it->second <= 0) peers.erase(it);
-    }
+    count_match(peers, info.last_subscription_handle, info.current_count_change);
   }
 };
 
@@ -540,9 +553,7 @@ int Writer<T>::matched() const {
 template <class T>
 PeerSet Writer<T>::matched_peers() const {
   std::lock_guard<std::mutex> lock(impl_->mutex);
-  PeerSet out;
-  for (const auto& [prefix, n] : impl_->peers) out.insert(prefix);
-  return out;
+  return participants_in(impl_->peers);
 }
 
 template <class T>
@@ -564,15 +575,8 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
   std::map<GuidPrefix, int> writers;  ///< participant -> matched writers in it
 
   void on_subscription_matched(dds::DataReader*, const dds::SubscriptionMatchedStatus& info) override {
-    GuidPrefix prefix;
-    for (std::size_t i = 0; i < prefix.size(); ++i) prefix[i] = info.last_publication_handle.value[i];
     std::lock_guard<std::mutex> lock(match_mutex);
-    if (info.current_count_change > 0) {
-      ++writers[prefix];
-    } else if (info.current_count_change < 0) {
-      auto it = writers.find(prefix);
-      if (it != writers.end() && --it->second <= 0) writers.erase(it);
-    }
+    count_match(writers, info.last_publication_handle, info.current_count_change);
   }
 
   // Injected link fault: samples wait in a delay line, a thread of the reader
@@ -742,9 +746,7 @@ std::uint64_t Reader<T>::foreign() const {
 template <class T>
 PeerSet Reader<T>::matched_writer_peers() const {
   std::lock_guard<std::mutex> lock(impl_->match_mutex);
-  PeerSet out;
-  for (const auto& [prefix, n] : impl_->writers) out.insert(prefix);
-  return out;
+  return participants_in(impl_->writers);
 }
 
 template <class T>
