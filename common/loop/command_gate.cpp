@@ -10,14 +10,21 @@ CommandGate::CommandGate(double hold, double release) : hold_(hold), release_(re
 }
 
 CommandGate::Participant CommandGate::participant_of(const Writer& w) {
-  Participant p;
+  Participant p{};
   std::copy(w.begin(), w.begin() + p.size(), p.begin());
   return p;
 }
 
 CommandGate::Decision CommandGate::offer(const Writer& writer, const Claimants& claimants, double now) {
   Decision d;
-  if (claimants.size() > 1 && !ambiguous_reported_) d.ambiguous = ambiguous_reported_ = true;
+  const bool pinned_silent = now - last_pinned_ > hold_;
+  // Two claimants while the pinned source is silent is a restart whose
+  // predecessor's lease has not run out yet, not an alarm; nor is a retired
+  // source (replaced by a restart) that still shows as a claimant.
+  std::size_t live_claimants = 0;
+  for (const auto& c : claimants) live_claimants += !retired_.count(c);
+  if (live_claimants > 1 && !ambiguous_reported_ && !(pinned_ && pinned_silent))
+    d.ambiguous = ambiguous_reported_ = true;
   if (!pinned_ && claimants.size() == 1) pinned_ = *claimants.begin();
   const Participant from = participant_of(writer);
   if (pinned_ && from == *pinned_) {
@@ -25,10 +32,10 @@ CommandGate::Decision CommandGate::offer(const Writer& writer, const Claimants& 
     d.outcome = Outcome::kPass;
     return d;
   }
-  const bool pinned_silent = now - last_pinned_ > hold_;
   if (pinned_ && pinned_silent && claimants.count(from)) {
     // The estimator's participant changed (a restart): its successor claims the
     // estimator's health topic, and the old one has stopped commanding.
+    retired_.insert(*pinned_);
     pinned_ = from;
     last_pinned_ = now;
     d.repinned = true;

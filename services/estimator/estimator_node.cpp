@@ -372,6 +372,12 @@ int EstimatorNode::run() {
                " of " + std::to_string(readers) + " readers";
     }
     if (estimate_writer_.matched() < (cfg_.service.recorder ? 1 : 0)) return std::string("estimate writer: no reader");
+    // Every executor (and the recorder) reads this health topic: it is how an
+    // executor knows its command source, so it must before the first command.
+    const int health_readers = static_cast<int>(command_writers_.size()) + (cfg_.service.recorder ? 1 : 0);
+    if (heartbeat_.health_readers() < health_readers)
+      return "health writer: " + std::to_string(heartbeat_.health_readers()) + " of " +
+             std::to_string(health_readers) + " readers (the executors take commands only from its participant)";
     transport::PeerSet peers = transport::peers_of(leader_writer_, estimate_writer_);
     for (const auto& w : command_writers_) peers.merge(w->matched_peers());
     if (!heartbeat_.reaches(peers)) return std::string("heartbeat: not every peer's health reader");

@@ -98,7 +98,20 @@ TEST(CommandGate, ARestartedEstimatorTakesOverOnceTheOldOneIsSilent) {
 
   EXPECT_EQ(d.outcome, CommandGate::Outcome::kPass);
   EXPECT_TRUE(d.repinned);
+  EXPECT_FALSE(d.ambiguous);  // the old one's lease, not a second source
   EXPECT_EQ(gate.pinned(), participant(2));
+}
+
+TEST(CommandGate, AfterARestartTheOldClaimantIsNoAlarm) {
+  CommandGate gate(kHold, kRelease);
+  gate.offer(writer_in(1), {participant(1)}, 8.0);
+  const CommandGate::Claimants both{participant(1), participant(2)};
+  gate.offer(writer_in(2), both, 9.0);  // the restart takes over
+
+  const auto d = gate.offer(writer_in(2), both, 9.01);  // the old lease still runs
+
+  EXPECT_EQ(d.outcome, CommandGate::Outcome::kPass);
+  EXPECT_FALSE(d.ambiguous);
 }
 
 TEST(CommandGate, ANewClaimantWhileTheEstimatorCommandsIsAConflictNotATakeover) {

@@ -46,7 +46,7 @@ class CommandGate {
     bool new_source = false;        ///< the first command of a writer not the pinned source's (a security event)
     bool conflict_started = false;  ///< this command started a conflict stop (a security event)
     bool repinned = false;          ///< the pinned source changed (the estimator restarted)
-    bool ambiguous = false;         ///< more than one participant claims to be the estimator
+    bool ambiguous = false;         ///< two or more claim the estimator while the pinned one commands (or none is pinned)
   };
 
   /// A command from `writer` at simulated time now; claimants: the
@@ -66,6 +66,7 @@ class CommandGate {
   double last_pinned_ = -1e300;  ///< [s] the pinned source's last command
   double stop_until_ = -1e300;
   std::set<Writer> seen_;  ///< foreign writers already reported
+  std::set<Participant> retired_;  ///< sources replaced by a restart (their lease may linger)
   bool ambiguous_reported_ = false;
   std::uint64_t conflicts_ = 0;
 };
