@@ -8,6 +8,7 @@ add_library(formation_loop STATIC
   pairing.cpp
   command_hold.cpp
   command_gate.cpp
+  plant.cpp
   camera.cpp
   liveness.cpp)
 add_library(formation::loop ALIAS formation_loop)

@@ -183,6 +183,22 @@ void generate_pattern(const Checker& c, const pb::Pattern& p, double init_factor
   }
 }
 
+/// plant.velocity_noise_sd of `field`: two values >= 0, or `fallback` when the message has none.
+Eigen::Vector2d velocity_noise(const Checker& c, const std::string& field, const pb::Plant& p,
+                               const Eigen::Vector2d& fallback) {
+  if (p.velocity_noise_sd_size() == 0) return fallback;
+  const std::string f = field + ".velocity_noise_sd";
+  if (p.velocity_noise_sd_size() != 2)
+    c.fail(f, "needs 2 values, [v m/s, omega rad/s] (got " + std::to_string(p.velocity_noise_sd_size()) + ")");
+  Eigen::Vector2d sd;
+  for (int i = 0; i < 2; ++i) {
+    sd(i) = p.velocity_noise_sd(i);
+    if (!std::isfinite(sd(i)) || sd(i) < 0.0)
+      c.fail(f, "values must be finite and >= 0 (got " + Checker::num(sd(i)) + ")");
+  }
+  return sd;
+}
+
 Scenario convert(const pb::Scenario& m, const std::string& source) {
   const Checker c(source);
   Scenario s;
@@ -238,6 +254,14 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
     s.followers.push_back(fs);
   }
   generate_pattern(c, m.pattern(), init_factor, s.followers);
+  // Wheel slip: a robot's own, else the scenario's.
+  const Eigen::Vector2d every = velocity_noise(c, "plant", m.plant(), Eigen::Vector2d::Zero());
+  s.leader_velocity_noise_sd = velocity_noise(c, "leader.plant", m.leader().plant(), every);
+  for (std::size_t i = 0; i < s.followers.size(); ++i)
+    s.followers[i].velocity_noise_sd =
+        static_cast<int>(i) < m.follower_size()
+            ? velocity_noise(c, "follower " + std::to_string(i + 1) + ": plant", m.follower(static_cast<int>(i)).plant(), every)
+            : every;
   // At most kMaxFollowers: the listed ones are checked before they are read, a pattern's before it is generated.
   if (s.followers.empty()) c.fail("follower", "needs at least one follower (or a pattern)");
 

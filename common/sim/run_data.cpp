@@ -25,12 +25,13 @@ struct PhaseAccumulator {
   std::vector<double> det_abs;
   double rho_err = 0.0, rho_est_err = 0.0;
   std::size_t rows = 0;
-  std::size_t steps = 0, in_band = 0;
+  std::size_t steps = 0, in_band = 0, above_band = 0;
 
   PhaseStats finish() const {
     PhaseStats p;
     p.steps = steps;
     p.nees_in_band_fraction = steps ? static_cast<double>(in_band) / steps : 0.0;
+    p.nees_above_band_fraction = steps ? static_cast<double>(above_band) / steps : 0.0;
     p.det_j_median_abs = median(det_abs);
     p.rho_error_mean_abs = rows ? rho_err / rows : 0.0;
     p.rho_estimate_error_mean_abs = rows ? rho_est_err / rows : 0.0;
@@ -41,6 +42,7 @@ struct PhaseAccumulator {
 nlohmann::json phase_json(const PhaseStats& p) {
   return {{"steps", p.steps},
           {"nees_in_band_fraction", p.nees_in_band_fraction},
+          {"nees_above_band_fraction", p.nees_above_band_fraction},
           {"det_j_median_abs", p.det_j_median_abs},
           {"rho_error_mean_abs", p.rho_error_mean_abs},
           {"rho_estimate_error_mean_abs", p.rho_estimate_error_mean_abs}};
@@ -79,6 +81,7 @@ Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t foll
       continue;
     }
     if (s.band.contains(s.mean_nees[k])) ++a.in_band;
+    a.above_band += s.mean_nees[k] > s.band.hi;
   }
   s.straight = acc[0].finish();
   s.curved = acc[1].finish();

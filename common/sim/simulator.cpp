@@ -6,6 +6,7 @@
 
 #include "formation/loop/camera.h"
 #include "formation/loop/command_hold.h"
+#include "formation/loop/plant.h"
 #include "formation/loop/leader_loop.h"
 #include "formation/loop/link.h"
 #include "formation/loop/liveness.h"
@@ -66,6 +67,7 @@ class Trial {
   loop::Liveness liveness_;
   std::vector<loop::MeasurementPairing> pairing_;
   std::vector<loop::CommandHold> hold_;  ///< per robot, 0 the leader
+  std::vector<loop::WheelSlip> slip_;    ///< per robot: its base's wheel slip
   loop::Link leader_link_;
   std::vector<loop::Link> eta_link_, cmd_link_;
   netem::DelayLine<LeaderFrame> leader_line_;
@@ -121,6 +123,8 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
     cmd_link_.emplace_back(opt.faults, "cmd", j, opt.seed, static_cast<std::uint32_t>(trial));
   }
   for (std::size_t i = 0; i < q_; ++i) fp_.push_back(sc.follower_initial_pose(i));
+  for (std::uint32_t r = 0; r <= q_; ++r)
+    slip_.emplace_back(sc.velocity_noise_sd(r), opt.seed, static_cast<std::uint32_t>(trial), r);
 }
 
 void Trial::observe(std::size_t k, double t, double due) {
@@ -174,8 +178,9 @@ void Trial::step(std::size_t k, StepRow* rows) {
     cmd_line_[r].pop_due(due, on_command);
     applied_[r] = hold_[r].for_step(k, t + tc).u;
   }
-  for (std::size_t i = 0; i < q_; ++i) fp_[i] = core::unicycle_step(fp_[i], applied_[i + 1], tc);
-  leader_ = core::unicycle_step(leader_, applied_[0], tc);
+  // Each base moves with what was applied plus its wheels' slip (which what it reports does not see).
+  for (std::size_t i = 0; i < q_; ++i) fp_[i] = core::unicycle_step(fp_[i], slip_[i + 1].moved(k, applied_[i + 1]), tc);
+  leader_ = core::unicycle_step(leader_, slip_[0].moved(k, applied_[0]), tc);
 }
 
 void Trial::fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const {

@@ -153,14 +153,38 @@ int BadActorNode::forge() {
   const std::uint32_t node = cfg_.forge_node;
   const std::string claimed = "formation/health/" + runtime::node_name(node);
   const std::string own = "formation/health/" + participant_.config().security_identity;
+  // The claimed process's own topic first (DDS Security must refuse it), then this identity's.
+  std::unique_ptr<transport::Participant> fresh;  // for its own topic, replaced when no reader comes
   std::unique_ptr<transport::Writer<msg::Health>> writer;
-  for (const std::string& topic : {claimed, own}) {
+  try {
+    writer = std::make_unique<transport::Writer<msg::Health>>(participant_, claimed, transport::QosKind::kState, 1);
+    spdlog::info("badactor: forging node {}'s heartbeats on {}", node, claimed);
+  } catch (const transport::TransportError& e) {
+    spdlog::warn("badactor: no writer on {} ({}): refused", claimed, e.what());
+  }
+  runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
+  // A secured participant's handshake with a peer can stall for good (Fast
+  // DDS 2.9; formation run restarts its own processes for it): a fresh
+  // participant every 3 s until both readers of a process's health topic in a
+  // run (the recorder's and formation run's progress view) match, five at most
+  // (then it forges to whoever matched).
+  constexpr int kReaders = 2;
+  for (int attempt = 0; !writer && attempt < 5 && !runtime::stop_requested(); ++attempt) {
     try {
-      writer = std::make_unique<transport::Writer<msg::Health>>(participant_, topic, transport::QosKind::kState, 1);
-      spdlog::info("badactor: forging node {}'s heartbeats on {}", node, topic);
-      break;
+      fresh = std::make_unique<transport::Participant>(transport::participant_config(cfg_.service, "badactor"));
+      auto w = std::make_unique<transport::Writer<msg::Health>>(*fresh, own, transport::QosKind::kState, 1);
+      const double until = wall.now() + 3.0;
+      while (w->matched() < kReaders && wall.now() < until && !runtime::stop_requested())
+        wall.sleep_until(wall.now() + 0.02);
+      if (w->matched() < kReaders && attempt < 4) {
+        spdlog::warn("badactor: {} of {} readers of {} in 3 s: a fresh participant", w->matched(), kReaders, own);
+        continue;
+      }
+      writer = std::move(w);
+      spdlog::info("badactor: forging node {}'s heartbeats on {}", node, own);
     } catch (const transport::TransportError& e) {
-      spdlog::warn("badactor: no writer on {} ({}): refused", topic, e.what());
+      spdlog::warn("badactor: no writer on {} ({}): refused", own, e.what());
+      break;
     }
   }
   if (!writer) return sit_out();

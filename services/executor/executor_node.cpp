@@ -79,6 +79,8 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
     : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
+      slip_(sc_.velocity_noise_sd(static_cast<std::size_t>(cfg_.robot)), cfg_.seed, 0,
+            static_cast<std::uint32_t>(cfg_.robot)),
       hold_(sc_.v_max, sc_.omega_max, sc_.command_timeout),
       gate_(sc_.command_timeout, std::max(1.0, 10.0 * sc_.command_timeout)),
       cmd_link_(transport::participant_config(cfg_.service, "executor", cfg_.robot).faults, "cmd",
@@ -256,7 +258,7 @@ void ExecutorNode::apply_step(std::size_t k) {
     late_ += !step.on_time;
     u = gated(applied(step, stops));
   }
-  move(u, sc_.tc);
+  move(u, sc_.tc, k);
 }
 
 void ExecutorNode::apply_substep() {
@@ -267,11 +269,11 @@ void ExecutorNode::apply_substep() {
     const std::uint64_t stops = hold_.watchdog_stops();
     u = gated(applied(hold_.newest(clock_.now()), stops));
   }
-  move(u, sc_.tc / cfg_.substeps);
+  move(u, sc_.tc / cfg_.substeps, static_cast<std::size_t>(std::max(0.0, std::floor(clock_.now() / sc_.tc))));
 }
 
-void ExecutorNode::move(const core::Velocity& u, double dt) {
-  driver_->apply(u, dt);
+void ExecutorNode::move(const core::Velocity& u, double dt, std::size_t k) {
+  driver_->apply(slip_.moved(k, u), dt);
   moved_ += u * dt;
   moved_time_ += dt;
   last_moved_ = u;

@@ -14,6 +14,7 @@
 #include "formation/loop/command_hold.h"
 #include "formation/loop/leader_loop.h"
 #include "formation/loop/link.h"
+#include "formation/loop/plant.h"
 #include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/transport/transport.h"
@@ -74,6 +75,9 @@ struct ExecutorConfig {
   int substeps = 5;  ///< integration steps per control period (kOnArrival)
   /// The simulated robot's state file (see SimulatedUnicycle); empty: none.
   std::string state_file;
+  /// Seed of the simulated robot's wheel slip (the scenario's plant; keyed as
+  /// `formation sim --seed` keys trial 1's).
+  std::uint64_t seed = 1;
 
   std::optional<std::string> validate() const;
 };
@@ -128,13 +132,16 @@ class ExecutorNode {
   void offer(const Command& c, double at);
   /// Counts what the command rule applied (saturation, watchdog stop) and returns its velocity.
   core::Velocity applied(const loop::CommandHold::Applied& a, std::uint64_t stops_before);
-  /// Drives the robot with u for dt [s] and adds it to what the next pose reports applied.
-  void move(const core::Velocity& u, double dt);
+  /// Drives the robot with u for dt [s] within period k (its wheels slip:
+  /// loop::WheelSlip) and adds u to what the next pose reports applied.
+  void move(const core::Velocity& u, double dt, std::size_t k);
 
   ExecutorConfig cfg_;
   scenario::Scenario sc_;
   runtime::SimClock clock_;
   std::unique_ptr<Driver> driver_;
+  /// The simulated base's wheel slip (the scenario's plant.velocity_noise_sd).
+  loop::WheelSlip slip_;
   std::mutex mutex_;
   /// The command rule (loop::CommandHold, as `formation sim`'s robots): newest
   /// first, saturated to the robot's limits, stopped by the watchdog.

@@ -9,6 +9,8 @@ int main(int argc, char** argv) {
   std::string actuation = "ideal";
   cfg.service.add_to(app);
   app.add_option("--robot", cfg.robot, "Robot id (0 = leader)")->required();
+  app.add_option("--seed", cfg.seed, "Seed of the simulated robot's wheel slip (the scenario's plant)")
+      ->capture_default_str();
   app.add_option("--actuation", actuation, "ideal (command k over [t_k, t_k+Tc)) | on-arrival")
       ->check(CLI::IsMember({"ideal", "on-arrival"}))
       ->capture_default_str();

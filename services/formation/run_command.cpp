@@ -192,7 +192,8 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
       const std::size_t last = std::min(q, j + static_cast<std::size_t>(a.group) - 1);
       const std::string range = std::to_string(j) + "-" + std::to_string(last);
       add("group" + range, "formation_group",
-          with_faults({"--robots", range, "--source", a.vision, "--actuation", a.actuation,
+          with_faults({"--robots", range, "--source", a.vision, "--actuation", a.actuation, "--seed",
+                       std::to_string(a.seed),
                        "--robot-state-dir", a.out + "/robots"}),
           j);
       for (std::size_t i = j; i <= last; ++i)
@@ -202,8 +203,8 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
     add("vision" + std::to_string(j), "formation_vision",
         with_faults({"--robot", std::to_string(j), "--source", a.vision, "--seed", std::to_string(a.seed)}), j);
     add("executor" + std::to_string(j), "formation_executor",
-        with_faults({"--robot", std::to_string(j), "--actuation", a.actuation, "--robot-state",
-                     a.out + "/robots/robot" + std::to_string(j) + ".state"}),
+        with_faults({"--robot", std::to_string(j), "--actuation", a.actuation, "--seed", std::to_string(a.seed),
+                     "--robot-state", a.out + "/robots/robot" + std::to_string(j) + ".state"}),
         j);
   }
   for (std::size_t i = 0; i < a.extra.size(); ++i) {

@@ -53,6 +53,7 @@ GroupNode::GroupNode(const GroupConfig& config)
     e.robot = j;
     e.actuation = cfg_.actuation;
     e.substeps = cfg_.substeps;
+    e.seed = cfg_.seed;
     if (!cfg_.state_dir.empty()) e.state_file = cfg_.state_dir + "/robot" + std::to_string(j) + ".state";
     executors_.push_back(std::make_unique<ExecutorNode>(e, participant_, false));
   }

@@ -19,7 +19,7 @@ struct GroupConfig {
   runtime::ServiceOptions service;
   int first = 1, last = 1;            ///< the followers hosted, first..last (robot ids, >= 1)
   std::string source = "geometric";   ///< the cameras' source (VisionConfig::source)
-  std::uint64_t seed = 1;             ///< noise seed (VisionConfig::seed)
+  std::uint64_t seed = 1;             ///< noise seed (VisionConfig::seed, ExecutorConfig::seed)
   Actuation actuation = Actuation::kIdeal;
   int substeps = 5;                   ///< ExecutorConfig::substeps
   /// Directory of the simulated robots' state files (robot<j>.state); empty: none.

@@ -14,6 +14,7 @@
 #include "formation/loop/leader_loop.h"
 #include "formation/loop/liveness.h"
 #include "formation/loop/pairing.h"
+#include "formation/loop/plant.h"
 #include "test_support.h"
 
 namespace formation {
@@ -369,6 +370,42 @@ TEST(GeometricCamera, ItsNoiseHasTheScenariosSpread) {
   for (int k = 0; k < n; ++k) sq += std::pow(core::wrap_angle(cam.leader_sees(leader, follower, 1, k).psi - psi0), 2);
   EXPECT_NEAR(std::sqrt(sq / n), 1e-2, 3e-4);
   EXPECT_DOUBLE_EQ(noise.half_beta_sd, 1e-2);
+}
+
+TEST(WheelSlip, WithoutSlipARobotMovesExactlyAsApplied) {
+  const loop::WheelSlip slip(Eigen::Vector2d::Zero(), 1, 0, 1);
+  const core::Velocity u(0.3, -0.2);
+
+  EXPECT_EQ(slip.moved(17, u), u);
+}
+
+TEST(WheelSlip, TheSameKeyDrawsTheSameSlipAndOtherRobotsOthers) {
+  const Eigen::Vector2d sd(0.003, 0.004);
+  const loop::WheelSlip a(sd, 7, 2, 1), b(sd, 7, 2, 1), other(sd, 7, 2, 2);
+  const core::Velocity u(0.3, 0.1);
+
+  EXPECT_EQ(a.moved(40, u), b.moved(40, u));
+  EXPECT_NE(a.moved(40, u), other.moved(40, u));
+  EXPECT_NE(a.moved(40, u), a.moved(41, u));
+}
+
+TEST(WheelSlip, ItsSpreadIsTheGivenStandardDeviation) {
+  const Eigen::Vector2d sd(0.003, 0.004);
+  const loop::WheelSlip slip(sd, 3, 0, 1);
+  const core::Velocity u(0.3, 0.1);
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero(), sq = Eigen::Vector2d::Zero();
+  constexpr int kN = 20000;
+  for (int k = 0; k < kN; ++k) {
+    const Eigen::Vector2d w = slip.moved(static_cast<std::size_t>(k), u) - u;
+    sum += w;
+    sq += w.cwiseProduct(w);
+  }
+
+  const Eigen::Vector2d mean = sum / kN, spread = (sq / kN - mean.cwiseProduct(mean)).cwiseSqrt();
+  EXPECT_NEAR(mean(0), 0.0, 4 * sd(0) / std::sqrt(kN));
+  EXPECT_NEAR(mean(1), 0.0, 4 * sd(1) / std::sqrt(kN));
+  EXPECT_NEAR(spread(0) / sd(0), 1.0, 0.03);
+  EXPECT_NEAR(spread(1) / sd(1), 1.0, 0.03);
 }
 
 }  // namespace

@@ -137,5 +137,28 @@ TEST(Scenario, LinkFaultsAreCheckedAtLoad) {
             std::string::npos);
 }
 
+TEST(Scenario, APlantGivesEveryRobotItsWheelSlipUnlessOneHasItsOwn) {
+  const auto s = scenario::parse_scenario(std::string(kMinimal) +
+                                          "plant { velocity_noise_sd: [0.003, 0.004] }\n"
+                                          "follower { initial { rho: 0.3 psi: 3 beta: 0 } desired { rho: 0.3 psi: 3 } "
+                                          "plant { velocity_noise_sd: [0.001, 0] } }");
+
+  EXPECT_DOUBLE_EQ(s.velocity_noise_sd(0)(0), 0.003);  // the leader: the scenario's
+  EXPECT_DOUBLE_EQ(s.velocity_noise_sd(1)(1), 0.004);
+  EXPECT_DOUBLE_EQ(s.velocity_noise_sd(2)(0), 0.001);  // follower 2: its own
+  EXPECT_DOUBLE_EQ(s.velocity_noise_sd(2)(1), 0.0);
+}
+
+TEST(Scenario, AWheelSlipNeedsTwoValuesNamingTheField) {
+  EXPECT_EQ(error_of(std::string(kMinimal) + "plant { velocity_noise_sd: [0.003] }"),
+            "t.pbtxt: plant.velocity_noise_sd needs 2 values, [v m/s, omega rad/s] (got 1)");
+}
+
+TEST(Scenario, ANegativeWheelSlipIsRefusedNamingTheRobot) {
+  std::string t = kMinimal;
+  t.replace(t.find("leader {") + 8, 0, " plant { velocity_noise_sd: [0.003, -1] }");
+  EXPECT_EQ(error_of(t), "t.pbtxt: leader.plant.velocity_noise_sd values must be finite and >= 0 (got -1)");
+}
+
 }  // namespace
 }  // namespace formation

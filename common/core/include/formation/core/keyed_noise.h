@@ -18,6 +18,7 @@ enum class NoiseStream : std::uint32_t {
   kLinkDelay = 3,       ///< a link's jitter draw for one sample
   kLinkDrop = 4,        ///< a link's loss draw for one sample
   kInitial = 5,         ///< initial errors
+  kPlant = 6,           ///< a robot's wheel slip over one control period
 };
 
 struct NoiseKey {

@@ -34,6 +34,8 @@ struct FollowerSpec {
   core::State initial;           ///< true s(0)
   core::Setpoint desired;        ///< s_r_des
   core::State initial_estimate;  ///< s_hat(0|-1)
+  /// Its wheels' slip (plant.velocity_noise_sd): sd of (v [m/s], omega [rad/s]) per period.
+  Eigen::Vector2d velocity_noise_sd = Eigen::Vector2d::Zero();
 };
 
 /// HSV range, OpenCV scale (h in [0,180), s, v in [0,255]); h_min > h_max wraps.
@@ -91,6 +93,8 @@ struct Scenario {
   double omega_max = std::numeric_limits<double>::infinity();  ///< [rad/s]
   double command_timeout = 0.03;    ///< [s] executor watchdog (default 3 tc)
   double lost_timeout = 0.1;        ///< [s] estimator: a silent camera's follower is lost (default 10 tc)
+  /// The leader's wheel slip (plant.velocity_noise_sd): sd of (v [m/s], omega [rad/s]) per period.
+  Eigen::Vector2d leader_velocity_noise_sd = Eigen::Vector2d::Zero();
 
   std::size_t follower_count() const { return followers.size(); }
   /// Number of control periods: round(duration / tc).
@@ -110,6 +114,10 @@ struct Scenario {
   core::ControllerConfig controller_config() const { return {d, k1, k2}; }
   /// World pose of follower i at t = 0 from its true s(0).
   core::Pose follower_initial_pose(std::size_t i) const;
+  /// Robot r's wheel slip (0: the leader, j: follower j): sd of (v, omega) per period.
+  Eigen::Vector2d velocity_noise_sd(std::size_t robot) const {
+    return robot == 0 ? leader_velocity_noise_sd : followers[robot - 1].velocity_noise_sd;
+  }
 };
 
 /// Parses and validates scenario text; source names it in messages.

@@ -34,6 +34,7 @@ struct StepRow {
 struct PhaseStats {
   std::size_t steps = 0;  ///< control steps in this phase (per trial)
   double nees_in_band_fraction = 0.0;  ///< steps whose trial-mean joint NEES is in band
+  double nees_above_band_fraction = 0.0;  ///< steps whose trial-mean joint NEES is above it
   double det_j_median_abs = 0.0;
   double rho_error_mean_abs = 0.0;           ///< |rho - rho_des|
   double rho_estimate_error_mean_abs = 0.0;  ///< |rho_hat - rho|
