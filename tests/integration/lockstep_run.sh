@@ -2,7 +2,8 @@
 # Integration: one implementation, two runtimes. Each case runs the same
 # scenario, seed and faults as separate processes over Fast DDS in lockstep
 # (`formation run --lockstep`) and in one process (`formation sim --trials 1`),
-# and checks that the two states.csv are equal to 1e-9 in every column; it
+# and checks that the two states.csv are equal to 1e-9 in every column (one case
+# with wheel slip: the executors and the simulator draw the same process noise); it
 # prints the lockstep loop's follower-steps per second.
 # Usage: lockstep_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
@@ -10,20 +11,26 @@ bin=$1 src=$2 domain=$3 out=$4
 source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 mkdir -p "$out"
+# The paper's scenario with wheel slip on every robot (process noise drawn by
+# the executors and by the simulator alike).
+cp "$src/deploy/scenarios/paper_simulation.pbtxt" "$out/paper_slip.pbtxt"
+echo 'plant { velocity_noise_sd: [0.004, 0.003] }' >> "$out/paper_slip.pbtxt"
 cases=(
   "paper|paper_simulation.pbtxt|"
   "wedge8|wedge8.pbtxt|"
   "eta_delay|paper_simulation.pbtxt|--inject eta:delay=50ms"
   "cmd_delay_drop|paper_simulation.pbtxt|--inject cmd:delay=30ms:drop=0.1"
   "delay_aware|paper_simulation.pbtxt|--inject eta:delay=50ms:jitter=10ms --estimator delay-aware"
+  "wheel_slip|$out/paper_slip.pbtxt|"
 )
 for c in "${cases[@]}"; do
   IFS='|' read -r name scenario args <<<"$c"
+  [[ $scenario == */* ]] || scenario="$src/deploy/scenarios/$scenario"
   # shellcheck disable=SC2086 # the case's options are words
-  formation_run "$bin/formation" run "$src/deploy/scenarios/$scenario" --lockstep --seed 7 --domain "$domain" \
+  formation_run "$bin/formation" run "$scenario" --lockstep --seed 7 --domain "$domain" \
     --out "$out/$name/lockstep" $args > "$out/$name.run.log" 2>&1 || { tail -20 "$out/$name.run.log"; exit 1; }
   # shellcheck disable=SC2086
-  "$bin/formation" sim "$src/deploy/scenarios/$scenario" --trials 1 --seed 7 --out "$out/$name/sim" $args \
+  "$bin/formation" sim "$scenario" --trials 1 --seed 7 --out "$out/$name/sim" $args \
     > "$out/$name.sim.log"
 done
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out" "${cases[@]}" <<'PY'
