@@ -11,7 +11,7 @@ the band; among the slips that meet it, the one with the most curved steps in
 band. Figures, not pass/fail.
 
 Usage: plant_calibration.py BIN_DIR SCENARIO [--trials 15] [--seed 1]
-       [--v 0.002,0.003,0.004] [--w 0.0025,0.0035,0.005]
+       [--v 0.002,0.003,0.004] [--w 0.0025,0.0035,0.005] [--followers-only]
 """
 import argparse
 import json
@@ -28,6 +28,8 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--v", default="0.002,0.003,0.004")
     ap.add_argument("--w", default="0.0025,0.0035,0.005")
+    ap.add_argument("--followers-only", action="store_true",
+                    help="the slip on the followers only (the leader moves exactly as its input)")
     a = ap.parse_args()
     base = open(a.scenario).read()
     results = []
@@ -38,6 +40,8 @@ def main():
                 text = base
                 # The calibrated scenario already has a plant: replace it.
                 text = "\n".join(l for l in text.splitlines() if not l.strip().startswith("plant"))
+                if a.followers_only:
+                    text = text.replace("leader {", "leader {\n  plant { velocity_noise_sd: [0, 0] }", 1)
                 open(sc, "w").write(text + f"\nplant {{ velocity_noise_sd: [{sv}, {sw}] }}\n")
                 out = os.path.join(tmp, "out")
                 subprocess.run([os.path.join(a.bin, "formation"), "sim", sc, "--trials", str(a.trials), "--seed",
