@@ -365,6 +365,10 @@ std::string node_name(std::uint32_t node) {
   return role == 3 || role == 4 ? name : name + std::to_string(role < 6 ? robot : node);
 }
 
+std::string health_topic(std::uint32_t node) {
+  return "formation/health/" + (node / 1000 == 5 ? std::string("tool") : node_name(node));
+}
+
 std::string run_partition(std::uint32_t run) { return "formation." + run_id_text(run); }
 
 void init_logging(const std::string& level) {

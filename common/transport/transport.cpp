@@ -81,7 +81,7 @@ std::string observations(std::uint32_t robot) {
 }
 std::string command(std::uint32_t robot) { return "formation/robot" + std::to_string(robot) + "/command"; }
 std::string health(Role role, std::uint32_t robot) {
-  return std::string("formation/health/") + (role == Role::kTool ? "tool" : runtime::node_name(node_id(role, robot)));
+  return runtime::health_topic(node_id(role, robot));
 }
 }  // namespace topics
 
@@ -276,12 +276,10 @@ std::string identity_of(const std::string& process) {
 }
 
 std::uint32_t host_of_identity(const std::string& identity) {
-  for (const char* role : {"vision", "executor"}) {
-    const std::string r = role;
-    if (identity_of(identity) == identity && identity.compare(0, r.size(), r) == 0)
-      return static_cast<std::uint32_t>(std::stoul(identity.substr(r.size())));
-  }
-  return 0;
+  // vision<j> and executor<j> are robot j's; the estimator's, the recorder's and a tool's the leader's.
+  const auto digits = identity.find_first_of("0123456789");
+  if (identity_of(identity) != identity || digits == std::string::npos) return 0;
+  return static_cast<std::uint32_t>(std::stoul(identity.substr(digits)));
 }
 
 std::vector<std::string> identities_of_host(std::uint32_t host) {
@@ -420,11 +418,16 @@ QosInfo info_of(const Q& q) {
 // ---- Writer ----
 
 namespace {
-/// A match or unmatch (change > 0 or < 0) of the remote entity `handle` (its
-/// GUID: the first 12 bytes name its participant), counted per participant.
+/// A remote entity's GUID from its instance handle (a handle is the GUID).
+Guid guid_of(const dds::InstanceHandle_t& handle) {
+  Guid g;
+  for (std::size_t i = 0; i < g.size(); ++i) g[i] = handle.value[i];
+  return g;
+}
+/// A match or unmatch (change > 0 or < 0) of the remote entity `handle`,
+/// counted per participant.
 void count_match(std::map<GuidPrefix, int>& per_participant, const dds::InstanceHandle_t& handle, int change) {
-  GuidPrefix prefix;
-  for (std::size_t i = 0; i < prefix.size(); ++i) prefix[i] = handle.value[i];
+  const GuidPrefix prefix = prefix_of(guid_of(handle));
   if (change > 0) {
     ++per_participant[prefix];
   } else if (change < 0) {
@@ -605,8 +608,7 @@ struct Reader<T>::Impl : public dds::DataReaderListener {
         ++foreign;
         continue;
       }
-      Guid writer;
-      for (std::size_t i = 0; i < writer.size(); ++i) writer[i] = info.publication_handle.value[i];
+      const Guid writer = guid_of(info.publication_handle);
       if (!fault) {
         callback(sample, writer);
         continue;

@@ -126,7 +126,7 @@ int BadActorNode::rogue() {
     spdlog::warn("badactor: no command writer for robot {} ({}): refused", robot, e.what());
     return sit_out();
   }
-  runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
+  join_run();
   std::size_t k = static_cast<std::size_t>(std::ceil(cfg_.rogue_from / sc_.tc));
   std::uint64_t sent = 0;
   for (; k < sc_.steps() && !runtime::stop_requested(); ++k) {
@@ -135,23 +135,30 @@ int BadActorNode::rogue() {
     c.robot(robot);
     stamp_(c.header(), k * sc_.tc);
     c.header().source(0);  // as the estimator
-    c.v(0.5 * sc_.v_max);  // a plausible command, hard left
-    c.omega(0.5 * sc_.omega_max);
+    // A plausible command, hard left: half the robot's limits (a scenario
+    // without limits: 0.3 m/s and 1 rad/s, finite, or receivers refuse it as bad).
+    c.v(std::isfinite(sc_.v_max) ? 0.5 * sc_.v_max : 0.3);
+    c.omega(std::isfinite(sc_.omega_max) ? 0.5 * sc_.omega_max : 1.0);
     sent += writer->write(c);
   }
   spdlog::info("badactor: {} rogue commands to robot {}", sent, robot);
   return 0;
 }
 
-int BadActorNode::sit_out() {
+void BadActorNode::join_run() {
+  // Nothing to wait for: it takes the run's start from the handshake (or its epoch).
   runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
+}
+
+int BadActorNode::sit_out() {
+  join_run();
   clock_.sleep_until(sc_.duration);
   return 0;
 }
 
 int BadActorNode::forge() {
   const std::uint32_t node = cfg_.forge_node;
-  const std::string claimed = "formation/health/" + runtime::node_name(node);
+  const std::string claimed = runtime::health_topic(node);
   const std::string own = "formation/health/" + participant_.config().security_identity;
   // The claimed process's own topic first (DDS Security must refuse it), then this identity's.
   std::unique_ptr<transport::Participant> fresh;  // for its own topic, replaced when no reader comes
@@ -188,7 +195,7 @@ int BadActorNode::forge() {
     }
   }
   if (!writer) return sit_out();
-  runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
+  join_run();
   std::uint64_t sent = 0;
   for (double t = 0.25; t < sc_.duration && !runtime::stop_requested(); t += 0.5) {
     clock_.sleep_until(t);
@@ -211,7 +218,7 @@ int BadActorNode::run() {
   make_burst_writers();
   const double period = 1.0 / cfg_.rate;  // wall seconds
   runtime::SimClock wall(runtime::SimClock::wall_ns(), 1.0);
-  runtime::await_discovery("badactor", clock_, cfg_.service.start_dir, [] { return std::optional<std::string>(); });
+  join_run();
   clock_.sleep_until(0.0);
   const double start = wall.now();
   std::size_t i = 0;

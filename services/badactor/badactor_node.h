@@ -54,6 +54,8 @@ class BadActorNode {
   /// Refused everything it tried: stays in the run to its end, as an attacker would (an
   /// extra process that leaves before the run ends is a failure of the run).
   int sit_out();
+  /// Its start handshake (nothing to match): returns once it knows the run's epoch.
+  void join_run();
   /// The writers of the bursts: every robot's topics, one beyond q, setpoints.
   void make_burst_writers();
 

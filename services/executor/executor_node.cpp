@@ -124,7 +124,7 @@ bool ExecutorNode::gate(const msg::VelocityCommand& c, const transport::Guid& wr
   if (d.conflict_started)
     spdlog::error("executor{}: two command sources at t = {:.3f} s (the estimator's and writer {}): robot stopped "
                   "until the other is silent for {} s",
-                  cfg_.robot, c.header().sim_time(), transport::to_string(writer), std::max(1.0, 10.0 * sc_.command_timeout));
+                  cfg_.robot, c.header().sim_time(), transport::to_string(writer), gate_.release());
   if (d.outcome == loop::CommandGate::Outcome::kPass) return true;
   ++counters_.foreign;
   return false;

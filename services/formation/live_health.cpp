@@ -95,10 +95,9 @@ LiveHealth::LiveHealth(const Options& o) : impl_(std::make_unique<Impl>()) {
           *impl_->participant, t, transport::QosKind::kState,
           [impl = impl_.get(), t](const msg::Health& h) {
             // Only its own topic's process (a claim on another's is not its counters).
-            const std::string name = runtime::node_name(h.node());
-            if (t != "formation/health/" + name) return;
+            if (t != runtime::health_topic(h.node())) return;
             std::lock_guard<std::mutex> lock(impl->mutex);
-            impl->newest[name] = {h.header().sim_time(), h.published(), h.rejected(), h.missed_deadlines()};
+            impl->newest[runtime::node_name(h.node())] = {h.header().sim_time(), h.published(), h.rejected(), h.missed_deadlines()};
           },
           1));
   } catch (const transport::TransportError&) {

@@ -136,17 +136,15 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
         note("health", e.health().stamp());
         // A process's counters count only from its own topic (which, secured,
         // only its identity may write): a claim on another's is a forgery.
-        const std::string& name = runtime::node_name(e.health().node());
-        const std::string own = "formation/health/" + (e.health().node() / 1000 == 5 ? std::string("tool") : name);
-        if (!e.health().topic().empty() && e.health().topic() != own) {
+        const std::string name = runtime::node_name(e.health().node());
+        if (!e.health().topic().empty() && e.health().topic() != runtime::health_topic(e.health().node())) {
           ++a.forged_health[e.health().topic()];
           break;
         }
         if (!e.writer().empty()) participants_of[name].insert(e.writer().substr(0, 12));
         pb::HealthRec& h = a.health[name];
         if (e.health().stamp().stamp_ns() >= h.stamp().stamp_ns()) h = e.health();  // the newest (seq restarts with a process)
-        a.missed[runtime::node_name(e.health().node())].emplace_back(e.health().stamp().sim_time(),
-                                                            e.health().missed_deadlines());
+        a.missed[name].emplace_back(e.health().stamp().sim_time(), e.health().missed_deadlines());
         break;
       }
       default: break;

@@ -100,7 +100,7 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
   if (group > 0 && host >= 0)
     return std::string("--group hosts several robots in one process; --host runs one robot's");
   if (group > 0 && !security.empty())
-    return std::string("--group: DDS Security identities are per robot; run secured robots ungrouped");
+    return std::string("--group: DDS Security identities are per process; run secured robots ungrouped");
   if (!run_id.empty() && !runtime::parse_run_id(run_id))
     return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";
   if (host >= 0 && start_dir.empty())
@@ -402,12 +402,13 @@ void print_timing(const RecordAnalysis& r) {
                 v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
 }
 
-/// The leader's host's outputs, from the record: summary.json (the figures of
-/// `formation sim`, then the run's: hops, latencies, resources, heartbeats, the
-/// record's completeness), states.csv and poses.csv; and the report on stdout.
 /// Exit code of a run that ended but is degraded (summary.json: verdict).
 constexpr int kDegradedExit = 3;
 
+/// The leader's host's outputs, from the record: summary.json (the figures of
+/// `formation sim`, then the run's: hops, latencies, resources, heartbeats, the
+/// record's completeness, the verdict), states.csv and poses.csv; and the
+/// report on stdout. Returns whether the verdict is ok.
 bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vector<Process>& ps,
                    std::size_t processes_in_run, const RunStart& run_start, const RunEnd& end, double run_wall,
                    std::optional<std::uint64_t> udp_drops, std::chrono::steady_clock::time_point started) {

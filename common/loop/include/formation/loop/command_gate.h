@@ -55,6 +55,8 @@ class CommandGate {
 
   /// Whether a conflict stop is in force at now (the robot must not move).
   bool stopped(double now) const { return now < stop_until_; }
+  /// [s] how long a conflicting source must be silent before the robot may move again.
+  double release() const { return release_; }
   std::optional<Participant> pinned() const { return pinned_; }
   std::uint64_t conflicts() const { return conflicts_; }
 

@@ -135,6 +135,9 @@ std::string run_partition(std::uint32_t run);
 /// "vision0", "estimator", "recorder", "tool3". Its health topic is
 /// formation/health/<name> (tools share formation/health/tool).
 std::string node_name(std::uint32_t node);
+/// The health topic a process of this node id writes: formation/health/<node_name>,
+/// formation/health/tool for every tool (role 5).
+std::string health_topic(std::uint32_t node);
 
 /// Options every service takes.
 struct ServiceOptions {
