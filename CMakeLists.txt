@@ -37,6 +37,18 @@ endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
+# Link-time optimisation of the loop's pure libraries (core, loop, sim, netem):
+# their small functions (the geometry, the keyed noise, the filter's helpers)
+# inline across files, about 8 % of a simulator follower-step (sim_speed.py).
+include(CheckIPOSupported)
+check_ipo_supported(RESULT formation_ipo_supported LANGUAGES CXX)
+option(FORMATION_LTO "Link-time optimisation of the loop's libraries" ${formation_ipo_supported})
+function(formation_optimize_across_files target)
+  if(FORMATION_LTO AND NOT FORMATION_FUZZ AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    set_property(TARGET ${target} PROPERTY INTERPROCEDURAL_OPTIMIZATION ON)
+  endif()
+endfunction()
+
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Protobuf REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)

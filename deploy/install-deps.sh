@@ -14,7 +14,7 @@ SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 export DEBIAN_FRONTEND=noninteractive
 build=(build-essential cmake ninja-build pkg-config
-  libeigen3-dev libboost-dev libopencv-dev
+  libeigen3-dev libboost-dev libopencv-dev libpng-dev
   libprotobuf-dev protobuf-compiler
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools
   libcli11-dev libspdlog-dev nlohmann-json3-dev)

@@ -11,3 +11,4 @@ add_library(formation_core STATIC
   standing.cpp)
 target_include_directories(formation_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(formation_core PUBLIC Eigen3::Eigen PRIVATE Boost::headers)
+formation_optimize_across_files(formation_core)

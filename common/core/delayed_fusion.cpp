@@ -8,7 +8,7 @@
 namespace formation::core {
 
 DelayAwareEkf::DelayAwareEkf(const FollowerEkf& filter, std::size_t history, std::size_t step)
-    : f_(filter), history_(history), first_(step) {
+    : f_(filter), first_(step), slots_(history + 1) {
   assert(history >= 1);
   slots_.push_back(Slot{f_.state(), f_.covariance(), std::nullopt});
 }
@@ -99,11 +99,8 @@ Linearization DelayAwareEkf::predict(const InputMatrix& g, const Velocity& u_f, 
   slots_.back().u_f = u_f;
   slots_.back().u_l = u_l;
   const Linearization lin = f_.predict(g, u_f, u_l);
+  first_ += slots_.full();  // the oldest slot makes way
   slots_.push_back(Slot{f_.state(), f_.covariance(), std::nullopt});
-  while (slots_.size() > history_ + 1) {
-    slots_.pop_front();
-    ++first_;
-  }
   return lin;
 }
 
@@ -127,12 +124,9 @@ std::size_t action_lag(double delay, double tc) {
 }
 
 void InputDelay::issue(const Velocity& u) {
-  issued_.push_back(u);
   // Only the last lag + 1 commands can still be applied at or after the current step.
-  while (issued_.size() > lag_ + 1) {
-    issued_.pop_front();
-    ++first_;
-  }
+  first_ += issued_.full();
+  issued_.push_back(u);
 }
 
 Velocity InputDelay::applied(std::size_t m) const {

@@ -8,20 +8,18 @@
 namespace formation::core {
 
 Pose unicycle_step(const Pose& p, const Velocity& u, double dt) {
-  const double v = u(0), w = u(1);
-  const double th1 = p.theta + w * dt;
+  // The arc of radius v / omega as a chord: length v dt sinc(h), at the mean
+  // heading theta + h, h = omega dt / 2; one sincos instead of two.
+  const double v = u(0), h = 0.5 * u(1) * dt;
+  // Taylor series of sin(h) / h to h^6: exact to rounding for |h| < 0.02
+  // (the next term is h^8 / 9! < 1e-19); beyond it the quotient itself.
+  const double h2 = h * h;
+  const double sinc = std::abs(h) < 0.02 ? 1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0)) : std::sin(h) / h;
+  const double chord = v * dt * sinc, mean = p.theta + h;
   Pose out;
-  if (std::abs(w * dt) < 1e-9) {
-    // Second-order expansion of the arc: exact to rounding for |w dt| this small.
-    const double thm = p.theta + 0.5 * w * dt;
-    out.x = p.x + v * dt * std::cos(thm);
-    out.y = p.y + v * dt * std::sin(thm);
-  } else {
-    const double r = v / w;
-    out.x = p.x + r * (std::sin(th1) - std::sin(p.theta));
-    out.y = p.y - r * (std::cos(th1) - std::cos(p.theta));
-  }
-  out.theta = wrap_angle(th1);
+  out.x = p.x + chord * std::cos(mean);
+  out.y = p.y + chord * std::sin(mean);
+  out.theta = wrap_angle(p.theta + 2.0 * h);
   return out;
 }
 
@@ -33,11 +31,21 @@ double view_angle(const Pose& from, const Eigen::Vector2d& target) {
   return wrap_angle(std::atan2(target.y() - from.y, target.x() - from.x) - from.theta);
 }
 
-State relative_state(const Pose& leader, const Pose& follower, double d) {
+TrueView true_view(const Pose& leader, const Pose& follower, double d) {
   const Eigen::Vector2d p = marker_position(follower, d);
-  const double dx = p.x() - leader.x, dy = p.y() - leader.y;
-  return {std::hypot(dx, dy), wrap_angle(std::atan2(dy, dx) - leader.theta),
-          wrap_angle(leader.theta - follower.theta)};
+  const double mx = p.x() - leader.x, my = p.y() - leader.y;
+  // The leader's centre seen from the follower's lies opposite the follower's seen from the leader's.
+  const double centres = std::atan2(follower.y - leader.y, follower.x - leader.x);
+  TrueView v;
+  v.state = State(std::hypot(mx, my), wrap_angle(std::atan2(my, mx) - leader.theta),
+                  wrap_angle(leader.theta - follower.theta));
+  v.xi = wrap_angle(centres - leader.theta);
+  v.eta = wrap_angle(centres + kPi - follower.theta);
+  return v;
+}
+
+State relative_state(const Pose& leader, const Pose& follower, double d) {
+  return true_view(leader, follower, d).state;
 }
 
 Pose follower_pose(const Pose& leader, const State& s, double d) {

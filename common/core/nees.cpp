@@ -1,6 +1,5 @@
 #include "formation/core/nees.h"
 
-#include <Eigen/LU>
 #include <boost/math/distributions/chi_squared.hpp>
 #include <cassert>
 
@@ -14,8 +13,14 @@ State estimation_error(const State& truth, const State& estimate) {
 }
 
 double nees(const State& e, const Eigen::Matrix3d& p) {
-  // Fixed-size 3x3 inverse is closed form (cofactors); P is SPD by contract.
-  return e.dot(p.inverse() * e);
+  // e' P^-1 e = e' adj(P) e / det(P) with P symmetric (SPD by contract): six
+  // cofactors and one division, a third of what forming the inverse costs.
+  const double a = p(0, 0), b = p(0, 1), c = p(0, 2), d = p(1, 1), f = p(1, 2), g = p(2, 2);
+  const double c00 = d * g - f * f, c01 = c * f - b * g, c02 = b * f - c * d;
+  const double c11 = a * g - c * c, c12 = b * c - a * f, c22 = a * d - b * b;
+  const double det = a * c00 + b * c01 + c * c02;
+  const double x = e(0), y = e(1), z = e(2);
+  return (c00 * x * x + c11 * y * y + c22 * z * z + 2.0 * (c01 * x * y + c02 * x * z + c12 * y * z)) / det;
 }
 
 NeesBand nees_band(int trials, int dof, double confidence) {

@@ -3,6 +3,8 @@
 #include <cassert>
 #include <cmath>
 
+#include "formation/core/angles.h"
+
 namespace formation::loop {
 
 CameraNoise CameraNoise::from_variances(double psi_var, double beta_var) {
@@ -27,15 +29,22 @@ core::NoiseKey GeometricCamera::key(std::uint32_t j, std::uint64_t k, core::Nois
 
 LeaderSighting GeometricCamera::leader_sees(const core::Pose& leader, const core::Pose& follower, std::uint32_t j,
                                             std::uint64_t k) const {
-  const auto [n_psi, n_xi] = core::keyed_normal_pair(key(j, k, core::NoiseStream::kLeaderCamera));
-  return {core::view_angle(leader, core::marker_position(follower, d_)) + noise_.psi_sd * n_psi,
-          core::view_angle(leader, {follower.x, follower.y}) + noise_.half_beta_sd * n_xi};
+  return leader_sees(core::true_view(leader, follower, d_), j, k);
 }
 
 double GeometricCamera::follower_sees(const core::Pose& follower, const core::Pose& leader, std::uint32_t j,
                                       std::uint64_t k) const {
+  return follower_sees(core::true_view(leader, follower, d_), j, k);
+}
+
+LeaderSighting GeometricCamera::leader_sees(const core::TrueView& view, std::uint32_t j, std::uint64_t k) const {
+  const auto [n_psi, n_xi] = core::keyed_normal_pair(key(j, k, core::NoiseStream::kLeaderCamera));
+  return {core::wrap_angle(view.state(1) + noise_.psi_sd * n_psi), core::wrap_angle(view.xi + noise_.half_beta_sd * n_xi)};
+}
+
+double GeometricCamera::follower_sees(const core::TrueView& view, std::uint32_t j, std::uint64_t k) const {
   const double n = core::keyed_normal(key(j, k, core::NoiseStream::kFollowerCamera));
-  return core::view_angle(follower, {leader.x, leader.y}) + noise_.half_beta_sd * n;
+  return core::wrap_angle(view.eta + noise_.half_beta_sd * n);
 }
 
 }  // namespace formation::loop

@@ -4,3 +4,4 @@ target_include_directories(formation_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/incl
 add_library(formation::sim ALIAS formation_sim)
 target_link_libraries(formation_sim PUBLIC formation_scenario formation_core formation_loop formation_netem
   PRIVATE nlohmann_json::nlohmann_json)
+formation_optimize_across_files(formation_sim)

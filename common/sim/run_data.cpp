@@ -1,6 +1,7 @@
 #include "formation/sim/run_data.h"
 
 #include <algorithm>
+#include <cassert>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -21,24 +22,6 @@ double median(std::vector<double> v) {
   return 0.5 * (hi + *std::max_element(v.begin(), mid));
 }
 
-struct PhaseAccumulator {
-  std::vector<double> det_abs;
-  double rho_err = 0.0, rho_est_err = 0.0;
-  std::size_t rows = 0;
-  std::size_t steps = 0, in_band = 0, above_band = 0;
-
-  PhaseStats finish() const {
-    PhaseStats p;
-    p.steps = steps;
-    p.nees_in_band_fraction = steps ? static_cast<double>(in_band) / steps : 0.0;
-    p.nees_above_band_fraction = steps ? static_cast<double>(above_band) / steps : 0.0;
-    p.det_j_median_abs = median(det_abs);
-    p.rho_error_mean_abs = rows ? rho_err / rows : 0.0;
-    p.rho_estimate_error_mean_abs = rows ? rho_est_err / rows : 0.0;
-    return p;
-  }
-};
-
 nlohmann::json phase_json(const PhaseStats& p) {
   return {{"steps", p.steps},
           {"nees_in_band_fraction", p.nees_in_band_fraction},
@@ -50,42 +33,75 @@ nlohmann::json phase_json(const PhaseStats& p) {
 
 }  // namespace
 
-Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t followers) {
-  Summary s;
-  s.trials = trials;
-  s.followers = followers;
-  s.follower_steps = rows.size();
-  s.band = core::nees_band(std::max(trials, 1), static_cast<int>(3 * std::max<std::size_t>(followers, 1)));
-  std::size_t steps = 0;
-  for (const StepRow& r : rows) steps = std::max(steps, r.step + 1);
-  s.mean_nees.assign(steps, 0.0);
-  std::vector<char> straight(steps, 0), seen(steps, 0), nees_missing(steps, 0);
-  PhaseAccumulator acc[2];  // 0 straight, 1 curved
-  for (const StepRow& r : rows) {
-    if (std::isnan(r.nees)) nees_missing[r.step] = 1;
-    else s.mean_nees[r.step] += r.nees / trials;
-    straight[r.step] = r.omega_l == 0.0;
-    seen[r.step] = 1;
-    PhaseAccumulator& a = acc[r.omega_l == 0.0 ? 0 : 1];
-    a.det_abs.push_back(std::abs(r.det_j));
-    a.rho_err += std::abs(r.truth(0) - r.desired(0));
-    a.rho_est_err += std::abs(r.estimate(0) - r.truth(0));
+Summarizer::Summarizer(int trials, std::size_t followers, std::size_t steps)
+    : trials_(trials),
+      followers_(followers),
+      nees_sum_(steps, 0.0),
+      straight_(steps, 0),
+      seen_(steps, 0),
+      nees_missing_(steps, 0) {
+  assert(trials >= 1 && followers >= 1);
+  // Room for every row in either phase: what a phase does not use is never touched.
+  for (Phase& p : phase_) p.det_abs.reserve(static_cast<std::size_t>(trials) * followers * steps);
+}
+
+void Summarizer::add(const StepRow* begin, const StepRow* end) {
+  for (const StepRow* r = begin; r != end; ++r) {
+    assert(r->step < seen_.size());
+    if (std::isnan(r->nees)) nees_missing_[r->step] = 1;
+    else nees_sum_[r->step] += r->nees;
+    straight_[r->step] = r->omega_l == 0.0;
+    seen_[r->step] = 1;
+    Phase& a = phase_[r->omega_l == 0.0 ? 0 : 1];
+    a.det_abs.push_back(std::abs(r->det_j));
+    a.rho_err += std::abs(r->truth(0) - r->desired(0));
+    a.rho_est_err += std::abs(r->estimate(0) - r->truth(0));
     ++a.rows;
   }
+  rows_ += static_cast<std::size_t>(end - begin);
+}
+
+Summary Summarizer::finish() const {
+  Summary s;
+  s.trials = trials_;
+  s.followers = followers_;
+  s.follower_steps = rows_;
+  s.band = core::nees_band(trials_, static_cast<int>(3 * followers_));
+  const std::size_t steps = seen_.size();
+  s.mean_nees.assign(steps, 0.0);
+  std::size_t phase_steps[2] = {0, 0}, in_band[2] = {0, 0}, above_band[2] = {0, 0};
   for (std::size_t k = 0; k < steps; ++k) {
-    if (!seen[k]) continue;
-    PhaseAccumulator& a = acc[straight[k] ? 0 : 1];
-    ++a.steps;
-    if (nees_missing[k]) {
+    if (!seen_[k]) continue;
+    const int ph = straight_[k] ? 0 : 1;
+    ++phase_steps[ph];
+    if (nees_missing_[k]) {
       s.mean_nees[k] = std::numeric_limits<double>::quiet_NaN();  // without the truth, no NEES
       continue;
     }
-    if (s.band.contains(s.mean_nees[k])) ++a.in_band;
-    a.above_band += s.mean_nees[k] > s.band.hi;
+    s.mean_nees[k] = nees_sum_[k] / trials_;
+    in_band[ph] += s.band.contains(s.mean_nees[k]);
+    above_band[ph] += s.mean_nees[k] > s.band.hi;
   }
-  s.straight = acc[0].finish();
-  s.curved = acc[1].finish();
+  for (int ph = 0; ph < 2; ++ph) {
+    PhaseStats& p = ph == 0 ? s.straight : s.curved;
+    const Phase& a = phase_[ph];
+    const std::size_t n = phase_steps[ph];
+    p.steps = n;
+    p.nees_in_band_fraction = n ? static_cast<double>(in_band[ph]) / n : 0.0;
+    p.nees_above_band_fraction = n ? static_cast<double>(above_band[ph]) / n : 0.0;
+    p.det_j_median_abs = median(a.det_abs);
+    p.rho_error_mean_abs = a.rows ? a.rho_err / a.rows : 0.0;
+    p.rho_estimate_error_mean_abs = a.rows ? a.rho_est_err / a.rows : 0.0;
+  }
   return s;
+}
+
+Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t followers) {
+  std::size_t steps = 0;
+  for (const StepRow& r : rows) steps = std::max(steps, r.step + 1);
+  Summarizer s(std::max(trials, 1), std::max<std::size_t>(followers, 1), steps);
+  s.add(rows.data(), rows.data() + rows.size());
+  return s.finish();
 }
 
 namespace {
@@ -94,6 +110,33 @@ namespace {
 char* put(char* p, char* end, double v, std::chars_format fmt, int digits) {
   if (std::isnan(v)) return p;
   return std::to_chars(p, end, v, fmt, digits).ptr;
+}
+
+/// `decimals` (0-6) fixed decimals through an integer: v x 10^decimals
+/// rounded half away from zero, then integer digits, which costs a fifth of
+/// std::to_chars' fixed-precision path (Ryu printf) on every one of the 16
+/// fixed columns. It can differ from the correctly rounded decimal only in
+/// the last digit, when v x 10^decimals lies within rounding of a half.
+/// Magnitudes beyond 2^53 / 10^decimals take the exact path.
+char* put_fixed(char* p, char* end, double v, int decimals) {
+  if (std::isnan(v)) return p;
+  static constexpr double kScale[] = {1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6};
+  static constexpr long long kPow[] = {1, 10, 100, 1000, 10000, 100000, 1000000};
+  const double scaled = v * kScale[decimals];
+  if (!(std::abs(scaled) < 9.0e15)) return std::to_chars(p, end, v, std::chars_format::fixed, decimals).ptr;
+  long long n = static_cast<long long>(scaled + (scaled < 0.0 ? -0.5 : 0.5));
+  if (n < 0) {
+    *p++ = '-';
+    n = -n;
+  }
+  p = std::to_chars(p, end, n / kPow[decimals]).ptr;
+  if (decimals == 0) return p;
+  *p++ = '.';
+  char frac[8];
+  const char* f_end = std::to_chars(frac, frac + sizeof frac, n % kPow[decimals]).ptr;
+  for (auto pad = decimals - (f_end - frac); pad > 0; --pad) *p++ = '0';
+  for (const char* f = frac; f != f_end; ++f) *p++ = *f;
+  return p;
 }
 }  // namespace
 
@@ -116,7 +159,7 @@ void StatesCsv::append(const StepRow* begin, const StepRow* end) {
   constexpr std::size_t kRowMax = 512;  // 19 fields, each at most about 25 characters
   char* p = buf_.data();
   char* const last = buf_.data() + buf_.size();
-  const auto fixed = std::chars_format::fixed, general = std::chars_format::general;
+  const auto general = std::chars_format::general;
   for (const StepRow* r = begin; r != end; ++r) {
     if (static_cast<std::size_t>(last - p) < kRowMax) {
       std::fwrite(buf_.data(), 1, static_cast<std::size_t>(p - buf_.data()), f_);
@@ -124,14 +167,14 @@ void StatesCsv::append(const StepRow* begin, const StepRow* end) {
     }
     p = std::to_chars(p, last, r->trial + 1).ptr;
     *p++ = ',';
-    p = put(p, last, r->t, fixed, 4);
+    p = put_fixed(p, last, r->t, 4);
     *p++ = ',';
     p = std::to_chars(p, last, r->follower).ptr;
     for (const double v : {r->leader.x, r->leader.y, r->leader.theta, r->follower_pose.x, r->follower_pose.y,
                            r->follower_pose.theta, r->truth(0), r->truth(1), r->truth(2), r->estimate(0),
                            r->estimate(1), r->estimate(2)}) {
       *p++ = ',';
-      p = put(p, last, v, fixed, 6);
+      p = put_fixed(p, last, v, 6);
     }
     for (const double v : {r->det_j, r->nees}) {
       *p++ = ',';
@@ -139,7 +182,7 @@ void StatesCsv::append(const StepRow* begin, const StepRow* end) {
     }
     for (const double v : {r->desired(0), r->desired(1)}) {
       *p++ = ',';
-      p = put(p, last, v, fixed, 6);
+      p = put_fixed(p, last, v, 6);
     }
     *p++ = '\n';
   }

@@ -1,5 +1,6 @@
 #include "formation/sim/simulator.h"
 
+#include <algorithm>
 #include <chrono>
 #include <limits>
 #include <stdexcept>
@@ -132,13 +133,14 @@ void Trial::observe(std::size_t k, double t, double due) {
   frame.step = k;
   frame.seen.clear();
   for (std::uint32_t j = 1; j <= q_; ++j) {
-    truth_[j - 1] = core::relative_state(leader_, fp_[j - 1], sc_.d);
-    frame.seen.push_back(camera_.leader_sees(leader_, fp_[j - 1], j, k));
+    const core::TrueView view = core::true_view(leader_, fp_[j - 1], sc_.d);
+    truth_[j - 1] = view.state;
+    frame.seen.push_back(camera_.leader_sees(view, j, k));
     auto on_eta = [this, j](const EtaSample& e, double at) {
       liveness_.frame(j, at);
       pairing_[j - 1].follower_half(e.step, e.eta);
     };
-    eta_link_[j].send(t, EtaSample{k, camera_.follower_sees(fp_[j - 1], leader_, j, k)}, eta_line_[j], on_eta);
+    eta_link_[j].send(t, EtaSample{k, camera_.follower_sees(view, j, k)}, eta_line_[j], on_eta);
     eta_line_[j].pop_due(due, on_eta);  // what has reached the leader by this cycle
   }
   auto on_frame = [this](const LeaderFrame& f, double at) {
@@ -244,17 +246,21 @@ SimResult simulate(const scenario::Scenario& sc, const SimOptions& opt) {
                             " followers x " + std::to_string(opt.trials) + " trials is " +
                             std::to_string(static_cast<long long>(rows)) + " rows to hold, more than " +
                             std::to_string(kMaxRows) + ": shorten duration, or run fewer trials or followers");
-  // Sized (and its pages touched) before the clock starts: the loop only fills it.
-  out.rows.resize(static_cast<std::size_t>(opt.trials) * per_trial);
-  const auto t0 = std::chrono::steady_clock::now();
+  if (opt.keep_rows) out.rows.reserve(static_cast<std::size_t>(opt.trials) * per_trial);
+  Summarizer summary(opt.trials, std::max<std::size_t>(q, 1), sc.steps());
+  std::vector<StepRow> trial_rows;
+  double loop_seconds = 0.0;  // the trials alone: not the summary, the copies or on_trial
   for (int trial = 0; trial < opt.trials; ++trial) {
-    StepRow* rows = out.rows.data() + static_cast<std::size_t>(trial) * per_trial;
-    run_trial(sc, opt, trial, rows, out.links, trial == 0 ? &out.events : nullptr);
-    if (opt.on_trial) opt.on_trial(trial, rows, per_trial);
+    trial_rows.resize(per_trial);
+    const auto t0 = std::chrono::steady_clock::now();
+    run_trial(sc, opt, trial, trial_rows.data(), out.links, trial == 0 ? &out.events : nullptr);
+    loop_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary.add(trial_rows.data(), trial_rows.data() + per_trial);
+    if (opt.keep_rows) out.rows.insert(out.rows.end(), trial_rows.begin(), trial_rows.end());
+    if (opt.on_trial) opt.on_trial(trial, trial_rows);
   }
-  const auto t1 = std::chrono::steady_clock::now();
-  out.summary = summarize(out.rows, opt.trials, q);
-  out.summary.wall_seconds = std::chrono::duration<double>(t1 - t0).count();
+  out.summary = summary.finish();
+  out.summary.wall_seconds = loop_seconds;
   return out;
 }
 

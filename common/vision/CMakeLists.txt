@@ -1,9 +1,8 @@
-# Vision: synthetic panoramic camera, HSV blob detector, video input (OpenCV; no DDS).
+# Vision: synthetic panoramic camera, HSV blob detector (OpenCV core and imgproc; no DDS).
 add_library(formation_vision STATIC
   synthetic_camera.cpp
   blob_detector.cpp
-  video_source.cpp
   scene.cpp)
 target_include_directories(formation_vision PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(formation_vision PUBLIC formation_scenario formation_core
-  opencv_core opencv_imgproc opencv_videoio)
+  opencv_core opencv_imgproc)

@@ -10,8 +10,11 @@ add_executable(formation
   live_health.cpp
   delay_command.cpp
   check_command.cpp)
+# libpng, not OpenCV imgcodecs, for the one PNG it writes: imgcodecs brings
+# GDAL and DICOM libraries that cost every command 0.1 s to load.
+find_package(PNG REQUIRED)
 target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario
-  CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs formation_proto formation_runtime formation_netem)
+  CLI11::CLI11 nlohmann_json::nlohmann_json PNG::PNG formation_proto formation_runtime formation_netem)
 # `formation --version`: the version, the git commit the build was configured
 # at (and whether the tree had changes) and the Fast DDS it was built with.
 execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD

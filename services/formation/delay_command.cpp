@@ -86,6 +86,7 @@ Command add_delay_sweep_command(CLI::App& app) {
           o.estimator = kind;
           o.history_steps = a->history;
           o.applied_inputs = a->applied_inputs;
+          o.keep_rows = false;  // the summary is all a point needs
           std::ostringstream spec;
           spec << link << ":delay=" << delay << "s:jitter=" << a->jitter << ":drop=" << a->drop;
           o.faults.push_back(netem::parse_link_fault(spec.str()));

@@ -54,36 +54,52 @@ Command add_sim_command(CLI::App& app) {
               << sc.duration << " s at Tc = " << sc.tc << " s\n";
     const std::string dir = args->out;
     // states.csv is written by a second thread, each trial while the next one
-    // runs: the outputs of a Monte Carlo run cost little more than its loop.
+    // runs, through a queue of a few trials' rows whose vectors go back to the
+    // simulator to be filled again: the outputs of a Monte Carlo run cost
+    // little more than its loop, and memory does not grow with the trials.
+    constexpr std::size_t kQueued = 4;
     sim::StatesCsv csv(dir + "/states.csv");
     std::mutex m;
-    std::condition_variable ready;
-    std::deque<std::pair<const sim::StepRow*, std::size_t>> done;
+    std::condition_variable changed;
+    std::deque<std::vector<sim::StepRow>> done, spare;
     bool finished = false;
     std::exception_ptr write_error;
     std::thread writer([&] {
       try {
         for (;;) {
           std::unique_lock<std::mutex> lock(m);
-          ready.wait(lock, [&] { return finished || !done.empty(); });
+          changed.wait(lock, [&] { return finished || !done.empty(); });
           if (done.empty()) break;
-          const auto [rows, n] = done.front();
+          std::vector<sim::StepRow> rows = std::move(done.front());
           done.pop_front();
           lock.unlock();
-          csv.append(rows, rows + n);
+          csv.append(rows.data(), rows.data() + rows.size());
+          lock.lock();
+          spare.push_back(std::move(rows));
+          changed.notify_all();
         }
         csv.close();
       } catch (...) {
+        std::lock_guard<std::mutex> lock(m);
         write_error = std::current_exception();
+        changed.notify_all();
       }
     });
     const double total_trials = args->options.trials;
-    args->options.on_trial = [&](int trial, const sim::StepRow* rows, std::size_t n) {
+    args->options.keep_rows = false;
+    args->options.on_trial = [&](int trial, std::vector<sim::StepRow>& rows) {
       {
-        std::lock_guard<std::mutex> lock(m);
-        done.emplace_back(rows, n);
+        std::unique_lock<std::mutex> lock(m);
+        changed.wait(lock, [&] { return done.size() < kQueued || write_error; });
+        if (write_error) std::rethrow_exception(write_error);  // states.csv failed: no use running on
+        done.push_back(std::move(rows));
+        rows.clear();
+        if (!spare.empty()) {
+          rows = std::move(spare.front());
+          spare.pop_front();
+        }
       }
-      ready.notify_one();
+      changed.notify_all();
       if (total_trials >= 50 && (trial + 1) % 50 == 0)
         std::cerr << "  trial " << trial + 1 << " of " << total_trials << " done\n";
     };
@@ -92,7 +108,7 @@ Command add_sim_command(CLI::App& app) {
         std::lock_guard<std::mutex> lock(m);
         finished = true;
       }
-      ready.notify_one();
+      changed.notify_all();
     };
     sim::SimResult res;
     try {
@@ -104,7 +120,7 @@ Command add_sim_command(CLI::App& app) {
     }
     no_more_trials();
     sim::print_summary(res.summary);
-    std::cout << "writing states.csv (" << res.rows.size() << " rows)..." << std::endl;
+    std::cout << "writing states.csv (" << res.summary.follower_steps << " rows)..." << std::endl;
     writer.join();
     if (write_error) std::rethrow_exception(write_error);
     nlohmann::json extra = {{"mode", "sim"}, {"seed", args->options.seed}, {"estimator", runtime::estimator_name(args->delay_aware)},

@@ -2,8 +2,8 @@
 // rendered panoramic frames, and annotated frames for a person to look at.
 
 #include <opencv2/core/utility.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <png.h>
 
 #include <chrono>
 #include <cstdio>
@@ -22,6 +22,19 @@
 
 namespace formation::cli {
 namespace {
+
+/// Writes an 8-bit BGR image as PNG (libpng's simplified API); throws
+/// std::runtime_error naming the file and libpng's reason.
+void write_png(const std::string& path, const cv::Mat& bgr) {
+  if (bgr.type() != CV_8UC3) throw std::invalid_argument(path + ": a PNG is written from 8-bit BGR only");
+  png_image image{};
+  image.version = PNG_IMAGE_VERSION;
+  image.width = static_cast<png_uint_32>(bgr.cols);
+  image.height = static_cast<png_uint_32>(bgr.rows);
+  image.format = PNG_FORMAT_BGR;
+  if (!png_image_write_to_file(&image, path.c_str(), 0, bgr.data, static_cast<png_int_32>(bgr.step), nullptr))
+    throw std::runtime_error(path + ": cannot write PNG (" + image.message + ")");
+}
 
 using vision::SceneObject;
 
@@ -212,7 +225,7 @@ Command add_vision_demo_command(CLI::App& app) {
         cv::putText(big, text, {8, 18 + 18 * line++}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {255, 255, 255}, 1, cv::LINE_AA);
       }
       const std::string path = *out + "/frame" + std::to_string(f) + ".png";
-      if (!cv::imwrite(path, big)) throw std::runtime_error(path + ": cannot write");
+      write_png(path, big);
       std::cout << "wrote " << path << "\n";
     }
     return 0;

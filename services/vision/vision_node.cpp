@@ -81,7 +81,7 @@ VisionNode::VisionNode(const VisionConfig& config, std::shared_ptr<transport::Pa
     dc.targets.push_back(sc_.vision.leader_color);
   }
   detector_ = std::make_unique<vision::BlobDetector>(dc);
-  if (cfg_.source.rfind("video:", 0) == 0) video_ = std::make_unique<vision::VideoSource>(cfg_.source.substr(6));
+  if (cfg_.source.rfind("video:", 0) == 0) video_ = std::make_unique<video::VideoSource>(cfg_.source.substr(6));
 }
 
 void VisionNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) {

@@ -25,7 +25,7 @@
 #include "formation/transport/transport.h"
 #include "formation/vision/blob_detector.h"
 #include "formation/vision/synthetic_camera.h"
-#include "formation/vision/video_source.h"
+#include "formation/video/video_source.h"
 
 namespace formation {
 
@@ -119,7 +119,7 @@ class VisionNode {
   transport::HealthCounters counters_;
   std::unique_ptr<vision::SyntheticCamera> camera_;
   std::unique_ptr<vision::BlobDetector> detector_;
-  std::unique_ptr<vision::VideoSource> video_;
+  std::unique_ptr<video::VideoSource> video_;
   cv::Mat frame_;
   transport::Stamper stamp_;
   std::shared_ptr<transport::Participant> participant_;

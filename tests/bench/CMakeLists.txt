@@ -4,6 +4,10 @@ target_link_libraries(core_bench PRIVATE formation_sim formation_loop formation_
 target_compile_definitions(core_bench PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_test(NAME bench.core COMMAND core_bench --benchmark_min_time=0.2)
 set_tests_properties(bench.core PROPERTIES LABELS bench)
+# formation sim's speed: one follower-step against the EKF, the whole command against its loop.
+add_test(NAME bench.sim_speed COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/sim_speed.py ${PROJECT_SOURCE_DIR}
+  ${CMAKE_BINARY_DIR})
+set_tests_properties(bench.sim_speed PROPERTIES LABELS bench RUN_SERIAL TRUE)
 # Detector against the straightforward OpenCV pipeline, side by side, two sizes.
 add_test(NAME bench.vision_320x240 COMMAND formation vision-eval --frames 2000 --width 320 --height 240
   --out ${CMAKE_BINARY_DIR}/bench/vision_320x240)

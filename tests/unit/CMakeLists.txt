@@ -15,7 +15,7 @@ add_executable(unit_tests
   standing_test.cpp
   loop_test.cpp
   command_gate_test.cpp)
-target_link_libraries(unit_tests PRIVATE formation_sim formation_loop formation_vision formation_scenario formation_runtime
+target_link_libraries(unit_tests PRIVATE formation_sim formation_loop formation_vision formation_video formation_scenario formation_runtime
   formation_netem formation_core GTest::gtest_main)
 target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)

@@ -350,6 +350,32 @@ TEST(KeyedNoise, NormalDrawsHaveZeroMeanAndUnitVariance) {
   EXPECT_NEAR(var, 1.0, 0.01);
 }
 
+TEST(KeyedNoise, NormalDrawsHaveGaussianTailsAndIndependentPairs) {
+  // The ziggurat's tail and wedge paths, not only its fast one: P(|z| > 2) = 4.550 %, P(|z| > 3) = 0.270 %.
+  core::NoiseKey k;
+  k.stream = core::NoiseStream::kPlant;
+  const int n = 400000;
+  int beyond2 = 0, beyond3 = 0;
+  double cross = 0.0;
+  for (int i = 0; i < n; ++i) {
+    k.step = static_cast<std::uint64_t>(i);
+    const auto [a, b] = core::keyed_normal_pair(k);
+    beyond2 += std::abs(a) > 2.0;
+    beyond3 += std::abs(a) > 3.0;
+    cross += a * b;
+  }
+  EXPECT_NEAR(static_cast<double>(beyond2) / n, 0.04550, 5 * std::sqrt(0.0455 / n));
+  EXPECT_NEAR(static_cast<double>(beyond3) / n, 0.00270, 5 * std::sqrt(0.0027 / n));
+  EXPECT_NEAR(cross / n, 0.0, 5.0 / std::sqrt(n));
+}
+
+TEST(KeyedNoise, TheFirstOfAPairIsTheSingleDraw) {
+  core::NoiseKey k;
+  k.seed = 9;
+  k.step = 77;
+  EXPECT_EQ(core::keyed_normal_pair(k).first, core::keyed_normal(k));
+}
+
 TEST(GeometricCamera, WithoutNoiseItSeesTheModelsAngles) {
   const core::Pose leader{0.0, 0.0, 0.3}, follower{-0.2, 0.25, 0.1};
   loop::GeometricCamera cam(0.1, loop::CameraNoise{}, 1);

@@ -97,6 +97,44 @@ TEST(Model, UnicycleStepStraightWhenOmegaZero) {
   EXPECT_NEAR(p.y, 2.0 + std::sqrt(2.0), 1e-12);
 }
 
+TEST(Model, UnicycleStepMatchesFineIntegrationAtEveryTurnRate) {
+  // Both branches of the chord's sinc (series below |omega dt / 2| = 0.02, quotient above), and the boundary.
+  const Pose p0{0.4, -0.3, 2.9};
+  for (const double w : {0.0, 1e-7, -0.5, 3.99, 4.0, 4.01, -40.0}) {
+    const double dt = 0.01, v = 0.7;
+    Pose fine = p0;
+    const int n = 20000;
+    for (int i = 0; i < n; ++i) {  // midpoint rule, error O((dt / n)^2)
+      const double th = p0.theta + (i + 0.5) * w * dt / n;
+      fine.x += v * dt / n * std::cos(th);
+      fine.y += v * dt / n * std::sin(th);
+    }
+    fine.theta = p0.theta + w * dt;
+    const Pose p = core::unicycle_step(p0, Velocity(v, w), dt);
+    EXPECT_NEAR(p.x, fine.x, 1e-12) << "omega " << w;
+    EXPECT_NEAR(p.y, fine.y, 1e-12) << "omega " << w;
+    EXPECT_NEAR(core::wrap_angle(p.theta - fine.theta), 0.0, 1e-12) << "omega " << w;
+  }
+}
+
+TEST(Model, TrueViewGivesTheStateAndBothCamerasAngles) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> pos(-2, 2), ang(-kPi, kPi);
+  const double d = 0.1;
+  for (int i = 0; i < 20; ++i) {
+    const Pose l{pos(rng), pos(rng), ang(rng)}, f{pos(rng), pos(rng), ang(rng)};
+    const core::TrueView v = core::true_view(l, f, d);
+    const Eigen::Vector2d m = core::marker_position(f, d);
+    EXPECT_NEAR(v.state(0), std::hypot(m.x() - l.x, m.y() - l.y), 1e-12);
+    EXPECT_NEAR(core::wrap_angle(v.state(1) - core::view_angle(l, m)), 0.0, 1e-12);
+    EXPECT_NEAR(core::wrap_angle(v.state(2) - (l.theta - f.theta)), 0.0, 1e-12);
+    EXPECT_NEAR(core::wrap_angle(v.xi - core::view_angle(l, {f.x, f.y})), 0.0, 1e-12);
+    EXPECT_NEAR(core::wrap_angle(v.eta - core::view_angle(f, {l.x, l.y})), 0.0, 1e-12);
+    EXPECT_GT(v.eta, -kPi);
+    EXPECT_LE(v.eta, kPi);
+  }
+}
+
 TEST(Model, BetaEqualsMinusXiPlusEtaPlusPi) {
   // Eq. (3): beta from the two cameras' view-angles of each other's centres.
   std::mt19937 rng(5);

@@ -35,6 +35,22 @@ TEST(Nees, WrapsAngleErrors) {
   EXPECT_NEAR(core::nees(e, Eigen::Matrix3d::Identity() * 0.01), (0.01 + 0.04 + 0.04) / 0.01, 1e-9);
 }
 
+TEST(Nees, EqualsTheQuadraticFormOfTheInverseForAnyCovariance) {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> n;
+  for (int i = 0; i < 50; ++i) {
+    Eigen::Matrix3d a;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) a(r, c) = n(rng);
+    // SPD with correlations and spread scales (range in m, angles in rad).
+    const Eigen::Matrix3d s = Eigen::Vector3d(1e-2, 1.0, 3.0).asDiagonal() * a;
+    const Eigen::Matrix3d p = s * s.transpose() + 1e-6 * Eigen::Matrix3d::Identity();
+    const State e(n(rng) * 0.1, n(rng), n(rng));
+    const double expected = e.dot(p.llt().solve(e));
+    EXPECT_NEAR(core::nees(e, p), expected, 1e-9 * std::max(1.0, expected)) << "case " << i;
+  }
+}
+
 /// Monte Carlo on the filter's own model: truth s(k+1) = Gamma(s, u) + tc z,
 /// z ~ N(0, Q), y = C s + v, s_hat(0) - s(0) ~ N(0, P0). Returns, per step, the
 /// trial-mean of the joint NEES of q = 2 followers.

@@ -41,6 +41,43 @@ TEST(Simulator, RowsCoverEveryTrialStepAndFollower) {
   EXPECT_NEAR(r.rows.back().t, 39.99, 1e-9);
 }
 
+TEST(Simulator, TheSummaryBuiltTrialByTrialEqualsTheOneFromEveryRow) {
+  const auto sc = paper();
+  sim::SimOptions held = trials(3, 5), streamed = trials(3, 5);
+  streamed.keep_rows = false;
+  std::size_t seen = 0;
+  streamed.on_trial = [&](int, std::vector<sim::StepRow>& rows) { seen += rows.size(); };
+  const auto a = sim::simulate(sc, held);
+  const auto b = sim::simulate(sc, streamed);
+  const sim::Summary from_rows = sim::summarize(a.rows, 3, sc.follower_count());
+  EXPECT_TRUE(b.rows.empty());
+  EXPECT_EQ(seen, a.rows.size());
+  EXPECT_EQ(b.summary.follower_steps, from_rows.follower_steps);
+  for (const auto& [x, y] : {std::pair{b.summary.straight, from_rows.straight}, std::pair{b.summary.curved, from_rows.curved}}) {
+    EXPECT_EQ(x.steps, y.steps);
+    EXPECT_EQ(x.nees_in_band_fraction, y.nees_in_band_fraction);
+    EXPECT_EQ(x.det_j_median_abs, y.det_j_median_abs);
+    EXPECT_NEAR(x.rho_error_mean_abs, y.rho_error_mean_abs, 1e-15);
+    EXPECT_NEAR(x.rho_estimate_error_mean_abs, y.rho_estimate_error_mean_abs, 1e-15);
+  }
+}
+
+TEST(Simulator, ATrialsRowsTakenByOnTrialAreRefilledInTheVectorGivenBack) {
+  const auto sc = paper();
+  sim::SimOptions o = trials(3, 1);
+  o.keep_rows = false;
+  std::vector<std::vector<sim::StepRow>> taken;
+  o.on_trial = [&](int trial, std::vector<sim::StepRow>& rows) {
+    EXPECT_EQ(rows.front().trial, trial);
+    taken.emplace_back();
+    std::swap(taken.back(), rows);  // rows is now empty: the simulator must size it again
+  };
+  sim::simulate(sc, o);
+  ASSERT_EQ(taken.size(), 3u);
+  EXPECT_EQ(taken[2].size(), sc.steps() * sc.follower_count());
+  EXPECT_EQ(taken[2].back().trial, 2);
+}
+
 TEST(Simulator, RefusesMoreRowsThanItHoldsNamingWhatToShorten) {
   scenario::Scenario sc = paper();
   sc.duration = 1e6;  // 1e8 steps x 2 followers

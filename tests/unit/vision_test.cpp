@@ -7,7 +7,7 @@
 
 #include "formation/vision/blob_detector.h"
 #include "formation/vision/synthetic_camera.h"
-#include "formation/vision/video_source.h"
+#include "formation/video/video_source.h"
 
 namespace formation {
 namespace {
@@ -129,7 +129,7 @@ TEST(Vision, VideoFileRoundTrip) {
       w.write(frame);
     }
   }
-  vision::VideoSource src(path);
+  video::VideoSource src(path);
   cv::Mat frame;
   int n = 0;
   while (src.read(frame)) {
@@ -144,7 +144,7 @@ TEST(Vision, VideoFileRoundTrip) {
 
 TEST(Vision, MissingVideoFileNamesTheSource) {
   try {
-    vision::VideoSource src("/nonexistent/video.avi");
+    video::VideoSource src("/nonexistent/video.avi");
     FAIL() << "no exception";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/video.avi"), std::string::npos);

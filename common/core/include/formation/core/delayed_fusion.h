@@ -16,8 +16,8 @@
 // moved with (a late command's step runs on the one before, a watchdog stops
 // the robot, a command beyond its limits is saturated).
 
+#include <boost/circular_buffer.hpp>
 #include <cstdint>
-#include <deque>
 #include <optional>
 #include <vector>
 
@@ -99,9 +99,10 @@ class DelayAwareEkf {
   bool replay(std::size_t start);
 
   FollowerEkf f_;
-  std::size_t history_;
   std::size_t first_;       ///< step of slots_.front()
-  std::deque<Slot> slots_;  ///< slots_.back() is the current step
+  /// slots_.back() is the current step; history + 1 slots, allocated once
+  /// (a deque would allocate and free a block every few steps).
+  boost::circular_buffer<Slot> slots_;
   Stats stats_;
 };
 
@@ -126,7 +127,7 @@ std::size_t action_lag(double delay, double tc);
 /// before the first one has arrived.
 class InputDelay {
  public:
-  explicit InputDelay(std::size_t lag = 0) : lag_(lag) {}
+  explicit InputDelay(std::size_t lag = 0) : lag_(lag), issued_(lag + 1) {}
   /// Records the command issued at the next step (0, 1, 2, ...).
   void issue(const Velocity& u);
   /// The input applied over step m, for m at or after the last step issued
@@ -137,7 +138,7 @@ class InputDelay {
  private:
   std::size_t lag_;
   std::size_t first_ = 0;  ///< step of issued_.front()
-  std::deque<Velocity> issued_;
+  boost::circular_buffer<Velocity> issued_;  ///< the last lag + 1 commands
 };
 
 /// The state forecast from step k to step k + lag: Euler steps of the model

@@ -5,6 +5,7 @@
 // number in `formation sim`, in the services and in any order of evaluation.
 // A seed therefore means the same noise everywhere.
 
+#include <boost/random/normal_distribution.hpp>
 #include <cmath>
 #include <cstdint>
 #include <utility>
@@ -50,19 +51,41 @@ inline double keyed_uniform(const NoiseKey& k) {
   return (static_cast<double>(keyed_bits(k) >> 11) + 0.5) * 0x1.0p-53;
 }
 
-/// Two independent standard normal draws (Box-Muller on two keyed uniforms,
-/// indices 2 index and 2 index + 1).
-inline std::pair<double, double> keyed_normal_pair(NoiseKey k) {
-  k.index *= 2;
-  const double u1 = keyed_uniform(k);
-  ++k.index;
-  const double u2 = keyed_uniform(k);
-  const double r = std::sqrt(-2.0 * std::log(u1));
-  constexpr double kTwoPi = 6.283185307179586476925286766559;
-  return {r * std::cos(kTwoPi * u2), r * std::sin(kTwoPi * u2)};
+/// A uniform random bit generator bound to one key: SplitMix64 seeded with
+/// the key's bits, so a draw that consumes a variable number of words (a
+/// ziggurat's rare rejections) is still a pure function of the key.
+class KeyedBits {
+ public:
+  using result_type = std::uint64_t;
+  explicit KeyedBits(const NoiseKey& k) : state_(keyed_bits(k)) {}
+  static constexpr result_type min() { return 0; }
+  static constexpr result_type max() { return ~result_type{0}; }
+  result_type operator()() {
+    std::uint64_t z = (state_ += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+  }
+
+ private:
+  std::uint64_t state_;
+};
+
+/// Two independent standard normal draws of one key (Boost's ziggurat over
+/// KeyedBits: one 64-bit word per draw but for about 1 % rejections, and no
+/// transcendental function on that path, which Box-Muller's log and sincos
+/// cost on every pair).
+inline std::pair<double, double> keyed_normal_pair(const NoiseKey& k) {
+  KeyedBits bits(k);
+  boost::random::normal_distribution<double> normal;
+  const double a = normal(bits);
+  return {a, normal(bits)};
 }
 
-/// One standard normal draw.
-inline double keyed_normal(const NoiseKey& k) { return keyed_normal_pair(k).first; }
+/// One standard normal draw: the first of keyed_normal_pair(k).
+inline double keyed_normal(const NoiseKey& k) {
+  KeyedBits bits(k);
+  return boost::random::normal_distribution<double>()(bits);
+}
 
 }  // namespace formation::core

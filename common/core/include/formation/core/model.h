@@ -30,6 +30,20 @@ Pose unicycle_step(const Pose& p, const Velocity& u, double dt);
 /// The follower's marker P, d [m] ahead of its centre along its heading.
 Eigen::Vector2d marker_position(const Pose& follower, double d);
 
+/// What the two robots' cameras would see of each other at one instant
+/// without noise, and the state it comes from (docs/model.md "Frames and
+/// state", "Measurements"). Angles wrapped to (-pi, pi].
+struct TrueView {
+  State state;      ///< s = (rho, psi, beta); psi is the view-angle of the follower's marker
+  double xi = 0.0;  ///< view-angle of the follower's centre from the leader [rad, leader's frame]
+  double eta = 0.0; ///< view-angle of the leader's centre from the follower [rad, follower's frame]
+};
+
+/// The true view between leader and follower (marker d [m] ahead of the
+/// follower's centre): one sincos, two atan2 and one hypot, the simulator's
+/// per-follower geometry.
+TrueView true_view(const Pose& leader, const Pose& follower, double d);
+
 /// s from the two world poses (model.md "Frames and state"); psi and beta wrapped.
 State relative_state(const Pose& leader, const Pose& follower, double d);
 

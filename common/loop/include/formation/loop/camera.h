@@ -35,6 +35,10 @@ class GeometricCamera {
                              std::uint64_t k) const;
   /// eta_j: the leader's centre as follower j's camera sees it at step k [rad, j's frame].
   double follower_sees(const core::Pose& follower, const core::Pose& leader, std::uint32_t j, std::uint64_t k) const;
+  /// The same from the true view (core::true_view with this camera's d), for
+  /// a caller that needs the true state as well: the geometry once.
+  LeaderSighting leader_sees(const core::TrueView& view, std::uint32_t j, std::uint64_t k) const;
+  double follower_sees(const core::TrueView& view, std::uint32_t j, std::uint64_t k) const;
 
  private:
   core::NoiseKey key(std::uint32_t j, std::uint64_t k, core::NoiseStream s) const;

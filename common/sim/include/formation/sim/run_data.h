@@ -50,8 +50,33 @@ struct Summary {
   std::vector<double> mean_nees;   ///< per step: trial-mean of the joint (3q) NEES; NaN where one is unknown
 };
 
+/// The summary built trial by trial, so a Monte Carlo run need not hold
+/// every row: per step the trial-mean NEES and the phase, per phase the
+/// error sums and every |det J| (for the median: 8 bytes a row).
+class Summarizer {
+ public:
+  /// trials >= 1 that will be added, followers >= 1, steps per trial.
+  Summarizer(int trials, std::size_t followers, std::size_t steps);
+  /// Rows of one or more trials, any order; each row's step < steps.
+  void add(const StepRow* begin, const StepRow* end);
+  /// The summary of every row added; wall_seconds is left for the caller.
+  Summary finish() const;
+
+ private:
+  struct Phase {
+    std::vector<double> det_abs;
+    double rho_err = 0.0, rho_est_err = 0.0;
+    std::size_t rows = 0;
+  };
+  int trials_;
+  std::size_t followers_, rows_ = 0;
+  std::vector<double> nees_sum_;
+  std::vector<char> straight_, seen_, nees_missing_;
+  Phase phase_[2];  ///< 0 straight, 1 curved
+};
+
 /// Computes the summary from rows ordered by (trial, step, follower), every trial
-/// holding the same steps. wall_seconds is left for the caller.
+/// holding the same steps (Summarizer over all of them).
 Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t followers);
 
 /// states.csv written in pieces (formation sim writes each trial while the next runs).

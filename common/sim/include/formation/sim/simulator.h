@@ -44,9 +44,15 @@ struct SimOptions {
   /// --inputs applied); false: the commands as issued (kNaive, the paper's) or
   /// as kDelayAware expects them applied.
   bool applied_inputs = true;
-  /// Called (on the simulating thread) when a trial's rows are complete: the
-  /// trial and its rows (steps x followers), which stay where they are.
-  std::function<void(int trial, const StepRow* rows, std::size_t count)> on_trial;
+  /// Keep every trial's rows in SimResult::rows (tests, callers that read
+  /// rows). false: the summary is built trial by trial and the rows exist
+  /// only while on_trial sees them, so memory does not grow with trials.
+  bool keep_rows = true;
+  /// Called (on the simulating thread) when a trial's rows are complete
+  /// (steps x followers, ordered by step then follower). The callee may take
+  /// them by swapping the vector with one of its own (whose storage the next
+  /// trial then reuses): how `formation sim` writes a trial while the next runs.
+  std::function<void(int trial, std::vector<StepRow>& rows)> on_trial;
 
   std::optional<std::string> validate() const;
 };
@@ -66,17 +72,17 @@ struct LinkCounts {
 };
 
 struct SimResult {
-  std::vector<StepRow> rows;  ///< ordered by (trial, step, follower)
+  std::vector<StepRow> rows;  ///< ordered by (trial, step, follower); empty without keep_rows
   /// What the leader's loop reported in the first trial (lost, back, settled, ...), in order.
   std::vector<loop::LoopEvent> events;
   Summary summary;
   LinkCounts links;
 };
 
-/// Runs options.trials independent trials of the scenario.
-/// Every row is held in memory: at most kMaxRows (steps x followers x trials,
-/// about 170 bytes each, 8 GiB), else it throws std::length_error saying how
-/// many it would be and what to shorten.
+/// Runs options.trials independent trials of the scenario. At most kMaxRows
+/// rows (steps x followers x trials; held, about 170 bytes each, with
+/// keep_rows; else 8 bytes each for the summary), else it throws
+/// std::length_error saying how many it would be and what to shorten.
 SimResult simulate(const scenario::Scenario& scenario, const SimOptions& options);
 
 inline constexpr std::size_t kMaxRows = 50'000'000;

@@ -1,9 +1,9 @@
-#include "formation/vision/video_source.h"
+#include "formation/video/video_source.h"
 
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
-namespace formation::vision {
+namespace formation::video {
 
 VideoSource::VideoSource(const std::string& uri) : uri_(uri) {
   const std::string prefix = "device:";
@@ -39,4 +39,4 @@ bool VideoSource::read(cv::Mat& bgr) {
 
 double VideoSource::fps() const { return cap_.get(cv::CAP_PROP_FPS); }
 
-}  // namespace formation::vision
+}  // namespace formation::video

@@ -5,7 +5,7 @@
 #include <opencv2/videoio.hpp>
 #include <string>
 
-namespace formation::vision {
+namespace formation::video {
 
 class VideoSource {
  public:
@@ -24,4 +24,4 @@ class VideoSource {
   cv::VideoCapture cap_;
 };
 
-}  // namespace formation::vision
+}  // namespace formation::video
