@@ -63,6 +63,10 @@ CommandHold::Applied CommandHold::apply(double t_end) {
 void CommandHold::restart(std::size_t first, double t) {
   watchdog_.reset(t);
   refuse_before_ = first;
+  // A restarted executor has nothing in force and nothing older than its first step.
+  in_force_ = core::Velocity::Zero();
+  in_force_saturated_ = false;
+  while (!pending_.empty() && pending_.front().first < first) pending_.pop_front();
 }
 
 }  // namespace formation::loop

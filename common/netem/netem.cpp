@@ -10,7 +10,8 @@
 namespace formation::netem {
 namespace {
 
-const char* const kLinks[] = {"pose", "obs", "xi", "eta", "cmd", "leader_input", "estimate", "setpoint", "health"};
+const char* const kLinks[] = {"pose",         "obs",      "xi",       "eta",    "cmd",
+                              "leader_input", "estimate", "setpoint", "health", "executor"};
 
 [[noreturn]] void fail(const std::string& spec, const std::string& what) {
   throw std::invalid_argument("--inject " + spec + ": " + what);
@@ -52,7 +53,7 @@ bool LinkFault::applies(const std::string& name, std::uint32_t robot_id) const {
 
 std::optional<std::string> LinkFault::validate() const {
   if (std::find(std::begin(kLinks), std::end(kLinks), link) == std::end(kLinks))
-    return "unknown link " + link + " (pose, obs, xi, eta, cmd, leader_input, estimate, setpoint, health)";
+    return "unknown link " + link + " (pose, obs, xi, eta, cmd, leader_input, estimate, setpoint, health, executor)";
   if (!(delay >= 0.0) || !std::isfinite(delay)) return "delay must be >= 0 (got " + std::to_string(delay) + " s)";
   if (!(jitter >= 0.0) || !std::isfinite(jitter)) return "jitter must be >= 0 (got " + std::to_string(jitter) + " s)";
   if (!(drop >= 0.0 && drop <= 1.0)) return "drop must be in [0, 1] (got " + std::to_string(drop) + ")";
@@ -60,6 +61,12 @@ std::optional<std::string> LinkFault::validate() const {
   if (!(until > from)) return "until must be after from (got from " + std::to_string(from) + " s, until " + std::to_string(until) + " s)";
   if (link == "xi" && robot && *robot != 0) return "xi is the leader's camera: robot must be 0";
   if (link == "eta" && robot && *robot == 0) return "eta is a follower's camera: follower must be >= 1";
+  if (link == "executor") {
+    // Not a link but the process at its end: down for [from, until), as a kill and a restart.
+    if (!robot || *robot == 0) return "executor names a follower's executor: follower=N (N >= 1)";
+    if (drop != 1.0 || delay != 0.0 || jitter != 0.0 || reorder)
+      return "executor takes a follower's executor down: drop=1 with from/until, no delay, jitter or reorder";
+  }
   return std::nullopt;
 }
 
@@ -190,6 +197,12 @@ const LinkFault* find_fault(const std::vector<LinkFault>& faults, const std::str
   for (const auto& f : faults)
     if (f.applies(link, robot)) return &f;
   return nullptr;
+}
+
+bool executor_down(const std::vector<LinkFault>& faults, std::uint32_t robot, double t) {
+  for (const auto& f : faults)
+    if (f.applies("executor", robot) && t >= f.from && t < f.until) return true;
+  return false;
 }
 
 }  // namespace formation::netem

@@ -22,8 +22,8 @@ std::optional<std::string> SimOptions::validate() const {
   for (const auto& f : faults)
     if (auto e = f.validate()) return "fault " + f.to_string() + ": " + *e;
   for (const auto& f : faults)
-    if (f.link != "obs" && f.link != "xi" && f.link != "eta" && f.link != "cmd")
-      return "formation sim models the links obs, xi, eta and cmd (got " + f.link + ")";
+    if (f.link != "obs" && f.link != "xi" && f.link != "eta" && f.link != "cmd" && f.link != "executor")
+      return "formation sim models the links obs, xi, eta and cmd, and executor faults (got " + f.link + ")";
   return std::nullopt;
 }
 
@@ -57,6 +57,10 @@ class Trial {
 
  private:
   void observe(std::size_t k, double t, double due);
+  /// Whether robot's executor is down over step k (an executor fault).
+  bool down(std::size_t robot, std::size_t k) const {
+    return has_executor_faults_ && netem::executor_down(opt_.faults, static_cast<std::uint32_t>(robot), k * sc_.tc);
+  }
   void fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const;
 
   const scenario::Scenario& sc_;
@@ -83,6 +87,7 @@ class Trial {
   std::vector<loop::LoopEvent> events_;
   LeaderFrame frame_;                              ///< the leader camera's, this step
   std::vector<core::AppliedReport> leader_moved_;  ///< this step's report of the leader's
+  bool has_executor_faults_;
   std::uint64_t lost_ = 0;  ///< followers declared lost
   std::vector<loop::LoopEvent>* events_out_;
 };
@@ -118,6 +123,8 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
       truth_(q_),
       in_(q_),
       out_(q_),
+      has_executor_faults_(std::any_of(opt.faults.begin(), opt.faults.end(),
+                                       [](const netem::LinkFault& f) { return f.link == "executor"; })),
       events_out_(events) {
   for (std::uint32_t j = 0; j <= q_; ++j) {
     eta_link_.emplace_back(opt.faults, "obs", j, opt.seed, static_cast<std::uint32_t>(trial));
@@ -156,32 +163,44 @@ void Trial::step(std::size_t k, StepRow* rows) {
   observe(k, t, due);
   events_.clear();
   const core::Velocity ul = loop_.leader_command(k, sc_.leader_input(k), events_);
-  // What each robot reports it moved with over the last step (an executor's next pose).
+  // Each executor's pose k, with what its robot moved with over the last step
+  // (none from an executor down, nor the first after its restart).
   leader_moved_.clear();
   if (opt_.applied_inputs && k > 0) leader_moved_.push_back({k - 1, applied_[0]});
   for (std::size_t i = 0; i < q_; ++i) {
     loop::FollowerInputs& in = in_[i];
+    in.moved.clear();
+    if (!down(i + 1, k)) {
+      liveness_.pose(static_cast<std::uint32_t>(i + 1), k, t);
+      if (opt_.applied_inputs && k > 0 && !down(i + 1, k - 1)) in.moved.push_back({k - 1, applied_[i + 1]});
+    }
     in.measured = pairing_[i].take(k);
     in.truth = truth_[i];
     in.desired = sc_.followers[i].desired;
     in.silence = k > 0 ? liveness_.of(i + 1, due) : loop::Silence::kNone;
-    in.moved.clear();
-    if (opt_.applied_inputs && k > 0) in.moved.push_back({k - 1, applied_[i + 1]});
+    in.last_pose_step = liveness_.last_pose_step(i + 1);
   }
   loop_.step(k, ul, leader_moved_, in_, out_, events_);
   if (k == 0) liveness_.started(due);
   for (const auto& e : events_) lost_ += e.kind == loop::LoopEvent::Kind::kLost;
   if (events_out_) events_out_->insert(events_out_->end(), events_.begin(), events_.end());
   fill(k, ul, rows);
-  // Each robot's command rule over [t, t + Tc): the commands that reached it by the deadline.
+  // Each robot's command rule over [t, t + Tc): the commands that reached it by
+  // the deadline. An executor down loses them and its robot stands; back, it
+  // starts afresh from this step (loop::CommandHold::restart).
   for (std::size_t r = 0; r <= q_; ++r) {
-    auto on_command = [this, r](const CommandSample& c, double at) { hold_[r].offer(c.step, c.u, at); };
+    const bool is_down = down(r, k);
+    if (!is_down && k > 0 && down(r, k - 1)) hold_[r].restart(k, t);
+    auto on_command = [this, r, is_down](const CommandSample& c, double at) {
+      if (!is_down) hold_[r].offer(c.step, c.u, at);
+    };
     cmd_link_[r].send(t, CommandSample{k, r == 0 ? ul : out_[r - 1].command}, cmd_line_[r], on_command);
     cmd_line_[r].pop_due(due, on_command);
-    applied_[r] = hold_[r].for_step(k, t + tc).u;
+    applied_[r] = is_down ? core::Velocity::Zero() : hold_[r].for_step(k, t + tc).u;
   }
   // Each base moves with what was applied plus its wheels' slip (which what it reports does not see).
-  for (std::size_t i = 0; i < q_; ++i) fp_[i] = core::unicycle_step(fp_[i], slip_[i + 1].moved(k, applied_[i + 1]), tc);
+  for (std::size_t i = 0; i < q_; ++i)
+    if (!down(i + 1, k)) fp_[i] = core::unicycle_step(fp_[i], slip_[i + 1].moved(k, applied_[i + 1]), tc);
   leader_ = core::unicycle_step(leader_, slip_[0].moved(k, applied_[0]), tc);
 }
 

@@ -182,11 +182,16 @@ void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) 
     return;
   }
   const std::size_t step = step_at(p.header().sim_time(), sc_.tc);
-  liveness_.pose(p.robot(), step, clock_.now());
   if (cfg_.service.lockstep) {
     poses_received_[p.robot()] = std::max(poses_received_[p.robot()], static_cast<long>(step));
     frame_arrived_.notify_one();
+    // An executor down (an executor fault) sends its robot's standing pose for
+    // the lockstep to go on, but nothing of it reaches the loop: no liveness,
+    // no move (the truth still comes from it, as formation sim has it).
+    if (netem::executor_down(participant_.config().faults, p.robot(), step * sc_.tc)) return;
   }
+  // Lockstep: heard at its step's time, as formation sim hears it, whenever it arrives.
+  liveness_.pose(p.robot(), step, cfg_.service.lockstep ? step * sc_.tc : clock_.now());
   if (cfg_.applied_inputs && p.applied_valid() && step > 0) {
     auto& m = moved_[p.robot()];
     m.push_back({step - 1, core::Velocity(p.applied_v(), p.applied_omega())});

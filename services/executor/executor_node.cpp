@@ -100,6 +100,10 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
   if (static_cast<std::size_t>(cfg_.robot) > sc_.follower_count())
     throw std::invalid_argument("--robot must be in [0, " + std::to_string(sc_.follower_count()) + "] (got " +
                                 std::to_string(cfg_.robot) + ")");
+  for (const auto& f : participant_->config().faults)
+    if (f.link == "executor" && !cfg_.service.lockstep)
+      throw std::invalid_argument("--inject " + f.to_string() +
+                                  ": an executor fault is for --lockstep; in real time kill the process");
   auto driver = std::make_unique<SimulatedUnicycle>(
       cfg_.robot == 0 ? sc_.leader_initial_pose : sc_.follower_initial_pose(cfg_.robot - 1), cfg_.state_file);
   if (driver->resumed())
@@ -245,10 +249,18 @@ void ExecutorNode::apply_step(std::size_t k) {
   core::Velocity u;
   {
     std::unique_lock<std::mutex> lock(mutex_);
+    const bool down = down_at(k);
     if (cfg_.service.lockstep) {
       // Step k moves once the estimator's command k is in (whatever the link does with it).
       clock_.wait_until(command_in_, lock, 0.0, [&] { return received_ >= static_cast<long>(k); });
+      // Back from an executor fault: a restarted process, nothing in force.
+      if (!down && k > 0 && down_at(k - 1)) hold_.restart(k, k * sc_.tc);
       cmd_line_.pop_due((k + loop::kFrameWait) * sc_.tc, [this](const Command& cmd, double at) { offer(cmd, at); });
+    }
+    if (down) {
+      // Down (an executor fault): its robot stands, what it was sent is lost.
+      arrivals_.erase(arrivals_.begin(), arrivals_.upper_bound(k));
+      return;
     }
     auto a = arrivals_.find(k);
     applied_ = a != arrivals_.end() ? a->second : std::make_pair<std::uint64_t, std::uint64_t>(0, 0);

@@ -130,6 +130,10 @@ class ExecutorNode {
   };
   /// Puts a command into the rule, arrived at sim time `at` (mutex_ held).
   void offer(const Command& c, double at);
+  /// Whether an executor fault takes this executor down over step k (lockstep only).
+  bool down_at(std::size_t k) const {
+    return netem::executor_down(participant_->config().faults, static_cast<std::uint32_t>(cfg_.robot), k * sc_.tc);
+  }
   /// Counts what the command rule applied (saturation, watchdog stop) and returns its velocity.
   core::Velocity applied(const loop::CommandHold::Applied& a, std::uint64_t stops_before);
   /// Drives the robot with u for dt [s] within period k (its wheels slip:

@@ -78,7 +78,10 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     if (auto e = runtime::check_announce_period(announce_period)) return *e;
   for (const auto& spec : inject) {
     try {
-      netem::parse_link_fault(spec);
+      const netem::LinkFault f = netem::parse_link_fault(spec);
+      if (f.link == "executor" && !lockstep)
+        return "--inject " + spec + ": an executor fault is for --lockstep; in real time use --kill executor" +
+               std::to_string(f.robot.value_or(1)) + "@T+D";
     } catch (const std::invalid_argument& e) {
       return std::string(e.what());
     }

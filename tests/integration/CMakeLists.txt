@@ -60,6 +60,11 @@ add_test(NAME integration.run_kill_of_an_unknown_process_refused
           --kill vision7@1 --out ${CMAKE_BINARY_DIR}/test-out/run_kill_refused)
 set_tests_properties(integration.run_kill_of_an_unknown_process_refused PROPERTIES LABELS integration
   PASS_REGULAR_EXPRESSION "--kill: no process vision7 in this run")
+add_test(NAME integration.run_executor_fault_in_real_time_refused
+  COMMAND ${CMAKE_BINARY_DIR}/bin/formation run ${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt
+          --inject executor:follower=2:drop=1:from=6.5s:until=7.5s --out ${CMAKE_BINARY_DIR}/test-out/run_executor_fault_refused)
+set_tests_properties(integration.run_executor_fault_in_real_time_refused PROPERTIES LABELS integration
+  PASS_REGULAR_EXPRESSION "an executor fault is for --lockstep; in real time use --kill executor2@T\\+D")
 # A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.
@@ -86,7 +91,7 @@ formation_script_test(integration inject_eta_delay inject_run.sh 34 180)
 formation_script_test(integration lockstep_equals_sim lockstep_run.sh 60 600)
 # Lockstep fault tests: a camera blacked out for a second; the estimator's logged
 # lost / back / settled events equal the simulator's, step for step.
-formation_script_test(fault lockstep_camera_blackout lockstep_fault_run.sh 62 300)
+formation_script_test(fault lockstep_faults lockstep_fault_run.sh 62 300)
 # 50 ms on every command link: real time within 1.5x of formation sim.
 formation_script_test(integration cmd_delay_realtime_vs_sim cmd_delay_run.sh 61 180)
 # A video source that runs out (six frames) fails the run with the camera's

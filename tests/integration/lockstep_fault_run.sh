@@ -1,10 +1,14 @@
 #!/usr/bin/env bash
 # Fault tests in lockstep: a camera blacked out for a second (every frame it
-# sends in [6.5, 7.5) s lost), as separate processes in lockstep and in
-# `formation sim`. The estimator's logged events (lost, back with the range,
-# settled) must be the simulator's, exactly: same steps, same ranges (1e-9).
+# sends in [6.5, 7.5) s lost), or an executor down for one, as separate
+# processes in lockstep and in `formation sim`. The estimator's logged events
+# (lost and why, back with the range, settled) must be the simulator's,
+# exactly: same steps, same ranges (1e-9).
 #   follower2: follower 2's camera (eta): follower 2 alone is lost and back.
 #   leader:    the leader's camera (xi): every follower is lost and back.
+#   executor2: follower 2's executor down (fault.kill_executor's kill and
+#              restart, machine-independent): follower 2 lost (executor
+#              silent), its filter re-predicted stopped, back, settled.
 # Usage: lockstep_fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
@@ -12,8 +16,9 @@ source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 mkdir -p "$out"
 scenario="$src/deploy/scenarios/paper_simulation.pbtxt"
-declare -A faults=([follower2]="eta:follower=2:drop=1:from=6.5s:until=7.5s" [leader]="xi:drop=1:from=6.5s:until=7.5s")
-for name in follower2 leader; do
+declare -A faults=([follower2]="eta:follower=2:drop=1:from=6.5s:until=7.5s" [leader]="xi:drop=1:from=6.5s:until=7.5s"
+                   [executor2]="executor:follower=2:drop=1:from=6.5s:until=7.5s")
+for name in follower2 leader executor2; do
   formation_run "$bin/formation" run "$scenario" --lockstep --seed 5 --domain "$domain" --inject "${faults[$name]}" \
     --out "$out/$name/lockstep" > "$out/$name.run.log" 2>&1 || { tail -20 "$out/$name.run.log"; exit 1; }
   "$bin/formation" sim "$scenario" --trials 1 --seed 5 --inject "${faults[$name]}" --out "$out/$name/sim" \
@@ -38,14 +43,16 @@ def logged(path):
             m = p.search(line)
             if m:
                 e = {"kind": kind, "follower": int(m[1]), "t": float(m[2])}
+                if kind == "lost": e["why"] = m[3]
                 if kind == "back": e["range"] = float(m[3])
                 if kind in ("settled", "settle_timed_out"): e["range"] = float(m[4])
                 events.append(e)
     return events
 def same(a, b):
     return a["kind"] == b["kind"] and a["follower"] == b["follower"] and abs(a["t"] - b["t"]) <= 1e-9 and \
-        ("range" not in a or abs(a["range"] - b["range"]) <= 1e-9)
-for name, followers in (("follower2", [2]), ("leader", [1, 2])):
+        ("range" not in a or abs(a["range"] - b["range"]) <= 1e-9) and a.get("why") == b.get("why")
+why = {"follower2": "camera silent", "leader": "camera silent", "executor2": "executor silent"}
+for name, followers in (("follower2", [2]), ("leader", [1, 2]), ("executor2", [2])):
     run = logged(f"{out}/{name}/lockstep/logs/estimator.log")
     sim = [e for e in json.load(open(f"{out}/{name}/sim/summary.json"))["events_trial1"]
            if e["kind"] in patterns]
@@ -55,6 +62,8 @@ for name, followers in (("follower2", [2]), ("leader", [1, 2])):
         kinds = [e["kind"] for e in sim if e["follower"] == f]
         check(kinds[:2] == ["lost", "back"] and len(kinds) == 3 and kinds[2] in ("settled", "settle_timed_out"),
               f"{name}: follower {f} lost, back, then settles: {kinds}")
+        lost = next((e for e in sim if e["follower"] == f and e["kind"] == "lost"), {})
+        check(lost.get("why") == why[name], f"{name}: follower {f} lost as '{why[name]}' ({lost.get('why')})")
         back = next((e for e in sim if e["follower"] == f and e["kind"] == "back"), None)
         check(back is not None and abs(back["range"] - back["true_range"]) < 0.03,
               f"{name}: follower {f} back with its range kept within 3 cm of the truth"

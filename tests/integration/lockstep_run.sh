@@ -22,6 +22,7 @@ cases=(
   "cmd_delay_drop|paper_simulation.pbtxt|--inject cmd:delay=30ms:drop=0.1"
   "delay_aware|paper_simulation.pbtxt|--inject eta:delay=50ms:jitter=10ms --estimator delay-aware"
   "wheel_slip|$out/paper_slip.pbtxt|"
+  "executor_down|paper_simulation.pbtxt|--inject executor:follower=2:drop=1:from=6.5s:until=7.5s"
 )
 for c in "${cases[@]}"; do
   IFS='|' read -r name scenario args <<<"$c"

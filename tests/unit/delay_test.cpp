@@ -59,6 +59,22 @@ TEST(LinkFault, ADurationWithoutAUnitIsRefusedNamingTheFieldAndTheUnits) {
   EXPECT_NE(parse_error("eta:jitter=5").find("jitter=5 has no unit"), std::string::npos);
 }
 
+TEST(LinkFault, AnExecutorFaultNamesAFollowerAndTakesItDownInItsWindow) {
+  const auto f = netem::parse_link_fault("executor:follower=2:drop=1:from=6.5s:until=7.5s");
+  EXPECT_FALSE(netem::executor_down({f}, 2, 6.49));
+  EXPECT_TRUE(netem::executor_down({f}, 2, 6.5));
+  EXPECT_TRUE(netem::executor_down({f}, 2, 7.49));
+  EXPECT_FALSE(netem::executor_down({f}, 2, 7.5));
+  EXPECT_FALSE(netem::executor_down({f}, 1, 7.0));
+}
+
+TEST(LinkFault, AnExecutorFaultOtherThanDownIsRefusedSayingWhatItTakes) {
+  EXPECT_NE(parse_error("executor:drop=1").find("follower=N"), std::string::npos);
+  EXPECT_NE(parse_error("executor:robot=0:drop=1").find("follower=N"), std::string::npos);
+  EXPECT_NE(parse_error("executor:follower=1:drop=0.5").find("drop=1 with from/until"), std::string::npos);
+  EXPECT_NE(parse_error("executor:follower=1:drop=1:delay=5ms").find("no delay"), std::string::npos);
+}
+
 TEST(LinkModel, AFaultWithAWindowActsOnlyOnTheSamplesSentInIt) {
   netem::LinkModel link(netem::parse_link_fault("eta:drop=1:from=1s:until=2s"), 1);
   EXPECT_EQ(link.deliver_time(0.99), std::optional<double>(0.99));
@@ -446,6 +462,25 @@ sim::SimOptions study(sim::EstimatorKind kind, const std::string& fault, bool ap
 const scenario::Scenario& paper() {
   static const auto sc = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt");
   return sc;
+}
+
+TEST(DelaySim, AnExecutorDownStandsItsRobotAndTheLoopLosesItAsExecutorSilent) {
+  const auto r = sim::simulate(paper(), study(sim::EstimatorKind::kNaive, "executor:follower=2:drop=1:from=6.5s:until=7.5s"));
+  const std::size_t q = paper().follower_count(), k0 = 650, k1 = 749;  // steps of 6.5 s and 7.49 s
+  const sim::StepRow& before = r.rows[k0 * q + 1];
+  const sim::StepRow& during = r.rows[k1 * q + 1];
+  EXPECT_EQ(before.follower, 2);
+  EXPECT_EQ(during.follower_pose.x, before.follower_pose.x);  // it stands
+  EXPECT_EQ(during.follower_pose.theta, before.follower_pose.theta);
+  EXPECT_NE(r.rows[k1 * q].follower_pose.x, r.rows[k0 * q].follower_pose.x);  // follower 1 does not
+  ASSERT_GE(r.events.size(), 2u);
+  EXPECT_EQ(r.events[0].kind, loop::LoopEvent::Kind::kLost);
+  EXPECT_EQ(r.events[0].follower, 2u);
+  EXPECT_EQ(r.events[0].why, loop::Silence::kExecutor);
+  ASSERT_TRUE(r.events[0].repredicted_from.has_value());
+  EXPECT_EQ(*r.events[0].repredicted_from, k0);  // from its last pose (6.49 s) on, stopped
+  EXPECT_EQ(r.events[1].kind, loop::LoopEvent::Kind::kBack);
+  EXPECT_NEAR(r.events[1].step * paper().tc, 7.5, 1e-9);
 }
 
 TEST(DelaySim, ZeroDelayNaiveAndDelayAwareAgreeExactly) {

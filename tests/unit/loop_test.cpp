@@ -274,6 +274,18 @@ TEST(CommandHold, ALateCommandActsFromTheNextStepInsteadOfBeingRefused) {
   EXPECT_EQ(h.for_step(2, 0.03).u, core::Velocity(0.2, 0.0));
 }
 
+TEST(CommandHold, ARestartDropsTheCommandInForceAndTheOlderPendingOnes) {
+  loop::CommandHold h(1.0, 2.0, 10.0);
+  h.offer(0, {0.3, 0.1}, 0.0);
+  h.for_step(0, 0.01);
+  h.offer(3, {0.2, 0.0}, 0.03);  // sent while its executor was down
+  h.offer(5, {0.5, 0.0}, 0.05);
+  h.restart(5, 0.05);
+  EXPECT_EQ(h.for_step(4, 0.05).u, core::Velocity::Zero());  // nothing in force: it stands
+  EXPECT_EQ(h.for_step(5, 0.06).u, core::Velocity(0.5, 0.0));
+  EXPECT_EQ(h.offer(4, {0.4, 0.0}, 0.06), loop::CommandHold::Offer::kStale);
+}
+
 TEST(CommandHold, ACommandOvertakenByANewerOneIsRefusedAsStale) {
   loop::CommandHold h(1.0, 2.0, 0.1);
   h.offer(5, {0.5, 0.0}, 0.0);

@@ -46,8 +46,9 @@ class CommandHold {
   Applied for_step(std::size_t k, double t_end);
   /// Acting on arrival: the newest command taken, whatever its step, at t [s].
   Applied newest(double t);
-  /// Restarts at sim time t (a robot joining later than 0): the watchdog counts
-  /// from t, and commands for steps before `first` are stale.
+  /// Restarts at sim time t (a robot joining later than 0, or its executor
+  /// back after a restart): the watchdog counts from t, commands for steps
+  /// before `first` are stale (those pending dropped), and nothing is in force.
   void restart(std::size_t first, double t);
 
   std::uint64_t accepted() const { return accepted_; }

@@ -26,7 +26,12 @@ enum class Jitter {
 /// delay is delay + the jitter draw, never below 0.
 struct LinkFault {
   /// Link name: pose, obs (every camera), xi (the leader's camera: xi and psi),
-  /// eta (the followers' cameras), cmd, leader_input, estimate, setpoint, health.
+  /// eta (the followers' cameras), cmd, leader_input, estimate, setpoint, health;
+  /// or executor, the process at a robot's end of its links:
+  /// executor:follower=N:drop=1:from=T:until=T takes it down for the window
+  /// (its robot standing, its poses and commands lost, then a restart), the
+  /// fault `--kill executorN@T+D` makes in real time, for `formation sim` and
+  /// `formation run --lockstep`.
   std::string link;
   std::optional<std::uint32_t> robot;  ///< only this robot's instance (robot=N or follower=N)
   double delay = 0.0;                  ///< [s]
@@ -87,6 +92,9 @@ double nominal_delay(const LinkFault* fault);
 
 /// The first fault in faults that applies to (link, robot), or nullptr.
 const LinkFault* find_fault(const std::vector<LinkFault>& faults, const std::string& link, std::uint32_t robot);
+
+/// Whether a fault takes robot's executor down at simulated time t [s].
+bool executor_down(const std::vector<LinkFault>& faults, std::uint32_t robot, double t);
 
 /// Samples in flight, taken out in order of delivery time (ties: in order sent).
 template <class T>
