@@ -9,7 +9,9 @@ add_executable(formation
   record_analysis.cpp
   live_health.cpp
   delay_command.cpp
-  check_command.cpp)
+  check_command.cpp
+  reproduce.cpp
+  reproduce_command.cpp)
 # libpng, not OpenCV imgcodecs, for the one PNG it writes: imgcodecs brings
 # GDAL and DICOM libraries that cost every command 0.1 s to load.
 find_package(PNG REQUIRED)
@@ -27,10 +29,11 @@ elseif(formation_dirty)
   string(APPEND formation_commit " with local changes")
 endif()
 target_compile_definitions(formation PRIVATE FORMATION_VERSION="${PROJECT_VERSION}"
-  FORMATION_GIT_COMMIT="${formation_commit}")
+  FORMATION_GIT_COMMIT="${formation_commit}" FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The plotting script ships beside the binary.
 configure_file(plot_run.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot.py COPYONLY)
 configure_file(plot_delay.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot_delay.py COPYONLY)
+configure_file(reproduce_figures.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_reproduce_figures.py COPYONLY)
 if(FORMATION_BUILD_DDS)
   # `formation run` checks a Fast DDS profiles file before any process starts.
   target_link_libraries(formation PRIVATE formation_transport)
@@ -39,3 +42,4 @@ endif()
 install(TARGETS formation RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(PROGRAMS plot_run.py DESTINATION ${CMAKE_INSTALL_BINDIR} RENAME formation_plot.py)
 install(PROGRAMS plot_delay.py DESTINATION ${CMAKE_INSTALL_BINDIR} RENAME formation_plot_delay.py)
+install(PROGRAMS reproduce_figures.py DESTINATION ${CMAKE_INSTALL_BINDIR} RENAME formation_reproduce_figures.py)

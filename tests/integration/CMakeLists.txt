@@ -22,6 +22,8 @@ function(formation_script_test label name script domain timeout)
   set_tests_properties(${label}.${name} PROPERTIES LABELS ${label} TIMEOUT ${timeout} RUN_SERIAL TRUE)
 endfunction()
 
+# The paper reproduced claim by claim (formation reproduce, formation sim; no DDS).
+formation_script_test(integration reproduce reproduce_run.sh 0 300)
 # The paper's scenario (q = 2) converges like the in-process simulator.
 formation_distributed_test(integration paper_distributed 31 paper_simulation.pbtxt 1 --lossless)
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
