@@ -276,6 +276,8 @@ void ServiceOptions::add_to(CLI::App& app) {
                  "Link fault on what this process receives: LINK[:robot=N][:delay=T][:jitter=T][:dist=D][:drop=P]"
                  "[:reorder] (links pose, obs, xi, eta, cmd, leader_input, estimate, setpoint, health)");
   app.add_option("--inject-seed", inject_seed, "Seed of the link faults")->capture_default_str();
+  app.add_option("--trial", trial, "Monte Carlo trial of the noise keys (formation sim's trial index)")
+      ->capture_default_str();
   app.add_flag("--recorder", recorder, "A recorder is in the run: wait for it to match before starting");
   app.add_option("--discovery-server", discovery_server,
                  "Discovery through Fast DDS Discovery Server(s) IP:PORT[;IP:PORT...] instead of multicast");

@@ -67,7 +67,7 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
     // A camera whose frames are delayed on purpose is not waited for.
     wait_for_camera_.push_back(netem::find_fault(participant_.config().faults, "obs", j) == nullptr);
-    cam_link_.emplace_back(participant_.config().faults, "obs", j, cfg_.service.inject_seed);
+    cam_link_.emplace_back(participant_.config().faults, "obs", j, cfg_.service.inject_seed, cfg_.service.trial);
   }
   // The readers last: their callbacks may run as soon as they exist, on the state above.
   using transport::QosKind;

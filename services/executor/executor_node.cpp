@@ -79,12 +79,12 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
     : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
-      slip_(sc_.velocity_noise_sd(static_cast<std::size_t>(cfg_.robot)), cfg_.seed, 0,
+      slip_(sc_.velocity_noise_sd(static_cast<std::size_t>(cfg_.robot)), cfg_.seed, cfg_.service.trial,
             static_cast<std::uint32_t>(cfg_.robot)),
       hold_(sc_.v_max, sc_.omega_max, sc_.command_timeout),
       gate_(sc_.command_timeout, std::max(1.0, 10.0 * sc_.command_timeout)),
       cmd_link_(transport::participant_config(cfg_.service, "executor", cfg_.robot).faults, "cmd",
-                static_cast<std::uint32_t>(cfg_.robot), cfg_.service.inject_seed),
+                static_cast<std::uint32_t>(cfg_.robot), cfg_.service.inject_seed, cfg_.service.trial),
       stamp_(static_cast<std::uint32_t>(cfg_.robot), cfg_.service.run_id()),
       participant_(shared ? shared
                           : std::make_shared<transport::Participant>(transport::participant_config(

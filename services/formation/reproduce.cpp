@@ -87,10 +87,13 @@ std::vector<Claim> judge_simulation(const std::vector<sim::StepRow>& rows, int t
                  "\"the NEES tends to leave the 95% bounds exactly in correspondence of the rectilinear tracts\"",
                  "curved tracts: at least 80 % of steps' trial-mean NEES in band; straight tracts: the fraction above "
                  "the band at least 3x the curved tracts'",
-                 format("curved: %.1f %% in band, %.1f %% above; straight: %.1f %% above (%.1fx)",
+                 format("curved: %.1f %% in band, %.1f %% above; straight: %.1f %% above%s",
                         100 * s.curved.nees_in_band_fraction, 100 * s.curved.nees_above_band_fraction,
                         100 * s.straight.nees_above_band_fraction,
-                        s.straight.nees_above_band_fraction / std::max(s.curved.nees_above_band_fraction, 1e-12)),
+                        s.curved.nees_above_band_fraction > 0
+                            ? format(" (%.1fx)", s.straight.nees_above_band_fraction / s.curved.nees_above_band_fraction)
+                                  .c_str()
+                            : ""),
                  s.curved.nees_in_band_fraction >= 0.8 &&
                      s.straight.nees_above_band_fraction >= 3.0 * s.curved.nees_above_band_fraction});
   out.push_back({"V-A.3",

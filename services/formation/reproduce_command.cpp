@@ -1,7 +1,16 @@
-// formation reproduce: the paper's Sections V-A and V-B in formation sim
-// (Monte Carlo), Fig. 4 and Fig. 7, and a report checking each claim.
+// formation reproduce: the paper's Sections V-A and V-B, Monte Carlo in formation
+// sim or trial by trial in formation run --lockstep, Fig. 4 and Fig. 7, and a
+// report checking each claim.
 
+#include <sys/wait.h>
+
+#include <chrono>
+#include <cmath>
 #include <cstdint>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <thread>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -10,6 +19,7 @@
 #include <stdexcept>
 
 #include "commands.h"
+#include "launcher.h"
 #include "formation/scenario/scenario.h"
 #include "formation/sim/simulator.h"
 #include "reproduce.h"
@@ -34,25 +44,102 @@ struct ReproduceArgs {
   int trials = 15;
   std::uint64_t seed = 1;
   std::string scenarios;
+  std::string runtime = "sim";
+  int domain = 0;
   bool figures = true;
 };
 
-/// One section: its scenario in formation sim, its outputs in DIR/NAME.
-sim::SimResult run_section(const ReproduceArgs& a, const std::string& scenario, const std::string& name,
-                           scenario::Scenario& sc) {
-  sc = scenario::load_scenario(a.scenarios + "/" + scenario);
-  sim::SimOptions o;
-  o.trials = a.trials;
-  o.seed = a.seed;
-  if (auto e = o.validate()) throw std::invalid_argument(*e);
+/// A states.csv (sim::StatesCsv's columns) as rows, of its own trials or, for
+/// one `formation run` (trial 1 of its own), of Monte Carlo trial `trial`; the
+/// phase (omega_L) is the scenario's plan, as formation sim's rows have it.
+/// The report is judged on these, whatever the runtime: what it says can be
+/// derived again from the files. Throws std::runtime_error naming the file
+/// and line it cannot read.
+std::vector<sim::StepRow> read_states(const std::string& path, const scenario::Scenario& sc,
+                                      std::optional<int> trial = std::nullopt) {
+  std::ifstream f(path);
+  if (!f) throw std::runtime_error(path + ": cannot open");
+  std::string line;
+  std::getline(f, line);  // header: trial,t,follower,x_l,...,det_j,nees,rho_des,psi_des (sim::StatesCsv)
+  std::vector<sim::StepRow> rows;
+  for (std::size_t n = 2; std::getline(f, line); ++n) {
+    std::vector<double> v;
+    std::stringstream ss(line);
+    for (std::string cell; std::getline(ss, cell, ',');)
+      v.push_back(cell.empty() ? std::nan("") : std::strtod(cell.c_str(), nullptr));
+    if (v.size() == 18) v.push_back(std::nan(""));  // a row ending in an empty field
+    if (v.size() != 19) throw std::runtime_error(path + ":" + std::to_string(n) + ": expected 19 fields");
+    sim::StepRow r;
+    r.trial = trial ? *trial : static_cast<int>(v[0]) - 1;
+    r.t = v[1];
+    r.step = static_cast<std::size_t>(std::lround(v[1] / sc.tc));
+    r.follower = static_cast<int>(v[2]);
+    r.leader = {v[3], v[4], v[5]};
+    r.follower_pose = {v[6], v[7], v[8]};
+    r.truth = core::State(v[9], v[10], v[11]);
+    r.estimate = core::State(v[12], v[13], v[14]);
+    r.det_j = v[15];
+    r.nees = v[16];
+    r.desired = core::Setpoint(v[17], v[18]);
+    r.omega_l = sc.leader_input(r.step)(1);
+    rows.push_back(r);
+  }
+  return rows;
+}
+
+/// Trial i as `formation run --lockstep --seed S --trial i`: the same draws as
+/// formation sim's trial i (integration.lockstep_equals_sim), through the
+/// processes and Fast DDS. Throws naming the run and its log when one fails.
+std::vector<sim::StepRow> run_lockstep(const ReproduceArgs& a, const std::string& scenario_path,
+                                       const scenario::Scenario& sc, const std::string& dir) {
+  std::vector<sim::StepRow> rows;
+  for (int i = 0; i < a.trials; ++i) {
+    const std::string out = dir + "/lockstep/trial" + std::to_string(i + 1);
+    std::filesystem::create_directories(out);
+    Process p;
+    p.name = "run";
+    p.argv = {executable_dir() + "/formation", "run", scenario_path, "--lockstep", "--seed", std::to_string(a.seed),
+              "--trial", std::to_string(i), "--domain", std::to_string(a.domain), "--out", out};
+    spawn(p, out);
+    while (poll(p)) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const int code = WIFEXITED(p.status) ? WEXITSTATUS(p.status) : -1;
+    // 3: ended but degraded (its outputs written); in lockstep a verdict on timing says nothing of the loop.
+    if (code != 0 && code != 3)
+      throw std::runtime_error("trial " + std::to_string(i + 1) + ": formation run exited " + std::to_string(code) +
+                               " (log " + out + "/run.log)");
+    const auto trial = read_states(out + "/states.csv", sc, i);
+    rows.insert(rows.end(), trial.begin(), trial.end());
+    std::cout << "  trial " << i + 1 << " of " << a.trials << " (lockstep) done" << std::endl;
+  }
+  return rows;
+}
+
+/// One section: its scenario's trials in the runtime asked for, its outputs
+/// (states.csv, summary.json) in DIR/NAME. Returns the rows.
+std::vector<sim::StepRow> run_section(const ReproduceArgs& a, const std::string& scenario, const std::string& name,
+                                      scenario::Scenario& sc) {
+  const std::string path = a.scenarios + "/" + scenario;
+  sc = scenario::load_scenario(path);
   const std::string dir = a.out + "/" + name;
   std::filesystem::create_directories(dir);
-  std::cout << name << ": " << sc.name << ", " << a.trials << " trials, seed " << a.seed << std::endl;
-  sim::SimResult r = sim::simulate(sc, o);
-  sim::write_states_csv(dir + "/states.csv", r.rows);
-  const nlohmann::json extra = {{"mode", "sim"}, {"seed", a.seed}};
-  sim::write_summary_json(dir + "/summary.json", r.summary, sc.name, sc.tc, extra.dump());
-  return r;
+  std::cout << name << ": " << sc.name << ", " << a.trials << " trials, seed " << a.seed << ", " << a.runtime
+            << std::endl;
+  std::vector<sim::StepRow> rows;
+  if (a.runtime == "lockstep") {
+    rows = run_lockstep(a, path, sc, dir);
+  } else {
+    sim::SimOptions o;
+    o.trials = a.trials;
+    o.seed = a.seed;
+    if (auto e = o.validate()) throw std::invalid_argument(*e);
+    rows = sim::simulate(sc, o).rows;
+  }
+  sim::write_states_csv(dir + "/states.csv", rows);
+  rows = read_states(dir + "/states.csv", sc);
+  const nlohmann::json extra = {{"mode", a.runtime}, {"seed", a.seed}};
+  sim::write_summary_json(dir + "/summary.json", sim::summarize(rows, a.trials, sc.follower_count()), sc.name, sc.tc,
+                          extra.dump());
+  return rows;
 }
 
 /// The planned straight tracts (omega_L = 0) [s], as [[from, to], ...]: the
@@ -77,13 +164,19 @@ nlohmann::json straight_tracts(const scenario::Scenario& sc) {
 Command add_reproduce_command(CLI::App& app) {
   auto a = std::make_shared<ReproduceArgs>();
   auto* cmd = app.add_subcommand(
-      "reproduce", "The paper's Sections V-A and V-B (formation sim): Fig. 4, Fig. 7 and a report of each claim");
+      "reproduce", "The paper's Sections V-A and V-B (formation sim or lockstep runs): Fig. 4, Fig. 7 and a report");
   cmd->add_option("--out", a->out, "Output directory (V-A/, V-B/, fig4.png, fig7.png, report.md, report.json)")
       ->capture_default_str();
   cmd->add_option("--trials", a->trials, "Monte Carlo trials per section (the paper's N = 15)")
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   cmd->add_option("--seed", a->seed, "Seed of every draw")->capture_default_str();
+  cmd->add_option("--runtime", a->runtime,
+                  "sim: formation sim (Monte Carlo in one process); lockstep: each trial as formation run --lockstep "
+                  "--trial I, the processes over Fast DDS, drawing what sim draws")
+      ->check(CLI::IsMember({"sim", "lockstep"}))
+      ->capture_default_str();
+  cmd->add_option("--domain", a->domain, "DDS domain of the lockstep runs")->check(CLI::Range(0, 232))->capture_default_str();
   cmd->add_option("--scenarios", a->scenarios,
                   "Directory with paper_simulation.pbtxt and paper_experiment.pbtxt (default: the shipped ones)");
   cmd->add_flag("!--no-figures", a->figures, "Only the report (no matplotlib)");
@@ -91,13 +184,14 @@ Command add_reproduce_command(CLI::App& app) {
     if (a->scenarios.empty()) a->scenarios = default_scenarios();
     std::filesystem::create_directories(a->out);
     scenario::Scenario sim_sc, exp_sc;
-    const sim::SimResult va = run_section(*a, "paper_simulation.pbtxt", "V-A", sim_sc);
-    const sim::SimResult vb = run_section(*a, "paper_experiment.pbtxt", "V-B", exp_sc);
-    std::vector<Claim> claims = judge_simulation(va.rows, a->trials, sim_sc);
-    for (auto& c : judge_experiment(vb.rows, a->trials, exp_sc)) claims.push_back(c);
+    const std::vector<sim::StepRow> va = run_section(*a, "paper_simulation.pbtxt", "V-A", sim_sc);
+    const std::vector<sim::StepRow> vb = run_section(*a, "paper_experiment.pbtxt", "V-B", exp_sc);
+    std::vector<Claim> claims = judge_simulation(va, a->trials, sim_sc);
+    for (auto& c : judge_experiment(vb, a->trials, exp_sc)) claims.push_back(c);
     const nlohmann::json meta = {
-        {"command", "formation reproduce --trials " + std::to_string(a->trials) + " --seed " + std::to_string(a->seed)},
-        {"runtime", "sim"},
+        {"command", "formation reproduce --trials " + std::to_string(a->trials) + " --seed " + std::to_string(a->seed) +
+                        " --runtime " + a->runtime},
+        {"runtime", a->runtime},
         {"trials", a->trials},
         {"seed", a->seed},
         {"scenarios", {sim_sc.source, exp_sc.source}},

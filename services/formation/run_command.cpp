@@ -49,6 +49,7 @@ struct RunArgs {
   std::string security;
   std::uint64_t seed = 1;  ///< the cameras' noise and (unless --inject-seed) the link faults' draws
   std::optional<std::uint64_t> inject_seed;
+  std::uint32_t trial = 0;  ///< the Monte Carlo trial of every noise key (formation sim's trial index)
   bool lockstep = false;
   std::uint32_t socket_buffer = 4u << 20;
   double announce_period = 0.0;  ///< every process's discovery announcement period [s]; 0: auto
@@ -138,6 +139,7 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
                                      std::to_string(a.time_scale), "--recorder"};
   if (a.udp_only) common.push_back("--udp-only");
   if (a.lockstep) common.push_back("--lockstep");
+  common.insert(common.end(), {"--trial", std::to_string(a.trial)});
   common.insert(common.end(), {"--socket-buffer", std::to_string(a.socket_buffer)});
   if (a.announce_period == 0.0) {
     // Every process of the run, whichever host: the estimator, the recorder,
@@ -431,6 +433,7 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   extra["run_id"] = a.run_id;
   extra["lockstep"] = a.lockstep;
   extra["seed"] = a.seed;
+  extra["trial"] = a.trial;
   extra["time_scale"] = a.time_scale;
   extra["processes"] = processes_in_run;
   extra["run_wall_seconds"] = run_wall;
@@ -607,6 +610,10 @@ Command add_run_command(CLI::App& app) {
                   "with --trials 1)")
       ->capture_default_str();
   cmd->add_option("--inject-seed", a->inject_seed, "Seed of the link faults (default: --seed)");
+  cmd->add_option("--trial", a->trial,
+                  "Monte Carlo trial of every noise key: with --lockstep, the run equals formation sim's trial I "
+                  "(0-based) of the same --seed")
+      ->capture_default_str();
   cmd->add_flag("--lockstep", a->lockstep,
                 "Advance every process step by step on its inputs instead of the wall clock: reproducible on a "
                 "loaded machine, as fast as the CPUs allow; reliable streams, link faults in whole steps; its "

@@ -44,7 +44,8 @@ VisionNode::VisionNode(const VisionConfig& config, std::shared_ptr<transport::Pa
     : cfg_(runtime::validated(config)),
       sc_(scenario::load_scenario(cfg_.service.scenario)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
-      geometric_(sc_.d, loop::CameraNoise::from_variances(sc_.psi_noise_var, sc_.beta_noise_var), cfg_.seed),
+      geometric_(sc_.d, loop::CameraNoise::from_variances(sc_.psi_noise_var, sc_.beta_noise_var), cfg_.seed,
+                 cfg_.service.trial),
       // Lockstep: the loop's thread takes each frame once its poses are in (no deadline to sleep to).
       listener_takes_(cfg_.source == "geometric" && !cfg_.service.lockstep),
       poses_(runtime::stamp_horizon(sc_.tc)),

@@ -154,6 +154,11 @@ struct ServiceOptions {
   /// Link faults on what this process receives (netem::parse_link_fault specs).
   std::vector<std::string> inject;
   std::uint64_t inject_seed = 1;
+  /// The Monte Carlo trial this run is (0: a run of its own): part of every
+  /// noise key (the cameras', the wheel slip's, the links'), so that a lockstep
+  /// run with --seed S --trial I draws what `formation sim --seed S` draws in
+  /// its trial I.
+  std::uint32_t trial = 0;
   /// A recorder is part of the run: writers wait for it to match before the
   /// run starts, so that it records from the first sample.
   bool recorder = false;
