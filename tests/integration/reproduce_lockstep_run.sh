@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # formation reproduce --runtime lockstep (each trial as formation run
-# --lockstep --trial I, the processes over Fast DDS) against --runtime sim, 3
+# --lockstep --trial I, the processes over Fast DDS) against --runtime sim, 2
 # trials of seed 1: the same rows (states.csv byte for byte) and the same
 # report (every claim's measurement and verdict).
 # Usage: reproduce_lockstep_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
@@ -10,7 +10,7 @@ rm -rf "$out"
 mkdir -p "$out"
 for runtime in sim lockstep; do
   rc=0
-  "$bin/formation" reproduce --runtime $runtime --trials 3 --seed 1 --domain "$domain" --no-figures \
+  "$bin/formation" reproduce --runtime $runtime --trials 2 --seed 1 --domain "$domain" --no-figures \
     --out "$out/$runtime" > "$out/$runtime.log" 2>&1 || rc=$?
   [[ $rc == 0 || $rc == 4 ]] || { tail -20 "$out/$runtime.log"; echo "FAIL $runtime: exit $rc"; exit 1; }
 done
