@@ -45,6 +45,9 @@ struct ReproduceArgs {
   std::uint64_t seed = 1;
   std::string scenarios;
   std::string runtime = "sim";
+  /// Section V-B's cameras in lockstep: geometric (the model's angles and
+  /// noise) or render (320x240 panoramic frames through the blob detector).
+  std::string vision = "geometric";
   int domain = 0;
   bool figures = true;
 };
@@ -91,7 +94,8 @@ std::vector<sim::StepRow> read_states(const std::string& path, const scenario::S
 /// formation sim's trial i (integration.lockstep_equals_sim), through the
 /// processes and Fast DDS. Throws naming the run and its log when one fails.
 std::vector<sim::StepRow> run_lockstep(const ReproduceArgs& a, const std::string& scenario_path,
-                                       const scenario::Scenario& sc, const std::string& dir) {
+                                       const scenario::Scenario& sc, const std::string& dir,
+                                       const std::string& vision) {
   std::vector<sim::StepRow> rows;
   for (int i = 0; i < a.trials; ++i) {
     const std::string out = dir + "/lockstep/trial" + std::to_string(i + 1);
@@ -99,7 +103,7 @@ std::vector<sim::StepRow> run_lockstep(const ReproduceArgs& a, const std::string
     Process p;
     p.name = "run";
     p.argv = {executable_dir() + "/formation", "run", scenario_path, "--lockstep", "--seed", std::to_string(a.seed),
-              "--trial", std::to_string(i), "--domain", std::to_string(a.domain), "--out", out};
+              "--trial", std::to_string(i), "--domain", std::to_string(a.domain), "--vision", vision, "--out", out};
     spawn(p, out);
     while (poll(p)) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     const int code = WIFEXITED(p.status) ? WEXITSTATUS(p.status) : -1;
@@ -117,16 +121,16 @@ std::vector<sim::StepRow> run_lockstep(const ReproduceArgs& a, const std::string
 /// One section: its scenario's trials in the runtime asked for, its outputs
 /// (states.csv, summary.json) in DIR/NAME. Returns the rows.
 std::vector<sim::StepRow> run_section(const ReproduceArgs& a, const std::string& scenario, const std::string& name,
-                                      scenario::Scenario& sc) {
+                                      scenario::Scenario& sc, const std::string& vision) {
   const std::string path = a.scenarios + "/" + scenario;
   sc = scenario::load_scenario(path);
   const std::string dir = a.out + "/" + name;
   std::filesystem::create_directories(dir);
   std::cout << name << ": " << sc.name << ", " << a.trials << " trials, seed " << a.seed << ", " << a.runtime
-            << std::endl;
+            << (vision == "render" ? ", rendered frames" : "") << std::endl;
   std::vector<sim::StepRow> rows;
   if (a.runtime == "lockstep") {
-    rows = run_lockstep(a, path, sc, dir);
+    rows = run_lockstep(a, path, sc, dir, vision);
   } else {
     sim::SimOptions o;
     o.trials = a.trials;
@@ -136,7 +140,7 @@ std::vector<sim::StepRow> run_section(const ReproduceArgs& a, const std::string&
   }
   sim::write_states_csv(dir + "/states.csv", rows);
   rows = read_states(dir + "/states.csv", sc);
-  const nlohmann::json extra = {{"mode", a.runtime}, {"seed", a.seed}};
+  const nlohmann::json extra = {{"mode", a.runtime}, {"seed", a.seed}, {"vision", vision}};
   sim::write_summary_json(dir + "/summary.json", sim::summarize(rows, a.trials, sc.follower_count()), sc.name, sc.tc,
                           extra.dump());
   return rows;
@@ -176,6 +180,11 @@ Command add_reproduce_command(CLI::App& app) {
                   "--trial I, the processes over Fast DDS, drawing what sim draws")
       ->check(CLI::IsMember({"sim", "lockstep"}))
       ->capture_default_str();
+  cmd->add_option("--vision", a->vision,
+                  "Section V-B's cameras with --runtime lockstep: geometric, or render (320x240 panoramic frames "
+                  "through the blob detector, as the paper's experiment)")
+      ->check(CLI::IsMember({"geometric", "render"}))
+      ->capture_default_str();
   cmd->add_option("--domain", a->domain, "DDS domain of the lockstep runs")->check(CLI::Range(0, 232))->capture_default_str();
   cmd->add_option("--scenarios", a->scenarios,
                   "Directory with paper_simulation.pbtxt and paper_experiment.pbtxt (default: the shipped ones)");
@@ -184,14 +193,18 @@ Command add_reproduce_command(CLI::App& app) {
     if (a->scenarios.empty()) a->scenarios = default_scenarios();
     std::filesystem::create_directories(a->out);
     scenario::Scenario sim_sc, exp_sc;
-    const std::vector<sim::StepRow> va = run_section(*a, "paper_simulation.pbtxt", "V-A", sim_sc);
-    const std::vector<sim::StepRow> vb = run_section(*a, "paper_experiment.pbtxt", "V-B", exp_sc);
+    if (a->vision == "render" && a->runtime != "lockstep")
+      throw std::invalid_argument("--vision render needs --runtime lockstep (formation sim has no cameras to render)");
+    // The paper's simulation had geometric angles; its experiment, cameras.
+    const std::vector<sim::StepRow> va = run_section(*a, "paper_simulation.pbtxt", "V-A", sim_sc, "geometric");
+    const std::vector<sim::StepRow> vb = run_section(*a, "paper_experiment.pbtxt", "V-B", exp_sc, a->vision);
     std::vector<Claim> claims = judge_simulation(va, a->trials, sim_sc);
     for (auto& c : judge_experiment(vb, a->trials, exp_sc)) claims.push_back(c);
     const nlohmann::json meta = {
         {"command", "formation reproduce --trials " + std::to_string(a->trials) + " --seed " + std::to_string(a->seed) +
-                        " --runtime " + a->runtime},
+                        " --runtime " + a->runtime + (a->vision == "render" ? " --vision render" : "")},
         {"runtime", a->runtime},
+        {"vision_v_b", a->vision},
         {"trials", a->trials},
         {"seed", a->seed},
         {"scenarios", {sim_sc.source, exp_sc.source}},
