@@ -73,6 +73,17 @@ std::vector<double> per_step_mean(const std::vector<sim::StepRow>& rows, std::si
   return sum;
 }
 
+/// det(Jbar) near zero where the range is unobservable: its median |det J|
+/// there at most 0.1x where the leader turns.
+Claim det_j_claim(std::string id, std::string paper, const std::string& flat_name, double flat,
+                  const std::string& turning_name, double turning) {
+  return {std::move(id), std::move(paper),
+          "median |det J| on " + flat_name + " at most 0.1x its median on " + turning_name,
+          format("median |det J| %.4f on %s against %.4f on %s (%.3fx)", flat, flat_name.c_str(), turning,
+                 turning_name.c_str(), flat / turning),
+          flat <= 0.1 * turning};
+}
+
 }  // namespace
 
 std::vector<Claim> judge_simulation(const std::vector<sim::StepRow>& rows, int trials, const scenario::Scenario& sc) {
@@ -83,26 +94,22 @@ std::vector<Claim> judge_simulation(const std::vector<sim::StepRow>& rows, int t
                  "decimals (within 0.01: the paper truncates or rounds)",
                  format("N = %d: band [%.3f, %.3f]", trials, s.band.lo, s.band.hi),
                  trials == 15 && std::abs(s.band.lo - 4.38) <= 0.01 && std::abs(s.band.hi - 7.87) <= 0.01});
-  out.push_back({"V-A.2",
-                 "\"the NEES tends to leave the 95% bounds exactly in correspondence of the rectilinear tracts\"",
-                 "curved tracts: at least 80 % of steps' trial-mean NEES in band; straight tracts: the fraction above "
-                 "the band at least 3x the curved tracts'",
-                 format("curved: %.1f %% in band, %.1f %% above; straight: %.1f %% above%s",
-                        100 * s.curved.nees_in_band_fraction, 100 * s.curved.nees_above_band_fraction,
-                        100 * s.straight.nees_above_band_fraction,
-                        s.curved.nees_above_band_fraction > 0
-                            ? format(" (%.1fx)", s.straight.nees_above_band_fraction / s.curved.nees_above_band_fraction)
-                                  .c_str()
-                            : ""),
-                 s.curved.nees_in_band_fraction >= 0.8 &&
-                     s.straight.nees_above_band_fraction >= 3.0 * s.curved.nees_above_band_fraction});
-  out.push_back({"V-A.3",
-                 "Fig. 4(c): \"det(J) is near zero exactly along the straight tracts\", \"observable along the "
-                 "curvilinear tracts, i.e., where det(J) != 0\"",
-                 "median |det J| on straight tracts at most 0.1x the median on curved tracts",
-                 format("median |det J|: straight %.4f, curved %.4f (%.3fx)", s.straight.det_j_median_abs,
-                        s.curved.det_j_median_abs, s.straight.det_j_median_abs / s.curved.det_j_median_abs),
-                 s.straight.det_j_median_abs <= 0.1 * s.curved.det_j_median_abs});
+  out.push_back(
+      {"V-A.2", "\"the NEES tends to leave the 95% bounds exactly in correspondence of the rectilinear tracts\"",
+       "curved tracts: at least 80 % of steps' trial-mean NEES in band; straight tracts: the fraction above "
+       "the band at least 3x the curved tracts'",
+       format("curved: %.1f %% in band, %.1f %% above; straight: %.1f %% above%s", 100 * s.curved.nees_in_band_fraction,
+              100 * s.curved.nees_above_band_fraction, 100 * s.straight.nees_above_band_fraction,
+              s.curved.nees_above_band_fraction > 0
+                  ? format(" (%.1fx)", s.straight.nees_above_band_fraction / s.curved.nees_above_band_fraction).c_str()
+                  : ""),
+       s.curved.nees_in_band_fraction >= 0.8 &&
+           s.straight.nees_above_band_fraction >= 3.0 * s.curved.nees_above_band_fraction});
+  out.push_back(det_j_claim("V-A.3",
+                            "Fig. 4(c): \"det(J) is near zero exactly along the straight tracts\", \"observable along "
+                            "the curvilinear tracts, i.e., where det(J) != 0\"",
+                            "straight tracts", s.straight.det_j_median_abs, "curved tracts",
+                            s.curved.det_j_median_abs));
   const double curve_ref = mean_over(rows, 10.0, 14.0, false, formation_error);
   {
     const double straight = mean_over(rows, 14.0, 20.0, false, formation_error);
@@ -174,17 +181,11 @@ std::vector<Claim> judge_experiment(const std::vector<sim::StepRow>& rows, int /
                  format("|rho - rho_hat| %.2f mm (%.1fx), |rho_des - rho_hat| %.2f mm (%.1fx)", 1e3 * est_line,
                         est_line / est_curve, 1e3 * trk_line, trk_line / trk_curve),
                  est_line >= 2.0 * est_curve && trk_line >= 2.0 * trk_curve});
-  {
-    const double line = median_over(rows, 55.0, 70.0, false, det_abs);
-    const double curve = median_over(rows, 30.0, 55.0, true, det_abs);
-    out.push_back(
-        {"V-B.3",
-         "Fig. 7(c): \"The value of det(J) ... is close to zero approximately at the same time instants\" (t in (55, "
-         "70])",
-         "median |det J| over t in (55, 70] at most 0.1x its median over [30, 55]",
-         format("median |det J| %.4f on (55, 70] against %.4f on [30, 55] (%.3fx)", line, curve, line / curve),
-         line <= 0.1 * curve});
-  }
+  out.push_back(det_j_claim("V-B.3",
+                            "Fig. 7(c): \"The value of det(J) ... is close to zero approximately at the same time "
+                            "instants\" (t in (55, 70])",
+                            "t in (55, 70]", median_over(rows, 55.0, 70.0, false, det_abs), "t in [30, 55]",
+                            median_over(rows, 30.0, 55.0, true, det_abs)));
   {
     const double e = mean_over(rows, 50.0, 55.0, false, formation_error);
     out.push_back({"V-B.4", "the formation is achieved on the circular tract (Fig. 6(b-e), Fig. 7(b))",
