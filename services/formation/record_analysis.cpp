@@ -58,10 +58,19 @@ std::optional<std::string> owner_of(const std::string& topic, std::uint32_t sour
   return std::nullopt;
 }
 
-RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario& sc, double time_scale) {
+bool for_each_entry(const std::string& path, const std::function<void(const pb::RecordEntry&)>& f) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path + ": cannot open record");
   google::protobuf::io::IstreamInputStream stream(&in);
+  pb::RecordEntry e;
+  bool clean_eof = false;
+  // ParseDelimited merges into the message: clear it, or proto3's unwritten zeros
+  // (robot 0, the leader) would keep the previous entry's values.
+  while ((e.Clear(), google::protobuf::util::ParseDelimitedFromZeroCopyStream(&e, &stream, &clean_eof))) f(e);
+  return clean_eof;
+}
+
+RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario& sc, double time_scale) {
   RecordAnalysis a;
   auto& poses = a.poses;  // (robot, step)
   std::vector<pb::EstimateRec> estimates;
@@ -82,11 +91,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   };
   std::vector<Note> notes;
   std::map<std::string, std::set<std::string>> participants_of;  // process name -> its participants
-  pb::RecordEntry e;
-  bool clean_eof = false;
-  // ParseDelimited merges into the message: clear it, or proto3's unwritten zeros
-  // (robot 0, the leader) would keep the previous entry's values.
-  while ((e.Clear(), google::protobuf::util::ParseDelimitedFromZeroCopyStream(&e, &stream, &clean_eof))) {
+  const bool clean_eof = for_each_entry(path, [&](const pb::RecordEntry& e) {
     auto note = [&](const char* topic, const pb::Stamp& s) {
       ++a.counts[topic];
       notes.push_back({topic, s.source(), s.seq(), e.writer().substr(0, 12)});
@@ -149,7 +154,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
       }
       default: break;
     }
-  }
+  });
   if (!clean_eof) std::cerr << "warning: " << path << " ends with a truncated entry (ignored)\n";
   // A sample counts as its source's when its writer is in a participant that
   // wrote that process's health topic (a process restarted has two); any other

@@ -5,6 +5,7 @@
 // process's heartbeats.
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <optional>
 #include <nlohmann/json.hpp>
@@ -66,6 +67,12 @@ Verdict judge_run(const VerdictFacts& facts);
 /// carry source id `source`: "executor<j>", "vision<j>", "estimator"; nullopt
 /// for topics any node may write (setpoints).
 std::optional<std::string> owner_of(const std::string& topic, std::uint32_t source);
+
+/// Calls f with every entry of the record at path, in order (a length-
+/// delimited stream of RecordEntry). Returns false if the record ends with a
+/// truncated entry (a recorder killed mid-write: the entries before it are
+/// all given); throws std::runtime_error naming the file if it cannot be opened.
+bool for_each_entry(const std::string& path, const std::function<void(const proto::RecordEntry&)>& f);
 
 /// Reads the record at path (throws naming it if it cannot be opened; a
 /// truncated last entry, a recorder killed mid-write, is ignored with a
