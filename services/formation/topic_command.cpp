@@ -1,0 +1,239 @@
+// formation topic echo|hz: a running formation's topics from outside, as
+// `ros2 topic echo/hz` are used. The tool joins the run (domain and run id:
+// its DDS partition) with best-effort readers, so it never holds the run back.
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+#include "commands.h"
+#include "formation/runtime/runtime.h"
+#ifdef FORMATION_HAS_TRANSPORT
+#include "formation/transport/transport.h"
+#endif
+
+namespace formation::cli {
+namespace {
+
+struct TopicArgs {
+  std::string topic;
+  std::string run_id;
+  int domain = 0;
+  bool udp_only = false;
+  std::string security;
+  std::uint64_t count = 0;  ///< echo: stop after this many samples (0: until interrupted or --duration)
+  double duration = 5.0;    ///< [s, wall] hz: the window; echo: the longest it waits
+};
+
+#ifdef FORMATION_HAS_TRANSPORT
+
+nlohmann::json stamp_json(const msg::Stamp& s) {
+  return {{"source", s.source()}, {"seq", s.seq()}, {"stamp_ns", s.stamp_ns()}, {"sim_time", s.sim_time()}};
+}
+nlohmann::json to_json(const msg::RobotPose& m) {
+  return {{"robot", m.robot()}, {"header", stamp_json(m.header())}, {"x", m.x()}, {"y", m.y()}, {"theta", m.theta()},
+          {"applied_valid", m.applied_valid()}, {"applied_v", m.applied_v()}, {"applied_omega", m.applied_omega()}};
+}
+nlohmann::json to_json(const msg::Observations& m) {
+  nlohmann::json angles = nlohmann::json::array();
+  for (const auto& a : m.angles())
+    angles.push_back({{"target", a.target()}, {"angle", a.angle()}, {"area", a.area()}, {"seen", a.seen()}});
+  return {{"robot", m.robot()}, {"header", stamp_json(m.header())}, {"capture_time", m.capture_time()},
+          {"angles", angles}};
+}
+nlohmann::json to_json(const msg::VelocityCommand& m) {
+  return {{"robot", m.robot()}, {"header", stamp_json(m.header())}, {"v", m.v()}, {"omega", m.omega()}};
+}
+nlohmann::json to_json(const msg::LeaderInput& m) {
+  return {{"header", stamp_json(m.header())}, {"v", m.v()}, {"omega", m.omega()}};
+}
+nlohmann::json to_json(const msg::FollowerEstimate& m) {
+  return {{"follower", m.follower()}, {"header", stamp_json(m.header())},
+          {"rho", m.rho()},           {"psi", m.psi()},
+          {"beta", m.beta()},         {"covariance", m.covariance()},
+          {"det_j", m.det_j()},       {"observable", m.observable()},
+          {"measured", m.measured()}, {"lost", m.lost()},
+          {"nees", m.nees_valid() ? nlohmann::json(m.nees()) : nlohmann::json()}};
+}
+nlohmann::json to_json(const msg::FormationSetpoint& m) {
+  return {{"follower", m.follower()}, {"header", stamp_json(m.header())}, {"rho", m.rho()}, {"psi", m.psi()}};
+}
+nlohmann::json to_json(const msg::Health& m) {
+  return {{"node", m.node()},         {"header", stamp_json(m.header())},
+          {"published", m.published()}, {"received", m.received()},
+          {"rejected", m.rejected()}, {"missed_deadlines", m.missed_deadlines()},
+          {"foreign", m.foreign()},   {"security_events", m.security_events()}};
+}
+
+/// Joins the run and reads `topic` (of type T) with a best-effort reader,
+/// calling on(sample json, sim_time, source) until stop() says so, the
+/// duration has passed or SIGINT. Returns whether a writer ever matched.
+template <class T>
+bool read_topic(const TopicArgs& a, const std::function<void(const T&)>& on, const std::function<bool()>& stop) {
+  const auto run = runtime::parse_run_id(a.run_id);
+  if (!run) throw std::invalid_argument("--run-id " + a.run_id + ": not a run id (8 hex digits, as formation run prints)");
+  transport::ParticipantConfig c;
+  c.domain = a.domain;
+  c.name = "formation-topic";
+  c.run = *run;
+  c.udp_only = a.udp_only;
+  if (!a.security.empty()) {
+    c.security_dir = a.security;
+    c.security_identity = transport::kToolIdentity;
+  }
+  if (auto e = c.validate()) throw std::invalid_argument(*e);
+  transport::Participant participant(c);
+  std::mutex m;
+  transport::Reader<T> reader(participant, a.topic, transport::QosKind::kTap,
+                              typename transport::Reader<T>::Callback([&](const T& s) {
+                                std::lock_guard<std::mutex> lock(m);
+                                on(s);
+                              }),
+                              64);
+  bool matched = false;
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(a.duration);
+  while (!runtime::stop_requested() && std::chrono::steady_clock::now() < end) {
+    matched |= reader.matched() > 0;
+    {
+      std::lock_guard<std::mutex> lock(m);
+      if (stop()) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return matched;
+}
+
+[[noreturn]] void no_writer(const TopicArgs& a) {
+  char within[32];
+  std::snprintf(within, sizeof within, "%g", a.duration);
+  throw std::runtime_error(a.topic + ": no writer in run " + a.run_id + " on domain " + std::to_string(a.domain) +
+                           " within " + within + " s (is the run on? formation run prints its id)");
+}
+
+/// Calls f.template operator()<T>() with the message type of `topic`, or
+/// throws naming the topics there are.
+template <class F>
+int with_type(const std::string& topic, F&& f) {
+  auto ends = [&](const char* s) {
+    const std::string e(s);
+    return topic.size() >= e.size() && topic.compare(topic.size() - e.size(), e.size(), e) == 0;
+  };
+  if (topic.rfind("formation/robot", 0) == 0 && ends("/pose")) return f(msg::RobotPose{});
+  if (topic.rfind("formation/robot", 0) == 0 && ends("/observations")) return f(msg::Observations{});
+  if (topic.rfind("formation/robot", 0) == 0 && ends("/command")) return f(msg::VelocityCommand{});
+  if (topic == transport::topics::kLeaderInput) return f(msg::LeaderInput{});
+  if (topic == transport::topics::kEstimate) return f(msg::FollowerEstimate{});
+  if (topic == transport::topics::kSetpoint) return f(msg::FormationSetpoint{});
+  if (topic.rfind("formation/health/", 0) == 0) return f(msg::Health{});
+  throw std::invalid_argument(topic + ": not a topic of a run (formation/robot<j>/pose|observations|command, " +
+                              std::string(transport::topics::kLeaderInput) + ", " + transport::topics::kEstimate + ", " +
+                              transport::topics::kSetpoint + ", formation/health/<process>)");
+}
+
+int topic_echo(const TopicArgs& a) {
+  std::uint64_t n = 0;
+  return with_type(a.topic, [&](auto type) {
+    using T = decltype(type);
+    const bool matched = read_topic<T>(
+        a,
+        [&](const T& s) {
+          ++n;
+          std::cout << to_json(s).dump() << std::endl;
+        },
+        [&] { return a.count > 0 && n >= a.count; });
+    if (!matched) no_writer(a);
+    return 0;
+  });
+}
+
+int topic_hz(const TopicArgs& a) {
+  struct Source {
+    std::uint64_t n = 0;
+    double first_sim = NAN, last_sim = NAN;
+  };
+  std::map<std::uint32_t, Source> sources;
+  std::vector<double> arrivals;  // [s, wall]
+  const auto t0 = std::chrono::steady_clock::now();
+  return with_type(a.topic, [&](auto type) {
+    using T = decltype(type);
+    const bool matched = read_topic<T>(
+        a,
+        [&](const T& s) {
+          arrivals.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+          Source& src = sources[s.header().source()];
+          if (src.n++ == 0) src.first_sim = s.header().sim_time();
+          src.last_sim = s.header().sim_time();
+        },
+        [] { return false; });
+    if (!matched) no_writer(a);
+    if (arrivals.size() < 2) {
+      std::printf("%s: %zu sample(s) in %.1f s\n", a.topic.c_str(), arrivals.size(), a.duration);
+      return 0;
+    }
+    std::vector<double> gaps;
+    for (std::size_t i = 1; i < arrivals.size(); ++i) gaps.push_back(arrivals[i] - arrivals[i - 1]);
+    double sum = 0, sq = 0, mx = 0, mn = INFINITY;
+    for (double g : gaps) {
+      sum += g;
+      sq += g * g;
+      mx = std::max(mx, g);
+      mn = std::min(mn, g);
+    }
+    const double mean = sum / gaps.size();
+    std::printf("%s: %zu samples, %.1f per wall second; gap mean %.2f ms, min %.2f, max %.2f, sd %.2f\n",
+                a.topic.c_str(), arrivals.size(), (arrivals.size() - 1) / (arrivals.back() - arrivals.front()),
+                1e3 * mean, 1e3 * mn, 1e3 * mx, 1e3 * std::sqrt(std::max(0.0, sq / gaps.size() - mean * mean)));
+    for (const auto& [id, s] : sources)
+      std::printf("  source %u: %llu samples over simulated [%.2f, %.2f] s (%.1f per simulated second)\n", id,
+                  static_cast<unsigned long long>(s.n), s.first_sim, s.last_sim,
+                  s.last_sim > s.first_sim ? (s.n - 1) / (s.last_sim - s.first_sim) : NAN);
+    return 0;
+  });
+}
+
+#endif
+
+}  // namespace
+
+Command add_topic_command(CLI::App& app) {
+  auto* cmd = app.add_subcommand("topic", "A running formation's topics: echo, hz (joins the run passively)");
+  cmd->require_subcommand(1);
+  auto a = std::make_shared<TopicArgs>();
+  auto common = [a](CLI::App* c) {
+    c->add_option("topic", a->topic, "e.g. formation/robot1/pose, formation/estimate, formation/health/estimator")
+        ->required();
+    c->add_option("--run-id", a->run_id, "The run's id (formation run prints it)")->required();
+    c->add_option("--domain", a->domain, "DDS domain")->check(CLI::Range(0, 232))->capture_default_str();
+    c->add_flag("--udp-only", a->udp_only, "UDPv4 only (the run's hosts are other machines)");
+    c->add_option("--security", a->security, "DDS Security material (the tool identity of host 0's bundle)");
+  };
+  auto* echo = cmd->add_subcommand("echo", "Print each sample as one line of JSON");
+  common(echo);
+  echo->add_option("--count", a->count, "Stop after N samples (0: at --duration or Ctrl-C)")->capture_default_str();
+  echo->add_option("--duration", a->duration, "Stop after S seconds [wall]")->capture_default_str();
+  auto* hz = cmd->add_subcommand("hz", "Rates over a window: per wall second (gaps) and per simulated second per source");
+  common(hz);
+  hz->add_option("--duration", a->duration, "The window [s, wall]")->check(CLI::PositiveNumber)->capture_default_str();
+  return {cmd, [a, echo, hz]() -> int {
+#ifdef FORMATION_HAS_TRANSPORT
+    runtime::install_signal_handlers();
+    if (echo->parsed()) return topic_echo(*a);
+    if (hz->parsed()) return topic_hz(*a);
+    return 1;
+#else
+    (void)echo;
+    (void)hz;
+    throw std::runtime_error("formation topic: built without Fast DDS (FORMATION_BUILD_DDS=OFF)");
+#endif
+  }};
+}
+
+}  // namespace formation::cli
