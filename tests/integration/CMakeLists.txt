@@ -29,6 +29,8 @@ formation_script_test(integration reproduce_lockstep reproduce_lockstep_run.sh 6
 formation_script_test(integration record_tools record_tools_run.sh 69 300)
 # formation topic echo / hz beside a real-time run, by its run id.
 formation_script_test(integration topic_tools topic_tools_run.sh 70 300)
+# Whole runs beside the README's command time (about 12 min): label heavy, from .ci/run.
+set_tests_properties(integration.reproduce_lockstep integration.topic_tools PROPERTIES LABELS "integration;heavy")
 # The paper's scenario (q = 2) converges like the in-process simulator.
 formation_distributed_test(integration paper_distributed 31 paper_simulation.pbtxt 1 --lossless)
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
