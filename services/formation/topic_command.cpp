@@ -30,7 +30,9 @@ struct TopicArgs {
   bool udp_only = false;
   std::string security;
   std::uint64_t count = 0;  ///< echo: stop after this many samples (0: until interrupted or --duration)
-  double duration = 5.0;    ///< [s, wall] hz: the window; echo: the longest it waits
+  double duration = 5.0;    ///< [s, wall] hz: the window
+  /// [s, wall] echo: the longest it runs (default: until --count or Ctrl-C, as ros2 topic echo)
+  double echo_duration = INFINITY;
 };
 
 #ifdef FORMATION_HAS_TRANSPORT
@@ -115,7 +117,9 @@ bool read_topic(const TopicArgs& a, const std::function<void(const T&)>& on, con
   char within[32];
   std::snprintf(within, sizeof within, "%g", a.duration);
   throw std::runtime_error(a.topic + ": no writer in run " + a.run_id + " on domain " + std::to_string(a.domain) +
-                           " within " + within + " s (is the run on? formation run prints its id)");
+                           (runtime::stop_requested() ? std::string(" before it was interrupted")
+                                                      : " within " + std::string(within) + " s") +
+                           " (is the run on? formation run prints its id)");
 }
 
 /// Calls f.template operator()<T>() with the message type of `topic`, or
@@ -138,7 +142,8 @@ int with_type(const std::string& topic, F&& f) {
                               transport::topics::kSetpoint + ", formation/health/<process>)");
 }
 
-int topic_echo(const TopicArgs& a) {
+int topic_echo(TopicArgs a) {
+  a.duration = a.echo_duration;
   std::uint64_t n = 0;
   return with_type(a.topic, [&](auto type) {
     using T = decltype(type);
@@ -218,7 +223,7 @@ Command add_topic_command(CLI::App& app) {
   auto* echo = cmd->add_subcommand("echo", "Print each sample as one line of JSON");
   common(echo);
   echo->add_option("--count", a->count, "Stop after N samples (0: at --duration or Ctrl-C)")->capture_default_str();
-  echo->add_option("--duration", a->duration, "Stop after S seconds [wall]")->capture_default_str();
+  echo->add_option("--duration", a->echo_duration, "Stop after S seconds [wall] (default: at --count or Ctrl-C)");
   auto* hz = cmd->add_subcommand("hz", "Rates over a window: per wall second (gaps) and per simulated second per source");
   common(hz);
   hz->add_option("--duration", a->duration, "The window [s, wall]")->check(CLI::PositiveNumber)->capture_default_str();
