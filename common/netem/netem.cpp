@@ -205,4 +205,10 @@ bool executor_down(const std::vector<LinkFault>& faults, std::uint32_t robot, do
   return false;
 }
 
+ExecutorPhase executor_phase(const std::vector<LinkFault>& faults, std::uint32_t robot, std::size_t k, double tc) {
+  if (executor_down(faults, robot, static_cast<double>(k) * tc)) return ExecutorPhase::kDown;
+  return k > 0 && executor_down(faults, robot, static_cast<double>(k - 1) * tc) ? ExecutorPhase::kBack
+                                                                                : ExecutorPhase::kUp;
+}
+
 }  // namespace formation::netem

@@ -11,7 +11,6 @@
 #include <stdexcept>
 
 namespace formation::sim {
-namespace {
 
 double median(std::vector<double> v) {
   if (v.empty()) return 0.0;
@@ -21,6 +20,8 @@ double median(std::vector<double> v) {
   const double hi = *mid;
   return 0.5 * (hi + *std::max_element(v.begin(), mid));
 }
+
+namespace {
 
 nlohmann::json phase_json(const PhaseStats& p) {
   return {{"steps", p.steps},

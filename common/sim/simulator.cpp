@@ -57,10 +57,12 @@ class Trial {
 
  private:
   void observe(std::size_t k, double t, double due);
-  /// Whether robot's executor is down over step k (an executor fault).
-  bool down(std::size_t robot, std::size_t k) const {
-    return has_executor_faults_ && netem::executor_down(opt_.faults, static_cast<std::uint32_t>(robot), k * sc_.tc);
+  /// Robot's executor over step k (executor faults; without any, always up).
+  netem::ExecutorPhase executor(std::size_t robot, std::size_t k) const {
+    return has_executor_faults_ ? netem::executor_phase(opt_.faults, static_cast<std::uint32_t>(robot), k, sc_.tc)
+                                : netem::ExecutorPhase::kUp;
   }
+  bool down(std::size_t robot, std::size_t k) const { return executor(robot, k) == netem::ExecutorPhase::kDown; }
   void fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const;
 
   const scenario::Scenario& sc_;
@@ -170,9 +172,11 @@ void Trial::step(std::size_t k, StepRow* rows) {
   for (std::size_t i = 0; i < q_; ++i) {
     loop::FollowerInputs& in = in_[i];
     in.moved.clear();
-    if (!down(i + 1, k)) {
+    const netem::ExecutorPhase phase = executor(i + 1, k);
+    if (phase != netem::ExecutorPhase::kDown) {
       liveness_.pose(static_cast<std::uint32_t>(i + 1), k, t);
-      if (opt_.applied_inputs && k > 0 && !down(i + 1, k - 1)) in.moved.push_back({k - 1, applied_[i + 1]});
+      // Back: the move over k - 1 was none (its robot stood); up, it reports it.
+      if (opt_.applied_inputs && k > 0 && phase == netem::ExecutorPhase::kUp) in.moved.push_back({k - 1, applied_[i + 1]});
     }
     in.measured = pairing_[i].take(k);
     in.truth = truth_[i];
@@ -189,8 +193,9 @@ void Trial::step(std::size_t k, StepRow* rows) {
   // the deadline. An executor down loses them and its robot stands; back, it
   // starts afresh from this step (loop::CommandHold::restart).
   for (std::size_t r = 0; r <= q_; ++r) {
-    const bool is_down = down(r, k);
-    if (!is_down && k > 0 && down(r, k - 1)) hold_[r].restart(k, t);
+    const netem::ExecutorPhase phase = executor(r, k);
+    const bool is_down = phase == netem::ExecutorPhase::kDown;
+    if (phase == netem::ExecutorPhase::kBack) hold_[r].restart(k, t);
     auto on_command = [this, r, is_down](const CommandSample& c, double at) {
       if (!is_down) hold_[r].offer(c.step, c.u, at);
     };

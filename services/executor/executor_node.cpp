@@ -249,15 +249,15 @@ void ExecutorNode::apply_step(std::size_t k) {
   core::Velocity u;
   {
     std::unique_lock<std::mutex> lock(mutex_);
-    const bool down = down_at(k);
+    const netem::ExecutorPhase phase = phase_at(k);
     if (cfg_.service.lockstep) {
       // Step k moves once the estimator's command k is in (whatever the link does with it).
       clock_.wait_until(command_in_, lock, 0.0, [&] { return received_ >= static_cast<long>(k); });
       // Back from an executor fault: a restarted process, nothing in force.
-      if (!down && k > 0 && down_at(k - 1)) hold_.restart(k, k * sc_.tc);
+      if (phase == netem::ExecutorPhase::kBack) hold_.restart(k, k * sc_.tc);
       cmd_line_.pop_due((k + loop::kFrameWait) * sc_.tc, [this](const Command& cmd, double at) { offer(cmd, at); });
     }
-    if (down) {
+    if (phase == netem::ExecutorPhase::kDown) {
       // Down (an executor fault): its robot stands, what it was sent is lost.
       arrivals_.erase(arrivals_.begin(), arrivals_.upper_bound(k));
       return;

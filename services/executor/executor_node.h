@@ -130,9 +130,9 @@ class ExecutorNode {
   };
   /// Puts a command into the rule, arrived at sim time `at` (mutex_ held).
   void offer(const Command& c, double at);
-  /// Whether an executor fault takes this executor down over step k (lockstep only).
-  bool down_at(std::size_t k) const {
-    return netem::executor_down(participant_->config().faults, static_cast<std::uint32_t>(cfg_.robot), k * sc_.tc);
+  /// This executor over step k under executor faults (lockstep only).
+  netem::ExecutorPhase phase_at(std::size_t k) const {
+    return netem::executor_phase(participant_->config().faults, static_cast<std::uint32_t>(cfg_.robot), k, sc_.tc);
   }
   /// Counts what the command rule applied (saturation, watchdog stop) and returns its velocity.
   core::Velocity applied(const loop::CommandHold::Applied& a, std::uint64_t stops_before);

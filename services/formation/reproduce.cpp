@@ -48,10 +48,7 @@ double median_over(const std::vector<sim::StepRow>& rows, double a, double b, bo
   std::vector<double> v;
   for (const auto& r : rows)
     if (in_window(r.t, a, b, closed)) v.push_back(f(r));
-  if (v.empty()) return std::nan("");
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
+  return v.empty() ? std::nan("") : sim::median(std::move(v));
 }
 
 double formation_error(const sim::StepRow& r) { return std::abs(r.truth(0) - r.desired(0)); }
@@ -159,8 +156,7 @@ std::vector<Claim> judge_simulation(const std::vector<sim::StepRow>& rows, int t
   return out;
 }
 
-std::vector<Claim> judge_experiment(const std::vector<sim::StepRow>& rows, int /*trials*/,
-                                    const scenario::Scenario& /*sc*/) {
+std::vector<Claim> judge_experiment(const std::vector<sim::StepRow>& rows) {
   std::vector<Claim> out;
   const double est_curve = mean_over(rows, 30.0, 55.0, true, estimate_error);
   const double trk_curve = mean_over(rows, 30.0, 55.0, true, tracking_error);

@@ -26,8 +26,7 @@ std::vector<Claim> judge_simulation(const std::vector<sim::StepRow>& rows, int t
                                     const scenario::Scenario& sc);
 
 /// Section V-B (Fig. 7) on rows of the paper_experiment scenario (one follower).
-std::vector<Claim> judge_experiment(const std::vector<sim::StepRow>& rows, int trials,
-                                    const scenario::Scenario& sc);
+std::vector<Claim> judge_experiment(const std::vector<sim::StepRow>& rows);
 
 /// DIR/report.md (a table, one row per claim) and DIR/report.json (the claims
 /// and `meta`, an already serialised JSON object of what was run). Throws

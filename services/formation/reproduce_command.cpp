@@ -199,7 +199,7 @@ Command add_reproduce_command(CLI::App& app) {
     const std::vector<sim::StepRow> va = run_section(*a, "paper_simulation.pbtxt", "V-A", sim_sc, "geometric");
     const std::vector<sim::StepRow> vb = run_section(*a, "paper_experiment.pbtxt", "V-B", exp_sc, a->vision);
     std::vector<Claim> claims = judge_simulation(va, a->trials, sim_sc);
-    for (auto& c : judge_experiment(vb, a->trials, exp_sc)) claims.push_back(c);
+    for (auto& c : judge_experiment(vb)) claims.push_back(c);
     const nlohmann::json meta = {
         {"command", "formation reproduce --trials " + std::to_string(a->trials) + " --seed " + std::to_string(a->seed) +
                         " --runtime " + a->runtime + (a->vision == "render" ? " --vision render" : "")},

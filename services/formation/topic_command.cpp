@@ -76,8 +76,8 @@ nlohmann::json to_json(const msg::Health& m) {
 }
 
 /// Joins the run and reads `topic` (of type T) with a best-effort reader,
-/// calling on(sample json, sim_time, source) until stop() says so, the
-/// duration has passed or SIGINT. Returns whether a writer ever matched.
+/// calling on(sample) until stop() says so, the duration has passed or
+/// SIGINT (both called under one lock). Returns whether a writer ever matched.
 template <class T>
 bool read_topic(const TopicArgs& a, const std::function<void(const T&)>& on, const std::function<bool()>& stop) {
   const auto run = runtime::parse_run_id(a.run_id);

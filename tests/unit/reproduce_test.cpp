@@ -57,16 +57,14 @@ std::vector<sim::StepRow> experiment_rows(double curve, double line) {
 }
 
 TEST(Reproduce, ErrorsTwiceAsLargeOnTheLastStraightTractHoldVB2) {
-  const auto sc = scenario_of("paper_experiment.pbtxt");
-  const auto claims = cli::judge_experiment(experiment_rows(0.001, 0.0025), 3, sc);
+  const auto claims = cli::judge_experiment(experiment_rows(0.001, 0.0025));
   EXPECT_TRUE(claim(claims, "V-B.1").held) << claim(claims, "V-B.1").measured;
   EXPECT_TRUE(claim(claims, "V-B.2").held) << claim(claims, "V-B.2").measured;
   EXPECT_TRUE(claim(claims, "V-B.3").held) << claim(claims, "V-B.3").measured;
 }
 
 TEST(Reproduce, ErrorsOneAndAHalfTimesAsLargeDoNotHoldVB2) {
-  const auto sc = scenario_of("paper_experiment.pbtxt");
-  const auto claims = cli::judge_experiment(experiment_rows(0.001, 0.0015), 3, sc);
+  const auto claims = cli::judge_experiment(experiment_rows(0.001, 0.0015));
   EXPECT_FALSE(claim(claims, "V-B.2").held) << claim(claims, "V-B.2").measured;
 }
 

@@ -31,18 +31,20 @@ struct NoiseKey {
   std::uint32_t index = 0;  ///< several draws of one (robot, step, stream)
 };
 
+/// SplitMix64's finaliser (Steele et al., OOPSLA 2014): 64 bits well mixed.
+inline std::uint64_t splitmix64_mix(std::uint64_t z) {
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+inline constexpr std::uint64_t kSplitMixGolden = 0x9E3779B97F4A7C15ULL;
+
 /// 64 well-mixed bits of the key (SplitMix64's finaliser chained over the fields).
 inline std::uint64_t keyed_bits(const NoiseKey& k) {
-  auto mix = [](std::uint64_t z) {
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-  };
-  constexpr std::uint64_t kGolden = 0x9E3779B97F4A7C15ULL;
-  std::uint64_t h = mix(k.seed + kGolden);
-  h = mix(h ^ (((static_cast<std::uint64_t>(k.trial) << 32) | k.robot) + kGolden));
-  h = mix(h ^ (k.step + kGolden));
-  h = mix(h ^ (((static_cast<std::uint64_t>(k.stream) << 32) | k.index) + kGolden));
+  std::uint64_t h = splitmix64_mix(k.seed + kSplitMixGolden);
+  h = splitmix64_mix(h ^ (((static_cast<std::uint64_t>(k.trial) << 32) | k.robot) + kSplitMixGolden));
+  h = splitmix64_mix(h ^ (k.step + kSplitMixGolden));
+  h = splitmix64_mix(h ^ (((static_cast<std::uint64_t>(k.stream) << 32) | k.index) + kSplitMixGolden));
   return h;
 }
 
@@ -60,12 +62,7 @@ class KeyedBits {
   explicit KeyedBits(const NoiseKey& k) : state_(keyed_bits(k)) {}
   static constexpr result_type min() { return 0; }
   static constexpr result_type max() { return ~result_type{0}; }
-  result_type operator()() {
-    std::uint64_t z = (state_ += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-  }
+  result_type operator()() { return splitmix64_mix(state_ += kSplitMixGolden); }
 
  private:
   std::uint64_t state_;

@@ -96,6 +96,13 @@ const LinkFault* find_fault(const std::vector<LinkFault>& faults, const std::str
 /// Whether a fault takes robot's executor down at simulated time t [s].
 bool executor_down(const std::vector<LinkFault>& faults, std::uint32_t robot, double t);
 
+/// Robot's executor over control step k (Tc = tc [s]) under executor faults:
+/// up, down (its robot stands, what it is sent is lost), or back (the first
+/// step up after being down: a restarted process, its command hold afresh).
+/// The one rule for `formation sim` and the executor in lockstep.
+enum class ExecutorPhase { kUp, kDown, kBack };
+ExecutorPhase executor_phase(const std::vector<LinkFault>& faults, std::uint32_t robot, std::size_t k, double tc);
+
 /// Samples in flight, taken out in order of delivery time (ties: in order sent).
 template <class T>
 class DelayLine {

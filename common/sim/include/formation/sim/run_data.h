@@ -30,6 +30,9 @@ struct StepRow {
   core::Setpoint desired;  ///< s_r_des in force
 };
 
+/// The median of v (the mean of the two middle values for an even count; 0 for none).
+double median(std::vector<double> v);
+
 /// Figures over one phase of the leader's trajectory.
 struct PhaseStats {
   std::size_t steps = 0;  ///< control steps in this phase (per trial)
