@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
+#include <map>
 #include <cstring>
 #include <filesystem>
 #include <iostream>
@@ -269,6 +270,7 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
   int last_alive = static_cast<int>(ps.size());
   bool recorder_told = false;
   HealthSnapshots last_health;
+  std::map<std::string, std::chrono::steady_clock::time_point> exit_seen;  ///< when a failed exit was first seen
   for (;;) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     double sim_t = (wall_ns() - epoch) * 1e-9 * a.time_scale;
@@ -312,12 +314,21 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
       alive += up;
       running += up && !p.daemon;
       if (p.exited && !p.killed_by_plan && !p.reported && (!WIFEXITED(p.status) || WEXITSTATUS(p.status) != 0)) {
+        // Its part is done when the run is past its end, or (lockstep: no wall
+        // clock to tell) when its own last heartbeat says it reached the end;
+        // that heartbeat may still be on its way when its exit is seen: wait a second for it.
+        const auto h = live.snapshots();
+        const auto mine = h.find(p.name);
+        const bool part_done =
+            sim_t >= sc.duration || (mine != h.end() && mine->second.sim_time >= sc.duration - sc.tc - 1e-9);
+        const auto seen = exit_seen.emplace(p.name, std::chrono::steady_clock::now()).first->second;
+        if (!part_done && a.lockstep && std::chrono::steady_clock::now() - seen < std::chrono::seconds(1)) continue;
         p.reported = true;
         const std::string how = WIFSIGNALED(p.status) ? std::string("signal ") + strsignal(WTERMSIG(p.status))
                                                       : "exit code " + std::to_string(WEXITSTATUS(p.status));
         const std::string log = a.out + "/logs/" + p.name +
                                 (p.starts > 1 ? ".restart" + std::to_string(p.starts - 1) : "") + ".log";
-        if (sim_t >= sc.duration) {
+        if (part_done) {
           // Its part is done: a crash in the teardown (Fast DDS 2.9 can abort in
           // its participant lease check while many participants leave at once,
           // PDP.cpp:1140) does not void the run; the record shows what it lacks.
