@@ -272,6 +272,7 @@ void EstimatorNode::publish_estimate(std::size_t follower, const loop::FollowerS
   e.rho_des(in_[follower - 1].desired(0));
   e.psi_des(in_[follower - 1].desired(1));
   e.leader_omega(ul(1));
+  e.marker_offset(sc_.d);
   estimate_writer_.write(e);
 }
 

@@ -13,7 +13,8 @@ add_executable(formation
   reproduce.cpp
   reproduce_command.cpp
   record_command.cpp
-  topic_command.cpp)
+  topic_command.cpp
+  view_command.cpp)
 # libpng, not OpenCV imgcodecs, for the one PNG it writes: imgcodecs brings
 # GDAL and DICOM libraries that cost every command 0.1 s to load.
 find_package(PNG REQUIRED)

@@ -60,10 +60,25 @@ struct RunArgs {
   std::string record = "reliable";  ///< the recorder's control-stream readers: reliable | best-effort
   std::string start_dir;
   std::string run_id;  ///< 8 hex digits; empty: a fresh one (the leader's host), or the leader's (other hosts)
+  /// --view [PORT]: the live view (formation_view) on the leader's host, on this port ("" : not asked for;
+  /// "default": 8765). It is no part of the run: nothing waits for it, and it stops with the run.
+  std::string view;
+  std::optional<int> view_port() const;
 
   /// What makes no run of the scenario sc (one line naming the option), or nullopt.
   std::optional<std::string> validate(const scenario::Scenario& sc) const;
 };
+
+std::optional<int> RunArgs::view_port() const {
+  if (view == "default") return 8765;
+  try {
+    std::size_t used = 0;
+    const int port = std::stoi(view, &used);
+    if (used == view.size() && port >= 1 && port <= 65535) return port;
+  } catch (const std::exception&) {
+  }
+  return std::nullopt;
+}
 
 std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const {
   if (!(time_scale > 0.0) || time_scale > 1000.0)
@@ -110,6 +125,9 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";
   if (host >= 0 && start_dir.empty())
     return std::string("--host needs --start-dir, a directory every host's launcher shares");
+  if (!view.empty() && !view_port())
+    return "--view takes a port number in [1, 65535] (got \"" + view +
+           "\"); give the scenario first (formation run SCENARIO --view) or the port (--view 8765)";
   return std::nullopt;
 }
 
@@ -223,6 +241,12 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
     argv.erase(argv.begin());
     add("extra" + std::to_string(i) + "-" + exe, exe, argv);
     ps.back().handshake = false;  // a tool of the user's: not waited for
+    ps.back().rt_priority = 0;
+  }
+  if (auto port = a.view_port(); port && a.host <= 0) {
+    add("view", "formation_view", {"--port", std::to_string(*port), "--followers", std::to_string(q)});
+    ps.back().handshake = false;  // it joins passively: the run neither waits for it nor ends with it
+    ps.back().daemon = true;
     ps.back().rt_priority = 0;
   }
   for (auto& p : ps)
@@ -675,6 +699,11 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--run-id", a->run_id,
                   "The run's id, 8 hex digits (its DDS partition formation.<id>, in every stamp): default a fresh "
                   "random one, printed at the start; with --host the other hosts take the leader's from --start-dir");
+  cmd->add_option("--view", a->view,
+                  "Start the live view with the run: a web page and Foxglove (ws://127.0.0.1:PORT) on PORT "
+                  "(default 8765); it only listens on 127.0.0.1")
+      ->expected(0, 1)
+      ->default_str("default");
   cmd->add_option("--extra", a->extra,
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
                   "--scenario, --domain, --start-dir, --time-scale), e.g. \"formation_badactor --rate 200\"");

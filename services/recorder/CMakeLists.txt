@@ -2,6 +2,6 @@
 add_executable(recorder_service main.cpp recorder_node.cpp)
 set_target_properties(recorder_service PROPERTIES OUTPUT_NAME formation_recorder)
 target_link_libraries(recorder_service PRIVATE formation_transport formation_runtime formation_scenario formation_core
-                                               formation_proto)
+                                               formation_proto formation_record)
 # `formation run` finds the services beside itself (OUT/bin).
 install(TARGETS recorder_service RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

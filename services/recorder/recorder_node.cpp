@@ -7,6 +7,7 @@
 #include <spdlog/spdlog.h>
 #include <mutex>
 
+#include "formation/record/convert.h"
 #include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/transport/transport.h"
@@ -15,15 +16,6 @@
 namespace formation {
 
 namespace pb = ::formation::proto;
-
-namespace {
-void copy(const msg::Stamp& s, pb::Stamp* o) {
-  o->set_source(s.source());
-  o->set_seq(s.seq());
-  o->set_stamp_ns(s.stamp_ns());
-  o->set_sim_time(s.sim_time());
-}
-}  // namespace
 
 std::optional<std::string> RecorderConfig::validate() const {
   if (auto e = service.validate()) return e;
@@ -58,110 +50,41 @@ struct RecorderNode::Impl {
     const QosKind streams = cfg.best_effort ? QosKind::kTap : QosKind::kRecord;
     constexpr int kTapDepth = 64;  // [samples] waiting per stream for the listener; it takes each on arrival
     const auto q = static_cast<std::uint32_t>(sc_.follower_count());
+    // Each stream: the sample in its record message, appended as it arrives.
+    auto entry = [this](auto set) {
+      return [this, set](const auto& m, const transport::Guid& w) {
+        pb::RecordEntry e;
+        record::to_record(m, set(e));
+        write(e, w);
+      };
+    };
     for (std::uint32_t j = 0; j <= q; ++j)
-      poses_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(participant_, tp::pose(j), streams,
-        [this](const msg::RobotPose& m, const transport::Guid& w) {
-          pb::RecordEntry e;
-          auto* r = e.mutable_pose();
-          r->set_robot(m.robot());
-          copy(m.header(), r->mutable_stamp());
-          r->set_x(m.x());
-          r->set_y(m.y());
-          r->set_theta(m.theta());
-          r->set_applied_command_ns(m.applied_command_ns());
-          r->set_command_arrival_ns(m.command_arrival_ns());
-          r->set_applied_valid(m.applied_valid());
-          r->set_applied_v(m.applied_v());
-          r->set_applied_omega(m.applied_omega());
-          write(e, w);
-        }, kTapDepth));
+      poses_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(
+          participant_, tp::pose(j), streams,
+          entry([](pb::RecordEntry& e) { return e.mutable_pose(); }), kTapDepth));
     for (std::uint32_t j = 0; j <= q; ++j)
-      obs_.push_back(std::make_unique<transport::Reader<msg::Observations>>(participant_, tp::observations(j), streams,
-        [this](const msg::Observations& m, const transport::Guid& w) {
-          pb::RecordEntry e;
-          auto* r = e.mutable_observations();
-          r->set_robot(m.robot());
-          copy(m.header(), r->mutable_stamp());
-          r->set_capture_time(m.capture_time());
-          for (const auto& a : m.angles()) {
-            auto* v = r->add_angles();
-            v->set_target(a.target());
-            v->set_angle(a.angle());
-            v->set_area(a.area());
-            v->set_confidence(a.confidence());
-            v->set_seen(a.seen());
-          }
-          write(e, w);
-        }, kTapDepth));
+      obs_.push_back(std::make_unique<transport::Reader<msg::Observations>>(
+          participant_, tp::observations(j), streams,
+          entry([](pb::RecordEntry& e) { return e.mutable_observations(); }), kTapDepth));
     for (std::uint32_t j = 0; j <= q; ++j)
-      cmds_.push_back(std::make_unique<transport::Reader<msg::VelocityCommand>>(participant_, tp::command(j), streams,
-        [this](const msg::VelocityCommand& m, const transport::Guid& w) {
-          pb::RecordEntry e;
-          auto* r = e.mutable_command();
-          r->set_robot(m.robot());
-          copy(m.header(), r->mutable_stamp());
-          r->set_v(m.v());
-          r->set_omega(m.omega());
-          write(e, w);
-        }, kTapDepth));
-    leader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(participant_, tp::kLeaderInput, streams,
-        [this](const msg::LeaderInput& m, const transport::Guid& w) {
-          pb::RecordEntry e;
-          auto* r = e.mutable_leader_input();
-          copy(m.header(), r->mutable_stamp());
-          r->set_v(m.v());
-          r->set_omega(m.omega());
-          write(e, w);
-        }, kTapDepth);
-    est_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(participant_, tp::kEstimate, streams,
-        [this](const msg::FollowerEstimate& m, const transport::Guid& w) {
-          pb::RecordEntry e;
-          auto* r = e.mutable_estimate();
-          r->set_follower(m.follower());
-          copy(m.header(), r->mutable_stamp());
-          r->set_rho(m.rho());
-          r->set_psi(m.psi());
-          r->set_beta(m.beta());
-          for (double c : m.covariance()) r->add_covariance(c);
-          r->set_det_j(m.det_j());
-          r->set_eoj_sigma_min(m.eoj_sigma_min());
-          r->set_nees_valid(m.nees_valid());
-          r->set_nees(m.nees());
-          r->set_observable(m.observable());
-          r->set_measured(m.measured());
-          r->set_rho_des(m.rho_des());
-          r->set_psi_des(m.psi_des());
-          r->set_leader_omega(m.leader_omega());
-          write(e, w);
-        }, kTapDepth);
-    setpoints_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(participant_, tp::kSetpoint, QosKind::kRecord,
-        [this](const msg::FormationSetpoint& m, const transport::Guid& w) {
-          pb::RecordEntry e;
-          auto* r = e.mutable_setpoint();
-          r->set_follower(m.follower());
-          copy(m.header(), r->mutable_stamp());
-          r->set_rho(m.rho());
-          r->set_psi(m.psi());
-          write(e, w);
-        });
+      cmds_.push_back(std::make_unique<transport::Reader<msg::VelocityCommand>>(
+          participant_, tp::command(j), streams,
+          entry([](pb::RecordEntry& e) { return e.mutable_command(); }), kTapDepth));
+    leader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(
+        participant_, tp::kLeaderInput, streams,
+        entry([](pb::RecordEntry& e) { return e.mutable_leader_input(); }), kTapDepth);
+    est_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(
+        participant_, tp::kEstimate, streams,
+        entry([](pb::RecordEntry& e) { return e.mutable_estimate(); }), kTapDepth);
+    setpoints_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(
+        participant_, tp::kSetpoint, QosKind::kRecord, entry([](pb::RecordEntry& e) { return e.mutable_setpoint(); }));
     // Each process's own health topic (a process can report only its own
     // counters when the permissions say so), and the tools' shared one.
     auto health_topic = [this](const std::string& topic) {
       health_.push_back(std::make_unique<transport::Reader<msg::Health>>(participant_, topic, QosKind::kRecord,
         [this, topic](const msg::Health& m, const transport::Guid& w) {
           pb::RecordEntry e;
-          auto* r = e.mutable_health();
-          r->set_node(m.node());
-          copy(m.header(), r->mutable_stamp());
-          r->set_role(m.role());
-          r->set_published(m.published());
-          r->set_received(m.received());
-          r->set_rejected(m.rejected());
-          r->set_missed_deadlines(m.missed_deadlines());
-          r->set_safety_events(m.safety_events());
-          r->set_foreign(m.foreign());
-          r->set_security_events(m.security_events());
-          r->set_topic(topic);
+          record::to_record(m, topic, e.mutable_health());
           write(e, w);
         }));
     };

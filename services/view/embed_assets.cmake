@@ -1,0 +1,12 @@
+# Writes OUT: the web page's files as C++ string constants (raw literals).
+file(READ ${INDEX} index)
+file(READ ${JS} js)
+foreach(part index js)
+  string(FIND "${${part}}" ")formation_asset\"" found)
+  if(NOT found EQUAL -1)
+    message(FATAL_ERROR "${part}: contains the raw-string delimiter")
+  endif()
+endforeach()
+file(WRITE ${OUT} "#pragma once\n// Generated from services/view/web by embed_assets.cmake.\nnamespace formation::view_service::assets {\n")
+file(APPEND ${OUT} "inline constexpr const char* kIndexHtml = R\"formation_asset(${index})formation_asset\";\n")
+file(APPEND ${OUT} "inline constexpr const char* kViewJs = R\"formation_asset(${js})formation_asset\";\n}\n")
