@@ -17,14 +17,21 @@ build=(build-essential cmake ninja-build pkg-config
   libeigen3-dev libboost-dev libopencv-dev libpng-dev
   libprotobuf-dev protobuf-compiler
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools
-  libcli11-dev libspdlog-dev nlohmann-json3-dev)
+  libcli11-dev libspdlog-dev nlohmann-json3-dev libwebsocketpp-dev)
 rest=(libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-matplotlib python3-numpy
   clang-14 libclang-rt-14-dev libfuzzer-14-dev
   iproute2 procps openssl
-  podman runc debootstrap podman-compose)
+  podman runc debootstrap podman-compose
+  chromium curl)
 pkgs=("${build[@]}")
-if [[ $mode == all ]]; then pkgs+=("${rest[@]}"); fi
+if [[ $mode == all ]]; then
+  pkgs+=("${rest[@]}")
+  # The live view's tests run npm clients (tests/view): Debian's Node.js and npm,
+  # unless a Node.js is installed already (NodeSource's bundles its own npm).
+  command -v node > /dev/null || pkgs+=(nodejs)
+  command -v npm > /dev/null || pkgs+=(npm)
+fi
 echo "install-deps: apt-get update..."
 $SUDO apt-get update -qq
 echo "install-deps: installing ${#pkgs[@]} packages ($mode; a few minutes on a fresh machine; each one is named as it is set up)"

@@ -14,7 +14,8 @@ add_executable(formation
   reproduce_command.cpp
   record_command.cpp
   topic_command.cpp
-  view_command.cpp)
+  view_command.cpp
+  play_command.cpp)
 # libpng, not OpenCV imgcodecs, for the one PNG it writes: imgcodecs brings
 # GDAL and DICOM libraries that cost every command 0.1 s to load.
 find_package(PNG REQUIRED)
@@ -39,7 +40,7 @@ configure_file(plot_delay.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot_de
 configure_file(reproduce_figures.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_reproduce_figures.py COPYONLY)
 if(FORMATION_BUILD_DDS)
   # `formation run` checks a Fast DDS profiles file before any process starts.
-  target_link_libraries(formation PRIVATE formation_transport)
+  target_link_libraries(formation PRIVATE formation_transport formation_record)
   target_compile_definitions(formation PRIVATE FORMATION_HAS_TRANSPORT)
 endif()
 install(TARGETS formation RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -27,6 +27,7 @@ Command add_reproduce_command(CLI::App& app);
 Command add_record_command(CLI::App& app);
 Command add_topic_command(CLI::App& app);
 Command add_view_command(CLI::App& app);
+Command add_play_command(CLI::App& app);
 
 /// Directory of the running executable (to find files shipped beside it).
 std::string executable_dir();

@@ -41,6 +41,7 @@ int main(int argc, char** argv) {
       formation::cli::add_record_command(app),
       formation::cli::add_topic_command(app),
       formation::cli::add_view_command(app),
+      formation::cli::add_play_command(app),
   };
   try {
     app.parse(argc, argv);

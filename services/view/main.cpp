@@ -7,6 +7,9 @@ int main(int argc, char** argv) {
   CLI::App app{"Live view of a run: a web page and Foxglove (ws://HOST:PORT) on one port"};
   formation::view_service::ViewConfig cfg;
   cfg.service.add_to(app);
+  // The view learns what it shows from the run's samples: a scenario is optional
+  // (formation run passes its own, as to every process).
+  app.get_option("--scenario")->required(false);
   app.add_option("--port", cfg.server.port, "TCP port (0: any free one; the log line says which)")
       ->capture_default_str();
   app.add_option("--bind", cfg.server.bind,

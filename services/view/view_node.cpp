@@ -62,9 +62,6 @@ struct ViewNode::Impl {
   explicit Impl(const ViewConfig& c)
       : cfg(runtime::validated(c)), server(with_name(c.server, c.service.run)),
         participant(transport::participant_config(c.service, "view")) {
-    leader = std::make_unique<transport::Reader<msg::LeaderInput>>(
-        participant, tp::kLeaderInput, QosKind::kTap, entry([](pb::RecordEntry& e) { return e.mutable_leader_input(); }),
-        kDepth);
     estimates = std::make_unique<transport::Reader<msg::FollowerEstimate>>(
         participant, tp::kEstimate, QosKind::kTap, entry([](pb::RecordEntry& e) { return e.mutable_estimate(); }),
         kDepth);
@@ -81,16 +78,33 @@ struct ViewNode::Impl {
       const auto j = static_cast<std::uint32_t>(poses.size());
       poses.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(
           participant, tp::pose(j), QosKind::kTap, entry([](pb::RecordEntry& e) { return e.mutable_pose(); }), kDepth));
-      obs.push_back(std::make_unique<transport::Reader<msg::Observations>>(
-          participant, tp::observations(j), QosKind::kTap,
-          entry([](pb::RecordEntry& e) { return e.mutable_observations(); }), kDepth));
-      cmds.push_back(std::make_unique<transport::Reader<msg::VelocityCommand>>(
-          participant, tp::command(j), QosKind::kTap, entry([](pb::RecordEntry& e) { return e.mutable_command(); }),
-          kDepth));
       health_topic(tp::health(Role::kVision, j));
       health_topic(tp::health(Role::kExecutor, j));
       if (j > 0) spdlog::info("view: reading robot {}'s topics", j);
     }
+  }
+
+  /// The streams only Foxglove channels show, read while a client wants them:
+  /// each is 100 samples a second per robot to take from DDS, the view's main cost.
+  void update_optional_readers() {
+    const std::size_t robots = poses.size();
+    const bool want_cmds = server.wanted("/formation/command"), want_obs = server.wanted("/formation/observations");
+    if (!want_cmds) cmds.clear();
+    if (!want_obs) obs.clear();
+    for (std::size_t j = cmds.size(); want_cmds && j < robots; ++j)
+      cmds.push_back(std::make_unique<transport::Reader<msg::VelocityCommand>>(
+          participant, tp::command(static_cast<std::uint32_t>(j)), QosKind::kTap,
+          entry([](pb::RecordEntry& e) { return e.mutable_command(); }), kDepth));
+    for (std::size_t j = obs.size(); want_obs && j < robots; ++j)
+      obs.push_back(std::make_unique<transport::Reader<msg::Observations>>(
+          participant, tp::observations(static_cast<std::uint32_t>(j)), QosKind::kTap,
+          entry([](pb::RecordEntry& e) { return e.mutable_observations(); }), kDepth));
+    if (!server.wanted("/formation/leader_input"))
+      leader.reset();
+    else if (!leader)
+      leader = std::make_unique<transport::Reader<msg::LeaderInput>>(
+          participant, tp::kLeaderInput, QosKind::kTap,
+          entry([](pb::RecordEntry& e) { return e.mutable_leader_input(); }), kDepth);
   }
 
   int run() {
@@ -105,7 +119,11 @@ struct ViewNode::Impl {
       // New followers named by the samples: read their topics (here, not in a
       // DDS listener, which must not create entities).
       add_robots(server.max_follower());
+      update_optional_readers();
     }
+    cmds.clear();
+    obs.clear();
+    leader.reset();
     server.stop();
     serving.join();
     const ServerStats s = server.stats();

@@ -4,7 +4,10 @@
 // back and no process waits for it), turns each sample into its record form
 // (formation/record/convert.h) and hands it to the view's server. It learns the
 // followers from the samples (the estimates name them) and reads each new
-// robot's topics as it appears, so it needs no scenario.
+// robot's topics as it appears, so it needs no scenario. Poses, estimates and
+// heartbeats it always reads (the page draws them); commands, view-angles and
+// the leader's inputs only while a Foxglove client is subscribed to them
+// (taking samples from DDS is most of the view's CPU: tests/bench/view_cpu.py).
 
 #include <memory>
 #include <optional>

@@ -370,6 +370,12 @@ void ViewServer::stop() {
 
 void ViewServer::ingest(const pb::RecordEntry& entry, std::int64_t wall_ns) { impl_->ingest(entry, wall_ns); }
 
+bool ViewServer::wanted(const std::string& channel_topic) const {
+  for (const auto& c : impl_->channels)
+    if (c.topic == channel_topic) return impl_->wanted[c.id];
+  return false;
+}
+
 std::uint32_t ViewServer::max_follower() const {
   std::lock_guard<std::mutex> lock(impl_->model_mutex);
   return impl_->model.max_follower();

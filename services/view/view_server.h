@@ -56,6 +56,10 @@ class ViewServer {
   /// Takes one sample (any thread): into the model, and to the Foxglove
   /// clients subscribed to its channel. wall_ns: its arrival [wall ns].
   void ingest(const formation::proto::RecordEntry& entry, std::int64_t wall_ns);
+  /// Whether a Foxglove client is subscribed to the channel of this topic
+  /// (e.g. "/formation/command"): the node reads the streams only the Foxglove
+  /// channels show (commands, observations, leader inputs) only then.
+  bool wanted(const std::string& channel_topic) const;
   /// The highest follower id seen (for the node's readers).
   std::uint32_t max_follower() const;
   ServerStats stats() const;

@@ -26,6 +26,10 @@ add_test(NAME bench.scale COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/s
   ${CMAKE_BINARY_DIR}/bench/scale)
 set_tests_properties(bench.scale PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 1800)
 if(FORMATION_BUILD_DDS)
+  # The live view's CPU at q = 8, 100 Hz, with a browser and a Foxglove client, beside the estimator's.
+  add_test(NAME bench.view_cpu COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/view_cpu.py ${CMAKE_BINARY_DIR}/bin
+    ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/view_cpu ${CMAKE_BINARY_DIR}/test-out/view-npm)
+  set_tests_properties(bench.view_cpu PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 900 FIXTURES_REQUIRED view_npm)
   # The DDS floor (a ping-pong over the project's transport) next to the project's hops.
   add_executable(formation_pingpong pingpong.cpp)
   target_link_libraries(formation_pingpong PRIVATE formation_transport formation_runtime CLI11::CLI11)

@@ -1,5 +1,6 @@
 # libFuzzer targets (FORMATION_FUZZ=ON, clang): the scenario parser, the
-# observation-to-estimator path, the blob detector. Every target of the build
+# observation-to-estimator path, the blob detector, the live view's Foxglove
+# client messages. Every target of the build
 # is compiled with ASan and UBSan (top-level CMakeLists.txt); run them with
 # tests/fuzz/run_fuzzers.sh.
 function(formation_fuzzer name)
@@ -17,6 +18,9 @@ target_link_libraries(fuzz_observations PRIVATE formation_dds_types formation_sc
 
 formation_fuzzer(fuzz_detector fuzz_detector.cpp)
 target_link_libraries(fuzz_detector PRIVATE formation_vision formation_scenario)
+
+formation_fuzzer(fuzz_foxglove fuzz_foxglove.cpp)
+target_link_libraries(fuzz_foxglove PRIVATE formation_view nlohmann_json::nlohmann_json)
 
 # Seed inputs (a plain program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)

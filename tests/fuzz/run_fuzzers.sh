@@ -13,8 +13,8 @@ rm -rf "$work"
 mkdir -p "$work/seeds/scenario" "$build/fuzz-artifacts"
 cp "$src"/deploy/scenarios/*.pbtxt "$work/seeds/scenario/"
 "$build/bin/fuzz_make_seeds" "$work/seeds" >/dev/null
-for target in scenario observations detector; do
-  mkdir -p "$work/corpus/$target"
+for target in scenario observations detector foxglove; do
+  mkdir -p "$work/corpus/$target" "$work/seeds/$target"
   saved=$src/tests/fuzz/corpus/$target
   dirs=("$work/corpus/$target" "$work/seeds/$target")
   [[ -d $saved ]] && dirs+=("$saved")

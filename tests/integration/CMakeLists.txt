@@ -29,6 +29,14 @@ formation_script_test(integration reproduce_lockstep reproduce_lockstep_run.sh 6
 formation_script_test(integration record_tools record_tools_run.sh 69 300)
 # formation topic echo / hz beside a real-time run, by its run id.
 formation_script_test(integration topic_tools topic_tools_run.sh 70 300)
+# The live view (label view, run from .ci/run: its clients come from the npm
+# registry): the page in headless Chromium and Foxglove's client during a real
+# run, hostile clients; formation play of a record into the view.
+add_test(NAME view.npm_clients COMMAND ${PROJECT_SOURCE_DIR}/tests/view/setup.sh ${CMAKE_BINARY_DIR}/test-out/view-npm)
+set_tests_properties(view.npm_clients PROPERTIES LABELS view FIXTURES_SETUP view_npm TIMEOUT 600)
+formation_script_test(view live view_live_run.sh 71 300 ${CMAKE_BINARY_DIR}/test-out/view-npm)
+set_tests_properties(view.live PROPERTIES FIXTURES_REQUIRED view_npm)
+formation_script_test(view play view_play_run.sh 72 300)
 # Whole runs beside the README's command time (about 12 min): label heavy, from .ci/run.
 set_tests_properties(integration.reproduce_lockstep integration.topic_tools PROPERTIES LABELS "integration;heavy")
 # The paper's scenario (q = 2) converges like the in-process simulator.

@@ -35,7 +35,8 @@ def check(ok, what):
     if not ok: fails.append(what)
 hz = open(f"{out}/hz.txt").read()
 m = re.search(r"([0-9.]+) per simulated second", hz)
-check(m is not None and abs(float(m[1]) - 10.0) < 0.5, f"hz: the pose's 10 per simulated second ({m[1] if m else hz.strip()})")
+check(m is not None and abs(float(m[1]) - 10.0) <= 0.2,
+      f"hz: the pose's 10 per simulated second, within 2 % ({m[1] if m else hz.strip()})")
 w = re.search(r"([0-9.]+) per wall second", hz)
 check(w is not None and 25 < float(w[1]) < 50, f"hz: about 40 per wall second at x4 ({w[1] if w else '-'})")
 lines = [json.loads(l) for l in open(f"{out}/echo.txt") if l.strip()]

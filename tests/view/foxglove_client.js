@@ -1,8 +1,10 @@
 // Connects to formation_view with Foxglove's own protocol client
 // (@foxglove/ws-protocol's FoxgloveClient), subscribes to every advertised
 // channel and decodes each message with the channel's advertised Protobuf
-// schema (protobufjs). Usage: node foxglove_client.js URL MIN_PER_CHANNEL TIMEOUT_S OUT.json
-// Exit 0 when every channel gave MIN_PER_CHANNEL messages that decode.
+// schema (protobufjs). Usage: node foxglove_client.js URL MIN_PER_CHANNEL TIMEOUT_S OUT.json [TOPICS]
+// (TOPICS: a comma-separated subset to subscribe to, e.g. /scene,/tf as a 3D
+// panel does; default every channel). Exit 0 when every channel subscribed to
+// gave MIN_PER_CHANNEL messages that decode.
 "use strict";
 const { FoxgloveClient } = require("@foxglove/ws-protocol");
 const WebSocket = require("ws");
@@ -10,7 +12,8 @@ const protobuf = require("protobufjs");
 const descriptor = require("protobufjs/ext/descriptor");
 const fs = require("fs");
 
-const [url, minArg, timeoutArg, outPath] = process.argv.slice(2);
+const [url, minArg, timeoutArg, outPath, topicsArg] = process.argv.slice(2);
+const only = topicsArg ? new Set(topicsArg.split(",")) : null;
 const min = Number(minArg), timeoutS = Number(timeoutArg);
 const client = new FoxgloveClient({ ws: new WebSocket(url, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]) });
 const channels = new Map(); // subscription id -> {topic, schemaName, type, count, bad, sample}
@@ -29,6 +32,7 @@ client.on("status", (s) => { result.errors.push(s); });
 client.on("error", (e) => { result.errors.push(String(e && e.message ? e.message : e)); });
 client.on("advertise", (list) => {
   for (const ch of list) {
+    if (only && !only.has(ch.topic)) continue;
     if (ch.encoding !== "protobuf" || ch.schemaEncoding !== "protobuf") {
       result.errors.push(`channel ${ch.topic}: encoding ${ch.encoding}/${ch.schemaEncoding}`);
       continue;

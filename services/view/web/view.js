@@ -12,6 +12,11 @@
   window.formationView = state;
 
   function follower_colour(f) { return COLOURS[f % COLOURS.length]; }
+  function nice_step(raw) {
+    const p = Math.pow(10, Math.floor(Math.log10(raw)));
+    const m = raw / p;
+    return (m <= 1 ? 1 : m <= 2 ? 2 : m <= 5 ? 5 : 10) * p;
+  }
 
   function connect() {
     const ws = new WebSocket("ws://" + location.host + "/", "formation.view.v1");
@@ -127,11 +132,16 @@
     const X = (t) => L + (w * (t - t0)) / WINDOW, Y = (v) => T + h * (1 - (v - lo) / (hi - lo));
     g.strokeStyle = "#ccc"; g.strokeRect(L, T, w, h);
     g.fillStyle = "#555"; g.font = "11px sans-serif";
-    for (let k = 0; k <= 4; k++) {
-      const v = lo + ((hi - lo) * k) / 4;
-      g.fillText(opts.log ? Number(Math.pow(10, v).toPrecision(2)).toString() : v.toPrecision(2), 2, Y(v) + 4);
+    // Ticks on a 1-2-5 grid (decades on a log axis).
+    const step = opts.log ? 1 : nice_step((hi - lo) / 4);
+    for (let v = Math.ceil(lo / step) * step; v <= hi + 1e-12; v += step) {
+      const label = opts.log ? String(Number(Math.pow(10, v).toPrecision(1))) : String(Number(v.toPrecision(3)));
+      g.fillText(label, 2, Y(v) + 4);
+      g.strokeStyle = "#f0f0f0"; g.beginPath(); g.moveTo(L, Y(v)); g.lineTo(L + w, Y(v)); g.stroke();
     }
-    for (let k = 0; k <= 4; k++) { const t = t0 + (WINDOW * k) / 4; g.fillText(t.toFixed(1), X(t) - 10, cv.height - 6); }
+    g.textAlign = "center";
+    for (let t = Math.ceil(t0 / 5) * 5; t <= t1 + 1e-9; t += 5) g.fillText(t.toFixed(0), X(t), cv.height - 6);
+    g.textAlign = "left";
     if (opts.band) {
       g.fillStyle = "rgba(46,125,50,0.12)";
       const a = Y(Math.log10(opts.band[1])), b = Y(Math.log10(opts.band[0]));
