@@ -146,7 +146,7 @@ StatesCsv::StatesCsv(const std::string& path) : path_(path), buf_(1 << 20) {
   if (!f_) throw std::runtime_error(path + ": cannot open for writing");
   std::fputs(
       "trial,t,follower,x_l,y_l,theta_l,x_f,y_f,theta_f,rho,psi,beta,rho_hat,psi_hat,beta_hat,"
-      "det_j,nees,rho_des,psi_des\n",
+      "det_j,nees,rho_des,psi_des,omega_l,sd_rho\n",
       f_);
 }
 
@@ -157,7 +157,7 @@ StatesCsv::~StatesCsv() {
 void StatesCsv::append(const StepRow* begin, const StepRow* end) {
   // std::to_chars into one buffer, written in large blocks: about 10x faster
   // than fprintf's locale-aware formatting per field.
-  constexpr std::size_t kRowMax = 512;  // 19 fields, each at most about 25 characters
+  constexpr std::size_t kRowMax = 640;  // 21 fields, each at most about 25 characters
   char* p = buf_.data();
   char* const last = buf_.data() + buf_.size();
   const auto general = std::chars_format::general;
@@ -181,10 +181,12 @@ void StatesCsv::append(const StepRow* begin, const StepRow* end) {
       *p++ = ',';
       p = put(p, last, v, general, 6);
     }
-    for (const double v : {r->desired(0), r->desired(1)}) {
+    for (const double v : {r->desired(0), r->desired(1), r->omega_l}) {
       *p++ = ',';
       p = put_fixed(p, last, v, 6);
     }
+    *p++ = ',';
+    p = put(p, last, r->sd_rho, general, 6);
     *p++ = '\n';
   }
   std::fwrite(buf_.data(), 1, static_cast<std::size_t>(p - buf_.data()), f_);

@@ -224,6 +224,7 @@ void Trial::fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const {
     r.nees = out_[i].nees.value_or(std::numeric_limits<double>::quiet_NaN());
     r.omega_l = ul(1);
     r.desired = in_[i].desired;
+    r.sd_rho = std::sqrt(std::max(0.0, out_[i].covariance(0, 0)));
   }
 }
 

@@ -2,6 +2,7 @@
 
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
@@ -403,6 +404,61 @@ Participant::~Participant() {
   if (dds::DomainParticipantFactory::get_instance()->delete_participant(impl_->participant) !=
       ReturnCode_t::RETCODE_OK)
     std::fprintf(stderr, "transport: delete_participant failed\n");
+}
+
+namespace {
+
+/// Collects discovery's endpoint announcements (on Fast DDS's discovery thread).
+class DiscoveryCollector : public dds::DomainParticipantListener {
+ public:
+  void on_publisher_discovery(dds::DomainParticipant*, eprosima::fastrtps::rtps::WriterDiscoveryInfo&& info) override {
+    using S = eprosima::fastrtps::rtps::WriterDiscoveryInfo::DISCOVERY_STATUS;
+    note(true, info.info, info.status == S::REMOVED_WRITER);
+  }
+  void on_subscriber_discovery(dds::DomainParticipant*, eprosima::fastrtps::rtps::ReaderDiscoveryInfo&& info) override {
+    using S = eprosima::fastrtps::rtps::ReaderDiscoveryInfo::DISCOVERY_STATUS;
+    note(false, info.info, info.status == S::REMOVED_READER);
+  }
+  std::vector<DiscoveredEndpoint> endpoints() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::vector<DiscoveredEndpoint> out;
+    for (auto& [guid, e] : seen_) out.push_back(e);
+    return out;
+  }
+
+ private:
+  template <class Proxy>
+  void note(bool writer, const Proxy& p, bool removed) {
+    DiscoveredEndpoint e;
+    e.writer = writer;
+    e.topic = p.topicName().to_string();
+    e.type = p.typeName().to_string();
+    std::copy(p.guid().guidPrefix.value, p.guid().guidPrefix.value + 12, e.guid.begin());
+    std::copy(p.guid().entityId.value, p.guid().entityId.value + 4, e.guid.begin() + 12);
+    for (const auto& name : p.m_qos.m_partition.names()) e.partitions.push_back(name);
+    e.reliable = p.m_qos.m_reliability.kind == eprosima::fastrtps::RELIABLE_RELIABILITY_QOS;
+    e.alive = !removed;
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = seen_.find(e.guid);
+    if (it != seen_.end() && removed) {
+      it->second.alive = false;  // keep what it announced
+      return;
+    }
+    seen_[e.guid] = e;
+  }
+  std::mutex mutex_;
+  std::map<Guid, DiscoveredEndpoint> seen_;
+};
+
+}  // namespace
+
+std::vector<DiscoveredEndpoint> discover_endpoints(const ParticipantConfig& config, double seconds) {
+  Participant participant(config);
+  DiscoveryCollector collector;
+  check(participant.impl().participant->set_listener(&collector, dds::StatusMask::none()), "set_listener (discovery)");
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  check(participant.impl().participant->set_listener(nullptr), "set_listener (none)");
+  return collector.endpoints();
 }
 
 template <class Q>

@@ -45,14 +45,18 @@ void run_python_script(const std::string& script_name, const std::vector<std::st
 }
 
 Command add_plot_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("plot", "Render Fig. 4 (trajectories, NEES, det J) of a run");
+  auto* cmd = app.add_subcommand("plot", "Render Fig. 4 (trajectories, NEES, det J, range error) of a run");
   auto dir = std::make_shared<std::string>();
+  auto format = std::make_shared<std::string>("png");
   cmd->add_option("dir", *dir, "Run directory (states.csv, summary.json)")->required();
-  return {cmd, [dir]() {
+  cmd->add_option("--format", *format, "png, pdf or svg")
+      ->check(CLI::IsMember({"png", "pdf", "svg"}))
+      ->capture_default_str();
+  return {cmd, [dir, format]() {
     for (const char* f : {"states.csv", "summary.json"})
       if (!std::filesystem::exists(std::filesystem::path(*dir) / f))
         throw std::runtime_error(*dir + ": no " + f + " (is this a run directory?)");
-    run_python_script("formation_plot.py", {*dir});
+    run_python_script("formation_plot.py", {*dir, *format});
     return 0;
   }};
 }

@@ -186,6 +186,8 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
     r.nees = est.nees_valid() ? est.nees() : std::numeric_limits<double>::quiet_NaN();
     r.omega_l = est.leader_omega();
     r.desired = core::Setpoint(est.rho_des(), est.psi_des());
+    r.sd_rho = est.covariance_size() == 9 ? std::sqrt(std::max(0.0, est.covariance(0)))
+                                          : std::numeric_limits<double>::quiet_NaN();
     a.rows.push_back(r);
   }
   std::sort(a.rows.begin(), a.rows.end(), [](const sim::StepRow& x, const sim::StepRow& y) {

@@ -63,15 +63,15 @@ std::vector<sim::StepRow> read_states(const std::string& path, const scenario::S
   std::ifstream f(path);
   if (!f) throw std::runtime_error(path + ": cannot open");
   std::string line;
-  std::getline(f, line);  // header: trial,t,follower,x_l,...,det_j,nees,rho_des,psi_des (sim::StatesCsv)
+  std::getline(f, line);  // header: trial,t,follower,x_l,...,det_j,nees,rho_des,psi_des,omega_l,sd_rho (sim::StatesCsv)
   std::vector<sim::StepRow> rows;
   for (std::size_t n = 2; std::getline(f, line); ++n) {
     std::vector<double> v;
     std::stringstream ss(line);
     for (std::string cell; std::getline(ss, cell, ',');)
       v.push_back(cell.empty() ? std::nan("") : std::strtod(cell.c_str(), nullptr));
-    if (v.size() == 18) v.push_back(std::nan(""));  // a row ending in an empty field
-    if (v.size() != 19) throw std::runtime_error(path + ":" + std::to_string(n) + ": expected 19 fields");
+    if (v.size() == 20) v.push_back(std::nan(""));  // a row ending in an empty field
+    if (v.size() != 21) throw std::runtime_error(path + ":" + std::to_string(n) + ": expected 21 fields");
     sim::StepRow r;
     r.trial = trial ? *trial : static_cast<int>(v[0]) - 1;
     r.t = v[1];
@@ -84,7 +84,8 @@ std::vector<sim::StepRow> read_states(const std::string& path, const scenario::S
     r.det_j = v[15];
     r.nees = v[16];
     r.desired = core::Setpoint(v[17], v[18]);
-    r.omega_l = sc.leader_input(r.step)(1);
+    r.omega_l = sc.leader_input(r.step)(1);  // the plan's, whatever the file says (a run's is the estimator's)
+    r.sd_rho = v[20];
     rows.push_back(r);
   }
   return rows;

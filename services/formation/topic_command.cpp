@@ -9,6 +9,8 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
+#include <algorithm>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <thread>
@@ -31,6 +33,7 @@ struct TopicArgs {
   std::string security;
   std::uint64_t count = 0;  ///< echo: stop after this many samples (0: until interrupted or --duration)
   double duration = 5.0;    ///< [s, wall] hz: the window
+  double list_duration = 3.0;  ///< [s, wall] list: how long discovery is listened to
   /// [s, wall] echo: the longest it runs (default: until --count or Ctrl-C, as ros2 topic echo)
   double echo_duration = INFINITY;
 };
@@ -204,12 +207,69 @@ int topic_hz(const TopicArgs& a) {
   });
 }
 
+/// formation topic list: the topics discovery announces on the domain (of
+/// one run, its partition, or of all), with their types and how many writers
+/// and readers each has.
+int topic_list(const TopicArgs& a, bool json) {
+  transport::ParticipantConfig c;
+  c.domain = a.domain;
+  c.name = "formation-topic-list";
+  c.udp_only = a.udp_only;
+  std::optional<std::uint32_t> run;
+  if (!a.run_id.empty()) {
+    run = runtime::parse_run_id(a.run_id);
+    if (!run) throw std::invalid_argument("--run-id " + a.run_id + ": not a run id (8 hex digits, as formation run prints)");
+    c.run = *run;
+  }
+  if (!a.security.empty()) {
+    c.security_dir = a.security;
+    c.security_identity = transport::kToolIdentity;
+  }
+  if (auto e = c.validate()) throw std::invalid_argument(*e);
+  const std::string partition = run ? runtime::run_partition(*run) : std::string();
+  struct Row {
+    std::string type;
+    std::set<std::string> partitions;
+    int writers = 0, readers = 0, reliable_writers = 0, reliable_readers = 0;
+  };
+  std::map<std::string, Row> topics;
+  for (const auto& e : transport::discover_endpoints(c, a.list_duration)) {
+    if (!e.alive) continue;
+    if (run && std::find(e.partitions.begin(), e.partitions.end(), partition) == e.partitions.end()) continue;
+    Row& r = topics[e.topic];
+    r.type = e.type;
+    for (const auto& p : e.partitions) r.partitions.insert(p);
+    (e.writer ? r.writers : r.readers)++;
+    (e.writer ? r.reliable_writers : r.reliable_readers) += e.reliable;
+  }
+  if (json) {
+    nlohmann::json out = nlohmann::json::array();
+    for (const auto& [topic, r] : topics)
+      out.push_back({{"topic", topic}, {"type", r.type}, {"writers", r.writers}, {"readers", r.readers},
+                     {"reliable_writers", r.reliable_writers}, {"reliable_readers", r.reliable_readers},
+                     {"partitions", r.partitions}});
+    std::cout << out.dump(1) << std::endl;
+    return 0;
+  }
+  std::printf("%zu topic(s) on domain %d%s after %.1f s of discovery\n", topics.size(), a.domain,
+              run ? (" in run " + a.run_id + " (partition " + partition + ")").c_str() : " (every partition)",
+              a.list_duration);
+  std::printf("%-36s %-34s %8s %8s%s\n", "topic", "type", "writers", "readers", run ? "" : "  partitions");
+  for (const auto& [topic, r] : topics) {
+    std::string parts;
+    for (const auto& p : r.partitions) parts += (parts.empty() ? "" : ",") + p;
+    std::printf("%-36s %-34s %8d %8d%s\n", topic.c_str(), r.type.c_str(), r.writers, r.readers,
+                run ? "" : ("  " + (parts.empty() ? std::string("(default)") : parts)).c_str());
+  }
+  return 0;
+}
+
 #endif
 
 }  // namespace
 
 Command add_topic_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("topic", "A running formation's topics: echo, hz (joins the run passively)");
+  auto* cmd = app.add_subcommand("topic", "A running formation's topics: list, echo, hz (joins the run passively)");
   cmd->require_subcommand(1);
   auto a = std::make_shared<TopicArgs>();
   auto common = [a](CLI::App* c) {
@@ -224,18 +284,32 @@ Command add_topic_command(CLI::App& app) {
   common(echo);
   echo->add_option("--count", a->count, "Stop after N samples (0: at --duration or Ctrl-C)")->capture_default_str();
   echo->add_option("--duration", a->echo_duration, "Stop after S seconds [wall] (default: at --count or Ctrl-C)");
+  auto* list = cmd->add_subcommand("list", "The topics on a domain (of one run with --run-id), their types, "
+                                           "writers and readers, as discovery announces them");
+  auto list_json = std::make_shared<bool>(false);
+  list->add_option("--run-id", a->run_id, "Only this run's topics (its DDS partition)");
+  list->add_option("--domain", a->domain, "DDS domain")->check(CLI::Range(0, 232))->capture_default_str();
+  list->add_flag("--udp-only", a->udp_only, "UDPv4 only (the run's hosts are other machines)");
+  list->add_option("--security", a->security, "DDS Security material (the tool identity of host 0's bundle)");
+  list->add_option("--duration", a->list_duration, "How long to listen to discovery [s, wall]")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  list->add_flag("--json", *list_json, "As JSON");
   auto* hz = cmd->add_subcommand("hz", "Rates over a window: per wall second (gaps) and per simulated second per source");
   common(hz);
   hz->add_option("--duration", a->duration, "The window [s, wall]")->check(CLI::PositiveNumber)->capture_default_str();
-  return {cmd, [a, echo, hz]() -> int {
+  return {cmd, [a, echo, hz, list, list_json]() -> int {
 #ifdef FORMATION_HAS_TRANSPORT
     runtime::install_signal_handlers();
+    if (list->parsed()) return topic_list(*a, *list_json);
     if (echo->parsed()) return topic_echo(*a);
     if (hz->parsed()) return topic_hz(*a);
     return 1;
 #else
     (void)echo;
     (void)hz;
+    (void)list;
+    (void)list_json;
     throw std::runtime_error("formation topic: built without Fast DDS (FORMATION_BUILD_DDS=OFF)");
 #endif
   }};

@@ -1,6 +1,7 @@
 // formation vision-eval / vision-demo: accuracy and speed of the detector on
 // rendered panoramic frames, and annotated frames for a person to look at.
 
+#include <algorithm>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <png.h>
@@ -206,6 +207,37 @@ Command add_vision_demo_command(CLI::App& app) {
       cv::resize(frame, big, {}, 3.0, 3.0, cv::INTER_NEAREST);
       const cv::Point2d pp(s.camera.model.u0 * 3, s.camera.model.v0 * 3);
       cv::drawMarker(big, pp, {255, 255, 255}, cv::MARKER_CROSS, 12, 1);
+      // Text boxes taken so far (the truth lines, the legend, the labels): a
+      // label goes to the first free place below its blob's right, joined to it.
+      std::vector<cv::Rect> taken;
+      const auto font = cv::FONT_HERSHEY_SIMPLEX;
+      const double scale = 0.45;
+      auto place = [&](const std::string& text, cv::Point at) {
+        int base = 0;
+        const cv::Size size = cv::getTextSize(text, font, scale, 1, &base);
+        cv::Rect box(at.x, at.y - size.height, size.width, size.height + base + 2);
+        for (int tries = 0; tries < 40; ++tries) {
+          box.x = std::clamp(box.x, 2, std::max(2, big.cols - box.width - 2));
+          box.y = std::clamp(box.y, 2, std::max(2, big.rows - box.height - 2));
+          if (std::none_of(taken.begin(), taken.end(), [&](const cv::Rect& r) { return (r & box).area() > 0; })) break;
+          box.y += box.height + 1;
+          if (box.y + box.height > big.rows) box.y = 2, box.x += 40;
+        }
+        taken.push_back(box);
+        cv::rectangle(big, box, {40, 40, 40}, cv::FILLED);
+        cv::putText(big, text, {box.x, box.y + size.height}, font, scale, {255, 255, 255}, 1, cv::LINE_AA);
+        return box;
+      };
+      int line = 0;
+      for (std::size_t i = 0; i < objects.size(); ++i) {
+        char text[96];
+        std::snprintf(text, sizeof text, "truth %s: %.3f rad, %.2f m, visible %.0f%%", names[objects[i].id],
+                      truth[i].view_angle, truth[i].distance, 100 * truth[i].visible_fraction);
+        place(text, {8, 18 + 18 * line++});
+      }
+      const char* legend[] = {"white circle: blob detected (label: its view-angle)", "red circle: blob occluded",
+                              "grey line: from the principal point (+)"};
+      for (int i = 0; i < 3; ++i) place(legend[i], {8, big.rows - 8 - 18 * (2 - i)});
       for (const vision::Blob& b : detector.detect_blobs(frame)) {
         const cv::Point2d c(b.u * 3, b.v * 3);
         const double r = 3 * std::sqrt(b.area / core::kPi) + 4;
@@ -215,14 +247,8 @@ Command add_vision_demo_command(CLI::App& app) {
         char text[96];
         std::snprintf(text, sizeof text, "%s %.3f rad%s", names[b.target], b.view_angle,
                       b.occluded ? " (occluded)" : "");
-        cv::putText(big, text, c + cv::Point2d(r, 0), cv::FONT_HERSHEY_SIMPLEX, 0.45, {255, 255, 255}, 1, cv::LINE_AA);
-      }
-      int line = 0;
-      for (std::size_t i = 0; i < objects.size(); ++i) {
-        char text[96];
-        std::snprintf(text, sizeof text, "truth %s: %.3f rad, %.2f m, visible %.0f%%", names[objects[i].id],
-                      truth[i].view_angle, truth[i].distance, 100 * truth[i].visible_fraction);
-        cv::putText(big, text, {8, 18 + 18 * line++}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {255, 255, 255}, 1, cv::LINE_AA);
+        const cv::Rect box = place(text, cv::Point(static_cast<int>(c.x + r + 4), static_cast<int>(c.y)));
+        cv::line(big, c, {box.x, box.y + box.height / 2}, {160, 160, 160}, 1, cv::LINE_AA);
       }
       const std::string path = *out + "/frame" + std::to_string(f) + ".png";
       write_png(path, big);

@@ -334,17 +334,29 @@ def write_outputs(a, rows):
     series = defaultdict(list)
     for r in ok:
         series[r.get("label", "separate-multicast")].append(r)
-    fig, ax = plt.subplots(1, 4, figsize=(19, 4.4))
-    for i, (name, rs) in enumerate(sorted(series.items())):
-        qs, c = [r["q"] for r in rs], f"C{i}"
-        ax[0].plot(qs, [hop(r["hops_ms"], "frame_to_command", "p50_ms") for r in rs], "o-", color=c, label=f"{name} p50")
-        ax[0].plot(qs, [hop(r["hops_ms"], "frame_to_command", "p99_ms") for r in rs], "s--", color=c, label=f"{name} p99")
-        ax[1].plot(qs, [r["cpu_percent_total"] for r in rs], "^-", color=c, label=f"{name}: all processes")
-        ax[1].plot(qs, [r["cpu_percent_of_a_core"].get("estimator", 0) for r in rs], "o:", color=c,
-                   label=f"{name}: estimator")
-        ax[2].plot(qs, [100 * r["estimator_cycles_on_time"] for r in rs], "o-", color=c, label=f"{name}: cycles")
-        ax[2].plot(qs, [100 * r["commands_on_time"] for r in rs], "s--", color=c, label=f"{name}: commands")
-        ax[3].plot(qs, [r["discovery_seconds"] for r in rs], "o-", color=c, label=name)
+    fig, ax = plt.subplots(1, 4, figsize=(20, 5.2))
+    names = sorted(series)
+    for i, name in enumerate(names):
+        rs, c = series[name], f"C{i}"
+        qs = [r["q"] for r in rs]
+        ax[0].plot(qs, [hop(r["hops_ms"], "frame_to_command", "p50_ms") for r in rs], "o-", color=c)
+        ax[0].plot(qs, [hop(r["hops_ms"], "frame_to_command", "p99_ms") for r in rs], "s--", color=c)
+        ax[1].plot(qs, [r["cpu_percent_total"] for r in rs], "^-", color=c)
+        ax[1].plot(qs, [r["cpu_percent_of_a_core"].get("estimator", 0) for r in rs], "o:", color=c)
+        ax[2].plot(qs, [100 * r["estimator_cycles_on_time"] for r in rs], "o-", color=c)
+        ax[2].plot(qs, [100 * r["commands_on_time"] for r in rs], "s--", color=c)
+        ax[3].plot(qs, [r["discovery_seconds"] for r in rs], "o-", color=c)
+    from matplotlib.lines import Line2D
+    style = lambda fmt, label: Line2D([], [], color="k", marker=fmt[0], ls=fmt[1:], label=label)
+    # Line styles per panel, below it; the configurations' colours once, below the figure: outside the data.
+    for x, styles in ((ax[0], [("o-", "p50"), ("s--", "p99")]),
+                      (ax[1], [("^-", "all processes"), ("o:", "estimator")]),
+                      (ax[2], [("o-", "estimator cycles"), ("s--", "commands")])):
+        x.legend(handles=[style(f, l) for f, l in styles], fontsize=9, loc="upper center",
+                 bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
+    fig.legend(handles=[Line2D([], [], color=f"C{i}", lw=3, label=n) for i, n in enumerate(names)], fontsize=9,
+               loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=min(4, len(names)), frameon=False,
+               title="configuration (colour)")
     hops = [hop(r["hops_ms"], "frame_to_command", p) for r in ok for p in ("p50_ms", "p99_ms")]
     ax[0].set(xscale="log", yscale="log" if any(h > 0 for h in hops) else "linear", xlabel="followers q",
               ylabel="ms", title="frame -> command (hop)")
@@ -353,10 +365,8 @@ def write_outputs(a, rows):
     ax[2].axhline(99.9, color="grey", lw=0.8, ls=":")
     ax[2].set(xscale="log", xlabel="followers q", ylabel="% on time", title="deadlines (estimator cycles, commands)")
     ax[3].set(xscale="log", xlabel="followers q", ylabel="s", title="discovery: every process matched")
-    for x in ax:
-        x.legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(os.path.join(a.out, "scale.png"), dpi=110)
+    fig.savefig(os.path.join(a.out, "scale.png"), dpi=110, bbox_inches="tight")  # with the legends below
     print(f"wrote {a.out}/scale.json, scale.csv, scale.png")
     return 0
 

@@ -28,6 +28,7 @@ struct StepRow {
   double nees = 0.0;       ///< 3-dof NEES of this follower; NaN where the truth is unknown
   double omega_l = 0.0;    ///< leader's omega on this step: decides the phase
   core::Setpoint desired;  ///< s_r_des in force
+  double sd_rho = 0.0;     ///< [m] the filter's standard deviation of rho (sqrt P(0, 0)); NaN: unknown
 };
 
 /// The median of v (the mean of the two middle values for an even count; 0 for none).

@@ -179,6 +179,23 @@ GuidPrefix prefix_of(const Guid& writer);
 /// "01.0f.a3.5c.…|0.0.3.3": a GUID as Fast DDS prints one, for log lines.
 std::string to_string(const Guid& writer);
 
+/// An endpoint that discovery announced on a domain (formation topic list).
+struct DiscoveredEndpoint {
+  bool writer = false;
+  std::string topic;
+  std::string type;
+  Guid guid{};
+  std::vector<std::string> partitions;  ///< empty: the default partition
+  bool reliable = false;
+  bool alive = true;  ///< false: announced, then removed (its participant left)
+};
+
+/// Joins config's domain with a participant of its own, holding no endpoint,
+/// for `seconds` [wall] and returns every endpoint discovery announced there
+/// (every partition: config.run only names this participant). Throws
+/// TransportError as Participant does.
+std::vector<DiscoveredEndpoint> discover_endpoints(const ParticipantConfig& config, double seconds);
+
 /// Writer of message type T on one topic.
 template <class T>
 class Writer {
