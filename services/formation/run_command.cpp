@@ -703,6 +703,7 @@ Command add_run_command(CLI::App& app) {
                   "Start the live view with the run: a web page and Foxglove (ws://127.0.0.1:PORT) on PORT "
                   "(default 8765); it only listens on 127.0.0.1")
       ->expected(0, 1)
+      ->type_name("[PORT]")
       ->default_str("default");
   cmd->add_option("--extra", a->extra,
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
