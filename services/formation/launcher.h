@@ -29,6 +29,7 @@ struct Process {
   std::optional<double> cpu_at_epoch;        ///< [s] CPU time used before the run (start-up, discovery)
   bool handshake = true;  ///< takes part in the start handshake (the services do; extras may not)
   bool daemon = false;    ///< runs until stopped (the discovery server): the run ends without it
+  bool optional = false;  ///< no part of the run (the live view): its failure is a warning, not the run's
   bool reported = false;  ///< its abnormal exit has been reported
   std::size_t robot = 0;  ///< the robot (host) it runs on: 0 the leader
   /// The nodes it hosts, by handshake name, when not just itself (formation_group).

@@ -3,9 +3,13 @@
 // executor per robot), then the same outputs as `formation sim`, built from the
 // run record.
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <sched.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -68,6 +72,23 @@ struct RunArgs {
   /// What makes no run of the scenario sc (one line naming the option), or nullopt.
   std::optional<std::string> validate(const scenario::Scenario& sc) const;
 };
+
+/// Why 127.0.0.1:port cannot be listened on (e.g. "in use"), or nullopt if it can.
+std::optional<std::string> port_taken(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return std::string("no socket: ") + std::strerror(errno);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  const int one = 1;
+  ::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);  // as the view binds
+  std::optional<std::string> why;
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0)
+    why = std::string("127.0.0.1:") + std::to_string(port) + " cannot be listened on (" + std::strerror(errno) + ")";
+  ::close(fd);
+  return why;
+}
 
 std::optional<int> RunArgs::view_port() const {
   if (view == "default") return 8765;
@@ -247,6 +268,7 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
     add("view", "formation_view", {"--port", std::to_string(*port), "--followers", std::to_string(q)});
     ps.back().handshake = false;  // it joins passively: the run neither waits for it nor ends with it
     ps.back().daemon = true;
+    ps.back().optional = true;
     ps.back().rt_priority = 0;
   }
   for (auto& p : ps)
@@ -352,7 +374,10 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
                                                       : "exit code " + std::to_string(WEXITSTATUS(p.status));
         const std::string log = a.out + "/logs/" + p.name +
                                 (p.starts > 1 ? ".restart" + std::to_string(p.starts - 1) : "") + ".log";
-        if (part_done) {
+        if (p.optional) {
+          std::cerr << "formation run: warning: " << p.name << " failed (" << how << "; see " << log
+                    << "); the run goes on without it\n";
+        } else if (part_done) {
           // Its part is done: a crash in the teardown (Fast DDS 2.9 can abort in
           // its participant lease check while many participants leave at once,
           // PDP.cpp:1140) does not void the run; the record shows what it lacks.
@@ -727,6 +752,10 @@ Command add_run_command(CLI::App& app) {
       if (!id) throw std::runtime_error("no run id from the leader's host in " + a->start_dir + "/run within 60 s");
       a->run_id = runtime::run_id_text(*id);
     }
+    if (auto port = a->view_port(); port && leader_host)
+      if (auto e = port_taken(*port))
+        throw std::invalid_argument("--view " + std::to_string(*port) + ": " + *e +
+                                    " (another view or server?); give another port: --view PORT");
     RunPlan run = plan_run(*a, sc);
     std::vector<Process>& ps = run.ps;
     std::cout << "formation run: " << sc.name << ", " << q << " follower(s), " << ps.size()

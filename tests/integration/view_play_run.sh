@@ -2,8 +2,9 @@
 # formation play into formation_view: a lockstep run of the paper's simulation
 # is recorded; the view joins the played run by its id (formation view) and,
 # polled while the record plays at x4, shows every robot at exactly the pose
-# the record has for that robot and time; an unknown or truncated record is
-# refused or played as far as it goes.
+# the record has for that robot and time; a file that is no record is
+# refused naming it; and `formation run --view` on the port the view holds is
+# refused before any process starts, naming the port.
 # Usage: view_play_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
@@ -18,6 +19,9 @@ play_id=7e57e002
 "$bin/formation" view --run-id $play_id --domain "$domain" --port "$port" > "$out/view.log" 2>&1 &
 view_pid=$!
 for _ in $(seq 1 100); do curl -sf "http://127.0.0.1:$port/state.json" > /dev/null 2>&1 && break; sleep 0.1; done
+rc_taken=0
+"$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --view "$port" --domain "$domain" \
+  --out "$out/taken" > "$out/taken.log" 2>&1 || rc_taken=$?
 "$bin/formation" play "$out/run/record.pb" --run-id $play_id --domain "$domain" --rate 4 > "$out/play.log" 2>&1 &
 play_pid=$!
 : > "$out/states.jsonl"
@@ -33,9 +37,9 @@ head -c 1000 /dev/urandom > "$out/garbage.pb"
 rc_garbage=0
 "$bin/formation" play "$out/garbage.pb" --domain "$domain" --wait 0 > "$out/garbage.log" 2>&1 || rc_garbage=$?
 cat "$out/play.log" "$out/garbage.log"
-/usr/bin/python3 - "$out" "$rc_play" "$rc_garbage" <<'PY'
-import csv, json, sys
-out, rc_play, rc_garbage = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+/usr/bin/python3 - "$out" "$rc_play" "$rc_garbage" "$rc_taken" "$port" <<'PY'
+import csv, json, os, sys
+out, rc_play, rc_garbage, rc_taken, port = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
 fails = []
 def check(ok, what):
     print(("PASS " if ok else "FAIL ") + what)
@@ -58,5 +62,8 @@ check(shown >= 3 * 30 and len(times) >= 30, f"the view showed the played run ({s
 check(missing == 0 and worst == 0.0, f"every pose shown is the record's, exactly ({missing} not in the record, worst {worst})")
 g = open(f"{out}/garbage.log").read()
 check(rc_garbage == 1 and "garbage.pb" in g, f"a file that is no record is refused naming it (exit {rc_garbage}): {g.strip()[:120]}")
+t = open(f"{out}/taken.log").read()
+check(rc_taken == 1 and f"--view {port}" in t and not os.path.exists(f"{out}/taken/logs"),
+      f"formation run --view on a port in use is refused before anything starts (exit {rc_taken}): {t.strip()[:140]}")
 sys.exit(1 if fails else 0)
 PY
