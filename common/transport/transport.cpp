@@ -250,6 +250,21 @@ ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std
   return c;
 }
 
+ParticipantConfig tool_participant_config(int domain, const std::string& name, std::uint32_t run, bool udp_only,
+                                          const std::string& security_dir) {
+  ParticipantConfig c;
+  c.domain = domain;
+  c.name = name;
+  c.run = run;
+  c.udp_only = udp_only;
+  if (!security_dir.empty()) {
+    c.security_dir = security_dir;
+    c.security_identity = kToolIdentity;
+  }
+  if (auto e = c.validate()) throw std::invalid_argument(*e);
+  return c;
+}
+
 std::optional<std::string> check_profiles_file(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) return "profiles file " + path + ": no such file";

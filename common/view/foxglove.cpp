@@ -4,6 +4,7 @@
 #include <google/protobuf/descriptor.pb.h>
 
 #include <functional>
+#include <optional>
 #include <nlohmann/json.hpp>
 
 namespace formation::view::foxglove {
@@ -81,6 +82,12 @@ std::string schema_of(const google::protobuf::Descriptor* d) {
 
 namespace {
 
+/// j as an unsigned 32-bit integer, or nullopt if it is none (another type, negative, too large).
+std::optional<std::uint32_t> as_uint32(const nlohmann::json& j) {
+  if (!j.is_number_integer() || j.get<std::int64_t>() < 0 || j.get<std::int64_t>() > 0xffffffffLL) return std::nullopt;
+  return j.get<std::uint32_t>();
+}
+
 /// A field that must be an unsigned 32-bit integer: its value, or an error naming it.
 bool uint32_field(const nlohmann::json& j, const char* key, std::uint32_t* out, std::string* why) {
   auto it = j.find(key);
@@ -88,11 +95,12 @@ bool uint32_field(const nlohmann::json& j, const char* key, std::uint32_t* out, 
     *why = std::string("no \"") + key + "\"";
     return false;
   }
-  if (!it->is_number_integer() || it->get<std::int64_t>() < 0 || it->get<std::int64_t>() > 0xffffffffLL) {
+  const auto v = as_uint32(*it);
+  if (!v) {
     *why = std::string("\"") + key + "\" must be an unsigned 32-bit integer";
     return false;
   }
-  *out = it->get<std::uint32_t>();
+  *out = *v;
   return true;
 }
 
@@ -161,12 +169,12 @@ std::vector<std::string> Session::handle(std::string_view text) {
       return out;
     }
     for (const auto& s : *it) {
-      if (!s.is_number_integer() || s.get<std::int64_t>() < 0 || s.get<std::int64_t>() > 0xffffffffLL) {
+      const auto id = as_uint32(s);
+      if (!id) {
         error("unsubscribe: a subscription id must be an unsigned 32-bit integer");
         continue;
       }
-      if (subscriptions_.erase(s.get<std::uint32_t>()) == 0)
-        error("unsubscribe: no subscription " + std::to_string(s.get<std::uint32_t>()));
+      if (subscriptions_.erase(*id) == 0) error("unsubscribe: no subscription " + std::to_string(*id));
     }
     return out;
   }

@@ -72,16 +72,12 @@ struct LiveHealth::Impl {
 
 LiveHealth::LiveHealth(const Options& o) : impl_(std::make_unique<Impl>()) {
   transport::ParticipantConfig c;
-  c.domain = o.domain;
-  c.name = "formation-run";
-  c.run = o.run;
-  c.udp_only = o.udp_only;
-  c.discovery_server = o.discovery_server;
-  if (!o.security.empty()) {
-    c.security_dir = o.security;
-    c.security_identity = transport::kToolIdentity;
-    if (c.validate()) return;  // no tool identity: no live view
+  try {
+    c = transport::tool_participant_config(o.domain, "formation-run", o.run, o.udp_only, o.security);
+  } catch (const std::invalid_argument&) {
+    return;  // e.g. no tool identity: no live view
   }
+  c.discovery_server = o.discovery_server;
   try {
     impl_->participant = std::make_unique<transport::Participant>(c);
     using transport::Role;

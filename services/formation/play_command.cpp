@@ -91,17 +91,8 @@ int play(const PlayArgs& a) {
   if (!run)
     throw std::invalid_argument(a.run_id.empty() ? a.file + ": the record has no run id: give --run-id"
                                                  : "--run-id " + a.run_id + ": not a run id (8 hex digits)");
-  transport::ParticipantConfig c;
-  c.domain = a.domain;
-  c.name = "formation-play";
-  c.run = *run;
-  c.udp_only = a.udp_only;
-  if (!a.security.empty()) {
-    c.security_dir = a.security;
-    c.security_identity = transport::kToolIdentity;
-  }
-  if (auto e = c.validate()) throw std::invalid_argument(*e);
-  transport::Participant participant(c);
+  transport::Participant participant(
+      transport::tool_participant_config(a.domain, "formation-play", *run, a.udp_only, a.security));
   Writers writers(participant);
   namespace tp = transport::topics;
   // Every writer first, so that the readers there are match before the first sample.

@@ -85,17 +85,8 @@ template <class T>
 bool read_topic(const TopicArgs& a, const std::function<void(const T&)>& on, const std::function<bool()>& stop) {
   const auto run = runtime::parse_run_id(a.run_id);
   if (!run) throw std::invalid_argument("--run-id " + a.run_id + ": not a run id (8 hex digits, as formation run prints)");
-  transport::ParticipantConfig c;
-  c.domain = a.domain;
-  c.name = "formation-topic";
-  c.run = *run;
-  c.udp_only = a.udp_only;
-  if (!a.security.empty()) {
-    c.security_dir = a.security;
-    c.security_identity = transport::kToolIdentity;
-  }
-  if (auto e = c.validate()) throw std::invalid_argument(*e);
-  transport::Participant participant(c);
+  transport::Participant participant(
+      transport::tool_participant_config(a.domain, "formation-topic", *run, a.udp_only, a.security));
   std::mutex m;
   transport::Reader<T> reader(participant, a.topic, transport::QosKind::kTap,
                               typename transport::Reader<T>::Callback([&](const T& s) {
@@ -211,21 +202,13 @@ int topic_hz(const TopicArgs& a) {
 /// one run, its partition, or of all), with their types and how many writers
 /// and readers each has.
 int topic_list(const TopicArgs& a, bool json) {
-  transport::ParticipantConfig c;
-  c.domain = a.domain;
-  c.name = "formation-topic-list";
-  c.udp_only = a.udp_only;
   std::optional<std::uint32_t> run;
   if (!a.run_id.empty()) {
     run = runtime::parse_run_id(a.run_id);
     if (!run) throw std::invalid_argument("--run-id " + a.run_id + ": not a run id (8 hex digits, as formation run prints)");
-    c.run = *run;
   }
-  if (!a.security.empty()) {
-    c.security_dir = a.security;
-    c.security_identity = transport::kToolIdentity;
-  }
-  if (auto e = c.validate()) throw std::invalid_argument(*e);
+  const transport::ParticipantConfig c =
+      transport::tool_participant_config(a.domain, "formation-topic-list", run.value_or(0), a.udp_only, a.security);
   const std::string partition = run ? runtime::run_partition(*run) : std::string();
   struct Row {
     std::string type;

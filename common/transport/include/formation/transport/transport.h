@@ -125,6 +125,13 @@ ParticipantConfig participant_config(const runtime::ServiceOptions& options, con
 /// setpoints and its health, and read everything.
 inline constexpr const char* kToolIdentity = "tool";
 
+/// The participant of a user tool that joins a run from outside (formation
+/// topic, formation play): domain, name, run (0: no partition), UDPv4 only,
+/// and the tool identity of host 0's bundle in security_dir (empty: unsecured).
+/// Throws std::invalid_argument with validate()'s message.
+ParticipantConfig tool_participant_config(int domain, const std::string& name, std::uint32_t run, bool udp_only,
+                                          const std::string& security_dir);
+
 /// The security identity of a process of this name: "estimator", "recorder",
 /// "vision<j>", "executor<j>" are their own; any other process is a tool.
 std::string identity_of(const std::string& process);
