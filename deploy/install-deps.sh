@@ -17,7 +17,7 @@ build=(build-essential cmake ninja-build pkg-config
   libeigen3-dev libboost-dev libopencv-dev libpng-dev
   libprotobuf-dev protobuf-compiler
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools
-  libcli11-dev libspdlog-dev nlohmann-json3-dev libwebsocketpp-dev)
+  libcli11-dev libspdlog-dev nlohmann-json3-dev libwebsocketpp-dev libzstd-dev zlib1g-dev)
 rest=(libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-matplotlib python3-numpy
   clang-14 libclang-rt-14-dev libfuzzer-14-dev

@@ -68,7 +68,7 @@ std::string base64(std::string_view bytes) {
   return out;
 }
 
-std::string schema_of(const google::protobuf::Descriptor* d) {
+std::string file_descriptor_set(const google::protobuf::Descriptor* d) {
   google::protobuf::FileDescriptorSet set;
   std::set<std::string> added;
   std::function<void(const google::protobuf::FileDescriptor*)> add = [&](const google::protobuf::FileDescriptor* f) {
@@ -77,8 +77,10 @@ std::string schema_of(const google::protobuf::Descriptor* d) {
     f->CopyTo(set.add_file());
   };
   add(d->file());
-  return base64(set.SerializeAsString());
+  return set.SerializeAsString();
 }
+
+std::string schema_of(const google::protobuf::Descriptor* d) { return base64(file_descriptor_set(d)); }
 
 namespace {
 

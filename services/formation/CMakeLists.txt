@@ -13,6 +13,7 @@ add_executable(formation
   reproduce.cpp
   reproduce_command.cpp
   record_command.cpp
+  export_command.cpp
   topic_command.cpp
   view_command.cpp
   play_command.cpp)
@@ -20,7 +21,8 @@ add_executable(formation
 # GDAL and DICOM libraries that cost every command 0.1 s to load.
 find_package(PNG REQUIRED)
 target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario
-  CLI11::CLI11 nlohmann_json::nlohmann_json PNG::PNG formation_proto formation_runtime formation_netem)
+  CLI11::CLI11 nlohmann_json::nlohmann_json PNG::PNG formation_proto formation_runtime formation_netem
+  formation_view formation_mcap)
 # `formation --version`: the version, the git commit the build was configured
 # at (and whether the tree had changes) and the Fast DDS it was built with.
 execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD

@@ -25,7 +25,10 @@ Command add_delay_sweep_command(CLI::App& app);
 Command add_check_command(CLI::App& app);
 Command add_reproduce_command(CLI::App& app);
 Command add_record_command(CLI::App& app);
-Command add_topic_command(CLI::App& app);
+Command add_topics_command(CLI::App& app);
+Command add_echo_command(CLI::App& app);
+Command add_hz_command(CLI::App& app);
+Command add_export_command(CLI::App& app);
 Command add_view_command(CLI::App& app);
 Command add_play_command(CLI::App& app);
 

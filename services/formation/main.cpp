@@ -39,7 +39,10 @@ int main(int argc, char** argv) {
       formation::cli::add_check_command(app),
       formation::cli::add_reproduce_command(app),
       formation::cli::add_record_command(app),
-      formation::cli::add_topic_command(app),
+      formation::cli::add_topics_command(app),
+      formation::cli::add_echo_command(app),
+      formation::cli::add_hz_command(app),
+      formation::cli::add_export_command(app),
       formation::cli::add_view_command(app),
       formation::cli::add_play_command(app),
   };

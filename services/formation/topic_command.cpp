@@ -1,7 +1,8 @@
-// formation topic echo|hz: a running formation's topics from outside, as
-// `ros2 topic echo/hz` are used. The tool joins the run (domain and run id:
+// formation topics|echo|hz: a running formation's topics from outside, as
+// `ros2 topic list/echo/hz` are used. The tool joins the run (domain and run id:
 // its DDS partition) with best-effort readers, so it never holds the run back.
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -9,9 +10,8 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <set>
-#include <algorithm>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <stdexcept>
 #include <thread>
 #include <vector>
@@ -31,8 +31,8 @@ struct TopicArgs {
   int domain = 0;
   bool udp_only = false;
   std::string security;
-  std::uint64_t count = 0;  ///< echo: stop after this many samples (0: until interrupted or --duration)
-  double duration = 5.0;    ///< [s, wall] hz: the window
+  std::uint64_t count = 0;     ///< echo: stop after this many samples (0: until interrupted or --duration)
+  double duration = 5.0;       ///< [s, wall] hz: the window
   double list_duration = 3.0;  ///< [s, wall] list: how long discovery is listened to
   /// [s, wall] echo: the longest it runs (default: until --count or Ctrl-C, as ros2 topic echo)
   double echo_duration = INFINITY;
@@ -44,15 +44,21 @@ nlohmann::json stamp_json(const msg::Stamp& s) {
   return {{"source", s.source()}, {"seq", s.seq()}, {"stamp_ns", s.stamp_ns()}, {"sim_time", s.sim_time()}};
 }
 nlohmann::json to_json(const msg::RobotPose& m) {
-  return {{"robot", m.robot()}, {"header", stamp_json(m.header())}, {"x", m.x()}, {"y", m.y()}, {"theta", m.theta()},
-          {"applied_valid", m.applied_valid()}, {"applied_v", m.applied_v()}, {"applied_omega", m.applied_omega()}};
+  return {{"robot", m.robot()},
+          {"header", stamp_json(m.header())},
+          {"x", m.x()},
+          {"y", m.y()},
+          {"theta", m.theta()},
+          {"applied_valid", m.applied_valid()},
+          {"applied_v", m.applied_v()},
+          {"applied_omega", m.applied_omega()}};
 }
 nlohmann::json to_json(const msg::Observations& m) {
   nlohmann::json angles = nlohmann::json::array();
   for (const auto& a : m.angles())
     angles.push_back({{"target", a.target()}, {"angle", a.angle()}, {"area", a.area()}, {"seen", a.seen()}});
-  return {{"robot", m.robot()}, {"header", stamp_json(m.header())}, {"capture_time", m.capture_time()},
-          {"angles", angles}};
+  return {
+      {"robot", m.robot()}, {"header", stamp_json(m.header())}, {"capture_time", m.capture_time()}, {"angles", angles}};
 }
 nlohmann::json to_json(const msg::VelocityCommand& m) {
   return {{"robot", m.robot()}, {"header", stamp_json(m.header())}, {"v", m.v()}, {"omega", m.omega()}};
@@ -61,21 +67,26 @@ nlohmann::json to_json(const msg::LeaderInput& m) {
   return {{"header", stamp_json(m.header())}, {"v", m.v()}, {"omega", m.omega()}};
 }
 nlohmann::json to_json(const msg::FollowerEstimate& m) {
-  return {{"follower", m.follower()}, {"header", stamp_json(m.header())},
-          {"rho", m.rho()},           {"psi", m.psi()},
-          {"beta", m.beta()},         {"covariance", m.covariance()},
-          {"det_j", m.det_j()},       {"observable", m.observable()},
-          {"measured", m.measured()}, {"lost", m.lost()},
+  return {{"follower", m.follower()},
+          {"header", stamp_json(m.header())},
+          {"rho", m.rho()},
+          {"psi", m.psi()},
+          {"beta", m.beta()},
+          {"covariance", m.covariance()},
+          {"det_j", m.det_j()},
+          {"observable", m.observable()},
+          {"measured", m.measured()},
+          {"lost", m.lost()},
           {"nees", m.nees_valid() ? nlohmann::json(m.nees()) : nlohmann::json()}};
 }
 nlohmann::json to_json(const msg::FormationSetpoint& m) {
   return {{"follower", m.follower()}, {"header", stamp_json(m.header())}, {"rho", m.rho()}, {"psi", m.psi()}};
 }
 nlohmann::json to_json(const msg::Health& m) {
-  return {{"node", m.node()},         {"header", stamp_json(m.header())},
+  return {{"node", m.node()},           {"header", stamp_json(m.header())},
           {"published", m.published()}, {"received", m.received()},
-          {"rejected", m.rejected()}, {"missed_deadlines", m.missed_deadlines()},
-          {"foreign", m.foreign()},   {"security_events", m.security_events()}};
+          {"rejected", m.rejected()},   {"missed_deadlines", m.missed_deadlines()},
+          {"foreign", m.foreign()},     {"security_events", m.security_events()}};
 }
 
 /// Joins the run and reads `topic` (of type T) with a best-effort reader,
@@ -84,7 +95,8 @@ nlohmann::json to_json(const msg::Health& m) {
 template <class T>
 bool read_topic(const TopicArgs& a, const std::function<void(const T&)>& on, const std::function<bool()>& stop) {
   const auto run = runtime::parse_run_id(a.run_id);
-  if (!run) throw std::invalid_argument("--run-id " + a.run_id + ": not a run id (8 hex digits, as formation run prints)");
+  if (!run)
+    throw std::invalid_argument("--run-id " + a.run_id + ": not a run id (8 hex digits, as formation run prints)");
   transport::Participant participant(
       transport::tool_participant_config(a.domain, "formation-topic", *run, a.udp_only, a.security));
   std::mutex m;
@@ -132,8 +144,8 @@ int with_type(const std::string& topic, F&& f) {
   if (topic == transport::topics::kSetpoint) return f(msg::FormationSetpoint{});
   if (topic.rfind("formation/health/", 0) == 0) return f(msg::Health{});
   throw std::invalid_argument(topic + ": not a topic of a run (formation/robot<j>/pose|observations|command, " +
-                              std::string(transport::topics::kLeaderInput) + ", " + transport::topics::kEstimate + ", " +
-                              transport::topics::kSetpoint + ", formation/health/<process>)");
+                              std::string(transport::topics::kLeaderInput) + ", " + transport::topics::kEstimate +
+                              ", " + transport::topics::kSetpoint + ", formation/health/<process>)");
 }
 
 int topic_echo(TopicArgs a) {
@@ -198,14 +210,15 @@ int topic_hz(const TopicArgs& a) {
   });
 }
 
-/// formation topic list: the topics discovery announces on the domain (of
+/// formation topics: the topics discovery announces on the domain (of
 /// one run, its partition, or of all), with their types and how many writers
 /// and readers each has.
 int topic_list(const TopicArgs& a, bool json) {
   std::optional<std::uint32_t> run;
   if (!a.run_id.empty()) {
     run = runtime::parse_run_id(a.run_id);
-    if (!run) throw std::invalid_argument("--run-id " + a.run_id + ": not a run id (8 hex digits, as formation run prints)");
+    if (!run)
+      throw std::invalid_argument("--run-id " + a.run_id + ": not a run id (8 hex digits, as formation run prints)");
   }
   const transport::ParticipantConfig c =
       transport::tool_participant_config(a.domain, "formation-topic-list", run.value_or(0), a.udp_only, a.security);
@@ -228,8 +241,12 @@ int topic_list(const TopicArgs& a, bool json) {
   if (json) {
     nlohmann::json out = nlohmann::json::array();
     for (const auto& [topic, r] : topics)
-      out.push_back({{"topic", topic}, {"type", r.type}, {"writers", r.writers}, {"readers", r.readers},
-                     {"reliable_writers", r.reliable_writers}, {"reliable_readers", r.reliable_readers},
+      out.push_back({{"topic", topic},
+                     {"type", r.type},
+                     {"writers", r.writers},
+                     {"readers", r.readers},
+                     {"reliable_writers", r.reliable_writers},
+                     {"reliable_readers", r.reliable_readers},
                      {"partitions", r.partitions}});
     std::cout << out.dump(1) << std::endl;
     return 0;
@@ -251,51 +268,90 @@ int topic_list(const TopicArgs& a, bool json) {
 
 }  // namespace
 
-Command add_topic_command(CLI::App& app) {
-  auto* cmd = app.add_subcommand("topic", "A running formation's topics: list, echo, hz (joins the run passively)");
-  cmd->require_subcommand(1);
-  auto a = std::make_shared<TopicArgs>();
-  auto common = [a](CLI::App* c) {
-    c->add_option("topic", a->topic, "e.g. formation/robot1/pose, formation/estimate, formation/health/estimator")
-        ->required();
-    c->add_option("--run-id", a->run_id, "The run's id (formation run prints it)")->required();
-    c->add_option("--domain", a->domain, "DDS domain")->check(CLI::Range(0, 232))->capture_default_str();
-    c->add_flag("--udp-only", a->udp_only, "UDPv4 only (the run's hosts are other machines)");
-    c->add_option("--security", a->security, "DDS Security material (the tool identity of host 0's bundle)");
+namespace {
+
+/// The options every command that joins a run has.
+void add_join_options(CLI::App* c, TopicArgs& a, bool run_required) {
+  auto* run = c->add_option(
+      "--run-id", a.run_id,
+      run_required ? "The run's id (formation run prints it)" : "Only this run's topics (its DDS partition)");
+  if (run_required) run->required();
+  c->add_option("--domain", a.domain, "DDS domain")->check(CLI::Range(0, 232))->capture_default_str();
+  c->add_flag("--udp-only", a.udp_only, "UDPv4 only (the run's hosts are other machines)");
+  c->add_option("--security", a.security, "DDS Security material (the tool identity of host 0's bundle)");
+}
+
+void add_topic_argument(CLI::App* c, TopicArgs& a) {
+  c->add_option("topic", a.topic, "e.g. formation/robot1/pose, formation/estimate, formation/health/estimator")
+      ->required();
+}
+
+/// Runs f with the signal handlers installed, or refuses in a build without DDS.
+template <class F>
+Action joining(const char* name, F f) {
+#ifdef FORMATION_HAS_TRANSPORT
+  (void)name;
+  return [f]() -> int {
+    runtime::install_signal_handlers();
+    return f();
   };
-  auto* echo = cmd->add_subcommand("echo", "Print each sample as one line of JSON");
-  common(echo);
-  echo->add_option("--count", a->count, "Stop after N samples (0: at --duration or Ctrl-C)")->capture_default_str();
-  echo->add_option("--duration", a->echo_duration, "Stop after S seconds [wall] (default: at --count or Ctrl-C)");
-  auto* list = cmd->add_subcommand("list", "The topics on a domain (of one run with --run-id), their types, "
-                                           "writers and readers, as discovery announces them");
-  auto list_json = std::make_shared<bool>(false);
-  list->add_option("--run-id", a->run_id, "Only this run's topics (its DDS partition)");
-  list->add_option("--domain", a->domain, "DDS domain")->check(CLI::Range(0, 232))->capture_default_str();
-  list->add_flag("--udp-only", a->udp_only, "UDPv4 only (the run's hosts are other machines)");
-  list->add_option("--security", a->security, "DDS Security material (the tool identity of host 0's bundle)");
-  list->add_option("--duration", a->list_duration, "How long to listen to discovery [s, wall]")
+#else
+  (void)f;
+  return [name]() -> int {
+    throw std::runtime_error(std::string("formation ") + name + ": built without Fast DDS (FORMATION_BUILD_DDS=OFF)");
+  };
+#endif
+}
+
+}  // namespace
+
+Command add_topics_command(CLI::App& app) {
+  auto* cmd = app.add_subcommand("topics",
+                                 "The topics on a domain (of one run with --run-id), their types, writers "
+                                 "and readers, as discovery announces them (ros2 topic list -v)");
+  auto a = std::make_shared<TopicArgs>();
+  auto json = std::make_shared<bool>(false);
+  add_join_options(cmd, *a, false);
+  cmd->add_option("--duration", a->list_duration, "How long to listen to discovery [s, wall]")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  list->add_flag("--json", *list_json, "As JSON");
-  auto* hz = cmd->add_subcommand("hz", "Rates over a window: per wall second (gaps) and per simulated second per source");
-  common(hz);
-  hz->add_option("--duration", a->duration, "The window [s, wall]")->check(CLI::PositiveNumber)->capture_default_str();
-  return {cmd, [a, echo, hz, list, list_json]() -> int {
+  cmd->add_flag("--json", *json, "As JSON");
 #ifdef FORMATION_HAS_TRANSPORT
-    runtime::install_signal_handlers();
-    if (list->parsed()) return topic_list(*a, *list_json);
-    if (echo->parsed()) return topic_echo(*a);
-    if (hz->parsed()) return topic_hz(*a);
-    return 1;
+  return {cmd, joining("topics", [a, json] { return topic_list(*a, *json); })};
 #else
-    (void)echo;
-    (void)hz;
-    (void)list;
-    (void)list_json;
-    throw std::runtime_error("formation topic: built without Fast DDS (FORMATION_BUILD_DDS=OFF)");
+  return {cmd, joining("topics", [] { return 1; })};
 #endif
-  }};
+}
+
+Command add_echo_command(CLI::App& app) {
+  auto* cmd = app.add_subcommand("echo",
+                                 "A running formation's samples on TOPIC, one JSON line each (joins the run "
+                                 "passively, as ros2 topic echo)");
+  auto a = std::make_shared<TopicArgs>();
+  add_topic_argument(cmd, *a);
+  add_join_options(cmd, *a, true);
+  cmd->add_option("--count", a->count, "Stop after N samples (0: at --duration or Ctrl-C)")->capture_default_str();
+  cmd->add_option("--duration", a->echo_duration, "Stop after S seconds [wall] (default: at --count or Ctrl-C)");
+#ifdef FORMATION_HAS_TRANSPORT
+  return {cmd, joining("echo", [a] { return topic_echo(*a); })};
+#else
+  return {cmd, joining("echo", [] { return 1; })};
+#endif
+}
+
+Command add_hz_command(CLI::App& app) {
+  auto* cmd = app.add_subcommand("hz",
+                                 "TOPIC's rates over a window: per wall second (gaps) and per simulated second "
+                                 "per source (joins the run passively, as ros2 topic hz)");
+  auto a = std::make_shared<TopicArgs>();
+  add_topic_argument(cmd, *a);
+  add_join_options(cmd, *a, true);
+  cmd->add_option("--duration", a->duration, "The window [s, wall]")->check(CLI::PositiveNumber)->capture_default_str();
+#ifdef FORMATION_HAS_TRANSPORT
+  return {cmd, joining("hz", [a] { return topic_hz(*a); })};
+#else
+  return {cmd, joining("hz", [] { return 1; })};
+#endif
 }
 
 }  // namespace formation::cli

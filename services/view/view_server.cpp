@@ -10,6 +10,7 @@
 #include <websocketpp/config/asio_no_tls.hpp>
 #include <websocketpp/server.hpp>
 
+#include "formation/view/channels.h"
 #include "formation/view/foxglove.h"
 #include "formation/view/scene.h"
 #include "formation/view/view_model.h"
@@ -27,30 +28,11 @@ using SteadyTime = std::chrono::steady_clock::time_point;
 /// The page's own stream: the view model's frames as JSON text messages.
 constexpr const char* kPageSubprotocol = "formation.view.v1";
 
-enum Channel : std::uint32_t {
-  kScene = 1,
-  kTf,
-  kPose,
-  kEstimate,
-  kCommand,
-  kObservations,
-  kHealth,
-  kLeaderInput,
-  kChannelEnd
-};
-
 std::vector<fg::Channel> make_channels() {
-  auto ch = [](std::uint32_t id, const char* topic, const google::protobuf::Descriptor* d) {
-    return fg::Channel{id, topic, d->full_name(), fg::schema_of(d)};
-  };
-  return {ch(kScene, "/scene", ::foxglove::SceneUpdate::descriptor()),
-          ch(kTf, "/tf", ::foxglove::FrameTransforms::descriptor()),
-          ch(kPose, "/formation/pose", pb::PoseRec::descriptor()),
-          ch(kEstimate, "/formation/estimate", pb::EstimateRec::descriptor()),
-          ch(kCommand, "/formation/command", pb::CommandRec::descriptor()),
-          ch(kObservations, "/formation/observations", pb::ObservationsRec::descriptor()),
-          ch(kHealth, "/formation/health", pb::HealthRec::descriptor()),
-          ch(kLeaderInput, "/formation/leader_input", pb::LeaderInputRec::descriptor())};
+  std::vector<fg::Channel> out;
+  for (const auto& c : view::channel_specs())
+    out.push_back(fg::Channel{c.id, c.topic, c.schema->full_name(), fg::schema_of(c.schema)});
+  return out;
 }
 
 std::int64_t wall_now_ns() {
@@ -61,7 +43,7 @@ std::int64_t wall_now_ns() {
 struct Client {
   bool foxglove = false;
   std::unique_ptr<fg::Session> session;
-  std::uint64_t cursor = 0;             ///< page: the history sent so far
+  std::uint64_t cursor = 0;              ///< page: the history sent so far
   std::optional<SteadyTime> slow_since;  ///< above the send limit since
   bool closing = false;
 };
@@ -113,7 +95,9 @@ struct ViewServer::Impl {
     const auto address = boost::asio::ip::make_address(cfg.bind, aec);
     websocketpp::lib::error_code ec;
     server.listen(boost::asio::ip::tcp::endpoint(address, static_cast<unsigned short>(cfg.port)), ec);
-    if (ec) throw std::runtime_error("view: cannot listen on " + cfg.bind + ":" + std::to_string(cfg.port) + ": " + ec.message());
+    if (ec)
+      throw std::runtime_error("view: cannot listen on " + cfg.bind + ":" + std::to_string(cfg.port) + ": " +
+                               ec.message());
     server.start_accept(ec);
     if (ec) throw std::runtime_error("view: cannot accept on " + cfg.bind + ": " + ec.message());
     bound_port = server.get_local_endpoint(aec).port();
@@ -162,8 +146,8 @@ struct ViewServer::Impl {
     if (it == clients.end() || !it->second.foxglove) return;  // the page sends nothing that matters
     std::vector<std::string> replies;
     if (m->get_opcode() != websocketpp::frame::opcode::text)
-      replies.push_back(fg::status(fg::Level::kError,
-                                   "binary client messages (client publish) are not offered: no clientPublish capability"));
+      replies.push_back(fg::status(
+          fg::Level::kError, "binary client messages (client publish) are not offered: no clientPublish capability"));
     else
       replies = it->second.session->handle(m->get_payload());
     for (const auto& r : replies) {
@@ -230,11 +214,12 @@ struct ViewServer::Impl {
   }
 
   void update_wanted() {
-    std::array<bool, kChannelEnd> w{};
+    std::array<bool, view::kChannelEnd> w{};
     for (const auto& [h, c] : clients)
       if (c.foxglove)
-        for (std::uint32_t ch = kScene; ch < kChannelEnd; ++ch) w[ch] = w[ch] || c.session->subscribed(ch);
-    for (std::uint32_t ch = 0; ch < kChannelEnd; ++ch) wanted[ch] = w[ch];
+        for (std::uint32_t ch = view::kSceneChannel; ch < view::kChannelEnd; ++ch)
+          w[ch] = w[ch] || c.session->subscribed(ch);
+    for (std::uint32_t ch = 0; ch < view::kChannelEnd; ++ch) wanted[ch] = w[ch];
   }
 
   void update_counts() {
@@ -255,29 +240,12 @@ struct ViewServer::Impl {
       std::lock_guard<std::mutex> lock(model_mutex);
       model.ingest(e, wall_ns);
     }
-    switch (e.kind_case()) {
-      case pb::RecordEntry::kPose:
-        queue(kPose, e.pose().stamp().stamp_ns(), e.pose());
-        if (wanted[kTf]) queue(kTf, e.pose().stamp().stamp_ns(), view::transforms_of(e.pose()));
-        break;
-      case pb::RecordEntry::kEstimate:
-        queue(kEstimate, e.estimate().stamp().stamp_ns(), e.estimate());
-        break;
-      case pb::RecordEntry::kCommand:
-        queue(kCommand, e.command().stamp().stamp_ns(), e.command());
-        break;
-      case pb::RecordEntry::kObservations:
-        queue(kObservations, e.observations().stamp().stamp_ns(), e.observations());
-        break;
-      case pb::RecordEntry::kHealth:
-        queue(kHealth, e.health().stamp().stamp_ns(), e.health());
-        break;
-      case pb::RecordEntry::kLeaderInput:
-        queue(kLeaderInput, e.leader_input().stamp().stamp_ns(), e.leader_input());
-        break;
-      default:
-        break;
-    }
+    const auto s = view::channel_sample(e);
+    if (!s) return;
+    const auto log_ns = static_cast<std::uint64_t>(s->stamp->stamp_ns());
+    queue(s->channel, log_ns, *s->sample);
+    if (s->channel == view::kPoseChannel && wanted[view::kTfChannel])
+      queue(view::kTfChannel, log_ns, view::transforms_of(e.pose()));
   }
 
   /// Every 20 ms: the queued Foxglove messages; at the frame rate: the page
@@ -309,12 +277,12 @@ struct ViewServer::Impl {
             send(h, c, model.frame_json(&c.cursor, wall), websocketpp::frame::opcode::text);
             ++frames_sent;
           }
-        if (wanted[kScene]) scene = view::scene_update(model, wall).SerializeAsString();
+        if (wanted[view::kSceneChannel]) scene = view::scene_update(model, wall).SerializeAsString();
       }
       if (!scene.empty())
         for (auto& [h, c] : clients)
           if (c.foxglove)
-            for (std::uint32_t sub : c.session->subscriptions_of(kScene)) {
+            for (std::uint32_t sub : c.session->subscriptions_of(view::kSceneChannel)) {
               send(h, c, fg::message_data(sub, static_cast<std::uint64_t>(wall), scene),
                    websocketpp::frame::opcode::binary);
               ++messages_sent;
@@ -339,7 +307,7 @@ struct ViewServer::Impl {
   view::ViewModel model;
   std::mutex queue_mutex;
   std::vector<Queued> pending;
-  std::array<std::atomic<bool>, kChannelEnd> wanted{};
+  std::array<std::atomic<bool>, view::kChannelEnd> wanted{};
   SteadyTime next_frame{};
   std::atomic<bool> stopping{false};
   std::atomic<std::uint64_t> page_clients{0}, foxglove_clients{0}, frames_sent{0}, messages_sent{0}, dropped{0},
@@ -383,8 +351,8 @@ std::uint32_t ViewServer::max_follower() const {
 
 ServerStats ViewServer::stats() const {
   const Impl& i = *impl_;
-  return {i.page_clients, i.foxglove_clients, i.frames_sent, i.messages_sent, i.dropped,
-          i.closed_slow,  i.refused,          i.errors_sent};
+  return {i.page_clients, i.foxglove_clients, i.frames_sent, i.messages_sent,
+          i.dropped,      i.closed_slow,      i.refused,     i.errors_sent};
 }
 
 }  // namespace formation::view_service

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# formation record info / export on a run's record (a lockstep run of the
+# formation record info and formation export --csv on a run's record (a lockstep run of the
 # experiment's scenario): the counts info gives are the rows export writes,
 # a record cut mid-entry is said to be truncated and still exported up to the
 # cut, and a file that is not a record is refused naming it.
@@ -14,11 +14,48 @@ formation_run "$bin/formation" run "$src/deploy/scenarios/paper_experiment.pbtxt
 rec="$out/run/record.pb"
 "$bin/formation" record info "$rec" | tee "$out/info.txt"
 "$bin/formation" record info "$rec" --json > "$out/info.json"
-"$bin/formation" record export "$rec" --out "$out/csv"
+"$bin/formation" export "$rec" --csv "$out/csv"
 size=$(stat -c %s "$rec")
 head -c $((size - 7)) "$rec" > "$out/cut.pb"
 "$bin/formation" record info "$out/cut.pb" > "$out/cut.txt"
-"$bin/formation" record export "$out/cut.pb" --out "$out/cut_csv" 2> "$out/cut_export.err"
+"$bin/formation" export "$out/cut.pb" --csv "$out/cut_csv" 2> "$out/cut_export.err"
+# The same record without one pose (its 100th entry of the kind): not lossless.
+/usr/bin/python3 - "$rec" "$out/holed.pb" <<'PY'
+import sys
+src, dst = sys.argv[1:]
+data = open(src, "rb").read()
+def varint(buf, i):
+    n = shift = 0
+    while True:
+        b = buf[i]; i += 1
+        n |= (b & 0x7F) << shift; shift += 7
+        if b < 0x80: return n, i
+def fields(body):  # the top-level field numbers of a message (wire types 0, 1, 2, 5)
+    i, out = 0, []
+    while i < len(body):
+        tag, i = varint(body, i)
+        wire = tag & 7
+        if wire == 0: _, i = varint(body, i)
+        elif wire == 1: i += 8
+        elif wire == 5: i += 4
+        elif wire == 2:
+            n, i = varint(body, i); i += n
+        else: raise ValueError(f"wire type {wire}")
+        out.append(tag >> 3)
+    return out
+entries, i = [], 0
+while i < len(data):  # the record: varint-delimited RecordEntry messages
+    start = i
+    n, i = varint(data, i)
+    entries.append((start, i, i + n))
+    i += n
+poses = [k for k, (s0, b0, e0) in enumerate(entries) if 3 in fields(data[b0:e0])]  # RecordEntry.pose = 3
+with open(dst, "wb") as f:
+    for k, (s0, b0, e0) in enumerate(entries):
+        if k != poses[100]: f.write(data[s0:e0])
+PY
+"$bin/formation" record info "$out/holed.pb" > "$out/holed.txt"
+"$bin/formation" record info "$out/holed.pb" --json > "$out/holed.json"
 echo "not a record" > "$out/bogus.pb"
 rc=0
 "$bin/formation" record info "$out/bogus.pb" > "$out/bogus.txt" 2>&1 || rc=$?
@@ -38,6 +75,12 @@ for kind in ("pose", "command", "estimate", "leader_input", "health"):
     check(rows(f"{out}/csv", kind) == n, f"{kind}.csv has the {n} samples info counts")
 check(info["header"]["followers"] == 1 and len(info["header"]["run_id"]) == 8, "the header: 1 follower, a run id")
 check(info["kinds"]["estimate"]["samples"] == 700, f"700 estimates (70 s at Tc = 0.1 s): {info['kinds']['estimate']['samples']}")
+check(info["lossless"] and all(k["missing"] == 0 for k in info["kinds"].values()),
+      "info finds the record lossless (no source's seq missing)")
+holed = json.load(open(f"{out}/holed.json"))
+check(not holed["lossless"] and holed["kinds"]["pose"]["missing"] == 1 and holed["kinds"]["command"]["missing"] == 0,
+      f"without one pose it is not lossless, 1 pose missing ({holed['kinds']['pose']['missing']})")
+check("NOT lossless: 1 sample(s) missing" in Path(f"{out}/holed.txt").read_text(), "and says so")
 cut = Path(f"{out}/cut.txt").read_text()
 check("TRUNCATED" in cut, "a record cut mid-entry is said to be truncated")
 check("truncated entry" in Path(f"{out}/cut_export.err").read_text(), "export warns of the cut")

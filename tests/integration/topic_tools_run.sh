@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# formation topic list / echo / hz beside a real-time run (the experiment's scenario
+# formation topics / echo / hz beside a real-time run (the experiment's scenario
 # at x4, 17.5 s): the tool joins by run id and domain, echo prints the samples
 # asked for as JSON, hz finds the pose topic's 10 Hz of simulated time (Tc =
 # 0.1 s) and about 40 per wall second at x4; list names the run's topics with
@@ -16,16 +16,16 @@ run_id=7e57a001
   --domain "$domain" --out "$out/run" > "$out/run.log" 2>&1 &
 run_pid=$!
 sleep 6  # discovery and the start handshake
-"$bin/formation" topic list --run-id $run_id --domain "$domain" --duration 2 --json > "$out/list.json"
-"$bin/formation" topic list --run-id $run_id --domain "$domain" --duration 2 > "$out/list.txt"
-"$bin/formation" topic hz formation/robot1/pose --run-id $run_id --domain "$domain" --duration 4 > "$out/hz.txt"
-"$bin/formation" topic echo formation/estimate --run-id $run_id --domain "$domain" --count 3 --duration 5 \
+"$bin/formation" topics --run-id $run_id --domain "$domain" --duration 2 --json > "$out/list.json"
+"$bin/formation" topics --run-id $run_id --domain "$domain" --duration 2 > "$out/list.txt"
+"$bin/formation" hz formation/robot1/pose --run-id $run_id --domain "$domain" --duration 4 > "$out/hz.txt"
+"$bin/formation" echo formation/estimate --run-id $run_id --domain "$domain" --count 3 --duration 5 \
   > "$out/echo.txt"
 rc_other=0
-"$bin/formation" topic echo formation/estimate --run-id 00000bad --domain "$domain" --duration 2 \
+"$bin/formation" echo formation/estimate --run-id 00000bad --domain "$domain" --duration 2 \
   > "$out/other.txt" 2>&1 || rc_other=$?
 rc_bad=0
-"$bin/formation" topic hz formation/nowhere --run-id $run_id --domain "$domain" > "$out/bad.txt" 2>&1 || rc_bad=$?
+"$bin/formation" hz formation/nowhere --run-id $run_id --domain "$domain" > "$out/bad.txt" 2>&1 || rc_bad=$?
 rc_run=0
 wait $run_pid || rc_run=$?
 cat "$out/list.txt" "$out/hz.txt" "$out/echo.txt" "$out/other.txt" "$out/bad.txt"

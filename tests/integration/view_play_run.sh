@@ -13,7 +13,7 @@ rm -rf "$out"
 mkdir -p "$out"
 formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --lockstep --run-id 7e57e001 \
   --domain "$domain" --out "$out/run" > "$out/run.log" 2>&1
-"$bin/formation" record export "$out/run/record.pb" --out "$out/csv" > /dev/null
+"$bin/formation" export "$out/run/record.pb" --csv "$out/csv" > /dev/null
 port=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 play_id=7e57e002
 "$bin/formation" view --run-id $play_id --domain "$domain" --port "$port" > "$out/view.log" 2>&1 &

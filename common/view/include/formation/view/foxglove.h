@@ -48,8 +48,11 @@ std::string status(Level level, const std::string& message);
 std::string message_data(std::uint32_t subscription, std::uint64_t log_time_ns, std::string_view payload);
 /// Base64 (RFC 4648, padded) of bytes.
 std::string base64(std::string_view bytes);
-/// The schema of a channel of message d: base64 of a FileDescriptorSet holding
-/// d's file and every file it imports, each once, imports first.
+/// The serialized FileDescriptorSet holding d's file and every file it
+/// imports, each once, imports first (the protobuf schema encoding of
+/// Foxglove's protocol and of MCAP).
+std::string file_descriptor_set(const google::protobuf::Descriptor* d);
+/// The schema of a channel of message d: base64 of file_descriptor_set(d).
 std::string schema_of(const google::protobuf::Descriptor* d);
 
 /// One client's view of the protocol: which of the advertised channels it
