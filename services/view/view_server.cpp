@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <map>
@@ -266,8 +267,13 @@ struct ViewServer::Impl {
     }
     const auto now = std::chrono::steady_clock::now();
     if (now >= next_frame) {
-      next_frame = now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                             std::chrono::duration<double>(1.0 / cfg.frame_rate));
+      // On a fixed grid: a tick that comes late does not push every later
+      // frame back (the rate would fall to the tick's multiple); one that is
+      // more than a period late starts the grid again rather than bursting.
+      const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+          std::chrono::duration<double>(1.0 / cfg.frame_rate));
+      next_frame += period;
+      if (next_frame <= now) next_frame = now + period;
       const std::int64_t wall = wall_now_ns();
       std::string scene;
       {
@@ -291,8 +297,12 @@ struct ViewServer::Impl {
     if (!stopping) arm();
   }
 
+  /// The next tick: in 20 ms (the Foxglove messages' batching), or at the next frame if sooner.
   void arm() {
-    server.set_timer(20, [this](const websocketpp::lib::error_code& ec) {
+    const auto until_frame =
+        std::chrono::duration_cast<std::chrono::milliseconds>(next_frame - std::chrono::steady_clock::now()).count();
+    const long delay = std::clamp<long>(until_frame, 1, 20);
+    server.set_timer(delay, [this](const websocketpp::lib::error_code& ec) {
       if (!ec) tick();
     });
   }

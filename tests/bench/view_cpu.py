@@ -72,7 +72,7 @@ for i in range(repeats):
 med = lambda mode, k: statistics.median(r[k] for r in rows[mode])
 print(f"view_cpu.py: q = 8 at 100 Hz, real time, {repeats} runs each (medians), 2 vCPUs")
 for mode, what in (("view3d", "Foxglove 3D panel (/scene, /tf)"), ("viewall", "Foxglove on every channel")):
-    print(f"  with a browser ({med(mode, 'page_fps'):.0f} frames/s) and {what}, "
+    print(f"  with a browser ({med(mode, 'page_fps'):.1f} frames/s, target >= 20) and {what}, "
           f"{med(mode, 'foxglove_messages'):.0f} messages in 25 s:")
     print(f"    formation_view CPU        {100 * med(mode, 'view_cpu'):5.1f} % of a core")
     print(f"    estimator CPU             {100 * med(mode, 'estimator_cpu'):5.1f} %   (without the view "

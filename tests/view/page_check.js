@@ -1,7 +1,10 @@
 // Loads formation_view's page in headless Chromium (Debian's, through
 // puppeteer-core) and samples what it drew: each robot's pose and the pixel it
 // was drawn at, the colour of the canvas there, the charts' points and the
-// frames received. Usage: node page_check.js URL ROBOTS SAMPLES OUT.json SCREENSHOT.png
+// frames received. It may start before the view: it loads the page once the
+// view answers, and samples while the page is connected (a run that ends takes
+// the view with it; the page's reconnect attempts after that are not errors).
+// Usage: node page_check.js URL ROBOTS SAMPLES OUT.json SCREENSHOT.png
 "use strict";
 const puppeteer = require("puppeteer-core");
 const fs = require("fs");
@@ -18,13 +21,26 @@ const robots = Number(robotsArg), samples = Number(samplesArg);
   const out = { url, samples: [], console: [] };
   try {
     const page = await browser.newPage();
-    page.on("console", (m) => out.console.push(m.text()));
-    page.on("pageerror", (e) => out.console.push("pageerror: " + e.message));
+    const log = (text) => out.console.push({ wall: Date.now(), text });
+    page.on("console", (m) => log(m.text()));
+    page.on("pageerror", (e) => log("pageerror: " + e.message));
     await page.setViewport({ width: 1400, height: 950 });
-    await page.goto(url, { waitUntil: "load" });
+    for (let tries = 0;; tries++) {
+      try {
+        await page.goto(url, { waitUntil: "load" });
+        break;
+      } catch (e) {
+        if (tries >= 300) throw e;  // 60 s without the view
+        await new Promise((r) => setTimeout(r, 200));
+      }
+    }
     await page.waitForFunction((n) => window.formationView && window.formationView.robots.length >= n,
-                               { timeout: 30000 }, robots);
+                               { timeout: 60000 }, robots);
     for (let i = 0; i < samples; i++) {
+      if (!(await page.evaluate(() => window.formationView.connected))) {
+        out.disconnectedAt = i;
+        break;
+      }
       const s = await page.evaluate(() => {
         const v = window.formationView;
         const cv = document.getElementById("world");
@@ -42,7 +58,9 @@ const robots = Number(robotsArg), samples = Number(samplesArg);
       await new Promise((r) => setTimeout(r, 1000));
     }
     await page.screenshot({ path: shotPath });
+    out.closedAt = await page.evaluate(() => window.formationView.closedAt);
   } finally {
+    for (const c of out.console) c.afterDisconnect = out.closedAt != null && c.wall >= out.closedAt;
     fs.writeFileSync(outPath, JSON.stringify(out, null, 1));
     await browser.close();
   }

@@ -8,7 +8,7 @@
   const trails = new Map(); // robot -> [[t, x, y]]
   const charts = new Map(); // follower -> [[t, detj, nees, range]]
   let last = null;
-  const state = { frames: 0, chartPoints: 0, lastChartTime: null, robots: [], estimates: [], view: null };
+  const state = { connected: false, closedAt: null, frames: 0, chartPoints: 0, lastChartTime: null, robots: [], estimates: [], view: null };
   window.formationView = state;
 
   function follower_colour(f) { return COLOURS[f % COLOURS.length]; }
@@ -20,8 +20,13 @@
 
   function connect() {
     const ws = new WebSocket("ws://" + location.host + "/", "formation.view.v1");
-    ws.onopen = () => { document.getElementById("status").textContent = "connected"; };
+    ws.onopen = () => {
+      state.connected = true;
+      document.getElementById("status").textContent = "connected";
+    };
     ws.onclose = () => {
+      state.connected = false;
+      if (state.closedAt === null) state.closedAt = Date.now();  // [ms, wall] the first loss of the view
       document.getElementById("status").textContent = "disconnected: retrying";
       setTimeout(connect, 1000);
     };
@@ -42,6 +47,7 @@
       for (const [, pts] of charts) while (pts.length && pts[0][0] < f.t - 3 * WINDOW) pts.shift();
       last = f;
       state.frames++;
+      dirty = true;
     };
   }
 
@@ -183,12 +189,18 @@
     document.getElementById("clock").textContent = "t = " + last.t.toFixed(2) + " s";
   }
 
+  // Drawn once per frame received (25 a second), not at every display refresh:
+  // a browser beside a run costs the machine what it must.
+  let dirty = true;
   function frame() {
-    draw_world();
-    draw_chart("chart-detj", 1, { zero: true });
-    draw_chart("chart-nees", 2, { log: true, band: last ? last.nees_band : null });
-    draw_chart("chart-range", 3, { zero: true });
-    draw_health();
+    if (dirty) {
+      dirty = false;
+      draw_world();
+      draw_chart("chart-detj", 1, { zero: true });
+      draw_chart("chart-nees", 2, { log: true, band: last ? last.nees_band : null });
+      draw_chart("chart-range", 3, { zero: true });
+      draw_health();
+    }
     requestAnimationFrame(frame);
   }
   connect();
