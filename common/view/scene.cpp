@@ -42,16 +42,18 @@ void colour(double r, double g, double b, double a, ::foxglove::Color* c) {
 
 }  // namespace
 
-::foxglove::FrameTransforms transforms_of(const pb::PoseRec& pose) {
+::foxglove::FrameTransforms transforms_of(const ViewModel& model, std::int64_t stamp_ns) {
   ::foxglove::FrameTransforms out;
-  auto* t = out.add_transforms();
-  stamp(static_cast<std::int64_t>(pose.stamp().stamp_ns()), t->mutable_timestamp());
-  t->set_parent_frame_id("world");
-  t->set_child_frame_id(robot_frame(pose.robot()));
-  t->mutable_translation()->set_x(pose.x());
-  t->mutable_translation()->set_y(pose.y());
-  t->mutable_translation()->set_z(0);
-  yaw(pose.theta(), t->mutable_rotation());
+  for (const auto& [id, r] : model.robots()) {
+    auto* t = out.add_transforms();
+    stamp(stamp_ns, t->mutable_timestamp());
+    t->set_parent_frame_id("world");
+    t->set_child_frame_id(robot_frame(id));
+    t->mutable_translation()->set_x(r.pose.x);
+    t->mutable_translation()->set_y(r.pose.y);
+    t->mutable_translation()->set_z(0);
+    yaw(r.pose.theta, t->mutable_rotation());
+  }
   return out;
 }
 
@@ -136,7 +138,9 @@ void colour(double r, double g, double b, double a, ::foxglove::Color* c) {
       colour(r, g, b, 1.0, text->mutable_color());
       char label[96];
       std::snprintf(label, sizeof label, "F%u rho %.3f m%s", f, est.rho,
-                    est.lost ? " LOST" : est.observable ? "" : " unobservable");
+                    est.lost         ? " LOST"
+                    : est.observable ? ""
+                                     : " unobservable");
       text->set_text(label);
     }
   }

@@ -128,8 +128,8 @@ class CsvExport {
 };
 
 /// The record as MCAP: each sample on the view's channel for it (log time:
-/// when the recorder received it; publish time: its stamp), each pose also as
-/// a /tf frame, and the view's 3D scene on /scene at its frame rate, built by
+/// when the recorder received it; publish time: its stamp), and at the view's
+/// frame rate its 3D scene on /scene and the robots' frames on /tf, built by
 /// the view's own model from the same entries. The run's header is a Metadata
 /// record "run" (scenario, run id, followers, time scale, the scenario text).
 class McapExport {
@@ -163,11 +163,12 @@ class McapExport {
     const std::uint64_t log = e.receive_ns() > 0 ? static_cast<std::uint64_t>(e.receive_ns()) : stamp;
     const auto seq = static_cast<std::uint32_t>(s->stamp->seq());
     write(s->channel, seq, log, stamp, *s->sample);
-    if (s->channel == view::kPoseChannel) write(view::kTfChannel, seq, log, stamp, view::transforms_of(e.pose()));
     model_.ingest(e, static_cast<std::int64_t>(log));
-    if (log >= next_scene_) {
+    if (log >= next_scene_) {  // the view's frame: its scene and the robots' frames
       next_scene_ = log + kScenePeriodNs;
-      write(view::kSceneChannel, scenes_++, log, log, view::scene_update(model_, static_cast<std::int64_t>(log)));
+      const auto t = static_cast<std::int64_t>(log);
+      write(view::kSceneChannel, frames_, log, log, view::scene_update(model_, t));
+      write(view::kTfChannel, frames_++, log, log, view::transforms_of(model_, t));
     }
   }
 
@@ -209,7 +210,7 @@ class McapExport {
   std::uint16_t channel_[view::kChannelEnd] = {};
   view::ViewModel model_;
   std::uint64_t next_scene_ = 0;
-  std::uint32_t scenes_ = 0;
+  std::uint32_t frames_ = 0;
 };
 
 struct ExportArgs {

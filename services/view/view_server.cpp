@@ -245,8 +245,6 @@ struct ViewServer::Impl {
     if (!s) return;
     const auto log_ns = static_cast<std::uint64_t>(s->stamp->stamp_ns());
     queue(s->channel, log_ns, *s->sample);
-    if (s->channel == view::kPoseChannel && wanted[view::kTfChannel])
-      queue(view::kTfChannel, log_ns, view::transforms_of(e.pose()));
   }
 
   /// Every 20 ms: the queued Foxglove messages; at the frame rate: the page
@@ -275,7 +273,7 @@ struct ViewServer::Impl {
       next_frame += period;
       if (next_frame <= now) next_frame = now + period;
       const std::int64_t wall = wall_now_ns();
-      std::string scene;
+      std::string scene, tf;
       {
         std::lock_guard<std::mutex> lock(model_mutex);
         for (auto& [h, c] : clients)
@@ -284,15 +282,20 @@ struct ViewServer::Impl {
             ++frames_sent;
           }
         if (wanted[view::kSceneChannel]) scene = view::scene_update(model, wall).SerializeAsString();
+        if (wanted[view::kTfChannel]) tf = view::transforms_of(model, wall).SerializeAsString();
       }
-      if (!scene.empty())
+      // The frame's Foxglove messages: the 3D scene and the robots' frames.
+      for (const auto& [channel, payload] :
+           {std::pair{view::kSceneChannel, &scene}, std::pair{view::kTfChannel, &tf}}) {
+        if (payload->empty()) continue;
         for (auto& [h, c] : clients)
           if (c.foxglove)
-            for (std::uint32_t sub : c.session->subscriptions_of(view::kSceneChannel)) {
-              send(h, c, fg::message_data(sub, static_cast<std::uint64_t>(wall), scene),
+            for (std::uint32_t sub : c.session->subscriptions_of(channel)) {
+              send(h, c, fg::message_data(sub, static_cast<std::uint64_t>(wall), *payload),
                    websocketpp::frame::opcode::binary);
               ++messages_sent;
             }
+      }
     }
     if (!stopping) arm();
   }

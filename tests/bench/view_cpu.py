@@ -3,7 +3,7 @@
 Tc = 10 ms: 100 Hz) in real time, without the view, and with it and a browser
 (headless Chromium on its page) and a Foxglove client (Foxglove's own
 @foxglove/ws-protocol) connected, the client subscribed as a 3D panel is
-(/scene, /tf) or to every channel; side by side in one invocation, alternated,
+(/scene, /tf) or to every channel, and with the view but no client; side by side in one invocation, alternated,
 the view's CPU and the estimator's, and the estimator's missed cycles.
 Usage: view_cpu.py BIN_DIR SOURCE_DIR OUT_DIR NODE_DIR [REPEATS]"""
 import json, os, socket, statistics, subprocess, sys, time, urllib.request
@@ -20,7 +20,9 @@ def free_port():
     return s.getsockname()[1]
 
 
-MODES = {"none": None, "view3d": "/scene,/tf", "viewall": ""}
+# none: no view; bare: the view with no client (what taking the run's samples
+# from Fast DDS costs it); view3d, viewall: a browser and a Foxglove client.
+MODES = {"none": None, "bare": "-", "view3d": "/scene,/tf", "viewall": ""}
 
 
 def run(mode, i):
@@ -32,7 +34,7 @@ def run(mode, i):
         cmd += ["--view", str(port)]
     run = subprocess.Popen(cmd, stdout=open(f"{out}/{mode}{i}.log", "w"), stderr=subprocess.STDOUT)
     clients = []
-    if topics is not None:
+    if topics is not None and topics != "-":
         for _ in range(600):
             try:
                 if len(json.load(urllib.request.urlopen(f"http://127.0.0.1:{port}/state.json", timeout=1))["robots"]) == 9:
@@ -55,11 +57,13 @@ def run(mode, i):
     row = {"estimator_cpu": res["estimator"]["cpu_seconds_in_run"] / wall,
            "estimator_missed": s["health"]["estimator"]["missed_deadlines"] / s["steps_expected"],
            "view_cpu": res["view"]["cpu_seconds_in_run"] / wall if "view" in res else None}
-    if topics is not None:
+    if topics is not None and topics != "-":
         fox = json.load(open(f"{d}-foxglove.json"))
         row["foxglove_messages"] = sum(c["count"] for c in fox["channels"].values())
         page = json.load(open(f"{d}-page.json"))["samples"]
-        row["page_fps"] = (page[-1]["frames"] - page[0]["frames"]) / ((page[-1]["wall"] - page[0]["wall"]) / 1000)
+        # None: the page did not sample twice (its browser did not start in time: a loaded machine)
+        row["page_fps"] = ((page[-1]["frames"] - page[0]["frames"]) / ((page[-1]["wall"] - page[0]["wall"]) / 1000)
+                           if len(page) >= 2 else None)
     return row
 
 
@@ -69,8 +73,12 @@ for i in range(repeats):
     for mode in MODES:  # alternated: a drift of the machine touches each
         rows[mode].append(run(mode, i))
         print(mode, i, json.dumps(rows[mode][-1]), flush=True)
-med = lambda mode, k: statistics.median(r[k] for r in rows[mode])
+def med(mode, k):
+    xs = [r[k] for r in rows[mode] if r.get(k) is not None]
+    return statistics.median(xs) if xs else float("nan")
 print(f"view_cpu.py: q = 8 at 100 Hz, real time, {repeats} runs each (medians), 2 vCPUs")
+print(f"  no client: formation_view CPU {100 * med('bare', 'view_cpu'):5.1f} % of a core (taking the run's samples: "
+      f"9 poses and 8 estimates at 100 Hz, the heartbeats)")
 for mode, what in (("view3d", "Foxglove 3D panel (/scene, /tf)"), ("viewall", "Foxglove on every channel")):
     print(f"  with a browser ({med(mode, 'page_fps'):.1f} frames/s, target >= 20) and {what}, "
           f"{med(mode, 'foxglove_messages'):.0f} messages in 25 s:")

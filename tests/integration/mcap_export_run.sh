@@ -4,8 +4,8 @@
 # exported zstd-compressed and uncompressed; tests/view/mcap_check.js reads
 # both through the index and front to back with every CRC checked, decodes
 # every message with its channel's schema, and finds each topic's count equal
-# to the record's (formation record info) and every pose equal to the CSV
-# export's. A record cut mid-entry exports up to the cut with a warning; a
+# to the record's (formation record info), /tf's equal to /scene's (one each
+# a frame), and every pose equal to the CSV export's. A record cut mid-entry exports up to the cut with a warning; a
 # file that is no record is refused naming it, and no MCAP is left of it.
 # Usage: mcap_export_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR NPM_DIR
 set -euo pipefail
@@ -27,7 +27,6 @@ topic = {"pose": "/formation/pose", "estimate": "/formation/estimate", "command"
          "observations": "/formation/observations", "health": "/formation/health",
          "leader_input": "/formation/leader_input"}
 want = {topic[k]: v["samples"] for k, v in kinds.items() if k in topic}
-want["/tf"] = want["/formation/pose"]  # each pose is a frame too
 json.dump(want, open(f"{out}/expected.json", "w"), indent=1)
 PY
 rc=0

@@ -103,7 +103,7 @@ TEST(CovarianceEllipse, RoundOffBelowZeroCountsAsZero) {
 TEST(PlaceEstimate, JacobianMatchesFiniteDifferencesAtSeveralPoints) {
   for (const core::Pose leader : {core::Pose{0, 0, 0}, core::Pose{1.5, -2, 2.8}, core::Pose{-3, 0.5, -M_PI}})
     for (const Eigen::Vector2d& s : {Eigen::Vector2d(0.3, M_PI / 2), Eigen::Vector2d(0.05, -3.1),
-                                    Eigen::Vector2d(2.0, 0.0), Eigen::Vector2d(1.0, M_PI)}) {
+                                     Eigen::Vector2d(2.0, 0.0), Eigen::Vector2d(1.0, M_PI)}) {
       const auto f = [&](const Eigen::Vector2d& x) {
         return place_estimate(leader, x(0), x(1), Eigen::Matrix3d::Zero()).marker;
       };
@@ -207,7 +207,7 @@ TEST(Foxglove, MessageDataFrameLayout) {
   const std::string f = foxglove::message_data(0x01020304u, 0x1122334455667788ULL, "ab");
   ASSERT_EQ(f.size(), 15u);
   EXPECT_EQ(f[0], '\x01');
-  EXPECT_EQ(f.substr(1, 4), std::string("\x04\x03\x02\x01", 4));                  // little-endian
+  EXPECT_EQ(f.substr(1, 4), std::string("\x04\x03\x02\x01", 4));  // little-endian
   EXPECT_EQ(f.substr(5, 8), std::string("\x88\x77\x66\x55\x44\x33\x22\x11", 8));
   EXPECT_EQ(f.substr(13), "ab");
 }
@@ -267,8 +267,8 @@ TEST_F(SessionTest, AnOpOfACapabilityNotOfferedNamesTheCapability) {
 }
 
 TEST_F(SessionTest, AChannelThatDoesNotExistIsRefusedAndTheValidOnesTakeEffect) {
-  const auto r = session.handle(
-      R"({"op":"subscribe","subscriptions":[{"id":1,"channelId":99},{"id":2,"channelId":1}]})");
+  const auto r =
+      session.handle(R"({"op":"subscribe","subscriptions":[{"id":1,"channelId":99},{"id":2,"channelId":1}]})");
   ASSERT_EQ(r.size(), 1u);
   EXPECT_NE(r[0].find("channel 99 does not exist"), std::string::npos);
   EXPECT_TRUE(session.subscribed(1));
@@ -325,11 +325,17 @@ TEST(Scene, DrawsEachRobotAndEachEstimateWithItsStanding) {
   EXPECT_NE(est.texts(0).text().find("LOST"), std::string::npos);
 }
 
-TEST(Scene, TransformIsTheRobotsPoseAsAYaw) {
-  const pb::RecordEntry e = pose_entry(2, 1.0, {1.0, -2.0, M_PI / 2});
-  const ::foxglove::FrameTransforms t = transforms_of(e.pose());
+TEST(Scene, TransformIsEachRobotsNewestPoseAsAYaw) {
+  ViewModel m;
+  m.ingest(pose_entry(2, 0.5, {0.0, 0.0, 0.0}), 0);
+  m.ingest(pose_entry(2, 1.0, {1.0, -2.0, M_PI / 2}), 0);
+
+  const ::foxglove::FrameTransforms t = transforms_of(m, 1234);
+
   ASSERT_EQ(t.transforms_size(), 1);
   EXPECT_EQ(t.transforms(0).child_frame_id(), "robot2");
+  EXPECT_EQ(t.transforms(0).parent_frame_id(), "world");
+  EXPECT_EQ(t.transforms(0).timestamp().nanos(), 1234);
   EXPECT_DOUBLE_EQ(t.transforms(0).translation().y(), -2.0);
   EXPECT_NEAR(t.transforms(0).rotation().z(), std::sqrt(0.5), 1e-12);
   EXPECT_NEAR(t.transforms(0).rotation().w(), std::sqrt(0.5), 1e-12);

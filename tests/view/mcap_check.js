@@ -63,6 +63,8 @@ async function indexed(bytes) {
     const t = result.topics[topic] || { count: 0, undecodable: 0 };
     check(t.count === n && t.undecodable === 0, `${topic}: ${t.count} messages decode (record: ${n}), ${t.undecodable} do not`);
   }
+  const scene = (result.topics["/scene"] || {}).count || 0, tf = (result.topics["/tf"] || {}).count || 0;
+  check(scene > 0 && tf === scene, `/scene and /tf: one message each a frame (${scene}, ${tf})`);
   const stats = reader.statistics;
   const total = Object.values(result.topics).reduce((a, t) => a + t.count, 0);
   check(stats && Number(stats.messageCount) === total, `Statistics: ${stats && stats.messageCount} messages, read ${total}`);

@@ -14,8 +14,10 @@ namespace formation::view {
 /// The frame a robot's pose gives: world -> robot<j> (yaw only).
 inline std::string robot_frame(std::uint32_t robot) { return "robot" + std::to_string(robot); }
 
-/// world -> robot<j> at the pose's source stamp.
-::foxglove::FrameTransforms transforms_of(const pb::PoseRec& pose);
+/// world -> robot<j> for every robot at its newest pose, stamped stamp_ns
+/// [wall ns]: one message a frame (a 3D panel draws the newest transform; a
+/// message per pose sample would be 100 a second a robot to every client).
+::foxglove::FrameTransforms transforms_of(const ViewModel& model, std::int64_t stamp_ns);
 
 /// The scene as the model has it, stamped stamp_ns [wall ns]: each robot (a box
 /// and its heading arrow; the leader blue, followers grey), its trail, each
