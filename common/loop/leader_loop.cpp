@@ -50,7 +50,7 @@ std::optional<std::string> LoopConfig::validate() const {
   if (!(settle_range_sd > 0.0 && settle_range_sd <= 1.0)) return "settle_range_sd must be in (0, 1]";
   if (!(settle_max >= 0.0 && settle_max <= 60.0)) return "settle_max must be in [0, 60] s";
   if (!(observable_threshold >= 0.0)) return "observable_threshold must be >= 0";
-  return std::nullopt;
+  return active_sensing.validate(ekf.tc);
 }
 
 LeaderLoop::LeaderLoop(const LoopConfig& config, const std::vector<core::State>& initial,
@@ -63,6 +63,7 @@ LeaderLoop::LeaderLoop(const LoopConfig& config, const std::vector<core::State>&
                                 core::FollowerStanding(static_cast<std::size_t>(std::ceil(cfg_.settle_max / cfg_.ekf.tc)),
                                                       cfg_.settle_range_sd),
                                 core::InputDelay(lags[i + 1])});
+  if (cfg_.active_sensing.enabled()) active_.emplace(cfg_.active_sensing, cfg_.ekf.tc, cfg_.controller);
 }
 
 void LeaderLoop::join(std::size_t first, const std::vector<core::Setpoint>& desired) {
@@ -86,7 +87,14 @@ core::Velocity LeaderLoop::leader_command(std::size_t k, const core::Velocity& p
     e.step = k;
     events.push_back(e);
   }
-  const core::Velocity ul = hold_leader_ ? core::Velocity::Zero() : planned;
+  core::Velocity ul = hold_leader_ ? core::Velocity::Zero() : planned;
+  if (active_ && hold_leader_) {
+    active_->hold();
+  } else if (active_) {
+    std::vector<FollowerOutlook> outlook;
+    for (const Tracker& t : trackers_) outlook.push_back({&t.filter.filter(), t.desired, t.standing.driven()});
+    ul = active_->command(planned, outlook);
+  }
   leader_expected_.issue(ul);
   return ul;
 }
@@ -115,6 +123,7 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
     if (in.truth) e.true_range = (*in.truth)(0);
     return e;
   };
+  t.desired = in.desired;
   // What the robots moved with over the steps since the last cycle, in place of what was assumed.
   core::revise_applied(t.filter, in.moved, leader_moved);
   std::optional<core::Output> fresh = in.measured.newest;

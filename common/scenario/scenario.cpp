@@ -1,7 +1,5 @@
 #include "formation/scenario/scenario.h"
 
-#include "formation/netem/netem.h"
-
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 
@@ -11,6 +9,7 @@
 #include <sstream>
 
 #include "formation/core/angles.h"
+#include "formation/netem/netem.h"
 #include "scenario.pb.h"
 
 namespace formation::scenario {
@@ -21,8 +20,7 @@ namespace pb = ::formation::proto;
 class Collector : public google::protobuf::io::ErrorCollector {
  public:
   void AddError(int line, int column, const std::string& message) override {
-    if (first.empty())
-      first = "line " + std::to_string(line + 1) + ":" + std::to_string(column + 1) + ": " + message;
+    if (first.empty()) first = "line " + std::to_string(line + 1) + ":" + std::to_string(column + 1) + ": " + message;
   }
   void AddWarning(int, int, const std::string&) override {}
   std::string first;
@@ -59,12 +57,10 @@ class Checker {
   }
   template <int N, typename Repeated>
   Eigen::Matrix<double, N, 1> diag(const std::string& field, const Repeated& values,
-                                   const Eigen::Matrix<double, N, 1>& fallback,
-                                   bool allow_zero) const {
+                                   const Eigen::Matrix<double, N, 1>& fallback, bool allow_zero) const {
     if (values.empty()) return fallback;
     if (values.size() != N)
-      fail(field, "must have " + std::to_string(N) + " values (got " +
-                      std::to_string(values.size()) + ")");
+      fail(field, "must have " + std::to_string(N) + " values (got " + std::to_string(values.size()) + ")");
     Eigen::Matrix<double, N, 1> out;
     for (int i = 0; i < N; ++i) {
       const double v = values.Get(i);
@@ -80,8 +76,7 @@ class Checker {
   std::string source_;
 };
 
-core::State state(const Checker& c, const std::string& field, bool has,
-                  const pb::RelativeState& s) {
+core::State state(const Checker& c, const std::string& field, bool has, const pb::RelativeState& s) {
   if (!has) c.fail(field, "is required");
   const double rho = c.positive(field + ".rho", s.has_rho(), s.rho());
   const double psi = c.finite(field + ".psi", s.has_psi(), s.psi());
@@ -91,14 +86,11 @@ core::State state(const Checker& c, const std::string& field, bool has,
   return {rho, core::wrap_angle(psi), core::wrap_angle(beta)};
 }
 
-HsvRange hsv(const Checker& c, const std::string& field, const pb::HsvRange& h,
-             const HsvRange& fallback) {
+HsvRange hsv(const Checker& c, const std::string& field, const pb::HsvRange& h, const HsvRange& fallback) {
   HsvRange out = fallback;
   auto take = [&](const char* name, bool has, uint32_t v, uint32_t max, int& dst) {
     if (!has) return;
-    if (v > max)
-      c.fail(field + "." + name, "must be <= " + std::to_string(max) + " (got " +
-                                     std::to_string(v) + ")");
+    if (v > max) c.fail(field + "." + name, "must be <= " + std::to_string(max) + " (got " + std::to_string(v) + ")");
     dst = static_cast<int>(v);
   };
   take("h_min", h.has_h_min(), h.h_min(), 179, out.h_min);
@@ -112,8 +104,7 @@ HsvRange hsv(const Checker& c, const std::string& field, const pb::HsvRange& h,
   return out;
 }
 
-CameraSpec camera(const Checker& c, const std::string& field, const pb::Camera& cam,
-                  CameraSpec out) {
+CameraSpec camera(const Checker& c, const std::string& field, const pb::Camera& cam, CameraSpec out) {
   if (cam.has_width()) out.width = static_cast<int>(cam.width());
   if (cam.has_height()) out.height = static_cast<int>(cam.height());
   if (out.width < 16 || out.width > 8192)
@@ -124,8 +115,7 @@ CameraSpec camera(const Checker& c, const std::string& field, const pb::Camera& 
   out.v0 = c.finite_or(field + ".v0", cam.has_v0(), cam.v0(), out.height / 2.0);
   if (out.u0 < 0 || out.u0 >= out.width) c.fail(field + ".u0", "must lie inside the image");
   if (out.v0 < 0 || out.v0 >= out.height) c.fail(field + ".v0", "must lie inside the image");
-  out.mount_offset = c.finite_or(field + ".mount_offset", cam.has_mount_offset(),
-                                 cam.mount_offset(), out.mount_offset);
+  out.mount_offset = c.finite_or(field + ".mount_offset", cam.has_mount_offset(), cam.mount_offset(), out.mount_offset);
   if (cam.has_mirrored()) out.mirrored = cam.mirrored();
   out.fps = c.positive_or(field + ".fps", cam.has_fps(), cam.fps(), out.fps);
   return out;
@@ -134,8 +124,7 @@ CameraSpec camera(const Checker& c, const std::string& field, const pb::Camera& 
 // Default colours: distinct hues, saturated, bright enough for the renderer.
 HsvRange hue_band(int lo, int hi) { return {lo, hi, 120, 255, 60, 255}; }
 
-void generate_pattern(const Checker& c, const pb::Pattern& p, double init_factor,
-                      std::vector<FollowerSpec>& out) {
+void generate_pattern(const Checker& c, const pb::Pattern& p, double init_factor, std::vector<FollowerSpec>& out) {
   if (p.kind() == pb::Pattern::KIND_UNSPECIFIED) {
     if (p.has_count()) c.fail("pattern.kind", "is required when pattern.count is set");
     return;
@@ -144,8 +133,7 @@ void generate_pattern(const Checker& c, const pb::Pattern& p, double init_factor
   // Checked before generating: a huge count must not allocate before it is refused.
   if (p.count() > kMaxFollowers - std::min(out.size(), kMaxFollowers))
     c.fail("pattern.count", "makes more than " + std::to_string(kMaxFollowers) + " followers");
-  const double offset = c.finite_or("pattern.initial_offset", p.has_initial_offset(),
-                                    p.initial_offset(), 0.2);
+  const double offset = c.finite_or("pattern.initial_offset", p.has_initial_offset(), p.initial_offset(), 0.2);
   if (offset <= -1.0) c.fail("pattern.initial_offset", "must be > -1");
   const std::size_t base = out.size();
   for (uint32_t i = 0; i < p.count(); ++i) {
@@ -181,6 +169,51 @@ void generate_pattern(const Checker& c, const pb::Pattern& p, double init_factor
     f.initial_estimate = {f.initial(0) * init_factor, psi, 0.0};
     out.push_back(f);
   }
+}
+
+/// leader.active_sensing: off when no policy is given; its fields' defaults
+/// (ActiveSensingConfig's), off_range_sd half of on_range_sd unless given; the
+/// excitation on top of the fastest planned turn must stay within limits.omega_max.
+loop::ActiveSensingConfig active_sensing(const Checker& c, const pb::ActiveSensing& m, const Scenario& s) {
+  using Policy = loop::ActiveSensingConfig::Policy;
+  loop::ActiveSensingConfig a;
+  switch (m.policy()) {
+    case pb::ActiveSensing::POLICY_UNSPECIFIED:
+      return a;
+    case pb::ActiveSensing::WEAVE:
+      a.policy = Policy::kWeave;
+      break;
+    case pb::ActiveSensing::RECEDING_HORIZON:
+      a.policy = Policy::kRecedingHorizon;
+      break;
+    default:
+      c.fail("leader.active_sensing.policy", "is not a known policy (WEAVE, RECEDING_HORIZON)");
+  }
+  auto take = [](bool has, double v, double& out) {
+    if (has) out = v;
+  };
+  take(m.has_on_range_sd(), m.on_range_sd(), a.on_range_sd);
+  a.off_range_sd = m.has_off_range_sd() ? m.off_range_sd() : a.on_range_sd / 2;
+  take(m.has_max_excitation(), m.max_excitation(), a.max_excitation);
+  take(m.has_corridor(), m.corridor(), a.corridor);
+  take(m.has_heading_bound(), m.heading_bound(), a.heading_bound);
+  take(m.has_weave_period(), m.weave_period(), a.weave_period);
+  take(m.has_horizon(), m.horizon(), a.horizon);
+  take(m.has_replan(), m.replan(), a.replan);
+  take(m.has_deviation_weight(), m.deviation_weight(), a.deviation_weight);
+  take(m.has_return_bandwidth(), m.return_bandwidth(), a.return_bandwidth);
+  take(m.has_det_j_threshold(), m.det_j_threshold(), a.det_j_threshold);
+  if (auto err = a.validate(s.tc)) {  // "leader.active_sensing.<field> must be ..."
+    const auto space = err->find(' ');
+    c.fail(err->substr(0, space), err->substr(space + 1));
+  }
+  double fastest = 0;
+  for (const auto& g : s.segments) fastest = std::max(fastest, std::abs(g.omega));
+  if (fastest + a.max_excitation > s.omega_max)
+    c.fail("leader.active_sensing.max_excitation", "on top of the fastest planned turn (" + Checker::num(fastest) +
+                                                       " rad/s) exceeds limits.omega_max (" +
+                                                       Checker::num(s.omega_max) + ")");
+  return a;
 }
 
 /// plant.velocity_noise_sd of `field`: two values >= 0, or `fallback` when the message has none.
@@ -219,15 +252,13 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
     const auto& g = m.leader().segment(i);
     const std::string f = "leader.segment[" + std::to_string(i) + "]";
     s.segments.push_back({c.positive(f + ".duration", g.has_duration(), g.duration()),
-                          c.finite(f + ".v", g.has_v(), g.v()),
-                          c.finite(f + ".omega", g.has_omega(), g.omega())});
+                          c.finite(f + ".v", g.has_v(), g.v()), c.finite(f + ".omega", g.has_omega(), g.omega())});
   }
   s.loop = m.leader().loop();
 
   const auto& e = m.estimator();
-  const double init_factor = c.positive_or("estimator.initial_range_factor",
-                                           e.has_initial_range_factor(),
-                                           e.initial_range_factor(), 1.0);
+  const double init_factor =
+      c.positive_or("estimator.initial_range_factor", e.has_initial_range_factor(), e.initial_range_factor(), 1.0);
   s.p0_diag = c.diag<3>("estimator.p0_diag", e.p0_diag(), s.p0_diag, false);
   s.q_diag = c.diag<3>("estimator.q_diag", e.q_diag(), s.q_diag, true);
   s.r_diag = c.diag<2>("estimator.r_diag", e.r_diag(), s.r_diag, false);
@@ -243,8 +274,7 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
     fs.initial = state(c, f + " initial", pf.has_initial(), pf.initial());
     if (!pf.has_desired()) c.fail(f + " desired", "is required");
     fs.desired = {c.positive(f + " desired.rho", pf.desired().has_rho(), pf.desired().rho()),
-                  core::wrap_angle(c.finite(f + " desired.psi", pf.desired().has_psi(),
-                                            pf.desired().psi()))};
+                  core::wrap_angle(c.finite(f + " desired.psi", pf.desired().has_psi(), pf.desired().psi()))};
     if (pf.has_initial_estimate()) {
       fs.initial_estimate = state(c, f + " initial_estimate", true, pf.initial_estimate());
     } else {
@@ -258,10 +288,10 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   const Eigen::Vector2d every = velocity_noise(c, "plant", m.plant(), Eigen::Vector2d::Zero());
   s.leader_velocity_noise_sd = velocity_noise(c, "leader.plant", m.leader().plant(), every);
   for (std::size_t i = 0; i < s.followers.size(); ++i)
-    s.followers[i].velocity_noise_sd =
-        static_cast<int>(i) < m.follower_size()
-            ? velocity_noise(c, "follower " + std::to_string(i + 1) + ": plant", m.follower(static_cast<int>(i)).plant(), every)
-            : every;
+    s.followers[i].velocity_noise_sd = static_cast<int>(i) < m.follower_size()
+                                           ? velocity_noise(c, "follower " + std::to_string(i + 1) + ": plant",
+                                                            m.follower(static_cast<int>(i)).plant(), every)
+                                           : every;
   // At most kMaxFollowers: the listed ones are checked before they are read, a pattern's before it is generated.
   if (s.followers.empty()) c.fail("follower", "needs at least one follower (or a pattern)");
 
@@ -275,13 +305,16 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   if (!std::isfinite(s.beta_noise_var) || s.beta_noise_var < 0) c.fail("noise.beta_var", "must be >= 0");
 
   s.gate_nis = e.has_gate_nis() ? e.gate_nis() : 0.0;
-  if (!(s.gate_nis >= 0.0) || !std::isfinite(s.gate_nis)) c.fail("estimator.gate_nis", "must be >= 0 (got " + Checker::num(s.gate_nis) + ")");
+  if (!(s.gate_nis >= 0.0) || !std::isfinite(s.gate_nis))
+    c.fail("estimator.gate_nis", "must be >= 0 (got " + Checker::num(s.gate_nis) + ")");
   const auto& lim = m.limits();
   if (lim.has_v_max()) s.v_max = c.positive("limits.v_max", true, lim.v_max());
   if (lim.has_omega_max()) s.omega_max = c.positive("limits.omega_max", true, lim.omega_max());
-  s.command_timeout = c.positive_or("limits.command_timeout", lim.has_command_timeout(), lim.command_timeout(), 3 * s.tc);
+  s.command_timeout =
+      c.positive_or("limits.command_timeout", lim.has_command_timeout(), lim.command_timeout(), 3 * s.tc);
   s.lost_timeout =
       c.positive_or("limits.lost_timeout", lim.has_lost_timeout(), lim.lost_timeout(), std::max(10 * s.tc, 0.25));
+  s.active_sensing = active_sensing(c, m.leader().active_sensing(), s);
   for (int i = 0; i < m.inject_size(); ++i) {
     try {
       netem::parse_link_fault(m.inject(i));
@@ -296,11 +329,10 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   s.vision.leader_camera = camera(c, "vision.leader_camera", v.leader_camera(), lc);
   s.vision.follower_camera = camera(c, "vision.follower_camera", v.follower_camera(), lc);
   s.vision.leader_color = hsv(c, "vision.leader_color", v.leader_color(), hue_band(170, 10));
-  const HsvRange defaults[] = {hue_band(50, 70), hue_band(100, 130), hue_band(140, 160),
-                               hue_band(10, 20)};
+  const HsvRange defaults[] = {hue_band(50, 70), hue_band(100, 130), hue_band(140, 160), hue_band(10, 20)};
   for (int i = 0; i < v.follower_color_size(); ++i)
-    s.vision.follower_colors.push_back(hsv(c, "vision.follower_color[" + std::to_string(i) + "]",
-                                           v.follower_color(i), defaults[0]));
+    s.vision.follower_colors.push_back(
+        hsv(c, "vision.follower_color[" + std::to_string(i) + "]", v.follower_color(i), defaults[0]));
   if (s.vision.follower_colors.empty()) s.vision.follower_colors.assign(defaults, defaults + 4);
   s.vision.marker_color = hsv(c, "vision.marker_color", v.marker_color(), hue_band(25, 35));
   s.vision.min_area_px = c.positive_or("vision.min_area_px", v.has_min_area_px(), v.min_area_px(), 4.0);
@@ -309,9 +341,7 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
 
 }  // namespace
 
-std::size_t Scenario::steps() const {
-  return static_cast<std::size_t>(std::llround(duration / tc));
-}
+std::size_t Scenario::steps() const { return static_cast<std::size_t>(std::llround(duration / tc)); }
 
 core::Velocity Scenario::leader_input_at(double t) const {
   if (loop) {
@@ -338,6 +368,7 @@ loop::LoopConfig Scenario::loop_config(bool delay_aware, std::size_t history) co
   c.controller = controller_config();
   c.delay_aware = delay_aware;
   c.history = loop::filter_history(delay_aware, history, lost_timeout, tc);
+  c.active_sensing = active_sensing;
   return c;
 }
 

@@ -7,11 +7,11 @@
 
 #include "formation/loop/camera.h"
 #include "formation/loop/command_hold.h"
-#include "formation/loop/plant.h"
 #include "formation/loop/leader_loop.h"
 #include "formation/loop/link.h"
 #include "formation/loop/liveness.h"
 #include "formation/loop/pairing.h"
+#include "formation/loop/plant.h"
 
 namespace formation::sim {
 
@@ -54,6 +54,8 @@ class Trial {
   /// the frame deadline, its loop's cycle, the commands, the robots' motion.
   void step(std::size_t k, StepRow* rows);
   void count(LinkCounts& counts) const;
+  /// Adds this trial's leader path figures to sums.
+  void add_leader_path(LeaderPath& sums) const;
 
  private:
   void observe(std::size_t k, double t, double due);
@@ -103,13 +105,15 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
               opt.measurement_noise ? loop::CameraNoise::from_variances(sc.psi_noise_var, sc.beta_noise_var)
                                     : loop::CameraNoise{},
               opt.seed, static_cast<std::uint32_t>(trial)),
-      loop_([&] {
-        loop::LoopConfig c = sc.loop_config(opt.estimator == EstimatorKind::kDelayAware, opt.history_steps);
-        c.control_on_truth = opt.control_on_truth;
-        c.sigma_min = false;  // no column of states.csv
-        return c;
-      }(), sc.initial_estimates(),
-            loop::command_lags(opt.faults, sc.follower_count(), sc.tc, opt.estimator == EstimatorKind::kDelayAware)),
+      loop_(
+          [&] {
+            loop::LoopConfig c = sc.loop_config(opt.estimator == EstimatorKind::kDelayAware, opt.history_steps);
+            c.control_on_truth = opt.control_on_truth;
+            c.sigma_min = false;  // no column of states.csv
+            return c;
+          }(),
+          sc.initial_estimates(),
+          loop::command_lags(opt.faults, sc.follower_count(), sc.tc, opt.estimator == EstimatorKind::kDelayAware)),
       liveness_(sc.follower_count(), sc.lost_timeout),
       pairing_(sc.follower_count(), loop::MeasurementPairing(opt.estimator == EstimatorKind::kDelayAware
                                                                  ? loop::MeasurementPairing::Rule::kByStep
@@ -176,7 +180,8 @@ void Trial::step(std::size_t k, StepRow* rows) {
     if (phase != netem::ExecutorPhase::kDown) {
       liveness_.pose(static_cast<std::uint32_t>(i + 1), k, t);
       // Back: the move over k - 1 was none (its robot stood); up, it reports it.
-      if (opt_.applied_inputs && k > 0 && phase == netem::ExecutorPhase::kUp) in.moved.push_back({k - 1, applied_[i + 1]});
+      if (opt_.applied_inputs && k > 0 && phase == netem::ExecutorPhase::kUp)
+        in.moved.push_back({k - 1, applied_[i + 1]});
     }
     in.measured = pairing_[i].take(k);
     in.truth = truth_[i];
@@ -222,10 +227,18 @@ void Trial::fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const {
     r.estimate = out_[i].estimate;
     r.det_j = out_[i].det_j;
     r.nees = out_[i].nees.value_or(std::numeric_limits<double>::quiet_NaN());
-    r.omega_l = ul(1);
+    // The plan's (0 while the leader stands held), as the phases are the planned path's.
+    r.omega_l = ul(1) == 0.0 ? 0.0 : sc_.leader_input(k)(1);
     r.desired = in_[i].desired;
     r.sd_rho = std::sqrt(std::max(0.0, out_[i].covariance(0, 0)));
   }
+}
+
+void Trial::add_leader_path(LeaderPath& sums) const {
+  const loop::ActiveSensing* a = loop_.active_sensing();
+  sums.cross_track_rms += a ? a->stats().cross_track_rms() : 0.0;
+  sums.path_length_ratio += a ? a->stats().path_length_ratio() : 1.0;
+  sums.active_sensing_on += a ? a->stats().on_fraction() : 0.0;
 }
 
 void Trial::count(LinkCounts& c) const {
@@ -252,11 +265,12 @@ void Trial::count(LinkCounts& c) const {
 /// One trial, filling rows[0, steps * q). Every draw is keyed by (seed,
 /// trial, ...), so trials are independent of how many run before them.
 void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, StepRow* rows, LinkCounts& counts,
-               std::vector<loop::LoopEvent>* events) {
+               LeaderPath& leader, std::vector<loop::LoopEvent>* events) {
   Trial run(sc, opt, trial, events);
   const std::size_t q = sc.follower_count();
   for (std::size_t k = 0; k < sc.steps(); ++k) run.step(k, rows + k * q);
   run.count(counts);
+  run.add_leader_path(leader);
 }
 
 }  // namespace
@@ -273,12 +287,13 @@ SimResult simulate(const scenario::Scenario& sc, const SimOptions& opt) {
                             std::to_string(kMaxRows) + ": shorten duration, or run fewer trials or followers");
   if (opt.keep_rows) out.rows.reserve(static_cast<std::size_t>(opt.trials) * per_trial);
   Summarizer summary(opt.trials, std::max<std::size_t>(q, 1), sc.steps());
+  LeaderPath leader_sums{0.0, 0.0, 0.0};
   std::vector<StepRow> trial_rows;
   double loop_seconds = 0.0;  // the trials alone: not the summary, the copies or on_trial
   for (int trial = 0; trial < opt.trials; ++trial) {
     trial_rows.resize(per_trial);
     const auto t0 = std::chrono::steady_clock::now();
-    run_trial(sc, opt, trial, trial_rows.data(), out.links, trial == 0 ? &out.events : nullptr);
+    run_trial(sc, opt, trial, trial_rows.data(), out.links, leader_sums, trial == 0 ? &out.events : nullptr);
     loop_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     summary.add(trial_rows.data(), trial_rows.data() + per_trial);
     if (opt.keep_rows) out.rows.insert(out.rows.end(), trial_rows.begin(), trial_rows.end());
@@ -286,6 +301,8 @@ SimResult simulate(const scenario::Scenario& sc, const SimOptions& opt) {
   }
   out.summary = summary.finish();
   out.summary.wall_seconds = loop_seconds;
+  out.leader = {leader_sums.cross_track_rms / opt.trials, leader_sums.path_length_ratio / opt.trials,
+                leader_sums.active_sensing_on / opt.trials};
   return out;
 }
 

@@ -184,7 +184,9 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
     r.estimate = core::State(est.rho(), est.psi(), est.beta());
     r.det_j = est.det_j();
     r.nees = est.nees_valid() ? est.nees() : std::numeric_limits<double>::quiet_NaN();
-    r.omega_l = est.leader_omega();
+    // The plan's (0 while the leader stands held), as formation sim's: with active
+    // sensing the estimator's u_L is the plan's plus its excitation.
+    r.omega_l = est.leader_omega() == 0.0 ? 0.0 : sc.leader_input(r.step)(1);
     r.desired = core::Setpoint(est.rho_des(), est.psi_des());
     r.sd_rho = est.covariance_size() == 9 ? std::sqrt(std::max(0.0, est.covariance(0)))
                                           : std::numeric_limits<double>::quiet_NaN();

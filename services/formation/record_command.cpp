@@ -128,10 +128,13 @@ int record_info(const std::string& path, bool json) {
     for (const auto& [src, st] : k.streams) g = std::max(g, st.max_gap);
     return g;
   };
+  // Lossless is the streams' property: health and setpoints are state (keep-last 1,
+  // a newer sample replaces one not yet delivered), their missing seqs are no loss.
+  auto is_state = [](const std::string& kind) { return kind == "health" || kind == "setpoint"; };
   std::uint64_t missing_all = 0;
   double first = INFINITY, last = -INFINITY;
   for (const auto& [name, k] : kinds) {
-    missing_all += missing(k);
+    if (!is_state(name)) missing_all += missing(k);
     first = std::min(first, k.first);
     last = std::max(last, k.last);
   }
@@ -180,8 +183,9 @@ int record_info(const std::string& path, bool json) {
                 k.last > k.first ? k.samples / (k.last - k.first) : NAN, static_cast<unsigned long long>(missing(k)),
                 max_gap(k));
   std::printf(missing_all == 0
-                  ? "lossless: every source's samples are all there (no seq missing)\n"
-                  : "NOT lossless: %llu sample(s) missing (seqs a source published that the record lacks)\n",
+                  ? "lossless: every stream's samples are all there (no seq missing; health and setpoints are state, "
+                    "keep-last 1)\n"
+                  : "NOT lossless: %llu stream sample(s) missing (seqs a source published that the record lacks)\n",
               static_cast<unsigned long long>(missing_all));
   if (!health.empty()) {
     std::printf("%-32s %8s %10s %10s %9s %7s %8s\n", "last heartbeat", "t", "published", "received", "rejected",

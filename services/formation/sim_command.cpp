@@ -4,10 +4,10 @@
 #include <deque>
 #include <exception>
 #include <filesystem>
-#include <mutex>
-#include <thread>
 #include <iostream>
+#include <mutex>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "commands.h"
 #include "formation/runtime/runtime.h"
@@ -42,114 +42,128 @@ Command add_sim_command(CLI::App& app) {
       ->capture_default_str();
   runtime::add_inputs_option(*cmd, args->options.applied_inputs);
   return {cmd, [args]() {
-    const scenario::Scenario sc = scenario::load_scenario(args->scenario);
-    std::vector<std::string> inject = sc.inject;  // the scenario's faults, then the command line's
-    inject.insert(inject.end(), args->inject.begin(), args->inject.end());
-    for (const auto& spec : inject) args->options.faults.push_back(netem::parse_link_fault(spec));
-    args->options.measurement_noise = !args->no_noise;
-    args->options.estimator = args->delay_aware ? sim::EstimatorKind::kDelayAware : sim::EstimatorKind::kNaive;
-    if (auto err = args->options.validate()) throw std::invalid_argument(*err);
-    std::filesystem::create_directories(args->out);
-    std::cout << "scenario " << sc.name << ": " << sc.follower_count() << " follower(s), "
-              << sc.duration << " s at Tc = " << sc.tc << " s\n";
-    const std::string dir = args->out;
-    // states.csv is written by a second thread, each trial while the next one
-    // runs, through a queue of a few trials' rows whose vectors go back to the
-    // simulator to be filled again: the outputs of a Monte Carlo run cost
-    // little more than its loop, and memory does not grow with the trials.
-    constexpr std::size_t kQueued = 4;
-    sim::StatesCsv csv(dir + "/states.csv");
-    std::mutex m;
-    std::condition_variable changed;
-    std::deque<std::vector<sim::StepRow>> done, spare;
-    bool finished = false;
-    std::exception_ptr write_error;
-    std::thread writer([&] {
-      try {
-        for (;;) {
-          std::unique_lock<std::mutex> lock(m);
-          changed.wait(lock, [&] { return finished || !done.empty(); });
-          if (done.empty()) break;
-          std::vector<sim::StepRow> rows = std::move(done.front());
-          done.pop_front();
-          lock.unlock();
-          csv.append(rows.data(), rows.data() + rows.size());
-          lock.lock();
-          spare.push_back(std::move(rows));
-          changed.notify_all();
-        }
-        csv.close();
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(m);
-        write_error = std::current_exception();
-        changed.notify_all();
-      }
-    });
-    const double total_trials = args->options.trials;
-    args->options.keep_rows = false;
-    args->options.on_trial = [&](int trial, std::vector<sim::StepRow>& rows) {
-      {
-        std::unique_lock<std::mutex> lock(m);
-        changed.wait(lock, [&] { return done.size() < kQueued || write_error; });
-        if (write_error) std::rethrow_exception(write_error);  // states.csv failed: no use running on
-        done.push_back(std::move(rows));
-        rows.clear();
-        if (!spare.empty()) {
-          rows = std::move(spare.front());
-          spare.pop_front();
-        }
-      }
-      changed.notify_all();
-      if (total_trials >= 50 && (trial + 1) % 50 == 0)
-        std::cerr << "  trial " << trial + 1 << " of " << total_trials << " done\n";
-    };
-    auto no_more_trials = [&] {
-      {
-        std::lock_guard<std::mutex> lock(m);
-        finished = true;
-      }
-      changed.notify_all();
-    };
-    sim::SimResult res;
-    try {
-      res = sim::simulate(sc, args->options);
-    } catch (...) {
-      no_more_trials();
-      writer.join();
-      throw;
-    }
-    no_more_trials();
-    sim::print_summary(res.summary);
-    std::cout << "writing states.csv (" << res.summary.follower_steps << " rows)..." << std::endl;
-    writer.join();
-    if (write_error) std::rethrow_exception(write_error);
-    nlohmann::json extra = {{"mode", "sim"}, {"seed", args->options.seed}, {"estimator", runtime::estimator_name(args->delay_aware)},
-                            {"inputs", runtime::inputs_name(args->options.applied_inputs)}};
-    extra["inject"] = inject;
-    extra["links"] = {{"sent", res.links.sent},           {"dropped", res.links.dropped},
-                      {"too_old", res.links.too_old},     {"late_fused", res.links.late_fused},
-                      {"unpaired", res.links.unpaired},   {"watchdog_stops", res.links.watchdog_stops}};
-    extra["robots"] = {{"saturated_steps", res.links.saturated_steps}, {"watchdog_stops", res.links.watchdog_stops},
-                       {"followers_lost", res.links.lost}};
-    nlohmann::json events = nlohmann::json::array();
-    for (const auto& e : res.events) {
-      nlohmann::json j = {{"kind", loop::to_string(e.kind)}, {"follower", e.follower}, {"t", e.step * sc.tc},
-                          {"range", e.range}, {"range_sd", e.range_sd}};
-      if (e.kind == loop::LoopEvent::Kind::kLost) j["why"] = loop::to_string(e.why);
-      if (e.true_range) j["true_range"] = *e.true_range;
-      events.push_back(j);
-    }
-    extra["events_trial1"] = events;
-    sim::write_summary_json(dir + "/summary.json", res.summary, sc.name, sc.tc, extra.dump());
-    std::cout << "robots: " << res.links.saturated_steps << " steps on a saturated command, "
-              << res.links.watchdog_stops << " watchdog stops, followers lost " << res.links.lost << " times\n";
-    if (!inject.empty())
-      std::cout << "links: " << res.links.sent << " samples sent, " << res.links.dropped << " dropped, "
-                << res.links.late_fused << " fused late, " << res.links.too_old << " too old; the robots' watchdogs "
-                << "stopped them " << res.links.watchdog_stops << " times\n";
-    std::cout << "wrote " << dir << "/states.csv, " << dir << "/summary.json\n";
-    return 0;
-  }};
+            const scenario::Scenario sc = scenario::load_scenario(args->scenario);
+            std::vector<std::string> inject = sc.inject;  // the scenario's faults, then the command line's
+            inject.insert(inject.end(), args->inject.begin(), args->inject.end());
+            for (const auto& spec : inject) args->options.faults.push_back(netem::parse_link_fault(spec));
+            args->options.measurement_noise = !args->no_noise;
+            args->options.estimator = args->delay_aware ? sim::EstimatorKind::kDelayAware : sim::EstimatorKind::kNaive;
+            if (auto err = args->options.validate()) throw std::invalid_argument(*err);
+            std::filesystem::create_directories(args->out);
+            std::cout << "scenario " << sc.name << ": " << sc.follower_count() << " follower(s), " << sc.duration
+                      << " s at Tc = " << sc.tc << " s\n";
+            const std::string dir = args->out;
+            // states.csv is written by a second thread, each trial while the next one
+            // runs, through a queue of a few trials' rows whose vectors go back to the
+            // simulator to be filled again: the outputs of a Monte Carlo run cost
+            // little more than its loop, and memory does not grow with the trials.
+            constexpr std::size_t kQueued = 4;
+            sim::StatesCsv csv(dir + "/states.csv");
+            std::mutex m;
+            std::condition_variable changed;
+            std::deque<std::vector<sim::StepRow>> done, spare;
+            bool finished = false;
+            std::exception_ptr write_error;
+            std::thread writer([&] {
+              try {
+                for (;;) {
+                  std::unique_lock<std::mutex> lock(m);
+                  changed.wait(lock, [&] { return finished || !done.empty(); });
+                  if (done.empty()) break;
+                  std::vector<sim::StepRow> rows = std::move(done.front());
+                  done.pop_front();
+                  lock.unlock();
+                  csv.append(rows.data(), rows.data() + rows.size());
+                  lock.lock();
+                  spare.push_back(std::move(rows));
+                  changed.notify_all();
+                }
+                csv.close();
+              } catch (...) {
+                std::lock_guard<std::mutex> lock(m);
+                write_error = std::current_exception();
+                changed.notify_all();
+              }
+            });
+            const double total_trials = args->options.trials;
+            args->options.keep_rows = false;
+            args->options.on_trial = [&](int trial, std::vector<sim::StepRow>& rows) {
+              {
+                std::unique_lock<std::mutex> lock(m);
+                changed.wait(lock, [&] { return done.size() < kQueued || write_error; });
+                if (write_error) std::rethrow_exception(write_error);  // states.csv failed: no use running on
+                done.push_back(std::move(rows));
+                rows.clear();
+                if (!spare.empty()) {
+                  rows = std::move(spare.front());
+                  spare.pop_front();
+                }
+              }
+              changed.notify_all();
+              if (total_trials >= 50 && (trial + 1) % 50 == 0)
+                std::cerr << "  trial " << trial + 1 << " of " << total_trials << " done\n";
+            };
+            auto no_more_trials = [&] {
+              {
+                std::lock_guard<std::mutex> lock(m);
+                finished = true;
+              }
+              changed.notify_all();
+            };
+            sim::SimResult res;
+            try {
+              res = sim::simulate(sc, args->options);
+            } catch (...) {
+              no_more_trials();
+              writer.join();
+              throw;
+            }
+            no_more_trials();
+            sim::print_summary(res.summary);
+            std::cout << "writing states.csv (" << res.summary.follower_steps << " rows)..." << std::endl;
+            writer.join();
+            if (write_error) std::rethrow_exception(write_error);
+            nlohmann::json extra = {{"mode", "sim"},
+                                    {"seed", args->options.seed},
+                                    {"estimator", runtime::estimator_name(args->delay_aware)},
+                                    {"inputs", runtime::inputs_name(args->options.applied_inputs)}};
+            extra["inject"] = inject;
+            extra["links"] = {{"sent", res.links.sent},         {"dropped", res.links.dropped},
+                              {"too_old", res.links.too_old},   {"late_fused", res.links.late_fused},
+                              {"unpaired", res.links.unpaired}, {"watchdog_stops", res.links.watchdog_stops}};
+            extra["robots"] = {{"saturated_steps", res.links.saturated_steps},
+                               {"watchdog_stops", res.links.watchdog_stops},
+                               {"followers_lost", res.links.lost}};
+            nlohmann::json events = nlohmann::json::array();
+            for (const auto& e : res.events) {
+              nlohmann::json j = {{"kind", loop::to_string(e.kind)},
+                                  {"follower", e.follower},
+                                  {"t", e.step * sc.tc},
+                                  {"range", e.range},
+                                  {"range_sd", e.range_sd}};
+              if (e.kind == loop::LoopEvent::Kind::kLost) j["why"] = loop::to_string(e.why);
+              if (e.true_range) j["true_range"] = *e.true_range;
+              events.push_back(j);
+            }
+            extra["events_trial1"] = events;
+            extra["leader"] = {{"cross_track_rms_m", res.leader.cross_track_rms},
+                               {"path_length_ratio", res.leader.path_length_ratio}};
+            extra["active_sensing"] = {
+                {"policy", sc.active_sensing.policy == loop::ActiveSensingConfig::Policy::kWeave ? "weave"
+                           : sc.active_sensing.enabled()                                         ? "receding_horizon"
+                                                                                                 : "off"},
+                {"on_fraction", res.leader.active_sensing_on}};
+            sim::write_summary_json(dir + "/summary.json", res.summary, sc.name, sc.tc, extra.dump());
+            std::cout << "robots: " << res.links.saturated_steps << " steps on a saturated command, "
+                      << res.links.watchdog_stops << " watchdog stops, followers lost " << res.links.lost << " times\n";
+            if (!inject.empty())
+              std::cout << "links: " << res.links.sent << " samples sent, " << res.links.dropped << " dropped, "
+                        << res.links.late_fused << " fused late, " << res.links.too_old
+                        << " too old; the robots' watchdogs "
+                        << "stopped them " << res.links.watchdog_stops << " times\n";
+            std::cout << "wrote " << dir << "/states.csv, " << dir << "/summary.json\n";
+            return 0;
+          }};
 }
 
 }  // namespace formation::cli

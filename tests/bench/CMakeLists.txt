@@ -37,3 +37,8 @@ if(FORMATION_BUILD_DDS)
     ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/dds_floor)
   set_tests_properties(bench.dds_floor PROPERTIES LABELS bench RUN_SERIAL TRUE)
 endif()
+# Active sensing (docs/active-sensing.md): formation sim Monte Carlo of the
+# leader as planned, weaving and choosing by a receding horizon.
+add_test(NAME bench.active_sensing COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/active_sensing_study.py
+  ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/active_sensing 15 1)
+set_tests_properties(bench.active_sensing PROPERTIES LABELS bench TIMEOUT 900)

@@ -75,12 +75,14 @@ for kind in ("pose", "command", "estimate", "leader_input", "health"):
     check(rows(f"{out}/csv", kind) == n, f"{kind}.csv has the {n} samples info counts")
 check(info["header"]["followers"] == 1 and len(info["header"]["run_id"]) == 8, "the header: 1 follower, a run id")
 check(info["kinds"]["estimate"]["samples"] == 700, f"700 estimates (70 s at Tc = 0.1 s): {info['kinds']['estimate']['samples']}")
-check(info["lossless"] and all(k["missing"] == 0 for k in info["kinds"].values()),
-      "info finds the record lossless (no source's seq missing)")
+streams = ("pose", "observations", "command", "leader_input", "estimate")
+check(info["lossless"] and all(info["kinds"][k]["missing"] == 0 for k in streams),
+      "info finds the record lossless (no stream's seq missing; health is state, keep-last 1: "
+      f"{info['kinds']['health']['missing']} heartbeats replaced by newer ones)")
 holed = json.load(open(f"{out}/holed.json"))
 check(not holed["lossless"] and holed["kinds"]["pose"]["missing"] == 1 and holed["kinds"]["command"]["missing"] == 0,
       f"without one pose it is not lossless, 1 pose missing ({holed['kinds']['pose']['missing']})")
-check("NOT lossless: 1 sample(s) missing" in Path(f"{out}/holed.txt").read_text(), "and says so")
+check("NOT lossless: 1 stream sample(s) missing" in Path(f"{out}/holed.txt").read_text(), "and says so")
 cut = Path(f"{out}/cut.txt").read_text()
 check("TRUNCATED" in cut, "a record cut mid-entry is said to be truncated")
 check("truncated entry" in Path(f"{out}/cut_export.err").read_text(), "export warns of the cut")

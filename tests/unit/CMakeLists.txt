@@ -18,6 +18,7 @@ add_executable(unit_tests
   reproduce_test.cpp
   view_test.cpp
   mcap_test.cpp
+  active_sensing_test.cpp
   # The paper's claims (pure: rows in, claims out), part of the formation tool.
   ${PROJECT_SOURCE_DIR}/services/formation/reproduce.cpp)
 target_include_directories(unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/services/formation)

@@ -62,6 +62,36 @@ TEST(Scenario, NegativeDesiredRangeNamesTheField) {
   EXPECT_EQ(error_of(t), "t.pbtxt: follower 2: desired.rho must be > 0 (got -0.3)");
 }
 
+TEST(Scenario, ShippedActiveSensingScenarioTurnsItOn) {
+  const auto s = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_active_sensing.pbtxt");
+
+  EXPECT_EQ(s.active_sensing.policy, loop::ActiveSensingConfig::Policy::kRecedingHorizon);
+  EXPECT_DOUBLE_EQ(s.active_sensing.max_excitation, 0.3);
+  EXPECT_TRUE(s.loop_config(false, 100).active_sensing.enabled());
+}
+
+TEST(Scenario, ActiveSensingOffByDefault) {
+  const auto s = scenario::parse_scenario(kMinimal);
+
+  EXPECT_FALSE(s.active_sensing.enabled());
+}
+
+TEST(Scenario, ActiveSensingCorridorNamesTheField) {
+  std::string t = kMinimal;
+  t.replace(t.find("omega: 0 } }"), 12, "omega: 0 } active_sensing { policy: WEAVE corridor: 0 } }");
+
+  EXPECT_EQ(error_of(t), "t.pbtxt: leader.active_sensing.corridor must be > 0 [m]");
+}
+
+TEST(Scenario, ActiveSensingBeyondTheTurnLimitIsRefused) {
+  std::string t = kMinimal;
+  t.replace(t.find("omega: 0 } }"), 12, "omega: 0.2 } active_sensing { policy: WEAVE max_excitation: 0.5 } }");
+  t += "limits { omega_max: 0.6 }";
+
+  EXPECT_NE(error_of(t).find("leader.active_sensing.max_excitation on top of the fastest planned turn"),
+            std::string::npos);
+}
+
 TEST(Scenario, ZeroMarkerOffsetIsRejectedForTheController) {
   std::string t = kMinimal;
   t.replace(t.find("d: 0.1"), 6, "d: 0");

@@ -21,6 +21,7 @@
 #include "formation/core/delayed_fusion.h"
 #include "formation/core/ekf.h"
 #include "formation/core/standing.h"
+#include "formation/loop/active_sensing.h"
 #include "formation/loop/pairing.h"
 #include "formation/netem/netem.h"
 
@@ -75,6 +76,8 @@ struct LoopConfig {
   /// diagnostic no rule uses; the estimator publishes it, formation sim's
   /// states.csv has no column for it).
   bool sigma_min = true;
+  /// The leader manoeuvring for the followers' range (off by default: the paper's leader).
+  ActiveSensingConfig active_sensing;
 
   std::optional<std::string> validate() const;
 };
@@ -135,7 +138,8 @@ class LeaderLoop {
   /// starts lost, its filter at (rho_des, psi_des, 0), the leader held.
   void join(std::size_t first, const std::vector<core::Setpoint>& desired);
 
-  /// The leader's input for step k: the planned one, or a stop while held.
+  /// The leader's input for step k: the planned one (with active sensing's
+  /// excitation when configured, from the filters as they are now), or a stop while held.
   core::Velocity leader_command(std::size_t k, const core::Velocity& planned, std::vector<LoopEvent>& events);
 
   /// Step k for every follower, with the leader's input ul (leader_command's)
@@ -152,12 +156,15 @@ class LeaderLoop {
   std::size_t history() const { return cfg_.history; }
   /// Measurements dropped as older than the history reaches.
   std::uint64_t too_old() const { return too_old_; }
+  /// The leader's active sensing, or nullptr when off.
+  const ActiveSensing* active_sensing() const { return active_ ? &*active_ : nullptr; }
 
  private:
   struct Tracker {
     core::DelayAwareEkf filter;
     core::FollowerStanding standing;
     core::InputDelay expected;  ///< its commands as the filter expects them applied
+    core::Setpoint desired = core::Setpoint(1.0, 0.0);  ///< the last cycle's (active sensing predicts with it)
   };
   void step_one(std::size_t i, std::size_t k, const core::Velocity& ul,
                 const std::vector<core::AppliedReport>& leader_moved, const FollowerInputs& in, FollowerStep& out,
@@ -169,6 +176,7 @@ class LeaderLoop {
   core::InputDelay leader_expected_;
   bool hold_leader_ = false;
   std::uint64_t too_old_ = 0;
+  std::optional<ActiveSensing> active_;
 };
 
 }  // namespace formation::loop

@@ -95,6 +95,8 @@ struct Scenario {
   double lost_timeout = 0.1;        ///< [s] estimator: a silent camera's follower is lost (default 10 tc)
   /// The leader's wheel slip (plant.velocity_noise_sd): sd of (v [m/s], omega [rad/s]) per period.
   Eigen::Vector2d leader_velocity_noise_sd = Eigen::Vector2d::Zero();
+  /// leader.active_sensing (off unless a policy is given).
+  loop::ActiveSensingConfig active_sensing;
 
   std::size_t follower_count() const { return followers.size(); }
   /// Number of control periods: round(duration / tc).

@@ -26,7 +26,7 @@ struct StepRow {
   core::State estimate;
   double det_j = 0.0;      ///< det(Jbar) from the estimate and the applied input
   double nees = 0.0;       ///< 3-dof NEES of this follower; NaN where the truth is unknown
-  double omega_l = 0.0;    ///< leader's omega on this step: decides the phase
+  double omega_l = 0.0;    ///< leader's planned omega on this step (0 while held): decides the phase
   core::Setpoint desired;  ///< s_r_des in force
   double sd_rho = 0.0;     ///< [m] the filter's standard deviation of rho (sqrt P(0, 0)); NaN: unknown
 };

@@ -71,12 +71,21 @@ struct LinkCounts {
   std::uint64_t lost = 0;  ///< times a follower was declared lost (its cameras silent)
 };
 
+/// The leader's path against its plan, means over the trials (from its own
+/// dead reckoning of the commands: what active sensing flew, not the slip).
+struct LeaderPath {
+  double cross_track_rms = 0.0;    ///< [m]
+  double path_length_ratio = 1.0;  ///< flown / planned ground covered
+  double active_sensing_on = 0.0;  ///< fraction of steps with the excitation on
+};
+
 struct SimResult {
   std::vector<StepRow> rows;  ///< ordered by (trial, step, follower); empty without keep_rows
   /// What the leader's loop reported in the first trial (lost, back, settled, ...), in order.
   std::vector<loop::LoopEvent> events;
   Summary summary;
   LinkCounts links;
+  LeaderPath leader;
 };
 
 /// Runs options.trials independent trials of the scenario. At most kMaxRows

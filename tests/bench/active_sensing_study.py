@@ -1,0 +1,113 @@
+#!/usr/bin/env python3
+"""Active sensing (docs/active-sensing.md): formation sim Monte Carlo, the same
+seeds for every variant, of the paper's simulation and wedge8 with the leader
+as planned (off), weaving (the baseline) and choosing its excitation by a
+receding horizon, for several corridor widths; per variant the straight- and
+curved-tract figures (range error, estimate error, NEES in band and above,
+median |det J|) against the leader's cross-track RMS and path-length ratio.
+Writes OUT/active_sensing.json, OUT/active_sensing.md (the table) and
+OUT/active_sensing.png (the Pareto plot: straight-tract range error against
+cross-track RMS).
+Usage: active_sensing_study.py BIN_DIR SOURCE_DIR OUT_DIR [TRIALS] [SEED]"""
+import json, os, re, subprocess, sys
+
+bin_dir, src, out = sys.argv[1:4]
+trials = int(sys.argv[4]) if len(sys.argv) > 4 else 15
+seed = int(sys.argv[5]) if len(sys.argv) > 5 else 1
+os.makedirs(out, exist_ok=True)
+
+SCENARIOS = {"paper": "paper_simulation.pbtxt", "wedge8": "wedge8.pbtxt"}
+CORRIDORS = [0.02, 0.05, 0.1]
+
+
+TRIGGERS = {"plan": "", "uncertainty": " det_j_threshold: 0"}
+
+
+def variant(base_text, policy, corridor, trigger):
+    """The scenario with leader.active_sensing set (policy None: as planned).
+    trigger plan: on while the plan leaves a range unobservable or uncertain;
+    uncertainty: only while a follower's sigma_rho / rho_hat is above 2 %."""
+    if policy is None:
+        return base_text
+    block = (f"  active_sensing {{ policy: {policy} corridor: {corridor}{TRIGGERS[trigger]} }}\n")
+    # The leader block's closing brace: the first line that is exactly "}" after "leader {".
+    start = base_text.index("leader {")
+    end = base_text.index("\n}", start)
+    return base_text[:end + 1] + block + base_text[end + 1:]
+
+
+def run(name, text):
+    d = f"{out}/{name}"
+    os.makedirs(d, exist_ok=True)
+    path = f"{d}/scenario.pbtxt"
+    open(path, "w").write(text)
+    subprocess.run([f"{bin_dir}/formation", "sim", path, "--trials", str(trials), "--seed", str(seed), "--out", d],
+                   check=True, stdout=subprocess.DEVNULL)
+    s = json.load(open(f"{d}/summary.json"))
+    row = {"leader_cross_track_rms_m": s["leader"]["cross_track_rms_m"],
+           "leader_path_length_ratio": s["leader"]["path_length_ratio"],
+           "on_fraction": s["active_sensing"]["on_fraction"]}
+    for phase in ("straight", "curved"):
+        p = s["phases"][phase]
+        for k in ("rho_error_mean_abs", "rho_estimate_error_mean_abs", "nees_in_band_fraction",
+                  "nees_above_band_fraction", "det_j_median_abs"):
+            row[f"{phase}_{k}"] = p[k]
+    return row
+
+
+rows = []
+for scen, file in SCENARIOS.items():
+    base = open(f"{src}/deploy/scenarios/{file}").read()
+    base = re.sub(r"(?m)^\s*active_sensing\s*\{[^}]*\}\s*$", "", base)
+    rows.append(dict(scenario=scen, policy="off", trigger="-", corridor=None, **run(f"{scen}-off", base)))
+    for trigger in TRIGGERS:
+        for policy in ("WEAVE", "RECEDING_HORIZON"):
+            for c in CORRIDORS:
+                rows.append(dict(scenario=scen, policy=policy.lower(), trigger=trigger, corridor=c,
+                                 **run(f"{scen}-{trigger}-{policy.lower()}-{c}", variant(base, policy, c, trigger))))
+            print(f"{scen} {trigger} {policy} done", flush=True)
+json.dump({"trials": trials, "seed": seed, "rows": rows}, open(f"{out}/active_sensing.json", "w"), indent=1)
+
+mm = lambda x: f"{1000 * x:.2f}"
+lines = [f"{trials} trials, seed {seed}, `formation sim` (tests/bench/active_sensing_study.py)", "",
+         "| scenario | leader | on while | corridor [m] | cross-track RMS [mm] | path ratio | on | straight: \\|rho - rho_des\\| [mm] "
+         "| \\|rho_hat - rho\\| [mm] | NEES in / above band | median \\|det J\\| | curved: \\|rho - rho_des\\| [mm] "
+         "| \\|rho_hat - rho\\| [mm] | NEES in / above band |",
+         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+for r in rows:
+    lines.append(
+        f"| {r['scenario']} | {r['policy']} | {r['trigger']} | {r['corridor'] if r['corridor'] else '-'} | "
+        f"{mm(r['leader_cross_track_rms_m'])} | {r['leader_path_length_ratio']:.4f} | {100 * r['on_fraction']:.0f} % | "
+        f"{mm(r['straight_rho_error_mean_abs'])} | {mm(r['straight_rho_estimate_error_mean_abs'])} | "
+        f"{100 * r['straight_nees_in_band_fraction']:.0f} / {100 * r['straight_nees_above_band_fraction']:.0f} % | "
+        f"{r['straight_det_j_median_abs']:.3f} | {mm(r['curved_rho_error_mean_abs'])} | "
+        f"{mm(r['curved_rho_estimate_error_mean_abs'])} | {100 * r['curved_nees_in_band_fraction']:.0f} / "
+        f"{100 * r['curved_nees_above_band_fraction']:.0f} % |")
+open(f"{out}/active_sensing.md", "w").write("\n".join(lines) + "\n")
+print("\n".join(lines))
+
+try:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+except ImportError:
+    sys.exit(0)
+fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+for ax, scen in zip(axes, SCENARIOS):
+    for (policy, trigger), marker in ((("off", "-"), "s"), (("weave", "plan"), "o"), (("receding_horizon", "plan"), "^"),
+                                      (("weave", "uncertainty"), "x"), (("receding_horizon", "uncertainty"), "v")):
+        pts = [r for r in rows if r["scenario"] == scen and r["policy"] == policy and r["trigger"] == trigger]
+        ax.plot([1000 * r["leader_cross_track_rms_m"] for r in pts],
+                [1000 * r["straight_rho_estimate_error_mean_abs"] for r in pts], marker=marker,
+                label=policy if policy == "off" else f"{policy}, on while {trigger}")
+        for r in pts:
+            if r["corridor"]:
+                ax.annotate(f"{r['corridor']} m", (1000 * r["leader_cross_track_rms_m"],
+                                                  1000 * r["straight_rho_estimate_error_mean_abs"]), fontsize=8)
+    ax.set_title(f"{scen}: straight tracts, {trials} trials")
+    ax.set_xlabel("leader cross-track RMS [mm]")
+    ax.set_ylabel("mean |rho_hat - rho| [mm]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+fig.tight_layout()
+fig.savefig(f"{out}/active_sensing.png", dpi=120)
