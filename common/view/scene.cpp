@@ -59,6 +59,15 @@ void colour(double r, double g, double b, double a, ::foxglove::Color* c) {
 
 ::foxglove::SceneUpdate scene_update(const ViewModel& model, std::int64_t stamp_ns) {
   ::foxglove::SceneUpdate u;
+  scene_update(model, stamp_ns, &u);
+  return u;
+}
+
+void scene_update(const ViewModel& model, std::int64_t stamp_ns, ::foxglove::SceneUpdate* out) {
+  // Cleared, not made anew: a message's repeated fields keep their elements for
+  // reuse, so a scene a frame costs no allocation once the first is built.
+  out->Clear();
+  ::foxglove::SceneUpdate& u = *out;
   for (const auto& [id, r] : model.robots()) {
     auto* e = entity(u, robot_frame(id), stamp_ns);
     const bool leader = id == 0;
@@ -83,7 +92,7 @@ void colour(double r, double g, double b, double a, ::foxglove::Color* c) {
       line->set_thickness(0.01);
       // At most kTrailPoints of it (every stride-th, and the newest): a scene
       // goes to every subscriber 25 times a second.
-      constexpr std::size_t kTrailPoints = 200;
+      constexpr std::size_t kTrailPoints = 100;
       const std::size_t stride = (trail.size() + kTrailPoints - 1) / kTrailPoints;
       for (std::size_t i = (trail.size() - 1) % stride; i < trail.size(); i += stride) {
         auto* q = line->add_points();
@@ -144,7 +153,6 @@ void colour(double r, double g, double b, double a, ::foxglove::Color* c) {
       text->set_text(label);
     }
   }
-  return u;
 }
 
 }  // namespace formation::view

@@ -281,7 +281,10 @@ struct ViewServer::Impl {
             send(h, c, model.frame_json(&c.cursor, wall), websocketpp::frame::opcode::text);
             ++frames_sent;
           }
-        if (wanted[view::kSceneChannel]) scene = view::scene_update(model, wall).SerializeAsString();
+        if (wanted[view::kSceneChannel]) {
+          view::scene_update(model, wall, &scene_msg);
+          scene = scene_msg.SerializeAsString();
+        }
         if (wanted[view::kTfChannel]) tf = view::transforms_of(model, wall).SerializeAsString();
       }
       // The frame's Foxglove messages: the 3D scene and the robots' frames.
@@ -300,11 +303,14 @@ struct ViewServer::Impl {
     if (!stopping) arm();
   }
 
-  /// The next tick: in 20 ms (the Foxglove messages' batching), or at the next frame if sooner.
+  /// The next tick: in 20 ms while a Foxglove client takes the record's
+  /// channels (their messages' batching), or at the next frame if sooner.
   void arm() {
     const auto until_frame =
         std::chrono::duration_cast<std::chrono::milliseconds>(next_frame - std::chrono::steady_clock::now()).count();
-    const long delay = std::clamp<long>(until_frame, 1, 20);
+    bool streams = false;
+    for (std::uint32_t ch = view::kPoseChannel; ch < view::kChannelEnd; ++ch) streams = streams || wanted[ch];
+    const long delay = std::clamp<long>(until_frame, 1, streams ? 20 : 1000);
     server.set_timer(delay, [this](const websocketpp::lib::error_code& ec) {
       if (!ec) tick();
     });
@@ -322,6 +328,7 @@ struct ViewServer::Impl {
   std::vector<Queued> pending;
   std::array<std::atomic<bool>, view::kChannelEnd> wanted{};
   SteadyTime next_frame{};
+  ::foxglove::SceneUpdate scene_msg;  ///< reused frame to frame (under model_mutex)
   std::atomic<bool> stopping{false};
   std::atomic<std::uint64_t> page_clients{0}, foxglove_clients{0}, frames_sent{0}, messages_sent{0}, dropped{0},
       closed_slow{0}, refused{0}, errors_sent{0};

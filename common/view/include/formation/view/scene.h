@@ -24,5 +24,7 @@ inline std::string robot_frame(std::uint32_t robot) { return "robot" + std::to_s
 /// follower's estimated marker with its 2-sigma ellipse (green, amber when
 /// unobservable, red when lost), its desired slot and a label with its standing.
 ::foxglove::SceneUpdate scene_update(const ViewModel& model, std::int64_t stamp_ns);
+/// The same into *out, cleared first (reusing its elements: no allocation a frame).
+void scene_update(const ViewModel& model, std::int64_t stamp_ns, ::foxglove::SceneUpdate* out);
 
 }  // namespace formation::view

@@ -94,7 +94,7 @@ struct HistoryPoint {
 
 struct ViewModelOptions {
   double trail_step = 0.05;  ///< [s, sim] between trail points per robot
-  double chart_step = 0.02;  ///< [s, sim] between chart points per follower
+  double chart_step = 0.04;  ///< [s, sim] between chart points per follower (the page's 25 frames a second)
   std::size_t history = 60000;  ///< points kept (oldest dropped): ~ 100 s of q = 8 at these steps
   double alive_within = 2.0;    ///< [s, wall] a process whose heartbeat is older is shown as silent
   std::size_t trail_points = 800;  ///< per robot, for trail(): 40 s at trail_step
