@@ -9,6 +9,14 @@
 
 namespace formation::loop {
 
+const char* to_string(Architecture a) { return a == Architecture::kDecentralized ? "decentralized" : "centralized"; }
+
+std::optional<Architecture> parse_architecture(const std::string& s) {
+  if (s == "centralized") return Architecture::kCentralized;
+  if (s == "decentralized") return Architecture::kDecentralized;
+  return std::nullopt;
+}
+
 const char* to_string(Silence s) {
   switch (s) {
     case Silence::kNone: return "heard";

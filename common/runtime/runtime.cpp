@@ -310,7 +310,7 @@ std::optional<std::string> check_announce_period(double s) {
 
 double auto_announce_period(std::size_t participants) {
   const double n = static_cast<double>(participants);
-  return std::clamp(n * (n - 1.0) / 1600.0, 0.25, 10.0);
+  return std::clamp(n * (n - 1.0) / 1600.0, 0.5, 10.0);
 }
 
 std::optional<std::string> ServiceOptions::validate() const {

@@ -232,6 +232,24 @@ Eigen::Vector2d velocity_noise(const Checker& c, const std::string& field, const
   return sd;
 }
 
+}  // namespace
+
+std::optional<std::string> check_architecture(const Scenario& s, const std::vector<netem::LinkFault>& faults) {
+  if (s.architecture != loop::Architecture::kDecentralized) return std::nullopt;
+  if (s.active_sensing.enabled())
+    return std::string(
+        "DECENTRALIZED takes no leader.active_sensing: the leader's manoeuvre is planned from the "
+        "followers' filters, which are then on the followers' hosts");
+  for (const auto& f : faults)
+    if (f.link == "cmd")
+      return "DECENTRALIZED has no cmd link to fault (" + f.to_string() +
+             "): each follower applies the command it computes; fault xi (the leader camera's view-angles) or "
+             "leader_input (u_L) instead";
+  return std::nullopt;
+}
+
+namespace {
+
 Scenario convert(const pb::Scenario& m, const std::string& source) {
   const Checker c(source);
   Scenario s;
@@ -315,14 +333,25 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   s.lost_timeout =
       c.positive_or("limits.lost_timeout", lim.has_lost_timeout(), lim.lost_timeout(), std::max(10 * s.tc, 0.25));
   s.active_sensing = active_sensing(c, m.leader().active_sensing(), s);
+  switch (m.architecture()) {
+    case pb::CENTRALIZED:
+      break;
+    case pb::DECENTRALIZED:
+      s.architecture = loop::Architecture::kDecentralized;
+      break;
+    default:
+      c.fail("architecture", "is not a known architecture (CENTRALIZED, DECENTRALIZED)");
+  }
+  std::vector<netem::LinkFault> faults;
   for (int i = 0; i < m.inject_size(); ++i) {
     try {
-      netem::parse_link_fault(m.inject(i));
+      faults.push_back(netem::parse_link_fault(m.inject(i)));
     } catch (const std::invalid_argument& e) {
       c.fail("inject " + std::to_string(i + 1) + ":", std::string("is not a link fault: ") + e.what());
     }
     s.inject.push_back(m.inject(i));
   }
+  if (auto e = check_architecture(s, faults)) c.fail("architecture", *e);
 
   const auto& v = m.vision();
   CameraSpec lc;

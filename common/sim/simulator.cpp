@@ -22,8 +22,10 @@ std::optional<std::string> SimOptions::validate() const {
   for (const auto& f : faults)
     if (auto e = f.validate()) return "fault " + f.to_string() + ": " + *e;
   for (const auto& f : faults)
-    if (f.link != "obs" && f.link != "xi" && f.link != "eta" && f.link != "cmd" && f.link != "executor")
-      return "formation sim models the links obs, xi, eta and cmd, and executor faults (got " + f.link + ")";
+    if (f.link != "obs" && f.link != "xi" && f.link != "eta" && f.link != "cmd" && f.link != "leader_input" &&
+        f.link != "executor")
+      return "formation sim models the links obs, xi, eta, cmd and leader_input, and executor faults (got " + f.link +
+             ")";
   return std::nullopt;
 }
 
@@ -42,10 +44,19 @@ struct CommandSample {
   std::size_t step;
   core::Velocity u;
 };
+/// Decentralized: the leader's host's input of step k, u_L for [k, k + 1) (the LeaderInput topic's).
+struct LeaderInputSample {
+  std::size_t step;
+  core::Velocity u;
+};
 
 /// One trial: the robots as unicycles moving with what their command rule
-/// applies, their geometric cameras, the links between them, and the leader's
-/// loop (loop::LeaderLoop), the very code the estimator service runs.
+/// applies, their geometric cameras, the links between them, and the loop
+/// (loop::LeaderLoop), the very code the estimator service runs: centralized
+/// one for every follower, fed over the links and its commands sent over them;
+/// decentralized one per follower on its host, fed its own camera's angle, the
+/// leader camera's and the leader's input over the links, its command applied
+/// at once.
 class Trial {
  public:
   /// events: where the loop's events go (nullptr: only counted).
@@ -66,14 +77,21 @@ class Trial {
   }
   bool down(std::size_t robot, std::size_t k) const { return executor(robot, k) == netem::ExecutorPhase::kDown; }
   void fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const;
+  /// Where follower j's (1-based) camera and executor are watched from.
+  loop::Liveness& liveness(std::size_t j) { return liveness_[decentralized_ ? j - 1 : 0]; }
+  /// Decentralized: each follower's loop cycle k, on what reached its host.
+  void step_decentralized(std::size_t k);
+  void add_events(std::size_t follower, const std::vector<loop::LoopEvent>& events);
 
   const scenario::Scenario& sc_;
   const SimOptions& opt_;
   const int trial_;
   const std::size_t q_;
+  const bool decentralized_;
   loop::GeometricCamera camera_;
-  loop::LeaderLoop loop_;
-  loop::Liveness liveness_;
+  /// Centralized: one, every follower's; decentralized: follower i's at i.
+  std::vector<loop::LeaderLoop> loops_;
+  std::vector<loop::Liveness> liveness_;  ///< as loops_
   std::vector<loop::MeasurementPairing> pairing_;
   std::vector<loop::CommandHold> hold_;  ///< per robot, 0 the leader
   std::vector<loop::WheelSlip> slip_;    ///< per robot: its base's wheel slip
@@ -82,6 +100,15 @@ class Trial {
   netem::DelayLine<LeaderFrame> leader_line_;
   std::vector<netem::DelayLine<EtaSample>> eta_line_;
   std::vector<netem::DelayLine<CommandSample>> cmd_line_;
+  // Decentralized, per follower: the leader camera's frames and the leader's
+  // inputs on their way to its host, and the newest input it has.
+  std::vector<loop::Link> frame_link_, input_link_;
+  std::vector<netem::DelayLine<LeaderFrame>> frame_line_;
+  std::vector<netem::DelayLine<LeaderInputSample>> input_line_;
+  std::vector<std::optional<LeaderInputSample>> input_known_;
+  std::vector<loop::FollowerInputs> one_in_;
+  std::vector<loop::FollowerStep> one_out_;
+  std::vector<loop::LoopEvent> one_events_;
   core::Pose leader_;
   std::vector<core::Pose> fp_;
   std::vector<core::Velocity> applied_;  ///< per robot: what it moved with over the last step
@@ -101,20 +128,11 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
       opt_(opt),
       trial_(trial),
       q_(sc.follower_count()),
+      decentralized_(sc.architecture == loop::Architecture::kDecentralized),
       camera_(sc.d,
               opt.measurement_noise ? loop::CameraNoise::from_variances(sc.psi_noise_var, sc.beta_noise_var)
                                     : loop::CameraNoise{},
               opt.seed, static_cast<std::uint32_t>(trial)),
-      loop_(
-          [&] {
-            loop::LoopConfig c = sc.loop_config(opt.estimator == EstimatorKind::kDelayAware, opt.history_steps);
-            c.control_on_truth = opt.control_on_truth;
-            c.sigma_min = false;  // no column of states.csv
-            return c;
-          }(),
-          sc.initial_estimates(),
-          loop::command_lags(opt.faults, sc.follower_count(), sc.tc, opt.estimator == EstimatorKind::kDelayAware)),
-      liveness_(sc.follower_count(), sc.lost_timeout),
       pairing_(sc.follower_count(), loop::MeasurementPairing(opt.estimator == EstimatorKind::kDelayAware
                                                                  ? loop::MeasurementPairing::Rule::kByStep
                                                                  : loop::MeasurementPairing::Rule::kNewest,
@@ -132,9 +150,38 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
       has_executor_faults_(std::any_of(opt.faults.begin(), opt.faults.end(),
                                        [](const netem::LinkFault& f) { return f.link == "executor"; })),
       events_out_(events) {
+  const auto tr = static_cast<std::uint32_t>(trial);
+  const bool aware = opt.estimator == EstimatorKind::kDelayAware;
+  loop::LoopConfig config = sc.loop_config(aware, opt.history_steps);
+  config.control_on_truth = opt.control_on_truth;
+  config.sigma_min = false;  // no column of states.csv
+  const std::vector<core::State> initial = sc.initial_estimates();
+  if (!decentralized_) {
+    loops_.emplace_back(config, initial, loop::command_lags(opt.faults, q_, sc.tc, aware));
+    liveness_.emplace_back(q_, sc.lost_timeout);
+  } else {
+    // No command crosses a link: each acts the step it is computed.
+    const std::vector<std::size_t> no_lag(2, 0);
+    loops_.reserve(q_);
+    for (std::size_t i = 0; i < q_; ++i) {
+      loops_.emplace_back(config, std::vector<core::State>{initial[i]}, no_lag);
+      liveness_.emplace_back(q_, sc.lost_timeout);
+    }
+  }
   for (std::uint32_t j = 0; j <= q_; ++j) {
-    eta_link_.emplace_back(opt.faults, "obs", j, opt.seed, static_cast<std::uint32_t>(trial));
-    cmd_link_.emplace_back(opt.faults, "cmd", j, opt.seed, static_cast<std::uint32_t>(trial));
+    eta_link_.emplace_back(opt.faults, "obs", j, opt.seed, tr);
+    cmd_link_.push_back(decentralized_ ? loop::Link() : loop::Link(opt.faults, "cmd", j, opt.seed, tr));
+  }
+  if (decentralized_) {
+    for (std::uint32_t j = 1; j <= q_; ++j) {
+      frame_link_.push_back(loop::Link::received_by(opt.faults, "obs", 0, j, opt.seed, tr));
+      input_link_.emplace_back(opt.faults, "leader_input", j, opt.seed, tr);
+    }
+    frame_line_.resize(q_);
+    input_line_.resize(q_);
+    input_known_.resize(q_);
+    one_in_.resize(1);
+    one_out_.resize(1);
   }
   for (std::size_t i = 0; i < q_; ++i) fp_.push_back(sc.follower_initial_pose(i));
   for (std::uint32_t r = 0; r <= q_; ++r)
@@ -150,25 +197,41 @@ void Trial::observe(std::size_t k, double t, double due) {
     truth_[j - 1] = view.state;
     frame.seen.push_back(camera_.leader_sees(view, j, k));
     auto on_eta = [this, j](const EtaSample& e, double at) {
-      liveness_.frame(j, at);
+      liveness(j).frame(j, at);
       pairing_[j - 1].follower_half(e.step, e.eta);
     };
     eta_link_[j].send(t, EtaSample{k, camera_.follower_sees(view, j, k)}, eta_line_[j], on_eta);
     eta_line_[j].pop_due(due, on_eta);  // what has reached the leader by this cycle
   }
-  auto on_frame = [this](const LeaderFrame& f, double at) {
-    liveness_.frame(0, at);
-    for (std::size_t i = 0; i < q_; ++i) pairing_[i].leader_half(f.step, f.seen[i].psi, f.seen[i].xi);
-  };
-  leader_link_.send(t, frame, leader_line_, on_frame);
-  leader_line_.pop_due(due, on_frame);
+  if (!decentralized_) {
+    auto on_frame = [this](const LeaderFrame& f, double at) {
+      liveness_[0].frame(0, at);
+      for (std::size_t i = 0; i < q_; ++i) pairing_[i].leader_half(f.step, f.seen[i].psi, f.seen[i].xi);
+    };
+    leader_link_.send(t, frame, leader_line_, on_frame);
+    leader_line_.pop_due(due, on_frame);
+    return;
+  }
+  // Each follower's host receives the leader camera's frame on its own link
+  // (the whole frame: the slice of it that is its own is what it reads).
+  for (std::size_t i = 0; i < q_; ++i) {
+    auto on_frame = [this, i](const LeaderFrame& f, double at) {
+      liveness_[i].frame(0, at);
+      pairing_[i].leader_half(f.step, f.seen[i].psi, f.seen[i].xi);
+    };
+    frame_link_[i].send(t, frame, frame_line_[i], on_frame);
+    frame_line_[i].pop_due(due, on_frame);
+  }
 }
 
 void Trial::step(std::size_t k, StepRow* rows) {
   const double tc = sc_.tc, t = static_cast<double>(k) * tc, due = t + loop::kFrameWait * tc;
   observe(k, t, due);
   events_.clear();
-  const core::Velocity ul = loop_.leader_command(k, sc_.leader_input(k), events_);
+  // Centralized, the leader's input is its loop's (held after a restart, with
+  // active sensing's excitation); decentralized, its host plays the plan.
+  const core::Velocity ul =
+      decentralized_ ? sc_.leader_input(k) : loops_[0].leader_command(k, sc_.leader_input(k), events_);
   // Each executor's pose k, with what its robot moved with over the last step
   // (none from an executor down, nor the first after its restart).
   leader_moved_.clear();
@@ -178,7 +241,7 @@ void Trial::step(std::size_t k, StepRow* rows) {
     in.moved.clear();
     const netem::ExecutorPhase phase = executor(i + 1, k);
     if (phase != netem::ExecutorPhase::kDown) {
-      liveness_.pose(static_cast<std::uint32_t>(i + 1), k, t);
+      liveness(i + 1).pose(static_cast<std::uint32_t>(i + 1), k, t);
       // Back: the move over k - 1 was none (its robot stood); up, it reports it.
       if (opt_.applied_inputs && k > 0 && phase == netem::ExecutorPhase::kUp)
         in.moved.push_back({k - 1, applied_[i + 1]});
@@ -186,11 +249,25 @@ void Trial::step(std::size_t k, StepRow* rows) {
     in.measured = pairing_[i].take(k);
     in.truth = truth_[i];
     in.desired = sc_.followers[i].desired;
-    in.silence = k > 0 ? liveness_.of(i + 1, due) : loop::Silence::kNone;
-    in.last_pose_step = liveness_.last_pose_step(i + 1);
+    in.silence = k > 0 ? liveness(i + 1).of(i + 1, due) : loop::Silence::kNone;
+    in.last_pose_step = liveness(i + 1).last_pose_step(i + 1);
   }
-  loop_.step(k, ul, leader_moved_, in_, out_, events_);
-  if (k == 0) liveness_.started(due);
+  if (decentralized_) {
+    // The leader's host sends its input of this step to every follower's.
+    const LeaderInputSample sample{k, ul};
+    for (std::size_t i = 0; i < q_; ++i) {
+      auto on_input = [this, i](const LeaderInputSample& u, double) {
+        if (!input_known_[i] || u.step > input_known_[i]->step) input_known_[i] = u;
+      };
+      input_link_[i].send(t, sample, input_line_[i], on_input);
+      input_line_[i].pop_due(due, on_input);
+    }
+    step_decentralized(k);
+  } else {
+    loops_[0].step(k, ul, leader_moved_, in_, out_, events_);
+  }
+  if (k == 0)
+    for (auto& l : liveness_) l.started(due);
   for (const auto& e : events_) lost_ += e.kind == loop::LoopEvent::Kind::kLost;
   if (events_out_) events_out_->insert(events_out_->end(), events_.begin(), events_.end());
   fill(k, ul, rows);
@@ -214,6 +291,30 @@ void Trial::step(std::size_t k, StepRow* rows) {
   leader_ = core::unicycle_step(leader_, slip_[0].moved(k, applied_[0]), tc);
 }
 
+void Trial::step_decentralized(std::size_t k) {
+  for (std::size_t i = 0; i < q_; ++i) {
+    // Follower i's host: the newest leader input it has (none yet: the leader
+    // standing) for the law and the prediction; what the leader's executor
+    // reports it moved with (its pose topic, as centralized) revises the
+    // filter's past steps.
+    const core::Velocity ul = input_known_[i] ? input_known_[i]->u : core::Velocity::Zero();
+    one_events_.clear();
+    loops_[i].leader_command(k, ul, one_events_);
+    std::swap(one_in_[0], in_[i]);
+    loops_[i].step(k, ul, leader_moved_, one_in_, one_out_, one_events_);
+    std::swap(one_in_[0], in_[i]);
+    out_[i] = one_out_[0];
+    add_events(i + 1, one_events_);
+  }
+}
+
+void Trial::add_events(std::size_t follower, const std::vector<loop::LoopEvent>& events) {
+  for (loop::LoopEvent e : events) {
+    if (e.follower != 0) e.follower = follower;  // its loop's only follower
+    events_.push_back(e);
+  }
+}
+
 void Trial::fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const {
   for (std::size_t i = 0; i < q_; ++i) {
     StepRow& r = rows[i];
@@ -235,7 +336,7 @@ void Trial::fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const {
 }
 
 void Trial::add_leader_path(LeaderPath& sums) const {
-  const loop::ActiveSensing* a = loop_.active_sensing();
+  const loop::ActiveSensing* a = decentralized_ ? nullptr : loops_[0].active_sensing();
   sums.cross_track_rms += a ? a->stats().cross_track_rms() : 0.0;
   sums.path_length_ratio += a ? a->stats().path_length_ratio() : 1.0;
   sums.active_sensing_on += a ? a->stats().on_fraction() : 0.0;
@@ -248,13 +349,16 @@ void Trial::count(LinkCounts& c) const {
     eta_link_[j].count(links);
     cmd_link_[j].count(links);
   }
+  for (const auto& l : frame_link_) l.count(links);
+  for (const auto& l : input_link_) l.count(links);
   c.sent += links.sent;
   c.dropped += links.dropped;
   for (std::size_t i = 0; i < q_; ++i) {
-    c.late_fused += loop_.filter(i).stats().late;
+    const loop::LeaderLoop& l = loops_[decentralized_ ? i : 0];
+    c.late_fused += l.filter(decentralized_ ? 0 : i).stats().late;
     c.unpaired += pairing_[i].unpaired();
   }
-  c.too_old += loop_.too_old();
+  for (const auto& l : loops_) c.too_old += l.too_old();
   for (const auto& h : hold_) {
     c.watchdog_stops += h.watchdog_stops();
     c.saturated_steps += h.saturated_steps();
@@ -276,6 +380,12 @@ void run_trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, S
 }  // namespace
 
 SimResult simulate(const scenario::Scenario& sc, const SimOptions& opt) {
+  if (auto e = scenario::check_architecture(sc, opt.faults)) throw std::invalid_argument(sc.source + ": " + *e);
+  if (sc.architecture == loop::Architecture::kCentralized)
+    for (const auto& f : opt.faults)
+      if (f.link == "leader_input")
+        throw std::invalid_argument(sc.source + ": centralized, the leader's input is the leader loop's own (" +
+                                    f.to_string() + " is a decentralized link)");
   SimResult out;
   const std::size_t q = sc.follower_count();
   const std::size_t per_trial = sc.steps() * q;

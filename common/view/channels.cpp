@@ -1,5 +1,7 @@
 #include "formation/view/channels.h"
 
+#include <cstring>
+
 #include "foxglove/FrameTransforms.pb.h"
 #include "foxglove/SceneUpdate.pb.h"
 
@@ -20,23 +22,35 @@ const std::vector<ChannelSpec>& channel_specs() {
   return specs;
 }
 
-std::optional<ChannelSample> channel_sample(const pb::RecordEntry& e) {
+std::optional<EntrySample> entry_sample(const pb::RecordEntry& e) {
   switch (e.kind_case()) {
     case pb::RecordEntry::kPose:
-      return ChannelSample{kPoseChannel, &e.pose(), &e.pose().stamp()};
-    case pb::RecordEntry::kEstimate:
-      return ChannelSample{kEstimateChannel, &e.estimate(), &e.estimate().stamp()};
-    case pb::RecordEntry::kCommand:
-      return ChannelSample{kCommandChannel, &e.command(), &e.command().stamp()};
+      return EntrySample{"pose", &e.pose(), &e.pose().stamp()};
     case pb::RecordEntry::kObservations:
-      return ChannelSample{kObservationsChannel, &e.observations(), &e.observations().stamp()};
-    case pb::RecordEntry::kHealth:
-      return ChannelSample{kHealthChannel, &e.health(), &e.health().stamp()};
+      return EntrySample{"observations", &e.observations(), &e.observations().stamp()};
+    case pb::RecordEntry::kCommand:
+      return EntrySample{"command", &e.command(), &e.command().stamp()};
     case pb::RecordEntry::kLeaderInput:
-      return ChannelSample{kLeaderInputChannel, &e.leader_input(), &e.leader_input().stamp()};
+      return EntrySample{"leader_input", &e.leader_input(), &e.leader_input().stamp()};
+    case pb::RecordEntry::kEstimate:
+      return EntrySample{"estimate", &e.estimate(), &e.estimate().stamp()};
+    case pb::RecordEntry::kSetpoint:
+      return EntrySample{"setpoint", &e.setpoint(), &e.setpoint().stamp()};
+    case pb::RecordEntry::kHealth:
+      return EntrySample{"health", &e.health(), &e.health().stamp()};
     default:
       return std::nullopt;
   }
+}
+
+std::optional<ChannelSample> channel_sample(const pb::RecordEntry& e) {
+  const auto s = entry_sample(e);
+  if (!s) return std::nullopt;
+  // Each kind's channel is the one named /formation/<kind> (setpoints have none).
+  for (const ChannelSpec& c : channel_specs())
+    if (std::strncmp(c.topic, "/formation/", 11) == 0 && std::strcmp(c.topic + 11, s->kind) == 0)
+      return ChannelSample{c.id, s->sample, s->stamp};
+  return std::nullopt;
 }
 
 }  // namespace formation::view

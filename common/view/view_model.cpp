@@ -278,7 +278,7 @@ std::string ViewModel::frame_json(std::uint64_t* cursor, std::int64_t wall_ns, s
                      {"received", p.received},
                      {"missed_deadlines", p.missed_deadlines},
                      {"safety_events", p.safety_events}});
-  const core::NeesBand band = core::nees_band(1, 3);
+  static const core::NeesBand band = core::nees_band(1, 3);  // a chi-square quantile: once, not per frame
   j["nees_band"] = {band.lo, band.hi};
   auto& hist = j["history"] = nlohmann::json::array();
   const std::uint64_t after = cursor ? *cursor : 0;

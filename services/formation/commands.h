@@ -32,6 +32,9 @@ Command add_export_command(CLI::App& app);
 Command add_view_command(CLI::App& app);
 Command add_play_command(CLI::App& app);
 
+/// --architecture centralized|decentralized into `architecture` (empty: the scenario's).
+CLI::Option* add_architecture_option(CLI::App& app, std::string& architecture);
+
 /// Directory of the running executable (to find files shipped beside it).
 std::string executable_dir();
 

@@ -12,42 +12,13 @@
 #include <stdexcept>
 
 #include "commands.h"
+#include "formation/view/channels.h"
 #include "record_analysis.h"
 
 namespace formation::cli {
 namespace {
 
 namespace pb = ::formation::proto;
-
-/// The stamp of an entry's sample and its kind's name, or nullptr for entries
-/// that are not samples (header, counts, start, end).
-const pb::Stamp* stamp_of(const pb::RecordEntry& e, const char** kind) {
-  switch (e.kind_case()) {
-    case pb::RecordEntry::kPose:
-      *kind = "pose";
-      return &e.pose().stamp();
-    case pb::RecordEntry::kObservations:
-      *kind = "observations";
-      return &e.observations().stamp();
-    case pb::RecordEntry::kCommand:
-      *kind = "command";
-      return &e.command().stamp();
-    case pb::RecordEntry::kLeaderInput:
-      *kind = "leader_input";
-      return &e.leader_input().stamp();
-    case pb::RecordEntry::kEstimate:
-      *kind = "estimate";
-      return &e.estimate().stamp();
-    case pb::RecordEntry::kSetpoint:
-      *kind = "setpoint";
-      return &e.setpoint().stamp();
-    case pb::RecordEntry::kHealth:
-      *kind = "health";
-      return &e.health().stamp();
-    default:
-      return nullptr;
-  }
-}
 
 /// One source's samples of one kind: their seqs and simulated times.
 struct StreamStats {
@@ -81,9 +52,9 @@ int record_info(const std::string& path, bool json) {
       has_end = true;
       foreign = e.end().foreign();
     }
-    const char* kind = nullptr;
-    if (const pb::Stamp* s = stamp_of(e, &kind)) {
-      KindStats& k = kinds[kind];
+    if (const auto sample = view::entry_sample(e)) {
+      const pb::Stamp* s = sample->stamp;
+      KindStats& k = kinds[sample->kind];
       ++k.samples;
       k.sources.insert(s->source());
       StreamStats& st = k.streams[s->source()];

@@ -660,7 +660,7 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--announce-period", a->announce_period,
                   "Every process's discovery announcement period after its start-up burst [s, wall]: N "
                   "participants on a host exchange N (N - 1) / period announcements a second; 0 (default): "
-                  "N (N - 1) / 1600 for the run's N participants, at least 0.25 s (up to 20), at most 10 s")
+                  "N (N - 1) / 1600 for the run's N participants, at least 0.5 s (up to 28), at most 10 s")
       ->capture_default_str();
   cmd->add_option("--inject", a->inject,
                   "Link fault on the robots' links, LINK[:robot=N|follower=N][:delay=T][:jitter=T][:dist=D][:drop=P]"

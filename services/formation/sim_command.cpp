@@ -16,6 +16,15 @@
 
 namespace formation::cli {
 
+CLI::Option* add_architecture_option(CLI::App& app, std::string& architecture) {
+  return app
+      .add_option("--architecture", architecture,
+                  "centralized (the leader estimates and drives every follower) | decentralized (each follower "
+                  "itself, on its host); default: the scenario's architecture")
+      ->check(CLI::IsMember(
+          {loop::to_string(loop::Architecture::kCentralized), loop::to_string(loop::Architecture::kDecentralized)}));
+}
+
 Command add_sim_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("sim", "Run a scenario in one process (Monte Carlo)");
   struct Args {
@@ -25,6 +34,7 @@ Command add_sim_command(CLI::App& app) {
     std::vector<std::string> inject;
     bool delay_aware = false;
     bool no_noise = false;
+    std::string architecture;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("scenario", args->scenario, "Scenario file (.pbtxt)")->required();
@@ -36,13 +46,16 @@ Command add_sim_command(CLI::App& app) {
   cmd->add_flag("--no-noise", args->no_noise, "Turn the cameras' measurement noise off");
   cmd->add_option("--inject", args->inject,
                   "Link fault LINK[:follower=N][:delay=T][:jitter=T][:dist=uniform|normal|exponential][:drop=P]"
-                  "[:reorder], links obs, xi, eta, cmd; e.g. eta:follower=2:delay=80ms:jitter=20ms:drop=0.05");
+                  "[:reorder], links obs, xi, eta, cmd (centralized), leader_input (decentralized); e.g. "
+                  "eta:follower=2:delay=80ms:jitter=20ms:drop=0.05");
+  add_architecture_option(*cmd, args->architecture);
   runtime::add_estimator_option(*cmd, args->delay_aware);
   cmd->add_option("--history", args->options.history_steps, "Delay-aware: steps back a measurement may be fused")
       ->capture_default_str();
   runtime::add_inputs_option(*cmd, args->options.applied_inputs);
   return {cmd, [args]() {
-            const scenario::Scenario sc = scenario::load_scenario(args->scenario);
+            scenario::Scenario sc = scenario::load_scenario(args->scenario);
+            if (!args->architecture.empty()) sc.architecture = *loop::parse_architecture(args->architecture);
             std::vector<std::string> inject = sc.inject;  // the scenario's faults, then the command line's
             inject.insert(inject.end(), args->inject.begin(), args->inject.end());
             for (const auto& spec : inject) args->options.faults.push_back(netem::parse_link_fault(spec));
@@ -51,7 +64,7 @@ Command add_sim_command(CLI::App& app) {
             if (auto err = args->options.validate()) throw std::invalid_argument(*err);
             std::filesystem::create_directories(args->out);
             std::cout << "scenario " << sc.name << ": " << sc.follower_count() << " follower(s), " << sc.duration
-                      << " s at Tc = " << sc.tc << " s\n";
+                      << " s at Tc = " << sc.tc << " s, " << loop::to_string(sc.architecture) << "\n";
             const std::string dir = args->out;
             // states.csv is written by a second thread, each trial while the next one
             // runs, through a queue of a few trials' rows whose vectors go back to the
@@ -124,6 +137,7 @@ Command add_sim_command(CLI::App& app) {
             writer.join();
             if (write_error) std::rethrow_exception(write_error);
             nlohmann::json extra = {{"mode", "sim"},
+                                    {"architecture", loop::to_string(sc.architecture)},
                                     {"seed", args->options.seed},
                                     {"estimator", runtime::estimator_name(args->delay_aware)},
                                     {"inputs", runtime::inputs_name(args->options.applied_inputs)}};

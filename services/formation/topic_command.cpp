@@ -264,6 +264,11 @@ int topic_list(const TopicArgs& a, bool json) {
   return 0;
 }
 
+#else
+// A build without DDS: joining() refuses before any of these would run.
+int topic_echo(TopicArgs) { return 1; }
+int topic_hz(const TopicArgs&) { return 1; }
+int topic_list(const TopicArgs&, bool) { return 1; }
 #endif
 
 }  // namespace
@@ -316,11 +321,7 @@ Command add_topics_command(CLI::App& app) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   cmd->add_flag("--json", *json, "As JSON");
-#ifdef FORMATION_HAS_TRANSPORT
   return {cmd, joining("topics", [a, json] { return topic_list(*a, *json); })};
-#else
-  return {cmd, joining("topics", [] { return 1; })};
-#endif
 }
 
 Command add_echo_command(CLI::App& app) {
@@ -332,11 +333,7 @@ Command add_echo_command(CLI::App& app) {
   add_join_options(cmd, *a, true);
   cmd->add_option("--count", a->count, "Stop after N samples (0: at --duration or Ctrl-C)")->capture_default_str();
   cmd->add_option("--duration", a->echo_duration, "Stop after S seconds [wall] (default: at --count or Ctrl-C)");
-#ifdef FORMATION_HAS_TRANSPORT
   return {cmd, joining("echo", [a] { return topic_echo(*a); })};
-#else
-  return {cmd, joining("echo", [] { return 1; })};
-#endif
 }
 
 Command add_hz_command(CLI::App& app) {
@@ -347,11 +344,7 @@ Command add_hz_command(CLI::App& app) {
   add_topic_argument(cmd, *a);
   add_join_options(cmd, *a, true);
   cmd->add_option("--duration", a->duration, "The window [s, wall]")->check(CLI::PositiveNumber)->capture_default_str();
-#ifdef FORMATION_HAS_TRANSPORT
   return {cmd, joining("hz", [a] { return topic_hz(*a); })};
-#else
-  return {cmd, joining("hz", [] { return 1; })};
-#endif
 }
 
 }  // namespace formation::cli

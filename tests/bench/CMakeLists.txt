@@ -42,3 +42,7 @@ endif()
 add_test(NAME bench.active_sensing COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/active_sensing_study.py
   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/active_sensing 15 1)
 set_tests_properties(bench.active_sensing PROPERTIES LABELS bench TIMEOUT 900)
+# Centralized against decentralized under link delay and loss (docs/decentralized.md).
+add_test(NAME bench.decentralized COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_study.py
+  ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/decentralized 15 1)
+set_tests_properties(bench.decentralized PROPERTIES LABELS bench TIMEOUT 900)

@@ -21,8 +21,15 @@ def free_port():
 
 
 # none: no view; bare: the view with no client (what taking the run's samples
-# from Fast DDS costs it); view3d, viewall: a browser and a Foxglove client.
-MODES = {"none": None, "bare": "-", "view3d": "/scene,/tf", "viewall": ""}
+# from Fast DDS costs it); view3d, viewall: a browser and a Foxglove client;
+# view3d_early: view3d with the browser launched before the run (a user's
+# browser already open: its launch, a few CPU-seconds, not inside the run).
+# control: no view in the run, but the same clients, launched as view3d_early's,
+# on a second view showing a replay of the round's `none` record on another
+# domain (formation play): the clients' load beside the run without the run's
+# view, to tell what the view does to the run from what its clients do.
+MODES = {"none": None, "bare": "-", "view3d": "/scene,/tf", "viewall": "", "view3d_early": "/scene,/tf",
+         "control": "/scene,/tf"}
 
 
 def run(mode, i):
@@ -30,10 +37,26 @@ def run(mode, i):
     port = free_port()
     cmd = [f"{bin_dir}/formation", "run", scenario, "--time-scale", "1", "--domain", "97", "--out", d]
     topics = MODES[mode]
-    if topics is not None:
+    control = mode == "control"
+    if topics is not None and not control:
         cmd += ["--view", str(port)]
+    clients, helpers = [], []
+    if control:  # the replay's view; played once the page is up
+        record = f"{out}/none{i}/record.pb"
+        run_id = json.load(open(f"{out}/none{i}/summary.json"))["run_id"]
+        helpers.append(subprocess.Popen([f"{bin_dir}/formation", "view", "--run-id", run_id, "--domain", "98",
+                                         "--port", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    page = ["node", f"{src}/tests/view/page_check.js", f"http://127.0.0.1:{port}/", "9", "15", f"{d}-page.json",
+            f"{d}-page.png"]
+    early = mode.endswith("_early") or control
+    if early:  # the page retries until the view answers
+        clients.append(subprocess.Popen(page, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        time.sleep(8)
     run = subprocess.Popen(cmd, stdout=open(f"{out}/{mode}{i}.log", "w"), stderr=subprocess.STDOUT)
-    clients = []
+    if control:  # as the run's cycles begin
+        time.sleep(3)
+        helpers.append(subprocess.Popen([f"{bin_dir}/formation", "play", record, "--domain", "98", "--wait", "10"],
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     if topics is not None and topics != "-":
         for _ in range(600):
             try:
@@ -42,23 +65,33 @@ def run(mode, i):
             except Exception:
                 pass
             time.sleep(0.1)
-        clients.append(subprocess.Popen(["node", f"{src}/tests/view/page_check.js", f"http://127.0.0.1:{port}/", "9",
-                                         "15", f"{d}-page.json", f"{d}-page.png"], env=env,
-                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        if not early:
+            clients.append(subprocess.Popen(page, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         clients.append(subprocess.Popen(["node", f"{src}/tests/view/foxglove_client.js", f"ws://127.0.0.1:{port}/",
                                          "1000000000", "25", f"{d}-foxglove.json"] + ([topics] if topics else []), env=env,
                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     run.wait()
+    if control:
+        helpers[1].wait()
+        helpers[0].send_signal(2)  # the replay's view: SIGINT
+        helpers[0].wait()
+    clients_cpu = 0.0
     for c in clients:
-        c.wait()
+        # wait4: the client's CPU with its waited-for children (the browser
+        # the page check starts and closes), the load it adds beside the run
+        _, _, ru = os.wait4(c.pid, 0)
+        c.returncode = 0
+        clients_cpu += ru.ru_utime + ru.ru_stime
     s = json.load(open(f"{d}/summary.json"))
     wall = s["run_wall_seconds"]
     res = s["resources"]
     row = {"estimator_cpu": res["estimator"]["cpu_seconds_in_run"] / wall,
            "estimator_missed": s["health"]["estimator"]["missed_deadlines"] / s["steps_expected"],
-           "view_cpu": res["view"]["cpu_seconds_in_run"] / wall if "view" in res else None}
+           "view_cpu": res["view"]["cpu_seconds_in_run"] / wall if "view" in res else None,
+           "estimator_missed_by_quarter": s["missed_deadlines_by_quarter"]["estimator"]}
     if topics is not None and topics != "-":
         fox = json.load(open(f"{d}-foxglove.json"))
+        row["clients_cpu"] = clients_cpu / wall
         row["foxglove_messages"] = sum(c["count"] for c in fox["channels"].values())
         page = json.load(open(f"{d}-page.json"))["samples"]
         # None: the page did not sample twice (its browser did not start in time: a loaded machine)
@@ -79,12 +112,17 @@ def med(mode, k):
 print(f"view_cpu.py: q = 8 at 100 Hz, real time, {repeats} runs each (medians), 2 vCPUs")
 print(f"  no client: formation_view CPU {100 * med('bare', 'view_cpu'):5.1f} % of a core (taking the run's samples: "
       f"9 poses and 8 estimates at 100 Hz, the heartbeats)")
-for mode, what in (("view3d", "Foxglove 3D panel (/scene, /tf)"), ("viewall", "Foxglove on every channel")):
+for mode, what in (("view3d", "Foxglove 3D panel (/scene, /tf)"), ("viewall", "Foxglove on every channel"),
+                   ("view3d_early", "Foxglove 3D panel, the browser launched before the run"),
+                   ("control", "Foxglove 3D panel, launched as view3d_early, on a replay's view (no view in the run)")):
     print(f"  with a browser ({med(mode, 'page_fps'):.1f} frames/s, target >= 20) and {what}, "
           f"{med(mode, 'foxglove_messages'):.0f} messages in 25 s:")
-    print(f"    formation_view CPU        {100 * med(mode, 'view_cpu'):5.1f} % of a core")
+    if mode != "control":
+        print(f"    formation_view CPU        {100 * med(mode, 'view_cpu'):5.1f} % of a core")
     print(f"    estimator CPU             {100 * med(mode, 'estimator_cpu'):5.1f} %   (without the view "
           f"{100 * med('none', 'estimator_cpu'):.1f} %)")
     print(f"    estimator cycles missed   {100 * med(mode, 'estimator_missed'):5.2f} % (without the view "
-          f"{100 * med('none', 'estimator_missed'):.2f} %)")
+          f"{100 * med('none', 'estimator_missed'):.2f} %, the view alone {100 * med('bare', 'estimator_missed'):.2f} %)")
+    print(f"    the clients (browser, Foxglove client) {100 * med(mode, 'clients_cpu'):5.1f} % of a core on the "
+          f"run's machine")
 json.dump(rows, open(f"{out}/view_cpu.json", "w"), indent=1)

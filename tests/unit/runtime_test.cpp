@@ -192,9 +192,9 @@ TEST(ServiceOptions, RealtimeOutsideSchedFifoRangeIsRefusedByName) {
   EXPECT_FALSE(o.validate().has_value());
 }
 
-TEST(AutoAnnouncePeriod, StaysAtAQuarterSecondForSmallRuns) {
-  EXPECT_DOUBLE_EQ(auto_announce_period(1), 0.25);
-  EXPECT_DOUBLE_EQ(auto_announce_period(20), 0.25);  // q = 8 separate
+TEST(AutoAnnouncePeriod, StaysAtHalfASecondForSmallRuns) {
+  EXPECT_DOUBLE_EQ(auto_announce_period(1), 0.5);
+  EXPECT_DOUBLE_EQ(auto_announce_period(22), 0.5);  // q = 8 separate, with recorder and view
 }
 
 TEST(AutoAnnouncePeriod, KeepsAHostsAnnouncementsNear1600ASecond) {

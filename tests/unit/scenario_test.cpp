@@ -92,6 +92,31 @@ TEST(Scenario, ActiveSensingBeyondTheTurnLimitIsRefused) {
             std::string::npos);
 }
 
+TEST(Scenario, CentralizedByDefault) {
+  EXPECT_EQ(scenario::parse_scenario(kMinimal).architecture, loop::Architecture::kCentralized);
+}
+
+TEST(Scenario, DecentralizedIsRead) {
+  const auto s = scenario::parse_scenario(std::string(kMinimal) + "architecture: DECENTRALIZED");
+
+  EXPECT_EQ(s.architecture, loop::Architecture::kDecentralized);
+}
+
+TEST(Scenario, DecentralizedWithActiveSensingIsRefusedNamingBoth) {
+  std::string t = kMinimal;
+  t.replace(t.find("omega: 0 } }"), 12, "omega: 0 } active_sensing { policy: WEAVE } }");
+  t += "architecture: DECENTRALIZED";
+
+  const std::string e = error_of(t);
+  EXPECT_NE(e.find("t.pbtxt: architecture DECENTRALIZED takes no leader.active_sensing"), std::string::npos) << e;
+}
+
+TEST(Scenario, DecentralizedWithACommandLinkFaultIsRefused) {
+  const std::string e = error_of(std::string(kMinimal) + "architecture: DECENTRALIZED inject: \"cmd:delay=20ms\"");
+
+  EXPECT_NE(e.find("architecture DECENTRALIZED has no cmd link to fault"), std::string::npos) << e;
+}
+
 TEST(Scenario, ZeroMarkerOffsetIsRejectedForTheController) {
   std::string t = kMinimal;
   t.replace(t.find("d: 0.1"), 6, "d: 0");

@@ -90,6 +90,85 @@ TEST(Simulator, RefusesMoreRowsThanItHoldsNamingWhatToShorten) {
   }
 }
 
+scenario::Scenario decentralized(scenario::Scenario sc) {
+  sc.architecture = loop::Architecture::kDecentralized;
+  return sc;
+}
+
+netem::LinkFault delay(const std::string& link, double seconds) {
+  netem::LinkFault f;
+  f.link = link;
+  f.delay = seconds;
+  return f;
+}
+
+/// Largest |a - b| of the estimates and the follower poses over two runs' rows.
+double largest_difference(const sim::SimResult& a, const sim::SimResult& b) {
+  double worst = 0.0;
+  for (std::size_t i = 0; i < a.rows.size(); ++i) {
+    worst = std::max(worst, (a.rows[i].estimate - b.rows[i].estimate).cwiseAbs().maxCoeff());
+    worst = std::max(worst, std::abs(a.rows[i].follower_pose.x - b.rows[i].follower_pose.x));
+  }
+  return worst;
+}
+
+TEST(Decentralized, OnPerfectLinksEveryRowEqualsCentralizedExactly) {
+  // One per-follower loop on each follower's host runs the very arithmetic the
+  // leader's loop runs for it: with nothing in between, the same numbers.
+  const auto sc = paper();
+  const auto central = sim::simulate(sc, trials(2, 3));
+  const auto local = sim::simulate(decentralized(sc), trials(2, 3));
+  ASSERT_EQ(central.rows.size(), local.rows.size());
+  EXPECT_EQ(largest_difference(central, local), 0.0);
+  EXPECT_EQ(central.summary.curved.rho_error_mean_abs, local.summary.curved.rho_error_mean_abs);
+}
+
+TEST(Decentralized, EachFollowersHostReceivesTheLeaderCamerasFramesOnItsOwnLink) {
+  // xi reaches the leader's loop on the leader's host at once (centralized)
+  // but each follower's over the network (decentralized).
+  const auto sc = paper();
+  sim::SimOptions o = trials(1, 3);
+  o.faults = {delay("xi", 0.1)};
+  const auto central = sim::simulate(sc, o), local = sim::simulate(decentralized(sc), o);
+  o.faults.clear();
+  const auto clean = sim::simulate(sc, o);
+  EXPECT_GT(largest_difference(central, clean), 0.0);  // centralized: the frame reaches the estimator late too
+  EXPECT_GT(largest_difference(local, clean), 0.0);
+  EXPECT_EQ(central.links.sent, 4000u);     // one link, the leader camera's to the estimator
+  EXPECT_EQ(local.links.sent, 2u * 4000u);  // one to each follower's host
+}
+
+TEST(Decentralized, ALateLeaderInputIsHeldUntilTheNextArrivesAndTheFormationHolds) {
+  const auto sc = decentralized(paper());
+  sim::SimOptions o = trials(1, 3);
+  o.faults = {delay("leader_input", 0.05)};
+  const auto late = sim::simulate(sc, o);
+  o.faults.clear();
+  const auto on_time = sim::simulate(sc, o);
+  // Late u_L: the followers' laws use a stale leader input at each switch of
+  // tract, which moves them; the formation is still held on curves.
+  EXPECT_GT(largest_difference(late, on_time), 1e-6);
+  EXPECT_LT(late.summary.curved.rho_error_mean_abs, 0.01);
+}
+
+TEST(Decentralized, ACommandLinkFaultIsRefusedNamingTheLinksThatExist) {
+  sim::SimOptions o = trials(1, 1);
+  o.faults = {delay("cmd", 0.05)};
+  try {
+    sim::simulate(decentralized(paper()), o);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("no cmd link"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("leader_input"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Decentralized, ALeaderInputFaultIsRefusedCentralized) {
+  sim::SimOptions o = trials(1, 1);
+  o.faults = {delay("leader_input", 0.05)};
+  EXPECT_THROW(sim::simulate(paper(), o), std::invalid_argument);
+}
+
 TEST(PaperScenario, DetJbarCollapsesOnStraightTracts) {
   const auto s = sim::simulate(paper(), trials(15, 1)).summary;
   EXPECT_LT(s.straight.det_j_median_abs, 0.1 * s.curved.det_j_median_abs)

@@ -27,6 +27,17 @@
 
 namespace formation::loop {
 
+/// Where the followers' trackers and laws run (docs/model.md, "Architectures").
+/// Either way a follower's is this library's code: centralized, one
+/// LeaderLoop on the leader for every follower, the commands sent to the
+/// followers; decentralized, a LeaderLoop of one on each follower's host, fed
+/// the leader camera's view-angles and the leader's input over the network,
+/// its command applied where it is computed.
+enum class Architecture { kCentralized, kDecentralized };
+const char* to_string(Architecture a);  ///< "centralized", "decentralized"
+/// "centralized" or "decentralized"; nullopt for anything else.
+std::optional<Architecture> parse_architecture(const std::string& s);
+
 /// Why a follower is silent this cycle.
 enum class Silence {
   kNone,

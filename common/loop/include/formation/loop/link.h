@@ -27,6 +27,20 @@ class Link {
     if (const auto* f = netem::find_fault(faults, link, robot)) model_.emplace(*f, seed, robot, trial);
   }
 
+  /// Bit set in the key of a receiver's own instance (received_by), so its
+  /// draws are apart from the receiving robot's own link of the same name.
+  static constexpr std::uint32_t kReceivedKey = 1u << 24;
+  /// A receiver's own instance of a link another robot sends on: the first of
+  /// faults for (link, sender), its draws keyed by (seed, trial, receiver): the
+  /// leader camera's frames as each follower's host receives them, decentralized.
+  static Link received_by(const std::vector<netem::LinkFault>& faults, const char* link, std::uint32_t sender,
+                          std::uint32_t receiver, std::uint64_t seed, std::uint32_t trial) {
+    Link l;
+    if (const auto* f = netem::find_fault(faults, link, sender))
+      l.model_.emplace(*f, seed, receiver | kReceivedKey, trial);
+    return l;
+  }
+
   /// A sample sent at simulated time t: handle(sample, t) at once on a perfect
   /// link; else in flight on `line` until its delivery time (or lost).
   template <class T, class F>

@@ -116,9 +116,12 @@ std::optional<std::string> check_announce_period(double s);
 /// DDS participants in one domain: each hears the other N - 1 every period, so
 /// a host running all of them handles N (N - 1) / period announcements a
 /// second (twice over: Fast DDS receives each on UDP and on shared memory).
-/// Keeps that near 1600 a second: N (N - 1) / 1600, at least 0.25 s (up to 20
-/// participants), at most 10 s. Measured: at q = 16 separate (36 processes)
-/// 0.25 s took 300 of a process's 630 wake-ups a second.
+/// Keeps that near 1600 a second: N (N - 1) / 1600, at least 0.5 s (up to 28
+/// participants; the lease, 10 periods but at least 5 s, stays 5 s there), at
+/// most 10 s. Measured: at q = 16 separate (36 processes) 0.25 s took 300 of a
+/// process's 630 wake-ups a second; at q = 8 (22) 0.5 s against 0.25 s took
+/// the live view from 3.31 to 3.07 % of a core and the estimator from 7.7 to
+/// 7.5 % (tests/bench/view_cpu.py's wedge8, bare view, three runs each).
 double auto_announce_period(std::size_t participants);
 
 /// A run id from its text (exactly 8 hex digits, not all zero), or nullopt.
@@ -149,7 +152,7 @@ struct ServiceOptions {
   /// UDP socket send and receive buffers [bytes] (transport::ParticipantConfig); 0: the OS default.
   std::uint32_t socket_buffer = 4u << 20;
   /// Discovery announcement period [s] (transport::ParticipantConfig::announce_period).
-  double announce_period = 0.25;
+  double announce_period = 0.5;
   std::string profiles;       ///< Fast DDS XML profiles file
   /// Link faults on what this process receives (netem::parse_link_fault specs).
   std::vector<std::string> inject;

@@ -97,6 +97,8 @@ struct Scenario {
   Eigen::Vector2d leader_velocity_noise_sd = Eigen::Vector2d::Zero();
   /// leader.active_sensing (off unless a policy is given).
   loop::ActiveSensingConfig active_sensing;
+  /// architecture: where the trackers and laws run (centralized by default).
+  loop::Architecture architecture = loop::Architecture::kCentralized;
 
   std::size_t follower_count() const { return followers.size(); }
   /// Number of control periods: round(duration / tc).
@@ -121,6 +123,14 @@ struct Scenario {
     return robot == 0 ? leader_velocity_noise_sd : followers[robot - 1].velocity_noise_sd;
   }
 };
+
+/// Why s cannot run in its architecture, or nullopt. Decentralized: no
+/// leader.active_sensing (its manoeuvre is planned from the followers'
+/// filters, which are then on the followers' hosts) and no fault on the cmd
+/// link among `faults` (each follower applies its command where it computes
+/// it: no command crosses the network). Also for an architecture given on a
+/// command line (--architecture) and its --inject faults.
+std::optional<std::string> check_architecture(const Scenario& s, const std::vector<netem::LinkFault>& faults);
 
 /// Parses and validates scenario text; source names it in messages.
 Scenario parse_scenario(const std::string& text, const std::string& source = "<text>");

@@ -80,8 +80,8 @@ struct ParticipantConfig {
   /// announcements (SPDP) after its start-up burst (20 at 50 ms). Every
   /// announcement reaches every other participant on the host, so N
   /// participants exchange N (N - 1) / period of them a second; a participant
-  /// is dropped after 20 periods (at least 5 s) without one.
-  double announce_period = 0.25;
+  /// is dropped after 10 periods (at least 5 s) without one.
+  double announce_period = 0.5;
   /// Discovery Server client (IP:PORT[;IP:PORT...], server i with Fast DDS's
   /// default GUID prefix for id i, as `fast-discovery-server -i i` makes); empty: multicast discovery.
   std::string discovery_server;

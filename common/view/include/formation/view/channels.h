@@ -39,6 +39,18 @@ struct ChannelSpec {
 /// Every channel, in id order.
 const std::vector<ChannelSpec>& channel_specs();
 
+/// A record entry's sample: its kind as record info and the CSV export name
+/// it (pose, observations, command, leader_input, estimate, setpoint, health),
+/// the message and its stamp. The one walk over RecordEntry's samples.
+struct EntrySample {
+  const char* kind;
+  const google::protobuf::Message* sample;
+  const proto::Stamp* stamp;
+};
+
+/// The sample of an entry, or nullopt for one with none (header, counts, end). Points into entry.
+std::optional<EntrySample> entry_sample(const proto::RecordEntry& entry);
+
 /// A record entry's sample, with its stamp and the channel it goes on.
 struct ChannelSample {
   ChannelId channel;  ///< kPoseChannel ... kLeaderInputChannel
