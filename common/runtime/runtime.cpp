@@ -30,10 +30,37 @@ std::atomic<bool> g_stop{false};
 extern "C" void on_signal(int) { g_stop.store(true); }
 }  // namespace
 
-std::int64_t SimClock::wall_ns() {
+namespace {
+std::int64_t kernel_realtime_ns() {
   timespec ts{};
   clock_gettime(CLOCK_REALTIME, &ts);
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+// Set before any clock is read (run_service), then only read: a plain pair.
+ClockError g_clock_error;
+std::int64_t g_clock_reference_ns = 0;  ///< true time the drift counts from
+}  // namespace
+
+void set_host_clock_error(const ClockError& e) {
+  g_clock_error = e;
+  g_clock_reference_ns = kernel_realtime_ns();
+}
+
+ClockError host_clock_error() { return g_clock_error; }
+
+std::int64_t SimClock::wall_ns() {
+  const std::int64_t t = kernel_realtime_ns();
+  if (g_clock_error.none()) return t;
+  return t + g_clock_error.offset_ns +
+         static_cast<std::int64_t>(g_clock_error.drift_ppm * 1e-6 * static_cast<double>(t - g_clock_reference_ns));
+}
+
+std::int64_t SimClock::true_ns(std::int64_t host_ns) {
+  if (g_clock_error.drift_ppm == 0.0) return host_ns - g_clock_error.offset_ns;
+  // host = true + offset + drift (true - ref)  =>  true = ref + (host - offset - ref) / (1 + drift)
+  const double rel = static_cast<double>(host_ns - g_clock_error.offset_ns - g_clock_reference_ns);
+  return g_clock_reference_ns + static_cast<std::int64_t>(rel / (1.0 + g_clock_error.drift_ppm * 1e-6));
 }
 
 double SimClock::now() const {
@@ -42,7 +69,7 @@ double SimClock::now() const {
 }
 
 std::chrono::system_clock::time_point SimClock::wall_time(double t) const {
-  const std::int64_t ns = epoch_ns_ + static_cast<std::int64_t>(t / scale_ * 1e9);
+  const std::int64_t ns = true_ns(epoch_ns_ + static_cast<std::int64_t>(t / scale_ * 1e9));
   return std::chrono::system_clock::time_point(
       std::chrono::duration_cast<std::chrono::system_clock::duration>(std::chrono::nanoseconds(ns)));
 }
@@ -52,7 +79,7 @@ void SimClock::sleep_until(double t) const {
     if (t > lockstep_now_.load()) lockstep_now_.store(t);  // one loop thread moves it
     return;
   }
-  const std::int64_t target = epoch_ns_ + static_cast<std::int64_t>(t / scale_ * 1e9);
+  const std::int64_t target = true_ns(epoch_ns_ + static_cast<std::int64_t>(t / scale_ * 1e9));
   timespec ts{static_cast<time_t>(target / 1000000000LL), static_cast<long>(target % 1000000000LL)};
   while (clock_nanosleep(CLOCK_REALTIME, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
     if (g_stop.load()) return;
@@ -269,6 +296,11 @@ void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--socket-buffer", socket_buffer,
                  "UDP socket send/receive buffer [bytes] (Linux caps it at net.core.rmem_max/wmem_max); 0: OS default")
       ->capture_default_str();
+  app.add_option("--clock-offset", clock_offset,
+                 "Run as if this host's clock were S seconds ahead (negative: behind) of the true one [s]")
+      ->capture_default_str();
+  app.add_option("--clock-drift", clock_drift_ppm, "Run as if this host's clock drifted this much [ppm]")
+      ->capture_default_str();
   app.add_option("--announce-period", announce_period,
                  "Period of the participant's discovery announcements after its start-up burst [s, wall]")
       ->capture_default_str();
@@ -323,6 +355,10 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (socket_buffer != 0 && socket_buffer < 65536)
     return "--socket-buffer must be 0 (the OS default) or >= 65536 bytes (got " + std::to_string(socket_buffer) + ")";
   if (auto e = check_announce_period(announce_period)) return e;
+  if (!(std::abs(clock_offset) <= 10.0))
+    return "--clock-offset must be within [-10, 10] s (got " + std::to_string(clock_offset) + ")";
+  if (!(std::abs(clock_drift_ppm) <= 1000.0))
+    return "--clock-drift must be within [-1000, 1000] ppm (got " + std::to_string(clock_drift_ppm) + ")";
   if (realtime != 0)
     if (auto e = check_realtime_priority(realtime)) return *e + "; 0: off";
   if (spdlog::level::from_str(log_level) == spdlog::level::off && log_level != "off")
@@ -388,6 +424,11 @@ int run_service(const char* program, const ServiceOptions& opt, const std::funct
   try {
     if (auto err = opt.validate()) throw std::invalid_argument(*err);
     init_logging(opt.log_level);
+    if (opt.clock_offset != 0.0 || opt.clock_drift_ppm != 0.0) {
+      set_host_clock_error({static_cast<std::int64_t>(std::llround(opt.clock_offset * 1e9)), opt.clock_drift_ppm});
+      spdlog::warn("{}: this host's clock taken as {} ms off and drifting {} ppm (--clock-offset, --clock-drift)",
+                   program, opt.clock_offset * 1e3, opt.clock_drift_ppm);
+    }
     install_signal_handlers();
     return body();
   } catch (const std::exception& e) {

@@ -68,9 +68,7 @@ std::string qos_profile_name(QosKind kind, bool writer) {
 void Stamper::operator()(msg::Stamp& h, double sim_time) {
   h.source(source_);
   h.seq(++seq_);
-  h.stamp_ns(static_cast<std::uint64_t>(
-      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-          .count()));
+  h.stamp_ns(static_cast<std::uint64_t>(runtime::SimClock::wall_ns()));  // this host's clock
   h.sim_time(sim_time);
   h.run(run_);
 }

@@ -21,6 +21,7 @@
 #include <iterator>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <cmath>
 #include <sstream>
 #include <thread>
 
@@ -68,10 +69,48 @@ struct RunArgs {
   /// "default": 8765). It is no part of the run: nothing waits for it, and it stops with the run.
   std::string view;
   std::optional<int> view_port() const;
+  /// --host-clock N:OFFSET_S[:DRIFT_PPM]: robot N's host's processes run as if
+  /// its clock were that far off the true one (an unsynchronised host, for tests).
+  std::vector<std::string> host_clock;
 
   /// What makes no run of the scenario sc (one line naming the option), or nullopt.
   std::optional<std::string> validate(const scenario::Scenario& sc) const;
 };
+
+/// One --host-clock: robot N's host clock error.
+struct HostClock {
+  std::uint32_t robot = 0;
+  double offset = 0.0;  ///< [s]
+  double drift_ppm = 0.0;
+};
+
+/// "N:OFFSET_S[:DRIFT_PPM]", e.g. "2:0.040:50"; throws std::invalid_argument naming the spec.
+HostClock parse_host_clock(const std::string& spec) {
+  const std::string what = "--host-clock " + spec + ": ";
+  std::vector<std::string> parts;
+  std::stringstream in(spec);
+  for (std::string p; std::getline(in, p, ':');) parts.push_back(p);
+  if (parts.size() < 2 || parts.size() > 3)
+    throw std::invalid_argument(what + "give ROBOT:OFFSET_S[:DRIFT_PPM], e.g. 2:0.040:50");
+  HostClock h;
+  try {
+    std::size_t used = 0;
+    const long robot = std::stol(parts[0], &used);
+    if (used != parts[0].size() || robot < 0) throw std::invalid_argument("robot");
+    h.robot = static_cast<std::uint32_t>(robot);
+    h.offset = std::stod(parts[1], &used);
+    if (used != parts[1].size()) throw std::invalid_argument("offset");
+    if (parts.size() == 3) {
+      h.drift_ppm = std::stod(parts[2], &used);
+      if (used != parts[2].size()) throw std::invalid_argument("drift");
+    }
+  } catch (const std::exception&) {
+    throw std::invalid_argument(what + "ROBOT must be a robot index, OFFSET_S seconds and DRIFT_PPM ppm (e.g. 2:0.040:50)");
+  }
+  if (!(std::abs(h.offset) <= 10.0)) throw std::invalid_argument(what + "the offset must be within [-10, 10] s");
+  if (!(std::abs(h.drift_ppm) <= 1000.0)) throw std::invalid_argument(what + "the drift must be within [-1000, 1000] ppm");
+  return h;
+}
 
 /// Why 127.0.0.1:port cannot be listened on (e.g. "in use"), or nullopt if it can.
 std::optional<std::string> port_taken(int port) {
@@ -146,6 +185,14 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";
   if (host >= 0 && start_dir.empty())
     return std::string("--host needs --start-dir, a directory every host's launcher shares");
+  for (const auto& spec : host_clock) {
+    try {
+      if (parse_host_clock(spec).robot > q)
+        return "--host-clock " + spec + ": the scenario has robots 0.." + std::to_string(q);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+  }
   if (!view.empty() && !view_port())
     return "--view takes a port number in [1, 65535] (got \"" + view +
            "\"); give the scenario first (formation run SCENARIO --view) or the port (--view 8765)";
@@ -273,6 +320,13 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
   }
   for (auto& p : ps)
     if (p.rt_priority > 0) p.argv.insert(p.argv.end(), {"--realtime", std::to_string(p.rt_priority)});
+  for (const auto& spec : a.host_clock) {
+    const HostClock h = parse_host_clock(spec);
+    for (auto& p : ps)
+      if (p.robot == h.robot && p.name != "discovery")  // the Discovery Server is Fast DDS's, not ours
+        p.argv.insert(p.argv.end(), {"--clock-offset", std::to_string(h.offset), "--clock-drift",
+                                     std::to_string(h.drift_ppm)});
+  }
   std::vector<std::string> recorder_args = {"--out", a.out + "/record.pb"};
   if (a.record == "best-effort") recorder_args.push_back("--best-effort");
   for (const auto& p : ps) {
@@ -500,6 +554,7 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   if (a.host >= 0) extra["host"] = a.host;
   extra["actuation"] = a.actuation;
   extra["estimator"] = runtime::estimator_name(a.delay_aware);
+  extra["host_clock"] = a.host_clock;
   extra["kill"] = a.kill;
   extra["inject"] = a.inject;
   extra["discovery"] = a.discovery_server.empty() ? "multicast" : "server " + a.discovery_server;
@@ -657,6 +712,10 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--socket-buffer", a->socket_buffer,
                   "Every process's UDP socket send/receive buffer [bytes]; 0: the OS default")
       ->capture_default_str();
+  cmd->add_option("--host-clock", a->host_clock,
+                  "ROBOT:OFFSET_S[:DRIFT_PPM]: run robot ROBOT's host's processes as if its clock were OFFSET_S "
+                  "seconds ahead (negative: behind) and drifting DRIFT_PPM (an unsynchronised host, for tests); "
+                  "repeatable");
   cmd->add_option("--announce-period", a->announce_period,
                   "Every process's discovery announcement period after its start-up burst [s, wall]: N "
                   "participants on a host exchange N (N - 1) / period announcements a second; 0 (default): "

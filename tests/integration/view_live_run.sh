@@ -79,9 +79,12 @@ if len(s) >= 2:
     check(all(b["frames"] > a["frames"] for a, b in zip(s, s[1:])),
           f"the page updates between every two samples ({fps:.1f} frames a second; "
           f"{[x['frames'] for x in s]})")
-    check(s[-1]["chartPoints"] > s[0]["chartPoints"] and s[-1]["lastChartTime"] > s[0]["lastChartTime"] + 3,
-          f"the charts move (points {s[0]['chartPoints']} -> {s[-1]['chartPoints']}, "
-          f"t {s[0]['lastChartTime']} -> {s[-1]['lastChartTime']})")
+    # From the first sample with a chart point: the page can be up before the
+    # run's first estimate (the browser starts first; poses come before t = 0).
+    c = [x for x in s if x["lastChartTime"] is not None]
+    check(len(c) >= 2 and c[-1]["chartPoints"] > c[0]["chartPoints"] and
+          c[-1]["lastChartTime"] > c[0]["lastChartTime"] + 3,
+          f"the charts move (points {[x['chartPoints'] for x in s]}, t {[x['lastChartTime'] for x in s]})")
     check(s[-1]["processes"] >= 7, f"the health table lists the processes ({s[-1]['processes']})")
 errors = [c["text"] for c in page["console"]
           if "error" in c["text"].lower() and "willReadFrequently" not in c["text"] and not c["afterDisconnect"]]

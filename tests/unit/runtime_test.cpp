@@ -76,6 +76,52 @@ TEST(SimClock, RunsTimeScaleTimesFasterThanTheWallClock) {
   EXPECT_NEAR(clock.now(), 0.2, 0.08);
 }
 
+/// A host clock error for one test, set back after it (it is the process's).
+class HostClockError : public ::testing::Test {
+ protected:
+  void TearDown() override { set_host_clock_error({}); }
+};
+
+TEST_F(HostClockError, AnOffsetMovesSimulatedTimeByTheOffsetTimesTheScale) {
+  const SimClock clock(SimClock::wall_ns(), 2.0);
+  set_host_clock_error({40'000'000, 0.0});  // 40 ms ahead
+  const double ahead = clock.now();
+  set_host_clock_error({});
+  const double synced = clock.now();
+
+  EXPECT_NEAR(ahead - synced, 2.0 * 0.040, 2e-3);
+}
+
+TEST_F(HostClockError, TrueNsUndoesOffsetAndDrift) {
+  set_host_clock_error({-25'000'000, 50.0});
+  const std::int64_t host = SimClock::wall_ns();
+  const std::int64_t truth = SimClock::true_ns(host);
+  set_host_clock_error({});
+  const std::int64_t kernel = SimClock::wall_ns();
+
+  EXPECT_NEAR(static_cast<double>(host - truth), -25e6, 1e4);  // the drift over microseconds is nanoseconds
+  EXPECT_NEAR(static_cast<double>(kernel - truth), 0.0, 2e6);
+}
+
+TEST_F(HostClockError, AClockAheadWakesEarlierInTrueTime) {
+  // Its sleeps and waits take true time points: simulated t comes offset early.
+  const std::int64_t epoch = 1'000'000'000'000'000'000;
+  const SimClock clock(epoch, 1.0);
+  set_host_clock_error({40'000'000, 0.0});
+  const auto at = clock.wall_time(0.5);
+
+  EXPECT_EQ(std::chrono::duration_cast<std::chrono::nanoseconds>(at.time_since_epoch()).count(),
+            epoch + 500'000'000 - 40'000'000);
+}
+
+TEST(ServiceOptions, AClockOffsetBeyondTenSecondsIsRefusedByName) {
+  ServiceOptions o;
+  o.clock_offset = -12.0;
+  const auto e = o.validate();
+  ASSERT_TRUE(e.has_value());
+  EXPECT_NE(e->find("--clock-offset must be within [-10, 10] s"), std::string::npos) << *e;
+}
+
 TEST(SimClock, WaitUntilReturnsWhenReady) {
   const SimClock clock(SimClock::wall_ns(), 1.0);
   std::mutex m;

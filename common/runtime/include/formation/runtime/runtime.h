@@ -21,8 +21,22 @@ namespace formation::runtime {
 void install_signal_handlers();
 bool stop_requested();
 
+/// How far a host's clock is off: it reads true + offset_ns + drift_ppm 1e-6
+/// (true - the process's start). To run a process as if on a host whose clock
+/// is not synchronised (ServiceOptions --clock-offset, --clock-drift).
+struct ClockError {
+  std::int64_t offset_ns = 0;
+  double drift_ppm = 0.0;
+  bool none() const { return offset_ns == 0 && drift_ppm == 0.0; }
+};
+/// This process's host clock error (set once at start-up by run_service,
+/// before any clock is read; tests may set it and set it back).
+void set_host_clock_error(const ClockError& e);
+ClockError host_clock_error();
+
 /// Simulated time of a run: sim = (wall - epoch) * scale, wall = CLOCK_REALTIME
-/// so that processes on several hosts agree (given synchronised clocks).
+/// so that processes on several hosts agree (given synchronised clocks); wall
+/// is this host's reading, host_clock_error() included.
 class SimClock {
  public:
   SimClock(std::int64_t epoch_ns, double scale) : epoch_ns_(epoch_ns), scale_(scale) {}
@@ -43,10 +57,15 @@ class SimClock {
     lockstep_.store(true);
   }
   bool lockstep() const { return lockstep_.load(); }
+  /// This host's CLOCK_REALTIME [ns] (with host_clock_error()).
   static std::int64_t wall_ns();
+  /// The true CLOCK_REALTIME [ns] of a reading of this host's clock (what the
+  /// kernel's sleeps and waits take).
+  static std::int64_t true_ns(std::int64_t host_ns);
   std::int64_t epoch_ns() const { return epoch_ns_.load(); }
   double scale() const { return scale_; }
-  /// The wall time point of simulated time t (system_clock is CLOCK_REALTIME).
+  /// The wall time point of simulated time t (system_clock is CLOCK_REALTIME,
+  /// the true one: what condition variables wait on).
   std::chrono::system_clock::time_point wall_time(double t) const;
 
   /// Waits on cv (lock held, as for condition_variable::wait_until) until
@@ -190,6 +209,9 @@ struct ServiceOptions {
   bool lockstep = false;
   /// The logger's level: trace, debug, info, warn, error or off.
   std::string log_level = "info";
+  /// This host's clock as if unsynchronised (ClockError): offset [s] and drift [ppm].
+  double clock_offset = 0.0;
+  double clock_drift_ppm = 0.0;
   /// The run this process belongs to (8 hex digits, `formation run` draws it):
   /// its DDS partition (run_partition) and the `run` of every Stamp it
   /// writes; samples stamped with another run are refused and counted. Empty:
