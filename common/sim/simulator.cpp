@@ -138,7 +138,10 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
                                                                  : loop::MeasurementPairing::Rule::kNewest,
                                                              opt.history_steps)),
       hold_(sc.follower_count() + 1, loop::CommandHold(sc.v_max, sc.omega_max, sc.command_timeout)),
-      leader_link_(opt.faults, "obs", 0, opt.seed, static_cast<std::uint32_t>(trial)),
+      // Decentralized, the frame goes to each follower's host on its own link (frame_link_).
+      leader_link_(decentralized_
+                       ? loop::Link()
+                       : loop::Link(opt.faults, "obs", 0, opt.seed, static_cast<std::uint32_t>(trial))),
       leader_line_(),
       eta_line_(q_ + 1),
       cmd_line_(q_ + 1),
