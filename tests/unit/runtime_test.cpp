@@ -83,24 +83,30 @@ class HostClockError : public ::testing::Test {
 };
 
 TEST_F(HostClockError, AnOffsetMovesSimulatedTimeByTheOffsetTimesTheScale) {
+  // Bracketed by synchronised readings, so that a stall between the calls cannot fail it.
   const SimClock clock(SimClock::wall_ns(), 2.0);
+  const double before = clock.now();
   set_host_clock_error({40'000'000, 0.0});  // 40 ms ahead
   const double ahead = clock.now();
   set_host_clock_error({});
-  const double synced = clock.now();
+  const double after = clock.now();
 
-  EXPECT_NEAR(ahead - synced, 2.0 * 0.040, 2e-3);
+  EXPECT_GE(ahead - 2.0 * 0.040, before - 1e-9);
+  EXPECT_LE(ahead - 2.0 * 0.040, after + 1e-9);
 }
 
 TEST_F(HostClockError, TrueNsUndoesOffsetAndDrift) {
+  const std::int64_t before = SimClock::wall_ns();
   set_host_clock_error({-25'000'000, 50.0});
   const std::int64_t host = SimClock::wall_ns();
   const std::int64_t truth = SimClock::true_ns(host);
   set_host_clock_error({});
-  const std::int64_t kernel = SimClock::wall_ns();
+  const std::int64_t after = SimClock::wall_ns();
 
-  EXPECT_NEAR(static_cast<double>(host - truth), -25e6, 1e4);  // the drift over microseconds is nanoseconds
-  EXPECT_NEAR(static_cast<double>(kernel - truth), 0.0, 2e6);
+  // The drift over the test's microseconds to milliseconds is nanoseconds; 10 us of slack for rounding.
+  EXPECT_NEAR(static_cast<double>(host - truth), -25e6, 1e4);
+  EXPECT_GE(truth, before - 10'000);
+  EXPECT_LE(truth, after + 10'000);
 }
 
 TEST_F(HostClockError, AClockAheadWakesEarlierInTrueTime) {
