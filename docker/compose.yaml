@@ -6,36 +6,40 @@
 #   FORMATION_OUT        host directory of the outputs (default ./out): the leader's
 #                        record.pb, summary.json, states.csv; each robot's logs under hosts/
 #   FORMATION_RUN_ARGS   further `formation run` options (default "--time-scale 1"), e.g. "--time-scale 2 --domain 7"
-# The robots' launchers start the run together through the shared volume "start"
-# (formation run --host N --start-dir). Run: docker compose up (or podman-compose up);
-# remove the volume afterwards (down -v) before a run with another scenario.
+# Nothing is shared between the robots but the network: their launchers
+# (formation run --host N) find each other over DDS, the leader's measures the
+# others' clocks, and each robot writes into a directory of its own (the
+# leader's OUT, robot j's OUT/hosts/robot<j>). Run: docker compose up (or podman-compose up).
 x-robot: &robot
   image: ${FORMATION_IMAGE:-localhost/formation:latest}
-  volumes:
-    - start:/var/lib/formation/start
-    - ${FORMATION_SCENARIOS:-../deploy/scenarios}:/var/lib/formation/scenarios:ro
-    - ${FORMATION_OUT:-./out}:/var/lib/formation/out
   networks: [robots]
 services:
   leader:
     <<: *robot
     hostname: robot0
+    volumes:
+      - ${FORMATION_SCENARIOS:-../deploy/scenarios}:/var/lib/formation/scenarios:ro
+      - ${FORMATION_OUT:-./out}:/var/lib/formation/out
     command: >-
       run /var/lib/formation/scenarios/${FORMATION_SCENARIO:-paper_simulation.pbtxt}
-      --host 0 --start-dir /var/lib/formation/start --out /var/lib/formation/out --udp-only ${FORMATION_RUN_ARGS:---time-scale 1}
+      --host 0 --out /var/lib/formation/out --udp-only ${FORMATION_RUN_ARGS:---time-scale 1}
   follower1:
     <<: *robot
     hostname: robot1
+    volumes:
+      - ${FORMATION_SCENARIOS:-../deploy/scenarios}:/var/lib/formation/scenarios:ro
+      - ${FORMATION_OUT:-./out}/hosts/robot1:/var/lib/formation/out
     command: >-
       run /var/lib/formation/scenarios/${FORMATION_SCENARIO:-paper_simulation.pbtxt}
-      --host 1 --start-dir /var/lib/formation/start --out /var/lib/formation/out/hosts/robot1 --udp-only ${FORMATION_RUN_ARGS:---time-scale 1}
+      --host 1 --out /var/lib/formation/out --udp-only ${FORMATION_RUN_ARGS:---time-scale 1}
   follower2:
     <<: *robot
     hostname: robot2
+    volumes:
+      - ${FORMATION_SCENARIOS:-../deploy/scenarios}:/var/lib/formation/scenarios:ro
+      - ${FORMATION_OUT:-./out}/hosts/robot2:/var/lib/formation/out
     command: >-
       run /var/lib/formation/scenarios/${FORMATION_SCENARIO:-paper_simulation.pbtxt}
-      --host 2 --start-dir /var/lib/formation/start --out /var/lib/formation/out/hosts/robot2 --udp-only ${FORMATION_RUN_ARGS:---time-scale 1}
-volumes:
-  start:
+      --host 2 --out /var/lib/formation/out --udp-only ${FORMATION_RUN_ARGS:---time-scale 1}
 networks:
   robots:

@@ -20,36 +20,34 @@ cat <<YAML
 #   FORMATION_OUT        host directory of the outputs (default ./out): the leader's
 #                        record.pb, summary.json, states.csv; each robot's logs under hosts/
 #   FORMATION_RUN_ARGS   further \`formation run\` options (default "--time-scale 1"), e.g. "--time-scale 2 --domain 7"
-# The robots' launchers start the run together through the shared volume "start"
-# (formation run --host N --start-dir). Run: docker compose up (or podman-compose up);
-# remove the volume afterwards (down -v) before a run with another scenario.
+# Nothing is shared between the robots but the network: their launchers
+# (formation run --host N) find each other over DDS, the leader's measures the
+# others' clocks, and each robot writes into a directory of its own (the
+# leader's OUT, robot j's OUT/hosts/robot<j>). Run: docker compose up (or podman-compose up).
 x-robot: &robot
   image: \${FORMATION_IMAGE:-localhost/formation:latest}
-  volumes:
-    - start:/var/lib/formation/start
-    - \${FORMATION_SCENARIOS:-../deploy/scenarios}:/var/lib/formation/scenarios:ro
-    - \${FORMATION_OUT:-./out}:/var/lib/formation/out
   networks: [robots]
 services:
 YAML
 for ((j = 0; j <= q; j++)); do
   if ((j == 0)); then
-    name=leader out=/var/lib/formation/out
+    name=leader dir=""
   else
-    name=follower$j out=/var/lib/formation/out/hosts/robot$j
+    name=follower$j dir=/hosts/robot$j
   fi
   cat <<YAML
   $name:
     <<: *robot
     hostname: robot$j
+    volumes:
+      - \${FORMATION_SCENARIOS:-../deploy/scenarios}:/var/lib/formation/scenarios:ro
+      - \${FORMATION_OUT:-./out}$dir:/var/lib/formation/out
     command: >-
       run /var/lib/formation/scenarios/\${FORMATION_SCENARIO:-paper_simulation.pbtxt}
-      --host $j --start-dir /var/lib/formation/start --out $out --udp-only \${FORMATION_RUN_ARGS:---time-scale 1}
+      --host $j --out /var/lib/formation/out --udp-only \${FORMATION_RUN_ARGS:---time-scale 1}
 YAML
 done
 cat <<YAML
-volumes:
-  start:
 networks:
   robots:
 YAML

@@ -3,7 +3,7 @@
 # podman and podman-compose on this machine: the base image made locally
 # (docker/make_base_image.sh, cached), the image built from the sources
 # (docker/Dockerfile, layers cached), the robots started on their own network,
-# the leader's outputs in OUT. Containers, network and start volume are removed
+# the leader's outputs in OUT. Containers and network are removed
 # on exit, also on failure or Ctrl-C.
 #
 # Usage (root): docker/podman_run.sh SCENARIO --out OUT [formation run options...]
@@ -49,6 +49,8 @@ fi
 q=$(podman run --rm -v "$(dirname "$scenario")":/s:ro "$image" check "/s/$(basename "$scenario")" --followers)
 project=fm$(($$ % 100000))
 compose=$out/compose.yaml
+# Each robot's own output directory (nothing shared between them but the network).
+for ((j = 1; j <= q; j++)); do mkdir -p "$out/hosts/robot$j"; done
 bash "$here/make_compose.sh" "$q" >"$compose"
 export FORMATION_IMAGE=$image FORMATION_SCENARIOS=$(dirname "$scenario") FORMATION_SCENARIO=$(basename "$scenario")
 export FORMATION_OUT=$out FORMATION_RUN_ARGS="${args[*]}"

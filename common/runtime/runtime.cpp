@@ -37,31 +37,27 @@ std::int64_t kernel_realtime_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
-// Set before any clock is read (run_service), then only read: a plain pair.
+// Set before any clock is read (run_service, await_discovery), then only read.
 ClockError g_clock_error;
-std::int64_t g_clock_reference_ns = 0;  ///< true time the drift counts from
+ClockMap g_clock_correction;
 }  // namespace
 
 void set_host_clock_error(const ClockError& e) {
   g_clock_error = e;
-  g_clock_reference_ns = kernel_realtime_ns();
+  if (g_clock_error.reference_ns == 0) g_clock_error.reference_ns = kernel_realtime_ns();
 }
 
 ClockError host_clock_error() { return g_clock_error; }
 
-std::int64_t SimClock::wall_ns() {
-  const std::int64_t t = kernel_realtime_ns();
-  if (g_clock_error.none()) return t;
-  return t + g_clock_error.offset_ns +
-         static_cast<std::int64_t>(g_clock_error.drift_ppm * 1e-6 * static_cast<double>(t - g_clock_reference_ns));
-}
+std::int64_t host_clock_ns() { return g_clock_error.apply(kernel_realtime_ns()); }
 
-std::int64_t SimClock::true_ns(std::int64_t host_ns) {
-  if (g_clock_error.drift_ppm == 0.0) return host_ns - g_clock_error.offset_ns;
-  // host = true + offset + drift (true - ref)  =>  true = ref + (host - offset - ref) / (1 + drift)
-  const double rel = static_cast<double>(host_ns - g_clock_error.offset_ns - g_clock_reference_ns);
-  return g_clock_reference_ns + static_cast<std::int64_t>(rel / (1.0 + g_clock_error.drift_ppm * 1e-6));
-}
+void set_clock_correction(const ClockMap& correction) { g_clock_correction = correction; }
+
+ClockMap clock_correction() { return g_clock_correction; }
+
+std::int64_t SimClock::wall_ns() { return g_clock_correction.invert(host_clock_ns()); }
+
+std::int64_t SimClock::true_ns(std::int64_t wall) { return g_clock_error.invert(g_clock_correction.apply(wall)); }
 
 double SimClock::now() const {
   if (lockstep_.load()) return lockstep_now_.load();
@@ -94,11 +90,16 @@ bool SimClock::poll_until(double t, const std::function<bool()>& ready) const {
   return true;
 }
 
-std::optional<std::int64_t> read_epoch(const std::string& dir) {
+std::optional<RunEpoch> read_epoch(const std::string& dir) {
   std::ifstream f(dir + "/epoch");
-  std::int64_t ns = 0;
-  if (f >> ns) return ns;
-  return std::nullopt;
+  RunEpoch e;
+  if (!(f >> e.epoch_ns)) return std::nullopt;
+  // A host whose clock the launchers measured: "clock OFFSET_NS DRIFT_PPM REFERENCE_NS".
+  std::string word;
+  if (f >> word && word == "clock" &&
+      !(f >> e.correction.offset_ns >> e.correction.drift_ppm >> e.correction.reference_ns))
+    return std::nullopt;  // half written cannot be (a rename): a stranger's file
+  return e;
 }
 
 namespace {
@@ -119,7 +120,7 @@ void discover(const std::string& node, SimClock& clock, const std::string& start
     if (once_ready) once_ready();
   };
   if (!start_dir.empty()) {
-    std::optional<std::int64_t> epoch = read_epoch(start_dir);
+    std::optional<RunEpoch> epoch = read_epoch(start_dir);
     // Checking is not free (a node with hundreds of endpoints asks each for its
     // matches): poll fast at first, then back off to 0.1 s, so that hundreds of
     // waiting nodes leave the CPU to discovery itself.
@@ -135,7 +136,13 @@ void discover(const std::string& node, SimClock& clock, const std::string& start
       epoch = read_epoch(start_dir);
     }
     if (!epoch) return;  // stopped
-    clock.set_epoch(*epoch);
+    // The correction first: the epoch is on the run's clock.
+    if (!epoch->correction.none()) {
+      set_clock_correction(epoch->correction);
+      spdlog::info("{}: this host's clock is {:.3f} ms off the run's ({:.1f} ppm), as measured; corrected", node,
+                   epoch->correction.offset_ns * 1e-6, epoch->correction.drift_ppm);
+    }
+    clock.set_epoch(epoch->epoch_ns);
     if (done) return;
     // Not ready when the launcher started the run (a slow or restarted process): as below.
   }
@@ -236,7 +243,13 @@ void publish_file(const std::string& dir, const std::string& name, const std::st
 }
 }  // namespace
 
-void publish_epoch(const std::string& dir, std::int64_t epoch_ns) { publish_file(dir, "epoch", std::to_string(epoch_ns)); }
+void publish_epoch(const std::string& dir, const RunEpoch& e) {
+  std::string text = std::to_string(e.epoch_ns);
+  if (!e.correction.none())
+    text += "\nclock " + std::to_string(e.correction.offset_ns) + " " + std::to_string(e.correction.drift_ppm) + " " +
+            std::to_string(e.correction.reference_ns);
+  publish_file(dir, "epoch", text);
+}
 
 void publish_run_id(const std::string& dir, std::uint32_t run) { publish_file(dir, "run", run_id_text(run)); }
 
@@ -301,6 +314,9 @@ void ServiceOptions::add_to(CLI::App& app) {
       ->capture_default_str();
   app.add_option("--clock-drift", clock_drift_ppm, "Run as if this host's clock drifted this much [ppm]")
       ->capture_default_str();
+  app.add_option("--clock-since", clock_since_ns,
+                 "The true CLOCK_REALTIME [ns] the --clock-drift counts from (one for every process of a host); "
+                 "0: this process's start");
   app.add_option("--announce-period", announce_period,
                  "Period of the participant's discovery announcements after its start-up burst [s, wall]")
       ->capture_default_str();
@@ -425,7 +441,8 @@ int run_service(const char* program, const ServiceOptions& opt, const std::funct
     if (auto err = opt.validate()) throw std::invalid_argument(*err);
     init_logging(opt.log_level);
     if (opt.clock_offset != 0.0 || opt.clock_drift_ppm != 0.0) {
-      set_host_clock_error({static_cast<std::int64_t>(std::llround(opt.clock_offset * 1e9)), opt.clock_drift_ppm});
+      set_host_clock_error(
+          {static_cast<std::int64_t>(std::llround(opt.clock_offset * 1e9)), opt.clock_drift_ppm, opt.clock_since_ns});
       spdlog::warn("{}: this host's clock taken as {} ms off and drifting {} ppm (--clock-offset, --clock-drift)",
                    program, opt.clock_offset * 1e3, opt.clock_drift_ppm);
     }

@@ -53,6 +53,8 @@ FORMATION_TYPE(LeaderInput)
 FORMATION_TYPE(FollowerEstimate)
 FORMATION_TYPE(FormationSetpoint)
 FORMATION_TYPE(Health)
+FORMATION_TYPE(LauncherStatus)
+FORMATION_TYPE(ClockProbe)
 #undef FORMATION_TYPE
 
 }  // namespace
@@ -835,6 +837,8 @@ FORMATION_INSTANTIATE(LeaderInput)
 FORMATION_INSTANTIATE(FollowerEstimate)
 FORMATION_INSTANTIATE(FormationSetpoint)
 FORMATION_INSTANTIATE(Health)
+FORMATION_INSTANTIATE(LauncherStatus)
+FORMATION_INSTANTIATE(ClockProbe)
 #undef FORMATION_INSTANTIATE
 
 }  // namespace formation::transport

@@ -11,6 +11,12 @@
 #   (a drop-in for `formation run SCENARIO ...`, e.g. --out DIR --time-scale 1)
 #   FORMATION_BIN  the build's bin directory (default: build/bin beside this script's repository)
 #   TESTBED_TAG    a short tag making the namespace names unique (default: from the PID)
+#   TESTBED_LAUNCHERS  one (default): one launcher starts every robot's processes
+#                  in its namespace; per-host: each namespace runs its own
+#                  `formation run --host j` (as on separate machines: they find
+#                  each other over DDS, no directory shared), robot j's outputs
+#                  in OUT/hosts/robot<j>, the leader's in OUT; the run's exit
+#                  code is the leader's, or the first failing host's.
 set -euo pipefail
 if (($# < 1)); then
   echo "usage: $0 SCENARIO [formation run options...]" >&2
@@ -57,4 +63,40 @@ for ((j = 0; j <= q; j++)); do
   ip -n "$ns" route add 224.0.0.0/4 dev eth0
 done
 echo "testbed: $((q + 1)) robot namespaces (fm$tag-robot0..$q) on bridge $hub/br0"
-"$bin/formation" run "$scenario" --udp-only --launch-prefix "ip netns exec fm$tag-robot{robot}" "$@"
+if [[ ${TESTBED_LAUNCHERS:-one} != per-host ]]; then
+  exec "$bin/formation" run "$scenario" --udp-only --launch-prefix "ip netns exec fm$tag-robot{robot}" "$@"
+fi
+# One launcher per namespace: the followers' first (any order works), each
+# with its own output directory under the leader's --out.
+args=("$@") out=out
+for ((i = 0; i < ${#args[@]}; i++)); do
+  if [[ ${args[i]} == --out ]]; then out=${args[i + 1]}; fi
+done
+pids=()
+for ((j = 1; j <= q; j++)); do
+  host_args=()
+  for ((i = 0; i < ${#args[@]}; i++)); do
+    if [[ ${args[i]} == --out ]]; then
+      host_args+=(--out "$out/hosts/robot$j")
+      i=$((i + 1))
+    else
+      host_args+=("${args[i]}")
+    fi
+  done
+  mkdir -p "$out/hosts/robot$j"
+  ip netns exec "fm$tag-robot$j" "$bin/formation" run "$scenario" --host "$j" --udp-only "${host_args[@]}" \
+    >"$out/hosts/robot$j.launcher.log" 2>&1 &
+  pids+=($!)
+done
+rc=0
+ip netns exec "fm$tag-robot0" "$bin/formation" run "$scenario" --host 0 --udp-only "$@" || rc=$?
+for ((j = 1; j <= q; j++)); do
+  host_rc=0
+  wait "${pids[j - 1]}" || host_rc=$?
+  if ((host_rc != 0)); then
+    echo "testbed: host $j's launcher exited $host_rc (its log: $out/hosts/robot$j.launcher.log):" >&2
+    tail -n 5 "$out/hosts/robot$j.launcher.log" >&2
+    ((rc != 0 && rc != 3)) || rc=$host_rc
+  fi
+done
+exit "$rc"

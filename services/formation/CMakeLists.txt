@@ -6,6 +6,7 @@ add_executable(formation
   vision_commands.cpp
   run_command.cpp
   launcher.cpp
+  launch_sync.cpp
   record_analysis.cpp
   live_health.cpp
   delay_command.cpp

@@ -183,7 +183,8 @@ bool exited_before_run(std::vector<Process>& ps, const std::string& logs, bool& 
 }  // namespace
 
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
-                   double limit, double restart_after, const std::string& logs, bool& failed) {
+                   double limit, double restart_after, const std::string& logs, bool& failed,
+                   const RemoteReady& remote_ready) {
   std::vector<std::string> expected = remote;
   for (const auto& p : ps) {
     const auto names = handshake_names(p);
@@ -196,7 +197,11 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
   int rounds = 0;
   while (!missing.empty() && elapsed() < limit && !runtime::stop_requested()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    const auto ready = runtime::ready_nodes(dir);
+    auto ready = runtime::ready_nodes(dir);
+    if (remote_ready) {
+      const auto more = remote_ready();
+      ready.insert(ready.end(), more.begin(), more.end());
+    }
     missing.clear();
     for (const auto& n : expected)
       if (std::find(ready.begin(), ready.end(), n) == ready.end()) missing.push_back(n);
@@ -226,18 +231,16 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
     for (const auto& n : missing) names += " " + n;
     std::printf("discovery: starting after %.1f s without%s (they join late)\n", elapsed(), names.c_str());
   }
-  RunStart start{wall_ns() + 300000000LL, elapsed(), missing};
-  runtime::publish_epoch(dir, start.epoch_ns);
-  return start;
+  return RunStart{wall_ns() + 300000000LL, elapsed(), missing};
 }
 
-std::optional<std::int64_t> await_leader_start(std::vector<Process>& ps, const std::string& dir, double run_wall,
-                                               double limit, const std::string& logs, bool& failed) {
+std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
+                                                    double run_wall, double limit, const std::string& logs,
+                                                    bool& failed) {
   const auto t0 = std::chrono::steady_clock::now();
   while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < limit &&
          !runtime::stop_requested()) {
-    if (auto e = runtime::read_epoch(dir); e && wall_ns() < *e + static_cast<std::int64_t>(run_wall * 1e9))
-      return e;
+    if (auto e = source(); e && wall_ns() < e->epoch_ns + static_cast<std::int64_t>(run_wall * 1e9)) return e;
     if (exited_before_run(ps, logs, failed)) return std::nullopt;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }

@@ -8,10 +8,13 @@
 #include <sys/types.h>
 
 #include <cstdint>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
+
+#include "formation/runtime/runtime.h"
 
 namespace formation::cli {
 
@@ -98,15 +101,25 @@ std::vector<std::string> handshake_names(const Process& p);
 /// processes not matched by then are restarted (a new participant: new
 /// discovery and authentication with every peer), and again every
 /// restart_after while some are not, up to three rounds.
+/// remote_ready, when given, says which of `remote` are ready (their hosts'
+/// launchers report them over DDS) instead of dir. The caller publishes the
+/// epoch (runtime::publish_epoch), once it has checked the hosts' clocks.
+using RemoteReady = std::function<std::vector<std::string>()>;
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
-                   double limit, double restart_after, const std::string& logs, bool& failed);
+                   double limit, double restart_after, const std::string& logs, bool& failed,
+                   const RemoteReady& remote_ready = {});
 
-/// Another host's launcher (--host j > 0): the leader's launcher sets the
-/// run's start in the shared start directory; waits for it at most `limit`
-/// wall seconds. A start directory left from an earlier, finished run (its
-/// epoch over `run_wall` seconds ago) is not this run's: it waits for the
-/// leader to clear it. A process of its own failing meanwhile sets `failed`.
-std::optional<std::int64_t> await_leader_start(std::vector<Process>& ps, const std::string& dir, double run_wall,
-                                               double limit, const std::string& logs, bool& failed);
+/// Where another host's launcher learns the run's start: the shared start
+/// directory (runtime::read_epoch) or the leader's announcement over DDS;
+/// nullopt until it is set. May throw (the leader refused the run).
+using EpochSource = std::function<std::optional<runtime::RunEpoch>()>;
+/// Another host's launcher (--host j > 0): waits for the leader's start at
+/// most `limit` wall seconds, polling `source` every 20 ms. A start left from
+/// an earlier, finished run (its epoch over `run_wall` seconds ago) is not
+/// this run's: it waits for the leader to clear it. A process of its own
+/// failing meanwhile sets `failed`.
+std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
+                                                    double run_wall, double limit, const std::string& logs,
+                                                    bool& failed);
 
 }  // namespace formation::cli

@@ -33,6 +33,7 @@
 #ifdef FORMATION_HAS_TRANSPORT
 #include "formation/transport/transport.h"
 #endif
+#include "launch_sync.h"
 #include "launcher.h"
 #include "live_health.h"
 #include "record_analysis.h"
@@ -72,6 +73,16 @@ struct RunArgs {
   /// --host-clock N:OFFSET_S[:DRIFT_PPM]: robot N's host's processes run as if
   /// its clock were that far off the true one (an unsynchronised host, for tests).
   std::vector<std::string> host_clock;
+  /// --clock-tolerance S: how closely [s] a host's clock offset must be
+  /// measured (the exchanges' spread) for the run to start (--host without
+  /// --start-dir); 0: a quarter of Tc.
+  double clock_tolerance = 0.0;
+  /// --clock-max-offset S: the largest offset [s] of a host's clock from the
+  /// leader's that the run corrects; further off, it refuses to start.
+  double clock_max_offset = 0.1;
+  /// The true time [ns] an injected drift counts from, one for every process
+  /// of a host (the launcher's start; not an option).
+  std::int64_t clock_since_ns = 0;
 
   /// What makes no run of the scenario sc (one line naming the option), or nullopt.
   std::optional<std::string> validate(const scenario::Scenario& sc) const;
@@ -183,8 +194,15 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     return std::string("--group: DDS Security identities are per process; run secured robots ungrouped");
   if (!run_id.empty() && !runtime::parse_run_id(run_id))
     return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";
-  if (host >= 0 && start_dir.empty())
-    return std::string("--host needs --start-dir, a directory every host's launcher shares");
+  if (host >= 0 && start_dir.empty() && !security.empty())
+    return std::string(
+        "--host with --security needs --start-dir (a directory every host's launcher shares): the "
+        "launchers' start over DDS (formation/launch/*) is not in the permissions yet");
+  if (!(clock_tolerance >= 0.0) || clock_tolerance > 1.0)
+    return "--clock-tolerance must be in [0, 1] s (0: a quarter of the control period; got " +
+           std::to_string(clock_tolerance) + ")";
+  if (!(clock_max_offset > 0.0) || clock_max_offset > 10.0)
+    return "--clock-max-offset must be in (0, 10] s (got " + std::to_string(clock_max_offset) + ")";
   for (const auto& spec : host_clock) {
     try {
       if (parse_host_clock(spec).robot > q)
@@ -325,7 +343,7 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
     for (auto& p : ps)
       if (p.robot == h.robot && p.name != "discovery")  // the Discovery Server is Fast DDS's, not ours
         p.argv.insert(p.argv.end(), {"--clock-offset", std::to_string(h.offset), "--clock-drift",
-                                     std::to_string(h.drift_ppm)});
+                                     std::to_string(h.drift_ppm), "--clock-since", std::to_string(a.clock_since_ns)});
   }
   std::vector<std::string> recorder_args = {"--out", a.out + "/record.pb"};
   if (a.record == "best-effort") recorder_args.push_back("--best-effort");
@@ -521,6 +539,37 @@ void print_timing(const RecordAnalysis& r) {
                 v["p99_ms"].get<double>(), static_cast<unsigned long long>(v["samples"].get<std::size_t>()));
 }
 
+/// summary.json's "clock" (a run started over DDS): per other host, its clock
+/// against the leader's as measured before the start (what its processes were
+/// corrected with) and over the run (exchanges go on at 1 Hz): the drift
+/// fitted then, and how far the offset at the end is from the correction's
+/// prediction (the residual the processes ran with).
+nlohmann::json clock_report(const LaunchLink& link, const std::vector<runtime::ClockEstimate>& at_start) {
+  nlohmann::json out = nlohmann::json::object();
+  for (std::size_t j = 1; j < at_start.size(); ++j) {
+    const auto& s = at_start[j];
+    if (s.exchanges == 0) continue;
+    nlohmann::json h = {{"offset_ms", s.map.offset_ns * 1e-6},
+                        {"drift_ppm", s.map.drift_ppm},
+                        {"drift_fitted", s.drift_fitted},
+                        {"spread_ms", s.spread_ns * 1e-6},
+                        {"min_round_trip_ms", s.min_delay_ns * 1e-6},
+                        {"exchanges", s.exchanges}};
+    // The run's exchanges alone (after the start's), for the drift over it and the offset at its end.
+    auto all = link.exchanges(j);
+    if (auto r = runtime::estimate_clock(all, 10.0)) {
+      const double predicted = static_cast<double>(s.map.apply(r->map.reference_ns) - r->map.reference_ns);
+      h["over_run"] = {{"offset_end_ms", r->map.offset_ns * 1e-6},
+                       {"drift_ppm", r->map.drift_ppm},
+                       {"drift_fitted", r->drift_fitted},
+                       {"exchanges", r->exchanges},
+                       {"residual_end_ms", (r->map.offset_ns - predicted) * 1e-6}};
+    }
+    out["host" + std::to_string(j)] = h;
+  }
+  return out;
+}
+
 /// Exit code of a run that ended but is degraded (summary.json: verdict).
 constexpr int kDegradedExit = 3;
 
@@ -530,7 +579,8 @@ constexpr int kDegradedExit = 3;
 /// report on stdout. Returns whether the verdict is ok.
 bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vector<Process>& ps,
                    std::size_t processes_in_run, const RunStart& run_start, const RunEnd& end, double run_wall,
-                   std::optional<std::uint64_t> udp_drops, std::chrono::steady_clock::time_point started) {
+                   std::optional<std::uint64_t> udp_drops, std::chrono::steady_clock::time_point started,
+                   const nlohmann::json& clocks) {
   const std::size_t q = sc.follower_count();
   const double sim_wall = sc.duration / a.time_scale;
   const RecordAnalysis r = analyse_record(a.out + "/record.pb", sc, a.time_scale);
@@ -555,6 +605,7 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   extra["actuation"] = a.actuation;
   extra["estimator"] = runtime::estimator_name(a.delay_aware);
   extra["host_clock"] = a.host_clock;
+  if (!clocks.is_null()) extra["clock"] = clocks;
   extra["kill"] = a.kill;
   extra["inject"] = a.inject;
   extra["discovery"] = a.discovery_server.empty() ? "multicast" : "server " + a.discovery_server;
@@ -755,8 +806,9 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--host", a->host,
                   "Run only robot N's processes (one launcher per host, e.g. one container per robot: "
                   "docker/compose.yaml). Host 0, the leader, also runs the estimator/controller and the recorder, "
-                  "starts the run when every host's processes have matched and writes the outputs; every host "
-                  "needs the same --start-dir")
+                  "starts the run when every host's processes have matched and writes the outputs. The launchers "
+                  "find each other over DDS on the domain, the leader's measures every host's clock and the others "
+                  "correct their processes' by it (docs/deploy.md); or every host gives the same --start-dir")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--group", a->group,
                   "Grouped mode: the followers' cameras and executors in processes of N robots each "
@@ -779,10 +831,19 @@ Command add_run_command(CLI::App& app) {
                   "Wall seconds between starting one process and the next; default 0, or 0.3 with --security");
   cmd->add_option("--start-dir", a->start_dir,
                   "Directory of the start handshake (default OUT/start); with --host, one shared by every host "
-                  "(a volume)");
+                  "(a volume) instead of the start over DDS (the launchers find each other on the domain)");
+  cmd->add_option("--clock-tolerance", a->clock_tolerance,
+                  "With --host and no --start-dir: how closely [s] the leader's launcher must measure each host's "
+                  "clock offset (its exchanges' spread) for the run to start; 0 (default): a quarter of Tc")
+      ->capture_default_str();
+  cmd->add_option("--clock-max-offset", a->clock_max_offset,
+                  "With --host and no --start-dir: the largest offset [s] of a host's clock from the leader's that "
+                  "the run measures and corrects; a host further off is refused (it runs no clock synchronisation)")
+      ->capture_default_str();
   cmd->add_option("--run-id", a->run_id,
                   "The run's id, 8 hex digits (its DDS partition formation.<id>, in every stamp): default a fresh "
-                  "random one, printed at the start; with --host the other hosts take the leader's from --start-dir");
+                  "random one, printed at the start; with --host the other hosts take the leader's (its announcement "
+                  "of the scenario over DDS, or --start-dir)");
   cmd->add_option("--view", a->view,
                   "Start the live view with the run: a web page and Foxglove (ws://127.0.0.1:PORT) on PORT "
                   "(default 8765); it only listens on 127.0.0.1")
@@ -800,8 +861,25 @@ Command add_run_command(CLI::App& app) {
     const bool leader_host = a->host <= 0;
     std::vector<Kill> plan;
     for (const auto& spec : a->kill) plan.push_back(parse_kill(spec));
+    a->clock_since_ns =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+            .count();
+    for (const auto& spec : a->host_clock)
+      if (const HostClock h = parse_host_clock(spec); a->host >= 0 && h.robot == static_cast<std::uint32_t>(a->host))
+        // This launcher is on that host: it reads (and answers clock probes with) that host's clock.
+        runtime::set_host_clock_error(
+            {static_cast<std::int64_t>(std::llround(h.offset * 1e9)), h.drift_ppm, a->clock_since_ns});
+    // --host without --start-dir: the launchers find each other over DDS.
+    const bool dds_start = a->host >= 0 && a->start_dir.empty();
+    const std::uint64_t digest = file_digest(a->scenario);
+    std::unique_ptr<LaunchLink> link;
+    if (dds_start)
+      link = std::make_unique<LaunchLink>(
+          LaunchLink::Options{a->domain, a->udp_only, a->discovery_server, static_cast<std::size_t>(a->host), q + 1});
     if (a->run_id.empty() && leader_host) a->run_id = runtime::run_id_text(runtime::new_run_id());
-    if (a->run_id.empty()) {
+    if (a->run_id.empty() && dds_start) {
+      a->run_id = runtime::run_id_text(await_announcement(*link, sc.name, digest, a->domain));
+    } else if (a->run_id.empty()) {
       // Another host: the run is the leader's, which its launcher writes into the shared start directory.
       std::optional<std::uint32_t> id;
       const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
@@ -835,9 +913,13 @@ Command add_run_command(CLI::App& app) {
     // The leader's launcher empties the start directory for this run; another
     // host's processes cannot announce themselves before it does (they need
     // the leader's peers).
+    const std::uint32_t run_id = *runtime::parse_run_id(a->run_id);
     if (leader_host) {
       runtime::clear_start_dir(run.start_dir);
-      runtime::publish_run_id(run.start_dir, *runtime::parse_run_id(a->run_id));
+      runtime::publish_run_id(run.start_dir, run_id);
+      if (link) link->announce(run_id, sc.name, digest);
+    } else if (dds_start) {
+      runtime::clear_start_dir(run.start_dir);  // this host's own
     } else {
       std::filesystem::create_directories(run.start_dir);
     }
@@ -884,19 +966,105 @@ Command add_run_command(CLI::App& app) {
     }
     bool failed = false;
     RunStart run_start;
+    std::vector<runtime::ClockEstimate> clocks_at_start(q + 1);
     if (leader_host) {
+      // Other hosts' processes: from the shared directory, or what their launchers say.
+      RemoteReady remote_ready;
+      if (link) remote_ready = [&] { return link->remote_ready(run_id); };
       // Secured: a pair of participants whose handshake stalled gets further
       // chances with a fresh participant, every quarter of the startup limit.
       run_start = start_run(ps, remote, run.start_dir, run.startup, a->security.empty() ? 0.0 : 0.25 * run.startup,
-                            a->out + "/logs", failed);
-    } else if (auto e = await_leader_start(ps, run.start_dir, end_sim / a->time_scale + 15.0, run.startup + 30.0,
-                                           a->out + "/logs", failed)) {
-      run_start.epoch_ns = *e;
-      std::cout << "host " << a->host << ": the leader started the run\n";
-    } else if (!failed && !runtime::stop_requested()) {
-      stop_all(ps, 2.0);
-      throw std::runtime_error("no run start from the leader's host in " + run.start_dir + "/epoch within " +
-                               std::to_string(static_cast<int>(run.startup + 30.0)) + " s");
+                            a->out + "/logs", failed, remote_ready);
+      if (link && !failed) {
+        // Exchanges over at least 3 s, so that each host's drift is fitted
+        // (runtime::estimate_clock's 2 s) and corrected with its offset: 50
+        // ppm left uncorrected is 3 ms (30 % of a 10 ms period) a minute.
+        const auto wait_until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+        auto spanned = [&] {
+          for (std::size_t j = 1; j <= q; ++j) {
+            const auto x = link->exchanges(j);
+            if (!x.empty() && x.back().t1 - x.front().t1 < 3'000'000'000LL) return false;
+          }
+          return true;
+        };
+        while (!spanned() && std::chrono::steady_clock::now() < wait_until && !runtime::stop_requested())
+          std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        run_start.epoch_ns = wall_ns() + 300000000LL;
+      }
+      runtime::RunEpoch epoch{run_start.epoch_ns, {}};
+      if (link && !failed) {
+        const double tolerance = a->clock_tolerance > 0 ? a->clock_tolerance : 0.25 * sc.tc;
+        std::vector<runtime::ClockMap> corrections(q + 1);
+        for (std::size_t j = 1; j <= q; ++j) {
+          const auto e = runtime::estimate_clock(link->exchanges(j));
+          if (!e) {
+            std::printf("clock: host %zu answered no clock probe; its clock is taken as the leader's\n", j);
+            continue;
+          }
+          std::printf(
+              "clock: host %zu is %+.3f ms off the leader (%+.1f ppm; spread %.3f ms, %zu exchanges, "
+              "shortest round trip %.3f ms)\n",
+              j, e->map.offset_ns * 1e-6, e->map.drift_ppm, e->spread_ns * 1e-6, e->exchanges, e->min_delay_ns * 1e-6);
+          if (auto refused = check_clock_offset(j, *e, tolerance, a->clock_max_offset)) {
+            link->refuse(run_id, sc.name, digest, *refused);
+            std::this_thread::sleep_for(std::chrono::seconds(1));  // for the other launchers to hear it
+            stop_all(ps, 2.0);
+            throw std::runtime_error(*refused);
+          }
+          clocks_at_start[j] = *e;
+          corrections[j] = e->map;
+        }
+        link->start(run_id, sc.name, digest, run_start.epoch_ns, corrections);
+      }
+      runtime::publish_epoch(run.start_dir, epoch);
+    } else {
+      // From the shared directory, or the leader's announcement (then this
+      // host's processes get its clock's correction with the epoch).
+      std::vector<std::string> announced;
+      auto next_announce = std::chrono::steady_clock::now();
+      EpochSource leader_epoch = [&]() -> std::optional<runtime::RunEpoch> {
+        if (!link) return runtime::read_epoch(run.start_dir);
+        // Its processes' readiness, when it changes and every second.
+        auto ready = runtime::ready_nodes(run.start_dir);
+        std::sort(ready.begin(), ready.end());
+        if (ready != announced || std::chrono::steady_clock::now() > next_announce) {
+          link->announce(run_id, sc.name, digest, ready);
+          announced = ready;
+          next_announce = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+        }
+        const auto anns = link->announcements();
+        const auto it = anns.find(run_id);
+        if (it == anns.end()) return std::nullopt;
+        if (!it->second.refused.empty())
+          throw std::runtime_error("the leader's host refused the run: " + it->second.refused);
+        if (it->second.epoch_ns == 0) return std::nullopt;
+        runtime::RunEpoch e{it->second.epoch_ns, {}};
+        if (static_cast<std::size_t>(a->host) < it->second.clocks.size()) e.correction = it->second.clocks[a->host];
+        return e;
+      };
+      std::optional<runtime::RunEpoch> e;
+      try {
+        e = await_leader_start(ps, leader_epoch, end_sim / a->time_scale + 15.0, run.startup + 30.0, a->out + "/logs",
+                               failed);
+      } catch (const std::runtime_error&) {
+        stop_all(ps, 2.0);
+        throw;
+      }
+      if (e) {
+        run_start.epoch_ns = e->epoch_ns;
+        if (link) {
+          // This launcher times the run (kills, its end) on the run's clock too.
+          runtime::set_clock_correction(e->correction);
+          runtime::publish_epoch(run.start_dir, *e);
+        }
+        std::cout << "host " << a->host << ": the leader started the run\n";
+      } else if (!failed && !runtime::stop_requested()) {
+        stop_all(ps, 2.0);
+        throw std::runtime_error("no run start from the leader's host " +
+                                 (link ? std::string("over DDS (domain ") + std::to_string(a->domain) + ")"
+                                       : "in " + run.start_dir + "/epoch") +
+                                 " within " + std::to_string(static_cast<int>(run.startup + 30.0)) + " s");
+      }
     }
     const std::int64_t epoch = run_start.epoch_ns;
 
@@ -918,8 +1086,10 @@ Command add_run_command(CLI::App& app) {
     }
     std::optional<std::uint64_t> udp_drops;
     if (udp_drops_before && udp_drops_after) udp_drops = *udp_drops_after - *udp_drops_before;
-    return write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started) ? 0
-                                                                                                       : kDegradedExit;
+    const nlohmann::json clocks = link ? clock_report(*link, clocks_at_start) : nlohmann::json();
+    return write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started, clocks)
+               ? 0
+               : kDegradedExit;
   }};
 }
 

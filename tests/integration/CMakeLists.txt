@@ -132,6 +132,12 @@ endforeach()
 # Across network namespaces, one per robot (label netns, needs root;
 # deploy/testbed/netns_run.sh): the paper scenario and four followers converge.
 formation_distributed_test(netns paper 40 paper_simulation.pbtxt 1 --lossless)
+# ... each namespace running its own launcher (formation run --host j), as
+# separate machines: they find each other over DDS, no directory shared.
+set_tests_properties(netns.paper PROPERTIES ENVIRONMENT "TESTBED=netns;TESTBED_LAUNCHERS=per-host")
+# Hosts whose clocks disagree (+40 ms, -25 ms drifting 50 ppm): measured,
+# corrected, reported; 200 ms refused before the start.
+formation_script_test(netns clock_hosts clock_hosts_run.sh 74 400)
 formation_distributed_test(netns wedge4 41 wedge4.pbtxt 1 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
 # One container per robot (label container, needs root and podman; docker/):
 # the image built from these sources, the robots on a podman network, UDPv4.

@@ -19,8 +19,11 @@ add_executable(unit_tests
   view_test.cpp
   mcap_test.cpp
   active_sensing_test.cpp
+  clock_sync_test.cpp
   # The paper's claims (pure: rows in, claims out), part of the formation tool.
-  ${PROJECT_SOURCE_DIR}/services/formation/reproduce.cpp)
+  ${PROJECT_SOURCE_DIR}/services/formation/reproduce.cpp
+  # The launchers' choice of run and clock check (pure; their DDS link is not built here).
+  ${PROJECT_SOURCE_DIR}/services/formation/launch_sync.cpp)
 target_include_directories(unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/services/formation)
 target_link_libraries(unit_tests PRIVATE formation_sim formation_loop formation_vision formation_video formation_scenario formation_runtime
   formation_netem formation_view formation_mcap formation_core nlohmann_json::nlohmann_json GTest::gtest_main)

@@ -176,7 +176,7 @@ TEST(StartHandshake, AReadyNodeAnnouncesItselfAndTakesTheLaunchersEpoch) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   ASSERT_EQ(ready_nodes(dir), std::vector<std::string>{"vision3"});
   const std::int64_t epoch = SimClock::wall_ns() + 200000000LL;
-  publish_epoch(dir, epoch);
+  publish_epoch(dir, {epoch, {}});
   node.join();
   EXPECT_TRUE(warmed_up);
   EXPECT_EQ(clock.epoch_ns(), epoch);
@@ -186,7 +186,7 @@ TEST(StartHandshake, AReadyNodeAnnouncesItselfAndTakesTheLaunchersEpoch) {
 TEST(StartHandshake, ANodeStartedAfterTheEpochJoinsWithoutAnnouncing) {
   const std::string dir = start_dir("late");
   const std::int64_t epoch = SimClock::wall_ns() - 2000000000LL;  // the run began 2 s ago
-  publish_epoch(dir, epoch);
+  publish_epoch(dir, {epoch, {}});
   SimClock clock(0, 1.0);
   await_discovery("executor1", clock, dir, [] { return std::optional<std::string>(); });
   EXPECT_EQ(clock.epoch_ns(), epoch);
@@ -228,7 +228,7 @@ void discover_with_realtime_then_check(const std::string& dir) {
 TEST(StartHandshake, WithRealtimeEveryThreadRunsFifoOnceDiscoveryIsDone) {
   if (auto refused = realtime_refused(5)) GTEST_SKIP() << *refused;
   const std::string dir = start_dir("realtime");
-  publish_epoch(dir, SimClock::wall_ns() - 1000000000LL);  // a run that has begun: the node joins at once
+  publish_epoch(dir, {SimClock::wall_ns() - 1000000000LL, {}});  // a run that has begun: the node joins at once
   GTEST_FLAG_SET(death_test_style, "threadsafe");
   EXPECT_EXIT(discover_with_realtime_then_check(dir), ::testing::ExitedWithCode(0), "");
 }

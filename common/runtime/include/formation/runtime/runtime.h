@@ -8,12 +8,14 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
-#include <mutex>
 #include <functional>
+#include <mutex>
 #include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "formation/runtime/clock_sync.h"
 
 namespace formation::runtime {
 
@@ -21,22 +23,29 @@ namespace formation::runtime {
 void install_signal_handlers();
 bool stop_requested();
 
-/// How far a host's clock is off: it reads true + offset_ns + drift_ppm 1e-6
-/// (true - the process's start). To run a process as if on a host whose clock
-/// is not synchronised (ServiceOptions --clock-offset, --clock-drift).
-struct ClockError {
-  std::int64_t offset_ns = 0;
-  double drift_ppm = 0.0;
-  bool none() const { return offset_ns == 0 && drift_ppm == 0.0; }
-};
+/// How far a host's clock is off the true time (a ClockMap of the kernel's
+/// CLOCK_REALTIME): to run a process as if on a host whose clock is not
+/// synchronised (ServiceOptions --clock-offset, --clock-drift). A
+/// reference_ns of 0 is taken as the moment it is set.
+using ClockError = ClockMap;
 /// This process's host clock error (set once at start-up by run_service,
 /// before any clock is read; tests may set it and set it back).
 void set_host_clock_error(const ClockError& e);
 ClockError host_clock_error();
+/// This host's clock [ns]: the kernel's CLOCK_REALTIME with host_clock_error().
+std::int64_t host_clock_ns();
 
-/// Simulated time of a run: sim = (wall - epoch) * scale, wall = CLOCK_REALTIME
-/// so that processes on several hosts agree (given synchronised clocks); wall
-/// is this host's reading, host_clock_error() included.
+/// How this host's clock runs off the run's clock (the leader host's), as the
+/// launchers measured it (runtime/clock_sync.h): the run's clock reads
+/// correction.invert(host_clock_ns()). Set by await_discovery from the start
+/// handshake, before the run's epoch is taken; none: the host's clock is the
+/// run's (one host, or synchronised ones).
+void set_clock_correction(const ClockMap& correction);
+ClockMap clock_correction();
+
+/// Simulated time of a run: sim = (wall - epoch) * scale, wall the run's clock
+/// (wall_ns: this host's CLOCK_REALTIME, corrected by the measured offset to
+/// the leader's host), so that processes on several hosts agree.
 class SimClock {
  public:
   SimClock(std::int64_t epoch_ns, double scale) : epoch_ns_(epoch_ns), scale_(scale) {}
@@ -57,11 +66,11 @@ class SimClock {
     lockstep_.store(true);
   }
   bool lockstep() const { return lockstep_.load(); }
-  /// This host's CLOCK_REALTIME [ns] (with host_clock_error()).
+  /// The run's clock [ns]: host_clock_ns() with clock_correction() taken out.
   static std::int64_t wall_ns();
-  /// The true CLOCK_REALTIME [ns] of a reading of this host's clock (what the
-  /// kernel's sleeps and waits take).
-  static std::int64_t true_ns(std::int64_t host_ns);
+  /// The kernel's true CLOCK_REALTIME [ns] (what its sleeps and waits take)
+  /// when the run's clock reads wall.
+  static std::int64_t true_ns(std::int64_t wall);
   std::int64_t epoch_ns() const { return epoch_ns_.load(); }
   double scale() const { return scale_; }
   /// The wall time point of simulated time t (system_clock is CLOCK_REALTIME,
@@ -212,6 +221,7 @@ struct ServiceOptions {
   /// This host's clock as if unsynchronised (ClockError): offset [s] and drift [ppm].
   double clock_offset = 0.0;
   double clock_drift_ppm = 0.0;
+  std::int64_t clock_since_ns = 0;  ///< the true time the drift counts from; 0: the process's start
   /// The run this process belongs to (8 hex digits, `formation run` draws it):
   /// its DDS partition (run_partition) and the `run` of every Stamp it
   /// writes; samples stamped with another run are refused and counted. Empty:
@@ -290,8 +300,13 @@ std::optional<std::string> realtime_refused(int priority);
 /// The launcher's side of the start handshake: the processes (by node name)
 /// in dir that have announced they are ready.
 std::vector<std::string> ready_nodes(const std::string& dir);
-/// The run's epoch [CLOCK_REALTIME ns] in dir, once the launcher has written it.
-std::optional<std::int64_t> read_epoch(const std::string& dir);
+/// The run's start as a host's launcher gives it to its processes (DIR/epoch).
+struct RunEpoch {
+  std::int64_t epoch_ns = 0;  ///< the run's start [ns, the run's clock]
+  ClockMap correction;        ///< this host's clock against the run's (set_clock_correction)
+};
+/// The run's start in dir, once the launcher has written it.
+std::optional<RunEpoch> read_epoch(const std::string& dir);
 /// Empties dir (creating it if needed) for a new run's handshake; keeps the
 /// directory itself, which may be a volume shared by several hosts' launchers.
 void clear_start_dir(const std::string& dir);
@@ -299,8 +314,8 @@ void clear_start_dir(const std::string& dir);
 void publish_run_id(const std::string& dir, std::uint32_t run);
 /// The run's id in dir, once the leader's launcher has written it (and it is valid).
 std::optional<std::uint32_t> read_run_id(const std::string& dir);
-/// Writes the run's epoch into dir for every process waiting on it (atomically: a rename).
-void publish_epoch(const std::string& dir, std::int64_t epoch_ns);
+/// Writes the run's start into dir for every process waiting on it (atomically: a rename).
+void publish_epoch(const std::string& dir, const RunEpoch& epoch);
 
 /// The service skeleton after option parsing: validates opt, installs the
 /// signal handlers, runs body (which builds the node and runs it) and turns any
