@@ -190,6 +190,8 @@ std::optional<std::string> ParticipantConfig::validate() const {
   if (name.empty()) return "participant name must not be empty";
   if (!(time_scale > 0.0)) return "time scale must be > 0 (got " + std::to_string(time_scale) + ")";
   if (auto e = runtime::check_announce_period(announce_period)) return e;
+  if (!(lease_seconds >= 0.0) || lease_seconds > 3600.0)
+    return "lease must be in [0, 3600] s (0: 10 announcement periods; got " + std::to_string(lease_seconds) + ")";
   for (const auto& f : faults)
     if (auto e = f.validate()) return "--inject " + f.to_string() + ": " + *e;
   if (!discovery_server.empty())
@@ -351,7 +353,8 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     discovery.initial_announcements.count = 20;
     discovery.initial_announcements.period = eprosima::fastrtps::Duration_t(0, 50000000);
     discovery.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(config.announce_period);
-    discovery.leaseDuration = eprosima::fastrtps::Duration_t(std::max(5.0, 10.0 * config.announce_period));
+    discovery.leaseDuration = eprosima::fastrtps::Duration_t(
+        config.lease_seconds > 0 ? config.lease_seconds : std::max(5.0, 10.0 * config.announce_period));
     if (!config.security_dir.empty()) {
       // The builtin plugins: PKI-DH authentication, access control from the
       // signed governance and this robot's permissions, AES-GCM-GMAC crypto.

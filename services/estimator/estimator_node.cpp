@@ -46,9 +46,9 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
                                sc_.tc, cfg_.delay_aware)),
       in_(sc_.follower_count()),
       pairing_(sc_.follower_count(),
-               loop::MeasurementPairing(cfg_.delay_aware ? loop::MeasurementPairing::Rule::kByStep
-                                                         : loop::MeasurementPairing::Rule::kNewest,
-                                        cfg_.history)),
+               loop::MeasurementPairing(
+                   cfg_.delay_aware ? loop::MeasurementPairing::Rule::kByStep : loop::MeasurementPairing::Rule::kNewest,
+                   cfg_.history)),
       liveness_(sc_.follower_count(), sc_.lost_timeout),
       moved_(sc_.follower_count() + 1),
       cam_line_(sc_.follower_count() + 1),
@@ -60,8 +60,10 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       leader_stamp_(kEstimatorSource, cfg_.service.run_id()),
       estimate_stamp_(kEstimatorSource, cfg_.service.run_id()),
       participant_(transport::participant_config(cfg_.service, "estimator")),
-      leader_writer_(participant_, transport::topics::kLeaderInput, transport::QosKind::kStream, 256),
-      estimate_writer_(participant_, transport::topics::kEstimate, transport::QosKind::kStream, 256),
+      leader_writer_(participant_, transport::topics::kLeaderInput, transport::QosKind::kStream,
+                     transport::kStreamHistory),
+      estimate_writer_(participant_, transport::topics::kEstimate, transport::QosKind::kStream,
+                       transport::kStreamHistory),
       heartbeat_(participant_, transport::Role::kEstimator, 0) {
   for (const auto& f : sc_.followers) desired_.push_back(f.desired);
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
@@ -72,9 +74,8 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   // The readers last: their callbacks may run as soon as they exist, on the state above.
   using transport::QosKind;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
-    command_writers_.push_back(
-        std::make_unique<transport::Writer<msg::VelocityCommand>>(participant_, transport::topics::command(j),
-                                                                  QosKind::kStream, 256));
+    command_writers_.push_back(std::make_unique<transport::Writer<msg::VelocityCommand>>(
+        participant_, transport::topics::command(j), QosKind::kStream, transport::kStreamHistory));
     obs_readers_.push_back(std::make_unique<transport::Reader<msg::Observations>>(
         participant_, transport::topics::observations(j), QosKind::kStream,
         [this, j](const msg::Observations& o) { on_observations(o, j); }, 8));

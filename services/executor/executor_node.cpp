@@ -89,10 +89,12 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
       participant_(shared ? shared
                           : std::make_shared<transport::Participant>(transport::participant_config(
                                 cfg_.service, "executor" + std::to_string(cfg_.robot), cfg_.robot))),
-      pose_writer_(*participant_, transport::topics::pose(cfg_.robot), transport::QosKind::kStream, 256),
+      pose_writer_(*participant_, transport::topics::pose(cfg_.robot), transport::QosKind::kStream,
+                   transport::kStreamHistory),
       heartbeat_(*participant_, transport::Role::kExecutor, static_cast<std::uint32_t>(cfg_.robot), listen),
-      estimator_health_(*participant_, transport::topics::health(transport::Role::kEstimator, 0),
-                        transport::QosKind::kState, [](const msg::Health&) {}, 1),
+      estimator_health_(
+          *participant_, transport::topics::health(transport::Role::kEstimator, 0), transport::QosKind::kState,
+          [](const msg::Health&) {}, 1),
       command_reader_(*participant_, transport::topics::command(cfg_.robot), transport::QosKind::kStream,
                       transport::Reader<msg::VelocityCommand>::OriginCallback(
                           [this](const msg::VelocityCommand& c, const transport::Guid& w) { on_command(c, w); }),

@@ -23,6 +23,28 @@ std::optional<std::string> RecorderConfig::validate() const {
   return std::nullopt;
 }
 
+namespace {
+
+/// The recorder's participant: a recorder that stalls (a loaded host, a
+/// page-cache flush) must lose nothing. UDP only: the kernel's socket buffer
+/// holds what comes while it does not read, and the writers resend the rest
+/// from their history (transport::kStreamHistory); Fast DDS's shared-memory
+/// ports instead mark a reader that stops reading as dead and never send to
+/// it again (measured: the recorder stopped for 5 s got no estimate for the
+/// rest of the run). A lease of 30 s: its peers keep its unacknowledged
+/// samples while it stalls that long. Lockstep keeps the shared memory (its
+/// writers keep every sample until acknowledged anyway).
+transport::ParticipantConfig recorder_participant(const runtime::ServiceOptions& opt) {
+  transport::ParticipantConfig c = transport::participant_config(opt, "recorder");
+  if (!opt.lockstep) {
+    c.udp_only = true;
+    c.lease_seconds = 30.0;
+  }
+  return c;
+}
+
+}  // namespace
+
 struct RecorderNode::Impl {
   explicit Impl(const RecorderConfig& cfg)
       : sc_(scenario::load_scenario(cfg.service.scenario)),
@@ -30,7 +52,7 @@ struct RecorderNode::Impl {
         start_dir_(cfg.service.start_dir),
         lockstep_(cfg.service.lockstep),
         file_(cfg.out, std::ios::binary | std::ios::trunc),
-        participant_(transport::participant_config(cfg.service, "recorder")) {
+        participant_(recorder_participant(cfg.service)) {
     const runtime::ServiceOptions& opt = cfg.service;
     const auto& processes = cfg.processes;
     if (auto e = cfg.validate()) throw std::invalid_argument(*e);

@@ -53,7 +53,8 @@ VisionNode::VisionNode(const VisionConfig& config, std::shared_ptr<transport::Pa
       participant_(shared ? shared
                           : std::make_shared<transport::Participant>(transport::participant_config(
                                 cfg_.service, "vision" + std::to_string(cfg_.robot), cfg_.robot))),
-      writer_(*participant_, transport::topics::observations(cfg_.robot), transport::QosKind::kStream, 256),
+      writer_(*participant_, transport::topics::observations(cfg_.robot), transport::QosKind::kStream,
+              transport::kStreamHistory),
       heartbeat_(*participant_, transport::Role::kVision, static_cast<std::uint32_t>(cfg_.robot), listen) {
   const std::size_t q = sc_.follower_count();
   if (static_cast<std::size_t>(cfg_.robot) > q)

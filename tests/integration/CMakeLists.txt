@@ -135,6 +135,10 @@ formation_distributed_test(netns paper 40 paper_simulation.pbtxt 1 --lossless)
 # ... each namespace running its own launcher (formation run --host j), as
 # separate machines: they find each other over DDS, no directory shared.
 set_tests_properties(netns.paper PROPERTIES ENVIRONMENT "TESTBED=netns;TESTBED_LAUNCHERS=per-host")
+# Nothing lost under load (label load, root; run from .ci/run): three real-time
+# runs beside tests/bench/steal.py and two busy loops, one with the recorder
+# stopped for 5 s; every record holds every sample published.
+formation_script_test(load recorder_under_load load_run.sh 75 600)
 # Hosts whose clocks disagree (+40 ms, -25 ms drifting 50 ppm): measured,
 # corrected, reported; 200 ms refused before the start.
 formation_script_test(netns clock_hosts clock_hosts_run.sh 74 400)

@@ -82,6 +82,10 @@ struct ParticipantConfig {
   /// participants exchange N (N - 1) / period of them a second; a participant
   /// is dropped after 10 periods (at least 5 s) without one.
   double announce_period = 0.5;
+  /// How long [s, wall] peers keep this participant without an announcement
+  /// before dropping it (its readers' unacknowledged samples with it); 0:
+  /// 10 announcement periods, at least 5 s.
+  double lease_seconds = 0.0;
   /// Discovery Server client (IP:PORT[;IP:PORT...], server i with Fast DDS's
   /// default GUID prefix for id i, as `fast-discovery-server -i i` makes); empty: multicast discovery.
   std::string discovery_server;
@@ -202,6 +206,13 @@ struct DiscoveredEndpoint {
 /// (every partition: config.run only names this participant). Throws
 /// TransportError as Participant does.
 std::vector<DiscoveredEndpoint> discover_endpoints(const ParticipantConfig& config, double seconds);
+
+/// Keep-last depth of the control streams' writers [samples per instance]:
+/// what a reliable reader (the recorder) may fall behind by and still get
+/// every sample, resent from the writer's history: 20 s at 100 Hz. History
+/// grows only while a reader has not acknowledged (Fast DDS allocates
+/// samples as needed), so it costs nothing while the recorder keeps up.
+inline constexpr int kStreamHistory = 2048;
 
 /// Writer of message type T on one topic.
 template <class T>
