@@ -32,7 +32,11 @@ include(GoogleTest)
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit)
 
 if(FORMATION_BUILD_DDS)
-  add_executable(transport_tests transport_test.cpp)
+  add_executable(transport_tests transport_test.cpp launch_link_test.cpp
+    # The launchers' link over DDS (part of the formation tool).
+    ${PROJECT_SOURCE_DIR}/services/formation/launch_sync.cpp)
+  target_include_directories(transport_tests PRIVATE ${PROJECT_SOURCE_DIR}/services/formation)
+  target_compile_definitions(transport_tests PRIVATE FORMATION_HAS_TRANSPORT)
   target_link_libraries(transport_tests PRIVATE formation_transport formation_runtime formation_netem GTest::gtest_main)
   target_compile_definitions(transport_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(transport_tests PROPERTIES LABELS unit RUN_SERIAL TRUE)
