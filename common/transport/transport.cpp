@@ -284,7 +284,7 @@ std::optional<std::string> check_discovery_server(const std::string& servers) {
 
 std::string identity_of(const std::string& process) {
   if (process == "estimator" || process == "recorder") return process;
-  for (const char* role : {"vision", "executor"}) {
+  for (const char* role : {"vision", "executor", "launcher"}) {
     const std::string r = role;
     if (process.size() > r.size() && process.compare(0, r.size(), r) == 0 &&
         std::all_of(process.begin() + r.size(), process.end(), [](char c) { return c >= '0' && c <= '9'; }))
@@ -305,6 +305,7 @@ std::vector<std::string> identities_of_host(std::uint32_t host) {
   if (host == 0) ids = {"estimator", "recorder", kToolIdentity};
   ids.push_back("vision" + std::to_string(host));
   ids.push_back("executor" + std::to_string(host));
+  ids.push_back("launcher" + std::to_string(host));
   return ids;
 }
 

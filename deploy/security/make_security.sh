@@ -11,8 +11,8 @@
 #                                to robot j as <its DIR>/host<j>; it holds
 #     identity_ca.pem permissions_ca.pem governance.smime   (certificates, no keys)
 #     <identity>/cert.pem key.pem permissions.smime        each process of that host
-#   host 0 (the leader): estimator, recorder, tool (any user tool), vision0, executor0
-#   host j > 0:          vision<j>, executor<j>
+#   host 0 (the leader): estimator, recorder, tool (any user tool), vision0, executor0, launcher0
+#   host j > 0:          vision<j>, executor<j>, launcher<j>
 # Certificates: CN=<identity>,O=<ca name>. Governance: every topic with join,
 # read and write access control, discovery, liveliness and payload encrypted.
 # Permissions (publish / subscribe, in any run's partition formation.*):
@@ -21,6 +21,8 @@
 #   tool         setpoints, the tools' health, hello / everything
 #   vision<j>    robot j's observations, its health, hello / every pose, hello
 #   executor<j>  robot j's pose, its health, hello / robot j's commands, the estimator's health, hello
+#   launcher0    the run's announcement and start, clock probes / every host's status and clock replies
+#   launcher<j>  host j's status and clock replies / the leader's announcement, clock probes
 # So a camera cannot write commands, and no process can report another's counters.
 # Usage: make_security.sh DIR FOLLOWERS [--ca-name NAME] [--ca CA_DIR]   (NAME: another CA, for tests)
 set -euo pipefail
@@ -147,5 +149,13 @@ for ((j = 0; j <= q; j++)); do
     "formation/robot*/pose" formation/hello
   identity "$j" "executor$j" "formation/robot$j/pose" "formation/health/executor$j" formation/hello -- \
     "formation/robot$j/command" formation/health/estimator formation/hello
+  # The host's launcher (formation run --host j): the run's start over DDS.
+  if ((j == 0)); then
+    identity 0 launcher0 formation/launch/leader formation/launch/clock_probe -- \
+      "formation/launch/host*" "formation/launch/clock_reply*"
+  else
+    identity "$j" "launcher$j" "formation/launch/host$j" "formation/launch/clock_reply$j" -- \
+      formation/launch/leader formation/launch/clock_probe
+  fi
 done
 echo "security material for robots 0..$q: host bundles in $dir/host0..$q, the CA keys in $ca_dir (keep it off the robots)"

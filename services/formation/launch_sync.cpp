@@ -88,18 +88,23 @@ std::uint32_t await_announcement(const LaunchLink& link, const std::string& scen
 #ifdef FORMATION_HAS_TRANSPORT
 
 namespace {
-constexpr const char* kStatusTopic = "formation/launch/status";
+// One topic per writer, as the health topics: DDS Security's permissions then
+// let only the leader's launcher announce and start the run and probe clocks,
+// and launcher j speak only for host j.
+constexpr const char* kLeaderTopic = "formation/launch/leader";
 constexpr const char* kProbeTopic = "formation/launch/clock_probe";
-constexpr const char* kReplyTopic = "formation/launch/clock_reply";
+std::string host_topic(std::size_t j) { return "formation/launch/host" + std::to_string(j); }
+std::string reply_topic(std::size_t j) { return "formation/launch/clock_reply" + std::to_string(j); }
 }  // namespace
 
 struct LaunchLink::Impl {
   Options options;
   std::unique_ptr<transport::Participant> participant;
   std::unique_ptr<transport::Writer<msg::LauncherStatus>> status_writer;
-  std::unique_ptr<transport::Reader<msg::LauncherStatus>> status_reader;
+  std::vector<std::unique_ptr<transport::Reader<msg::LauncherStatus>>> status_readers;
   std::unique_ptr<transport::Writer<msg::ClockProbe>> probe_writer, reply_writer;
-  std::unique_ptr<transport::Reader<msg::ClockProbe>> probe_reader, reply_reader;
+  std::unique_ptr<transport::Reader<msg::ClockProbe>> probe_reader;
+  std::vector<std::unique_ptr<transport::Reader<msg::ClockProbe>>> reply_readers;
   std::unique_ptr<transport::Stamper> stamper;
 
   mutable std::mutex mutex;
@@ -111,7 +116,9 @@ struct LaunchLink::Impl {
   std::atomic<bool> started{false}, stopping{false};
   std::thread prober;
 
-  void on_status(const msg::LauncherStatus& s) {
+  /// From topic_host's topic: a sample naming another host is refused.
+  void on_status(const msg::LauncherStatus& s, std::size_t topic_host) {
+    if (s.host() != topic_host) return;
     std::lock_guard<std::mutex> lock(mutex);
     if (s.host() == 0) {
       LeaderAnnouncement a;
@@ -143,9 +150,9 @@ struct LaunchLink::Impl {
   }
 
   // The leader: a host's reply, the exchange's fourth stamp.
-  void on_reply(const msg::ClockProbe& r) {
+  void on_reply(const msg::ClockProbe& r, std::size_t topic_host) {
     const std::int64_t t4 = runtime::host_clock_ns();
-    if (!r.reply() || r.host() == 0 || r.host() >= exchanges.size()) return;
+    if (!r.reply() || r.host() != topic_host || r.host() >= exchanges.size()) return;
     std::lock_guard<std::mutex> lock(mutex);
     exchanges[r.host()].push_back({r.t1(), r.t2(), r.t3(), t4});
   }
@@ -196,30 +203,37 @@ LaunchLink::LaunchLink(const Options& o) : impl_(std::make_unique<Impl>()) {
   c.name = "formation-launch" + std::to_string(o.host);
   c.udp_only = o.udp_only;
   c.discovery_server = o.discovery_server;
+  c.security_dir = o.security;
+  c.security_host = static_cast<std::uint32_t>(o.host);
+  c.security_identity = "launcher" + std::to_string(o.host);
   try {
+    if (auto e = c.validate()) throw std::invalid_argument(*e);
     impl_->participant = std::make_unique<transport::Participant>(c);
     using transport::QosKind;
-    impl_->status_writer =
-        std::make_unique<transport::Writer<msg::LauncherStatus>>(*impl_->participant, kStatusTopic, QosKind::kState, 1);
-    impl_->status_reader = std::make_unique<transport::Reader<msg::LauncherStatus>>(
-        *impl_->participant, kStatusTopic, QosKind::kState,
-        [impl = impl_.get()](const msg::LauncherStatus& s) { impl->on_status(s); }, 1);
+    auto& p = *impl_->participant;
+    Impl* impl = impl_.get();
+    impl_->status_writer = std::make_unique<transport::Writer<msg::LauncherStatus>>(
+        p, o.host == 0 ? kLeaderTopic : host_topic(o.host), QosKind::kState, 1);
     if (o.host == 0) {
-      impl_->probe_writer =
-          std::make_unique<transport::Writer<msg::ClockProbe>>(*impl_->participant, kProbeTopic, QosKind::kStream, 1);
-      impl_->reply_reader = std::make_unique<transport::Reader<msg::ClockProbe>>(
-          *impl_->participant, kReplyTopic, QosKind::kStream,
-          [impl = impl_.get()](const msg::ClockProbe& r) { impl->on_reply(r); }, 1);
-      impl_->prober = std::thread([impl = impl_.get()] { impl->probe_loop(); });
+      // The other hosts' statuses and clock replies, each on its own topic.
+      for (std::size_t j = 1; j < o.hosts; ++j) {
+        impl_->status_readers.push_back(std::make_unique<transport::Reader<msg::LauncherStatus>>(
+            p, host_topic(j), QosKind::kState, [impl, j](const msg::LauncherStatus& s) { impl->on_status(s, j); }, 1));
+        impl_->reply_readers.push_back(std::make_unique<transport::Reader<msg::ClockProbe>>(
+            p, reply_topic(j), QosKind::kStream, [impl, j](const msg::ClockProbe& r) { impl->on_reply(r, j); }, 1));
+      }
+      impl_->probe_writer = std::make_unique<transport::Writer<msg::ClockProbe>>(p, kProbeTopic, QosKind::kStream, 1);
+      impl_->prober = std::thread([impl] { impl->probe_loop(); });
     } else {
+      impl_->status_readers.push_back(std::make_unique<transport::Reader<msg::LauncherStatus>>(
+          p, kLeaderTopic, QosKind::kState, [impl](const msg::LauncherStatus& s) { impl->on_status(s, 0); }, 1));
       impl_->reply_writer =
-          std::make_unique<transport::Writer<msg::ClockProbe>>(*impl_->participant, kReplyTopic, QosKind::kStream, 1);
+          std::make_unique<transport::Writer<msg::ClockProbe>>(p, reply_topic(o.host), QosKind::kStream, 1);
       impl_->probe_reader = std::make_unique<transport::Reader<msg::ClockProbe>>(
-          *impl_->participant, kProbeTopic, QosKind::kStream,
-          [impl = impl_.get()](const msg::ClockProbe& p) { impl->on_probe(p); }, 1);
+          p, kProbeTopic, QosKind::kStream, [impl](const msg::ClockProbe& r) { impl->on_probe(r); }, 1);
     }
-  } catch (const transport::TransportError& e) {
-    throw std::runtime_error(std::string("formation run: the launchers' DDS link: ") + e.what());
+  } catch (const std::exception& e) {
+    throw std::runtime_error(std::string("the launchers' DDS link: ") + e.what());
   }
 }
 
@@ -228,8 +242,8 @@ LaunchLink::~LaunchLink() {
   if (impl_->prober.joinable()) impl_->prober.join();
   // Readers before writers: no listener may write a reply into a writer being destroyed.
   impl_->probe_reader.reset();
-  impl_->reply_reader.reset();
-  impl_->status_reader.reset();
+  impl_->reply_readers.clear();
+  impl_->status_readers.clear();
 }
 
 void LaunchLink::announce(std::uint32_t run, const std::string& scenario, std::uint64_t digest,

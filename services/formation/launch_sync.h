@@ -65,7 +65,8 @@ std::uint32_t await_announcement(const LaunchLink& link, const std::string& scen
                                  double limit_s = 60.0);
 
 /// One launcher's link to the others over DDS (a participant of its own on
-/// the run's domain, default partition). The leader's (host 0) probes every
+/// the run's domain, default partition; topics formation/launch/leader,
+/// host<j>, clock_probe and clock_reply<j>, one writer each, deploy/TOPICS.md). The leader's (host 0) probes every
 /// other host's clock from a thread of its own, every 50 ms until start() and
 /// every second after; another host's answers each probe on the DDS listener
 /// thread, stamping its arrival and its reply with its own clock.
@@ -77,6 +78,9 @@ class LaunchLink {
     std::string discovery_server;
     std::size_t host = 0;   ///< this launcher's robot (0: the leader's)
     std::size_t hosts = 1;  ///< robots of the run, leader included (q + 1)
+    /// DDS Security material (make_security.sh's DIR): the launcher takes
+    /// identity launcher<host> from its host's bundle; empty: unsecured.
+    std::string security;
   };
   /// Throws std::runtime_error when DDS cannot be joined (or without transport support).
   explicit LaunchLink(const Options& options);

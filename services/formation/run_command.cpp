@@ -194,10 +194,6 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     return std::string("--group: DDS Security identities are per process; run secured robots ungrouped");
   if (!run_id.empty() && !runtime::parse_run_id(run_id))
     return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";
-  if (host >= 0 && start_dir.empty() && !security.empty())
-    return std::string(
-        "--host with --security needs --start-dir (a directory every host's launcher shares): the "
-        "launchers' start over DDS (formation/launch/*) is not in the permissions yet");
   if (!(clock_tolerance >= 0.0) || clock_tolerance > 1.0)
     return "--clock-tolerance must be in [0, 1] s (0: a quarter of the control period; got " +
            std::to_string(clock_tolerance) + ")";
@@ -874,8 +870,8 @@ Command add_run_command(CLI::App& app) {
     const std::uint64_t digest = file_digest(a->scenario);
     std::unique_ptr<LaunchLink> link;
     if (dds_start)
-      link = std::make_unique<LaunchLink>(
-          LaunchLink::Options{a->domain, a->udp_only, a->discovery_server, static_cast<std::size_t>(a->host), q + 1});
+      link = std::make_unique<LaunchLink>(LaunchLink::Options{a->domain, a->udp_only, a->discovery_server,
+                                                              static_cast<std::size_t>(a->host), q + 1, a->security});
     if (a->run_id.empty() && leader_host) a->run_id = runtime::run_id_text(runtime::new_run_id());
     if (a->run_id.empty() && dds_start) {
       a->run_id = runtime::run_id_text(await_announcement(*link, sc.name, digest, a->domain));

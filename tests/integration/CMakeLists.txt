@@ -139,6 +139,10 @@ set_tests_properties(netns.paper PROPERTIES ENVIRONMENT "TESTBED=netns;TESTBED_L
 # runs beside tests/bench/steal.py and two busy loops, one with the recorder
 # stopped for 5 s; every record holds every sample published.
 formation_script_test(load recorder_under_load load_run.sh 75 600)
+# ... and secured (DDS Security, each launcher its own identity launcher<j>).
+formation_distributed_test(netns paper_secured_hosts 77 paper_simulation.pbtxt 1 --lossless)
+set_tests_properties(netns.paper_secured_hosts PROPERTIES
+  ENVIRONMENT "TESTBED=netns;TESTBED_LAUNCHERS=per-host;SECURITY=1")
 # Hosts whose clocks disagree (+40 ms, -25 ms drifting 50 ppm): measured,
 # corrected, reported; 200 ms refused before the start.
 formation_script_test(netns clock_hosts clock_hosts_run.sh 74 400)

@@ -130,6 +130,23 @@ TEST_F(Security, AToolMayWriteSetpointsButNoCommand) {
   EXPECT_THROW(Writer<msg::VelocityCommand>(tool, topics::command(1), QosKind::kStream), TransportError);
 }
 
+TEST_F(Security, AFollowersLauncherCannotAnnounceTheRun) {
+  Participant launcher(config(dir_, 1, "launcher1"));
+  EXPECT_THROW(Writer<msg::LauncherStatus>(launcher, "formation/launch/leader", QosKind::kState, 1), TransportError);
+}
+
+TEST_F(Security, AFollowersLauncherCannotSpeakForAnotherHost) {
+  Participant launcher(config(dir_, 1, "launcher1"));
+  EXPECT_THROW(Writer<msg::LauncherStatus>(launcher, "formation/launch/host2", QosKind::kState, 1), TransportError);
+  EXPECT_THROW(Writer<msg::ClockProbe>(launcher, "formation/launch/clock_reply2", QosKind::kStream, 1), TransportError);
+}
+
+TEST_F(Security, AFollowersLauncherMaySpeakForItsHost) {
+  Participant launcher(config(dir_, 1, "launcher1"));
+  EXPECT_NO_THROW(Writer<msg::LauncherStatus>(launcher, "formation/launch/host1", QosKind::kState, 1));
+  EXPECT_NO_THROW(Writer<msg::ClockProbe>(launcher, "formation/launch/clock_reply1", QosKind::kStream, 1));
+}
+
 TEST_F(Security, AHostsBundleHoldsNoCaKeyAndNoOtherHostsKeys) {
   std::vector<std::string> keys;
   for (const auto& e : std::filesystem::recursive_directory_iterator(dir_ + "/host1"))
@@ -137,7 +154,7 @@ TEST_F(Security, AHostsBundleHoldsNoCaKeyAndNoOtherHostsKeys) {
       keys.push_back(std::filesystem::relative(e.path(), dir_ + "/host1").string());
   std::sort(keys.begin(), keys.end());
 
-  EXPECT_EQ(keys, (std::vector<std::string>{"executor1/key.pem", "vision1/key.pem"}));
+  EXPECT_EQ(keys, (std::vector<std::string>{"executor1/key.pem", "launcher1/key.pem", "vision1/key.pem"}));
   EXPECT_TRUE(std::filesystem::exists(dir_ + "-ca/identity_ca_key.pem"));  // beside the bundles, not in them
 }
 

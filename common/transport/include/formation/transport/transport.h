@@ -137,15 +137,16 @@ ParticipantConfig tool_participant_config(int domain, const std::string& name, s
                                           const std::string& security_dir);
 
 /// The security identity of a process of this name: "estimator", "recorder",
-/// "vision<j>", "executor<j>" are their own; any other process is a tool.
+/// "vision<j>", "executor<j>", "launcher<j>" (formation run --host j) are
+/// their own; any other process is a tool.
 std::string identity_of(const std::string& process);
 
-/// The host whose bundle holds an identity: j for vision<j> and executor<j>, else 0 (the leader's).
+/// The host whose bundle holds an identity: j for vision<j>, executor<j> and launcher<j>, else 0 (the leader's).
 std::uint32_t host_of_identity(const std::string& identity);
 
 /// The identities whose material host j's bundle holds: host 0 (the leader's)
-/// the estimator, the recorder, the tool, vision0 and executor0; host j > 0
-/// vision<j> and executor<j>.
+/// the estimator, the recorder, the tool, vision0, executor0 and launcher0;
+/// host j > 0 vision<j>, executor<j> and launcher<j>.
 std::vector<std::string> identities_of_host(std::uint32_t host);
 
 /// Checks DDS Security material for every process of a run of robots 0..robots
