@@ -17,15 +17,33 @@ std::int64_t ClockMap::invert(std::int64_t reading_ns) const {
   return reference_ns + std::llround(rel / (1.0 + drift_ppm * 1e-6));
 }
 
+ClockMap ClockEstimate::correction() const {
+  ClockMap m = map;
+  if (!drift_fitted || std::abs(map.drift_ppm) <= 3.0 * drift_se_ppm) m.drift_ppm = 0.0;
+  return m;
+}
+
 std::optional<ClockEstimate> estimate_clock(const std::vector<ClockExchange>& exchanges, double min_span_s) {
   if (exchanges.size() < 3) return std::nullopt;
-  std::vector<ClockExchange> kept = exchanges;
-  std::sort(kept.begin(), kept.end(),
-            [](const ClockExchange& a, const ClockExchange& b) { return a.delay_ns() < b.delay_ns(); });
   ClockEstimate e;
   e.exchanges = exchanges.size();
-  e.min_delay_ns = kept.front().delay_ns();
-  kept.resize(std::max<std::size_t>(3, (kept.size() + 3) / 4));
+  // In time order, in up to 8 stretches of at least 4 exchanges, each's
+  // quarter with the shortest delays: kept exchanges span the whole time (the
+  // shortest overall may bunch where the hosts were idle, too close to fit a drift).
+  std::vector<ClockExchange> by_time = exchanges;
+  std::sort(by_time.begin(), by_time.end(),
+            [](const ClockExchange& a, const ClockExchange& b) { return a.midpoint_ns() < b.midpoint_ns(); });
+  auto by_delay = [](const ClockExchange& a, const ClockExchange& b) { return a.delay_ns() < b.delay_ns(); };
+  e.min_delay_ns = std::min_element(by_time.begin(), by_time.end(), by_delay)->delay_ns();
+  const std::size_t stretches = std::max<std::size_t>(1, std::min<std::size_t>(8, by_time.size() / 4));
+  std::vector<ClockExchange> kept;
+  for (std::size_t b = 0; b < stretches; ++b) {
+    std::vector<ClockExchange> part(by_time.begin() + b * by_time.size() / stretches,
+                                    by_time.begin() + (b + 1) * by_time.size() / stretches);
+    std::sort(part.begin(), part.end(), by_delay);
+    part.resize(std::max<std::size_t>(stretches == 1 ? 3 : 1, (part.size() + 3) / 4));
+    kept.insert(kept.end(), part.begin(), part.end());
+  }
   e.kept = kept.size();
 
   std::int64_t first = kept.front().midpoint_ns(), last = first;
@@ -52,6 +70,14 @@ std::optional<ClockEstimate> estimate_clock(const std::vector<ClockExchange>& ex
     }
     slope = sto / stt;
     e.drift_fitted = true;
+    if (kept.size() > 2) {
+      double sse = 0;
+      for (const auto& x : kept) {
+        const double r = x.offset_ns() - mo - slope * (t_of(x) - mt);
+        sse += r * r;
+      }
+      e.drift_se_ppm = std::sqrt(sse / static_cast<double>(kept.size() - 2) / stt) * 1e-3;
+    }
   }
   std::vector<double> detrended;
   for (const auto& x : kept) detrended.push_back(x.offset_ns() - slope * t_of(x));

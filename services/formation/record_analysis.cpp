@@ -277,7 +277,7 @@ Verdict judge_run(const VerdictFacts& f) {
   if (!f.record_complete) v.reasons.push_back("record not lossless (summary.json: lossless)");
   if (!f.lockstep)
     for (auto& [name, h] : r.hops.items())
-      if (h["p50_ms"].get<double>() < 0.0)
+      if (h["p50_ms"].get<double>() < -f.clock_uncertainty_ms)
         v.reasons.push_back("negative hop " + name + " (p50 " + std::to_string(h["p50_ms"].get<double>()) +
                             " ms): commands stamped before the frames of their step (not waited for), or the hosts' clocks disagree");
   std::uint64_t foreign = r.recorder_foreign, security = 0;

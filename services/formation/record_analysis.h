@@ -49,6 +49,10 @@ struct VerdictFacts {
   bool lockstep = false;      ///< no wall-clock hops to check
   bool record_complete = true;
   const RecordAnalysis* record = nullptr;
+  /// How far [ms] the hosts' clocks may disagree after correction (their
+  /// measurement's spread, half the shortest round trip, the residual at the
+  /// end; 0 on one host): a hop negative by no more than this is the clocks'.
+  double clock_uncertainty_ms = 0.0;
 };
 
 /// A run's verdict: ok, or degraded with every reason, one line each

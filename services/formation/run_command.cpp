@@ -548,13 +548,15 @@ nlohmann::json clock_report(const LaunchLink& link, const std::vector<runtime::C
     nlohmann::json h = {{"offset_ms", s.map.offset_ns * 1e-6},
                         {"drift_ppm", s.map.drift_ppm},
                         {"drift_fitted", s.drift_fitted},
+                        {"drift_se_ppm", s.drift_se_ppm},
+                        {"corrected_drift_ppm", s.correction().drift_ppm},
                         {"spread_ms", s.spread_ns * 1e-6},
                         {"min_round_trip_ms", s.min_delay_ns * 1e-6},
                         {"exchanges", s.exchanges}};
     // The run's exchanges alone (after the start's), for the drift over it and the offset at its end.
     auto all = link.exchanges(j);
     if (auto r = runtime::estimate_clock(all, 10.0)) {
-      const double predicted = static_cast<double>(s.map.apply(r->map.reference_ns) - r->map.reference_ns);
+      const double predicted = static_cast<double>(s.correction().apply(r->map.reference_ns) - r->map.reference_ns);
       h["over_run"] = {{"offset_end_ms", r->map.offset_ns * 1e-6},
                        {"drift_ppm", r->map.drift_ppm},
                        {"drift_fitted", r->drift_fitted},
@@ -705,7 +707,16 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   facts.lockstep = a.lockstep;
   facts.record_complete = complete;
   facts.record = &r;
+  // Hosts' clocks measured and corrected (a start over DDS): a hop between
+  // hosts is as uncertain as that, on either side of zero.
+  if (clocks.is_object())
+    for (const auto& c : clocks) {
+      double u = c["spread_ms"].get<double>() + 0.5 * c["min_round_trip_ms"].get<double>();
+      if (c.contains("over_run")) u += std::abs(c["over_run"]["residual_end_ms"].get<double>());
+      facts.clock_uncertainty_ms = std::max(facts.clock_uncertainty_ms, u);
+    }
   const Verdict verdict = judge_run(facts);
+  if (clocks.is_object()) extra["clock_uncertainty_ms"] = facts.clock_uncertainty_ms;
   extra["unmeasured_follower_steps"] = r.unmeasured;
   extra["verdict"] = verdict.ok() ? "ok" : "degraded";
   extra["verdict_reasons"] = verdict.reasons;
@@ -1008,7 +1019,7 @@ Command add_run_command(CLI::App& app) {
             throw std::runtime_error(*refused);
           }
           clocks_at_start[j] = *e;
-          corrections[j] = e->map;
+          corrections[j] = e->correction();
         }
         link->start(run_id, sc.name, digest, run_start.epoch_ns, corrections);
       }

@@ -30,7 +30,7 @@ testbed "$scenario" --time-scale 1 --domain "$domain" --out "$out/refused" --hos
 refused_after=$((SECONDS - start))
 
 /usr/bin/python3 - "$out" "$rc" "$refused_after" <<'PY'
-import json, os, sys
+import json, os, re, sys
 out, rc, refused_after = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 failed = []
 def check(ok, what):
@@ -60,8 +60,10 @@ for key in ("rho_estimate_error_mean_abs", "rho_error_mean_abs"):
     check(b <= 1.5 * a, f"curved tracts, {key}: {b*1e3:.3f} mm with the offsets against {a*1e3:.3f} mm synchronised (at most 1.5x)")
 log = open(f"{out}/refused.log").read()
 check(rc != 0, f"200 ms: the run is refused (exit code {rc})")
-check("host 1's clock is 200.0 ms ahead of the leader's" in log and "chrony" in log,
-      "200 ms: the message names the host, the offset and what to do")
+m = re.search(r"host 1's clock is ([0-9.]+) ms ahead of the leader's", log)
+check(m is not None and abs(float(m.group(1)) - 200.0) <= 1.0 and "chrony" in log,
+      "200 ms: the message names the host, the offset (within 1 ms of 200: "
+      + (m.group(1) if m else "none") + " ms) and what to do")
 check(not os.path.exists(f"{out}/refused/summary.json"), "200 ms: no run (no summary.json)")
 check(refused_after < 60, f"200 ms: refused within {refused_after} s, before the start")
 sys.exit(1 if failed else 0)

@@ -72,7 +72,7 @@ TEST(EstimateClock, AnOffsetIsFoundDespiteOneSidedQueueing) {
   EXPECT_NEAR(e->map.offset_ns, 40e6, 1e4);  // within 10 us
   EXPECT_LE(e->spread_ns, 1e4);
   EXPECT_EQ(e->exchanges, 60u);
-  EXPECT_EQ(e->kept, 15u);
+  EXPECT_EQ(e->kept, 16u);  // 2 of each of 8 stretches of 7 or 8
   EXPECT_NEAR(e->min_delay_ns, 4e5, 1.0);
 }
 
@@ -85,6 +85,26 @@ TEST(EstimateClock, ADriftIsFittedOverTheSpanAndTheOffsetIsTheNewest) {
   // At the newest kept exchange (about 5 s on): -25 ms + 50 ppm x 5 s.
   const double at_reference = -25e6 + 50e-6 * static_cast<double>(e->map.reference_ns - 1'700'000'000'000'000'000);
   EXPECT_NEAR(e->map.offset_ns, at_reference, 1e4);
+}
+
+TEST(EstimateClock, ASignificantDriftIsCorrected) {
+  const auto e = runtime::estimate_clock(exchanges(-25e6, 50.0, 100, 0.05));
+
+  ASSERT_TRUE(e.has_value());
+  EXPECT_GT(e->drift_se_ppm, 0.0);
+  EXPECT_DOUBLE_EQ(e->correction().drift_ppm, e->map.drift_ppm);
+}
+
+TEST(EstimateClock, ADriftWithinItsNoiseIsNotCorrected) {
+  // No drift, and every exchange's queueing on one side or the other: a
+  // fitted slope that is noise only.
+  const auto e = runtime::estimate_clock(exchanges(1e6, 0.0, 60, 0.05));
+
+  ASSERT_TRUE(e.has_value());
+  ASSERT_TRUE(e->drift_fitted);
+  EXPECT_LE(std::abs(e->map.drift_ppm), 3.0 * e->drift_se_ppm + 1e-9);
+  EXPECT_EQ(e->correction().drift_ppm, 0.0);
+  EXPECT_EQ(e->correction().offset_ns, e->map.offset_ns);
 }
 
 TEST(EstimateClock, ASpanShorterThanTheMinimumFitsNoDrift) {

@@ -52,14 +52,20 @@ struct ClockEstimate {
   std::size_t exchanges = 0;  ///< exchanges given
   std::size_t kept = 0;       ///< those with the shortest delays, which the figure is from
   bool drift_fitted = false;  ///< the exchanges spanned enough time to fit a drift
+  double drift_se_ppm = 0.0;  ///< the fitted drift's standard error [ppm] (0 when not fitted)
+  /// The map to correct a host's clock with: the drift only where it is
+  /// significant (above 3 standard errors), else the offset alone. A drift
+  /// fitted over a few seconds of noisy exchanges can be tens of ppm off, and
+  /// applied it would put the clock further off within a minute than none.
+  ClockMap correction() const;
 };
 
 /// The host's offset (and its drift, when the exchanges span at least
 /// min_span_s of the leader's time) from exchanges, or nothing for fewer than
-/// 3. Keeps the quarter with the shortest delays, at least 3 (queueing only
-/// lengthens a delay, and makes it asymmetric), fits offset against time by least squares
-/// on them, then takes the median of their detrended offsets as the offset at
-/// the newest kept exchange (reference_ns).
+/// 3. Keeps, in each of up to 8 stretches of time, the quarter with the
+/// shortest delays (queueing only lengthens a delay, and makes it asymmetric), fits offset against time by least
+/// squares on them, then takes the median of their detrended offsets as the offset at the newest kept exchange
+/// (reference_ns).
 std::optional<ClockEstimate> estimate_clock(const std::vector<ClockExchange>& exchanges, double min_span_s = 2.0);
 
 }  // namespace formation::runtime
