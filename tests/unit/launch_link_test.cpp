@@ -6,8 +6,10 @@
 
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <thread>
 
+#include "eventually.h"
 #include "formation/runtime/clock_sync.h"
 #include "launch_sync.h"
 
@@ -16,15 +18,7 @@ namespace {
 
 constexpr int kDomain = 76;  // unique to this test program
 
-template <class Pred>
-bool eventually(Pred p, double seconds = 10.0) {
-  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-  while (!p()) {
-    if (std::chrono::steady_clock::now() > until) return false;
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  return true;
-}
+bool eventually(const std::function<bool()>& p, double seconds = 10.0) { return test::eventually(p, seconds); }
 
 TEST(LaunchLink, AHostJoinsTheLeadersRunIsMeasuredAndGetsTheStart) {
   LaunchLink leader({kDomain, false, "", 0, 2, ""});

@@ -1,15 +1,18 @@
 // The Fast DDS wrapper in one process: a sample goes from a writer to a reader
 // with its stamp, the QoS of each kind, and an XML profile replacing it.
+#include "formation/transport/transport.h"
+
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <thread>
 #include <vector>
 
-#include "formation/transport/transport.h"
+#include "eventually.h"
 
 namespace formation::transport {
 namespace {
@@ -24,15 +27,7 @@ ParticipantConfig config(const std::string& profiles = "") {
   return c;
 }
 
-template <class Pred>
-bool eventually(Pred p, double seconds = 5.0) {
-  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-  while (!p()) {
-    if (std::chrono::steady_clock::now() > until) return false;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  return true;
-}
+bool eventually(const std::function<bool()>& p, double seconds = 5.0) { return test::eventually(p, seconds); }
 
 TEST(Transport, DeliversASampleWithItsStamp) {
   Participant participant(config());
