@@ -345,6 +345,8 @@ void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--run", run,
                  "Run id (8 hex digits, as formation run prints it): the run's DDS partition and stamp; samples of "
                  "another run are refused");
+  app.add_option("--architecture", architecture,
+                 "centralized | decentralized: where the trackers and laws run; default: the scenario's");
   app.add_option("--log-level", log_level, "Log level: trace, debug, info, warn, error, off")->capture_default_str();
   app.add_option("--start-dir", start_dir,
                  "Start handshake with the launcher: announce DIR/<node>.ready after discovery, take the epoch "
@@ -368,6 +370,8 @@ std::optional<std::string> ServiceOptions::validate() const {
   if (epoch_ns < 0) return "--epoch-ns must be >= 0";
   if (!run.empty() && !parse_run_id(run))
     return "--run must be 8 hex digits, not all zero, as formation run prints it (got \"" + run + "\")";
+  if (!architecture.empty() && architecture != "centralized" && architecture != "decentralized")
+    return "--architecture must be centralized or decentralized (got \"" + architecture + "\")";
   if (socket_buffer != 0 && socket_buffer < 65536)
     return "--socket-buffer must be 0 (the OS default) or >= 65536 bytes (got " + std::to_string(socket_buffer) + ")";
   if (auto e = check_announce_period(announce_period)) return e;
@@ -416,7 +420,9 @@ std::string node_name(std::uint32_t node) {
   static const char* roles[] = {"node", "executor", "vision", "estimator", "recorder", "tool"};
   const std::uint32_t role = node / 1000, robot = node % 1000;
   const std::string name = role < 6 ? roles[role] : "node";
-  return role == 3 || role == 4 ? name : name + std::to_string(role < 6 ? robot : node);
+  // The estimator on follower j's host (decentralized) is estimator<j>; the leader's, estimator.
+  if (role == 3) return robot == 0 ? name : name + std::to_string(robot);
+  return role == 4 ? name : name + std::to_string(role < 6 ? robot : node);
 }
 
 std::string health_topic(std::uint32_t node) {

@@ -441,4 +441,14 @@ Scenario load_scenario(const std::string& path) {
   return parse_scenario(buf.str(), path);
 }
 
+Scenario load_scenario(const std::string& path, const std::string& architecture) {
+  Scenario s = load_scenario(path);
+  if (architecture.empty()) return s;
+  const auto a = loop::parse_architecture(architecture);
+  if (!a) throw ScenarioError("--architecture must be centralized or decentralized (got \"" + architecture + "\")");
+  s.architecture = *a;
+  if (auto e = check_architecture(s, {})) throw ScenarioError(path + ": --architecture " + architecture + ": " + *e);
+  return s;
+}
+
 }  // namespace formation::scenario

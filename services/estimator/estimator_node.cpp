@@ -19,11 +19,13 @@ std::optional<std::string> EstimatorConfig::validate() const {
     return "--settle-max must be in [0, 60] s (got " + std::to_string(settle_max) + ")";
   if (!(observable_threshold >= 0.0))
     return "--observable-threshold must be >= 0 (got " + std::to_string(observable_threshold) + ")";
+  if (follower > 0 && service.architecture == "centralized")
+    return "--follower " + std::to_string(follower) +
+           " is for a decentralized run (centralized, the leader's estimator runs every follower's loop)";
   return std::nullopt;
 }
 
 namespace {
-constexpr std::uint32_t kEstimatorSource = 0;
 constexpr double kMaxSetpointRange = 1000.0;  ///< [m]: beyond any camera's reach
 /// The control step of a sample stamped t [s] (a finite t within the stamp horizon), 0 before the run.
 std::size_t step_at(double t, double tc) { return static_cast<std::size_t>(std::max(0L, std::lround(t / tc))); }
@@ -35,17 +37,57 @@ loop::LoopConfig loop_config(const scenario::Scenario& sc, const EstimatorConfig
   c.observable_threshold = cfg.observable_threshold;
   return c;
 }
+
+scenario::Scenario load(const EstimatorConfig& cfg) {
+  scenario::Scenario sc = scenario::load_scenario(cfg.service.scenario, cfg.service.architecture);
+  if (cfg.follower > sc.follower_count())
+    throw std::invalid_argument("--follower must be in [1, " + std::to_string(sc.follower_count()) + "] (got " +
+                                std::to_string(cfg.follower) + ")");
+  if (cfg.follower > 0 && sc.architecture != loop::Architecture::kDecentralized)
+    throw std::invalid_argument("--follower " + std::to_string(cfg.follower) + ": " + sc.source +
+                                " is centralized (the leader's estimator runs every follower's loop); "
+                                "--architecture decentralized to run it on its follower's host");
+  return sc;
+}
+
+/// The followers whose loops run in this process: every one centralized,
+/// decentralized the one of its host (none on the leader's).
+std::vector<std::uint32_t> own_followers(const scenario::Scenario& sc, std::size_t follower) {
+  std::vector<std::uint32_t> f;
+  if (sc.architecture == loop::Architecture::kDecentralized) {
+    if (follower > 0) f.push_back(static_cast<std::uint32_t>(follower));
+  } else {
+    for (std::uint32_t j = 1; j <= sc.follower_count(); ++j) f.push_back(j);
+  }
+  return f;
+}
+
+std::vector<core::State> initial_of(const scenario::Scenario& sc, const std::vector<std::uint32_t>& followers) {
+  const std::vector<core::State> all = sc.initial_estimates();
+  std::vector<core::State> v;
+  for (const auto f : followers) v.push_back(all[f - 1]);
+  return v;
+}
+
+std::vector<std::size_t> lags_of(const scenario::Scenario& sc, const EstimatorConfig& cfg, std::size_t followers) {
+  // Decentralized no command crosses a link: each acts the step it is computed.
+  if (sc.architecture == loop::Architecture::kDecentralized) return std::vector<std::size_t>(followers + 1, 0);
+  return loop::command_lags(transport::participant_config(cfg.service, "estimator").faults, sc.follower_count(), sc.tc,
+                            cfg.delay_aware);
+}
 }  // namespace
 
 EstimatorNode::EstimatorNode(const EstimatorConfig& config)
     : cfg_(runtime::validated(config)),
-      sc_(scenario::load_scenario(cfg_.service.scenario)),
+      sc_(load(cfg_)),
+      decentralized_(sc_.architecture == loop::Architecture::kDecentralized),
+      node_robot_(static_cast<std::uint32_t>(cfg_.follower)),
+      followers_(own_followers(sc_, cfg_.follower)),
+      plays_leader_(cfg_.follower == 0),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
-      loop_(loop_config(sc_, cfg_), sc_.initial_estimates(),
-            loop::command_lags(transport::participant_config(cfg_.service, "estimator").faults, sc_.follower_count(),
-                               sc_.tc, cfg_.delay_aware)),
-      in_(sc_.follower_count()),
-      pairing_(sc_.follower_count(),
+      loop_(loop_config(sc_, cfg_), initial_of(sc_, followers_), lags_of(sc_, cfg_, followers_.size())),
+      in_(followers_.size()),
+      pairing_(followers_.size(),
                loop::MeasurementPairing(
                    cfg_.delay_aware ? loop::MeasurementPairing::Rule::kByStep : loop::MeasurementPairing::Rule::kNewest,
                    cfg_.history)),
@@ -56,26 +98,44 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       poses_received_(sc_.follower_count() + 1, -1),
       frames_(runtime::stamp_horizon(sc_.tc)),
       poses_(runtime::stamp_horizon(sc_.tc)),
-      command_stamp_(kEstimatorSource, cfg_.service.run_id()),
-      leader_stamp_(kEstimatorSource, cfg_.service.run_id()),
-      estimate_stamp_(kEstimatorSource, cfg_.service.run_id()),
-      participant_(transport::participant_config(cfg_.service, "estimator")),
-      leader_writer_(participant_, transport::topics::kLeaderInput, transport::QosKind::kStream,
-                     transport::kStreamHistory),
-      estimate_writer_(participant_, transport::topics::kEstimate, transport::QosKind::kStream,
-                       transport::kStreamHistory),
-      heartbeat_(participant_, transport::Role::kEstimator, 0) {
-  for (const auto& f : sc_.followers) desired_.push_back(f.desired);
-  for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
-    // A camera whose frames are delayed on purpose is not waited for.
-    wait_for_camera_.push_back(netem::find_fault(participant_.config().faults, "obs", j) == nullptr);
-    cam_link_.emplace_back(participant_.config().faults, "obs", j, cfg_.service.inject_seed, cfg_.service.trial);
-  }
-  // The readers last: their callbacks may run as soon as they exist, on the state above.
+      command_stamp_(node_robot_, cfg_.service.run_id()),
+      leader_stamp_(node_robot_, cfg_.service.run_id()),
+      estimate_stamp_(node_robot_, cfg_.service.run_id()),
+      participant_(transport::participant_config(cfg_.service, runtime::node_name(transport::node_id(
+                                                                   transport::Role::kEstimator, node_robot_)))),
+      heartbeat_(participant_, transport::Role::kEstimator, node_robot_) {
   using transport::QosKind;
+  robots_.push_back(0);
+  robots_.insert(robots_.end(), followers_.begin(), followers_.end());
+  for (const auto& f : sc_.followers) desired_.push_back(f.desired);
+  const auto& faults = participant_.config().faults;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
-    command_writers_.push_back(std::make_unique<transport::Writer<msg::VelocityCommand>>(
-        participant_, transport::topics::command(j), QosKind::kStream, transport::kStreamHistory));
+    // A camera whose frames are delayed on purpose is not waited for; nor one this process does not read.
+    const bool read = std::find(robots_.begin(), robots_.end(), j) != robots_.end();
+    wait_for_camera_.push_back(read && netem::find_fault(faults, "obs", j) == nullptr);
+    // Decentralized, a follower's host has its own instance of the leader camera's link, as formation sim.
+    cam_link_.push_back(decentralized_ && j == 0 && node_robot_ > 0
+                            ? loop::Link::received_by(faults, "obs", 0, node_robot_, cfg_.service.inject_seed,
+                                                      cfg_.service.trial)
+                            : loop::Link(faults, "obs", j, cfg_.service.inject_seed, cfg_.service.trial));
+  }
+  if (decentralized_ && node_robot_ > 0)
+    input_link_ = loop::Link(faults, "leader_input", node_robot_, cfg_.service.inject_seed, cfg_.service.trial);
+  if (plays_leader_)
+    leader_writer_ = std::make_unique<transport::Writer<msg::LeaderInput>>(
+        participant_, transport::topics::kLeaderInput, QosKind::kStream, transport::kStreamHistory);
+  if (!followers_.empty())
+    estimate_writer_ = std::make_unique<transport::Writer<msg::FollowerEstimate>>(
+        participant_, transport::topics::kEstimate, QosKind::kStream, transport::kStreamHistory);
+  command_writers_.resize(sc_.follower_count() + 1);
+  if (plays_leader_)
+    command_writers_[0] = std::make_unique<transport::Writer<msg::VelocityCommand>>(
+        participant_, transport::topics::command(0), QosKind::kStream, transport::kStreamHistory);
+  for (const auto f : followers_)
+    command_writers_[f] = std::make_unique<transport::Writer<msg::VelocityCommand>>(
+        participant_, transport::topics::command(f), QosKind::kStream, transport::kStreamHistory);
+  // The readers last: their callbacks may run as soon as they exist, on the state above.
+  for (const std::uint32_t j : robots_) {
     obs_readers_.push_back(std::make_unique<transport::Reader<msg::Observations>>(
         participant_, transport::topics::observations(j), QosKind::kStream,
         [this, j](const msg::Observations& o) { on_observations(o, j); }, 8));
@@ -83,9 +143,70 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
         participant_, transport::topics::pose(j), QosKind::kStream, [this, j](const msg::RobotPose& p) { on_pose(p, j); },
         8));
   }
-  setpoint_reader_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(
-      participant_, transport::topics::kSetpoint, QosKind::kState,
-      [this](const msg::FormationSetpoint& s) { on_setpoint(s); }, 8);
+  if (decentralized_ && node_robot_ > 0)
+    input_reader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(
+        participant_, transport::topics::kLeaderInput, QosKind::kStream,
+        [this](const msg::LeaderInput& li) { on_leader_input(li); }, 8);
+  if (decentralized_ && node_robot_ == 0 && cfg_.service.lockstep) {
+    estimates_received_.assign(sc_.follower_count() + 1, -1);
+    estimate_reader_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(
+        participant_, transport::topics::kEstimate, QosKind::kStream, [this](const msg::FollowerEstimate& e) {
+          std::lock_guard<std::mutex> lock(mutex_);
+          const double t = e.header().sim_time();
+          // Its own host's estimate of a follower (decentralized, stamped with the follower's robot).
+          if (e.follower() < 1 || e.follower() > sc_.follower_count() || e.header().source() != e.follower() ||
+              !std::isfinite(t))
+            return;
+          estimates_received_[e.follower()] =
+              std::max(estimates_received_[e.follower()], static_cast<long>(step_at(t, sc_.tc)));
+          frame_arrived_.notify_one();
+        },
+        8);
+  }
+  if (!followers_.empty())
+    setpoint_reader_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(
+        participant_, transport::topics::kSetpoint, QosKind::kState,
+        [this](const msg::FormationSetpoint& s) { on_setpoint(s); }, 8);
+  if (decentralized_)
+    spdlog::info("estimator{}: decentralized, {}", node_robot_ == 0 ? "" : std::to_string(node_robot_),
+                 node_robot_ == 0 ? "the leader's host: the plan to its executor and on leader_input"
+                                  : "follower " + std::to_string(node_robot_) + "'s loop on its own host");
+}
+
+std::size_t EstimatorNode::index_of(std::uint32_t f) const {
+  return static_cast<std::size_t>(std::find(followers_.begin(), followers_.end(), f) - followers_.begin());
+}
+
+void EstimatorNode::on_leader_input(const msg::LeaderInput& li) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++counters_.received;
+  const double t = li.header().sim_time();
+  const core::Velocity u(li.v(), li.omega());
+  if (li.header().source() != 0 || !std::isfinite(t) || !core::is_plausible(u, sc_.v_max, sc_.omega_max) ||
+      std::abs(t - clock_.now()) > runtime::stamp_horizon(sc_.tc)) {
+    ++counters_.rejected;  // not the leader's host's, or not a velocity the leader can have
+    return;
+  }
+  const bool was_in = input_in(awaited_);
+  auto known = [this](const InputSample& s, double) {
+    if (!input_known_ || s.step > input_known_->step) input_known_ = s;
+  };
+  const InputSample sample{step_at(t, sc_.tc), u};
+  if (cfg_.service.lockstep) {
+    // As a frame: the link's fault in whole steps, taken by the cycle it is due at.
+    inputs_received_ = std::max(inputs_received_, static_cast<long>(sample.step));
+    input_link_.send(t, sample, input_line_, known);
+    frame_arrived_.notify_one();
+    return;
+  }
+  known(sample, clock_.now());
+  if (!was_in && input_in(awaited_) && awaited_input_ && awaited_missing_ > 0 && --awaited_missing_ == 0)
+    frame_arrived_.notify_one();
+}
+
+bool EstimatorNode::input_in(double t) const {
+  if (!input_reader_) return true;
+  return input_known_ && std::isfinite(t) && input_known_->step >= step_at(t, sc_.tc);
 }
 
 void EstimatorNode::on_observations(const msg::Observations& o, std::uint32_t topic_robot) {
@@ -131,9 +252,9 @@ void EstimatorNode::pair_halves(std::uint32_t camera, std::size_t step, const Fr
   // Each half to its follower's pairing, whatever the order of arrival (the pairing's rule decides).
   if (camera == 0) {
     for (std::size_t i = 0; i < pairing_.size(); ++i)
-      if (auto l = estimator::leader_half(fr, static_cast<int>(i + 1))) pairing_[i].leader_half(step, l->first, l->second);
-  } else if (auto eta = estimator::follower_half(fr)) {
-    pairing_[camera - 1].follower_half(step, *eta);
+      if (auto l = estimator::leader_half(fr, static_cast<int>(followers_[i]))) pairing_[i].leader_half(step, l->first, l->second);
+  } else if (const std::size_t i = index_of(camera); i < pairing_.size()) {
+    if (auto eta = estimator::follower_half(fr)) pairing_[i].follower_half(step, *eta);
   }
 }
 
@@ -150,13 +271,16 @@ double EstimatorNode::cycle_now(std::size_t k) const {
 bool EstimatorNode::await_lockstep(std::unique_lock<std::mutex>& lock, std::size_t k) {
   const auto step = static_cast<long>(k);
   const bool in = clock_.wait_until(frame_arrived_, lock, 0.0, [&] {
-    for (std::size_t j = 0; j < frames_received_.size(); ++j)
+    for (const std::uint32_t j : robots_)
       if (frames_received_[j] < step || poses_received_[j] < step) return false;
-    return true;
+    return !input_reader_ || inputs_received_ >= step;
   });
   const double due = cycle_now(k);
-  for (std::uint32_t j = 0; j < cam_line_.size(); ++j)
+  for (const std::uint32_t j : robots_)
     cam_line_[j].pop_due(due, [this, j](const StepFrame& f, double at) { deliver(j, f, at); });
+  input_line_.pop_due(due, [this](const InputSample& s, double) {
+    if (!input_known_ || s.step > input_known_->step) input_known_ = s;
+  });
   return in;
 }
 
@@ -216,9 +340,13 @@ bool EstimatorNode::await_frames(std::unique_lock<std::mutex>& lock, double t) {
   awaited_ = t;
   awaited_missing_ = 0;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) awaited_missing_ += wait_for_camera_[j] && !frame_in(j, t);
+  // A follower's host waits for u_L of the step as for a frame (formation sim has it by the cycle's deadline).
+  awaited_input_ = input_reader_ && netem::find_fault(participant_.config().faults, "leader_input", node_robot_) == nullptr;
+  awaited_missing_ += awaited_input_ && !input_in(t);
   const bool complete =
       clock_.wait_until(frame_arrived_, lock, t + cfg_.frame_wait * sc_.tc, [&] { return awaited_missing_ == 0; });
   awaited_ = std::numeric_limits<double>::quiet_NaN();
+  awaited_input_ = false;
   return complete;
 }
 
@@ -233,14 +361,15 @@ void EstimatorNode::gather(std::size_t k, double t) {
   const double now = cycle_now(k), tol = 0.5 * sc_.tc;
   const core::Pose* pl = poses_.at(0, t, tol);
   for (std::size_t i = 0; i < in_.size(); ++i) {
+    const std::uint32_t f = followers_[i];
     loop::FollowerInputs& in = in_[i];
     in.measured = pairing_[i].take(k);
-    const core::Pose* pf = poses_.at(static_cast<std::uint32_t>(i + 1), t, tol);
+    const core::Pose* pf = poses_.at(f, t, tol);
     in.truth = pl && pf ? std::optional<core::State>(core::relative_state(*pl, *pf, sc_.d)) : std::nullopt;
-    in.desired = desired_[i];
-    in.silence = k > first_step_ ? liveness_.of(i + 1, now) : loop::Silence::kNone;
-    in.last_pose_step = liveness_.last_pose_step(i + 1);
-    take(moved_[i + 1], in.moved);
+    in.desired = desired_[f - 1];
+    in.silence = k > first_step_ ? liveness_.of(f, now) : loop::Silence::kNone;
+    in.last_pose_step = liveness_.last_pose_step(f);
+    take(moved_[f], in.moved);
   }
 }
 
@@ -250,13 +379,12 @@ void EstimatorNode::publish_command(std::size_t robot, const core::Velocity& u, 
   command_stamp_(c.header(), t);
   c.v(u(0));
   c.omega(u(1));
-  command_writers_[robot]->write(c);
+  command_writers_[robot]->write(c);  // one of this process's robots (cycle)
 }
 
-void EstimatorNode::publish_estimate(std::size_t follower, const loop::FollowerStep& s, const core::Velocity& ul,
-                                     double t) {
+void EstimatorNode::publish_estimate(std::size_t i, const loop::FollowerStep& s, const core::Velocity& ul, double t) {
   msg::FollowerEstimate e;
-  e.follower(static_cast<std::uint32_t>(follower));
+  e.follower(followers_[i]);
   estimate_stamp_(e.header(), t);
   e.rho(s.estimate(0));
   e.psi(s.estimate(1));
@@ -270,17 +398,18 @@ void EstimatorNode::publish_estimate(std::size_t follower, const loop::FollowerS
   e.measured(s.measured);
   e.nees_valid(s.nees.has_value());
   e.nees(s.nees.value_or(0.0));
-  e.rho_des(in_[follower - 1].desired(0));
-  e.psi_des(in_[follower - 1].desired(1));
+  e.rho_des(in_[i].desired(0));
+  e.psi_des(in_[i].desired(1));
   e.leader_omega(ul(1));
   e.marker_offset(sc_.d);
-  estimate_writer_.write(e);
+  estimate_writer_->write(e);
 }
 
 void EstimatorNode::report(const std::vector<loop::LoopEvent>& events) {
   using Kind = loop::LoopEvent::Kind;
   std::uint64_t safety = 0;
-  for (const auto& e : events) {
+  for (loop::LoopEvent e : events) {
+    if (e.follower != 0) e.follower = followers_[e.follower - 1];  // the loop's index to the scenario's follower
     const double t = e.step * sc_.tc;
     const std::string truth = e.true_range ? ", true " + std::to_string(*e.true_range) + " m" : std::string();
     switch (e.kind) {
@@ -318,30 +447,60 @@ void EstimatorNode::report(const std::vector<loop::LoopEvent>& events) {
 void EstimatorNode::cycle(std::size_t k) {
   const double t = k * sc_.tc;
   events_.clear();
-  const core::Velocity ul = loop_.leader_command(k, sc_.leader_input(k), events_);
+  // The leader's input: centralized the loop's (held while a follower is lost,
+  // with active sensing's excitation); decentralized the leader's host plays
+  // the plan, and a follower's host takes the newest it has (below).
+  core::Velocity ul = core::Velocity::Zero();
+  if (plays_leader_) ul = decentralized_ ? sc_.leader_input(k) : loop_.leader_command(k, sc_.leader_input(k), events_);
   auto publish_leader = [&] {
     publish_command(0, ul, t);
     msg::LeaderInput li;
     leader_stamp_(li.header(), t);
     li.v(ul(0));
     li.omega(ul(1));
-    leader_writer_.write(li);
+    leader_writer_->write(li);
   };
   // Real time: the leader's command first, so it moves on time whatever the
   // frames do. Lockstep: after the frames, or the leader would run a step
   // ahead and its camera draw frame k from pose k + 1.
-  if (!cfg_.service.lockstep) publish_leader();
+  if (plays_leader_ && !cfg_.service.lockstep) publish_leader();
   {
     std::unique_lock<std::mutex> lock(mutex_);
-    counters_.missed_deadlines += !(cfg_.service.lockstep ? await_lockstep(lock, k) : await_frames(lock, t));
+    if (cfg_.service.lockstep)
+      counters_.missed_deadlines += !await_lockstep(lock, k);
+    else if (!followers_.empty())
+      counters_.missed_deadlines += !await_frames(lock, t);
     gather(k, t);
+    if (!plays_leader_) ul = input_known_ ? input_known_->u : core::Velocity::Zero();
   }
-  if (cfg_.service.lockstep) publish_leader();
+  if (plays_leader_ && cfg_.service.lockstep) {
+    if (estimate_reader_) {
+      // Decentralized: u_L of step k to the followers' hosts, and the leader's
+      // command once every follower's loop has done step k.
+      msg::LeaderInput li;
+      leader_stamp_(li.header(), t);
+      li.v(ul(0));
+      li.omega(ul(1));
+      leader_writer_->write(li);
+      std::unique_lock<std::mutex> lock(mutex_);
+      clock_.wait_until(frame_arrived_, lock, 0.0, [&] {
+        return std::all_of(estimates_received_.begin() + 1, estimates_received_.end(),
+                           [&](long s) { return s >= static_cast<long>(k); });
+      });
+      lock.unlock();
+      publish_command(0, ul, t);
+    } else {
+      publish_leader();
+    }
+  }
+  if (followers_.empty()) return;  // the leader's host, decentralized: no filter
+  // A follower's host keeps the loop's book of the leader's input as formation sim does.
+  if (!plays_leader_) loop_.leader_command(k, ul, events_);
   const std::uint64_t too_old = loop_.too_old();
   loop_.step(k, ul, leader_moved_, in_, out_, events_);
   for (std::size_t i = 0; i < out_.size(); ++i) {
-    publish_command(i + 1, out_[i].command, t);
-    publish_estimate(i + 1, out_[i], ul, t);
+    publish_command(followers_[i], out_[i].command, t);
+    publish_estimate(i, out_[i], ul, t);
   }
   report(events_);
   std::lock_guard<std::mutex> lock(mutex_);
@@ -352,7 +511,7 @@ void EstimatorNode::cycle(std::size_t k) {
 
 std::uint64_t EstimatorNode::commands_written() const {
   std::uint64_t n = 0;
-  for (const auto& w : command_writers_) n += w->written();
+  for (const auto& w : command_writers_) n += w ? w->written() : 0;
   return n;
 }
 
@@ -363,30 +522,47 @@ int EstimatorNode::run() {
       std::lock_guard<std::mutex> lock(mutex_);
       c = counters_;
     }
-    c.published = commands_written() + leader_writer_.written() + estimate_writer_.written();
+    c.published = commands_written() + (leader_writer_ ? leader_writer_->written() : 0) +
+                  (estimate_writer_ ? estimate_writer_->written() : 0);
     heartbeat_.publish(t, c);
     return c;
   };
   // The first heartbeat, before the run, opens the transport to every peer (a
   // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
   // must not fall on the first control cycle.
-  runtime::await_discovery("estimator", clock_, cfg_.service.start_dir, [&]() -> std::optional<std::string> {
-    const int readers = 1 + (cfg_.service.recorder ? 1 : 0);  // the executor (and the recorder)
-    for (std::size_t j = 0; j < obs_readers_.size(); ++j) {
-      if (obs_readers_[j]->matched() < 1) return "observations reader " + std::to_string(j) + ": no writer";
+  const std::string name = runtime::node_name(transport::node_id(transport::Role::kEstimator, node_robot_));
+  runtime::await_discovery(name, clock_, cfg_.service.start_dir, [&]() -> std::optional<std::string> {
+    const int recorder = cfg_.service.recorder ? 1 : 0;
+    const int readers = 1 + recorder;  // the executor (and the recorder)
+    for (std::size_t r = 0; r < obs_readers_.size(); ++r)
+      if (obs_readers_[r]->matched() < 1) return "observations reader " + std::to_string(robots_[r]) + ": no writer";
+    int executors = 0;
+    for (std::size_t j = 0; j < command_writers_.size(); ++j) {
+      if (!command_writers_[j]) continue;
+      ++executors;
       if (command_writers_[j]->matched() < readers)
         return "command writer " + std::to_string(j) + ": " + std::to_string(command_writers_[j]->matched()) +
                " of " + std::to_string(readers) + " readers";
     }
-    if (estimate_writer_.matched() < (cfg_.service.recorder ? 1 : 0)) return std::string("estimate writer: no reader");
-    // Every executor (and the recorder) reads this health topic: it is how an
-    // executor knows its command source, so it must before the first command.
-    const int health_readers = static_cast<int>(command_writers_.size()) + (cfg_.service.recorder ? 1 : 0);
+    if (estimate_writer_ && estimate_writer_->matched() < recorder) return std::string("estimate writer: no reader");
+    // Decentralized, every follower's host reads u_L from the leader's.
+    const int input_readers = (decentralized_ ? static_cast<int>(sc_.follower_count()) : 0) + recorder;
+    if (leader_writer_ && leader_writer_->matched() < input_readers)
+      return "leader input writer: " + std::to_string(leader_writer_->matched()) + " of " +
+             std::to_string(input_readers) + " readers";
+    if (input_reader_ && input_reader_->matched() < 1)
+      return std::string("leader input reader: no writer (the leader's host's estimator)");
+    // Every executor it commands (and the recorder) reads this health topic: it
+    // is how an executor knows its command source, so it must before the first command.
+    const int health_readers = executors + recorder;
     if (heartbeat_.health_readers() < health_readers)
       return "health writer: " + std::to_string(heartbeat_.health_readers()) + " of " +
              std::to_string(health_readers) + " readers (the executors take commands only from its participant)";
-    transport::PeerSet peers = transport::peers_of(leader_writer_, estimate_writer_);
-    for (const auto& w : command_writers_) peers.merge(w->matched_peers());
+    transport::PeerSet peers;
+    if (leader_writer_) peers.merge(leader_writer_->matched_peers());
+    if (estimate_writer_) peers.merge(estimate_writer_->matched_peers());
+    for (const auto& w : command_writers_)
+      if (w) peers.merge(w->matched_peers());
     if (!heartbeat_.reaches(peers)) return std::string("heartbeat: not every peer's health reader");
     return std::nullopt;
   }, [&] { health(std::min(0.0, clock_.now())); }, cfg_.service.realtime);
@@ -399,7 +575,9 @@ int EstimatorNode::run() {
     // the setpoint (the robots were stopped in formation by their watchdogs).
     spdlog::info("estimator: joining at t = {} s; followers re-initialise from fresh frames", first * sc_.tc);
     std::lock_guard<std::mutex> lock(mutex_);
-    loop_.join(first, desired_);
+    std::vector<core::Setpoint> desired;
+    for (const auto f : followers_) desired.push_back(desired_[f - 1]);
+    loop_.join(first, desired);
   }
   for (std::size_t k = first; k < sc_.steps() && !runtime::stop_requested(); ++k) {
     clock_.sleep_until(k * sc_.tc);
@@ -422,7 +600,7 @@ int EstimatorNode::run() {
       "estimator: {} estimates, {} commands, {} observation frames, rejected {}, missed deadlines {}, frames older than "
       "the history {}, halves without their partner {} (frames: {} not newer than the one held, {} implausibly "
       "stamped; poses: {} not newer, {} bad), filter steps whose inputs the executors' reports changed {}",
-      estimate_writer_.written(), commands_written(), frames, c.rejected, c.missed_deadlines, loop_.too_old(), unpaired,
+      estimate_writer_ ? estimate_writer_->written() : 0, commands_written(), frames, c.rejected, c.missed_deadlines, loop_.too_old(), unpaired,
       refused_.stale_frames, refused_.implausible_frames, refused_.stale_poses, refused_.bad_poses, revised);
   return 0;
 }

@@ -1,10 +1,17 @@
 #pragma once
-// The leader's estimator/controller. Every control period k (t = k Tc), as soon
-// as the frames captured at t are in (or at t + frame_wait Tc without them), it
+// The estimator/controller. Every control period k (t = k Tc), as soon as the
+// frames captured at t are in (or at t + frame_wait Tc without them), it
 // computes beta_i = -xi_i + eta_i + pi (Eq. 3), runs the EKF bank (15)-(16) and
 // the observability monitor (13)-(14), the controller (19)-(20) on the
-// estimate, and publishes every follower's command, the leader's own input
-// (from the scenario's trajectory) and the estimates.
+// estimate, and publishes the followers' commands and estimates. Where it runs
+// (docs/model.md, "Architectures"):
+// - centralized, on the leader's host: every follower's loop, and the leader's
+//   own input (the scenario's trajectory) to its executor and on leader_input;
+// - decentralized, on follower j's host (--follower j): follower j's loop only,
+//   fed the leader camera's (psi_j, xi_j), its own camera's eta_j and u_L from
+//   leader_input; its command goes to its own executor and crosses no network;
+// - decentralized, on the leader's host (no --follower): the plan, to the
+//   leader's executor and on leader_input, and no filter.
 
 #include <condition_variable>
 #include <limits>
@@ -53,6 +60,9 @@ struct EstimatorConfig {
   /// stop, a saturation); false: the commands sent, as the paper (which has
   /// them applied exactly).
   bool applied_inputs = true;
+  /// Decentralized: the follower whose host this is (1-based; its loop only);
+  /// 0: the leader's host. Centralized: must be 0.
+  std::size_t follower = 0;
 
   std::optional<std::string> validate() const;
 };
@@ -72,6 +82,12 @@ class EstimatorNode {
   /// or later); false for a NaN t. Called with mutex_ held.
   bool frame_in(std::uint32_t camera, double t) const;
   void on_setpoint(const msg::FormationSetpoint& s);
+  /// Decentralized, on a follower's host: u_L of a step, from the leader's host.
+  void on_leader_input(const msg::LeaderInput& li);
+  /// Whether u_L of the step at capture time t is in (mutex_ held); true where none is read.
+  bool input_in(double t) const;
+  /// This loop's index of follower f (1-based), or followers_.size() if it is not one of them.
+  std::size_t index_of(std::uint32_t f) const;
   /// Waits (mutex_ held by lock) until every awaited camera's frame of t is in,
   /// at most frame_wait periods; returns whether they all came.
   bool await_frames(std::unique_lock<std::mutex>& lock, double t);
@@ -94,7 +110,8 @@ class EstimatorNode {
   /// Cycle k's inputs into in_ and leader_moved_ (mutex_ held).
   void gather(std::size_t k, double t);
   void publish_command(std::size_t robot, const core::Velocity& u, double t);
-  void publish_estimate(std::size_t follower, const loop::FollowerStep& s, const core::Velocity& ul, double t);
+  /// Follower followers_[i]'s estimate.
+  void publish_estimate(std::size_t i, const loop::FollowerStep& s, const core::Velocity& ul, double t);
   /// Logs what the loop reported and counts its safety events.
   void report(const std::vector<loop::LoopEvent>& events);
   void cycle(std::size_t k);
@@ -102,6 +119,12 @@ class EstimatorNode {
 
   EstimatorConfig cfg_;
   scenario::Scenario sc_;
+  /// Which part of the loop this process is (see the top of this file).
+  bool decentralized_ = false;
+  std::uint32_t node_robot_ = 0;           ///< its host's robot: its health topic's and its Stamps' source
+  std::vector<std::uint32_t> followers_;   ///< the followers (1-based) whose loops run here, in loop order
+  std::vector<std::uint32_t> robots_;      ///< the robots whose frames and poses it reads: 0, then followers_
+  bool plays_leader_ = false;              ///< it sends the leader's input (centralized, or the leader's host)
   runtime::SimClock clock_;
   /// The leader's loop (its filters, standings, law): the control thread's.
   loop::LeaderLoop loop_;
@@ -125,6 +148,23 @@ class EstimatorNode {
   std::vector<loop::Link> cam_link_;
   std::vector<netem::DelayLine<StepFrame>> cam_line_;
   std::vector<long> frames_received_, poses_received_;
+  /// Decentralized, on a follower's host: the newest u_L it has (none yet: the
+  /// leader standing), and in lockstep its link (leader_input faults in whole
+  /// steps), the inputs in flight on it and the newest step received (guarded by mutex_).
+  struct InputSample {
+    std::size_t step;
+    core::Velocity u;
+  };
+  std::optional<InputSample> input_known_;
+  loop::Link input_link_;
+  netem::DelayLine<InputSample> input_line_;
+  long inputs_received_ = -1;
+  /// Decentralized lockstep, on the leader's host: per follower, the newest
+  /// step of its host's estimate. The leader's command k waits for every
+  /// follower's cycle k, so that its robot (and camera) never runs a step
+  /// ahead of a follower's loop, as in formation sim (guarded by mutex_).
+  std::vector<long> estimates_received_;
+  bool awaited_input_ = false;  ///< the cycle waits for u_L of awaited_ too
   /// Samples refused on receipt, by kind (for the final report; guarded by mutex_).
   struct Refused {
     std::uint64_t stale_frames = 0, implausible_frames = 0, stale_poses = 0, bad_poses = 0;
@@ -142,12 +182,15 @@ class EstimatorNode {
   transport::HealthCounters counters_;
   transport::Stamper command_stamp_, leader_stamp_, estimate_stamp_;
   transport::Participant participant_;
-  transport::Writer<msg::LeaderInput> leader_writer_;
-  transport::Writer<msg::FollowerEstimate> estimate_writer_;
+  std::unique_ptr<transport::Writer<msg::LeaderInput>> leader_writer_;         ///< if plays_leader_
+  std::unique_ptr<transport::Writer<msg::FollowerEstimate>> estimate_writer_;  ///< if followers_ is not empty
   transport::Heartbeat heartbeat_;
-  std::vector<std::unique_ptr<transport::Writer<msg::VelocityCommand>>> command_writers_;  ///< by robot
-  std::vector<std::unique_ptr<transport::Reader<msg::Observations>>> obs_readers_;
-  std::vector<std::unique_ptr<transport::Reader<msg::RobotPose>>> pose_readers_;
+  /// By robot (q + 1; null for a robot whose commands are not this process's).
+  std::vector<std::unique_ptr<transport::Writer<msg::VelocityCommand>>> command_writers_;
+  std::vector<std::unique_ptr<transport::Reader<msg::Observations>>> obs_readers_;  ///< robots_'s
+  std::vector<std::unique_ptr<transport::Reader<msg::RobotPose>>> pose_readers_;    ///< robots_'s
+  std::unique_ptr<transport::Reader<msg::LeaderInput>> input_reader_;             ///< on a follower's host
+  std::unique_ptr<transport::Reader<msg::FollowerEstimate>> estimate_reader_;    ///< estimates_received_'s
   std::unique_ptr<transport::Reader<msg::FormationSetpoint>> setpoint_reader_;
 };
 

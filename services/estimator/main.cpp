@@ -1,4 +1,4 @@
-// formation_estimator: the leader's estimator/controller (estimator_node.h).
+// formation_estimator: the estimator/controller, the leader's or (decentralized) a follower's (estimator_node.h).
 
 #include "estimator_node.h"
 
@@ -18,6 +18,10 @@ int main(int argc, char** argv) {
   formation::runtime::add_estimator_option(app, cfg.delay_aware);
   app.add_option("--history", cfg.history, "Delay-aware: steps back a frame may be fused")->capture_default_str();
   formation::runtime::add_inputs_option(app, cfg.applied_inputs);
+  app.add_option("--follower", cfg.follower,
+                 "Decentralized: run follower J's loop, on its host (its own command and estimate); 0: the leader's "
+                 "host (the plan)")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   return formation::runtime::run_service("formation_estimator", cfg.service, [&] {
     formation::EstimatorNode node(cfg);

@@ -72,12 +72,18 @@ void SimulatedUnicycle::save() {
 }
 
 namespace {
-constexpr std::uint32_t kCommandSource = 0;  ///< the estimator/controller's Stamp source
+/// The robot whose host runs the estimator/controller that commands robot
+/// `robot` (its health topic's and its Stamps' source): the leader's (0), or
+/// decentralized a follower's own.
+std::uint32_t command_source(const scenario::Scenario& sc, int robot) {
+  return sc.architecture == loop::Architecture::kDecentralized ? static_cast<std::uint32_t>(robot) : 0;
+}
 }  // namespace
 
 ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transport::Participant> shared, bool listen)
     : cfg_(runtime::validated(config)),
-      sc_(scenario::load_scenario(cfg_.service.scenario)),
+      sc_(scenario::load_scenario(cfg_.service.scenario, cfg_.service.architecture)),
+      command_source_(command_source(sc_, cfg_.robot)),
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       slip_(sc_.velocity_noise_sd(static_cast<std::size_t>(cfg_.robot)), cfg_.seed, cfg_.service.trial,
             static_cast<std::uint32_t>(cfg_.robot)),
@@ -93,7 +99,7 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
                    transport::kStreamHistory),
       heartbeat_(*participant_, transport::Role::kExecutor, static_cast<std::uint32_t>(cfg_.robot), listen),
       estimator_health_(
-          *participant_, transport::topics::health(transport::Role::kEstimator, 0), transport::QosKind::kState,
+          *participant_, transport::topics::health(transport::Role::kEstimator, command_source_), transport::QosKind::kState,
           [](const msg::Health&) {}, 1),
       command_reader_(*participant_, transport::topics::command(cfg_.robot), transport::QosKind::kStream,
                       transport::Reader<msg::VelocityCommand>::OriginCallback(
@@ -143,7 +149,7 @@ core::Velocity ExecutorNode::gated(const core::Velocity& u) {
 void ExecutorNode::on_command(const msg::VelocityCommand& c, const transport::Guid& writer) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++counters_.received;
-  if (c.robot() != static_cast<std::uint32_t>(cfg_.robot) || c.header().source() != kCommandSource) {
+  if (c.robot() != static_cast<std::uint32_t>(cfg_.robot) || c.header().source() != command_source_) {
     ++counters_.rejected;  // another robot's, or not from the estimator/controller
     return;
   }

@@ -142,6 +142,7 @@ class ExecutorNode {
 
   ExecutorConfig cfg_;
   scenario::Scenario sc_;
+  std::uint32_t command_source_;  ///< the Stamp source (and health topic's robot) of its commands' estimator
   runtime::SimClock clock_;
   std::unique_ptr<Driver> driver_;
   /// The simulated base's wheel slip (the scenario's plant.velocity_noise_sd).

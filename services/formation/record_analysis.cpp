@@ -55,6 +55,8 @@ std::optional<std::string> owner_of(const std::string& topic, std::uint32_t sour
   if (topic == "pose") return "executor" + std::to_string(source);
   if (topic == "observations") return "vision" + std::to_string(source);
   if ((topic == "command" || topic == "leader_input" || topic == "estimate") && source == 0) return "estimator";
+  // Decentralized, follower j's own estimator stamps its command and estimate with j.
+  if (topic == "command" || topic == "estimate") return "estimator" + std::to_string(source);
   return std::nullopt;
 }
 
@@ -121,14 +123,16 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
         break;
       case pb::RecordEntry::kCommand:
         note("command", e.command().stamp());
-        if (e.command().stamp().source() == 0)
+        // The estimator's: the leader's (source 0), or decentralized the robot's own (source j).
+        if (e.command().stamp().source() == 0 || e.command().stamp().source() == e.command().robot())
           command_ns.emplace(std::make_pair(e.command().robot(), step_of(e.command().stamp().sim_time())),
                              e.command().stamp().stamp_ns());
         break;
       case pb::RecordEntry::kLeaderInput: note("leader_input", e.leader_input().stamp()); break;
       case pb::RecordEntry::kEstimate:
         note("estimate", e.estimate().stamp());
-        if (e.estimate().stamp().source() == 0) {  // the estimator's
+        // The leader's estimator's, or decentralized follower j's own.
+        if (e.estimate().stamp().source() == 0 || e.estimate().stamp().source() == e.estimate().follower()) {
           estimates.push_back(e.estimate());
           ++a.estimates;
           a.unmeasured += !e.estimate().measured();
@@ -186,7 +190,11 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
     r.nees = est.nees_valid() ? est.nees() : std::numeric_limits<double>::quiet_NaN();
     // The plan's (0 while the leader stands held), as formation sim's: with active
     // sensing the estimator's u_L is the plan's plus its excitation.
-    r.omega_l = est.leader_omega() == 0.0 ? 0.0 : sc.leader_input(r.step)(1);
+    // Decentralized the leader never stands held (its host plays the plan) and
+    // a follower's u_L may be late: the phase is the plan's.
+    r.omega_l = est.leader_omega() == 0.0 && sc.architecture != loop::Architecture::kDecentralized
+                    ? 0.0
+                    : sc.leader_input(r.step)(1);
     r.desired = core::Setpoint(est.rho_des(), est.psi_des());
     r.sd_rho = est.covariance_size() == 9 ? std::sqrt(std::max(0.0, est.covariance(0)))
                                           : std::numeric_limits<double>::quiet_NaN();
@@ -254,10 +262,11 @@ Verdict judge_run(const VerdictFacts& f) {
     auto it = r.health.find(name);
     return it == r.health.end() ? nullptr : &it->second;
   };
-  if (const auto* e = health("estimator"); e && e->missed_deadlines() > 0.01 * steps)
-    v.reasons.push_back("estimator missed " + std::to_string(e->missed_deadlines()) + " of " +
-                        std::to_string(f.steps) + " cycles (" + percent(e->missed_deadlines() / steps) +
-                        ", above 1 %)");
+  // The leader's estimator, and decentralized each follower's (estimator<j>).
+  for (const auto& [name, e] : r.health)
+    if (name.rfind("estimator", 0) == 0 && e.missed_deadlines() > 0.01 * steps)
+      v.reasons.push_back(name + " missed " + std::to_string(e.missed_deadlines()) + " of " + std::to_string(f.steps) +
+                          " cycles (" + percent(e.missed_deadlines() / steps) + ", above 1 %)");
   for (std::size_t j = 0; j <= f.followers; ++j) {
     const std::string cam = "vision" + std::to_string(j), exe = "executor" + std::to_string(j);
     if (const auto* c = health(cam); c && c->published() < 0.99 * steps)

@@ -64,6 +64,7 @@ struct RunArgs {
   int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
   int realtime = 0;  ///< > 0: the control path's processes run SCHED_FIFO at this priority
   std::string record = "reliable";  ///< the recorder's control-stream readers: reliable | best-effort
+  std::string architecture;  ///< --architecture (every process is given it); empty: the scenario's
   std::string start_dir;
   std::string run_id;  ///< 8 hex digits; empty: a fresh one (the leader's host), or the leader's (other hosts)
   /// --view [PORT]: the live view (formation_view) on the leader's host, on this port ("" : not asked for;
@@ -192,6 +193,14 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     return std::string("--group hosts several robots in one process; --host runs one robot's");
   if (group > 0 && !security.empty())
     return std::string("--group: DDS Security identities are per process; run secured robots ungrouped");
+  if (sc.architecture == loop::Architecture::kDecentralized) {
+    if (group > 0)
+      return std::string("--group: a decentralized run has an estimator on every follower's host; run it ungrouped");
+    if (!security.empty())
+      return std::string(
+          "--security: the permissions of a decentralized run's follower estimators are not generated yet "
+          "(deploy/security/make_security.sh); run it unsecured or centralized");
+  }
   if (!run_id.empty() && !runtime::parse_run_id(run_id))
     return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";
   if (!(clock_tolerance >= 0.0) || clock_tolerance > 1.0)
@@ -252,6 +261,7 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
   common.insert(common.end(), {"--announce-period", std::to_string(a.announce_period)});
   if (!a.profiles.empty()) common.insert(common.end(), {"--profiles", a.profiles});
   if (!a.security.empty()) common.insert(common.end(), {"--security", a.security});
+  if (!a.architecture.empty()) common.insert(common.end(), {"--architecture", a.architecture});
   std::vector<std::string> faults;
   for (const auto& spec : a.inject) faults.insert(faults.end(), {"--inject", spec});
   // The link faults' draws are keyed by this seed, as `formation sim --seed` keys them.
@@ -291,7 +301,16 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
     v.insert(v.end(), faults.begin(), faults.end());
     return v;
   };
-  add("estimator", "formation_estimator", with_faults({"--estimator", runtime::estimator_name(a.delay_aware), "--inputs", runtime::inputs_name(a.applied_inputs)}));
+  const std::vector<std::string> estimator_args = {"--estimator", runtime::estimator_name(a.delay_aware), "--inputs",
+                                                   runtime::inputs_name(a.applied_inputs)};
+  add("estimator", "formation_estimator", with_faults(estimator_args));
+  // Decentralized: follower j's loop on its own host (docs/model.md, "Architectures").
+  if (sc.architecture == loop::Architecture::kDecentralized)
+    for (std::size_t j = 1; j <= q; ++j) {
+      std::vector<std::string> v = estimator_args;
+      v.insert(v.end(), {"--follower", std::to_string(j)});
+      add("estimator" + std::to_string(j), "formation_estimator", with_faults(v), j);
+    }
   for (std::size_t j = 0; j <= q; ++j) {
     if (a.group > 0 && j > 0) {
       if ((j - 1) % static_cast<std::size_t>(a.group) != 0) continue;
@@ -656,7 +675,8 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   auto recorded_from = [&](std::uint32_t role, std::uint32_t robot) -> std::optional<std::uint64_t> {
     if (role == 1) return recorded("pose", robot);
     if (role == 2) return recorded("observations", robot);
-    if (role == 3) return recorded("command", 0) + recorded("leader_input", 0) + recorded("estimate", 0);
+    if (role == 3)  // the leader's estimator, or decentralized follower j's (source j)
+      return recorded("command", robot) + (robot == 0 ? recorded("leader_input", 0) : 0) + recorded("estimate", robot);
     return std::nullopt;
   };
   bool complete = true;
@@ -666,8 +686,10 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
     for (std::uint32_t role : {1u, 2u})
       if (const std::string name = runtime::node_name(role * 1000 + j); !r.health.count(name))
         lossless[name] = {{"published", nullptr}, {"recorded", *recorded_from(role, j)}};
-  if (!r.health.count("estimator"))
-    lossless["estimator"] = {{"published", nullptr}, {"recorded", *recorded_from(3, 0)}};
+  const std::uint32_t estimators = sc.architecture == loop::Architecture::kDecentralized ? q : 0;
+  for (std::uint32_t j = 0; j <= estimators; ++j)
+    if (const std::string name = runtime::node_name(3000 + j); !r.health.count(name))
+      lossless[name] = {{"published", nullptr}, {"recorded", *recorded_from(3, j)}};
   complete &= lossless.empty();
   for (const auto& [name, h] : r.health) {
     const std::uint32_t role = h.node() / 1000, robot = h.node() % 1000;
@@ -817,6 +839,7 @@ Command add_run_command(CLI::App& app) {
                   "find each other over DDS on the domain, the leader's measures every host's clock and the others "
                   "correct their processes' by it (docs/deploy.md); or every host gives the same --start-dir")
       ->check(CLI::NonNegativeNumber);
+  add_architecture_option(*cmd, a->architecture);
   cmd->add_option("--group", a->group,
                   "Grouped mode: the followers' cameras and executors in processes of N robots each "
                   "(formation_group: one participant per group, each robot its own writers and readers), "
@@ -861,7 +884,7 @@ Command add_run_command(CLI::App& app) {
                   "A further process of the run, \"EXE [ARGS...]\" (EXE from the bin directory; it gets the run's "
                   "--scenario, --domain, --start-dir, --time-scale), e.g. \"formation_badactor --rate 200\"");
   return {cmd, [a]() {
-    const scenario::Scenario sc = scenario::load_scenario(a->scenario);
+    const scenario::Scenario sc = scenario::load_scenario(a->scenario, a->architecture);
     if (auto e = a->validate(sc)) throw std::invalid_argument(*e);
     a->inject.insert(a->inject.begin(), sc.inject.begin(), sc.inject.end());  // the scenario's first
     const std::size_t q = sc.follower_count();

@@ -47,7 +47,7 @@ transport::ParticipantConfig recorder_participant(const runtime::ServiceOptions&
 
 struct RecorderNode::Impl {
   explicit Impl(const RecorderConfig& cfg)
-      : sc_(scenario::load_scenario(cfg.service.scenario)),
+      : sc_(scenario::load_scenario(cfg.service.scenario, cfg.service.architecture)),
         clock_(cfg.service.epoch_ns, cfg.service.time_scale),
         start_dir_(cfg.service.start_dir),
         lockstep_(cfg.service.lockstep),
@@ -116,6 +116,9 @@ struct RecorderNode::Impl {
     for (std::uint32_t j = 0; j <= q; ++j) {
       health_topic(tp::health(Role::kVision, j));
       health_topic(tp::health(Role::kExecutor, j));
+      // Decentralized, each follower's host runs its own estimator.
+      if (j > 0 && sc_.architecture == loop::Architecture::kDecentralized)
+        health_topic(tp::health(Role::kEstimator, j));
     }
     // Not recorded (a hello is a node's first heartbeat, which is): read so
     // that the nodes' hellos open their transport to this participant and

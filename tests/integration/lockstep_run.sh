@@ -3,8 +3,10 @@
 # scenario, seed and faults as separate processes over Fast DDS in lockstep
 # (`formation run --lockstep`) and in one process (`formation sim --trials 1`),
 # and checks that the two states.csv are equal to 1e-9 in every column (one case
-# with wheel slip: the executors and the simulator draw the same process noise); it
-# prints the lockstep loop's follower-steps per second.
+# with wheel slip: the executors and the simulator draw the same process noise;
+# two decentralized, each follower's loop in an estimator on its own host, one
+# with delay and loss on the leader camera's frames and u_L); it prints the
+# lockstep loop's follower-steps per second.
 # Usage: lockstep_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
@@ -23,6 +25,8 @@ cases=(
   "delay_aware|paper_simulation.pbtxt|--inject eta:delay=50ms:jitter=10ms --estimator delay-aware"
   "wheel_slip|$out/paper_slip.pbtxt|"
   "executor_down|paper_simulation.pbtxt|--inject executor:follower=2:drop=1:from=6.5s:until=7.5s"
+  "decentralized|paper_simulation.pbtxt|--architecture decentralized"
+  "decentralized_delay|paper_simulation.pbtxt|--architecture decentralized --inject xi:delay=30ms:drop=0.1 --inject leader_input:delay=20ms --estimator delay-aware"
 )
 for c in "${cases[@]}"; do
   IFS='|' read -r name scenario args <<<"$c"

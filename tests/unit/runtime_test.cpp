@@ -128,6 +128,22 @@ TEST(ServiceOptions, AClockOffsetBeyondTenSecondsIsRefusedByName) {
   EXPECT_NE(e->find("--clock-offset must be within [-10, 10] s"), std::string::npos) << *e;
 }
 
+TEST(ServiceOptions, AnUnknownArchitectureIsRefusedByName) {
+  ServiceOptions o;
+  o.architecture = "ring";
+  const auto e = o.validate();
+  ASSERT_TRUE(e.has_value());
+  EXPECT_NE(e->find("--architecture must be centralized or decentralized"), std::string::npos) << *e;
+}
+
+TEST(NodeName, AFollowersOwnEstimatorIsNamedForItsRobotAndTheLeadersIsNot) {
+  EXPECT_EQ(node_name(3000), "estimator");
+  EXPECT_EQ(node_name(3002), "estimator2");
+  EXPECT_EQ(health_topic(3002), "formation/health/estimator2");
+  EXPECT_EQ(node_name(1002), "executor2");
+  EXPECT_EQ(node_name(4000), "recorder");
+}
+
 TEST(SimClock, WaitUntilReturnsWhenReady) {
   const SimClock clock(SimClock::wall_ns(), 1.0);
   std::mutex m;

@@ -117,6 +117,29 @@ TEST(Scenario, DecentralizedWithACommandLinkFaultIsRefused) {
   EXPECT_NE(e.find("architecture DECENTRALIZED has no cmd link to fault"), std::string::npos) << e;
 }
 
+TEST(Scenario, AnArchitectureGivenToAProcessOverridesTheFiles) {
+  const auto s = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt",
+                                         "decentralized");
+
+  EXPECT_EQ(s.architecture, loop::Architecture::kDecentralized);
+}
+
+TEST(Scenario, AnArchitectureTheScenarioCannotRunIsRefusedNamingTheOption) {
+  try {
+    scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_active_sensing.pbtxt", "decentralized");
+    FAIL() << "expected a ScenarioError";
+  } catch (const ScenarioError& e) {
+    EXPECT_NE(std::string(e.what()).find("--architecture decentralized: DECENTRALIZED takes no leader.active_sensing"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(Scenario, AnUnknownArchitectureIsRefusedNamingTheOption) {
+  EXPECT_THROW(scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt", "ring"),
+               ScenarioError);
+}
+
 TEST(Scenario, ZeroMarkerOffsetIsRejectedForTheController) {
   std::string t = kMinimal;
   t.replace(t.find("d: 0.1"), 6, "d: 0");

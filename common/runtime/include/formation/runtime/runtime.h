@@ -227,6 +227,10 @@ struct ServiceOptions {
   /// writes; samples stamped with another run are refused and counted. Empty:
   /// no run (the default partition, run 0), for a process started by hand.
   std::string run;
+  /// Where the trackers and laws run: "centralized" (every follower's on the
+  /// leader's host), "decentralized" (follower j's on its own host), or empty:
+  /// the scenario's `architecture` (docs/model.md, "Architectures").
+  std::string architecture;
 
   /// The run id as a number (0: none); run is valid (validate()).
   std::uint32_t run_id() const;

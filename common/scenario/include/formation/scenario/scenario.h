@@ -137,5 +137,9 @@ Scenario parse_scenario(const std::string& text, const std::string& source = "<t
 
 /// Reads, parses and validates a .pbtxt file. Throws ScenarioError.
 Scenario load_scenario(const std::string& path);
+/// load_scenario, run in `architecture` ("centralized" or "decentralized",
+/// a process's --architecture) instead of the file's; empty: the file's.
+/// Throws ScenarioError naming --architecture when the scenario cannot run so.
+Scenario load_scenario(const std::string& path, const std::string& architecture);
 
 }  // namespace formation::scenario
