@@ -22,6 +22,7 @@ const char* to_string(Silence s) {
     case Silence::kNone: return "heard";
     case Silence::kExecutor: return "executor silent";
     case Silence::kCamera: return "camera silent";
+    case Silence::kLeaderInput: return "leader input silent";
   }
   return "?";
 }

@@ -28,11 +28,19 @@ void Liveness::pose(std::uint32_t robot, std::size_t step, double t) {
 
 void Liveness::started(double t) {
   for (double& f : last_frame_) f = std::max(f, t);
+  if (last_input_) last_input_ = std::max(*last_input_, t);
+}
+
+void Liveness::watch_leader_input(double start) { last_input_ = start; }
+
+void Liveness::leader_input(double t) {
+  if (last_input_) last_input_ = t;
 }
 
 Silence Liveness::of(std::size_t j, double now) const {
   if (std::isfinite(last_pose_[j]) && now - last_pose_[j] > timeout_) return Silence::kExecutor;
   if (now - last_frame_[0] > timeout_ || now - last_frame_[j] > timeout_) return Silence::kCamera;
+  if (last_input_ && now - *last_input_ > timeout_) return Silence::kLeaderInput;
   return Silence::kNone;
 }
 

@@ -169,6 +169,7 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
     for (std::size_t i = 0; i < q_; ++i) {
       loops_.emplace_back(config, std::vector<core::State>{initial[i]}, no_lag);
       liveness_.emplace_back(q_, sc.lost_timeout);
+      liveness_.back().watch_leader_input();
     }
   }
   for (std::uint32_t j = 0; j <= q_; ++j) {
@@ -259,7 +260,8 @@ void Trial::step(std::size_t k, StepRow* rows) {
     // The leader's host sends its input of this step to every follower's.
     const LeaderInputSample sample{k, ul};
     for (std::size_t i = 0; i < q_; ++i) {
-      auto on_input = [this, i](const LeaderInputSample& u, double) {
+      auto on_input = [this, i](const LeaderInputSample& u, double at) {
+        liveness_[i].leader_input(at);
         if (!input_known_[i] || u.step > input_known_[i]->step) input_known_[i] = u;
       };
       input_link_[i].send(t, sample, input_line_[i], on_input);

@@ -284,7 +284,8 @@ std::optional<std::string> check_discovery_server(const std::string& servers) {
 
 std::string identity_of(const std::string& process) {
   if (process == "estimator" || process == "recorder") return process;
-  for (const char* role : {"vision", "executor", "launcher"}) {
+  // estimator<j>: follower j's own estimator, on its host (decentralized).
+  for (const char* role : {"vision", "executor", "launcher", "estimator"}) {
     const std::string r = role;
     if (process.size() > r.size() && process.compare(0, r.size(), r) == 0 &&
         std::all_of(process.begin() + r.size(), process.end(), [](char c) { return c >= '0' && c <= '9'; }))
@@ -294,7 +295,8 @@ std::string identity_of(const std::string& process) {
 }
 
 std::uint32_t host_of_identity(const std::string& identity) {
-  // vision<j> and executor<j> are robot j's; the estimator's, the recorder's and a tool's the leader's.
+  // vision<j>, executor<j>, launcher<j> and estimator<j> are robot j's; the estimator's, the recorder's and a
+  // tool's the leader's.
   const auto digits = identity.find_first_of("0123456789");
   if (identity_of(identity) != identity || digits == std::string::npos) return 0;
   return static_cast<std::uint32_t>(std::stoul(identity.substr(digits)));
@@ -306,6 +308,7 @@ std::vector<std::string> identities_of_host(std::uint32_t host) {
   ids.push_back("vision" + std::to_string(host));
   ids.push_back("executor" + std::to_string(host));
   ids.push_back("launcher" + std::to_string(host));
+  if (host > 0) ids.push_back("estimator" + std::to_string(host));  // decentralized, its follower's loop
   return ids;
 }
 

@@ -12,15 +12,19 @@
 #     identity_ca.pem permissions_ca.pem governance.smime   (certificates, no keys)
 #     <identity>/cert.pem key.pem permissions.smime        each process of that host
 #   host 0 (the leader): estimator, recorder, tool (any user tool), vision0, executor0, launcher0
-#   host j > 0:          vision<j>, executor<j>, launcher<j>
+#   host j > 0:          vision<j>, executor<j>, launcher<j>, estimator<j> (decentralized runs)
 # Certificates: CN=<identity>,O=<ca name>. Governance: every topic with join,
 # read and write access control, discovery, liveliness and payload encrypted.
 # Permissions (publish / subscribe, in any run's partition formation.*):
-#   estimator    commands, leader input, estimates, its health, hello / poses, observations, setpoints, hello
+#   estimator    commands, leader input, estimates, its health, hello / poses, observations, setpoints,
+#                estimates (a decentralized lockstep run paces the leader by them), hello
+#   estimator<j> robot j's commands, estimates, its health, hello / robots 0 and j's poses and observations,
+#                leader input, setpoints, hello (decentralized: follower j's loop on its own host)
 #   recorder     its health, hello / everything
 #   tool         setpoints, the tools' health, hello / everything
 #   vision<j>    robot j's observations, its health, hello / every pose, hello
-#   executor<j>  robot j's pose, its health, hello / robot j's commands, the estimator's health, hello
+#   executor<j>  robot j's pose, its health, hello / robot j's commands, the estimator's health (and
+#                decentralized estimator<j>'s), hello
 #   launcher0    the run's announcement and start, clock probes / every host's status and clock replies
 #   launcher<j>  host j's status and clock replies / the leader's announcement, clock probes
 # So a camera cannot write commands, and no process can report another's counters.
@@ -141,14 +145,21 @@ for ((j = 0; j <= q; j++)); do
   if ((j == 0)); then
     identity 0 estimator "formation/robot*/command" formation/leader_input formation/estimate \
       formation/health/estimator formation/hello -- "formation/robot*/pose" "formation/robot*/observations" \
-      formation/setpoint formation/hello
+      formation/setpoint formation/estimate formation/hello
     identity 0 recorder formation/health/recorder formation/hello -- "formation/*"
     identity 0 tool formation/setpoint formation/health/tool formation/hello -- "formation/*"
   fi
   identity "$j" "vision$j" "formation/robot$j/observations" "formation/health/vision$j" formation/hello -- \
     "formation/robot*/pose" formation/hello
+  own_estimator=()  # decentralized, a follower's commands come from its own host's estimator<j>
+  ((j > 0)) && own_estimator=("formation/health/estimator$j")
   identity "$j" "executor$j" "formation/robot$j/pose" "formation/health/executor$j" formation/hello -- \
-    "formation/robot$j/command" formation/health/estimator formation/hello
+    "formation/robot$j/command" formation/health/estimator "${own_estimator[@]}" formation/hello
+  if ((j > 0)); then
+    identity "$j" "estimator$j" "formation/robot$j/command" formation/estimate "formation/health/estimator$j" \
+      formation/hello -- formation/robot0/pose "formation/robot$j/pose" formation/robot0/observations \
+      "formation/robot$j/observations" formation/leader_input formation/setpoint formation/hello
+  fi
   # The host's launcher (formation run --host j): the run's start over DDS.
   if ((j == 0)); then
     identity 0 launcher0 formation/launch/leader formation/launch/clock_probe -- \

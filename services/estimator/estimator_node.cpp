@@ -101,8 +101,8 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       command_stamp_(node_robot_, cfg_.service.run_id()),
       leader_stamp_(node_robot_, cfg_.service.run_id()),
       estimate_stamp_(node_robot_, cfg_.service.run_id()),
-      participant_(transport::participant_config(cfg_.service, runtime::node_name(transport::node_id(
-                                                                   transport::Role::kEstimator, node_robot_)))),
+      participant_(transport::participant_config(
+          cfg_.service, runtime::node_name(transport::node_id(transport::Role::kEstimator, node_robot_)), node_robot_)),
       heartbeat_(participant_, transport::Role::kEstimator, node_robot_) {
   using transport::QosKind;
   robots_.push_back(0);
@@ -119,8 +119,10 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
                                                       cfg_.service.trial)
                             : loop::Link(faults, "obs", j, cfg_.service.inject_seed, cfg_.service.trial));
   }
-  if (decentralized_ && node_robot_ > 0)
+  if (decentralized_ && node_robot_ > 0) {
     input_link_ = loop::Link(faults, "leader_input", node_robot_, cfg_.service.inject_seed, cfg_.service.trial);
+    liveness_.watch_leader_input();  // u_L silent: the follower stops, as for a silent camera
+  }
   if (plays_leader_)
     leader_writer_ = std::make_unique<transport::Writer<msg::LeaderInput>>(
         participant_, transport::topics::kLeaderInput, QosKind::kStream, transport::kStreamHistory);
@@ -188,7 +190,8 @@ void EstimatorNode::on_leader_input(const msg::LeaderInput& li) {
     return;
   }
   const bool was_in = input_in(awaited_);
-  auto known = [this](const InputSample& s, double) {
+  auto known = [this](const InputSample& s, double at) {
+    liveness_.leader_input(at);
     if (!input_known_ || s.step > input_known_->step) input_known_ = s;
   };
   const InputSample sample{step_at(t, sc_.tc), u};
@@ -278,7 +281,8 @@ bool EstimatorNode::await_lockstep(std::unique_lock<std::mutex>& lock, std::size
   const double due = cycle_now(k);
   for (const std::uint32_t j : robots_)
     cam_line_[j].pop_due(due, [this, j](const StepFrame& f, double at) { deliver(j, f, at); });
-  input_line_.pop_due(due, [this](const InputSample& s, double) {
+  input_line_.pop_due(due, [this](const InputSample& s, double at) {
+    liveness_.leader_input(at);
     if (!input_known_ || s.step > input_known_->step) input_known_ = s;
   });
   return in;

@@ -196,10 +196,6 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
   if (sc.architecture == loop::Architecture::kDecentralized) {
     if (group > 0)
       return std::string("--group: a decentralized run has an estimator on every follower's host; run it ungrouped");
-    if (!security.empty())
-      return std::string(
-          "--security: the permissions of a decentralized run's follower estimators are not generated yet "
-          "(deploy/security/make_security.sh); run it unsecured or centralized");
   }
   if (!run_id.empty() && !runtime::parse_run_id(run_id))
     return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";

@@ -44,6 +44,13 @@ set_tests_properties(view.mcap PROPERTIES FIXTURES_REQUIRED view_npm)
 set_tests_properties(integration.reproduce_lockstep integration.topic_tools PROPERTIES LABELS "integration;heavy")
 # The paper's scenario (q = 2) converges like the in-process simulator.
 formation_distributed_test(integration paper_distributed 31 paper_simulation.pbtxt 1 --lossless)
+# Decentralized (issue 24): each follower's loop on its own host, in real time;
+# the paper's contrast, and the curved-tract range error within 1.5x of the
+# centralized simulator's (15 trials).
+formation_distributed_test(integration paper_decentralized 78 paper_simulation.pbtxt 1 --lossless --error-ratio 1.5
+                           --range-contrast --processes estimator,estimator1,estimator2
+                           -- --architecture decentralized)
+set_tests_properties(integration.paper_decentralized PROPERTIES LABELS "integration;heavy")
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
 # machine keeps up) end in the simulator's formation.
 formation_distributed_test(integration wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
@@ -129,6 +136,17 @@ foreach(kind follower executor estimator)
             ${CMAKE_BINARY_DIR}/test-out/fault_${kind} ${kind})
   set_tests_properties(fault.kill_${kind} PROPERTIES LABELS fault TIMEOUT 180 RUN_SERIAL TRUE)
 endforeach()
+# Decentralized faults (label fault): the leader's input silent (its host's
+# estimator killed and restarted), a follower's host killed and restarted.
+set(decentralized_fault_domain_leader_input 79)
+set(decentralized_fault_domain_follower_host 80)
+foreach(kind leader_input follower_host)
+  add_test(NAME fault.decentralized_${kind}
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_fault_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR}
+            ${decentralized_fault_domain_${kind}} ${CMAKE_BINARY_DIR}/test-out/decentralized_fault_${kind} ${kind})
+  # heavy too: in .ci/run, out of the README command (its 12 minutes)
+  set_tests_properties(fault.decentralized_${kind} PROPERTIES LABELS "fault;heavy" TIMEOUT 180 RUN_SERIAL TRUE)
+endforeach()
 # Across network namespaces, one per robot (label netns, needs root;
 # deploy/testbed/netns_run.sh): the paper scenario and four followers converge.
 formation_distributed_test(netns paper 40 paper_simulation.pbtxt 1 --lossless)
@@ -155,6 +173,10 @@ formation_distributed_test(container paper 44 paper_simulation.pbtxt 1 --lossles
 # launcher starts secured processes 0.3 s apart and restarts one whose
 # handshake stalled (formation run --stagger; a Fast DDS 2.9 race).
 formation_distributed_test(security paper_run 43 paper_simulation.pbtxt 1 --lossless -- --udp-only)
+# The same decentralized: each follower's estimator authenticates as estimator<j> from its host's bundle.
+formation_distributed_test(security paper_decentralized 81 paper_simulation.pbtxt 1 --lossless --error-ratio 1.5
+                           --processes estimator1,estimator2 -- --udp-only --architecture decentralized)
+set_tests_properties(security.paper_decentralized PROPERTIES LABELS "security;heavy")
 # Soak (label soak, about 11 minutes; not in the README's test command):
 # ctest --test-dir build -L soak --output-on-failure
 add_test(NAME soak.q4_10min

@@ -37,6 +37,10 @@ def main():
     ap.add_argument("--final-window", type=float, default=0.0,
                     help="also compare each follower's mean range over the last this many seconds [s]")
     ap.add_argument("--final-tol", type=float, default=0.01, help="[m]")
+    ap.add_argument("--range-contrast", action="store_true",
+                    help="the paper's contrast: the range-estimate error larger on straight tracts than on curves")
+    ap.add_argument("--processes", default="",
+                    help="comma-separated process names the run must have had (e.g. estimator1,estimator2)")
     ap.add_argument("--lossless", action="store_true",
                     help="the record holds every sample each process reports it published")
     ap.add_argument("--record-at-least", type=float, default=None, metavar="F",
@@ -64,6 +68,14 @@ def main():
     if a.error_ratio > 0:
         check(math.isfinite(c["rho_error_mean_abs"]) and c["rho_error_mean_abs"] <= bound,
               f"curved range error {c['rho_error_mean_abs']:.4f} m <= {bound:.4f} m (sim {ref:.4f} m)")
+    if a.range_contrast:
+        check(s["rho_estimate_error_mean_abs"] > c["rho_estimate_error_mean_abs"],
+              f"range-estimate error straight {s['rho_estimate_error_mean_abs'] * 1e3:.2f} mm > curved "
+              f"{c['rho_estimate_error_mean_abs'] * 1e3:.2f} mm")
+    if a.processes:
+        want = set(a.processes.split(","))
+        have = set(run.get("resources", {}))
+        check(want <= have, f"processes {sorted(want)} ran" + ("" if want <= have else f" (missing {sorted(want - have)})"))
     if a.final_window > 0:
         with open(f"{a.sim}/states.csv") as f:
             t_end = max(float(r["t"]) for r in csv.DictReader(f))

@@ -330,6 +330,25 @@ TEST(Liveness, ACameraHeardAgainAfterTheTimeoutIsReported) {
   EXPECT_TRUE(l.frame(0, 0.3));
 }
 
+TEST(Liveness, AWatchedLeaderInputThatStopsSilencesTheFollower) {
+  loop::Liveness l(1, 0.1);
+  l.watch_leader_input();
+  l.frame(0, 0.3);
+  l.frame(1, 0.3);
+  l.leader_input(0.15);
+
+  EXPECT_EQ(l.of(1, 0.2), loop::Silence::kNone);
+  EXPECT_EQ(l.of(1, 0.3), loop::Silence::kLeaderInput);
+}
+
+TEST(Liveness, TheLeaderInputIsNotWatchedUnlessAsked) {
+  loop::Liveness l(1, 0.1);
+  l.frame(0, 0.3);
+  l.frame(1, 0.3);
+
+  EXPECT_EQ(l.of(1, 0.3), loop::Silence::kNone);
+}
+
 TEST(KeyedNoise, TheSameKeyGivesTheSameDrawWhateverCameBefore) {
   core::NoiseKey k;
   k.seed = 7;

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -28,6 +30,14 @@ ParticipantConfig config(const std::string& profiles = "") {
 }
 
 bool eventually(const std::function<bool()>& p, double seconds = 5.0) { return test::eventually(p, seconds); }
+
+TEST(SecurityIdentity, AFollowersOwnEstimatorIsItsHostsIdentity) {
+  EXPECT_EQ(transport::identity_of("estimator2"), "estimator2");
+  EXPECT_EQ(transport::host_of_identity("estimator2"), 2u);
+  EXPECT_EQ(transport::host_of_identity("estimator"), 0u);
+  const auto ids = transport::identities_of_host(2);
+  EXPECT_NE(std::find(ids.begin(), ids.end(), "estimator2"), ids.end());
+}
 
 TEST(Transport, DeliversASampleWithItsStamp) {
   Participant participant(config());

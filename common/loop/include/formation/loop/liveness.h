@@ -8,6 +8,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "formation/loop/leader_loop.h"
@@ -26,6 +27,11 @@ class Liveness {
   void pose(std::uint32_t robot, std::size_t step, double t);
   /// Cameras not heard from by t are timed from t (the first cycle can take a while).
   void started(double t);
+  /// Decentralized, on a follower's host: the leader's input (u_L) is watched
+  /// too, timed from start until its first arrival.
+  void watch_leader_input(double start = 0.0);
+  /// The leader's input arrived at t (watch_leader_input).
+  void leader_input(double t);
 
   /// Follower j (1-based) at time now.
   Silence of(std::size_t j, double now) const;
@@ -37,6 +43,7 @@ class Liveness {
   std::vector<double> last_frame_;  ///< per camera
   std::vector<double> last_pose_;   ///< per robot; -inf until the first (a deployment without poses is not watched)
   std::vector<std::size_t> last_pose_step_;
+  std::optional<double> last_input_;  ///< the leader's input's, when watched
 };
 
 }  // namespace formation::loop

@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Fault tests of a decentralized run (issue 24): the paper scenario, each
+# follower's loop on its own host, over UDPv4 (separate hosts), in real time.
+# Usage: decentralized_fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR leader_input|follower_host
+#  leader_input:  SIGKILL the leader's host's estimator (u_L) at t = 8 s, restart
+#                 it 1 s later: each follower's host marks its follower lost for
+#                 the silent leader input within lost_timeout (0.25 s), and the
+#                 formation recovers after the restart.
+#  follower_host: SIGKILL follower 2's estimator, executor and camera at
+#                 t = 6.5 s, restart them 1 s later: follower 1 keeps formation
+#                 meanwhile; follower 2's estimator joins afresh and its robot is
+#                 back in formation within 6 s of the restart.
+set -euo pipefail
+bin=$1 src=$2 domain=$3 out=$4 kind=$5
+source "$src/tests/integration/run_lib.sh"
+rm -rf "$out"
+case $kind in
+  leader_input) kills=(--kill estimator@8+1) ;;
+  follower_host) kills=(--kill estimator2@6.5+1 --kill executor2@6.5+1 --kill vision2@6.5+1) ;;
+  *) echo "unknown fault $kind" >&2; exit 2 ;;
+esac
+formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --architecture decentralized \
+  --time-scale 1 --domain "$domain" --udp-only --out "$out/run" "${kills[@]}"
+PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$kind" <<'PY'
+import csv, re, sys
+run, kind = sys.argv[1], sys.argv[2]
+rho_des, lost_timeout = 0.3, 0.25  # the paper scenario; limits.lost_timeout defaults to max(10 Tc, 0.25 s)
+states = list(csv.DictReader(open(f"{run}/states.csv")))
+from checks import Checks
+check = Checks()
+def formation_error(follower, t0, t1):
+    v = [abs(float(r["rho"]) - rho_des) for r in states if r["follower"] == str(follower) and t0 <= float(r["t"]) < t1]
+    return (sum(v) / len(v) if v else float("inf")), len(v)
+if kind == "leader_input":
+    for f in (1, 2):
+        log = open(f"{run}/logs/estimator{f}.log").read()
+        lost = re.search(rf"follower {f} lost at t = ([0-9.]+) s \(leader input silent\)", log)
+        check(lost is not None and 8.0 < float(lost[1]) <= 8.0 + lost_timeout + 0.1,
+              f"follower {f}'s host stops it for the silent leader input "
+              + (f"at t = {lost[1]} s (killed at 8 s)" if lost else "(not logged)"))
+        e, n = formation_error(f, 11.0, 12.0)
+        check(n > 0 and e < 0.01, f"follower {f} back in formation after the restart: {e:.4f} m")
+else:
+    log = open(f"{run}/logs/estimator2.restart1.log").read()  # the restarted process's
+    check("joining at t = " in log, "follower 2's restarted estimator joins the run afresh")
+    e, n = formation_error(1, 6.5, 9.5)
+    check(n > 0 and e < 0.01, f"follower 1 keeps formation while follower 2's host is down: {e:.4f} m ({n} steps)")
+    e, n = formation_error(2, 13.0, 14.0)
+    check(n > 0 and e < 0.02, f"follower 2 back in formation 6 s after its restart: {e:.4f} m")
+check.exit()
+PY
