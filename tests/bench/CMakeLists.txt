@@ -42,6 +42,10 @@ endif()
 add_test(NAME bench.active_sensing COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/active_sensing_study.py
   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/active_sensing 15 1)
 set_tests_properties(bench.active_sensing PROPERTIES LABELS bench TIMEOUT 900)
+# Centralized against decentralized: each host's CPU and memory against q (docs/decentralized.md, study 2).
+add_test(NAME bench.decentralized_scale COMMAND /bin/sh -c
+  "/usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_scale.py ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/bench/decentralized_scale --q 1,2,4 && /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_scale.py ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/bench/decentralized_scale --q 8,16 --time-scale 0.25")
+set_tests_properties(bench.decentralized_scale PROPERTIES LABELS bench TIMEOUT 1800 RUN_SERIAL TRUE)
 # Centralized against decentralized under link delay and loss (docs/decentralized.md).
 add_test(NAME bench.decentralized COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_study.py
   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/decentralized 15 1)

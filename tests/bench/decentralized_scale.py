@@ -1,0 +1,114 @@
+#!/usr/bin/env python3
+"""Study (2) of docs/decentralized.md: what each host pays, centralized against
+decentralized, against q. For each q and architecture, one real-time
+`formation run` of the scale sweep's wedge scenario (tests/bench/scale_sweep.py),
+every process separate; from its summary, per host: the leader's (estimator,
+vision0, executor0; the recorder counted apart) and each follower's (vision<j>,
+executor<j>, and decentralized estimator<j>): CPU per simulated second as a
+share of one core (what running it in real time costs; --time-scale below 1
+runs it slower than real time, for a q whose processes would not all fit this
+machine's cores in real time), and peak resident memory. The two architectures of one q run back to
+back in one invocation. Writes OUT/decentralized_scale.json and a markdown
+table on stdout. Figures, not pass/fail (label bench).
+
+Usage: decentralized_scale.py BIN_DIR OUT_DIR [--q 1,2,4,8,16] [--duration 10] [--time-scale 1] [--domain 82]
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from scale_sweep import SCENARIO  # noqa: E402  (the same wedge scenario as the scale study)
+
+
+def host_of(name):
+    """The robot whose host runs process `name` (None: the recorder, counted apart)."""
+    if name == "recorder":
+        return None
+    if name == "estimator":
+        return 0
+    digits = "".join(c for c in name if c.isdigit())
+    return int(digits) if digits else 0
+
+
+def one(bin_dir, out, q, arch, duration, domain, time_scale):
+    d = os.path.join(out, f"{arch}-x{time_scale:g}", f"q{q}")
+    os.makedirs(d, exist_ok=True)
+    sc = os.path.join(d, "scenario.pbtxt")
+    with open(sc, "w") as f:
+        f.write(SCENARIO.format(q=q, tc=0.01, duration=duration, c1=duration * 0.4, s=duration * 0.2,
+                                c2=duration * 0.4))
+    run = os.path.join(d, "run")
+    r = subprocess.run([os.path.join(bin_dir, "formation"), "run", sc, "--architecture", arch, "--domain",
+                        str(domain), "--time-scale", str(time_scale), "--out", run], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    s = json.load(open(os.path.join(run, "summary.json")))
+    wall = duration  # CPU seconds per simulated second: the cost of running in real time
+    hosts = {}
+    for name, res in s["resources"].items():
+        h = host_of(name)
+        key = "recorder" if h is None else h
+        e = hosts.setdefault(key, {"cpu_percent": 0.0, "rss_mib": 0.0, "processes": []})
+        e["cpu_percent"] += 100.0 * res["cpu_seconds_in_run"] / wall
+        e["rss_mib"] += res["peak_rss_mib"]
+        e["processes"].append(name)
+    est = s["resources"]["estimator"]
+    followers = [hosts[j] for j in range(1, q + 1) if j in hosts]
+    own = [s["resources"][f"estimator{j}"] for j in range(1, q + 1) if f"estimator{j}" in s["resources"]]
+    return {
+        "q": q, "architecture": arch, "time_scale": time_scale, "exit": r.returncode,
+        "wall_s": s.get("run_wall_seconds"),
+        "leader_host_cpu_percent": hosts[0]["cpu_percent"], "leader_host_rss_mib": hosts[0]["rss_mib"],
+        "leader_estimator_cpu_percent": 100.0 * est["cpu_seconds_in_run"] / wall,
+        "leader_estimator_rss_mib": est["peak_rss_mib"],
+        "follower_host_cpu_percent": statistics.mean(f["cpu_percent"] for f in followers),
+        "follower_host_rss_mib": statistics.mean(f["rss_mib"] for f in followers),
+        "follower_estimator_cpu_percent":
+            statistics.mean(100.0 * e["cpu_seconds_in_run"] / wall for e in own) if own else 0.0,
+        "follower_estimator_rss_mib": statistics.mean(e["peak_rss_mib"] for e in own) if own else 0.0,
+        "recorder_cpu_percent": hosts["recorder"]["cpu_percent"],
+        "curved_rho_error_m": s["phases"]["curved"]["rho_error_mean_abs"],
+        "verdict": s.get("verdict", {}).get("status") if isinstance(s.get("verdict"), dict) else s.get("verdict"),
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("bin")
+    ap.add_argument("out")
+    ap.add_argument("--q", default="1,2,4,8,16")
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--domain", type=int, default=82)
+    ap.add_argument("--time-scale", type=float, default=1.0)
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    rows = []
+    for q in map(int, a.q.split(",")):
+        for arch in ("centralized", "decentralized"):
+            rows.append(one(a.bin, a.out, q, arch, a.duration, a.domain, a.time_scale))
+            r = rows[-1]
+            print(f"q {q:2d} {arch:13s}: leader host {r['leader_host_cpu_percent']:5.1f} % "
+                  f"(estimator {r['leader_estimator_cpu_percent']:4.1f} %, {r['leader_estimator_rss_mib']:5.1f} MiB), "
+                  f"follower host {r['follower_host_cpu_percent']:4.1f} % (its estimator "
+                  f"{r['follower_estimator_cpu_percent']:4.1f} %, {r['follower_estimator_rss_mib']:4.1f} MiB), "
+                  f"recorder {r['recorder_cpu_percent']:4.1f} %, x{a.time_scale:g}, exit {r['exit']} "
+                  f"({r['verdict']}, curved |rho - rho_des| {r['curved_rho_error_m'] * 1e3:.1f} mm)", flush=True)
+    path = os.path.join(a.out, "decentralized_scale.json")
+    old = json.load(open(path)) if os.path.exists(path) else []
+    keep = [r for r in old if (r["q"], r["architecture"], r.get("time_scale", 1.0)) not in
+            {(n["q"], n["architecture"], n["time_scale"]) for n in rows}]
+    json.dump(keep + rows, open(path, "w"), indent=1)
+    print("\n| q | architecture | x | leader host CPU | leader's estimator CPU / RSS | follower host CPU | "
+          "follower's estimator CPU / RSS | recorder CPU |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        print(f"| {r['q']} | {r['architecture']} | {r['time_scale']:g} | {r['leader_host_cpu_percent']:.1f} % | "
+              f"{r['leader_estimator_cpu_percent']:.1f} % / {r['leader_estimator_rss_mib']:.1f} MiB | "
+              f"{r['follower_host_cpu_percent']:.1f} % | {r['follower_estimator_cpu_percent']:.1f} % / "
+              f"{r['follower_estimator_rss_mib']:.1f} MiB | {r['recorder_cpu_percent']:.1f} % |")
+
+
+if __name__ == "__main__":
+    main()
