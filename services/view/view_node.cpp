@@ -80,6 +80,7 @@ struct ViewNode::Impl {
           participant, tp::pose(j), QosKind::kTap, entry([](pb::RecordEntry& e) { return e.mutable_pose(); }), kDepth));
       health_topic(tp::health(Role::kVision, j));
       health_topic(tp::health(Role::kExecutor, j));
+      if (j > 0) health_topic(tp::health(Role::kEstimator, j));  // decentralized, its host's estimator
       if (j > 0) spdlog::info("view: reading robot {}'s topics", j);
     }
   }
