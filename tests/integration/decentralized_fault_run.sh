@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
 # Fault tests of a decentralized run (issue 24): the paper scenario, each
 # follower's loop on its own host, over UDPv4 (separate hosts), in real time.
-# Usage: decentralized_fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR leader_input|follower_host
+# Usage: decentralized_fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR leader_input|leader_host|follower_host
 #  leader_input:  SIGKILL the leader's host's estimator (u_L) at t = 8 s, restart
 #                 it 1 s later: each follower's host marks its follower lost for
 #                 the silent leader input within lost_timeout (0.25 s), and the
 #                 formation recovers after the restart.
+#  leader_host:   SIGKILL the leader's host (its estimator, camera and executor) at
+#                 t = 8 s, restart them 1 s later: each follower's host marks its
+#                 follower lost (camera or leader input silent) within
+#                 lost_timeout and its robot stands by then; the formation recovers.
 #  follower_host: SIGKILL follower 2's estimator, executor and camera at
 #                 t = 6.5 s, restart them 1 s later: follower 1 keeps formation
 #                 meanwhile; follower 2's estimator joins afresh and its robot is
@@ -16,6 +20,7 @@ source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 case $kind in
   leader_input) kills=(--kill estimator@8+1) ;;
+  leader_host) kills=(--kill estimator@8+1 --kill vision0@8+1 --kill executor0@8+1) ;;
   follower_host) kills=(--kill estimator2@6.5+1 --kill executor2@6.5+1 --kill vision2@6.5+1) ;;
   *) echo "unknown fault $kind" >&2; exit 2 ;;
 esac
@@ -31,13 +36,22 @@ check = Checks()
 def formation_error(follower, t0, t1):
     v = [abs(float(r["rho"]) - rho_des) for r in states if r["follower"] == str(follower) and t0 <= float(r["t"]) < t1]
     return (sum(v) / len(v) if v else float("inf")), len(v)
-if kind == "leader_input":
+if kind in ("leader_input", "leader_host"):
+    why = "leader input silent" if kind == "leader_input" else "camera silent|leader input silent"
+    poses = {}
+    for r in csv.DictReader(open(f"{run}/poses.csv")):
+        poses.setdefault(int(r["robot"]), {})[round(float(r["t"]) / 0.01)] = (float(r["x"]), float(r["y"]))
     for f in (1, 2):
         log = open(f"{run}/logs/estimator{f}.log").read()
-        lost = re.search(rf"follower {f} lost at t = ([0-9.]+) s \(leader input silent\)", log)
+        lost = re.search(rf"follower {f} lost at t = ([0-9.]+) s \(({why})\)", log)
         check(lost is not None and 8.0 < float(lost[1]) <= 8.0 + lost_timeout + 0.1,
-              f"follower {f}'s host stops it for the silent leader input "
-              + (f"at t = {lost[1]} s (killed at 8 s)" if lost else "(not logged)"))
+              f"follower {f}'s host stops it for the silent leader "
+              + (f"at t = {lost[1]} s ({lost[2]}; killed at 8 s)" if lost else "(not logged)"))
+        p = poses.get(f, {})
+        moving = [k for k in range(800, 900) if k in p and k + 1 in p
+                  and abs(p[k + 1][0] - p[k][0]) + abs(p[k + 1][1] - p[k][1]) > 1e-9]
+        last = (max(moving, default=800) + 1) * 0.01
+        check(last <= 8.0 + lost_timeout + 0.1, f"robot {f} stands from t = {last:.2f} s")
         e, n = formation_error(f, 11.0, 12.0)
         check(n > 0 and e < 0.01, f"follower {f} back in formation after the restart: {e:.4f} m")
 else:
