@@ -87,10 +87,9 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       loop_(loop_config(sc_, cfg_), initial_of(sc_, followers_), lags_of(sc_, cfg_, followers_.size())),
       in_(followers_.size()),
-      pairing_(followers_.size(),
-               loop::MeasurementPairing(
-                   cfg_.delay_aware ? loop::MeasurementPairing::Rule::kByStep : loop::MeasurementPairing::Rule::kNewest,
-                   cfg_.history)),
+      pairing_(followers_.size(), loop::MeasurementPairing(cfg_.delay_aware ? loop::MeasurementPairing::Rule::kByStep
+                                                                            : loop::MeasurementPairing::Rule::kNewest,
+                                                           cfg_.history)),
       liveness_(sc_.follower_count(), sc_.lost_timeout),
       moved_(sc_.follower_count() + 1),
       cam_line_(sc_.follower_count() + 1),
@@ -114,10 +113,10 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
     const bool read = std::find(robots_.begin(), robots_.end(), j) != robots_.end();
     wait_for_camera_.push_back(read && netem::find_fault(faults, "obs", j) == nullptr);
     // Decentralized, a follower's host has its own instance of the leader camera's link, as formation sim.
-    cam_link_.push_back(decentralized_ && j == 0 && node_robot_ > 0
-                            ? loop::Link::received_by(faults, "obs", 0, node_robot_, cfg_.service.inject_seed,
-                                                      cfg_.service.trial)
-                            : loop::Link(faults, "obs", j, cfg_.service.inject_seed, cfg_.service.trial));
+    cam_link_.push_back(
+        decentralized_ && j == 0 && node_robot_ > 0
+            ? loop::Link::received_by(faults, "obs", 0, node_robot_, cfg_.service.inject_seed, cfg_.service.trial)
+            : loop::Link(faults, "obs", j, cfg_.service.inject_seed, cfg_.service.trial));
   }
   if (decentralized_ && node_robot_ > 0) {
     input_link_ = loop::Link(faults, "leader_input", node_robot_, cfg_.service.inject_seed, cfg_.service.trial);
@@ -152,7 +151,8 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   if (decentralized_ && node_robot_ == 0 && cfg_.service.lockstep) {
     estimates_received_.assign(sc_.follower_count() + 1, -1);
     estimate_reader_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(
-        participant_, transport::topics::kEstimate, QosKind::kStream, [this](const msg::FollowerEstimate& e) {
+        participant_, transport::topics::kEstimate, QosKind::kStream,
+        [this](const msg::FollowerEstimate& e) {
           std::lock_guard<std::mutex> lock(mutex_);
           const double t = e.header().sim_time();
           // Its own host's estimate of a follower (decentralized, stamped with the follower's robot).
@@ -255,7 +255,8 @@ void EstimatorNode::pair_halves(std::uint32_t camera, std::size_t step, const Fr
   // Each half to its follower's pairing, whatever the order of arrival (the pairing's rule decides).
   if (camera == 0) {
     for (std::size_t i = 0; i < pairing_.size(); ++i)
-      if (auto l = estimator::leader_half(fr, static_cast<int>(followers_[i]))) pairing_[i].leader_half(step, l->first, l->second);
+      if (auto l = estimator::leader_half(fr, static_cast<int>(followers_[i])))
+        pairing_[i].leader_half(step, l->first, l->second);
   } else if (const std::size_t i = index_of(camera); i < pairing_.size()) {
     if (auto eta = estimator::follower_half(fr)) pairing_[i].follower_half(step, *eta);
   }
@@ -345,7 +346,8 @@ bool EstimatorNode::await_frames(std::unique_lock<std::mutex>& lock, double t) {
   awaited_missing_ = 0;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) awaited_missing_ += wait_for_camera_[j] && !frame_in(j, t);
   // A follower's host waits for u_L of the step as for a frame (formation sim has it by the cycle's deadline).
-  awaited_input_ = input_reader_ && netem::find_fault(participant_.config().faults, "leader_input", node_robot_) == nullptr;
+  awaited_input_ =
+      input_reader_ && netem::find_fault(participant_.config().faults, "leader_input", node_robot_) == nullptr;
   awaited_missing_ += awaited_input_ && !input_in(t);
   const bool complete =
       clock_.wait_until(frame_arrived_, lock, t + cfg_.frame_wait * sc_.tc, [&] { return awaited_missing_ == 0; });
@@ -535,41 +537,46 @@ int EstimatorNode::run() {
   // shared-memory port's first message blocks about 1/3 s: Heartbeat); it
   // must not fall on the first control cycle.
   const std::string name = runtime::node_name(transport::node_id(transport::Role::kEstimator, node_robot_));
-  runtime::await_discovery(name, clock_, cfg_.service.start_dir, [&]() -> std::optional<std::string> {
-    const int recorder = cfg_.service.recorder ? 1 : 0;
-    const int readers = 1 + recorder;  // the executor (and the recorder)
-    for (std::size_t r = 0; r < obs_readers_.size(); ++r)
-      if (obs_readers_[r]->matched() < 1) return "observations reader " + std::to_string(robots_[r]) + ": no writer";
-    int executors = 0;
-    for (std::size_t j = 0; j < command_writers_.size(); ++j) {
-      if (!command_writers_[j]) continue;
-      ++executors;
-      if (command_writers_[j]->matched() < readers)
-        return "command writer " + std::to_string(j) + ": " + std::to_string(command_writers_[j]->matched()) +
-               " of " + std::to_string(readers) + " readers";
-    }
-    if (estimate_writer_ && estimate_writer_->matched() < recorder) return std::string("estimate writer: no reader");
-    // Decentralized, every follower's host reads u_L from the leader's.
-    const int input_readers = (decentralized_ ? static_cast<int>(sc_.follower_count()) : 0) + recorder;
-    if (leader_writer_ && leader_writer_->matched() < input_readers)
-      return "leader input writer: " + std::to_string(leader_writer_->matched()) + " of " +
-             std::to_string(input_readers) + " readers";
-    if (input_reader_ && input_reader_->matched() < 1)
-      return std::string("leader input reader: no writer (the leader's host's estimator)");
-    // Every executor it commands (and the recorder) reads this health topic: it
-    // is how an executor knows its command source, so it must before the first command.
-    const int health_readers = executors + recorder;
-    if (heartbeat_.health_readers() < health_readers)
-      return "health writer: " + std::to_string(heartbeat_.health_readers()) + " of " +
-             std::to_string(health_readers) + " readers (the executors take commands only from its participant)";
-    transport::PeerSet peers;
-    if (leader_writer_) peers.merge(leader_writer_->matched_peers());
-    if (estimate_writer_) peers.merge(estimate_writer_->matched_peers());
-    for (const auto& w : command_writers_)
-      if (w) peers.merge(w->matched_peers());
-    if (!heartbeat_.reaches(peers)) return std::string("heartbeat: not every peer's health reader");
-    return std::nullopt;
-  }, [&] { health(std::min(0.0, clock_.now())); }, cfg_.service.realtime);
+  runtime::await_discovery(
+      name, clock_, cfg_.service.start_dir,
+      [&]() -> std::optional<std::string> {
+        const int recorder = cfg_.service.recorder ? 1 : 0;
+        const int readers = 1 + recorder;  // the executor (and the recorder)
+        for (std::size_t r = 0; r < obs_readers_.size(); ++r)
+          if (obs_readers_[r]->matched() < 1)
+            return "observations reader " + std::to_string(robots_[r]) + ": no writer";
+        int executors = 0;
+        for (std::size_t j = 0; j < command_writers_.size(); ++j) {
+          if (!command_writers_[j]) continue;
+          ++executors;
+          if (command_writers_[j]->matched() < readers)
+            return "command writer " + std::to_string(j) + ": " + std::to_string(command_writers_[j]->matched()) +
+                   " of " + std::to_string(readers) + " readers";
+        }
+        if (estimate_writer_ && estimate_writer_->matched() < recorder)
+          return std::string("estimate writer: no reader");
+        // Decentralized, every follower's host reads u_L from the leader's.
+        const int input_readers = (decentralized_ ? static_cast<int>(sc_.follower_count()) : 0) + recorder;
+        if (leader_writer_ && leader_writer_->matched() < input_readers)
+          return "leader input writer: " + std::to_string(leader_writer_->matched()) + " of " +
+                 std::to_string(input_readers) + " readers";
+        if (input_reader_ && input_reader_->matched() < 1)
+          return std::string("leader input reader: no writer (the leader's host's estimator)");
+        // Every executor it commands (and the recorder) reads this health topic: it
+        // is how an executor knows its command source, so it must before the first command.
+        const int health_readers = executors + recorder;
+        if (heartbeat_.health_readers() < health_readers)
+          return "health writer: " + std::to_string(heartbeat_.health_readers()) + " of " +
+                 std::to_string(health_readers) + " readers (the executors take commands only from its participant)";
+        transport::PeerSet peers;
+        if (leader_writer_) peers.merge(leader_writer_->matched_peers());
+        if (estimate_writer_) peers.merge(estimate_writer_->matched_peers());
+        for (const auto& w : command_writers_)
+          if (w) peers.merge(w->matched_peers());
+        if (!heartbeat_.reaches(peers)) return std::string("heartbeat: not every peer's health reader");
+        return std::nullopt;
+      },
+      [&] { health(std::min(0.0, clock_.now())); }, cfg_.service.realtime);
   if (cfg_.service.lockstep) clock_.enter_lockstep();
   const std::size_t first = runtime::join_step(clock_, sc_.tc);
   first_step_ = first;
@@ -601,11 +608,13 @@ int EstimatorNode::run() {
   for (std::size_t i = 0; i < loop_.followers(); ++i) revised += loop_.filter(i).stats().revised;
   for (const auto& p : pairing_) unpaired += p.unpaired();
   spdlog::info(
-      "estimator: {} estimates, {} commands, {} observation frames, rejected {}, missed deadlines {}, frames older than "
+      "estimator: {} estimates, {} commands, {} observation frames, rejected {}, missed deadlines {}, frames older "
+      "than "
       "the history {}, halves without their partner {} (frames: {} not newer than the one held, {} implausibly "
       "stamped; poses: {} not newer, {} bad), filter steps whose inputs the executors' reports changed {}",
-      estimate_writer_ ? estimate_writer_->written() : 0, commands_written(), frames, c.rejected, c.missed_deadlines, loop_.too_old(), unpaired,
-      refused_.stale_frames, refused_.implausible_frames, refused_.stale_poses, refused_.bad_poses, revised);
+      estimate_writer_ ? estimate_writer_->written() : 0, commands_written(), frames, c.rejected, c.missed_deadlines,
+      loop_.too_old(), unpaired, refused_.stale_frames, refused_.implausible_frames, refused_.stale_poses,
+      refused_.bad_poses, revised);
   return 0;
 }
 

@@ -121,10 +121,10 @@ class EstimatorNode {
   scenario::Scenario sc_;
   /// Which part of the loop this process is (see the top of this file).
   bool decentralized_ = false;
-  std::uint32_t node_robot_ = 0;           ///< its host's robot: its health topic's and its Stamps' source
-  std::vector<std::uint32_t> followers_;   ///< the followers (1-based) whose loops run here, in loop order
-  std::vector<std::uint32_t> robots_;      ///< the robots whose frames and poses it reads: 0, then followers_
-  bool plays_leader_ = false;              ///< it sends the leader's input (centralized, or the leader's host)
+  std::uint32_t node_robot_ = 0;          ///< its host's robot: its health topic's and its Stamps' source
+  std::vector<std::uint32_t> followers_;  ///< the followers (1-based) whose loops run here, in loop order
+  std::vector<std::uint32_t> robots_;     ///< the robots whose frames and poses it reads: 0, then followers_
+  bool plays_leader_ = false;             ///< it sends the leader's input (centralized, or the leader's host)
   runtime::SimClock clock_;
   /// The leader's loop (its filters, standings, law): the control thread's.
   loop::LeaderLoop loop_;
@@ -189,8 +189,8 @@ class EstimatorNode {
   std::vector<std::unique_ptr<transport::Writer<msg::VelocityCommand>>> command_writers_;
   std::vector<std::unique_ptr<transport::Reader<msg::Observations>>> obs_readers_;  ///< robots_'s
   std::vector<std::unique_ptr<transport::Reader<msg::RobotPose>>> pose_readers_;    ///< robots_'s
-  std::unique_ptr<transport::Reader<msg::LeaderInput>> input_reader_;             ///< on a follower's host
-  std::unique_ptr<transport::Reader<msg::FollowerEstimate>> estimate_reader_;    ///< estimates_received_'s
+  std::unique_ptr<transport::Reader<msg::LeaderInput>> input_reader_;               ///< on a follower's host
+  std::unique_ptr<transport::Reader<msg::FollowerEstimate>> estimate_reader_;       ///< estimates_received_'s
   std::unique_ptr<transport::Reader<msg::FormationSetpoint>> setpoint_reader_;
 };
 

@@ -118,8 +118,8 @@ TEST(Scenario, DecentralizedWithACommandLinkFaultIsRefused) {
 }
 
 TEST(Scenario, AnArchitectureGivenToAProcessOverridesTheFiles) {
-  const auto s = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt",
-                                         "decentralized");
+  const auto s =
+      scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt", "decentralized");
 
   EXPECT_EQ(s.architecture, loop::Architecture::kDecentralized);
 }

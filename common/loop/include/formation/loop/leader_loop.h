@@ -41,8 +41,8 @@ std::optional<Architecture> parse_architecture(const std::string& s);
 /// Why a follower is silent this cycle.
 enum class Silence {
   kNone,
-  kExecutor,  ///< its executor's poses stopped (once heard from)
-  kCamera,    ///< its camera's frames or the leader camera's stopped
+  kExecutor,     ///< its executor's poses stopped (once heard from)
+  kCamera,       ///< its camera's frames or the leader camera's stopped
   kLeaderInput,  ///< decentralized: the leader's input (u_L) stopped reaching the follower's host
 };
 const char* to_string(Silence s);
