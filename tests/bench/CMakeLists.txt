@@ -36,16 +36,22 @@ if(FORMATION_BUILD_DDS)
   add_test(NAME bench.dds_floor COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/pingpong.sh ${CMAKE_BINARY_DIR}/bin
     ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/dds_floor)
   set_tests_properties(bench.dds_floor PROPERTIES LABELS bench RUN_SERIAL TRUE)
+  # Resident memory per DDS entity: a stream writer, a stream reader, a remote participant matched.
+  add_executable(formation_entity_memory entity_memory.cpp)
+  target_link_libraries(formation_entity_memory PRIVATE formation_transport formation_runtime CLI11::CLI11 spdlog::spdlog)
+  add_test(NAME bench.entity_memory COMMAND /bin/sh -c
+    "${CMAKE_BINARY_DIR}/bin/formation_entity_memory --domain 97 --count 16 && ${CMAKE_BINARY_DIR}/bin/formation_entity_memory --domain 97 --count 16 --udp-only")
+  set_tests_properties(bench.entity_memory PROPERTIES LABELS bench RUN_SERIAL TRUE)
+  # Centralized against decentralized: each host's CPU and memory against q (docs/decentralized.md, study 2).
+  add_test(NAME bench.decentralized_scale COMMAND /bin/sh -c
+    "/usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_scale.py ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/bench/decentralized_scale --q 1,2,4 && /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_scale.py ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/bench/decentralized_scale --q 8,16 --time-scale 0.25")
+  set_tests_properties(bench.decentralized_scale PROPERTIES LABELS bench TIMEOUT 1800 RUN_SERIAL TRUE)
 endif()
 # Active sensing (docs/active-sensing.md): formation sim Monte Carlo of the
 # leader as planned, weaving and choosing by a receding horizon.
 add_test(NAME bench.active_sensing COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/active_sensing_study.py
   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/active_sensing 15 1)
 set_tests_properties(bench.active_sensing PROPERTIES LABELS bench TIMEOUT 900)
-# Centralized against decentralized: each host's CPU and memory against q (docs/decentralized.md, study 2).
-add_test(NAME bench.decentralized_scale COMMAND /bin/sh -c
-  "/usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_scale.py ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/bench/decentralized_scale --q 1,2,4 && /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_scale.py ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/bench/decentralized_scale --q 8,16 --time-scale 0.25")
-set_tests_properties(bench.decentralized_scale PROPERTIES LABELS bench TIMEOUT 1800 RUN_SERIAL TRUE)
 # Centralized against decentralized under link delay and loss (docs/decentralized.md).
 add_test(NAME bench.decentralized COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_study.py
   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/decentralized 15 1)

@@ -11,7 +11,11 @@ machine's cores in real time), and peak resident memory. The two architectures o
 back in one invocation. Writes OUT/decentralized_scale.json and a markdown
 table on stdout. Figures, not pass/fail (label bench).
 
-Usage: decentralized_scale.py BIN_DIR OUT_DIR [--q 1,2,4,8,16] [--duration 10] [--time-scale 1] [--domain 82]
+--udp-only: UDPv4 only, as between separate hosts (on one machine Fast DDS uses
+shared memory, whose segments each process maps for every local peer it sends to).
+
+Usage: decentralized_scale.py BIN_DIR OUT_DIR [--q 1,2,4,8,16] [--duration 10] [--time-scale 1] [--udp-only]
+                              [--domain 82]
 """
 import argparse
 import json
@@ -34,8 +38,8 @@ def host_of(name):
     return int(digits) if digits else 0
 
 
-def one(bin_dir, out, q, arch, duration, domain, time_scale):
-    d = os.path.join(out, f"{arch}-x{time_scale:g}", f"q{q}")
+def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only):
+    d = os.path.join(out, f"{arch}-x{time_scale:g}" + ("-udp" if udp_only else ""), f"q{q}")
     os.makedirs(d, exist_ok=True)
     sc = os.path.join(d, "scenario.pbtxt")
     with open(sc, "w") as f:
@@ -43,7 +47,8 @@ def one(bin_dir, out, q, arch, duration, domain, time_scale):
                                 c2=duration * 0.4))
     run = os.path.join(d, "run")
     r = subprocess.run([os.path.join(bin_dir, "formation"), "run", sc, "--architecture", arch, "--domain",
-                        str(domain), "--time-scale", str(time_scale), "--out", run], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+                        str(domain), "--time-scale", str(time_scale), "--out", run] + (["--udp-only"] if udp_only else []),
+                       stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     s = json.load(open(os.path.join(run, "summary.json")))
     wall = duration  # CPU seconds per simulated second: the cost of running in real time
     hosts = {}
@@ -58,7 +63,7 @@ def one(bin_dir, out, q, arch, duration, domain, time_scale):
     followers = [hosts[j] for j in range(1, q + 1) if j in hosts]
     own = [s["resources"][f"estimator{j}"] for j in range(1, q + 1) if f"estimator{j}" in s["resources"]]
     return {
-        "q": q, "architecture": arch, "time_scale": time_scale, "exit": r.returncode,
+        "q": q, "architecture": arch, "time_scale": time_scale, "udp_only": udp_only, "exit": r.returncode,
         "wall_s": s.get("run_wall_seconds"),
         "leader_host_cpu_percent": hosts[0]["cpu_percent"], "leader_host_rss_mib": hosts[0]["rss_mib"],
         "leader_estimator_cpu_percent": 100.0 * est["cpu_seconds_in_run"] / wall,
@@ -82,23 +87,25 @@ def main():
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--domain", type=int, default=82)
     ap.add_argument("--time-scale", type=float, default=1.0)
+    ap.add_argument("--udp-only", action="store_true")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     rows = []
     for q in map(int, a.q.split(",")):
         for arch in ("centralized", "decentralized"):
-            rows.append(one(a.bin, a.out, q, arch, a.duration, a.domain, a.time_scale))
+            rows.append(one(a.bin, a.out, q, arch, a.duration, a.domain, a.time_scale, a.udp_only))
             r = rows[-1]
             print(f"q {q:2d} {arch:13s}: leader host {r['leader_host_cpu_percent']:5.1f} % "
                   f"(estimator {r['leader_estimator_cpu_percent']:4.1f} %, {r['leader_estimator_rss_mib']:5.1f} MiB), "
                   f"follower host {r['follower_host_cpu_percent']:4.1f} % (its estimator "
                   f"{r['follower_estimator_cpu_percent']:4.1f} %, {r['follower_estimator_rss_mib']:4.1f} MiB), "
-                  f"recorder {r['recorder_cpu_percent']:4.1f} %, x{a.time_scale:g}, exit {r['exit']} "
+                  f"recorder {r['recorder_cpu_percent']:4.1f} %, x{a.time_scale:g}{' UDP' if a.udp_only else ''}, "
+                  f"exit {r['exit']} "
                   f"({r['verdict']}, curved |rho - rho_des| {r['curved_rho_error_m'] * 1e3:.1f} mm)", flush=True)
     path = os.path.join(a.out, "decentralized_scale.json")
     old = json.load(open(path)) if os.path.exists(path) else []
-    keep = [r for r in old if (r["q"], r["architecture"], r.get("time_scale", 1.0)) not in
-            {(n["q"], n["architecture"], n["time_scale"]) for n in rows}]
+    key = lambda r: (r["q"], r["architecture"], r.get("time_scale", 1.0), r.get("udp_only", False))
+    keep = [r for r in old if key(r) not in {key(n) for n in rows}]
     json.dump(keep + rows, open(path, "w"), indent=1)
     print("\n| q | architecture | x | leader host CPU | leader's estimator CPU / RSS | follower host CPU | "
           "follower's estimator CPU / RSS | recorder CPU |")

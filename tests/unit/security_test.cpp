@@ -112,6 +112,20 @@ TEST_F(Security, TheEstimatorMayWriteEveryCommand) {
   EXPECT_NO_THROW(Writer<msg::VelocityCommand>(estimator, topics::command(2), QosKind::kStream));
 }
 
+TEST_F(Security, AFollowersOwnEstimatorMayWriteItsRobotsCommandAndEstimate) {
+  Participant estimator(config(dir_, 1, "estimator1"));
+  EXPECT_NO_THROW(Writer<msg::VelocityCommand>(estimator, topics::command(1), QosKind::kStream));
+  EXPECT_NO_THROW(Writer<msg::FollowerEstimate>(estimator, topics::kEstimate, QosKind::kStream));
+  EXPECT_NO_THROW(Heartbeat(estimator, Role::kEstimator, 1));
+}
+
+TEST_F(Security, AFollowersOwnEstimatorCannotCommandAnotherRobotNorTheLeadersInput) {
+  Participant estimator(config(dir_, 1, "estimator1"));
+  EXPECT_THROW(Writer<msg::VelocityCommand>(estimator, topics::command(2), QosKind::kStream), TransportError);
+  EXPECT_THROW(Writer<msg::VelocityCommand>(estimator, topics::command(0), QosKind::kStream), TransportError);
+  EXPECT_THROW(Writer<msg::LeaderInput>(estimator, topics::kLeaderInput, QosKind::kStream), TransportError);
+}
+
 TEST_F(Security, AFollowerCannotWriteAnotherProcesssHealth) {
   Participant executor(config(dir_, 2, "executor2"));
   EXPECT_THROW(Writer<msg::Health>(executor, topics::health(Role::kExecutor, 1), QosKind::kState, 1), TransportError);
@@ -154,7 +168,8 @@ TEST_F(Security, AHostsBundleHoldsNoCaKeyAndNoOtherHostsKeys) {
       keys.push_back(std::filesystem::relative(e.path(), dir_ + "/host1").string());
   std::sort(keys.begin(), keys.end());
 
-  EXPECT_EQ(keys, (std::vector<std::string>{"executor1/key.pem", "launcher1/key.pem", "vision1/key.pem"}));
+  EXPECT_EQ(keys, (std::vector<std::string>{"estimator1/key.pem", "executor1/key.pem", "launcher1/key.pem",
+                                            "vision1/key.pem"}));
   EXPECT_TRUE(std::filesystem::exists(dir_ + "-ca/identity_ca_key.pem"));  // beside the bundles, not in them
 }
 
