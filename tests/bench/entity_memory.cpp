@@ -1,12 +1,13 @@
 // What a DDS entity costs in resident memory, over the project's transport
 // (common/transport: the control streams' QoS): one participant's RSS growth
 // per stream writer (keep-last kStreamHistory, as every control-stream writer),
-// per stream reader, and per remote participant it discovers and matches (each
+// per stream reader, per remote participant it discovers and matches (each
 // with one writer and one reader on this participant's topics, in a child
-// process). The figures behind "memory per follower" (docs/decentralized.md,
+// process), and per writer once it has written --samples samples (a keep-last
+// history keeps them, acknowledged or not, up to its depth). The figures behind "memory per follower" (docs/decentralized.md,
 // study 2). Figures, not pass/fail (label bench).
 //
-// Usage: formation_entity_memory [--domain D] [--count N] [--udp-only]
+// Usage: formation_entity_memory [--domain D] [--count N] [--samples S] [--udp-only]
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 #include <sys/wait.h>
@@ -70,10 +71,13 @@ int peers(int domain, bool udp_only, int count, int ready_fd, int stop_fd) {
 
 int main(int argc, char** argv) {
   CLI::App app{"Resident memory per DDS entity (writer, reader, remote participant)"};
-  int domain = 97, count = 16;
+  int domain = 97, count = 16, samples = 1000;
   bool udp_only = false;
   app.add_option("--domain", domain, "DDS domain")->capture_default_str();
   app.add_option("--count", count, "Entities of each kind")->check(CLI::Range(1, 256))->capture_default_str();
+  app.add_option("--samples", samples, "Samples each writer writes (100 Hz for 10 s: 1000)")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
   app.add_flag("--udp-only", udp_only, "UDPv4 only (no shared memory), as between separate hosts");
   CLI11_PARSE(app, argc, argv);
   spdlog::set_level(spdlog::level::warn);
@@ -121,6 +125,11 @@ int main(int argc, char** argv) {
   const bool all = matched();
   std::this_thread::sleep_for(std::chrono::seconds(2));
   const double remote = rss_mib();
+  msg::VelocityCommand c;
+  for (int k = 0; k < samples; ++k)
+    for (auto& w : ws) w->write(c);
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  const double written = rss_mib();
   ::close(stop[1]);
   int status = 0;
   ::waitpid(child, &status, 0);
@@ -130,5 +139,7 @@ int main(int argc, char** argv) {
   std::printf("  per stream reader (KEEP_LAST 8)  %7.3f MiB\n", (readers - writers) / count);
   std::printf("  per remote participant, its writer and reader matched%s  %7.3f MiB\n", all ? "" : " (NOT ALL MATCHED)",
               (remote - readers) / count);
+  std::printf("  per writer after %d samples written and acknowledged  %7.3f MiB\n", samples,
+              (written - remote) / count);
   return all ? 0 : 1;
 }
