@@ -21,8 +21,12 @@ LiveRates live_rates(const HealthSnapshots& before, const HealthSnapshots& now, 
       // A restarted process counts from 0 again: its count since then.
       return n.*f >= b->second.*f ? static_cast<double>(n.*f - b->second.*f) : static_cast<double>(n.*f);
     };
-    if (name == "estimator") {
-      r.estimator_missed = delta(&HealthSnapshot::missed) / steps;
+    if (name.rfind("estimator", 0) == 0) {
+      const double missed = delta(&HealthSnapshot::missed) / steps;
+      if (!r.estimator_missed || missed > *r.estimator_missed) {
+        r.estimator_missed = missed;
+        r.worst_estimator = name;
+      }
     } else if (name.rfind("vision", 0) == 0) {
       const double f = delta(&HealthSnapshot::published) / steps;
       if (!r.frames || f < *r.frames) {
@@ -44,7 +48,11 @@ std::string to_string(const LiveRates& r) {
   std::vector<std::string> parts;
   char b[160];
   if (r.estimator_missed) {
-    std::snprintf(b, sizeof b, "estimator missed %.1f %%", 100.0 * *r.estimator_missed);
+    if (r.worst_estimator == "estimator")
+      std::snprintf(b, sizeof b, "estimator missed %.1f %%", 100.0 * *r.estimator_missed);
+    else
+      std::snprintf(b, sizeof b, "estimators missed up to %.1f %% (%s)", 100.0 * *r.estimator_missed,
+                    r.worst_estimator.c_str());
     parts.push_back(b);
   }
   if (r.frames) {

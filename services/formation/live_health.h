@@ -25,7 +25,8 @@ using HealthSnapshots = std::map<std::string, HealthSnapshot>;
 /// Rates over the interval between two snapshots (fractions; nullopt: no
 /// process of that kind reported twice with time between).
 struct LiveRates {
-  std::optional<double> estimator_missed;  ///< missed cycles per cycle
+  std::optional<double> estimator_missed;  ///< the worst estimator's missed cycles per cycle
+  std::string worst_estimator;             ///< its name (decentralized: one per follower's host too)
   std::optional<double> frames;            ///< the lowest camera's frames per step
   std::string lowest_camera;
   std::optional<double> commands_bad;      ///< the worst executor's (refused + late) per step
