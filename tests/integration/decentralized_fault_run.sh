@@ -31,26 +31,20 @@ import csv, re, sys
 run, kind = sys.argv[1], sys.argv[2]
 rho_des, lost_timeout = 0.3, 0.25  # the paper scenario; limits.lost_timeout defaults to max(10 Tc, 0.25 s)
 states = list(csv.DictReader(open(f"{run}/states.csv")))
-from checks import Checks
+from checks import Checks, formation_error as error_of, last_moving_step, read_poses
 check = Checks()
 def formation_error(follower, t0, t1):
-    v = [abs(float(r["rho"]) - rho_des) for r in states if r["follower"] == str(follower) and t0 <= float(r["t"]) < t1]
-    return (sum(v) / len(v) if v else float("inf")), len(v)
+    return error_of(states, follower, t0, t1, rho_des)
 if kind in ("leader_input", "leader_host"):
     why = "leader input silent" if kind == "leader_input" else "camera silent|leader input silent"
-    poses = {}
-    for r in csv.DictReader(open(f"{run}/poses.csv")):
-        poses.setdefault(int(r["robot"]), {})[round(float(r["t"]) / 0.01)] = (float(r["x"]), float(r["y"]))
+    poses = read_poses(f"{run}/poses.csv", 0.01)
     for f in (1, 2):
         log = open(f"{run}/logs/estimator{f}.log").read()
         lost = re.search(rf"follower {f} lost at t = ([0-9.]+) s \(({why})\)", log)
         check(lost is not None and 8.0 < float(lost[1]) <= 8.0 + lost_timeout + 0.1,
               f"follower {f}'s host stops it for the silent leader "
               + (f"at t = {lost[1]} s ({lost[2]}; killed at 8 s)" if lost else "(not logged)"))
-        p = poses.get(f, {})
-        moving = [k for k in range(800, 900) if k in p and k + 1 in p
-                  and abs(p[k + 1][0] - p[k][0]) + abs(p[k + 1][1] - p[k][1]) > 1e-9]
-        last = (max(moving, default=800) + 1) * 0.01
+        last = (last_moving_step(poses.get(f, {}), 800, 900) + 1) * 0.01
         check(last <= 8.0 + lost_timeout + 0.1, f"robot {f} stands from t = {last:.2f} s")
         e, n = formation_error(f, 11.0, 12.0)
         check(n > 0 and e < 0.01, f"follower {f} back in formation after the restart: {e:.4f} m")

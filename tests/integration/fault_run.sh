@@ -26,15 +26,13 @@ formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt
   --out "$out/run" "${kills[@]}"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$kind" <<'PY'
 import csv, re, sys
-from collections import defaultdict
 run, kind = sys.argv[1], sys.argv[2]
 tc, rho_des, timeout = 0.01, 0.3, 0.03  # the paper scenario; command_timeout defaults to 3 tc
 states = list(csv.DictReader(open(f"{run}/states.csv")))
-from checks import Checks
+from checks import Checks, formation_error as error_of, last_moving_step, read_poses
 check = Checks()
 def formation_error(follower, t0, t1):
-    v = [abs(float(r["rho"]) - rho_des) for r in states if r["follower"] == str(follower) and t0 <= float(r["t"]) < t1]
-    return (sum(v) / len(v) if v else float("inf")), len(v)
+    return error_of(states, follower, t0, t1, rho_des)
 if kind in ("follower", "executor"):
     log = open(f"{run}/logs/estimator.log").read()
     reason = "executor silent"  # its poses stop (with its camera killed too, that is seen first)
@@ -54,16 +52,11 @@ if kind in ("follower", "executor"):
     e, n = formation_error(2, 13.0, 14.0)
     check(n > 0 and e < 0.02, f"follower 2 back in formation 6 s after its restart: {e:.4f} m")
 else:
-    poses = defaultdict(dict)
-    for r in csv.DictReader(open(f"{run}/poses.csv")):
-        poses[int(r["robot"])][round(float(r["t"]) / tc)] = (float(r["x"]), float(r["y"]))
+    poses = read_poses(f"{run}/poses.csv", tc)
     kill_step, restart_step = round(8.0 / tc), round(9.0 / tc)
     limit = kill_step + round(timeout / tc) + 2  # the last command's period, the timeout, one step of slack
     for robot in sorted(poses):
-        p = poses[robot]
-        moving = [k for k in range(kill_step, restart_step) if k in p and k + 1 in p
-                  and abs(p[k + 1][0] - p[k][0]) + abs(p[k + 1][1] - p[k][1]) > 1e-9]
-        last = max(moving, default=kill_step)
+        last = last_moving_step(poses[robot], kill_step, restart_step)
         check(last <= limit, f"robot {robot} stopped {(last + 1 - kill_step) * tc:.2f} s after the estimator died "
                              f"(watchdog {timeout} s)")
     for f in (1, 2):
