@@ -19,9 +19,6 @@ std::optional<std::string> EstimatorConfig::validate() const {
     return "--settle-max must be in [0, 60] s (got " + std::to_string(settle_max) + ")";
   if (!(observable_threshold >= 0.0))
     return "--observable-threshold must be >= 0 (got " + std::to_string(observable_threshold) + ")";
-  if (follower > 0 && service.architecture == "centralized")
-    return "--follower " + std::to_string(follower) +
-           " is for a decentralized run (centralized, the leader's estimator runs every follower's loop)";
   return std::nullopt;
 }
 
@@ -190,21 +187,22 @@ void EstimatorNode::on_leader_input(const msg::LeaderInput& li) {
     return;
   }
   const bool was_in = input_in(awaited_);
-  auto known = [this](const InputSample& s, double at) {
-    liveness_.leader_input(at);
-    if (!input_known_ || s.step > input_known_->step) input_known_ = s;
-  };
   const InputSample sample{step_at(t, sc_.tc), u};
   if (cfg_.service.lockstep) {
     // As a frame: the link's fault in whole steps, taken by the cycle it is due at.
     inputs_received_ = std::max(inputs_received_, static_cast<long>(sample.step));
-    input_link_.send(t, sample, input_line_, known);
+    input_link_.send(t, sample, input_line_, [this](const InputSample& s, double at) { take_input(s, at); });
     frame_arrived_.notify_one();
     return;
   }
-  known(sample, clock_.now());
+  take_input(sample, clock_.now());
   if (!was_in && input_in(awaited_) && awaited_input_ && awaited_missing_ > 0 && --awaited_missing_ == 0)
     frame_arrived_.notify_one();
+}
+
+void EstimatorNode::take_input(const InputSample& s, double at) {
+  liveness_.leader_input(at);
+  if (!input_known_ || s.step > input_known_->step) input_known_ = s;
 }
 
 bool EstimatorNode::input_in(double t) const {
@@ -282,10 +280,7 @@ bool EstimatorNode::await_lockstep(std::unique_lock<std::mutex>& lock, std::size
   const double due = cycle_now(k);
   for (const std::uint32_t j : robots_)
     cam_line_[j].pop_due(due, [this, j](const StepFrame& f, double at) { deliver(j, f, at); });
-  input_line_.pop_due(due, [this](const InputSample& s, double at) {
-    liveness_.leader_input(at);
-    if (!input_known_ || s.step > input_known_->step) input_known_ = s;
-  });
+  input_line_.pop_due(due, [this](const InputSample& s, double at) { take_input(s, at); });
   return in;
 }
 
@@ -458,8 +453,7 @@ void EstimatorNode::cycle(std::size_t k) {
   // the plan, and a follower's host takes the newest it has (below).
   core::Velocity ul = core::Velocity::Zero();
   if (plays_leader_) ul = decentralized_ ? sc_.leader_input(k) : loop_.leader_command(k, sc_.leader_input(k), events_);
-  auto publish_leader = [&] {
-    publish_command(0, ul, t);
+  auto publish_input = [&] {
     msg::LeaderInput li;
     leader_stamp_(li.header(), t);
     li.v(ul(0));
@@ -469,7 +463,10 @@ void EstimatorNode::cycle(std::size_t k) {
   // Real time: the leader's command first, so it moves on time whatever the
   // frames do. Lockstep: after the frames, or the leader would run a step
   // ahead and its camera draw frame k from pose k + 1.
-  if (plays_leader_ && !cfg_.service.lockstep) publish_leader();
+  if (plays_leader_ && !cfg_.service.lockstep) {
+    publish_command(0, ul, t);
+    publish_input();
+  }
   {
     std::unique_lock<std::mutex> lock(mutex_);
     if (cfg_.service.lockstep)
@@ -483,11 +480,7 @@ void EstimatorNode::cycle(std::size_t k) {
     if (estimate_reader_) {
       // Decentralized: u_L of step k to the followers' hosts, and the leader's
       // command once every follower's loop has done step k.
-      msg::LeaderInput li;
-      leader_stamp_(li.header(), t);
-      li.v(ul(0));
-      li.omega(ul(1));
-      leader_writer_->write(li);
+      publish_input();
       std::unique_lock<std::mutex> lock(mutex_);
       clock_.wait_until(frame_arrived_, lock, 0.0, [&] {
         return std::all_of(estimates_received_.begin() + 1, estimates_received_.end(),
@@ -496,7 +489,8 @@ void EstimatorNode::cycle(std::size_t k) {
       lock.unlock();
       publish_command(0, ul, t);
     } else {
-      publish_leader();
+      publish_command(0, ul, t);
+      publish_input();
     }
   }
   if (followers_.empty()) return;  // the leader's host, decentralized: no filter
@@ -609,8 +603,7 @@ int EstimatorNode::run() {
   for (const auto& p : pairing_) unpaired += p.unpaired();
   spdlog::info(
       "estimator: {} estimates, {} commands, {} observation frames, rejected {}, missed deadlines {}, frames older "
-      "than "
-      "the history {}, halves without their partner {} (frames: {} not newer than the one held, {} implausibly "
+      "than the history {}, halves without their partner {} (frames: {} not newer than the one held, {} implausibly "
       "stamped; poses: {} not newer, {} bad), filter steps whose inputs the executors' reports changed {}",
       estimate_writer_ ? estimate_writer_->written() : 0, commands_written(), frames, c.rejected, c.missed_deadlines,
       loop_.too_old(), unpaired, refused_.stale_frames, refused_.implausible_frames, refused_.stale_poses,

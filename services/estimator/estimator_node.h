@@ -61,7 +61,7 @@ struct EstimatorConfig {
   /// them applied exactly).
   bool applied_inputs = true;
   /// Decentralized: the follower whose host this is (1-based; its loop only);
-  /// 0: the leader's host. Centralized: must be 0.
+  /// 0: the leader's host. Centralized: must be 0 (refused with the scenario loaded).
   std::size_t follower = 0;
 
   std::optional<std::string> validate() const;
@@ -84,6 +84,9 @@ class EstimatorNode {
   void on_setpoint(const msg::FormationSetpoint& s);
   /// Decentralized, on a follower's host: u_L of a step, from the leader's host.
   void on_leader_input(const msg::LeaderInput& li);
+  /// A leader input delivered at sim time `at` (mutex_ held): the newest is the loop's u_L, and u_L is heard.
+  struct InputSample;
+  void take_input(const InputSample& s, double at);
   /// Whether u_L of the step at capture time t is in (mutex_ held); true where none is read.
   bool input_in(double t) const;
   /// This loop's index of follower f (1-based), or followers_.size() if it is not one of them.
