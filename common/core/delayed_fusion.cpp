@@ -61,11 +61,19 @@ bool DelayAwareEkf::replay(std::size_t start) {
 }
 
 bool DelayAwareEkf::revise_follower_input(std::size_t from, const Velocity& u_f) {
+  return revise_input_from(from, &Slot::u_f, u_f);
+}
+
+bool DelayAwareEkf::revise_leader_input(std::size_t from, const Velocity& u_l) {
+  return revise_input_from(from, &Slot::u_l, u_l);
+}
+
+bool DelayAwareEkf::revise_input_from(std::size_t from, Velocity Slot::*which, const Velocity& u) {
   const std::size_t now = step();
   if (from >= now) return true;  // no time update taken yet from there
   const bool whole = from >= first_;
   const std::size_t start = whole ? from - first_ : 0;
-  for (std::size_t i = start; i + 1 < slots_.size(); ++i) slots_[i].u_f = u_f;
+  for (std::size_t i = start; i + 1 < slots_.size(); ++i) slots_[i].*which = u;
   replay(start);
   return whole;
 }

@@ -21,6 +21,7 @@ const char* to_string(Silence s) {
   switch (s) {
     case Silence::kNone: return "heard";
     case Silence::kExecutor: return "executor silent";
+    case Silence::kLeaderExecutor: return "leader executor silent";
     case Silence::kCamera: return "camera silent";
     case Silence::kLeaderInput: return "leader input silent";
   }
@@ -108,17 +109,17 @@ core::Velocity LeaderLoop::leader_command(std::size_t k, const core::Velocity& p
   return ul;
 }
 
-void LeaderLoop::step(std::size_t k, const core::Velocity& ul, const std::vector<core::AppliedReport>& leader_moved,
+void LeaderLoop::step(std::size_t k, const core::Velocity& ul, const LeaderMotion& leader,
                       const std::vector<FollowerInputs>& in, std::vector<FollowerStep>& out,
                       std::vector<LoopEvent>& events) {
   assert(in.size() == trackers_.size());
   out.resize(trackers_.size());
-  for (std::size_t i = 0; i < trackers_.size(); ++i) step_one(i, k, ul, leader_moved, in[i], out[i], events);
+  for (std::size_t i = 0; i < trackers_.size(); ++i) step_one(i, k, ul, leader, in[i], out[i], events);
+  leader_stood_ = leader.stood_from.has_value();
 }
 
-void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul,
-                          const std::vector<core::AppliedReport>& leader_moved, const FollowerInputs& in,
-                          FollowerStep& out, std::vector<LoopEvent>& events) {
+void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul, const LeaderMotion& leader,
+                          const FollowerInputs& in, FollowerStep& out, std::vector<LoopEvent>& events) {
   using Kind = LoopEvent::Kind;
   Tracker& t = trackers_[i];
   const double d = cfg_.ekf.d, tc = cfg_.ekf.tc;
@@ -134,7 +135,14 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
   };
   t.desired = in.desired;
   // What the robots moved with over the steps since the last cycle, in place of what was assumed.
-  core::revise_applied(t.filter, in.moved, leader_moved);
+  core::revise_applied(t.filter, in.moved, leader.moved);
+  // Since the leader's last pose the filter has predicted it moving on u_L,
+  // while its executor was dead and the robot standing: those steps redone
+  // standing, or a long outage leaves the range off by v_L x the outage.
+  bool leader_whole = true;
+  if (leader.stood_from && !leader_stood_) {
+    leader_whole = t.filter.revise_leader_input(*leader.stood_from, core::Velocity::Zero());
+  }
   std::optional<core::Output> fresh = in.measured.newest;
   if (!in.measured.by_step.empty()) fresh = in.measured.by_step.back().second;
   bool measured = false, reinitialised = false;
@@ -149,6 +157,9 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
       // range it is re-initialised with when back is off by v x lost_timeout.
       e.repredicted_from = in.last_pose_step + 1;
       e.whole = t.filter.revise_follower_input(*e.repredicted_from, core::Velocity::Zero());
+    } else if (in.silence == Silence::kLeaderExecutor) {
+      e.repredicted_from = leader.stood_from;
+      e.whole = leader_whole;
     }
     events.push_back(e);
   } else if (change == core::FollowerStanding::Change::kBack) {
@@ -195,7 +206,8 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
   out.estimate = est;
   out.covariance = p;
   // The prediction to k + 1 under the inputs expected over this period gives psi_dot for det Jbar.
-  const core::Velocity pf = t.expected.applied(k), pl = leader_expected_.applied(k);
+  const core::Velocity pf = t.expected.applied(k),
+                       pl = leader.stood_from ? core::Velocity::Zero() : leader_expected_.applied(k);
   const core::Linearization lin = t.filter.predict(g, pf, pl);
   out.det_j = core::det_jbar_from_rate(est, lin.rate, pl);
   // The EOJ at the command just computed: from the prediction's linearisation when that is at the same inputs.

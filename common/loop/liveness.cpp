@@ -38,10 +38,16 @@ void Liveness::leader_input(double t) {
 }
 
 Silence Liveness::of(std::size_t j, double now) const {
-  if (std::isfinite(last_pose_[j]) && now - last_pose_[j] > timeout_) return Silence::kExecutor;
+  if (stood_from(static_cast<std::uint32_t>(j), now)) return Silence::kExecutor;
+  if (stood_from(0, now)) return Silence::kLeaderExecutor;
   if (now - last_frame_[0] > timeout_ || now - last_frame_[j] > timeout_) return Silence::kCamera;
   if (last_input_ && now - *last_input_ > timeout_) return Silence::kLeaderInput;
   return Silence::kNone;
+}
+
+std::optional<std::size_t> Liveness::stood_from(std::uint32_t robot, double now) const {
+  if (!std::isfinite(last_pose_[robot]) || !(now - last_pose_[robot] > timeout_)) return std::nullopt;
+  return last_pose_step_[robot] + 1;
 }
 
 }  // namespace formation::loop

@@ -63,9 +63,9 @@ std::optional<std::string> LinkFault::validate() const {
   if (link == "eta" && robot && *robot == 0) return "eta is a follower's camera: follower must be >= 1";
   if (link == "executor") {
     // Not a link but the process at its end: down for [from, until), as a kill and a restart.
-    if (!robot || *robot == 0) return "executor names a follower's executor: follower=N (N >= 1)";
+    if (!robot) return "executor names one robot's executor: robot=0 (the leader's) or follower=N";
     if (drop != 1.0 || delay != 0.0 || jitter != 0.0 || reorder)
-      return "executor takes a follower's executor down: drop=1 with from/until, no delay, jitter or reorder";
+      return "executor takes a robot's executor down: drop=1 with from/until, no delay, jitter or reorder";
   }
   return std::nullopt;
 }

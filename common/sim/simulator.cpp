@@ -79,8 +79,8 @@ class Trial {
   void fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const;
   /// Where follower j's (1-based) camera and executor are watched from.
   loop::Liveness& liveness(std::size_t j) { return liveness_[decentralized_ ? j - 1 : 0]; }
-  /// Decentralized: each follower's loop cycle k, on what reached its host.
-  void step_decentralized(std::size_t k);
+  /// Decentralized: each follower's loop cycle k, on what reached its host by `due` [s].
+  void step_decentralized(std::size_t k, double due);
   void add_events(std::size_t follower, const std::vector<loop::LoopEvent>& events);
 
   const scenario::Scenario& sc_;
@@ -117,7 +117,7 @@ class Trial {
   std::vector<loop::FollowerStep> out_;
   std::vector<loop::LoopEvent> events_;
   LeaderFrame frame_;                              ///< the leader camera's, this step
-  std::vector<core::AppliedReport> leader_moved_;  ///< this step's report of the leader's
+  loop::LeaderMotion leader_motion_;               ///< this step's report of the leader's (stood_from per loop)
   bool has_executor_faults_;
   std::uint64_t lost_ = 0;  ///< followers declared lost
   std::vector<loop::LoopEvent>* events_out_;
@@ -238,8 +238,12 @@ void Trial::step(std::size_t k, StepRow* rows) {
       decentralized_ ? sc_.leader_input(k) : loops_[0].leader_command(k, sc_.leader_input(k), events_);
   // Each executor's pose k, with what its robot moved with over the last step
   // (none from an executor down, nor the first after its restart).
-  leader_moved_.clear();
-  if (opt_.applied_inputs && k > 0) leader_moved_.push_back({k - 1, applied_[0]});
+  leader_motion_.moved.clear();
+  if (const netem::ExecutorPhase phase = executor(0, k); phase != netem::ExecutorPhase::kDown) {
+    for (loop::Liveness& l : liveness_) l.pose(0, k, t);
+    if (opt_.applied_inputs && k > 0 && phase == netem::ExecutorPhase::kUp)
+      leader_motion_.moved.push_back({k - 1, applied_[0]});
+  }
   for (std::size_t i = 0; i < q_; ++i) {
     loop::FollowerInputs& in = in_[i];
     in.moved.clear();
@@ -267,9 +271,10 @@ void Trial::step(std::size_t k, StepRow* rows) {
       input_link_[i].send(t, sample, input_line_[i], on_input);
       input_line_[i].pop_due(due, on_input);
     }
-    step_decentralized(k);
+    step_decentralized(k, due);
   } else {
-    loops_[0].step(k, ul, leader_moved_, in_, out_, events_);
+    leader_motion_.stood_from = k > 0 ? liveness_[0].stood_from(0, due) : std::nullopt;
+    loops_[0].step(k, ul, leader_motion_, in_, out_, events_);
   }
   if (k == 0)
     for (auto& l : liveness_) l.started(due);
@@ -293,10 +298,10 @@ void Trial::step(std::size_t k, StepRow* rows) {
   // Each base moves with what was applied plus its wheels' slip (which what it reports does not see).
   for (std::size_t i = 0; i < q_; ++i)
     if (!down(i + 1, k)) fp_[i] = core::unicycle_step(fp_[i], slip_[i + 1].moved(k, applied_[i + 1]), tc);
-  leader_ = core::unicycle_step(leader_, slip_[0].moved(k, applied_[0]), tc);
+  if (!down(0, k)) leader_ = core::unicycle_step(leader_, slip_[0].moved(k, applied_[0]), tc);
 }
 
-void Trial::step_decentralized(std::size_t k) {
+void Trial::step_decentralized(std::size_t k, double due) {
   for (std::size_t i = 0; i < q_; ++i) {
     // Follower i's host: the newest leader input it has (none yet: the leader
     // standing) for the law and the prediction; what the leader's executor
@@ -306,7 +311,8 @@ void Trial::step_decentralized(std::size_t k) {
     one_events_.clear();
     loops_[i].leader_command(k, ul, one_events_);
     std::swap(one_in_[0], in_[i]);
-    loops_[i].step(k, ul, leader_moved_, one_in_, one_out_, one_events_);
+    leader_motion_.stood_from = k > 0 ? liveness_[i].stood_from(0, due) : std::nullopt;
+    loops_[i].step(k, ul, leader_motion_, one_in_, one_out_, one_events_);
     std::swap(one_in_[0], in_[i]);
     out_[i] = one_out_[0];
     add_events(i + 1, one_events_);

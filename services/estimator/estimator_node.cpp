@@ -358,8 +358,9 @@ void EstimatorNode::gather(std::size_t k, double t) {
     now.assign(all.begin(), end);
     all.erase(all.begin(), end);
   };
-  take(moved_[0], leader_moved_);
+  take(moved_[0], leader_motion_.moved);
   const double now = cycle_now(k), tol = 0.5 * sc_.tc;
+  leader_motion_.stood_from = k > first_step_ ? liveness_.stood_from(0, now) : std::nullopt;
   const core::Pose* pl = poses_.at(0, t, tol);
   for (std::size_t i = 0; i < in_.size(); ++i) {
     const std::uint32_t f = followers_[i];
@@ -416,11 +417,13 @@ void EstimatorNode::report(const std::vector<loop::LoopEvent>& events) {
     switch (e.kind) {
       case Kind::kLost:
         ++safety;
-        spdlog::warn("estimator: follower {} lost at t = {} s ({}): stopping it{}", e.follower, t, loop::to_string(e.why),
-                     e.repredicted_from ? "; its filter re-predicted from t = " + std::to_string(*e.repredicted_from * sc_.tc) +
-                                              " s with the robot stopped" +
-                                              (e.whole ? "" : " (from the oldest step held: the history is shorter)")
-                                        : std::string());
+        spdlog::warn(
+            "estimator: follower {} lost at t = {} s ({}): stopping it{}", e.follower, t, loop::to_string(e.why),
+            e.repredicted_from ? "; its filter re-predicted from t = " + std::to_string(*e.repredicted_from * sc_.tc) +
+                                     (e.why == loop::Silence::kLeaderExecutor ? " s with the leader stopped"
+                                                                              : " s with the robot stopped") +
+                                     (e.whole ? "" : " (from the oldest step held: the history is shorter)")
+                               : std::string());
         break;
       case Kind::kBack:
         ++safety;
@@ -497,7 +500,7 @@ void EstimatorNode::cycle(std::size_t k) {
   // A follower's host keeps the loop's book of the leader's input as formation sim does.
   if (!plays_leader_) loop_.leader_command(k, ul, events_);
   const std::uint64_t too_old = loop_.too_old();
-  loop_.step(k, ul, leader_moved_, in_, out_, events_);
+  loop_.step(k, ul, leader_motion_, in_, out_, events_);
   for (std::size_t i = 0; i < out_.size(); ++i) {
     publish_command(followers_[i], out_[i].command, t);
     publish_estimate(i, out_[i], ul, t);

@@ -110,7 +110,7 @@ class EstimatorNode {
   /// The time cycle k's inputs are judged at: the clock's now, or in lockstep
   /// the cycle's frame deadline (as `formation sim`).
   double cycle_now(std::size_t k) const;
-  /// Cycle k's inputs into in_ and leader_moved_ (mutex_ held).
+  /// Cycle k's inputs into in_ and leader_motion_ (mutex_ held).
   void gather(std::size_t k, double t);
   void publish_command(std::size_t robot, const core::Velocity& u, double t);
   /// Follower followers_[i]'s estimate.
@@ -132,7 +132,7 @@ class EstimatorNode {
   /// The leader's loop (its filters, standings, law): the control thread's.
   loop::LeaderLoop loop_;
   std::vector<loop::FollowerInputs> in_;           ///< this cycle's, per follower
-  std::vector<core::AppliedReport> leader_moved_;  ///< this cycle's share of moved_[0]
+  loop::LeaderMotion leader_motion_;  ///< this cycle's share of moved_[0], and whether the leader's poses stopped
   std::vector<loop::FollowerStep> out_;
   std::vector<loop::LoopEvent> events_;
   std::vector<bool> wait_for_camera_;  ///< cameras expected on time (no injected obs delay)

@@ -8,7 +8,7 @@
 #                 formation recovers after the restart.
 #  leader_host:   SIGKILL the leader's host (its estimator, camera and executor) at
 #                 t = 8 s, restart them 1 s later: each follower's host marks its
-#                 follower lost (camera or leader input silent) within
+#                 follower lost (the leader's executor, camera or input silent) within
 #                 lost_timeout and its robot stands by then; the formation recovers.
 #  follower_host: SIGKILL follower 2's estimator, executor and camera at
 #                 t = 6.5 s, restart them 1 s later: follower 1 keeps formation
@@ -36,7 +36,7 @@ check = Checks()
 def formation_error(follower, t0, t1):
     return error_of(states, follower, t0, t1, rho_des)
 if kind in ("leader_input", "leader_host"):
-    why = "leader input silent" if kind == "leader_input" else "camera silent|leader input silent"
+    why = "leader input silent" if kind == "leader_input" else "leader executor silent|camera silent|leader input silent"
     poses = read_poses(f"{run}/poses.csv", 0.01)
     for f in (1, 2):
         log = open(f"{run}/logs/estimator{f}.log").read()

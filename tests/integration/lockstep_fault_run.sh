@@ -9,6 +9,9 @@
 #   executor2: follower 2's executor down (fault.kill_executor's kill and
 #              restart, machine-independent): follower 2 lost (executor
 #              silent), its filter re-predicted stopped, back, settled.
+#   executor0: the leader's executor down: every follower lost (leader
+#              executor silent), each filter re-predicted with the leader
+#              standing, back with the range within 3 cm, settled.
 # Usage: lockstep_fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
@@ -17,8 +20,9 @@ rm -rf "$out"
 mkdir -p "$out"
 scenario="$src/deploy/scenarios/paper_simulation.pbtxt"
 declare -A faults=([follower2]="eta:follower=2:drop=1:from=6.5s:until=7.5s" [leader]="xi:drop=1:from=6.5s:until=7.5s"
-                   [executor2]="executor:follower=2:drop=1:from=6.5s:until=7.5s")
-for name in follower2 leader executor2; do
+                   [executor2]="executor:follower=2:drop=1:from=6.5s:until=7.5s"
+                   [executor0]="executor:robot=0:drop=1:from=6.5s:until=7.5s")
+for name in follower2 leader executor2 executor0; do
   formation_run "$bin/formation" run "$scenario" --lockstep --seed 5 --domain "$domain" --inject "${faults[$name]}" \
     --out "$out/$name/lockstep" > "$out/$name.run.log" 2>&1 || { tail -20 "$out/$name.run.log"; exit 1; }
   "$bin/formation" sim "$scenario" --trials 1 --seed 5 --inject "${faults[$name]}" --out "$out/$name/sim" \
@@ -51,8 +55,9 @@ def logged(path):
 def same(a, b):
     return a["kind"] == b["kind"] and a["follower"] == b["follower"] and abs(a["t"] - b["t"]) <= 1e-9 and \
         ("range" not in a or abs(a["range"] - b["range"]) <= 1e-9) and a.get("why") == b.get("why")
-why = {"follower2": "camera silent", "leader": "camera silent", "executor2": "executor silent"}
-for name, followers in (("follower2", [2]), ("leader", [1, 2]), ("executor2", [2])):
+why = {"follower2": "camera silent", "leader": "camera silent", "executor2": "executor silent",
+       "executor0": "leader executor silent"}
+for name, followers in (("follower2", [2]), ("leader", [1, 2]), ("executor2", [2]), ("executor0", [1, 2])):
     run = logged(f"{out}/{name}/lockstep/logs/estimator.log")
     sim = [e for e in json.load(open(f"{out}/{name}/sim/summary.json"))["events_trial1"]
            if e["kind"] in patterns]

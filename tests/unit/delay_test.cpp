@@ -68,9 +68,14 @@ TEST(LinkFault, AnExecutorFaultNamesAFollowerAndTakesItDownInItsWindow) {
   EXPECT_FALSE(netem::executor_down({f}, 1, 7.0));
 }
 
+TEST(LinkFault, AnExecutorFaultCanTakeTheLeadersExecutorDown) {
+  const auto f = netem::parse_link_fault("executor:robot=0:drop=1:from=8s:until=9s");
+  EXPECT_TRUE(netem::executor_down({f}, 0, 8.0));
+  EXPECT_FALSE(netem::executor_down({f}, 1, 8.0));
+}
+
 TEST(LinkFault, AnExecutorFaultOtherThanDownIsRefusedSayingWhatItTakes) {
   EXPECT_NE(parse_error("executor:drop=1").find("follower=N"), std::string::npos);
-  EXPECT_NE(parse_error("executor:robot=0:drop=1").find("follower=N"), std::string::npos);
   EXPECT_NE(parse_error("executor:follower=1:drop=0.5").find("drop=1 with from/until"), std::string::npos);
   EXPECT_NE(parse_error("executor:follower=1:drop=1:delay=5ms").find("no delay"), std::string::npos);
 }
@@ -295,6 +300,22 @@ TEST(DelayAwareEkf, RevisedFollowerInputsEndWhereHavingPredictedWithThemWould) {
   EXPECT_TRUE(test::near(assumed_moving.covariance(), knew_it_stopped.covariance(), 1e-12));
 }
 
+TEST(DelayAwareEkf, RevisedLeaderInputsEndWhereHavingPredictedWithThemWould) {
+  const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
+  core::DelayAwareEkf assumed_moving(start, 50), knew_it_stopped(start, 50);
+  auto follower = [](std::size_t) { return kUf; };
+  auto leader_stops_at_12 = [](std::size_t k) { return k < 12 ? kUl : Velocity::Zero(); };
+  run_both(
+      assumed_moving, 30, follower, [](std::size_t) { return kUl; }, follower, leader_stops_at_12);
+  run_both(knew_it_stopped, 30, follower, leader_stops_at_12, follower, leader_stops_at_12);
+
+  const bool whole = assumed_moving.revise_leader_input(12, Velocity::Zero());
+
+  EXPECT_TRUE(whole);
+  EXPECT_TRUE(test::near(assumed_moving.state(), knew_it_stopped.state(), 1e-12));
+  EXPECT_TRUE(test::near(assumed_moving.covariance(), knew_it_stopped.covariance(), 1e-12));
+}
+
 TEST(DelayAwareEkf, RevisingMovesTheEstimateWithoutMeasurements) {
   const core::FollowerEkf start(params(), State(0.45, 2.0, 0.9), Eigen::Matrix3d::Identity() * 1e-2);
   core::DelayAwareEkf f(start, 50), reference(start, 50);
@@ -481,6 +502,41 @@ TEST(DelaySim, AnExecutorDownStandsItsRobotAndTheLoopLosesItAsExecutorSilent) {
   EXPECT_EQ(*r.events[0].repredicted_from, k0);  // from its last pose (6.49 s) on, stopped
   EXPECT_EQ(r.events[1].kind, loop::LoopEvent::Kind::kBack);
   EXPECT_NEAR(r.events[1].step * paper().tc, 7.5, 1e-9);
+}
+
+/// The leader's executor down for [8, 10) s: every follower is lost as "leader
+/// executor silent", its filter redone with the leader standing from its last
+/// pose, and back at 10 s with the range it kept within 3 cm of the truth (on
+/// u_L it would have predicted the leader 0.5 m on).
+void expect_leader_executor_down_handled(loop::Architecture architecture) {
+  const auto sc = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_simulation.pbtxt",
+                                          loop::to_string(architecture));
+  sim::SimOptions o = study(sim::EstimatorKind::kDelayAware, "executor:robot=0:drop=1:from=8s:until=10s");
+  o.trials = 1;
+
+  const auto r = sim::simulate(sc, o);
+
+  for (std::size_t f : {1u, 2u}) {
+    std::vector<loop::LoopEvent> mine;
+    for (const auto& e : r.events)
+      if (e.follower == f) mine.push_back(e);
+    ASSERT_GE(mine.size(), 2u) << "follower " << f;
+    EXPECT_EQ(mine[0].kind, loop::LoopEvent::Kind::kLost);
+    EXPECT_EQ(mine[0].why, loop::Silence::kLeaderExecutor);
+    EXPECT_EQ(mine[0].repredicted_from, std::optional<std::size_t>(800));  // from its last pose (7.99 s) on
+    EXPECT_EQ(mine[1].kind, loop::LoopEvent::Kind::kBack);
+    EXPECT_NEAR(mine[1].step * sc.tc, 10.0, 0.02);
+    ASSERT_TRUE(mine[1].true_range.has_value());
+    EXPECT_NEAR(mine[1].range, *mine[1].true_range, 0.03) << "follower " << f;
+  }
+}
+
+TEST(DelaySim, ALeaderExecutorDownIsPredictedStandingCentralized) {
+  expect_leader_executor_down_handled(loop::Architecture::kCentralized);
+}
+
+TEST(DelaySim, ALeaderExecutorDownIsPredictedStandingDecentralized) {
+  expect_leader_executor_down_handled(loop::Architecture::kDecentralized);
 }
 
 TEST(DelaySim, ZeroDelayNaiveAndDelayAwareAgreeExactly) {

@@ -46,8 +46,9 @@ struct World {
     return core::output_from_view_angles(s.psi, s.xi, camera.follower_sees(follower, leader, 1, k));
   }
   core::State truth() const { return core::relative_state(leader, follower, d); }
+  bool leader_stands = false;  ///< its executor dead: the leader's robot stopped, whatever u_L says
   void move(const core::Velocity& uf) {
-    leader = core::unicycle_step(leader, ul, tc);
+    if (!leader_stands) leader = core::unicycle_step(leader, ul, tc);
     follower = core::unicycle_step(follower, uf, tc);
   }
 };
@@ -58,6 +59,7 @@ struct LoopRun {
   std::vector<loop::FollowerInputs> in{1};
   std::vector<loop::FollowerStep> out;
   std::vector<LoopEvent> events;
+  loop::LeaderMotion leader;  ///< what the loop is told of the leader's robot
   std::size_t k = 0;
 
   explicit LoopRun(const loop::LoopConfig& c, const core::State& s0 = core::State(0.3, 2.356, 0.0))
@@ -71,7 +73,7 @@ struct LoopRun {
     if (measured) in[0].measured.newest = w.measure(k);
     in[0].truth = w.truth();
     in[0].silence = silence;
-    loop.step(k, ul, {}, in, out, events);
+    loop.step(k, ul, leader, in, out, events);
     w.move(out[0].command);
     ++k;
     return out[0];
@@ -99,6 +101,37 @@ TEST(LeaderLoop, ASilentFollowerIsLostAndToldToStop) {
   EXPECT_TRUE(run.saw(LoopEvent::Kind::kLost));
   EXPECT_TRUE(s.lost);
   EXPECT_EQ(s.command, core::Velocity::Zero());
+}
+
+TEST(LeaderLoop, ALeaderWhosePosesStoppedIsPredictedStandingFromItsLastPose) {
+  LoopRun run(paper_loop(true));
+  for (int i = 0; i < 200; ++i) run.step();
+  const std::size_t last_pose = run.k - 1;
+  run.w.leader_stands = true;  // its executor dies: the robot stops, u_L goes on
+  for (int i = 0; i < 25; ++i) run.step(false, loop::Silence::kCamera);  // not yet noticed
+  run.leader.stood_from = last_pose + 1;
+  run.events.clear();
+
+  for (int i = 0; i < 50; ++i) run.step(false, loop::Silence::kLeaderExecutor);
+
+  // Unmeasured for 0.75 s: only the redone prediction keeps the range
+  // (predicted on u_L it would be off by about v_L x 0.75 s).
+  EXPECT_NEAR(run.loop.filter(0).state()(0), run.w.truth()(0), 2e-3);
+  EXPECT_TRUE(run.out[0].lost);
+}
+
+TEST(LeaderLoop, ALeaderExecutorSilenceReportsWhereTheFilterWasRedoneFrom) {
+  LoopRun run(paper_loop(true));
+  for (int i = 0; i < 50; ++i) run.step();
+  run.leader.stood_from = 40;
+  run.events.clear();
+
+  run.step(false, loop::Silence::kLeaderExecutor);
+
+  ASSERT_TRUE(run.saw(LoopEvent::Kind::kLost));
+  EXPECT_EQ(run.events.front().why, loop::Silence::kLeaderExecutor);
+  EXPECT_EQ(run.events.front().repredicted_from, std::optional<std::size_t>(40));
+  EXPECT_TRUE(run.events.front().whole);
 }
 
 TEST(LeaderLoop, BackFromLostKeepsTheRangeAndTakesTheAnglesFromTheFreshMeasurement) {
@@ -321,6 +354,29 @@ TEST(Liveness, ASilentExecutorComesBeforeASilentCamera) {
   EXPECT_EQ(l.of(1, 0.05), loop::Silence::kNone);
   EXPECT_EQ(l.of(1, 0.2), loop::Silence::kExecutor);
   EXPECT_EQ(l.last_pose_step(1), 3u);
+}
+
+TEST(Liveness, ASilentLeaderExecutorSilencesEveryFollowerAndSaysSinceWhen) {
+  loop::Liveness l(2, 0.1);
+  l.pose(0, 3, 0.03);
+  for (std::uint32_t r : {1u, 2u}) l.pose(r, 20, 0.2);
+  for (std::uint32_t c : {0u, 1u, 2u}) l.frame(c, 0.2);
+
+  EXPECT_EQ(l.of(1, 0.2), loop::Silence::kLeaderExecutor);
+  EXPECT_EQ(l.of(2, 0.2), loop::Silence::kLeaderExecutor);
+  EXPECT_EQ(l.stood_from(0, 0.2), std::optional<std::size_t>(4));
+  EXPECT_EQ(l.stood_from(0, 0.1), std::nullopt);  // not yet longer than lost_timeout
+  EXPECT_EQ(l.stood_from(1, 0.2), std::nullopt);
+}
+
+TEST(Liveness, ALeaderNeverHeardFromIsNotWatched) {
+  loop::Liveness l(1, 0.1);
+  l.pose(1, 20, 0.2);
+  l.frame(0, 0.2);
+  l.frame(1, 0.2);
+
+  EXPECT_EQ(l.of(1, 0.2), loop::Silence::kNone);
+  EXPECT_EQ(l.stood_from(0, 0.2), std::nullopt);
 }
 
 TEST(Liveness, ACameraHeardAgainAfterTheTimeoutIsReported) {

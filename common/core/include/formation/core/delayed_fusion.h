@@ -66,6 +66,9 @@ class DelayAwareEkf {
   /// A `from` older than the history revises from the oldest step held and
   /// returns false; from >= step() changes nothing (true: no time update from there yet).
   bool revise_follower_input(std::size_t from, const Velocity& u_f);
+  /// The same for the leader: it applied u_l over every step from `from` on
+  /// (its executor died and its robot stood while predict() was told it moved).
+  bool revise_leader_input(std::size_t from, const Velocity& u_l);
 
   /// The velocities the follower (u_f) and the leader (u_l) report they moved
   /// with over control step `at`, [at, at + 1) (each [m/s, rad/s]; nullopt: not
@@ -97,6 +100,8 @@ class DelayAwareEkf {
   /// the update now refuses is dropped from its slot. Returns whether
   /// slots_[start]'s measurement (if any) was fused.
   bool replay(std::size_t start);
+  /// Sets one input (slot member `which`) to u over every step from `from` and replays.
+  bool revise_input_from(std::size_t from, Velocity Slot::*which, const Velocity& u);
 
   FollowerEkf f_;
   std::size_t first_;       ///< step of slots_.front()

@@ -41,9 +41,10 @@ std::optional<Architecture> parse_architecture(const std::string& s);
 /// Why a follower is silent this cycle.
 enum class Silence {
   kNone,
-  kExecutor,     ///< its executor's poses stopped (once heard from)
-  kCamera,       ///< its camera's frames or the leader camera's stopped
-  kLeaderInput,  ///< decentralized: the leader's input (u_L) stopped reaching the follower's host
+  kExecutor,        ///< its executor's poses stopped (once heard from)
+  kLeaderExecutor,  ///< the leader's executor's poses stopped (once heard from): the leader stands
+  kCamera,          ///< its camera's frames or the leader camera's stopped
+  kLeaderInput,     ///< decentralized: the leader's input (u_L) stopped reaching the follower's host
 };
 const char* to_string(Silence s);
 
@@ -105,6 +106,15 @@ struct FollowerInputs {
   std::vector<core::AppliedReport> moved;
 };
 
+/// What the loop hears of the leader's robot in a cycle.
+struct LeaderMotion {
+  /// What its executor reports it moved with over steps before k, in step order.
+  std::vector<core::AppliedReport> moved;
+  /// Its poses have stopped (Liveness::stood_from): its robot is taken to
+  /// stand from this step on (an executor that dies leaves its robot stopped).
+  std::optional<std::size_t> stood_from;
+};
+
 /// One follower's outputs of one cycle.
 struct FollowerStep {
   core::Velocity command = core::Velocity::Zero();  ///< u_F for [k, k + 1) (zero while lost or settling)
@@ -130,7 +140,7 @@ struct LoopEvent {
   std::size_t follower = 0;  ///< 1-based; 0 for the leader
   std::size_t step = 0;
   Silence why = Silence::kNone;
-  std::optional<std::size_t> repredicted_from;  ///< kLost by kExecutor: first step redone
+  std::optional<std::size_t> repredicted_from;  ///< kLost by kExecutor or kLeaderExecutor: first step redone
   bool whole = true;                            ///< that redo reached back as far as asked
   double range = 0.0, range_sd = 0.0;           ///< the filter's after the change [m]
   std::optional<double> true_range;             ///< [m], where the truth is known
@@ -155,10 +165,12 @@ class LeaderLoop {
   core::Velocity leader_command(std::size_t k, const core::Velocity& planned, std::vector<LoopEvent>& events);
 
   /// Step k for every follower, with the leader's input ul (leader_command's)
-  /// and what the leader reports it moved with over steps before k.
+  /// and what is heard of the leader's robot. While leader.stood_from is set
+  /// every filter predicts the leader standing, and the steps from there that
+  /// it predicted on ul are redone standing (once, when its poses stop).
   /// in.size() == out.size() == followers().
-  void step(std::size_t k, const core::Velocity& ul, const std::vector<core::AppliedReport>& leader_moved,
-            const std::vector<FollowerInputs>& in, std::vector<FollowerStep>& out, std::vector<LoopEvent>& events);
+  void step(std::size_t k, const core::Velocity& ul, const LeaderMotion& leader, const std::vector<FollowerInputs>& in,
+            std::vector<FollowerStep>& out, std::vector<LoopEvent>& events);
 
   std::size_t followers() const { return trackers_.size(); }
   const core::DelayAwareEkf& filter(std::size_t i) const { return trackers_[i].filter; }
@@ -178,15 +190,15 @@ class LeaderLoop {
     core::InputDelay expected;  ///< its commands as the filter expects them applied
     core::Setpoint desired = core::Setpoint(1.0, 0.0);  ///< the last cycle's (active sensing predicts with it)
   };
-  void step_one(std::size_t i, std::size_t k, const core::Velocity& ul,
-                const std::vector<core::AppliedReport>& leader_moved, const FollowerInputs& in, FollowerStep& out,
-                std::vector<LoopEvent>& events);
+  void step_one(std::size_t i, std::size_t k, const core::Velocity& ul, const LeaderMotion& leader,
+                const FollowerInputs& in, FollowerStep& out, std::vector<LoopEvent>& events);
 
   LoopConfig cfg_;
   core::FormationController ctrl_;
   std::vector<Tracker> trackers_;
   core::InputDelay leader_expected_;
   bool hold_leader_ = false;
+  bool leader_stood_ = false;  ///< the last cycle's LeaderMotion::stood_from was set
   std::uint64_t too_old_ = 0;
   std::optional<ActiveSensing> active_;
 };

@@ -1,7 +1,7 @@
 #pragma once
-// When a follower counts as silent (lost): its executor's poses (once heard
-// from), or its camera's frames or the leader camera's, have not come for
-// longer than the scenario's lost_timeout. The executor first: a simulated
+// When a follower counts as silent (lost): its executor's poses or the
+// leader's (once heard from), or its camera's frames or the leader camera's,
+// have not come for longer than the scenario's lost_timeout. The executor first: a simulated
 // camera draws from the executor's poses, so it falls silent too. Times are
 // simulated seconds, given by the caller (the service's clock, or the
 // simulator's cycle deadline).
@@ -33,8 +33,13 @@ class Liveness {
   /// The leader's input arrived at t (watch_leader_input).
   void leader_input(double t);
 
-  /// Follower j (1-based) at time now.
+  /// Follower j (1-based) at time now: its executor, the leader's executor,
+  /// then the cameras, then the leader's input (watched).
   Silence of(std::size_t j, double now) const;
+  /// When robot's poses (once heard from) have been silent at `now` for longer
+  /// than lost_timeout: the step after its newest (its robot taken to stand from
+  /// there); else nullopt.
+  std::optional<std::size_t> stood_from(std::uint32_t robot, double now) const;
   /// The step of robot's newest pose (0 before any).
   std::size_t last_pose_step(std::size_t robot) const { return last_pose_step_[robot]; }
 

@@ -28,7 +28,7 @@ struct LinkFault {
   /// Link name: pose, obs (every camera), xi (the leader's camera: xi and psi),
   /// eta (the followers' cameras), cmd, leader_input, estimate, setpoint, health;
   /// or executor, the process at a robot's end of its links:
-  /// executor:follower=N:drop=1:from=T:until=T takes it down for the window
+  /// executor:follower=N:drop=1:from=T:until=T (robot=0: the leader's) takes it down for the window
   /// (its robot standing, its poses and commands lost, then a restart), the
   /// fault `--kill executorN@T+D` makes in real time, for `formation sim` and
   /// `formation run --lockstep`.
