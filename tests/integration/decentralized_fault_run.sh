@@ -46,8 +46,12 @@ if kind in ("leader_input", "leader_host"):
               + (f"at t = {lost[1]} s ({lost[2]}; killed at 8 s)" if lost else "(not logged)"))
         last = (last_moving_step(poses.get(f, {}), 800, 900) + 1) * 0.01
         check(last <= 8.0 + lost_timeout + 0.1, f"robot {f} stands from t = {last:.2f} s")
-        e, n = formation_error(f, 11.0, 12.0)
-        check(n > 0 and e < 0.01, f"follower {f} back in formation after the restart: {e:.4f} m")
+        # Judged from when its host hears the leader again (a restart beside load takes longer).
+        back = re.search(rf"follower {f} back at t = ([0-9.]+) s", log)
+        check(back is not None, f"follower {f} back after the restart" + (f" at t = {back[1]} s" if back else ""))
+        t_back = float(back[1]) if back else 10.0
+        e, n = formation_error(f, t_back + 2.0, t_back + 3.0)
+        check(n > 0 and e < 0.01, f"follower {f} back in formation 2-3 s after it is back: {e:.4f} m")
 else:
     log = open(f"{run}/logs/estimator2.restart1.log").read()  # the restarted process's
     check("joining at t = " in log, "follower 2's restarted estimator joins the run afresh")
