@@ -8,12 +8,29 @@ median |det J|) against the leader's cross-track RMS and path-length ratio.
 Writes OUT/active_sensing.json, OUT/active_sensing.md (the table) and
 OUT/active_sensing.png (the Pareto plot: straight-tract range error against
 cross-track RMS).
-Usage: active_sensing_study.py BIN_DIR SOURCE_DIR OUT_DIR [TRIALS] [SEED]"""
-import json, os, re, subprocess, sys
+--slip SV,SW gives every follower a wheel slip (plant velocity_noise_sd
+[m/s, rad/s], the leader none: docs/model.md, "Process noise");
+--max-excitation A sets the excitation bound [rad/s] (default the scenario's 0.5).
+Usage: active_sensing_study.py BIN_DIR SOURCE_DIR OUT_DIR [TRIALS] [SEED] [--slip SV,SW] [--max-excitation A]"""
+import argparse, json, os, re, subprocess, sys
 
-bin_dir, src, out = sys.argv[1:4]
-trials = int(sys.argv[4]) if len(sys.argv) > 4 else 15
-seed = int(sys.argv[5]) if len(sys.argv) > 5 else 1
+ap = argparse.ArgumentParser(usage=__doc__.splitlines()[-1])
+ap.add_argument("bin_dir")
+ap.add_argument("src")
+ap.add_argument("out")
+ap.add_argument("trials", nargs="?", type=int, default=15)
+ap.add_argument("seed", nargs="?", type=int, default=1)
+ap.add_argument("--slip", help="SV,SW: every follower's slip sd [m/s, rad/s]")
+ap.add_argument("--max-excitation", type=float)
+args = ap.parse_args()
+bin_dir, src, out, trials, seed = args.bin_dir, args.src, args.out, args.trials, args.seed
+slip = None
+if args.slip:
+    try:
+        slip = [float(x) for x in args.slip.split(",")]
+        assert len(slip) == 2 and min(slip) >= 0
+    except (ValueError, AssertionError):
+        ap.error(f"--slip takes SV,SW, two non-negative sds (got {args.slip})")
 os.makedirs(out, exist_ok=True)
 
 SCENARIOS = {"paper": "paper_simulation.pbtxt", "wedge8": "wedge8.pbtxt"}
@@ -29,7 +46,8 @@ def variant(base_text, policy, corridor, trigger):
     uncertainty: only while a follower's sigma_rho / rho_hat is above 2 %."""
     if policy is None:
         return base_text
-    block = (f"  active_sensing {{ policy: {policy} corridor: {corridor}{TRIGGERS[trigger]} }}\n")
+    bound = f" max_excitation: {args.max_excitation}" if args.max_excitation else ""
+    block = (f"  active_sensing {{ policy: {policy} corridor: {corridor}{bound}{TRIGGERS[trigger]} }}\n")
     # The leader block's closing brace: the first line that is exactly "}" after "leader {".
     start = base_text.index("leader {")
     end = base_text.index("\n}", start)
@@ -59,6 +77,10 @@ rows = []
 for scen, file in SCENARIOS.items():
     base = open(f"{src}/deploy/scenarios/{file}").read()
     base = re.sub(r"(?m)^\s*active_sensing\s*\{[^}]*\}\s*$", "", base)
+    if slip:
+        # The followers' (the scenario's default), the leader's none: it moves as its input u_L.
+        base = base.replace("leader {", "leader {\n  plant { velocity_noise_sd: [0, 0] }", 1)
+        base += f"\nplant {{ velocity_noise_sd: [{slip[0]}, {slip[1]}] }}\n"
     rows.append(dict(scenario=scen, policy="off", trigger="-", corridor=None, **run(f"{scen}-off", base)))
     for trigger in TRIGGERS:
         for policy in ("WEAVE", "RECEDING_HORIZON"):
@@ -66,10 +88,12 @@ for scen, file in SCENARIOS.items():
                 rows.append(dict(scenario=scen, policy=policy.lower(), trigger=trigger, corridor=c,
                                  **run(f"{scen}-{trigger}-{policy.lower()}-{c}", variant(base, policy, c, trigger))))
             print(f"{scen} {trigger} {policy} done", flush=True)
-json.dump({"trials": trials, "seed": seed, "rows": rows}, open(f"{out}/active_sensing.json", "w"), indent=1)
+json.dump({"trials": trials, "seed": seed, "slip": slip, "max_excitation": args.max_excitation, "rows": rows}, open(f"{out}/active_sensing.json", "w"), indent=1)
 
 mm = lambda x: f"{1000 * x:.2f}"
-lines = [f"{trials} trials, seed {seed}, `formation sim` (tests/bench/active_sensing_study.py)", "",
+conditions = (f", followers' slip {slip[0] * 1e3:g} mm/s, {slip[1] * 1e3:g} mrad/s" if slip else "") + \
+    (f", excitation bound {args.max_excitation:g} rad/s" if args.max_excitation else "")
+lines = [f"{trials} trials, seed {seed}{conditions}, `formation sim` (tests/bench/active_sensing_study.py)", "",
          "| scenario | leader | on while | corridor [m] | cross-track RMS [mm] | path ratio | on | straight: \\|rho - rho_des\\| [mm] "
          "| \\|rho_hat - rho\\| [mm] | NEES in / above band | median \\|det J\\| | curved: \\|rho - rho_des\\| [mm] "
          "| \\|rho_hat - rho\\| [mm] | NEES in / above band |",
