@@ -114,6 +114,8 @@ formation_distributed_test(integration cmd_loss_applied_inputs 48 wedge4.pbtxt 1
 formation_distributed_test(fault lossless_q8 37 wedge8.pbtxt 1 --error-ratio 0 --lossless)
 # 100 ms on every eta link: fuse-on-arrival against delay-aware estimation.
 formation_script_test(integration inject_eta_delay inject_run.sh 34 180)
+# Two 40 s real-time runs: with the heavy suites (.ci/run), out of the README command.
+set_tests_properties(integration.inject_eta_delay PROPERTIES LABELS "integration;heavy")
 # One implementation, two runtimes: formation run --lockstep writes the states.csv
 # of formation sim --trials 1 with the same seed and faults (paper, wedge8, eta
 # delay, command delay and loss, the delay-aware estimator).
