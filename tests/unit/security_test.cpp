@@ -56,11 +56,17 @@ class Security : public ::testing::Test {
   }
 
   /// Writes n poses of robot 1 from `from`, one every 20 ms; returns how many `to` received.
-  static int poses_through(Participant& from, Participant& to, int n = 50) {
+  /// Writing starts once the writer has matched the reader (discovery and the
+  /// security handshake: seconds on a loaded machine), or after 2 s where no
+  /// match is expected; a match awaited in vain for 30 s starts it anyway.
+  static int poses_through(Participant& from, Participant& to, bool expect_match, int n = 50) {
     std::atomic<int> got{0};
     Reader<msg::RobotPose> reader(to, topics::pose(1), QosKind::kStream, [&](const msg::RobotPose&) { ++got; }, 64);
     Writer<msg::RobotPose> writer(from, topics::pose(1), QosKind::kStream);
-    std::this_thread::sleep_for(std::chrono::seconds(2));  // discovery and the security handshake
+    const auto start = std::chrono::steady_clock::now();
+    const auto wait = expect_match ? std::chrono::seconds(30) : std::chrono::seconds(2);
+    while (std::chrono::steady_clock::now() - start < wait && !(expect_match && writer.matched() >= 1))
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
     Stamper stamp(1, kRun);
     for (int i = 0; i < n; ++i) {
       msg::RobotPose p;
@@ -79,22 +85,22 @@ std::string Security::dir_, Security::other_;
 
 TEST_F(Security, AnExecutorsPoseReachesTheEstimator) {
   Participant executor(config(dir_, 1, "executor1")), estimator(config(dir_, 0, "estimator"));
-  EXPECT_GT(poses_through(executor, estimator), 40);
+  EXPECT_GT(poses_through(executor, estimator, true), 40);
 }
 
 TEST_F(Security, AParticipantWithoutCertificatesGetsNothing) {
   Participant executor(config(dir_, 1, "executor1")), stranger(config("", 0, ""));
-  EXPECT_EQ(poses_through(executor, stranger), 0);
+  EXPECT_EQ(poses_through(executor, stranger, false), 0);
 }
 
 TEST_F(Security, AParticipantWithoutCertificatesDeliversNothing) {
   Participant stranger(config("", 0, "")), estimator(config(dir_, 0, "estimator"));
-  EXPECT_EQ(poses_through(stranger, estimator), 0);
+  EXPECT_EQ(poses_through(stranger, estimator, false), 0);
 }
 
 TEST_F(Security, ACertificateFromAnotherCaDeliversNothing) {
   Participant intruder(config(other_, 1, "executor1")), estimator(config(dir_, 0, "estimator"));
-  EXPECT_EQ(poses_through(intruder, estimator), 0);
+  EXPECT_EQ(poses_through(intruder, estimator, false), 0);
 }
 
 TEST_F(Security, ACameraCannotCreateACommandWriter) {
