@@ -279,6 +279,7 @@ void install_signal_handlers() {
 }
 
 bool stop_requested() { return g_stop.load(); }
+void request_stop() { g_stop.store(true); }
 
 CLI::Option* add_inputs_option(CLI::App& app, bool& applied) {
   return app

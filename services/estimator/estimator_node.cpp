@@ -74,7 +74,8 @@ std::vector<std::size_t> lags_of(const scenario::Scenario& sc, const EstimatorCo
 }
 }  // namespace
 
-EstimatorNode::EstimatorNode(const EstimatorConfig& config)
+EstimatorNode::EstimatorNode(const EstimatorConfig& config, std::shared_ptr<transport::Participant> shared,
+                             bool listen)
     : cfg_(runtime::validated(config)),
       sc_(load(cfg_)),
       decentralized_(sc_.architecture == loop::Architecture::kDecentralized),
@@ -97,14 +98,16 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
       command_stamp_(node_robot_, cfg_.service.run_id()),
       leader_stamp_(node_robot_, cfg_.service.run_id()),
       estimate_stamp_(node_robot_, cfg_.service.run_id()),
-      participant_(transport::participant_config(
-          cfg_.service, runtime::node_name(transport::node_id(transport::Role::kEstimator, node_robot_)), node_robot_)),
-      heartbeat_(participant_, transport::Role::kEstimator, node_robot_) {
+      participant_(shared ? shared
+                          : std::make_shared<transport::Participant>(transport::participant_config(
+                                cfg_.service, runtime::node_name(transport::node_id(transport::Role::kEstimator, node_robot_)),
+                                node_robot_))),
+      heartbeat_(*participant_, transport::Role::kEstimator, node_robot_, listen) {
   using transport::QosKind;
   robots_.push_back(0);
   robots_.insert(robots_.end(), followers_.begin(), followers_.end());
   for (const auto& f : sc_.followers) desired_.push_back(f.desired);
-  const auto& faults = participant_.config().faults;
+  const auto& faults = participant_->config().faults;
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) {
     // A camera whose frames are delayed on purpose is not waited for; nor one this process does not read.
     const bool read = std::find(robots_.begin(), robots_.end(), j) != robots_.end();
@@ -121,34 +124,34 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   }
   if (plays_leader_)
     leader_writer_ = std::make_unique<transport::Writer<msg::LeaderInput>>(
-        participant_, transport::topics::kLeaderInput, QosKind::kStream, transport::kStreamHistory);
+        *participant_, transport::topics::kLeaderInput, QosKind::kStream, transport::kStreamHistory);
   if (!followers_.empty())
     estimate_writer_ = std::make_unique<transport::Writer<msg::FollowerEstimate>>(
-        participant_, transport::topics::kEstimate, QosKind::kStream, transport::kStreamHistory);
+        *participant_, transport::topics::kEstimate, QosKind::kStream, transport::kStreamHistory);
   command_writers_.resize(sc_.follower_count() + 1);
   if (plays_leader_)
     command_writers_[0] = std::make_unique<transport::Writer<msg::VelocityCommand>>(
-        participant_, transport::topics::command(0), QosKind::kStream, transport::kStreamHistory);
+        *participant_, transport::topics::command(0), QosKind::kStream, transport::kStreamHistory);
   for (const auto f : followers_)
     command_writers_[f] = std::make_unique<transport::Writer<msg::VelocityCommand>>(
-        participant_, transport::topics::command(f), QosKind::kStream, transport::kStreamHistory);
+        *participant_, transport::topics::command(f), QosKind::kStream, transport::kStreamHistory);
   // The readers last: their callbacks may run as soon as they exist, on the state above.
   for (const std::uint32_t j : robots_) {
     obs_readers_.push_back(std::make_unique<transport::Reader<msg::Observations>>(
-        participant_, transport::topics::observations(j), QosKind::kStream,
+        *participant_, transport::topics::observations(j), QosKind::kStream,
         [this, j](const msg::Observations& o) { on_observations(o, j); }, 8));
     pose_readers_.push_back(std::make_unique<transport::Reader<msg::RobotPose>>(
-        participant_, transport::topics::pose(j), QosKind::kStream, [this, j](const msg::RobotPose& p) { on_pose(p, j); },
+        *participant_, transport::topics::pose(j), QosKind::kStream, [this, j](const msg::RobotPose& p) { on_pose(p, j); },
         8));
   }
   if (decentralized_ && node_robot_ > 0)
     input_reader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(
-        participant_, transport::topics::kLeaderInput, QosKind::kStream,
+        *participant_, transport::topics::kLeaderInput, QosKind::kStream,
         [this](const msg::LeaderInput& li) { on_leader_input(li); }, 8);
   if (decentralized_ && node_robot_ == 0 && cfg_.service.lockstep) {
     estimates_received_.assign(sc_.follower_count() + 1, -1);
     estimate_reader_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(
-        participant_, transport::topics::kEstimate, QosKind::kStream,
+        *participant_, transport::topics::kEstimate, QosKind::kStream,
         [this](const msg::FollowerEstimate& e) {
           std::lock_guard<std::mutex> lock(mutex_);
           const double t = e.header().sim_time();
@@ -164,7 +167,7 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config)
   }
   if (!followers_.empty())
     setpoint_reader_ = std::make_unique<transport::Reader<msg::FormationSetpoint>>(
-        participant_, transport::topics::kSetpoint, QosKind::kState,
+        *participant_, transport::topics::kSetpoint, QosKind::kState,
         [this](const msg::FormationSetpoint& s) { on_setpoint(s); }, 8);
   if (decentralized_)
     spdlog::info("estimator{}: decentralized, {}", node_robot_ == 0 ? "" : std::to_string(node_robot_),
@@ -313,7 +316,7 @@ void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) 
     // An executor down (an executor fault) sends its robot's standing pose for
     // the lockstep to go on, but nothing of it reaches the loop: no liveness,
     // no move (the truth still comes from it, as formation sim has it).
-    if (netem::executor_down(participant_.config().faults, p.robot(), step * sc_.tc)) return;
+    if (netem::executor_down(participant_->config().faults, p.robot(), step * sc_.tc)) return;
   }
   // Lockstep: heard at its step's time, as formation sim hears it, whenever it arrives.
   liveness_.pose(p.robot(), step, cfg_.service.lockstep ? step * sc_.tc : clock_.now());
@@ -342,7 +345,7 @@ bool EstimatorNode::await_frames(std::unique_lock<std::mutex>& lock, double t) {
   for (std::uint32_t j = 0; j <= sc_.follower_count(); ++j) awaited_missing_ += wait_for_camera_[j] && !frame_in(j, t);
   // A follower's host waits for u_L of the step as for a frame (formation sim has it by the cycle's deadline).
   awaited_input_ =
-      input_reader_ && netem::find_fault(participant_.config().faults, "leader_input", node_robot_) == nullptr;
+      input_reader_ && netem::find_fault(participant_->config().faults, "leader_input", node_robot_) == nullptr;
   awaited_missing_ += awaited_input_ && !input_in(t);
   const bool complete =
       clock_.wait_until(frame_arrived_, lock, t + cfg_.frame_wait * sc_.tc, [&] { return awaited_missing_ == 0; });

@@ -69,7 +69,11 @@ struct EstimatorConfig {
 
 class EstimatorNode {
  public:
-  explicit EstimatorNode(const EstimatorConfig& config);
+  /// shared: the participant to create its entities on (a group's, formation_group
+  /// --estimators), else its own; listen: read the others' hellos (one node per
+  /// participant does). Loads the scenario; throws on a bad one or a DDS failure.
+  explicit EstimatorNode(const EstimatorConfig& config, std::shared_ptr<transport::Participant> shared = nullptr,
+                         bool listen = true);
   int run();
 
  private:
@@ -184,7 +188,7 @@ class EstimatorNode {
   runtime::StampedBoard<core::Pose> poses_;
   transport::HealthCounters counters_;
   transport::Stamper command_stamp_, leader_stamp_, estimate_stamp_;
-  transport::Participant participant_;
+  std::shared_ptr<transport::Participant> participant_;
   std::unique_ptr<transport::Writer<msg::LeaderInput>> leader_writer_;         ///< if plays_leader_
   std::unique_ptr<transport::Writer<msg::FollowerEstimate>> estimate_writer_;  ///< if followers_ is not empty
   transport::Heartbeat heartbeat_;

@@ -193,10 +193,6 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     return std::string("--group hosts several robots in one process; --host runs one robot's");
   if (group > 0 && !security.empty())
     return std::string("--group: DDS Security identities are per process; run secured robots ungrouped");
-  if (sc.architecture == loop::Architecture::kDecentralized) {
-    if (group > 0)
-      return std::string("--group: a decentralized run has an estimator on every follower's host; run it ungrouped");
-  }
   if (!run_id.empty() && !runtime::parse_run_id(run_id))
     return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";
   if (!(clock_tolerance >= 0.0) || clock_tolerance > 1.0)
@@ -300,8 +296,9 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
   const std::vector<std::string> estimator_args = {"--estimator", runtime::estimator_name(a.delay_aware), "--inputs",
                                                    runtime::inputs_name(a.applied_inputs)};
   add("estimator", "formation_estimator", with_faults(estimator_args));
-  // Decentralized: follower j's loop on its own host (docs/model.md, "Architectures").
-  if (sc.architecture == loop::Architecture::kDecentralized)
+  // Decentralized: follower j's loop on its own host (docs/model.md, "Architectures"); grouped, in its group's process.
+  const bool decentralized = sc.architecture == loop::Architecture::kDecentralized;
+  if (decentralized && a.group == 0)
     for (std::size_t j = 1; j <= q; ++j) {
       std::vector<std::string> v = estimator_args;
       v.insert(v.end(), {"--follower", std::to_string(j)});
@@ -312,13 +309,17 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
       if ((j - 1) % static_cast<std::size_t>(a.group) != 0) continue;
       const std::size_t last = std::min(q, j + static_cast<std::size_t>(a.group) - 1);
       const std::string range = std::to_string(j) + "-" + std::to_string(last);
-      add("group" + range, "formation_group",
-          with_faults({"--robots", range, "--source", a.vision, "--actuation", a.actuation, "--seed",
-                       std::to_string(a.seed),
-                       "--robot-state-dir", a.out + "/robots"}),
-          j);
-      for (std::size_t i = j; i <= last; ++i)
+      std::vector<std::string> v = {"--robots", range, "--source", a.vision, "--actuation", a.actuation, "--seed",
+                                    std::to_string(a.seed), "--robot-state-dir", a.out + "/robots"};
+      if (decentralized) {
+        v.push_back("--estimators");
+        v.insert(v.end(), estimator_args.begin(), estimator_args.end());
+      }
+      add("group" + range, "formation_group", with_faults(v), j);
+      for (std::size_t i = j; i <= last; ++i) {
         ps.back().nodes.insert(ps.back().nodes.end(), {"vision" + std::to_string(i), "executor" + std::to_string(i)});
+        if (decentralized) ps.back().nodes.push_back("estimator" + std::to_string(i));
+      }
       continue;
     }
     add("vision" + std::to_string(j), "formation_vision",
@@ -837,9 +838,10 @@ Command add_run_command(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   add_architecture_option(*cmd, a->architecture);
   cmd->add_option("--group", a->group,
-                  "Grouped mode: the followers' cameras and executors in processes of N robots each "
-                  "(formation_group: one participant per group, each robot its own writers and readers), "
-                  "for large q on few cores")
+                  "Grouped mode: the followers' cameras and executors (decentralized, their estimators too) in "
+                  "processes of N robots each (formation_group: one participant per group, each robot its own "
+                  "writers and readers), for large q on few cores; --group 1 decentralized: one process per "
+                  "follower's host")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--realtime", a->realtime,
                   "Run the control path (cameras, executors, groups, the estimator/controller) SCHED_FIFO at "

@@ -56,13 +56,42 @@ GroupNode::GroupNode(const GroupConfig& config)
     e.seed = cfg_.seed;
     if (!cfg_.state_dir.empty()) e.state_file = cfg_.state_dir + "/robot" + std::to_string(j) + ".state";
     executors_.push_back(std::make_unique<ExecutorNode>(e, participant_, false));
+    if (!cfg_.estimators) continue;
+    EstimatorConfig x;
+    x.service = cfg_.service;
+    x.service.realtime = 0;  // the group's
+    x.follower = static_cast<std::size_t>(j);
+    x.delay_aware = cfg_.delay_aware;
+    x.applied_inputs = cfg_.applied_inputs;
+    estimators_.push_back(std::make_unique<EstimatorNode>(x, participant_, false));
   }
 }
 
 int GroupNode::run() {
   // Discovery: every node at once (each waits for its own matches and the
-  // run's start), then one thread steps them all.
+  // run's start), then one thread steps the cameras and executors; each
+  // estimator runs its own loop (discovery included) in its own thread.
   std::atomic<int> failed{0};
+  std::vector<std::thread> loops;
+  for (std::size_t i = 0; i < estimators_.size(); ++i)
+    loops.emplace_back([this, i, &failed] {
+      const std::string name = "estimator" + std::to_string(cfg_.first + static_cast<int>(i));
+      try {
+        if (estimators_[i]->run() != 0) ++failed;
+      } catch (const std::exception& e) {
+        spdlog::error("{}: error: {}", name, e.what());
+        ++failed;
+      }
+    });
+  // The estimators' threads end with the run; on a failure the group stops them (the same stop flag).
+  struct JoinAll {
+    std::vector<std::thread>& threads;
+    const std::atomic<int>& failed;
+    ~JoinAll() {
+      if (failed.load() != 0) runtime::request_stop();
+      for (auto& t : threads) t.join();
+    }
+  } join_loops{loops, failed};
   {
     std::vector<std::thread> threads;
     auto spawn = [&](auto* node, std::string name) {
@@ -89,11 +118,12 @@ int GroupNode::run() {
     step_all();
   } catch (const std::exception& e) {
     spdlog::error("group{}-{}: error: {}", cfg_.first, cfg_.last, e.what());
+    ++failed;
     return 1;
   }
   for (auto& c : cameras_) c->finish();
   for (auto& e : executors_) e->finish();
-  return 0;
+  return failed.load() != 0 ? 1 : 0;
 }
 
 void GroupNode::step_all() {

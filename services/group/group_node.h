@@ -2,14 +2,18 @@
 // Grouped mode: the cameras and motion executors of several followers in one
 // process, for large q on few cores. The robots keep their own DDS entities
 // (writers, readers and heartbeat per node, the same topics and start
-// handshake as the separate services) on one participant per group, and each
-// node runs its own loop in its own thread.
+// handshake as the separate services) on one participant per group; the
+// cameras and executors are stepped from one thread. Decentralized
+// (--estimators), each follower's estimator (formation_estimator --follower j)
+// is in the group too, on the same participant, running its own loop in its
+// own thread: a follower's host is then one process and one participant.
 
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "../estimator/estimator_node.h"
 #include "../executor/executor_node.h"
 #include "../vision/vision_node.h"
 
@@ -24,6 +28,10 @@ struct GroupConfig {
   int substeps = 5;                   ///< ExecutorConfig::substeps
   /// Directory of the simulated robots' state files (robot<j>.state); empty: none.
   std::string state_dir;
+  /// Decentralized: each follower's estimator in the group too (EstimatorConfig::follower = j).
+  bool estimators = false;
+  bool delay_aware = false;     ///< the estimators' (EstimatorConfig::delay_aware)
+  bool applied_inputs = true;   ///< the estimators' (EstimatorConfig::applied_inputs)
 
   /// Parses "A-B" (or "A") into first..last; a message naming the value otherwise.
   static std::optional<std::string> parse_robots(const std::string& spec, int& first, int& last);
@@ -46,6 +54,7 @@ class GroupNode {
   std::shared_ptr<transport::Participant> participant_;
   std::vector<std::unique_ptr<VisionNode>> cameras_;
   std::vector<std::unique_ptr<ExecutorNode>> executors_;
+  std::vector<std::unique_ptr<EstimatorNode>> estimators_;  ///< decentralized (--estimators), else none
 };
 
 }  // namespace formation

@@ -1,5 +1,6 @@
 // formation_group --robots A-B: the cameras and executors of followers A..B in
-// one process (grouped mode: group_node.h), e.g. for q = 256 on 2 cores.
+// one process (grouped mode: group_node.h), e.g. for q = 256 on 2 cores;
+// with --estimators (decentralized) their estimators too.
 
 #include "group_node.h"
 
@@ -17,6 +18,10 @@ int main(int argc, char** argv) {
   app.add_option("--substeps", cfg.substeps, "Integration steps per period (on-arrival)")->capture_default_str();
   app.add_option("--robot-state-dir", cfg.state_dir,
                  "Directory of the simulated robots' state files (robot<j>.state): poses survive a restart");
+  app.add_flag("--estimators", cfg.estimators,
+               "Decentralized: each follower's estimator/controller in the group too (formation_estimator --follower J)");
+  formation::runtime::add_estimator_option(app, cfg.delay_aware);
+  formation::runtime::add_inputs_option(app, cfg.applied_inputs);
   CLI11_PARSE(app, argc, argv);
   cfg.actuation = actuation == "ideal" ? formation::Actuation::kIdeal : formation::Actuation::kOnArrival;
   return formation::runtime::run_service("formation_group", cfg.service, [&] {

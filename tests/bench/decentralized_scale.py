@@ -13,9 +13,13 @@ table on stdout. Figures, not pass/fail (label bench).
 
 --udp-only: UDPv4 only, as between separate hosts (on one machine Fast DDS uses
 shared memory, whose segments each process maps for every local peer it sends to).
+--group N: the followers' processes grouped (formation run --group N; with N = 1
+each follower's host is one process, decentralized its estimator included), the
+leader's host as before. --repeat R: each (q, architecture) R times, the two
+architectures alternated, medians reported (the runs' figures in the JSON).
 
 Usage: decentralized_scale.py BIN_DIR OUT_DIR [--q 1,2,4,8,16] [--duration 10] [--time-scale 1] [--udp-only]
-                              [--domain 82]
+                              [--group N] [--repeat R] [--domain 82]
 """
 import argparse
 import json
@@ -34,12 +38,15 @@ def host_of(name):
         return None
     if name == "estimator":
         return 0
+    if name.startswith("group"):
+        return int(name[len("group"):].split("-")[0])  # its first follower's host
     digits = "".join(c for c in name if c.isdigit())
     return int(digits) if digits else 0
 
 
-def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only):
-    d = os.path.join(out, f"{arch}-x{time_scale:g}" + ("-udp" if udp_only else ""), f"q{q}")
+def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only, group=0, repeat=0):
+    d = os.path.join(out, f"{arch}-x{time_scale:g}" + ("-udp" if udp_only else "") + (f"-g{group}" if group else ""),
+                     f"q{q}" + (f"-r{repeat}" if repeat else ""))
     os.makedirs(d, exist_ok=True)
     sc = os.path.join(d, "scenario.pbtxt")
     with open(sc, "w") as f:
@@ -47,7 +54,8 @@ def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only):
                                 c2=duration * 0.4))
     run = os.path.join(d, "run")
     r = subprocess.run([os.path.join(bin_dir, "formation"), "run", sc, "--architecture", arch, "--domain",
-                        str(domain), "--time-scale", str(time_scale), "--out", run] + (["--udp-only"] if udp_only else []),
+                        str(domain), "--time-scale", str(time_scale), "--out", run] + (["--udp-only"] if udp_only else [])
+                       + (["--group", str(group)] if group else []),
                        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     s = json.load(open(os.path.join(run, "summary.json")))
     wall = duration  # CPU seconds per simulated second: the cost of running in real time
@@ -63,7 +71,8 @@ def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only):
     followers = [hosts[j] for j in range(1, q + 1) if j in hosts]
     own = [s["resources"][f"estimator{j}"] for j in range(1, q + 1) if f"estimator{j}" in s["resources"]]
     return {
-        "q": q, "architecture": arch, "time_scale": time_scale, "udp_only": udp_only, "exit": r.returncode,
+        "q": q, "architecture": arch, "time_scale": time_scale, "udp_only": udp_only, "group": group,
+        "exit": r.returncode,
         "wall_s": s.get("run_wall_seconds"),
         "leader_host_cpu_percent": hosts[0]["cpu_percent"], "leader_host_rss_mib": hosts[0]["rss_mib"],
         "leader_estimator_cpu_percent": 100.0 * est["cpu_seconds_in_run"] / wall,
@@ -88,23 +97,39 @@ def main():
     ap.add_argument("--domain", type=int, default=82)
     ap.add_argument("--time-scale", type=float, default=1.0)
     ap.add_argument("--udp-only", action="store_true")
+    ap.add_argument("--group", type=int, default=0)
+    ap.add_argument("--repeat", type=int, default=1)
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
+    runs = []
+    for q in map(int, a.q.split(",")):
+        for i in range(a.repeat):
+            for arch in ("centralized", "decentralized"):
+                runs.append(one(a.bin, a.out, q, arch, a.duration, a.domain, a.time_scale, a.udp_only, a.group,
+                                i + 1 if a.repeat > 1 else 0))
+                r = runs[-1]
+                print(f"q {q:2d} {arch:13s}: leader host {r['leader_host_cpu_percent']:5.1f} % "
+                      f"(estimator {r['leader_estimator_cpu_percent']:4.1f} %, {r['leader_estimator_rss_mib']:5.1f} MiB), "
+                      f"follower host {r['follower_host_cpu_percent']:4.1f} % (its estimator "
+                      f"{r['follower_estimator_cpu_percent']:4.1f} %, {r['follower_estimator_rss_mib']:4.1f} MiB), "
+                      f"recorder {r['recorder_cpu_percent']:4.1f} %, x{a.time_scale:g}{' UDP' if a.udp_only else ''}, "
+                      f"exit {r['exit']} "
+                      f"({r['verdict']}, curved |rho - rho_des| {r['curved_rho_error_m'] * 1e3:.1f} mm)", flush=True)
+    # One row per (q, architecture): the runs' medians.
     rows = []
     for q in map(int, a.q.split(",")):
         for arch in ("centralized", "decentralized"):
-            rows.append(one(a.bin, a.out, q, arch, a.duration, a.domain, a.time_scale, a.udp_only))
-            r = rows[-1]
-            print(f"q {q:2d} {arch:13s}: leader host {r['leader_host_cpu_percent']:5.1f} % "
-                  f"(estimator {r['leader_estimator_cpu_percent']:4.1f} %, {r['leader_estimator_rss_mib']:5.1f} MiB), "
-                  f"follower host {r['follower_host_cpu_percent']:4.1f} % (its estimator "
-                  f"{r['follower_estimator_cpu_percent']:4.1f} %, {r['follower_estimator_rss_mib']:4.1f} MiB), "
-                  f"recorder {r['recorder_cpu_percent']:4.1f} %, x{a.time_scale:g}{' UDP' if a.udp_only else ''}, "
-                  f"exit {r['exit']} "
-                  f"({r['verdict']}, curved |rho - rho_des| {r['curved_rho_error_m'] * 1e3:.1f} mm)", flush=True)
+            mine = [r for r in runs if r["q"] == q and r["architecture"] == arch]
+            row = dict(mine[0])
+            for k, v in mine[0].items():
+                if isinstance(v, float) and k != "time_scale":
+                    row[k] = statistics.median(r[k] for r in mine)
+            row["repeats"] = len(mine)
+            row["runs"] = mine if len(mine) > 1 else None
+            rows.append(row)
     path = os.path.join(a.out, "decentralized_scale.json")
     old = json.load(open(path)) if os.path.exists(path) else []
-    key = lambda r: (r["q"], r["architecture"], r.get("time_scale", 1.0), r.get("udp_only", False))
+    key = lambda r: (r["q"], r["architecture"], r.get("time_scale", 1.0), r.get("udp_only", False), r.get("group", 0))
     keep = [r for r in old if key(r) not in {key(n) for n in rows}]
     json.dump(keep + rows, open(path, "w"), indent=1)
     print("\n| q | architecture | x | leader host CPU | leader's estimator CPU / RSS | follower host CPU | "

@@ -53,6 +53,12 @@ formation_distributed_test(integration paper_decentralized 78 paper_simulation.p
                            --range-contrast --processes estimator,estimator1,estimator2
                            -- --architecture decentralized)
 set_tests_properties(integration.paper_decentralized PROPERTIES LABELS "integration;heavy")
+# The same with each follower's host one process (--group 1: its camera, executor
+# and estimator on one participant, formation_group --estimators).
+formation_distributed_test(integration paper_decentralized_grouped 85 paper_simulation.pbtxt 1 --lossless
+                           --error-ratio 1.5 --range-contrast --processes estimator,group1-1,group2-2
+                           -- --architecture decentralized --group 1)
+set_tests_properties(integration.paper_decentralized_grouped PROPERTIES LABELS "integration;heavy")
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
 # machine keeps up) end in the simulator's formation.
 formation_distributed_test(integration wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)

@@ -22,6 +22,8 @@ namespace formation::runtime {
 /// SIGINT/SIGTERM only set a flag; loops poll stop_requested().
 void install_signal_handlers();
 bool stop_requested();
+/// Sets the same flag from within (a node of a group that failed stops the others).
+void request_stop();
 
 /// How far a host's clock is off the true time (a ClockMap of the kernel's
 /// CLOCK_REALTIME): to run a process as if on a host whose clock is not
