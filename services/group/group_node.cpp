@@ -123,6 +123,8 @@ int GroupNode::run() {
   }
   for (auto& c : cameras_) c->finish();
   for (auto& e : executors_) e->finish();
+  for (auto& t : loops) t.join();  // each estimator's last cycle and report, before the exit code
+  loops.clear();
   return failed.load() != 0 ? 1 : 0;
 }
 
