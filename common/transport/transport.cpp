@@ -778,6 +778,10 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
       keep_last(qos, depth);
       break;
   }
+  // Payloads allocated as samples arrive and kept for reuse, not allocated_samples
+  // (100) of the type's largest size up front: an Observations sample may be 20 KB
+  // (512 view-angles), and the estimator reads one camera's topic per follower.
+  qos.endpoint().history_memory_policy = eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
   dds::DataReaderQos from_xml;
   if (impl_->p->subscriber->get_datareader_qos_from_profile(qos_profile_name(kind, false), from_xml) ==
       ReturnCode_t::RETCODE_OK)
