@@ -13,3 +13,20 @@ formation_run() {
   fi
   return "$rc"
 }
+
+# free_port: prints a TCP port on 127.0.0.1 that is free now (for a view's --port).
+free_port() {
+  /usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
+}
+
+# poll_view_state PORT PID FILE: while process PID lives, appends the view's
+# /state.json on PORT to FILE every 0.2 s, one document a line (none while the
+# view does not answer).
+poll_view_state() {
+  local port=$1 pid=$2 file=$3
+  : > "$file"
+  while kill -0 "$pid" 2> /dev/null; do
+    curl -sf "http://127.0.0.1:$port/state.json" >> "$file" 2> /dev/null && echo >> "$file" || true
+    sleep 0.2
+  done
+}

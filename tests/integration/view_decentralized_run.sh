@@ -12,15 +12,11 @@ bin=$1 src=$2 domain=$3 out=$4
 source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 mkdir -p "$out"
-port=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+port=$(free_port)
 formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --architecture decentralized \
   --lockstep --view "$port" --domain "$domain" --out "$out/run" > "$out/run.log" 2>&1 &
 run_pid=$!
-: > "$out/states.jsonl"
-while kill -0 $run_pid 2> /dev/null; do
-  curl -sf "http://127.0.0.1:$port/state.json" >> "$out/states.jsonl" 2> /dev/null && echo >> "$out/states.jsonl" || true
-  sleep 0.2
-done
+poll_view_state "$port" $run_pid "$out/states.jsonl"
 rc_run=0
 wait $run_pid || rc_run=$?
 "$bin/formation" export "$out/run/record.pb" --csv "$out/csv" > /dev/null

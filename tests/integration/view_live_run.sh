@@ -15,7 +15,7 @@ bin=$1 src=$2 domain=$3 out=$4 node_dir=$5
 source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 mkdir -p "$out"
-port=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+port=$(free_port)
 run_id=7e57c001
 "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --run-id $run_id \
   --domain "$domain" --out "$out/run" --view "$port" > "$out/run.log" 2>&1 &

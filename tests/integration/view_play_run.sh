@@ -14,7 +14,7 @@ mkdir -p "$out"
 formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --lockstep --run-id 7e57e001 \
   --domain "$domain" --out "$out/run" > "$out/run.log" 2>&1
 "$bin/formation" export "$out/run/record.pb" --csv "$out/csv" > /dev/null
-port=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+port=$(free_port)
 play_id=7e57e002
 "$bin/formation" view --run-id $play_id --domain "$domain" --port "$port" > "$out/view.log" 2>&1 &
 view_pid=$!
@@ -24,11 +24,7 @@ rc_taken=0
   --out "$out/taken" > "$out/taken.log" 2>&1 || rc_taken=$?
 "$bin/formation" play "$out/run/record.pb" --run-id $play_id --domain "$domain" --rate 4 > "$out/play.log" 2>&1 &
 play_pid=$!
-: > "$out/states.jsonl"
-while kill -0 $play_pid 2> /dev/null; do
-  curl -sf "http://127.0.0.1:$port/state.json" >> "$out/states.jsonl" 2> /dev/null && echo >> "$out/states.jsonl" || true
-  sleep 0.2
-done
+poll_view_state "$port" $play_pid "$out/states.jsonl"
 rc_play=0
 wait $play_pid || rc_play=$?
 kill -INT $view_pid
