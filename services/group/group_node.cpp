@@ -68,30 +68,29 @@ GroupNode::GroupNode(const GroupConfig& config)
 }
 
 int GroupNode::run() {
-  // Discovery: every node at once (each waits for its own matches and the
-  // run's start), then one thread steps the cameras and executors; each
-  // estimator runs its own loop (discovery included) in its own thread.
+  // Each estimator runs its own loop (its discovery included) in its own
+  // thread, beside the cameras' and executors' (run_robots).
   std::atomic<int> failed{0};
   std::vector<std::thread> loops;
   for (std::size_t i = 0; i < estimators_.size(); ++i)
     loops.emplace_back([this, i, &failed] {
-      const std::string name = "estimator" + std::to_string(cfg_.first + static_cast<int>(i));
       try {
         if (estimators_[i]->run() != 0) ++failed;
       } catch (const std::exception& e) {
-        spdlog::error("{}: error: {}", name, e.what());
+        spdlog::error("estimator{}: error: {}", cfg_.first + static_cast<int>(i), e.what());
         ++failed;
       }
     });
-  // The estimators' threads end with the run; on a failure the group stops them (the same stop flag).
-  struct JoinAll {
-    std::vector<std::thread>& threads;
-    const std::atomic<int>& failed;
-    ~JoinAll() {
-      if (failed.load() != 0) runtime::request_stop();
-      for (auto& t : threads) t.join();
-    }
-  } join_loops{loops, failed};
+  const bool ok = run_robots(failed);
+  if (!ok) runtime::request_stop();  // the estimators watch the same stop flag
+  for (auto& t : loops) t.join();    // each estimator's last cycle and report, before the exit code
+  return ok && failed.load() == 0 ? 0 : 1;
+}
+
+bool GroupNode::run_robots(const std::atomic<int>& estimators_failed) {
+  // Discovery: every camera and executor at once (each waits for its own
+  // matches and the run's start), then one thread steps them all.
+  std::atomic<int> failed{0};
   {
     std::vector<std::thread> threads;
     auto spawn = [&](auto* node, std::string name) {
@@ -110,7 +109,7 @@ int GroupNode::run() {
     }
     for (auto& t : threads) t.join();
   }
-  if (failed.load() != 0) return 1;
+  if (failed.load() != 0 || estimators_failed.load() != 0) return false;
   try {
     if (cfg_.service.realtime > 0 && !runtime::stop_requested())
       runtime::enter_realtime("group" + std::to_string(cfg_.first) + "-" + std::to_string(cfg_.last),
@@ -118,14 +117,11 @@ int GroupNode::run() {
     step_all();
   } catch (const std::exception& e) {
     spdlog::error("group{}-{}: error: {}", cfg_.first, cfg_.last, e.what());
-    ++failed;
-    return 1;
+    return false;
   }
   for (auto& c : cameras_) c->finish();
   for (auto& e : executors_) e->finish();
-  for (auto& t : loops) t.join();  // each estimator's last cycle and report, before the exit code
-  loops.clear();
-  return failed.load() != 0 ? 1 : 0;
+  return true;
 }
 
 void GroupNode::step_all() {

@@ -8,6 +8,7 @@
 // is in the group too, on the same participant, running its own loop in its
 // own thread: a follower's host is then one process and one participant.
 
+#include <atomic>
 #include <memory>
 #include <optional>
 #include <string>
@@ -43,11 +44,15 @@ class GroupNode {
   /// Creates the participant and every robot's nodes; throws on failure.
   explicit GroupNode(const GroupConfig& config);
   /// Runs every node until the scenario ends or a stop request: their
-  /// discovery in parallel, then their steps from one thread; returns 0, or 1
-  /// when a node failed (its error on stderr).
+  /// discovery in parallel, then the cameras' and executors' steps from one
+  /// thread, each estimator's loop in its own; returns 0, or 1 when a node
+  /// failed (its error on stderr; the others are then stopped).
   int run();
 
  private:
+  /// The cameras and executors: discovery, then step_all; false when one failed
+  /// (or an estimator had failed by the end of discovery).
+  bool run_robots(const std::atomic<int>& estimators_failed);
   void step_all();
 
   GroupConfig cfg_;
