@@ -53,8 +53,9 @@ double ActiveSensingStats::path_length_ratio() const {
 }
 double ActiveSensingStats::on_fraction() const { return steps ? static_cast<double>(on_steps) / steps : 0.0; }
 
-ActiveSensing::ActiveSensing(const ActiveSensingConfig& config, double tc, const core::ControllerConfig& ctrl)
-    : cfg_(config), tc_(tc), ctrl_(ctrl) {
+ActiveSensing::ActiveSensing(const ActiveSensingConfig& config, double tc, const core::ControllerConfig& ctrl,
+                             const core::Pose& start)
+    : cfg_(config), tc_(tc), ctrl_(ctrl), planned_(start), flown_(start) {
   assert(!config.validate(tc));
 }
 
@@ -146,12 +147,16 @@ core::Velocity ActiveSensing::command(const core::Velocity& planned, const std::
   if (on_) ++on_steps_;
   const double turn = std::clamp(excitation + steer_back(v, cross, heading), -cfg_.max_excitation, cfg_.max_excitation);
   const core::Velocity flown(v, planned(1) + turn);
+  last_ = {planned, planned_, cross, on_};
   advance(planned, flown);
   stats_.on_steps += on_;
   return flown;
 }
 
-void ActiveSensing::hold() { advance(core::Velocity::Zero(), core::Velocity::Zero()); }
+void ActiveSensing::hold() {
+  last_ = {core::Velocity::Zero(), planned_, cross_track(), false};
+  advance(core::Velocity::Zero(), core::Velocity::Zero());
+}
 
 void ActiveSensing::advance(const core::Velocity& planned, const core::Velocity& flown) {
   planned_ = core::unicycle_step(planned_, planned, tc_);

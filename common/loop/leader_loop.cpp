@@ -73,7 +73,7 @@ LeaderLoop::LeaderLoop(const LoopConfig& config, const std::vector<core::State>&
                                 core::FollowerStanding(static_cast<std::size_t>(std::ceil(cfg_.settle_max / cfg_.ekf.tc)),
                                                       cfg_.settle_range_sd),
                                 core::InputDelay(lags[i + 1])});
-  if (cfg_.active_sensing.enabled()) active_.emplace(cfg_.active_sensing, cfg_.ekf.tc, cfg_.controller);
+  if (cfg_.active_sensing.enabled()) active_.emplace(cfg_.active_sensing, cfg_.ekf.tc, cfg_.controller, cfg_.leader_start);
 }
 
 void LeaderLoop::join(std::size_t first, const std::vector<core::Setpoint>& desired) {
@@ -107,6 +107,26 @@ core::Velocity LeaderLoop::leader_command(std::size_t k, const core::Velocity& p
   }
   leader_expected_.issue(ul);
   return ul;
+}
+
+LeaderStepInfo LeaderStepInfo::as_planned(const core::Velocity& ul) {
+  LeaderStepInfo s;
+  s.commanded = ul;
+  s.planned_omega = ul(1);
+  return s;
+}
+
+LeaderStepInfo LeaderLoop::leader_step(const core::Velocity& ul) const {
+  LeaderStepInfo s = LeaderStepInfo::as_planned(ul);
+  if (active_) {
+    const ActiveSensingStep& a = active_->last();
+    s.active = true;
+    s.excitation_on = a.on;
+    s.planned_omega = a.planned(1);
+    s.planned_pose = a.planned_pose;
+    s.cross_track = a.cross_track;
+  }
+  return s;
 }
 
 void LeaderLoop::step(std::size_t k, const core::Velocity& ul, const LeaderMotion& leader,

@@ -62,6 +62,13 @@ void to_record(const msg::LeaderInput& m, pb::LeaderInputRec* r) {
   copy(m.header(), r->mutable_stamp());
   r->set_v(m.v());
   r->set_omega(m.omega());
+  r->set_active(m.active());
+  r->set_excitation_on(m.excitation_on());
+  r->set_planned_omega(m.planned_omega());
+  r->set_planned_x(m.planned_x());
+  r->set_planned_y(m.planned_y());
+  r->set_planned_theta(m.planned_theta());
+  r->set_cross_track(m.cross_track());
 }
 
 void to_record(const msg::FollowerEstimate& m, pb::EstimateRec* r) {
@@ -155,6 +162,13 @@ msg::LeaderInput from_record(const pb::LeaderInputRec& r, std::uint32_t run) {
   m.header(stamp(r.stamp(), run));
   m.v(r.v());
   m.omega(r.omega());
+  m.active(r.active());
+  m.excitation_on(r.excitation_on());
+  m.planned_omega(r.planned_omega());
+  m.planned_x(r.planned_x());
+  m.planned_y(r.planned_y());
+  m.planned_theta(r.planned_theta());
+  m.cross_track(r.cross_track());
   return m;
 }
 

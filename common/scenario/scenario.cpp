@@ -398,6 +398,7 @@ loop::LoopConfig Scenario::loop_config(bool delay_aware, std::size_t history) co
   c.delay_aware = delay_aware;
   c.history = loop::filter_history(delay_aware, history, lost_timeout, tc);
   c.active_sensing = active_sensing;
+  c.leader_start = leader_initial_pose;
   return c;
 }
 

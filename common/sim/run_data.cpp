@@ -141,68 +141,109 @@ char* put_fixed(char* p, char* end, double v, int decimals) {
 }
 }  // namespace
 
-StatesCsv::StatesCsv(const std::string& path) : path_(path), buf_(1 << 20) {
+StepCsv::StepCsv(const std::string& path, Table table) : path_(path), table_(table), buf_(1 << 20) {
   f_ = std::fopen(path.c_str(), "w");
   if (!f_) throw std::runtime_error(path + ": cannot open for writing");
-  std::fputs(
-      "trial,t,follower,x_l,y_l,theta_l,x_f,y_f,theta_f,rho,psi,beta,rho_hat,psi_hat,beta_hat,"
-      "det_j,nees,rho_des,psi_des,omega_l,sd_rho\n",
-      f_);
+  std::fputs(table == Table::kStates
+                 ? "trial,t,follower,x_l,y_l,theta_l,x_f,y_f,theta_f,rho,psi,beta,rho_hat,psi_hat,beta_hat,"
+                   "det_j,nees,rho_des,psi_des,omega_l,sd_rho\n"
+                 : "trial,t,x_l,y_l,theta_l,v_l,omega_l,active,excitation_on,planned_omega_l,planned_x_l,"
+                   "planned_y_l,planned_theta_l,cross_track\n",
+             f_);
 }
 
-StatesCsv::~StatesCsv() {
+StepCsv::~StepCsv() {
   if (f_) std::fclose(f_);
 }
 
-void StatesCsv::append(const StepRow* begin, const StepRow* end) {
+char* StepCsv::put_states(char* p, char* last, const StepRow& r) const {
+  const auto general = std::chars_format::general;
+  p = std::to_chars(p, last, r.trial + 1).ptr;
+  *p++ = ',';
+  p = put_fixed(p, last, r.t, 4);
+  *p++ = ',';
+  p = std::to_chars(p, last, r.follower).ptr;
+  for (const double v : {r.leader.x, r.leader.y, r.leader.theta, r.follower_pose.x, r.follower_pose.y,
+                         r.follower_pose.theta, r.truth(0), r.truth(1), r.truth(2), r.estimate(0), r.estimate(1),
+                         r.estimate(2)}) {
+    *p++ = ',';
+    p = put_fixed(p, last, v, 6);
+  }
+  for (const double v : {r.det_j, r.nees}) {
+    *p++ = ',';
+    p = put(p, last, v, general, 6);
+  }
+  for (const double v : {r.desired(0), r.desired(1), r.omega_l}) {
+    *p++ = ',';
+    p = put_fixed(p, last, v, 6);
+  }
+  *p++ = ',';
+  return put(p, last, r.sd_rho, general, 6);
+}
+
+char* StepCsv::put_leader(char* p, char* last, const StepRow& r) const {
+  const loop::LeaderStepInfo& s = r.leader_step;
+  p = std::to_chars(p, last, r.trial + 1).ptr;
+  *p++ = ',';
+  p = put_fixed(p, last, r.t, 4);
+  for (const double v : {r.leader.x, r.leader.y, r.leader.theta, s.commanded(0), s.commanded(1)}) {
+    *p++ = ',';
+    p = put_fixed(p, last, v, 6);
+  }
+  for (const bool b : {s.active, s.excitation_on}) {
+    *p++ = ',';
+    *p++ = b ? '1' : '0';
+  }
+  *p++ = ',';
+  p = put_fixed(p, last, s.planned_omega, 6);
+  // Without active sensing there is no planned path but the flown one: left empty.
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (const double v : {s.planned_pose.x, s.planned_pose.y, s.planned_pose.theta, s.cross_track}) {
+    *p++ = ',';
+    p = put_fixed(p, last, s.active ? v : nan, 6);
+  }
+  return p;
+}
+
+void StepCsv::append(const StepRow* begin, const StepRow* end) {
   // std::to_chars into one buffer, written in large blocks: about 10x faster
   // than fprintf's locale-aware formatting per field.
   constexpr std::size_t kRowMax = 640;  // 21 fields, each at most about 25 characters
   char* p = buf_.data();
   char* const last = buf_.data() + buf_.size();
-  const auto general = std::chars_format::general;
   for (const StepRow* r = begin; r != end; ++r) {
+    if (table_ == Table::kLeader && r->follower != 1) continue;  // one row per step
     if (static_cast<std::size_t>(last - p) < kRowMax) {
       std::fwrite(buf_.data(), 1, static_cast<std::size_t>(p - buf_.data()), f_);
       p = buf_.data();
     }
-    p = std::to_chars(p, last, r->trial + 1).ptr;
-    *p++ = ',';
-    p = put_fixed(p, last, r->t, 4);
-    *p++ = ',';
-    p = std::to_chars(p, last, r->follower).ptr;
-    for (const double v : {r->leader.x, r->leader.y, r->leader.theta, r->follower_pose.x, r->follower_pose.y,
-                           r->follower_pose.theta, r->truth(0), r->truth(1), r->truth(2), r->estimate(0),
-                           r->estimate(1), r->estimate(2)}) {
-      *p++ = ',';
-      p = put_fixed(p, last, v, 6);
-    }
-    for (const double v : {r->det_j, r->nees}) {
-      *p++ = ',';
-      p = put(p, last, v, general, 6);
-    }
-    for (const double v : {r->desired(0), r->desired(1), r->omega_l}) {
-      *p++ = ',';
-      p = put_fixed(p, last, v, 6);
-    }
-    *p++ = ',';
-    p = put(p, last, r->sd_rho, general, 6);
+    p = table_ == Table::kStates ? put_states(p, last, *r) : put_leader(p, last, *r);
     *p++ = '\n';
   }
   std::fwrite(buf_.data(), 1, static_cast<std::size_t>(p - buf_.data()), f_);
 }
 
-void StatesCsv::close() {
+void StepCsv::close() {
   const bool failed = std::ferror(f_) != 0;
   const bool closed = std::fclose(f_) == 0;
   f_ = nullptr;
   if (failed || !closed) throw std::runtime_error(path_ + ": write failed");
 }
 
-void write_states_csv(const std::string& path, const std::vector<StepRow>& rows) {
-  StatesCsv csv(path);
+namespace {
+void write_csv(const std::string& path, StepCsv::Table table, const std::vector<StepRow>& rows) {
+  StepCsv csv(path, table);
   csv.append(rows.data(), rows.data() + rows.size());
   csv.close();
+}
+}  // namespace
+
+void write_states_csv(const std::string& path, const std::vector<StepRow>& rows) {
+  write_csv(path, StepCsv::Table::kStates, rows);
+}
+
+void write_leader_csv(const std::string& path, const std::vector<StepRow>& rows) {
+  write_csv(path, StepCsv::Table::kLeader, rows);
 }
 
 void write_summary_json(const std::string& path, const Summary& s, const std::string& scenario_name,

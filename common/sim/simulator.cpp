@@ -343,6 +343,7 @@ void Trial::fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const {
     r.omega_l = ul(1) == 0.0 ? 0.0 : sc_.leader_input(k)(1);
     r.desired = in_[i].desired;
     r.sd_rho = std::sqrt(std::max(0.0, out_[i].covariance(0, 0)));
+    r.leader_step = decentralized_ ? loop::LeaderStepInfo::as_planned(ul) : loops_[0].leader_step(ul);
   }
 }
 

@@ -462,8 +462,16 @@ void EstimatorNode::cycle(std::size_t k) {
   auto publish_input = [&] {
     msg::LeaderInput li;
     leader_stamp_(li.header(), t);
+    const loop::LeaderStepInfo s = decentralized_ ? loop::LeaderStepInfo::as_planned(ul) : loop_.leader_step(ul);
     li.v(ul(0));
     li.omega(ul(1));
+    li.active(s.active);
+    li.excitation_on(s.excitation_on);
+    li.planned_omega(s.planned_omega);
+    li.planned_x(s.planned_pose.x);
+    li.planned_y(s.planned_pose.y);
+    li.planned_theta(s.planned_pose.theta);
+    li.cross_track(s.cross_track);
     leader_writer_->write(li);
   };
   // Real time: the leader's command first, so it moves on time whatever the

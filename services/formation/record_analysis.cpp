@@ -26,6 +26,24 @@ double percentile(std::vector<double> v, double q) {
   return v[static_cast<std::size_t>(std::min<double>(v.size() - 1, std::floor(q * (v.size() - 1) + 0.5)))];
 }
 
+/// The leader's step as its LeaderInput of that step has it (leader.csv);
+/// NaN commanded, nothing planned, where the record has none.
+loop::LeaderStepInfo leader_step_of(const std::map<long, pb::LeaderInputRec>& inputs, std::size_t step) {
+  const auto it = inputs.find(static_cast<long>(step));
+  if (it == inputs.end()) {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    return loop::LeaderStepInfo::as_planned(core::Velocity(nan, nan));
+  }
+  const pb::LeaderInputRec& li = it->second;
+  loop::LeaderStepInfo s = loop::LeaderStepInfo::as_planned(core::Velocity(li.v(), li.omega()));
+  s.active = li.active();
+  s.excitation_on = li.excitation_on();
+  s.planned_omega = li.planned_omega();
+  s.planned_pose = {li.planned_x(), li.planned_y(), li.planned_theta()};
+  s.cross_track = li.cross_track();
+  return s;
+}
+
 }  // namespace
 
 std::vector<std::uint64_t> missed_by_quarter(const std::vector<std::pair<double, std::uint64_t>>& series,
@@ -82,6 +100,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   // Per (robot, step) of a pose: the command it results from, and that command's arrival [ns].
   std::map<std::pair<uint32_t, long>, std::pair<std::int64_t, std::int64_t>> applied;
   std::int64_t epoch_ns = 0;
+  std::map<long, pb::LeaderInputRec> leader_inputs;  // by step
   auto step_of = [&](double sim_time) { return std::isfinite(sim_time) ? std::lround(sim_time / sc.tc) : -1L; };
   // Every sample's (topic, source, seq, writer's participant), classified once
   // the health entries have told which participant each process is.
@@ -128,7 +147,11 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
           command_ns.emplace(std::make_pair(e.command().robot(), step_of(e.command().stamp().sim_time())),
                              e.command().stamp().stamp_ns());
         break;
-      case pb::RecordEntry::kLeaderInput: note("leader_input", e.leader_input().stamp()); break;
+      case pb::RecordEntry::kLeaderInput:
+        note("leader_input", e.leader_input().stamp());
+        if (e.leader_input().stamp().source() == 0)  // the leader's own (its estimator or, decentralized, its host)
+          leader_inputs[step_of(e.leader_input().stamp().sim_time())] = e.leader_input();
+        break;
       case pb::RecordEntry::kEstimate:
         note("estimate", e.estimate().stamp());
         // The leader's estimator's, or decentralized follower j's own.
@@ -198,6 +221,7 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
     r.desired = core::Setpoint(est.rho_des(), est.psi_des());
     r.sd_rho = est.covariance_size() == 9 ? std::sqrt(std::max(0.0, est.covariance(0)))
                                           : std::numeric_limits<double>::quiet_NaN();
+    r.leader_step = leader_step_of(leader_inputs, r.step);
     a.rows.push_back(r);
   }
   std::sort(a.rows.begin(), a.rows.end(), [](const sim::StepRow& x, const sim::StepRow& y) {

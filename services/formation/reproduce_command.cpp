@@ -52,7 +52,7 @@ struct ReproduceArgs {
   bool figures = true;
 };
 
-/// A states.csv (sim::StatesCsv's columns) as rows, of its own trials or, for
+/// A states.csv (sim::StepCsv's states table) as rows, of its own trials or, for
 /// one `formation run` (trial 1 of its own), of Monte Carlo trial `trial`; the
 /// phase (omega_L) is the scenario's plan, as formation sim's rows have it.
 /// The report is judged on these, whatever the runtime: what it says can be
@@ -63,7 +63,7 @@ std::vector<sim::StepRow> read_states(const std::string& path, const scenario::S
   std::ifstream f(path);
   if (!f) throw std::runtime_error(path + ": cannot open");
   std::string line;
-  std::getline(f, line);  // header: trial,t,follower,x_l,...,det_j,nees,rho_des,psi_des,omega_l,sd_rho (sim::StatesCsv)
+  std::getline(f, line);  // header: trial,t,follower,x_l,...,det_j,nees,rho_des,psi_des,omega_l,sd_rho (sim::StepCsv)
   std::vector<sim::StepRow> rows;
   for (std::size_t n = 2; std::getline(f, line); ++n) {
     std::vector<double> v;

@@ -756,9 +756,10 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
                 static_cast<unsigned long long>(h.safety_events()), static_cast<unsigned long long>(h.foreign()),
                 static_cast<unsigned long long>(h.security_events()));
   sim::write_states_csv(a.out + "/states.csv", r.rows);
+  sim::write_leader_csv(a.out + "/leader.csv", r.rows);
   write_poses_csv(a.out + "/poses.csv", r.poses, sc.tc);
   sim::write_summary_json(a.out + "/summary.json", s, sc.name, sc.tc, extra.dump());
-  std::cout << "wrote " << a.out << "/summary.json, states.csv, poses.csv, record.pb\n";
+  std::cout << "wrote " << a.out << "/summary.json, states.csv, leader.csv, poses.csv, record.pb\n";
   if (verdict.ok()) {
     std::cout << "verdict: ok\n";
   } else {

@@ -71,7 +71,8 @@ Command add_sim_command(CLI::App& app) {
             // simulator to be filled again: the outputs of a Monte Carlo run cost
             // little more than its loop, and memory does not grow with the trials.
             constexpr std::size_t kQueued = 4;
-            sim::StatesCsv csv(dir + "/states.csv");
+            sim::StepCsv csv(dir + "/states.csv", sim::StepCsv::Table::kStates);
+            sim::StepCsv leader_csv(dir + "/leader.csv", sim::StepCsv::Table::kLeader);
             std::mutex m;
             std::condition_variable changed;
             std::deque<std::vector<sim::StepRow>> done, spare;
@@ -87,11 +88,13 @@ Command add_sim_command(CLI::App& app) {
                   done.pop_front();
                   lock.unlock();
                   csv.append(rows.data(), rows.data() + rows.size());
+                  leader_csv.append(rows.data(), rows.data() + rows.size());
                   lock.lock();
                   spare.push_back(std::move(rows));
                   changed.notify_all();
                 }
                 csv.close();
+                leader_csv.close();
               } catch (...) {
                 std::lock_guard<std::mutex> lock(m);
                 write_error = std::current_exception();
@@ -175,7 +178,7 @@ Command add_sim_command(CLI::App& app) {
                         << res.links.late_fused << " fused late, " << res.links.too_old
                         << " too old; the robots' watchdogs "
                         << "stopped them " << res.links.watchdog_stops << " times\n";
-            std::cout << "wrote " << dir << "/states.csv, " << dir << "/summary.json\n";
+            std::cout << "wrote " << dir << "/states.csv, leader.csv, summary.json\n";
             return 0;
           }};
 }

@@ -5,7 +5,9 @@
 # and checks that the two states.csv are equal to 1e-9 in every column (one case
 # with wheel slip: the executors and the simulator draw the same process noise;
 # two decentralized, each follower's loop in an estimator on its own host, one
-# with delay and loss on the leader camera's frames and u_L); it prints the
+# with delay and loss on the leader camera's frames and u_L; one with active
+# sensing, the leader's excitation computed from the filters in the estimator
+# as in the simulator), and the two leader.csv likewise; it prints the
 # lockstep loop's follower-steps per second.
 # Usage: lockstep_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
@@ -27,6 +29,7 @@ cases=(
   "executor_down|paper_simulation.pbtxt|--inject executor:follower=2:drop=1:from=6.5s:until=7.5s"
   "decentralized|paper_simulation.pbtxt|--architecture decentralized"
   "decentralized_delay|paper_simulation.pbtxt|--architecture decentralized --inject xi:delay=30ms:drop=0.1 --inject leader_input:delay=20ms --estimator delay-aware"
+  "active_sensing|paper_active_sensing.pbtxt|"
 )
 for c in "${cases[@]}"; do
   IFS='|' read -r name scenario args <<<"$c"
@@ -44,19 +47,24 @@ out, cases = sys.argv[1], [c.split("|")[0] for c in sys.argv[2:]]
 from checks import Checks
 check = Checks()
 for name in cases:
-    run = list(csv.DictReader(open(f"{out}/{name}/lockstep/states.csv")))
-    sim = list(csv.DictReader(open(f"{out}/{name}/sim/states.csv")))
-    worst, where = 0.0, None
-    for a, b in zip(run, sim):
-        for k, x in a.items():
-            y = b[k]
-            d = 0.0 if x == y else (abs(float(x) - float(y)) if x and y else math.inf)
-            if d > worst:
-                worst, where = d, f"{k} at t = {a['t']} s, follower {a['follower']}: {x} vs {y}"
     summary = json.load(open(f"{out}/{name}/lockstep/summary.json"))
     rate = summary["follower_steps"] / summary["run_wall_seconds"] if summary.get("run_wall_seconds") else float("nan")
-    check(len(run) == len(sim) and len(run) > 0 and worst <= 1e-9,
-          f"{name}: lockstep states.csv equals formation sim's ({len(run)} rows, largest difference {worst:.3g}"
-          + (f", {where}" if where else "") + f"); {rate:.0f} follower-steps/s")
+    # states.csv: the followers; leader.csv: the leader's command, plan and excitation.
+    for table in ("states", "leader"):
+        run = list(csv.DictReader(open(f"{out}/{name}/lockstep/{table}.csv")))
+        sim = list(csv.DictReader(open(f"{out}/{name}/sim/{table}.csv")))
+        worst, where = 0.0, None
+        for a, b in zip(run, sim):
+            for k, x in a.items():
+                y = b[k]
+                d = 0.0 if x == y else (abs(float(x) - float(y)) if x and y else math.inf)
+                if d > worst:
+                    worst, where = d, f"{k} at t = {a['t']} s" + (f", follower {a['follower']}" if "follower" in a else "") + f": {x} vs {y}"
+        check(len(run) == len(sim) and len(run) > 0 and worst <= 1e-9,
+              f"{name}: lockstep {table}.csv equals formation sim's ({len(run)} rows, largest difference {worst:.3g}"
+              + (f", {where}" if where else "") + f"); {rate:.0f} follower-steps/s")
+    if name == "active_sensing":
+        on = [r["excitation_on"] == "1" for r in csv.DictReader(open(f"{out}/{name}/lockstep/leader.csv"))]
+        check(any(on) and not all(on), f"{name}: the excitation is on for {sum(on)} of {len(on)} steps (some, not all)")
 check.exit()
 PY

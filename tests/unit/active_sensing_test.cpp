@@ -145,6 +145,44 @@ TEST(ActiveSensing, OffItFliesThePlan) {
   EXPECT_FALSE(as.on());
 }
 
+TEST(ActiveSensing, EachStepReportsThePlannedPathFromTheLeadersStartPose) {
+  core::EkfParams ep;
+  core::FollowerEkf filter(ep, core::State(1.0, 3.0, 0.0), Eigen::Matrix3d::Identity() * 1e-2);
+  const core::Pose start{2.0, -1.0, core::kPi / 2};
+  ActiveSensing as(config(Policy::kWeave), kTc, core::ControllerConfig{kD, 1.0, 1.0}, start);
+  const core::Velocity planned(0.3, 0.0);
+
+  const core::Velocity u0 = as.command(planned, {{&filter, core::Setpoint(1.0, 3.0), true}});
+  const ActiveSensingStep first = as.last();
+  for (int k = 1; k < 100; ++k) as.command(planned, {{&filter, core::Setpoint(1.0, 3.0), true}});
+  const ActiveSensingStep later = as.last();
+
+  // Step 0 starts at the start pose; 99 steps of 0.3 m/s straight up (theta pi/2) later, 0.297 m further on.
+  EXPECT_TRUE(first.on);
+  EXPECT_DOUBLE_EQ(first.planned(1), 0.0);
+  EXPECT_NE(u0(1), 0.0);  // the weave's excitation
+  EXPECT_NEAR(first.planned_pose.x, 2.0, 1e-12);
+  EXPECT_NEAR(first.planned_pose.y, -1.0, 1e-12);
+  EXPECT_NEAR(first.cross_track, 0.0, 1e-12);
+  EXPECT_NEAR(later.planned_pose.x, 2.0, 1e-9);
+  EXPECT_NEAR(later.planned_pose.y, -1.0 + 99 * 0.3 * kTc, 1e-9);
+  EXPECT_NEAR(later.planned_pose.theta, core::kPi / 2, 1e-12);
+  EXPECT_NEAR(later.cross_track, as.cross_track(), 0.3 * kTc * 0.5);  // one step apart
+  EXPECT_GT(std::abs(later.cross_track), 0.0);
+}
+
+TEST(ActiveSensing, AHeldStepReportsTheExcitationOffAndNothingPlanned) {
+  core::EkfParams ep;
+  core::FollowerEkf filter(ep, core::State(1.0, 3.0, 0.0), Eigen::Matrix3d::Identity() * 1e-2);
+  ActiveSensing as(config(Policy::kWeave), kTc, core::ControllerConfig{kD, 1.0, 1.0});
+  as.command(core::Velocity(0.3, 0.0), {{&filter, core::Setpoint(1.0, 3.0), true}});
+
+  as.hold();
+
+  EXPECT_FALSE(as.last().on);
+  EXPECT_EQ(as.last().planned, core::Velocity::Zero());
+}
+
 TEST(ActiveSensingConfig, ValidateNamesTheField) {
   ActiveSensingConfig c = config(Policy::kRecedingHorizon);
   c.corridor = 0.0;

@@ -82,10 +82,21 @@ struct ActiveSensingStats {
   double on_fraction() const;
 };
 
+/// The step just commanded (command() or hold()), for the record and the view.
+struct ActiveSensingStep {
+  core::Velocity planned = core::Velocity::Zero();  ///< the plan's input of the step (zero while held)
+  core::Pose planned_pose;   ///< [m, rad] the planned path at the step's start, world frame (dead-reckoned)
+  double cross_track = 0.0;  ///< [m] of the flown path from the planned one there, left positive
+  bool on = false;           ///< the excitation was on over the step
+};
+
 class ActiveSensing {
  public:
-  /// tc: the control period [s]; ctrl: the followers' law (to predict their motion).
-  ActiveSensing(const ActiveSensingConfig& config, double tc, const core::ControllerConfig& ctrl);
+  /// tc: the control period [s]; ctrl: the followers' law (to predict their
+  /// motion); start: the leader's pose at step 0 (world frame), where both the
+  /// planned and the flown path begin.
+  ActiveSensing(const ActiveSensingConfig& config, double tc, const core::ControllerConfig& ctrl,
+                const core::Pose& start = core::Pose());
 
   /// The leader's input over this step: planned plus the excitation and the
   /// steering back, |omega - planned omega| <= max_excitation, v unchanged.
@@ -97,6 +108,7 @@ class ActiveSensing {
   double cross_track() const;    ///< [m] of the flown path from the planned one, left positive
   double heading_error() const;  ///< [rad] flown minus planned heading
   const ActiveSensingStats& stats() const { return stats_; }
+  const ActiveSensingStep& last() const { return last_; }
 
  private:
   double steer_back(double v, double cross, double heading) const;
@@ -112,6 +124,7 @@ class ActiveSensing {
   std::uint64_t since_plan_ = 0;  ///< steps since the last choice
   double excitation_ = 0.0;       ///< [rad/s] the chosen one
   ActiveSensingStats stats_;
+  ActiveSensingStep last_;
 };
 
 }  // namespace formation::loop

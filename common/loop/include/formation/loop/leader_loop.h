@@ -91,6 +91,8 @@ struct LoopConfig {
   bool sigma_min = true;
   /// The leader manoeuvring for the followers' range (off by default: the paper's leader).
   ActiveSensingConfig active_sensing;
+  /// The leader's pose at step 0 (world frame): where active sensing's planned path starts.
+  core::Pose leader_start;
 
   std::optional<std::string> validate() const;
 };
@@ -146,6 +148,19 @@ struct LoopEvent {
   std::optional<double> true_range;             ///< [m], where the truth is known
 };
 
+/// What the record and the view show of the leader's step (formation sim's
+/// rows and the LeaderInput topic alike).
+struct LeaderStepInfo {
+  core::Velocity commanded = core::Velocity::Zero();  ///< u_L over the step
+  bool active = false;  ///< the leader flies active sensing (the fields below are its)
+  bool excitation_on = false;
+  double planned_omega = 0.0;  ///< [rad/s] the plan's (commanded's without active sensing)
+  core::Pose planned_pose;     ///< the planned path at the step's start, world frame
+  double cross_track = 0.0;    ///< [m] of the flown path from it, left positive
+  /// A leader that flies ul as planned (no active sensing; decentralized, its host plays the plan).
+  static LeaderStepInfo as_planned(const core::Velocity& ul);
+};
+
 /// lost, back, settled, settle_timed_out, covariance_reset, leader_resumes.
 const char* to_string(LoopEvent::Kind kind);
 
@@ -182,6 +197,8 @@ class LeaderLoop {
   std::uint64_t too_old() const { return too_old_; }
   /// The leader's active sensing, or nullptr when off.
   const ActiveSensing* active_sensing() const { return active_ ? &*active_ : nullptr; }
+  /// The step leader_command last gave ul for.
+  LeaderStepInfo leader_step(const core::Velocity& ul) const;
 
  private:
   struct Tracker {

@@ -11,6 +11,7 @@
 #include "formation/core/model.h"
 #include "formation/core/controller.h"
 #include "formation/core/nees.h"
+#include "formation/loop/leader_loop.h"
 
 namespace formation::sim {
 
@@ -29,6 +30,8 @@ struct StepRow {
   double omega_l = 0.0;    ///< leader's planned omega on this step (0 while held): decides the phase
   core::Setpoint desired;  ///< s_r_des in force
   double sd_rho = 0.0;     ///< [m] the filter's standard deviation of rho (sqrt P(0, 0)); NaN: unknown
+  /// The leader's step, the same in every follower's row of it (leader.csv).
+  loop::LeaderStepInfo leader_step;
 };
 
 /// The median of v (the mean of the two middle values for an even count; 0 for none).
@@ -83,27 +86,40 @@ class Summarizer {
 /// holding the same steps (Summarizer over all of them).
 Summary summarize(const std::vector<StepRow>& rows, int trials, std::size_t followers);
 
-/// states.csv written in pieces (formation sim writes each trial while the next runs).
-class StatesCsv {
+/// A table of the rows written in pieces (formation sim writes each trial
+/// while the next runs): states.csv, a row per follower and step, or
+/// leader.csv, a row per step (from each step's follower 1 row, its
+/// leader_step and leader pose).
+class StepCsv {
  public:
+  enum class Table { kStates, kLeader };
   /// Creates path and writes the header; throws std::runtime_error naming it.
-  explicit StatesCsv(const std::string& path);
-  ~StatesCsv();
-  StatesCsv(const StatesCsv&) = delete;
-  StatesCsv& operator=(const StatesCsv&) = delete;
+  StepCsv(const std::string& path, Table table);
+  ~StepCsv();
+  StepCsv(const StepCsv&) = delete;
+  StepCsv& operator=(const StepCsv&) = delete;
   void append(const StepRow* begin, const StepRow* end);
   /// Flushes and closes; throws std::runtime_error naming the file if anything failed.
   void close();
 
  private:
+  char* put_states(char* p, char* last, const StepRow& r) const;
+  char* put_leader(char* p, char* last, const StepRow& r) const;
+
   std::string path_;
+  Table table_;
   std::FILE* f_ = nullptr;
   std::vector<char> buf_;
 };
 
-/// Writes DIR/states.csv (header: trial,t,follower,x_l,...,det_j,nees,rho_des,psi_des);
+/// Writes states.csv (header: trial,t,follower,x_l,...,det_j,nees,rho_des,psi_des,omega_l,sd_rho);
 /// a value that does not exist (NaN: the NEES without the truth) is left empty.
 void write_states_csv(const std::string& path, const std::vector<StepRow>& rows);
+/// Writes leader.csv (header: trial,t,x_l,y_l,theta_l,v_l,omega_l,active,excitation_on,
+/// planned_omega_l,planned_x_l,planned_y_l,planned_theta_l,cross_track): the flown
+/// path (the leader's true pose at each step), its command and, with active
+/// sensing, the planned path and the excitation on or off.
+void write_leader_csv(const std::string& path, const std::vector<StepRow>& rows);
 
 /// Writes DIR/summary.json; extra holds further JSON members (already serialised
 /// object members such as "\"scenario\": \"x\"") to merge at the top level.
