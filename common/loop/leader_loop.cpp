@@ -73,7 +73,8 @@ LeaderLoop::LeaderLoop(const LoopConfig& config, const std::vector<core::State>&
                                 core::FollowerStanding(static_cast<std::size_t>(std::ceil(cfg_.settle_max / cfg_.ekf.tc)),
                                                       cfg_.settle_range_sd),
                                 core::InputDelay(lags[i + 1])});
-  if (cfg_.active_sensing.enabled()) active_.emplace(cfg_.active_sensing, cfg_.ekf.tc, cfg_.controller, cfg_.leader_start);
+  if (cfg_.active_sensing.enabled())
+    active_.emplace(cfg_.active_sensing, cfg_.ekf.tc, cfg_.controller, cfg_.leader_start);
 }
 
 void LeaderLoop::join(std::size_t first, const std::vector<core::Setpoint>& desired) {

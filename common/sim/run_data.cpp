@@ -163,9 +163,9 @@ char* StepCsv::put_states(char* p, char* last, const StepRow& r) const {
   p = put_fixed(p, last, r.t, 4);
   *p++ = ',';
   p = std::to_chars(p, last, r.follower).ptr;
-  for (const double v : {r.leader.x, r.leader.y, r.leader.theta, r.follower_pose.x, r.follower_pose.y,
-                         r.follower_pose.theta, r.truth(0), r.truth(1), r.truth(2), r.estimate(0), r.estimate(1),
-                         r.estimate(2)}) {
+  for (const double v :
+       {r.leader.x, r.leader.y, r.leader.theta, r.follower_pose.x, r.follower_pose.y, r.follower_pose.theta, r.truth(0),
+        r.truth(1), r.truth(2), r.estimate(0), r.estimate(1), r.estimate(2)}) {
     *p++ = ',';
     p = put_fixed(p, last, v, 6);
   }

@@ -32,6 +32,26 @@ void colour(double r, double g, double b, double a, ::foxglove::Color* c) {
   c->set_a(a);
 }
 
+/// A line strip through at most kPathPoints of path (every stride-th, and the
+/// newest): a scene goes to every subscriber 25 times a second.
+void add_path(::foxglove::SceneEntity* e, const std::deque<Eigen::Vector2d>& path, double r, double g, double b,
+              double a) {
+  if (path.size() < 2) return;
+  constexpr std::size_t kPathPoints = 100;
+  auto* line = e->add_lines();
+  line->set_type(::foxglove::LinePrimitive::LINE_STRIP);
+  place(0, 0, 0, line->mutable_pose());
+  line->set_thickness(0.01);
+  const std::size_t stride = (path.size() + kPathPoints - 1) / kPathPoints;
+  for (std::size_t i = (path.size() - 1) % stride; i < path.size(); i += stride) {
+    auto* q = line->add_points();
+    q->set_x(path[i].x());
+    q->set_y(path[i].y());
+    q->set_z(0);
+  }
+  colour(r, g, b, a, line->mutable_color());
+}
+
 ::foxglove::SceneEntity* entity(::foxglove::SceneUpdate& u, const std::string& id, std::int64_t ns) {
   auto* e = u.add_entities();
   stamp(ns, e->mutable_timestamp());
@@ -84,24 +104,23 @@ void scene_update(const ViewModel& model, std::int64_t stamp_ns, ::foxglove::Sce
     heading->set_head_length(0.05);
     heading->set_head_diameter(0.04);
     colour(0.1, 0.1, 0.1, 1.0, heading->mutable_color());
-    const auto& trail = model.trail(id);
-    if (trail.size() >= 2) {
-      auto* line = e->add_lines();
-      line->set_type(::foxglove::LinePrimitive::LINE_STRIP);
-      place(0, 0, 0, line->mutable_pose());
-      line->set_thickness(0.01);
-      // At most kTrailPoints of it (every stride-th, and the newest): a scene
-      // goes to every subscriber 25 times a second.
-      constexpr std::size_t kTrailPoints = 100;
-      const std::size_t stride = (trail.size() + kTrailPoints - 1) / kTrailPoints;
-      for (std::size_t i = (trail.size() - 1) % stride; i < trail.size(); i += stride) {
-        auto* q = line->add_points();
-        q->set_x(trail[i].x());
-        q->set_y(trail[i].y());
-        q->set_z(0);
-      }
-      colour(0.5, 0.5, 0.5, 0.6, line->mutable_color());
-    }
+    add_path(e, model.trail(id), 0.5, 0.5, 0.5, 0.6);
+  }
+  // Active sensing: the leader's planned path (dashed blue in the page) and
+  // whether it is exciting now.
+  if (const auto& li = model.leader_input(); li && li->active) {
+    auto* e = entity(u, "planned", stamp_ns);
+    add_path(e, model.planned_trail(), 0.12, 0.47, 0.71, 0.5);
+    auto* text = e->add_texts();
+    place(li->planned_pose.x, li->planned_pose.y - 0.15, 0, text->mutable_pose());
+    text->set_billboard(true);
+    text->set_font_size(12);
+    text->set_scale_invariant(true);
+    colour(0.12, 0.47, 0.71, 1.0, text->mutable_color());
+    char label[96];
+    std::snprintf(label, sizeof label, "active sensing %s, excitation %+.2f rad/s, cross-track %+.3f m",
+                  li->excitation_on ? "ON" : "off", li->omega - li->planned_omega, li->cross_track);
+    text->set_text(label);
   }
   for (const auto& [f, est] : model.estimates()) {
     auto* e = entity(u, "estimate" + std::to_string(f), stamp_ns);

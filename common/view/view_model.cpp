@@ -79,6 +79,9 @@ void ViewModel::ingest(const pb::RecordEntry& e, std::int64_t wall_ns) {
     case pb::RecordEntry::kEstimate:
       on_estimate(e.estimate());
       break;
+    case pb::RecordEntry::kLeaderInput:
+      on_leader_input(e.leader_input());
+      break;
     case pb::RecordEntry::kSetpoint:
       max_follower_ = std::max(max_follower_, e.setpoint().follower());
       break;
@@ -121,6 +124,26 @@ void ViewModel::on_pose(const pb::PoseRec& r) {
     if (trail.size() > opt_.trail_points) trail.pop_front();
   }
   resolve_pending();
+}
+
+void ViewModel::on_leader_input(const pb::LeaderInputRec& r) {
+  const double t = r.stamp().sim_time();
+  const core::Pose planned{r.planned_x(), r.planned_y(), r.planned_theta()};
+  if (!std::isfinite(t) || !std::isfinite(r.v()) || !std::isfinite(r.omega())) return;  // nothing to show
+  if (r.active() &&
+      !(core::is_plausible(planned) && std::isfinite(r.planned_omega()) && std::isfinite(r.cross_track())))
+    return;
+  latest_ = std::max(latest_, t);
+  if (leader_input_ && leader_input_->t > t) return;  // an older one, late
+  leader_input_ =
+      LeaderInputView{t, r.v(), r.omega(), r.active(), r.excitation_on(), r.planned_omega(), planned, r.cross_track()};
+  if (!r.active()) return;
+  if (!last_planned_ || t - *last_planned_ >= opt_.trail_step - 1e-9) {
+    last_planned_ = t;
+    push(HistoryPoint::Kind::kPlanned, 0, t, planned.x, planned.y, planned.theta);
+    planned_trail_.emplace_back(planned.x, planned.y);
+    if (planned_trail_.size() > opt_.trail_points) planned_trail_.pop_front();
+  }
 }
 
 void ViewModel::on_estimate(const pb::EstimateRec& r) {
@@ -266,6 +289,17 @@ std::string ViewModel::frame_json(std::uint64_t* cursor, std::int64_t wall_ns, s
     if (e.slot) x["slot"] = xy(*e.slot);
     if (e.truth) x["truth"] = xy(*e.truth);
     est.push_back(x);
+  }
+  if (leader_input_) {
+    const LeaderInputView& l = *leader_input_;
+    nlohmann::json li = {{"t", l.t}, {"v", l.v}, {"omega", l.omega}, {"active", l.active}};
+    if (l.active) {
+      li["excitation_on"] = l.excitation_on;
+      li["excitation"] = l.omega - l.planned_omega;  // with the steering back
+      li["cross_track"] = l.cross_track;
+      li["planned"] = {{"x", l.planned_pose.x}, {"y", l.planned_pose.y}, {"theta", l.planned_pose.theta}};
+    }
+    j["leader_input"] = li;
   }
   auto& procs = j["processes"] = nlohmann::json::array();
   for (const auto& [topic, p] : processes_)

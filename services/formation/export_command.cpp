@@ -72,9 +72,13 @@ class CsvExport {
         cmd.row(t, e.command().stamp()) << ',' << e.command().robot() << ',' << e.command().v() << ','
                                         << e.command().omega() << '\n';
         break;
-      case pb::RecordEntry::kLeaderInput:
-        lin.row(t, e.leader_input().stamp()) << ',' << e.leader_input().v() << ',' << e.leader_input().omega() << '\n';
+      case pb::RecordEntry::kLeaderInput: {
+        const auto& x = e.leader_input();
+        lin.row(t, x.stamp()) << ',' << x.v() << ',' << x.omega() << ',' << x.active() << ',' << x.excitation_on()
+                              << ',' << x.planned_omega() << ',' << x.planned_x() << ',' << x.planned_y() << ','
+                              << x.planned_theta() << ',' << x.cross_track() << '\n';
         break;
+      }
       case pb::RecordEntry::kEstimate: {
         const auto& x = e.estimate();
         const auto p = [&](int i) { return x.covariance_size() == 9 ? x.covariance(4 * i) : NAN; };  // the diagonal
@@ -117,7 +121,8 @@ class CsvExport {
   Csv pose{dir_ + "/pose.csv", "robot,x,y,theta,applied_valid,applied_v,applied_omega"};
   Csv obs{dir_ + "/observations.csv", "robot,capture_time,target,angle,area,confidence,seen"};
   Csv cmd{dir_ + "/command.csv", "robot,v,omega"};
-  Csv lin{dir_ + "/leader_input.csv", "v,omega"};
+  Csv lin{dir_ + "/leader_input.csv",
+          "v,omega,active,excitation_on,planned_omega,planned_x,planned_y,planned_theta,cross_track"};
   Csv est{dir_ + "/estimate.csv",
           "follower,rho,psi,beta,p_rho_rho,p_psi_psi,p_beta_beta,det_j,eoj_sigma_min,nees,observable,measured,rho_des,"
           "psi_des,leader_omega"};

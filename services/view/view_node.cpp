@@ -65,6 +65,10 @@ struct ViewNode::Impl {
     estimates = std::make_unique<transport::Reader<msg::FollowerEstimate>>(
         participant, tp::kEstimate, QosKind::kTap, entry([](pb::RecordEntry& e) { return e.mutable_estimate(); }),
         kDepth);
+    // The leader's input, always: the page shows active sensing's excitation and planned path from it.
+    leader = std::make_unique<transport::Reader<msg::LeaderInput>>(
+        participant, tp::kLeaderInput, QosKind::kTap,
+        entry([](pb::RecordEntry& e) { return e.mutable_leader_input(); }), kDepth);
     health_topic(tp::health(Role::kEstimator, 0));
     health_topic(tp::health(Role::kRecorder, 0));
     health_topic(tp::health(Role::kTool, 0));
@@ -100,12 +104,6 @@ struct ViewNode::Impl {
       obs.push_back(std::make_unique<transport::Reader<msg::Observations>>(
           participant, tp::observations(static_cast<std::uint32_t>(j)), QosKind::kTap,
           entry([](pb::RecordEntry& e) { return e.mutable_observations(); }), kDepth));
-    if (!server.wanted("/formation/leader_input"))
-      leader.reset();
-    else if (!leader)
-      leader = std::make_unique<transport::Reader<msg::LeaderInput>>(
-          participant, tp::kLeaderInput, QosKind::kTap,
-          entry([](pb::RecordEntry& e) { return e.mutable_leader_input(); }), kDepth);
   }
 
   int run() {

@@ -39,6 +39,9 @@ set_tests_properties(view.live PROPERTIES FIXTURES_REQUIRED view_npm)
 formation_script_test(view play view_play_run.sh 72 300)
 # The live view of a decentralized run: both followers' estimates from their own hosts, each host's health.
 formation_script_test(view decentralized view_decentralized_run.sh 84 300)
+# The live view of a leader flying active sensing: the excitation and planned path as the record has them.
+formation_script_test(view active_sensing view_active_sensing_run.sh 86 300 ${CMAKE_BINARY_DIR}/test-out/view-npm)
+set_tests_properties(view.active_sensing PROPERTIES FIXTURES_REQUIRED view_npm)
 # formation export --mcap read back by Foxglove's MCAP reader (@mcap/core).
 formation_script_test(view mcap mcap_export_run.sh 73 300 ${CMAKE_BINARY_DIR}/test-out/view-npm)
 set_tests_properties(view.mcap PROPERTIES FIXTURES_REQUIRED view_npm)

@@ -52,6 +52,22 @@ pb::RecordEntry estimate_entry(std::uint32_t follower, double t, const core::Sta
   return e;
 }
 
+/// The leader's input at t, flying active sensing when `active`: planned
+/// straight along x at 0.3 m/s from the origin, exciting by `excitation`.
+pb::RecordEntry leader_input_entry(double t, bool active, double excitation = 0.2) {
+  pb::RecordEntry e;
+  auto* r = e.mutable_leader_input();
+  r->mutable_stamp()->set_sim_time(t);
+  r->set_v(0.3);
+  r->set_omega(excitation);
+  r->set_active(active);
+  r->set_excitation_on(active && excitation != 0.0);
+  r->set_planned_omega(active ? 0.0 : excitation);
+  r->set_planned_x(active ? 0.3 * t : 0.0);
+  r->set_cross_track(active ? 0.01 : 0.0);
+  return e;
+}
+
 std::string base64_decode(const std::string& in) {
   static const std::string kAlphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
   std::string out;
@@ -203,6 +219,45 @@ TEST(ViewModel, ImplausiblePoseIsNotDrawn) {
   EXPECT_TRUE(m.robots().empty());
 }
 
+TEST(ViewModel, ActiveSensingShowsTheExcitationAndThePlannedPath) {
+  ViewModel m;
+  for (int k = 0; k <= 10; ++k) m.ingest(leader_input_entry(0.01 * k, true), 0);
+
+  const auto j = nlohmann::json::parse(m.frame_json(nullptr, 0));
+
+  ASSERT_TRUE(j.contains("leader_input"));
+  EXPECT_EQ(j["leader_input"]["excitation_on"], true);
+  EXPECT_NEAR(j["leader_input"]["excitation"].get<double>(), 0.2, 1e-12);
+  EXPECT_NEAR(j["leader_input"]["cross_track"].get<double>(), 0.01, 1e-12);
+  EXPECT_NEAR(j["leader_input"]["planned"]["x"].get<double>(), 0.03, 1e-12);
+  int planned = 0;
+  for (const auto& h : j["history"]) planned += h[0] == static_cast<int>(HistoryPoint::Kind::kPlanned);
+  EXPECT_EQ(planned, 3);  // every trail_step (0.05 s) of 0.1 s: at 0, 0.05 and 0.1
+  EXPECT_EQ(m.planned_trail().size(), 3u);
+}
+
+TEST(ViewModel, APaperLeaderHasNoPlannedPath) {
+  ViewModel m;
+  m.ingest(leader_input_entry(0.0, false), 0);
+  m.ingest(leader_input_entry(0.1, false), 0);
+
+  const auto j = nlohmann::json::parse(m.frame_json(nullptr, 0));
+
+  EXPECT_EQ(j["leader_input"]["active"], false);
+  EXPECT_FALSE(j["leader_input"].contains("excitation"));
+  EXPECT_TRUE(m.planned_trail().empty());
+}
+
+TEST(ViewModel, ANonFiniteLeaderInputIsNotShown) {
+  ViewModel m;
+  pb::RecordEntry e = leader_input_entry(0.0, true);
+  e.mutable_leader_input()->set_planned_x(NAN);
+
+  m.ingest(e, 0);
+
+  EXPECT_FALSE(m.leader_input().has_value());
+}
+
 TEST(Foxglove, MessageDataFrameLayout) {
   const std::string f = foxglove::message_data(0x01020304u, 0x1122334455667788ULL, "ab");
   ASSERT_EQ(f.size(), 15u);
@@ -323,6 +378,20 @@ TEST(Scene, DrawsEachRobotAndEachEstimateWithItsStanding) {
   EXPECT_GT(est.lines(0).color().r(), 0.8);  // lost: red
   ASSERT_EQ(est.texts_size(), 1);
   EXPECT_NE(est.texts(0).text().find("LOST"), std::string::npos);
+}
+
+TEST(Scene, ActiveSensingDrawsThePlannedPathAndSaysTheExcitation) {
+  ViewModel m;
+  for (int k = 0; k <= 10; ++k) m.ingest(leader_input_entry(0.01 * k, true), 0);
+
+  const ::foxglove::SceneUpdate u = scene_update(m, 5);
+
+  ASSERT_EQ(u.entities_size(), 1);
+  EXPECT_EQ(u.entities(0).id(), "planned");
+  ASSERT_EQ(u.entities(0).lines_size(), 1);
+  EXPECT_EQ(u.entities(0).lines(0).points_size(), 3);
+  ASSERT_EQ(u.entities(0).texts_size(), 1);
+  EXPECT_NE(u.entities(0).texts(0).text().find("active sensing ON, excitation +0.20 rad/s"), std::string::npos);
 }
 
 TEST(Scene, TransformIsEachRobotsNewestPoseAsAYaw) {

@@ -50,7 +50,7 @@ const robots = Number(robotsArg), samples = Number(samplesArg);
           return Object.assign({}, r, { rgba: [p[0], p[1], p[2], p[3]] });
         });
         return { wall: Date.now(), frames: v.frames, chartPoints: v.chartPoints, lastChartTime: v.lastChartTime,
-                 view: v.view, robots: drawn,
+                 view: v.view, robots: drawn, leaderInput: v.leaderInput, plannedPoints: v.plannedPoints,
                  dom: [...document.querySelectorAll("#robots li")].map((li) => Object.assign({}, li.dataset)),
                  processes: document.querySelectorAll("#health tbody tr").length };
       });

@@ -7,8 +7,10 @@
   const WINDOW = 20; // [s] simulated time shown in the charts
   const trails = new Map(); // robot -> [[t, x, y]]
   const charts = new Map(); // follower -> [[t, detj, nees, range]]
+  const planned = []; // the leader's planned path (active sensing): [[t, x, y]]
   let last = null;
-  const state = { connected: false, closedAt: null, frames: 0, chartPoints: 0, lastChartTime: null, robots: [], estimates: [], view: null };
+  const state = { connected: false, closedAt: null, frames: 0, chartPoints: 0, lastChartTime: null, robots: [], estimates: [], view: null,
+                  leaderInput: null, plannedPoints: 0 };
   window.formationView = state;
 
   function follower_colour(f) { return COLOURS[f % COLOURS.length]; }
@@ -37,7 +39,11 @@
         if (kind === 0) {
           if (!trails.has(id)) trails.set(id, []);
           trails.get(id).push([t, a, b]);
-        } else {
+        } else if (kind === 2) {
+          planned.push([t, a, b]);
+          if (planned.length > 20000) planned.shift();
+          state.plannedPoints++;
+        } else if (kind === 1) {
           if (!charts.has(id)) charts.set(id, []);
           charts.get(id).push([t, a, b, c]);
           state.chartPoints++;
@@ -62,6 +68,7 @@
     const grow = (x, y) => { xmin = Math.min(xmin, x); xmax = Math.max(xmax, x); ymin = Math.min(ymin, y); ymax = Math.max(ymax, y); };
     for (const r of last.robots) grow(r.x, r.y);
     for (const [, pts] of trails) for (const p of pts) grow(p[1], p[2]);
+    for (const p of planned) grow(p[1], p[2]);
     for (const e of last.estimates) { if (e.marker) grow(e.marker.x, e.marker.y); if (e.slot) grow(e.slot.x, e.slot.y); }
     if (!isFinite(xmin)) return;
     const margin = 0.5;
@@ -85,6 +92,19 @@
       pts.forEach((p, i) => (i ? g.lineTo(px(p[1]), py(p[2])) : g.moveTo(px(p[1]), py(p[2]))));
       g.stroke();
     }
+    // Active sensing: the planned path dashed, and what the leader adds to it.
+    const li = last.leader_input;
+    if (planned.length >= 2) {
+      g.strokeStyle = "#1e78b4"; g.lineWidth = 1; g.setLineDash([6, 4]); g.beginPath();
+      planned.forEach((p, i) => (i ? g.lineTo(px(p[1]), py(p[2])) : g.moveTo(px(p[1]), py(p[2]))));
+      g.stroke(); g.setLineDash([]);
+    }
+    if (li && li.active) {
+      g.fillStyle = li.excitation_on ? "#1e78b4" : "#777"; g.font = "12px sans-serif";
+      g.fillText("active sensing " + (li.excitation_on ? "ON" : "off") + ": excitation " +
+                 li.excitation.toFixed(2) + " rad/s, cross-track " + (1000 * li.cross_track).toFixed(1) + " mm", 8, 16);
+    }
+    state.leaderInput = li || null;
     for (const e of last.estimates) {
       const c = e.lost ? "#c62828" : e.observable ? "#2e7d32" : "#f9a825";
       if (e.slot) {

@@ -152,7 +152,7 @@ struct LoopEvent {
 /// rows and the LeaderInput topic alike).
 struct LeaderStepInfo {
   core::Velocity commanded = core::Velocity::Zero();  ///< u_L over the step
-  bool active = false;  ///< the leader flies active sensing (the fields below are its)
+  bool active = false;                                ///< the leader flies active sensing (the fields below are its)
   bool excitation_on = false;
   double planned_omega = 0.0;  ///< [rad/s] the plan's (commanded's without active sensing)
   core::Pose planned_pose;     ///< the planned path at the step's start, world frame

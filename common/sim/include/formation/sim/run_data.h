@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "formation/core/model.h"
 #include "formation/core/controller.h"
+#include "formation/core/model.h"
 #include "formation/core/nees.h"
 #include "formation/loop/leader_loop.h"
 

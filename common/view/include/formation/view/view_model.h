@@ -73,6 +73,17 @@ struct EstimateView {
   std::optional<double> range_error;      ///< rho estimate - true rho [m], both poses at t known
 };
 
+/// The leader's newest input (LeaderInput): its command and, when it flies
+/// active sensing, the plan, the excitation and the planned path's pose.
+struct LeaderInputView {
+  double t = 0.0;
+  double v = 0.0, omega = 0.0;  ///< commanded u_L
+  bool active = false, excitation_on = false;
+  double planned_omega = 0.0;
+  core::Pose planned_pose;
+  double cross_track = 0.0;  ///< [m]
+};
+
 struct ProcessView {
   std::string topic;           ///< formation/health/<process>
   std::uint32_t role = 0;      ///< transport::Role
@@ -83,12 +94,13 @@ struct ProcessView {
 
 /// A point kept for drawing the past: a robot's trail or a follower's charts.
 struct HistoryPoint {
-  enum class Kind : std::uint8_t { kTrail = 0, kChart = 1 };
+  /// kPlanned: the leader's planned path (active sensing), id 0.
+  enum class Kind : std::uint8_t { kTrail = 0, kChart = 1, kPlanned = 2 };
   std::uint64_t seq = 0;   ///< 1, 2, ... in the order they were made
   Kind kind = Kind::kTrail;
   std::uint32_t id = 0;    ///< robot (trail) or follower (chart)
   double t = 0.0;
-  /// Trail: x, y, theta. Chart: det J, NEES (NaN: unknown), range error (NaN: truth unknown).
+  /// Trail, planned: x, y, theta. Chart: det J, NEES (NaN: unknown), range error (NaN: truth unknown).
   double v[3] = {0, 0, 0};
 };
 
@@ -114,6 +126,10 @@ class ViewModel {
   const std::map<std::string, ProcessView>& processes() const { return processes_; }
   /// A robot's recent trail (positions every trail_step, at most trail_points), oldest first.
   const std::deque<Eigen::Vector2d>& trail(std::uint32_t robot) const;
+  /// The leader's newest input, once one came.
+  const std::optional<LeaderInputView>& leader_input() const { return leader_input_; }
+  /// The leader's planned path (active sensing; as trail()), oldest first.
+  const std::deque<Eigen::Vector2d>& planned_trail() const { return planned_trail_; }
   /// The highest follower id seen in any sample (0: none yet).
   std::uint32_t max_follower() const { return max_follower_; }
   /// The newest simulated time seen.
@@ -125,13 +141,15 @@ class ViewModel {
   std::uint64_t last_seq() const { return seq_; }
 
   /// The state as JSON for the web page: robots, estimates (placed, ellipse,
-  /// slot, truth), processes, the NEES band of one run (3 dof, 95 %), and the
-  /// history after *cursor (advanced to the newest sent).
+  /// slot, truth), the leader's input (with active sensing's excitation),
+  /// processes, the NEES band of one run (3 dof, 95 %), and the history after
+  /// *cursor (advanced to the newest sent).
   std::string frame_json(std::uint64_t* cursor, std::int64_t wall_ns, std::size_t max_history = 20000) const;
 
  private:
   void on_pose(const pb::PoseRec& r);
   void on_estimate(const pb::EstimateRec& r);
+  void on_leader_input(const pb::LeaderInputRec& r);
   void resolve_pending();
   const core::Pose* pose_at(std::uint32_t robot, double t) const;
   void push(HistoryPoint::Kind kind, std::uint32_t id, double t, double a, double b, double c);
@@ -144,6 +162,9 @@ class ViewModel {
   std::map<std::string, ProcessView> processes_;
   std::map<std::uint32_t, double> last_trail_, last_chart_;
   std::map<std::uint32_t, std::deque<Eigen::Vector2d>> trails_;
+  std::optional<LeaderInputView> leader_input_;
+  std::deque<Eigen::Vector2d> planned_trail_;
+  std::optional<double> last_planned_;
   std::deque<HistoryPoint> history_;
   std::uint64_t seq_ = 0;
   std::uint32_t max_follower_ = 0;
