@@ -102,32 +102,54 @@ core::Velocity LeaderLoop::leader_command(std::size_t k, const core::Velocity& p
   if (active_ && hold_leader_) {
     active_->hold();
   } else if (active_) {
-    std::vector<FollowerOutlook> outlook;
-    for (const Tracker& t : trackers_) outlook.push_back({&t.filter.filter(), t.desired, t.standing.driven()});
-    ul = active_->command(planned, outlook);
+    std::vector<FollowerOutlook> outlooks;
+    for (std::size_t i = 0; i < trackers_.size(); ++i) outlooks.push_back(outlook(i));
+    ul = active_->command(planned, outlooks);
   }
   leader_expected_.issue(ul);
   return ul;
 }
 
-LeaderStepInfo LeaderStepInfo::as_planned(const core::Velocity& ul) {
+LeaderStepInfo leader_step_info(const ActiveSensing* a, const core::Velocity& ul) {
   LeaderStepInfo s;
   s.commanded = ul;
   s.planned_omega = ul(1);
+  if (a) {
+    const ActiveSensingStep& last = a->last();
+    s.active = true;
+    s.excitation_on = last.on;
+    s.planned_omega = last.planned(1);
+    s.planned_pose = last.planned_pose;
+    s.cross_track = last.cross_track;
+  }
   return s;
 }
 
-LeaderStepInfo LeaderLoop::leader_step(const core::Velocity& ul) const {
-  LeaderStepInfo s = LeaderStepInfo::as_planned(ul);
-  if (active_) {
-    const ActiveSensingStep& a = active_->last();
-    s.active = true;
-    s.excitation_on = a.on;
-    s.planned_omega = a.planned(1);
-    s.planned_pose = a.planned_pose;
-    s.cross_track = a.cross_track;
-  }
-  return s;
+RemoteOutlook::RemoteOutlook(const core::EkfParams& params, std::size_t followers, double lost_timeout)
+    : followers_(followers, Heard{core::FollowerEkf(params, core::State(1.0, 0.0, 0.0), Eigen::Matrix3d::Identity()),
+                                  core::Setpoint(1.0, 0.0), false, std::nullopt}),
+      stale_(static_cast<std::size_t>(std::ceil(lost_timeout / params.tc))) {}
+
+void RemoteOutlook::heard(std::size_t i, std::size_t step, const core::State& s, const Eigen::Matrix3d& p,
+                          const core::Setpoint& desired, bool driven) {
+  assert(i < followers_.size());
+  Heard& h = followers_[i];
+  if (h.step && step < *h.step) return;
+  h.filter = core::FollowerEkf(h.filter.params(), s, p);
+  h.desired = desired;
+  h.driven = driven;
+  h.step = step;
+}
+
+std::vector<FollowerOutlook> RemoteOutlook::at(std::size_t k) const {
+  std::vector<FollowerOutlook> out;
+  for (const Heard& h : followers_) out.push_back({&h.filter, h.desired, h.driven && h.step && *h.step + stale_ >= k});
+  return out;
+}
+
+FollowerOutlook LeaderLoop::outlook(std::size_t i) const {
+  const Tracker& t = trackers_[i];
+  return {&t.filter.filter(), t.desired, t.standing.driven()};
 }
 
 void LeaderLoop::step(std::size_t k, const core::Velocity& ul, const LeaderMotion& leader,
@@ -243,6 +265,7 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
     events.push_back(event(Kind::kCovarianceReset));
   }
   out.lost = t.standing.lost();
+  out.driven = t.standing.driven();
   out.observable = std::abs(out.det_j) > cfg_.observable_threshold;
   out.measured = measured;
   out.nees = in.truth ? std::optional<double>(core::nees(core::estimation_error(*in.truth, est), p)) : std::nullopt;

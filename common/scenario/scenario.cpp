@@ -236,10 +236,6 @@ Eigen::Vector2d velocity_noise(const Checker& c, const std::string& field, const
 
 std::optional<std::string> check_architecture(const Scenario& s, const std::vector<netem::LinkFault>& faults) {
   if (s.architecture != loop::Architecture::kDecentralized) return std::nullopt;
-  if (s.active_sensing.enabled())
-    return std::string(
-        "DECENTRALIZED takes no leader.active_sensing: the leader's manoeuvre is planned from the "
-        "followers' filters, which are then on the followers' hosts");
   for (const auto& f : faults)
     if (f.link == "cmd")
       return "DECENTRALIZED has no cmd link to fault (" + f.to_string() +
@@ -397,7 +393,9 @@ loop::LoopConfig Scenario::loop_config(bool delay_aware, std::size_t history) co
   c.controller = controller_config();
   c.delay_aware = delay_aware;
   c.history = loop::filter_history(delay_aware, history, lost_timeout, tc);
-  c.active_sensing = active_sensing;
+  // Decentralized these loops are the followers' own: the leader's host flies
+  // active sensing from what their hosts publish (loop::RemoteOutlook).
+  if (architecture != loop::Architecture::kDecentralized) c.active_sensing = active_sensing;
   c.leader_start = leader_initial_pose;
   return c;
 }

@@ -81,6 +81,8 @@ class Trial {
   loop::Liveness& liveness(std::size_t j) { return liveness_[decentralized_ ? j - 1 : 0]; }
   /// Decentralized: each follower's loop cycle k, on what reached its host by `due` [s].
   void step_decentralized(std::size_t k, double due);
+  /// Decentralized with active sensing: the leader's host's input of step k.
+  core::Velocity host_command(std::size_t k);
   void add_events(std::size_t follower, const std::vector<loop::LoopEvent>& events);
 
   const scenario::Scenario& sc_;
@@ -106,6 +108,9 @@ class Trial {
   std::vector<netem::DelayLine<LeaderFrame>> frame_line_;
   std::vector<netem::DelayLine<LeaderInputSample>> input_line_;
   std::vector<std::optional<LeaderInputSample>> input_known_;
+  // Decentralized, the leader's host: active sensing from the followers' estimates as published.
+  std::optional<loop::ActiveSensing> host_active_;
+  std::optional<loop::RemoteOutlook> remote_;
   std::vector<loop::FollowerInputs> one_in_;
   std::vector<loop::FollowerStep> one_out_;
   std::vector<loop::LoopEvent> one_events_;
@@ -183,6 +188,10 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
     }
     frame_line_.resize(q_);
     input_line_.resize(q_);
+    if (sc.active_sensing.enabled()) {
+      host_active_.emplace(sc.active_sensing, sc.tc, config.controller, sc.leader_initial_pose);
+      remote_.emplace(config.ekf, q_, sc.lost_timeout);
+    }
     input_known_.resize(q_);
     one_in_.resize(1);
     one_out_.resize(1);
@@ -234,8 +243,9 @@ void Trial::step(std::size_t k, StepRow* rows) {
   events_.clear();
   // Centralized, the leader's input is its loop's (held after a restart, with
   // active sensing's excitation); decentralized, its host plays the plan.
-  const core::Velocity ul =
-      decentralized_ ? sc_.leader_input(k) : loops_[0].leader_command(k, sc_.leader_input(k), events_);
+  const core::Velocity ul = !decentralized_ ? loops_[0].leader_command(k, sc_.leader_input(k), events_)
+                            : host_active_  ? host_command(k)
+                                            : sc_.leader_input(k);
   // Each executor's pose k, with what its robot moved with over the last step
   // (none from an executor down, nor the first after its restart).
   leader_motion_.moved.clear();
@@ -319,6 +329,14 @@ void Trial::step_decentralized(std::size_t k, double due) {
   }
 }
 
+core::Velocity Trial::host_command(std::size_t k) {
+  // What the followers' hosts published last step (no link delay modelled on
+  // the estimates: in lockstep the leader's host waits for them).
+  for (std::size_t i = 0; k > 0 && i < q_; ++i)
+    remote_->heard(i, k - 1, out_[i].estimate, out_[i].covariance, in_[i].desired, out_[i].driven);
+  return host_active_->command(sc_.leader_input(k), remote_->at(k));
+}
+
 void Trial::add_events(std::size_t follower, const std::vector<loop::LoopEvent>& events) {
   for (loop::LoopEvent e : events) {
     if (e.follower != 0) e.follower = follower;  // its loop's only follower
@@ -343,12 +361,14 @@ void Trial::fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const {
     r.omega_l = ul(1) == 0.0 ? 0.0 : sc_.leader_input(k)(1);
     r.desired = in_[i].desired;
     r.sd_rho = std::sqrt(std::max(0.0, out_[i].covariance(0, 0)));
-    r.leader_step = decentralized_ ? loop::LeaderStepInfo::as_planned(ul) : loops_[0].leader_step(ul);
+    r.leader_step = decentralized_ ? loop::leader_step_info(host_active_ ? &*host_active_ : nullptr, ul)
+                                   : loops_[0].leader_step(ul);
   }
 }
 
 void Trial::add_leader_path(LeaderPath& sums) const {
-  const loop::ActiveSensing* a = decentralized_ ? nullptr : loops_[0].active_sensing();
+  const loop::ActiveSensing* a =
+      decentralized_ ? (host_active_ ? &*host_active_ : nullptr) : loops_[0].active_sensing();
   sums.cross_track_rms += a ? a->stats().cross_track_rms() : 0.0;
   sums.path_length_ratio += a ? a->stats().path_length_ratio() : 1.0;
   sums.active_sensing_on += a ? a->stats().on_fraction() : 0.0;

@@ -148,7 +148,12 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config, std::shared_ptr<tran
     input_reader_ = std::make_unique<transport::Reader<msg::LeaderInput>>(
         *participant_, transport::topics::kLeaderInput, QosKind::kStream,
         [this](const msg::LeaderInput& li) { on_leader_input(li); }, 8);
-  if (decentralized_ && node_robot_ == 0 && cfg_.service.lockstep) {
+  if (decentralized_ && node_robot_ == 0 && sc_.active_sensing.enabled()) {
+    // The leader's host flies active sensing from the estimates the followers' hosts publish.
+    host_active_.emplace(sc_.active_sensing, sc_.tc, sc_.controller_config(), sc_.leader_initial_pose);
+    remote_.emplace(sc_.ekf_params(), sc_.follower_count(), sc_.lost_timeout);
+  }
+  if (decentralized_ && node_robot_ == 0 && (cfg_.service.lockstep || remote_)) {
     estimates_received_.assign(sc_.follower_count() + 1, -1);
     estimate_reader_ = std::make_unique<transport::Reader<msg::FollowerEstimate>>(
         *participant_, transport::topics::kEstimate, QosKind::kStream,
@@ -159,8 +164,18 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config, std::shared_ptr<tran
           if (e.follower() < 1 || e.follower() > sc_.follower_count() || e.header().source() != e.follower() ||
               !std::isfinite(t))
             return;
-          estimates_received_[e.follower()] =
-              std::max(estimates_received_[e.follower()], static_cast<long>(step_at(t, sc_.tc)));
+          const core::State s(e.rho(), e.psi(), e.beta());
+          const Eigen::Matrix3d p =
+              Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(e.covariance().data());
+          if (!(s.allFinite() && p.allFinite() && e.rho() > 0 && std::isfinite(e.rho_des()) &&
+                std::isfinite(e.psi_des()))) {
+            ++counters_.rejected;  // no filter's
+            return;
+          }
+          const std::size_t step = step_at(t, sc_.tc);
+          estimates_received_[e.follower()] = std::max(estimates_received_[e.follower()], static_cast<long>(step));
+          if (remote_)
+            remote_->heard(e.follower() - 1, step, s, p, core::Setpoint(e.rho_des(), e.psi_des()), e.driven());
           frame_arrived_.notify_one();
         },
         8);
@@ -399,6 +414,7 @@ void EstimatorNode::publish_estimate(std::size_t i, const loop::FollowerStep& s,
   e.eoj_sigma_min(s.sigma_min);
   e.det_j(s.det_j);
   e.lost(s.lost);
+  e.driven(s.driven);
   e.observable(s.observable);
   e.measured(s.measured);
   e.nees_valid(s.nees.has_value());
@@ -458,11 +474,20 @@ void EstimatorNode::cycle(std::size_t k) {
   // with active sensing's excitation); decentralized the leader's host plays
   // the plan, and a follower's host takes the newest it has (below).
   core::Velocity ul = core::Velocity::Zero();
-  if (plays_leader_) ul = decentralized_ ? sc_.leader_input(k) : loop_.leader_command(k, sc_.leader_input(k), events_);
+  if (plays_leader_ && !decentralized_) {
+    ul = loop_.leader_command(k, sc_.leader_input(k), events_);
+  } else if (plays_leader_ && host_active_) {
+    // Under the lock: the outlook points into the estimates as the reader keeps them.
+    std::lock_guard<std::mutex> lock(mutex_);
+    ul = host_active_->command(sc_.leader_input(k), remote_->at(k));
+  } else if (plays_leader_) {
+    ul = sc_.leader_input(k);
+  }
   auto publish_input = [&] {
     msg::LeaderInput li;
     leader_stamp_(li.header(), t);
-    const loop::LeaderStepInfo s = decentralized_ ? loop::LeaderStepInfo::as_planned(ul) : loop_.leader_step(ul);
+    const loop::LeaderStepInfo s =
+        !decentralized_ ? loop_.leader_step(ul) : loop::leader_step_info(host_active_ ? &*host_active_ : nullptr, ul);
     li.v(ul(0));
     li.omega(ul(1));
     li.active(s.active);

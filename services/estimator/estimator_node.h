@@ -197,6 +197,10 @@ class EstimatorNode {
   std::vector<std::unique_ptr<transport::Reader<msg::Observations>>> obs_readers_;  ///< robots_'s
   std::vector<std::unique_ptr<transport::Reader<msg::RobotPose>>> pose_readers_;    ///< robots_'s
   std::unique_ptr<transport::Reader<msg::LeaderInput>> input_reader_;               ///< on a follower's host
+  /// Decentralized, the leader's host with active sensing: its manoeuvre, from
+  /// remote_, the followers' newest estimates (estimate_reader_'s).
+  std::optional<loop::ActiveSensing> host_active_;
+  std::optional<loop::RemoteOutlook> remote_;
   std::unique_ptr<transport::Reader<msg::FollowerEstimate>> estimate_reader_;       ///< estimates_received_'s
   std::unique_ptr<transport::Reader<msg::FormationSetpoint>> setpoint_reader_;
 };

@@ -32,10 +32,10 @@ loop::LeaderStepInfo leader_step_of(const std::map<long, pb::LeaderInputRec>& in
   const auto it = inputs.find(static_cast<long>(step));
   if (it == inputs.end()) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
-    return loop::LeaderStepInfo::as_planned(core::Velocity(nan, nan));
+    return loop::leader_step_info(nullptr, core::Velocity(nan, nan));
   }
   const pb::LeaderInputRec& li = it->second;
-  loop::LeaderStepInfo s = loop::LeaderStepInfo::as_planned(core::Velocity(li.v(), li.omega()));
+  loop::LeaderStepInfo s = loop::leader_step_info(nullptr, core::Velocity(li.v(), li.omega()));
   s.active = li.active();
   s.excitation_on = li.excitation_on();
   s.planned_omega = li.planned_omega();

@@ -5,9 +5,10 @@
 # and checks that the two states.csv are equal to 1e-9 in every column (one case
 # with wheel slip: the executors and the simulator draw the same process noise;
 # two decentralized, each follower's loop in an estimator on its own host, one
-# with delay and loss on the leader camera's frames and u_L; one with active
+# with delay and loss on the leader camera's frames and u_L; two with active
 # sensing, the leader's excitation computed from the filters in the estimator
-# as in the simulator), and the two leader.csv likewise; it prints the
+# as in the simulator, decentralized from the estimates the followers' hosts
+# publish), and the two leader.csv likewise; it prints the
 # lockstep loop's follower-steps per second.
 # Usage: lockstep_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
@@ -30,6 +31,7 @@ cases=(
   "decentralized|paper_simulation.pbtxt|--architecture decentralized"
   "decentralized_delay|paper_simulation.pbtxt|--architecture decentralized --inject xi:delay=30ms:drop=0.1 --inject leader_input:delay=20ms --estimator delay-aware"
   "active_sensing|paper_active_sensing.pbtxt|"
+  "active_sensing_decentralized|paper_active_sensing.pbtxt|--architecture decentralized"
 )
 for c in "${cases[@]}"; do
   IFS='|' read -r name scenario args <<<"$c"
@@ -63,7 +65,7 @@ for name in cases:
         check(len(run) == len(sim) and len(run) > 0 and worst <= 1e-9,
               f"{name}: lockstep {table}.csv equals formation sim's ({len(run)} rows, largest difference {worst:.3g}"
               + (f", {where}" if where else "") + f"); {rate:.0f} follower-steps/s")
-    if name == "active_sensing":
+    if name.startswith("active_sensing"):
         on = [r["excitation_on"] == "1" for r in csv.DictReader(open(f"{out}/{name}/lockstep/leader.csv"))]
         check(any(on) and not all(on), f"{name}: the excitation is on for {sum(on)} of {len(on)} steps (some, not all)")
 check.exit()

@@ -230,6 +230,37 @@ TEST(LeaderLoop, ACovarianceNoLongerPositiveDefiniteRestartsTheFilterWithP0) {
   EXPECT_EQ(run.loop.filter(0).step(), 1u);
 }
 
+TEST(RemoteOutlook, AFollowerIsAsItsHostLastPublishedIt) {
+  loop::RemoteOutlook remote(test::paper_ekf_params(), 2, 0.25);
+  const Eigen::Matrix3d p = Eigen::Vector3d(4e-4, 1e-4, 1e-4).asDiagonal();
+
+  remote.heard(1, 10, core::State(0.3, 2.0, 0.5), p, core::Setpoint(0.3, 2.4), true);
+  remote.heard(1, 9, core::State(9.0, 2.0, 0.5), p, core::Setpoint(0.3, 2.4), true);  // older: ignored
+  const std::vector<loop::FollowerOutlook> o = remote.at(11);
+
+  ASSERT_EQ(o.size(), 2u);
+  EXPECT_FALSE(o[0].driven);  // never heard
+  EXPECT_TRUE(o[1].driven);
+  EXPECT_DOUBLE_EQ(o[1].filter->state()(0), 0.3);
+  EXPECT_TRUE(o[1].filter->covariance().isApprox(p, 1e-15));
+  EXPECT_DOUBLE_EQ(o[1].desired(1), 2.4);
+}
+
+TEST(RemoteOutlook, AnEstimateOlderThanTheLostTimeoutDoesNotCount) {
+  loop::RemoteOutlook remote(test::paper_ekf_params(), 1, 0.25);  // 25 steps of 10 ms
+  remote.heard(0, 10, core::State(0.3, 2.0, 0.5), Eigen::Matrix3d::Identity() * 1e-4, core::Setpoint(0.3, 2.4), true);
+
+  EXPECT_TRUE(remote.at(35)[0].driven);
+  EXPECT_FALSE(remote.at(36)[0].driven);
+}
+
+TEST(RemoteOutlook, AFollowerItsHostDoesNotDriveDoesNotCount) {
+  loop::RemoteOutlook remote(test::paper_ekf_params(), 1, 0.25);
+  remote.heard(0, 10, core::State(0.3, 2.0, 0.5), Eigen::Matrix3d::Identity() * 1e-4, core::Setpoint(0.3, 2.4), false);
+
+  EXPECT_FALSE(remote.at(11)[0].driven);
+}
+
 TEST(LeaderLoop, TheSameInputsGiveTheSameOutputsToTheBit) {
   LoopRun a(paper_loop()), b(paper_loop());
   for (int i = 0; i < 300; ++i) {

@@ -102,13 +102,15 @@ TEST(Scenario, DecentralizedIsRead) {
   EXPECT_EQ(s.architecture, loop::Architecture::kDecentralized);
 }
 
-TEST(Scenario, DecentralizedWithActiveSensingIsRefusedNamingBoth) {
+TEST(Scenario, DecentralizedActiveSensingIsTheLeadersHostsNotTheFollowersLoops) {
   std::string t = kMinimal;
   t.replace(t.find("omega: 0 } }"), 12, "omega: 0 } active_sensing { policy: WEAVE } }");
   t += "architecture: DECENTRALIZED";
 
-  const std::string e = error_of(t);
-  EXPECT_NE(e.find("t.pbtxt: architecture DECENTRALIZED takes no leader.active_sensing"), std::string::npos) << e;
+  const auto s = scenario::parse_scenario(t);
+
+  EXPECT_TRUE(s.active_sensing.enabled());
+  EXPECT_FALSE(s.loop_config(false, 0).active_sensing.enabled());
 }
 
 TEST(Scenario, DecentralizedWithACommandLinkFaultIsRefused) {
@@ -124,15 +126,12 @@ TEST(Scenario, AnArchitectureGivenToAProcessOverridesTheFiles) {
   EXPECT_EQ(s.architecture, loop::Architecture::kDecentralized);
 }
 
-TEST(Scenario, AnArchitectureTheScenarioCannotRunIsRefusedNamingTheOption) {
-  try {
-    scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_active_sensing.pbtxt", "decentralized");
-    FAIL() << "expected a ScenarioError";
-  } catch (const ScenarioError& e) {
-    EXPECT_NE(std::string(e.what()).find("--architecture decentralized: DECENTRALIZED takes no leader.active_sensing"),
-              std::string::npos)
-        << e.what();
-  }
+TEST(Scenario, AnActiveSensingScenarioRunsDecentralizedGivenTheOption) {
+  const auto s =
+      scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_active_sensing.pbtxt", "decentralized");
+
+  EXPECT_EQ(s.architecture, loop::Architecture::kDecentralized);
+  EXPECT_TRUE(s.active_sensing.enabled());
 }
 
 TEST(Scenario, AnUnknownArchitectureIsRefusedNamingTheOption) {

@@ -126,6 +126,7 @@ struct FollowerStep {
   double sigma_min = 0.0;  ///< smallest singular value of the extended output Jacobian (Eq. 14); 0 when not asked for
   std::optional<double> nees;  ///< 3-dof NEES, where the truth is known
   bool lost = false, observable = false, measured = false;
+  bool driven = false;  ///< after the cycle, the law drives it (not lost, not settling)
 };
 
 /// A change a cycle reports, for the caller to log or count.
@@ -157,8 +158,36 @@ struct LeaderStepInfo {
   double planned_omega = 0.0;  ///< [rad/s] the plan's (commanded's without active sensing)
   core::Pose planned_pose;     ///< the planned path at the step's start, world frame
   double cross_track = 0.0;    ///< [m] of the flown path from it, left positive
-  /// A leader that flies ul as planned (no active sensing; decentralized, its host plays the plan).
-  static LeaderStepInfo as_planned(const core::Velocity& ul);
+};
+
+/// The step a leader commanded ul for: with active sensing (a, after its
+/// command() or hold() of the step) its plan and excitation; a == nullptr, ul as planned.
+LeaderStepInfo leader_step_info(const ActiveSensing* a, const core::Velocity& ul);
+
+/// Decentralized: what the leader's host knows of each follower's filter, the
+/// newest estimate the follower's host published (s_hat(k|k), P(k|k), its
+/// setpoint, driven or not), for active sensing's outlook. Pure bookkeeping.
+class RemoteOutlook {
+ public:
+  /// params: the followers' filters' (the scenario's); followers: q; an
+  /// estimate older than lost_timeout [s] counts its follower as not driven.
+  RemoteOutlook(const core::EkfParams& params, std::size_t followers, double lost_timeout);
+  /// Follower i's (0-based) estimate of step `step`; an older one than held is ignored.
+  void heard(std::size_t i, std::size_t step, const core::State& s, const Eigen::Matrix3d& p,
+             const core::Setpoint& desired, bool driven);
+  /// The outlook at step k: each follower as last heard, driven only if it
+  /// was and that estimate is at most lost_timeout old (never heard: not driven).
+  std::vector<FollowerOutlook> at(std::size_t k) const;
+
+ private:
+  struct Heard {
+    core::FollowerEkf filter;
+    core::Setpoint desired = core::Setpoint(1.0, 0.0);
+    bool driven = false;
+    std::optional<std::size_t> step;
+  };
+  std::vector<Heard> followers_;
+  std::size_t stale_;  ///< [steps] lost_timeout
 };
 
 /// lost, back, settled, settle_timed_out, covariance_reset, leader_resumes.
@@ -198,7 +227,9 @@ class LeaderLoop {
   /// The leader's active sensing, or nullptr when off.
   const ActiveSensing* active_sensing() const { return active_ ? &*active_ : nullptr; }
   /// The step leader_command last gave ul for.
-  LeaderStepInfo leader_step(const core::Velocity& ul) const;
+  LeaderStepInfo leader_step(const core::Velocity& ul) const { return leader_step_info(active_sensing(), ul); }
+  /// Follower i's filter now, its setpoint and whether the law drives it (active sensing's view of it).
+  FollowerOutlook outlook(std::size_t i) const;
 
  private:
   struct Tracker {
