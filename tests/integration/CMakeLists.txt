@@ -56,6 +56,12 @@ formation_distributed_test(integration paper_decentralized 78 paper_simulation.p
                            --range-contrast --processes estimator,estimator1,estimator2
                            -- --architecture decentralized)
 set_tests_properties(integration.paper_decentralized PROPERTIES LABELS "integration;heavy")
+# Decentralized with active sensing (issue 25), in real time: the leader's host plans its
+# excitation from the estimates the followers' hosts publish.
+formation_distributed_test(integration active_sensing_decentralized 87 paper_active_sensing.pbtxt 1 --lossless
+                           --error-ratio 1.5 --active-sensing --processes estimator,estimator1,estimator2
+                           -- --architecture decentralized)
+set_tests_properties(integration.active_sensing_decentralized PROPERTIES LABELS "integration;heavy")
 # The same with each follower's host one process (--group 1: its camera, executor
 # and estimator on one participant, formation_group --estimators).
 formation_distributed_test(integration paper_decentralized_grouped 85 paper_simulation.pbtxt 1 --lossless

@@ -48,6 +48,9 @@ def main():
                          "fraction F of what each process reports it published")
     ap.add_argument("--expect-rejections", action="store_true",
                     help="estimator, executors and cameras must all report refused samples")
+    ap.add_argument("--active-sensing", action="store_true",
+                    help="the leader flew active sensing (leader.csv): on every step, the excitation on for some "
+                         "steps and off for others, the flown path within 0.1 m of the planned one")
     ap.add_argument("--expect-realtime", action="store_true",
                     help="the control path ran SCHED_FIFO (formation run --realtime), the recorder did not")
     a = ap.parse_args()
@@ -112,6 +115,13 @@ def main():
         check(control and control <= rt and "recorder" not in rt,
               f"SCHED_FIFO: {len(control & rt)} of {len(control)} control processes, recorder "
               + ("too" if "recorder" in rt else "not"))
+    if a.active_sensing:
+        with open(f"{a.run}/leader.csv") as f:
+            rows = list(csv.DictReader(f))
+        on = sum(r["excitation_on"] == "1" for r in rows)
+        cross = max((abs(float(r["cross_track"])) for r in rows if r["cross_track"]), default=math.inf)
+        check(rows and all(r["active"] == "1" for r in rows) and 0 < on < len(rows) and cross <= 0.1,
+              f"active sensing: the excitation on for {on} of {len(rows)} steps, cross-track at most {cross * 1e3:.1f} mm")
     with open(f"{a.run}/states.csv") as f:
         finite = all(math.isfinite(float(x)) for r in csv.DictReader(f)
                      for k, x in r.items() if k in ("rho_hat", "psi_hat", "beta_hat", "nees") and x != "")
