@@ -7,6 +7,7 @@ follower, (d) each follower's range estimate error rho_hat - rho with its
 as the summary's phases) are shaded; a value that is unknown (NEES without
 truth) is a gap, not a drop to zero. Writes DIR/fig4.FORMAT and one file per
 panel (fig4a_trajectories, fig4b_nees, fig4c_det_j, fig4d_range_error).
+With active sensing (leader.csv), (a) also draws the leader's planned path dashed.
 Usage: formation_plot.py RUN_DIR [png|pdf|svg]"""
 import json
 import sys
@@ -100,6 +101,14 @@ def main():
     axes = axes.ravel()
     ax = axes[0]
     ax.plot(f1["x_l"], f1["y_l"], color=colors[0], label="leader")
+    # Active sensing (leader.csv): the leader's planned path beside the flown one.
+    leader_csv = run_dir / "leader.csv"
+    if leader_csv.exists():
+        lc = np.atleast_1d(np.genfromtxt(leader_csv, delimiter=",", names=True))
+        lc = lc[(lc["trial"] == d["trial"].min()) & (lc["active"] == 1)] if lc.size else lc
+        if lc.size:
+            ax.plot(lc["planned_x_l"], lc["planned_y_l"], color=colors[0], ls="--", lw=1,
+                    label="leader's plan (active sensing)")
     period = max(1, int(round(2.0 / max(t[1] - t[0], 1e-9)))) if len(t) > 1 else 1
     for k in range(0, len(f1), period):
         robot(ax, f1["x_l"][k], f1["y_l"][k], f1["theta_l"][k], colors[0])
