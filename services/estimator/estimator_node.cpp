@@ -164,19 +164,20 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config, std::shared_ptr<tran
           if (e.follower() < 1 || e.follower() > sc_.follower_count() || e.header().source() != e.follower() ||
               !std::isfinite(t))
             return;
+          const std::size_t step = step_at(t, sc_.tc);
+          // Lockstep: its host has done the step, whatever the values.
+          estimates_received_[e.follower()] = std::max(estimates_received_[e.follower()], static_cast<long>(step));
+          frame_arrived_.notify_one();
+          if (!remote_) return;
           const core::State s(e.rho(), e.psi(), e.beta());
           const Eigen::Matrix3d p =
               Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(e.covariance().data());
           if (!(s.allFinite() && p.allFinite() && e.rho() > 0 && std::isfinite(e.rho_des()) &&
                 std::isfinite(e.psi_des()))) {
-            ++counters_.rejected;  // no filter's
+            ++counters_.rejected;  // no filter's: active sensing does not plan from it
             return;
           }
-          const std::size_t step = step_at(t, sc_.tc);
-          estimates_received_[e.follower()] = std::max(estimates_received_[e.follower()], static_cast<long>(step));
-          if (remote_)
-            remote_->heard(e.follower() - 1, step, s, p, core::Setpoint(e.rho_des(), e.psi_des()), e.driven());
-          frame_arrived_.notify_one();
+          remote_->heard(e.follower() - 1, step, s, p, core::Setpoint(e.rho_des(), e.psi_des()), e.driven());
         },
         8);
   }
