@@ -1,5 +1,5 @@
 // formation reproduce: the paper's Sections V-A and V-B, Monte Carlo in formation
-// sim or trial by trial in formation run --lockstep, Fig. 4 and Fig. 7, and a
+// sim or trial by trial in formation run (--lockstep or on the wall clock), Fig. 4 and Fig. 7, and a
 // report checking each claim.
 
 #include <sys/wait.h>
@@ -45,7 +45,7 @@ struct ReproduceArgs {
   std::uint64_t seed = 1;
   std::string scenarios;
   std::string runtime = "sim";
-  /// Section V-B's cameras in lockstep: geometric (the model's angles and
+  /// Section V-B's cameras in lockstep or real time: geometric (the model's angles and
   /// noise) or render (320x240 panoramic frames through the blob detector).
   std::string vision = "geometric";
   int domain = 0;
@@ -91,30 +91,36 @@ std::vector<sim::StepRow> read_states(const std::string& path, const scenario::S
   return rows;
 }
 
-/// Trial i as `formation run --lockstep --seed S --trial i`: the same draws as
-/// formation sim's trial i (integration.lockstep_equals_sim), through the
-/// processes and Fast DDS. Throws naming the run and its log when one fails.
-std::vector<sim::StepRow> run_lockstep(const ReproduceArgs& a, const std::string& scenario_path,
-                                       const scenario::Scenario& sc, const std::string& dir,
-                                       const std::string& vision) {
+/// Trial i as `formation run [--lockstep] --seed S --trial i`, the processes
+/// over Fast DDS: lockstep draws what formation sim's trial i draws
+/// (integration.lockstep_equals_sim); realtime the same noise keys on the
+/// wall clock, with what timing does to the loop. Throws naming the run and
+/// its log when one fails.
+std::vector<sim::StepRow> run_trials(const ReproduceArgs& a, const std::string& scenario_path,
+                                     const scenario::Scenario& sc, const std::string& dir, const std::string& vision) {
   std::vector<sim::StepRow> rows;
+  const bool lockstep = a.runtime == "lockstep";
   for (int i = 0; i < a.trials; ++i) {
-    const std::string out = dir + "/lockstep/trial" + std::to_string(i + 1);
+    const std::string out = dir + "/" + a.runtime + "/trial" + std::to_string(i + 1);
     std::filesystem::create_directories(out);
     Process p;
     p.name = "run";
-    p.argv = {executable_dir() + "/formation", "run", scenario_path, "--lockstep", "--seed", std::to_string(a.seed),
-              "--trial", std::to_string(i), "--domain", std::to_string(a.domain), "--vision", vision, "--out", out};
+    p.argv = {executable_dir() + "/formation", "run", scenario_path, "--seed", std::to_string(a.seed), "--trial",
+              std::to_string(i), "--domain", std::to_string(a.domain), "--vision", vision, "--out", out};
+    if (lockstep) p.argv.insert(p.argv.begin() + 3, "--lockstep");
     spawn(p, out);
     while (poll(p)) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     const int code = WIFEXITED(p.status) ? WEXITSTATUS(p.status) : -1;
-    // 3: ended but degraded (its outputs written); in lockstep a verdict on timing says nothing of the loop.
+    // 3: ended but degraded (its outputs written): in lockstep a verdict on
+    // timing says nothing of the loop; in real time it is part of what is
+    // reproduced, and said.
     if (code != 0 && code != 3)
       throw std::runtime_error("trial " + std::to_string(i + 1) + ": formation run exited " + std::to_string(code) +
                                " (log " + out + "/run.log)");
     const auto trial = read_states(out + "/states.csv", sc, i);
     rows.insert(rows.end(), trial.begin(), trial.end());
-    std::cout << "  trial " << i + 1 << " of " << a.trials << " (lockstep) done" << std::endl;
+    std::cout << "  trial " << i + 1 << " of " << a.trials << " (" << a.runtime << ") done"
+              << (code == 3 && !lockstep ? ": DEGRADED (" + out + "/summary.json: verdict_reasons)" : "") << std::endl;
   }
   return rows;
 }
@@ -130,8 +136,8 @@ std::vector<sim::StepRow> run_section(const ReproduceArgs& a, const std::string&
   std::cout << name << ": " << sc.name << ", " << a.trials << " trials, seed " << a.seed << ", " << a.runtime
             << (vision == "render" ? ", rendered frames" : "") << std::endl;
   std::vector<sim::StepRow> rows;
-  if (a.runtime == "lockstep") {
-    rows = run_lockstep(a, path, sc, dir, vision);
+  if (a.runtime != "sim") {
+    rows = run_trials(a, path, sc, dir, vision);
   } else {
     sim::SimOptions o;
     o.trials = a.trials;
@@ -169,7 +175,8 @@ nlohmann::json straight_tracts(const scenario::Scenario& sc) {
 Command add_reproduce_command(CLI::App& app) {
   auto a = std::make_shared<ReproduceArgs>();
   auto* cmd = app.add_subcommand(
-      "reproduce", "The paper's Sections V-A and V-B (formation sim or lockstep runs): Fig. 4, Fig. 7 and a report");
+      "reproduce",
+      "The paper's Sections V-A and V-B (formation sim, lockstep or real-time runs): Fig. 4, Fig. 7 and a report");
   cmd->add_option("--out", a->out, "Output directory (V-A/, V-B/, fig4.png, fig7.png, report.md, report.json)")
       ->capture_default_str();
   cmd->add_option("--trials", a->trials, "Monte Carlo trials per section (the paper's N = 15)")
@@ -178,15 +185,16 @@ Command add_reproduce_command(CLI::App& app) {
   cmd->add_option("--seed", a->seed, "Seed of every draw")->capture_default_str();
   cmd->add_option("--runtime", a->runtime,
                   "sim: formation sim (Monte Carlo in one process); lockstep: each trial as formation run --lockstep "
-                  "--trial I, the processes over Fast DDS, drawing what sim draws")
-      ->check(CLI::IsMember({"sim", "lockstep"}))
+                  "--trial I, the processes over Fast DDS, drawing what sim draws; realtime: each trial as formation "
+                  "run --trial I on the wall clock (40 s + 70 s a trial)")
+      ->check(CLI::IsMember({"sim", "lockstep", "realtime"}))
       ->capture_default_str();
   cmd->add_option("--vision", a->vision,
-                  "Section V-B's cameras with --runtime lockstep: geometric, or render (320x240 panoramic frames "
+                  "Section V-B's cameras with --runtime lockstep or realtime: geometric, or render (320x240 panoramic frames "
                   "through the blob detector, as the paper's experiment)")
       ->check(CLI::IsMember({"geometric", "render"}))
       ->capture_default_str();
-  cmd->add_option("--domain", a->domain, "DDS domain of the lockstep runs")->check(CLI::Range(0, 232))->capture_default_str();
+  cmd->add_option("--domain", a->domain, "DDS domain of the lockstep or real-time runs")->check(CLI::Range(0, 232))->capture_default_str();
   cmd->add_option("--scenarios", a->scenarios,
                   "Directory with paper_simulation.pbtxt and paper_experiment.pbtxt (default: the shipped ones)");
   cmd->add_flag("!--no-figures", a->figures, "Only the report (no matplotlib)");
@@ -194,8 +202,9 @@ Command add_reproduce_command(CLI::App& app) {
     if (a->scenarios.empty()) a->scenarios = default_scenarios();
     std::filesystem::create_directories(a->out);
     scenario::Scenario sim_sc, exp_sc;
-    if (a->vision == "render" && a->runtime != "lockstep")
-      throw std::invalid_argument("--vision render needs --runtime lockstep (formation sim has no cameras to render)");
+    if (a->vision == "render" && a->runtime == "sim")
+      throw std::invalid_argument(
+          "--vision render needs --runtime lockstep or realtime (formation sim has no cameras to render)");
     // The paper's simulation had geometric angles; its experiment, cameras.
     const std::vector<sim::StepRow> va = run_section(*a, "paper_simulation.pbtxt", "V-A", sim_sc, "geometric");
     const std::vector<sim::StepRow> vb = run_section(*a, "paper_experiment.pbtxt", "V-B", exp_sc, a->vision);
