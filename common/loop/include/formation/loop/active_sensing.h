@@ -64,7 +64,9 @@ struct ActiveSensingConfig {
 
 /// What the policy knows of one follower this step.
 struct FollowerOutlook {
-  const core::FollowerEkf* filter = nullptr;  ///< its filter now (predicted to this step)
+  /// Its filter now: centralized, predicted to this step; decentralized, as
+  /// its host last published it (loop::RemoteOutlook, s_hat(k-1|k-1)).
+  const core::FollowerEkf* filter = nullptr;
   core::Setpoint desired = core::Setpoint(1.0, 0.0);
   bool driven = true;  ///< false: lost or settling (it stands; its range does not count)
 };

@@ -89,7 +89,7 @@ struct SimResult {
 };
 
 /// Runs options.trials independent trials of the scenario. At most kMaxRows
-/// rows (steps x followers x trials; held, about 170 bytes each, with
+/// rows (steps x followers x trials; held, 256 bytes each, with
 /// keep_rows; else 8 bytes each for the summary), else it throws
 /// std::length_error saying how many it would be and what to shorten.
 SimResult simulate(const scenario::Scenario& scenario, const SimOptions& options);
