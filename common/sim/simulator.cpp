@@ -83,6 +83,10 @@ class Trial {
   void step_decentralized(std::size_t k, double due);
   /// Decentralized with active sensing: the leader's host's input of step k.
   core::Velocity host_command(std::size_t k);
+  /// The leader's active sensing (its loop's, or decentralized its host's), nullptr when off.
+  const loop::ActiveSensing* leader_sensing() const {
+    return decentralized_ ? (host_active_ ? &*host_active_ : nullptr) : loops_[0].active_sensing();
+  }
   void add_events(std::size_t follower, const std::vector<loop::LoopEvent>& events);
 
   const scenario::Scenario& sc_;
@@ -361,14 +365,12 @@ void Trial::fill(std::size_t k, const core::Velocity& ul, StepRow* rows) const {
     r.omega_l = ul(1) == 0.0 ? 0.0 : sc_.leader_input(k)(1);
     r.desired = in_[i].desired;
     r.sd_rho = std::sqrt(std::max(0.0, out_[i].covariance(0, 0)));
-    r.leader_step = decentralized_ ? loop::leader_step_info(host_active_ ? &*host_active_ : nullptr, ul)
-                                   : loops_[0].leader_step(ul);
+    r.leader_step = loop::leader_step_info(leader_sensing(), ul);
   }
 }
 
 void Trial::add_leader_path(LeaderPath& sums) const {
-  const loop::ActiveSensing* a =
-      decentralized_ ? (host_active_ ? &*host_active_ : nullptr) : loops_[0].active_sensing();
+  const loop::ActiveSensing* a = leader_sensing();
   sums.cross_track_rms += a ? a->stats().cross_track_rms() : 0.0;
   sums.path_length_ratio += a ? a->stats().path_length_ratio() : 1.0;
   sums.active_sensing_on += a ? a->stats().on_fraction() : 0.0;
