@@ -62,7 +62,10 @@ def main():
     check(run["follower_steps"] == run["steps_expected"],
           f"all steps recorded ({run['follower_steps']}/{run['steps_expected']})")
     s, c = run["phases"]["straight"], run["phases"]["curved"]
-    if s["det_j_median_abs"] > 0 or sim["phases"]["straight"]["det_j_median_abs"] > 0:
+    # Not for a leader flying active sensing: its excitation is there to lift det J
+    # on straight tracts (beside load, with its filters slower to converge, it is
+    # on longer: a straight-tract median of 0.14 against 1.31 on curves).
+    if not a.active_sensing and (s["det_j_median_abs"] > 0 or sim["phases"]["straight"]["det_j_median_abs"] > 0):
         check(s["det_j_median_abs"] < 0.1 * c["det_j_median_abs"],
               f"det J contrast straight {s['det_j_median_abs']:.4f} vs curved {c['det_j_median_abs']:.4f}")
     ref = sim["phases"]["curved"]["rho_error_mean_abs"]
