@@ -144,10 +144,11 @@ Velocity InputDelay::applied(std::size_t m) const {
   return i - first_ < issued_.size() ? issued_[i - first_] : issued_.back();
 }
 
-State forecast(const State& s, std::size_t k, const InputDelay& follower, const InputDelay& leader, double d,
-               double tc) {
+State forecast(const State& s, std::size_t k, const InputDelay& follower, const InputDelay& leader, double d, double tc,
+               Discretization how) {
   State x = s;
-  for (std::size_t m = k; m < k + follower.lag(); ++m) x = euler_step(x, follower.applied(m), leader.applied(m), d, tc);
+  for (std::size_t m = k; m < k + follower.lag(); ++m)
+    x = relative_step(x, follower.applied(m), leader.applied(m), d, tc, how);
   return x;
 }
 

@@ -36,10 +36,12 @@ Linearization FollowerEkf::predict(const InputMatrix& g, const Velocity& u_f,
                                    const Velocity& u_l) {
   const double tc = params_.tc;
   const Linearization lin = linearize(s_, g, u_f, u_l);
-  const Eigen::Matrix3d a = Eigen::Matrix3d::Identity() + tc * lin.jacobian;
-  s_ = euler_step(s_, lin.rate, tc);  // Gamma(s, u), Sec. III-E
+  const Transition t = params_.discretization == Discretization::kEuler
+                           ? euler_transition(s_, lin, tc)
+                           : relative_transition(s_, u_f, u_l, params_.d, tc);  // Gamma(s, u), Sec. III-E
+  s_ = t.next;
   normalize();
-  p_ = a * p_ * a.transpose() + (tc * tc) * params_.q;
+  p_ = t.jacobian * p_ * t.jacobian.transpose() + (tc * tc) * params_.q;
   p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
   return lin;
 }
@@ -84,9 +86,9 @@ bool FollowerEkf::covariance_ok() const {
   return m1 > 0.0 && m2 > 0.0 && p_.determinant() > 0.0;
 }
 
-JointEkf::JointEkf(double d, double tc, Eigen::VectorXd s0, Eigen::MatrixXd p0,
-                   Eigen::MatrixXd q, Eigen::MatrixXd r)
-    : d_(d), tc_(tc), s_(std::move(s0)), p_(std::move(p0)), q_(std::move(q)), r_(std::move(r)) {
+JointEkf::JointEkf(double d, double tc, Eigen::VectorXd s0, Eigen::MatrixXd p0, Eigen::MatrixXd q, Eigen::MatrixXd r,
+                   Discretization how)
+    : d_(d), tc_(tc), how_(how), s_(std::move(s0)), p_(std::move(p0)), q_(std::move(q)), r_(std::move(r)) {
   const Eigen::Index n = s_.size();
   assert(n % 3 == 0 && p_.rows() == n && q_.rows() == n && r_.rows() == 2 * n / 3);
   c_ = Eigen::MatrixXd::Zero(2 * n / 3, n);
@@ -101,9 +103,9 @@ void JointEkf::predict(const std::vector<Velocity>& u_f, const Velocity& u_l) {
   assert(static_cast<Eigen::Index>(u_f.size()) * 3 == n);
   Eigen::MatrixXd a = Eigen::MatrixXd::Identity(n, n);
   for (Eigen::Index i = 0; i < n / 3; ++i) {
-    const State si = s_.segment<3>(3 * i);
-    a.block<3, 3>(3 * i, 3 * i) += tc_ * state_jacobian(si, u_f[i], u_l, d_);
-    s_.segment<3>(3 * i) = euler_step(si, u_f[i], u_l, d_, tc_);
+    const Transition t = relative_transition(s_.segment<3>(3 * i), u_f[i], u_l, d_, tc_, how_);
+    a.block<3, 3>(3 * i, 3 * i) = t.jacobian;
+    s_.segment<3>(3 * i) = t.next;
   }
   p_ = a * p_ * a.transpose() + (tc_ * tc_) * q_;
   p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_

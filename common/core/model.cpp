@@ -98,15 +98,48 @@ Eigen::Matrix3d state_jacobian(const State& s, const Velocity& uf, const Velocit
   return linearize(s, uf, ul, d).jacobian;
 }
 
-State euler_step(const State& s, const Velocity& uf, const Velocity& ul, double d, double tc) {
-  return euler_step(s, state_derivative(s, uf, ul, d), tc);
+Transition euler_transition(const State& s, const Linearization& lin, double tc) {
+  Transition t;
+  t.next = s + tc * lin.rate;
+  t.next(1) = wrap_angle(t.next(1));
+  t.next(2) = wrap_angle(t.next(2));
+  t.jacobian = Eigen::Matrix3d::Identity() + tc * lin.jacobian;
+  return t;
 }
 
-State euler_step(const State& s, const State& rate, double tc) {
-  State n = s + tc * rate;
-  n(1) = wrap_angle(n(1));
-  n(2) = wrap_angle(n(2));
-  return n;
+Transition relative_transition(const State& s, const Velocity& uf, const Velocity& ul, double d, double tc,
+                               Discretization how) {
+  assert(s(0) > 0.0);
+  if (how == Discretization::kEuler) return euler_transition(s, linearize(s, uf, ul, d), tc);
+  // In the leader's frame at step k: the follower's pose from s, both robots
+  // one arc on, s(k + 1) read off the two new poses as true_view does.
+  const Pose l0{0.0, 0.0, 0.0};
+  const Pose f0 = follower_pose(l0, s, d), l1 = unicycle_step(l0, ul, tc), f1 = unicycle_step(f0, uf, tc);
+  const double c1 = std::cos(f1.theta), s1 = std::sin(f1.theta);
+  const double dx = f1.x + d * c1 - l1.x, dy = f1.y + d * s1 - l1.y;
+  const double rho2 = dx * dx + dy * dy, rho = std::sqrt(rho2);
+  Transition t;
+  t.next = State(rho, wrap_angle(std::atan2(dy, dx) - l1.theta), wrap_angle(l1.theta - f1.theta));
+  // The chain rule through the three maps: s -> f0 -> f1 -> s(k + 1) (l1 does not depend on s).
+  const double cp = std::cos(s(1)), sp = std::sin(s(1)), c0 = std::cos(f0.theta), s0 = std::sin(f0.theta);
+  Eigen::Matrix3d pose_of_state;             // d f0 / d(rho, psi, beta), f0.theta = -beta
+  pose_of_state << cp, -s(0) * sp, -d * s0,  //
+      sp, s(0) * cp, d * c0,                 //
+      0.0, 0.0, -1.0;
+  Eigen::Matrix3d arc = Eigen::Matrix3d::Identity();  // d f1 / d f0: the chord turns with the heading
+  arc(0, 2) = -(f1.y - f0.y);
+  arc(1, 2) = f1.x - f0.x;
+  const double mx = -d * s1, my = d * c1;                          // d marker / d theta_f1
+  Eigen::Matrix3d state_of_pose;                                   // d s(k + 1) / d f1
+  state_of_pose << dx / rho, dy / rho, (dx * mx + dy * my) / rho,  //
+      -dy / rho2, dx / rho2, (dx * my - dy * mx) / rho2,           //
+      0.0, 0.0, -1.0;
+  t.jacobian = state_of_pose * arc * pose_of_state;
+  return t;
+}
+
+State relative_step(const State& s, const Velocity& uf, const Velocity& ul, double d, double tc, Discretization how) {
+  return relative_transition(s, uf, ul, d, tc, how).next;
 }
 
 Output output_from_view_angles(double psi, double xi, double eta) {

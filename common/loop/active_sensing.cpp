@@ -76,10 +76,18 @@ double ActiveSensing::steer_back(double v, double cross, double heading) const {
 
 double ActiveSensing::choose(const core::Velocity& planned, const std::vector<FollowerOutlook>& followers) const {
   const double dt = cfg_.horizon / kPredictionSteps, a = cfg_.max_excitation, v = planned(0);
-  double best = 0.0, best_cost = std::numeric_limits<double>::infinity();
+  // How far beyond its limits a command asks a follower (0 within them).
+  auto excess = [&](const core::Velocity& u) {
+    return std::max({0.0, std::abs(u(0)) / cfg_.follower_limits(0) - 1, std::abs(u(1)) / cfg_.follower_limits(1) - 1});
+  };
+  struct Candidate {
+    double excitation, cost, excess;
+    bool inside;
+  };
+  std::vector<Candidate> candidates;
   for (int c = 0; c < kCandidates; ++c) {
     const double excitation = -a + 2 * a * c / (kCandidates - 1);
-    double cross = cross_track(), heading = heading_error(), cost = 0.0;
+    double cross = cross_track(), heading = heading_error(), cost = 0.0, worst = 0.0;
     bool inside = true;
     std::vector<core::FollowerEkf> filters;
     for (const auto& f : followers) {
@@ -96,6 +104,7 @@ double ActiveSensing::choose(const core::Velocity& planned, const std::vector<Fo
         if (!f.driven) continue;
         core::FollowerEkf& e = filters[i++];
         const core::Velocity uf = ctrl_.command(e.state(), f.desired, core::Setpoint::Zero(), ul);
+        worst = std::max(worst, excess(uf));
         e.predict(uf, ul);
         // Its measurement at the predicted state: the covariance update does
         // not depend on the value, only on where the state is.
@@ -105,14 +114,18 @@ double ActiveSensing::choose(const core::Velocity& planned, const std::vector<Fo
       heading += turn * dt;
       inside = inside && std::abs(cross) <= cfg_.corridor && std::abs(heading) <= cfg_.heading_bound;
     }
-    if (!inside) continue;
     // The log: a variance halved is worth the same whether it is large or small.
     for (const auto& e : filters) cost += std::log(relative_range_variance(e));
     cost += cfg_.deviation_weight * (cross / cfg_.corridor) * (cross / cfg_.corridor);
-    if (cost < best_cost) {
-      best_cost = cost;
-      best = excitation;
-    }
+    candidates.push_back({excitation, cost, worst, inside});
+  }
+  // The plan's own demand on the followers (the zero excitation, the middle candidate) bounds the others'.
+  const double allowed = candidates[kCandidates / 2].excess;
+  double best = 0.0, best_cost = std::numeric_limits<double>::infinity();
+  for (const Candidate& c : candidates) {
+    if (!c.inside || c.excess > allowed || !(c.cost < best_cost)) continue;
+    best_cost = c.cost;
+    best = c.excitation;
   }
   return best;  // 0 (only steering back) when every candidate leaves the corridor
 }

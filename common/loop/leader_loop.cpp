@@ -239,7 +239,7 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
     uf = ctrl_.command(*in.truth, in.desired, zero_rate, ul);
   } else if (t.expected.lag() > 0) {
     // The command acts lag steps from now: the law on the state forecast for then.
-    const core::State s = core::forecast(est, k, t.expected, leader_expected_, d, tc);
+    const core::State s = core::forecast(est, k, t.expected, leader_expected_, d, tc, cfg_.ekf.discretization);
     uf = ctrl_.command(s, core::input_matrix(s, d), in.desired, zero_rate, ul);
   } else {
     uf = ctrl_.command(est, g, in.desired, zero_rate, ul);

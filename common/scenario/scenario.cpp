@@ -203,6 +203,7 @@ loop::ActiveSensingConfig active_sensing(const Checker& c, const pb::ActiveSensi
   take(m.has_deviation_weight(), m.deviation_weight(), a.deviation_weight);
   take(m.has_return_bandwidth(), m.return_bandwidth(), a.return_bandwidth);
   take(m.has_det_j_threshold(), m.det_j_threshold(), a.det_j_threshold);
+  a.follower_limits = core::Velocity(s.v_max, s.omega_max);
   if (auto err = a.validate(s.tc)) {  // "leader.active_sensing.<field> must be ..."
     const auto space = err->find(' ');
     c.fail(err->substr(0, space), err->substr(space + 1));
@@ -321,6 +322,17 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
   s.gate_nis = e.has_gate_nis() ? e.gate_nis() : 0.0;
   if (!(s.gate_nis >= 0.0) || !std::isfinite(s.gate_nis))
     c.fail("estimator.gate_nis", "must be >= 0 (got " + Checker::num(s.gate_nis) + ")");
+  switch (e.discretization()) {
+    case pb::Estimator::DISCRETIZATION_UNSPECIFIED:
+    case pb::Estimator::EXACT:
+      s.discretization = core::Discretization::kExact;
+      break;
+    case pb::Estimator::EULER:
+      s.discretization = core::Discretization::kEuler;
+      break;
+    default:
+      c.fail("estimator.discretization", "is not a known discretization (EXACT, EULER)");
+  }
   const auto& lim = m.limits();
   if (lim.has_v_max()) s.v_max = c.positive("limits.v_max", true, lim.v_max());
   if (lim.has_omega_max()) s.omega_max = c.positive("limits.omega_max", true, lim.omega_max());
@@ -413,6 +425,7 @@ core::EkfParams Scenario::ekf_params() const {
   p.q = q_diag.asDiagonal();
   p.r = r_diag.asDiagonal();
   p.gate_nis = gate_nis;
+  p.discretization = discretization;
   return p;
 }
 

@@ -35,6 +35,7 @@ Command add_sim_command(CLI::App& app) {
     bool delay_aware = false;
     bool no_noise = false;
     std::string architecture;
+    std::string discretization;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("scenario", args->scenario, "Scenario file (.pbtxt)")->required();
@@ -53,9 +54,15 @@ Command add_sim_command(CLI::App& app) {
   cmd->add_option("--history", args->options.history_steps, "Delay-aware: steps back a measurement may be fused")
       ->capture_default_str();
   runtime::add_inputs_option(*cmd, args->options.applied_inputs);
+  cmd->add_option("--discretization", args->discretization,
+                  "The filters' prediction: exact (both robots' arcs) or euler (the paper's); default the scenario's")
+      ->check(CLI::IsMember({"exact", "euler"}));
   return {cmd, [args]() {
             scenario::Scenario sc = scenario::load_scenario(args->scenario);
             if (!args->architecture.empty()) sc.architecture = *loop::parse_architecture(args->architecture);
+            if (!args->discretization.empty())
+              sc.discretization =
+                  args->discretization == "euler" ? core::Discretization::kEuler : core::Discretization::kExact;
             std::vector<std::string> inject = sc.inject;  // the scenario's faults, then the command line's
             inject.insert(inject.end(), args->inject.begin(), args->inject.end());
             for (const auto& spec : inject) args->options.faults.push_back(netem::parse_link_fault(spec));

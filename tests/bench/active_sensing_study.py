@@ -11,6 +11,10 @@ cross-track RMS).
 --slip SV,SW gives every follower a wheel slip (plant velocity_noise_sd
 [m/s, rad/s], the leader none: docs/model.md, "Process noise");
 --max-excitation A sets the excitation bound [rad/s] (default the scenario's 0.5).
+Every variant runs with both of the filters' predictions (`formation sim
+--discretization`): euler (the paper's) and exact (docs/model.md, "Estimator"),
+and the shipped deploy/scenarios/paper_active_sensing.pbtxt against the paper's
+simulation with the same filter.
 Usage: active_sensing_study.py BIN_DIR SOURCE_DIR OUT_DIR [TRIALS] [SEED] [--slip SV,SW] [--max-excitation A]"""
 import argparse, json, os, re, subprocess, sys
 
@@ -54,13 +58,16 @@ def variant(base_text, policy, corridor, trigger):
     return base_text[:end + 1] + block + base_text[end + 1:]
 
 
-def run(name, text):
-    d = f"{out}/{name}"
+DISCRETIZATIONS = ["euler", "exact"]
+
+
+def run(name, text, discretization):
+    d = f"{out}/{name}-{discretization}"
     os.makedirs(d, exist_ok=True)
     path = f"{d}/scenario.pbtxt"
     open(path, "w").write(text)
-    subprocess.run([f"{bin_dir}/formation", "sim", path, "--trials", str(trials), "--seed", str(seed), "--out", d],
-                   check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([f"{bin_dir}/formation", "sim", path, "--trials", str(trials), "--seed", str(seed), "--out", d,
+                    "--discretization", discretization], check=True, stdout=subprocess.DEVNULL)
     s = json.load(open(f"{d}/summary.json"))
     row = {"leader_cross_track_rms_m": s["leader"]["cross_track_rms_m"],
            "leader_path_length_ratio": s["leader"]["path_length_ratio"],
@@ -81,26 +88,35 @@ for scen, file in SCENARIOS.items():
         # The followers' (the scenario's default), the leader's none: it moves as its input u_L.
         base = base.replace("leader {", "leader {\n  plant { velocity_noise_sd: [0, 0] }", 1)
         base += f"\nplant {{ velocity_noise_sd: [{slip[0]}, {slip[1]}] }}\n"
-    rows.append(dict(scenario=scen, policy="off", trigger="-", corridor=None, **run(f"{scen}-off", base)))
-    for trigger in TRIGGERS:
-        for policy in ("WEAVE", "RECEDING_HORIZON"):
-            for c in CORRIDORS:
-                rows.append(dict(scenario=scen, policy=policy.lower(), trigger=trigger, corridor=c,
-                                 **run(f"{scen}-{trigger}-{policy.lower()}-{c}", variant(base, policy, c, trigger))))
-            print(f"{scen} {trigger} {policy} done", flush=True)
+    for disc in DISCRETIZATIONS:
+        rows.append(dict(scenario=scen, filter=disc, policy="off", trigger="-", corridor=None,
+                         **run(f"{scen}-off", base, disc)))
+        for trigger in TRIGGERS:
+            for policy in ("WEAVE", "RECEDING_HORIZON"):
+                for c in CORRIDORS:
+                    rows.append(dict(scenario=scen, filter=disc, policy=policy.lower(), trigger=trigger, corridor=c,
+                                     **run(f"{scen}-{trigger}-{policy.lower()}-{c}", variant(base, policy, c, trigger),
+                                           disc)))
+                print(f"{scen} {disc} {trigger} {policy} done", flush=True)
+# The shipped scenario as it is (its own policy, bounds and trigger), with either filter.
+if not slip:
+    shipped = open(f"{src}/deploy/scenarios/paper_active_sensing.pbtxt").read()
+    for disc in DISCRETIZATIONS:
+        rows.append(dict(scenario="paper", filter=disc, policy="shipped", trigger="shipped", corridor=None,
+                         **run("paper-shipped", shipped, disc)))
 json.dump({"trials": trials, "seed": seed, "slip": slip, "max_excitation": args.max_excitation, "rows": rows}, open(f"{out}/active_sensing.json", "w"), indent=1)
 
 mm = lambda x: f"{1000 * x:.2f}"
 conditions = (f", followers' slip {slip[0] * 1e3:g} mm/s, {slip[1] * 1e3:g} mrad/s" if slip else "") + \
     (f", excitation bound {args.max_excitation:g} rad/s" if args.max_excitation else "")
 lines = [f"{trials} trials, seed {seed}{conditions}, `formation sim` (tests/bench/active_sensing_study.py)", "",
-         "| scenario | leader | on while | corridor [m] | cross-track RMS [mm] | path ratio | on | straight: \\|rho - rho_des\\| [mm] "
+         "| scenario | filter | leader | on while | corridor [m] | cross-track RMS [mm] | path ratio | on | straight: \\|rho - rho_des\\| [mm] "
          "| \\|rho_hat - rho\\| [mm] | NEES in / above band | median \\|det J\\| | curved: \\|rho - rho_des\\| [mm] "
          "| \\|rho_hat - rho\\| [mm] | NEES in / above band |",
-         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 for r in rows:
     lines.append(
-        f"| {r['scenario']} | {r['policy']} | {r['trigger']} | {r['corridor'] if r['corridor'] else '-'} | "
+        f"| {r['scenario']} | {r['filter']} | {r['policy']} | {r['trigger']} | {r['corridor'] if r['corridor'] else '-'} | "
         f"{mm(r['leader_cross_track_rms_m'])} | {r['leader_path_length_ratio']:.4f} | {100 * r['on_fraction']:.0f} % | "
         f"{mm(r['straight_rho_error_mean_abs'])} | {mm(r['straight_rho_estimate_error_mean_abs'])} | "
         f"{100 * r['straight_nees_in_band_fraction']:.0f} / {100 * r['straight_nees_above_band_fraction']:.0f} % | "
@@ -116,19 +132,24 @@ try:
     import matplotlib.pyplot as plt
 except ImportError:
     sys.exit(0)
-fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-for ax, scen in zip(axes, SCENARIOS):
+fig, axes = plt.subplots(2, 2, figsize=(11, 8.4))
+for ax, (disc, scen) in zip(axes.flat, [(d, s) for d in DISCRETIZATIONS for s in SCENARIOS]):
     for (policy, trigger), marker in ((("off", "-"), "s"), (("weave", "plan"), "o"), (("receding_horizon", "plan"), "^"),
-                                      (("weave", "uncertainty"), "x"), (("receding_horizon", "uncertainty"), "v")):
-        pts = [r for r in rows if r["scenario"] == scen and r["policy"] == policy and r["trigger"] == trigger]
+                                      (("weave", "uncertainty"), "x"), (("receding_horizon", "uncertainty"), "v"),
+                                      (("shipped", "shipped"), "*")):
+        pts = [r for r in rows if r["scenario"] == scen and r["filter"] == disc and r["policy"] == policy and
+               r["trigger"] == trigger]
+        if not pts:
+            continue
         ax.plot([1000 * r["leader_cross_track_rms_m"] for r in pts],
                 [1000 * r["straight_rho_estimate_error_mean_abs"] for r in pts], marker=marker,
-                label=policy if policy == "off" else f"{policy}, on while {trigger}")
+                label=policy if policy == "off" else "paper_active_sensing.pbtxt" if policy == "shipped"
+                else f"{policy}, on while {trigger}")
         for r in pts:
             if r["corridor"]:
                 ax.annotate(f"{r['corridor']} m", (1000 * r["leader_cross_track_rms_m"],
                                                   1000 * r["straight_rho_estimate_error_mean_abs"]), fontsize=8)
-    ax.set_title(f"{scen}: straight tracts, {trials} trials")
+    ax.set_title(f"{scen}, {disc} prediction: straight tracts, {trials} trials")
     ax.set_xlabel("leader cross-track RMS [mm]")
     ax.set_ylabel("mean |rho_hat - rho| [mm]")
     ax.grid(alpha=0.3)

@@ -24,6 +24,7 @@ constexpr double kTc = 0.01, kD = 0.1;
 /// noise-free view-angles; the leader's input from active sensing (or the plan).
 struct StraightRun {
   std::vector<double> det_j, range_sd, cross_track, heading;
+  std::vector<double> follower_omega;  ///< [rad/s] the law's commands
   double on_fraction = 0.0;
 };
 
@@ -46,6 +47,7 @@ StraightRun run_straight(const ActiveSensingConfig& cfg, double seconds) {
     const core::Velocity ul = as ? as->command(planned, {{&filter, desired, true}}) : planned;
     const core::Velocity uf = law.command(filter.state(), desired, core::Setpoint::Zero(), ul);
     out.det_j.push_back(core::det_jbar(core::relative_state(leader, follower, kD), uf, ul, kD));
+    out.follower_omega.push_back(uf(1));
     leader = core::unicycle_step(leader, ul, kTc);
     follower = core::unicycle_step(follower, uf, kTc);
     filter.predict(uf, ul);
@@ -98,6 +100,24 @@ TEST(ActiveSensing, RecedingHorizonMakesDetJLeaveZeroAndTheRangeSettle) {
 
   EXPECT_GT(median_abs(r.det_j), 0.1);
   EXPECT_LT(r.range_sd.back(), 0.01);
+}
+
+TEST(ActiveSensing, TheRecedingHorizonDoesNotAskAFollowerBeyondItsLimits) {
+  ActiveSensingConfig c = config(Policy::kRecedingHorizon);
+  c.max_excitation = 1.5;
+  const StraightRun unlimited = run_straight(c, 10.0);
+  const double limit = 0.5 * max_abs(unlimited.follower_omega);
+  auto beyond = [&](const StraightRun& r) {
+    return std::count_if(r.follower_omega.begin(), r.follower_omega.end(),
+                         [&](double w) { return std::abs(w) > limit; });
+  };
+  c.follower_limits = core::Velocity(0.7, limit);
+
+  const StraightRun r = run_straight(c, 10.0);
+
+  // Beyond the limit only where steering back to the plan asks it as well.
+  EXPECT_LT(beyond(r), beyond(unlimited) / 4) << beyond(unlimited);
+  EXPECT_GT(median_abs(r.det_j), 0.1);
 }
 
 TEST(ActiveSensing, TheCorridorHoldsForEitherPolicy) {

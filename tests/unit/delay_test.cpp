@@ -210,7 +210,7 @@ TEST(DelayAwareEkf, WithoutLateMeasurementsEqualsThePlainFilterExactly) {
     const core::InputMatrix g = core::input_matrix(plain.state(), 0.1);
     plain.predict(g, kUf, kUl);
     aware.predict(g, kUf, kUl);
-    truth = core::euler_step(truth, kUf, kUl, 0.1, 0.01);
+    truth = core::relative_step(truth, kUf, kUl, 0.1, 0.01);
   }
 }
 
@@ -228,7 +228,7 @@ TEST(DelayAwareEkf, ALateMeasurementEndsWhereAnOnTimeOneWould) {
     const core::InputMatrix g2 = core::input_matrix(late.state(), 0.1);
     on_time.predict(g1, kUf, kUl);
     late.predict(g2, kUf, kUl);
-    truth = core::euler_step(truth, kUf, kUl, 0.1, 0.01);
+    truth = core::relative_step(truth, kUf, kUl, 0.1, 0.01);
   }
   // Catch the late one up: the last 7 measurements arrive now.
   for (int j = 23; j < 30; ++j) late.fuse(static_cast<std::size_t>(j), y[static_cast<std::size_t>(j)]);
@@ -246,7 +246,7 @@ TEST(DelayAwareEkf, OutOfOrderMeasurementsGiveTheSameEstimate) {
   for (int k = 0; k < 10; ++k) {
     y.push_back(measure(truth));
     for (auto* f : {&in_order, &shuffled}) f->predict(core::input_matrix(f->state(), 0.1), kUf, kUl);
-    truth = core::euler_step(truth, kUf, kUl, 0.1, 0.01);
+    truth = core::relative_step(truth, kUf, kUl, 0.1, 0.01);
   }
   for (std::size_t j : {0, 1, 2, 3, 4, 5, 6, 7, 8, 9}) in_order.fuse(j, y[j]);
   for (std::size_t j : {7, 2, 9, 0, 5, 1, 8, 3, 6, 4}) shuffled.fuse(j, y[j]);
@@ -274,7 +274,7 @@ void run_both(core::DelayAwareEkf& f, std::size_t n, F u_f, L u_l, FR f_real, LR
   for (std::size_t k = 0; k < n; ++k) {
     if (measured) f.fuse(k, measure(truth));
     f.predict(core::input_matrix(f.state(), 0.1), u_f(k), u_l(k));
-    truth = core::euler_step(truth, f_real(k), l_real(k), 0.1, 0.01);
+    truth = core::relative_step(truth, f_real(k), l_real(k), 0.1, 0.01);
   }
 }
 
@@ -466,7 +466,7 @@ TEST(InputDelay, ForecastFollowsTheInputsOnTheirWay) {
   l.issue(kUl);
   const State s(0.4, 2.0, 0.5);
   State expected = s;
-  for (int m = 0; m < 5; ++m) expected = core::euler_step(expected, f.applied(4 + m), kUl, 0.1, 0.01);
+  for (int m = 0; m < 5; ++m) expected = core::relative_step(expected, f.applied(4 + m), kUl, 0.1, 0.01);
   EXPECT_TRUE(test::near(core::forecast(s, 4, f, l, 0.1, 0.01), expected, 1e-15));
 }
 

@@ -45,7 +45,7 @@ TEST(Ekf, BankEqualsJointFilterWithBlockDiagonalCovariances) {
     for (std::size_t i = 0; i < q; ++i) {
       y.segment<2>(2 * i) = Eigen::Vector2d(truth[i](1) + n(rng), truth[i](2) + n(rng));
       uf[i] = ctrl.command(truth[i], s0[i].head<2>(), core::Setpoint::Zero(), ul);
-      truth[i] = core::euler_step(truth[i], uf[i], ul, p.d, p.tc);
+      truth[i] = core::relative_step(truth[i], uf[i], ul, p.d, p.tc);
     }
     joint.update(y);
     for (std::size_t i = 0; i < q; ++i) bank[i].update(y.segment<2>(2 * i));
@@ -99,7 +99,7 @@ TEST(Ekf, RangeConvergesWhenLeaderTurns) {
   for (int k = 0; k < 800; ++k) {
     f.update(core::Output(truth(1), truth(2)));
     const Velocity uf = ctrl.command(f.state(), core::Setpoint(0.3, 2.356), core::Setpoint::Zero(), ul);
-    truth = core::euler_step(truth, uf, ul, p.d, p.tc);
+    truth = core::relative_step(truth, uf, ul, p.d, p.tc);
     f.predict(uf, ul);
   }
   EXPECT_NEAR(f.state()(0), truth(0), 0.01);
@@ -149,7 +149,7 @@ Settle settle(double psi, double range_error, const Velocity& ul, int steps) {
   for (; k < steps && !core::range_settled(f, 0.05); ++k) {
     f.update(core::Output(truth(1) + n(rng), truth(2) + n(rng)));
     f.predict(standing, ul);
-    truth = core::euler_step(truth, standing, ul, 0.1, 0.01);
+    truth = core::relative_step(truth, standing, ul, 0.1, 0.01);
   }
   return {k, std::abs(f.state()(0) - truth(0)), std::sqrt(f.covariance()(0, 0))};
 }

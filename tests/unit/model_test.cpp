@@ -2,6 +2,9 @@
 #include "formation/core/model.h"
 
 #include <limits>
+#include <tuple>
+#include <utility>
+#include <vector>
 
 #include "test_support.h"
 
@@ -57,6 +60,87 @@ TEST(Model, RateMatchesTimeDerivativeOfTwoUnicyclePoses) {
     fd(1) = core::wrap_angle(s1(1) - s0(1)) / dt;
     fd(2) = core::wrap_angle(s1(2) - s0(2)) / dt;
     EXPECT_TRUE(test::near(core::state_derivative(s0, uf, ul, d), fd, 1e-4)) << "case " << i;
+  }
+}
+
+TEST(Model, RelativeStepIsTheTwoRobotsArcsFromAnyLeaderPose) {
+  // Gamma(s, u) against the plant: both robots on their arcs in the world frame.
+  const Pose leader{1.0, -2.0, 0.7};
+  for (const auto& p : test::random_points(50)) {
+    const State s1 = core::relative_state(core::unicycle_step(leader, p.ul, 0.05),
+                                          core::unicycle_step(core::follower_pose(leader, p.s, p.d), p.uf, 0.05), p.d);
+    const State step = core::relative_step(p.s, p.uf, p.ul, p.d, 0.05);
+    EXPECT_NEAR(step(0), s1(0), 1e-12);
+    EXPECT_NEAR(core::wrap_angle(step(1) - s1(1)), 0.0, 1e-12);
+    EXPECT_NEAR(core::wrap_angle(step(2) - s1(2)), 0.0, 1e-12);
+  }
+}
+
+// Gamma(., u) with its angles kept continuous about Gamma(s, u), for differencing.
+State unwrapped_step(const State& x, const State& about, const Velocity& uf, const Velocity& ul, double d, double tc) {
+  State n = core::relative_step(x, uf, ul, d, tc);
+  n(1) = about(1) + core::wrap_angle(n(1) - about(1));
+  n(2) = about(2) + core::wrap_angle(n(2) - about(2));
+  return n;
+}
+
+TEST(Model, RelativeTransitionJacobianMatchesFiniteDifferences) {
+  for (double tc : {0.001, 0.01, 0.1}) {
+    for (const auto& p : test::random_points(50, 11)) {
+      const core::Transition t = core::relative_transition(p.s, p.uf, p.ul, p.d, tc);
+      auto f = [&](const State& x) { return unwrapped_step(x, t.next, p.uf, p.ul, p.d, tc); };
+      EXPECT_TRUE(test::near(t.jacobian, test::numeric_jacobian<3, 3>(f, p.s), 1e-6)) << "tc " << tc;
+    }
+  }
+}
+
+TEST(Model, RelativeTransitionJacobianHoldsAtEdgeCases) {
+  // Standing robots, a straight leader, a turn on the spot, a short range, the
+  // marker abeam (gamma = +-pi/2) and the angles at the wrap.
+  const std::vector<std::tuple<State, Velocity, Velocity>> cases = {
+      {State(0.3, 2.356, 0.0), Velocity::Zero(), Velocity::Zero()},
+      {State(0.3, 2.356, 0.0), Velocity(0.3, 0.0), Velocity(0.3, 0.0)},
+      {State(0.5, -1.0, 0.4), Velocity(0.0, 3.0), Velocity(0.0, -3.0)},
+      {State(0.02, 0.5, 1.0), Velocity(0.2, 0.5), Velocity(0.1, 0.0)},
+      {State(0.4, kPi / 2, 0.0), Velocity(0.3, 0.2), Velocity(0.3, 0.39)},
+      {State(0.4, kPi - 1e-9, -kPi + 1e-9), Velocity(0.3, 0.2), Velocity(0.3, -0.39)},
+  };
+  for (const auto& [s, uf, ul] : cases) {
+    const core::Transition t = core::relative_transition(s, uf, ul, 0.1, 0.01);
+    auto f = [&](const State& x) { return unwrapped_step(x, t.next, uf, ul, 0.1, 0.01); };
+    EXPECT_TRUE(test::near(t.jacobian, test::numeric_jacobian<3, 3>(f, s, 1e-7), 1e-5)) << s.transpose();
+  }
+}
+
+TEST(Model, RelativeStepAgreesWithTheEulerStepToSecondOrder) {
+  // Gamma = s + tc G(s) u + O(tc^2), and its Jacobian I + tc dG u / ds + O(tc^2):
+  // halving tc quarters the difference.
+  for (const auto& p : test::random_points(20, 5)) {
+    auto gap = [&](double tc) {
+      const core::Transition t = core::relative_transition(p.s, p.uf, p.ul, p.d, tc);
+      State e = t.next - (p.s + tc * core::state_derivative(p.s, p.uf, p.ul, p.d));
+      e(1) = core::wrap_angle(e(1));
+      e(2) = core::wrap_angle(e(2));
+      const Eigen::Matrix3d a =
+          t.jacobian - (Eigen::Matrix3d::Identity() + tc * core::state_jacobian(p.s, p.uf, p.ul, p.d));
+      return std::make_pair(e.cwiseAbs().maxCoeff(), a.cwiseAbs().maxCoeff());
+    };
+    const auto [e1, a1] = gap(0.02);
+    const auto [e2, a2] = gap(0.01);
+    EXPECT_NEAR(e2 / e1, 0.25, 0.02);
+    EXPECT_NEAR(a2 / a1, 0.25, 0.02);
+  }
+}
+
+TEST(Model, TheEulerTransitionIsThePapersForwardStep) {
+  for (const auto& p : test::random_points(20, 9)) {
+    const core::Transition t = core::relative_transition(p.s, p.uf, p.ul, p.d, 0.01, core::Discretization::kEuler);
+    State step = p.s + 0.01 * core::state_derivative(p.s, p.uf, p.ul, p.d);
+    step(1) = core::wrap_angle(step(1));
+    step(2) = core::wrap_angle(step(2));
+    EXPECT_TRUE(test::near(t.next, step, 1e-15));
+    EXPECT_TRUE(
+        test::near(t.jacobian, Eigen::Matrix3d::Identity() + 0.01 * core::state_jacobian(p.s, p.uf, p.ul, p.d), 1e-15));
   }
 }
 

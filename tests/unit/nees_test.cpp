@@ -76,7 +76,7 @@ std::vector<double> mean_nees(double omega_l, int trials, int steps, unsigned se
         f[i].update(y);
         mean[k] += core::nees(core::estimation_error(truth[i], f[i].state()), f[i].covariance()) / trials;
         const Velocity uf = ctrl.command(f[i].state(), s0[i].head<2>(), core::Setpoint::Zero(), ul);
-        truth[i] = core::euler_step(truth[i], uf, ul, p.d, p.tc) + draw(lq);
+        truth[i] = core::relative_step(truth[i], uf, ul, p.d, p.tc) + draw(lq);
         f[i].predict(uf, ul);
       }
     }

@@ -50,6 +50,25 @@ TEST(Scenario, ShippedPaperExperimentLoads) {
   EXPECT_DOUBLE_EQ(s.vision.leader_camera.u0, 159.48);
 }
 
+TEST(Scenario, TheFiltersPredictExactlyUnlessTheScenarioSaysEuler) {
+  EXPECT_EQ(scenario::parse_scenario(kMinimal).ekf_params().discretization, core::Discretization::kExact);
+  const auto euler = scenario::parse_scenario(std::string(kMinimal) + "estimator { discretization: EULER }");
+  EXPECT_EQ(euler.ekf_params().discretization, core::Discretization::kEuler);
+}
+
+TEST(Scenario, ThePaperScenariosPredictWithThePapersEulerStep) {
+  for (const char* f : {"paper_simulation", "paper_experiment"})
+    EXPECT_EQ(
+        scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/" + std::string(f) + ".pbtxt").discretization,
+        core::Discretization::kEuler)
+        << f;
+}
+
+TEST(Scenario, AnUnknownDiscretizationNamesTheField) {
+  EXPECT_NE(error_of(std::string(kMinimal) + "estimator { discretization: RK4 }").find("discretization"),
+            std::string::npos);
+}
+
 TEST(Scenario, MinimalScenarioGetsDefaults) {
   const auto s = scenario::parse_scenario(kMinimal);
   EXPECT_EQ(s.vision.leader_camera.width, 320);
@@ -66,8 +85,11 @@ TEST(Scenario, ShippedActiveSensingScenarioTurnsItOn) {
   const auto s = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_active_sensing.pbtxt");
 
   EXPECT_EQ(s.active_sensing.policy, loop::ActiveSensingConfig::Policy::kRecedingHorizon);
-  EXPECT_DOUBLE_EQ(s.active_sensing.max_excitation, 0.3);
+  EXPECT_DOUBLE_EQ(s.active_sensing.max_excitation, 1.2);
+  EXPECT_EQ(s.discretization, core::Discretization::kExact);
   EXPECT_TRUE(s.loop_config(false, 100).active_sensing.enabled());
+  // The followers' limits are the scenario's, for the policy's prediction.
+  EXPECT_DOUBLE_EQ(s.active_sensing.follower_limits(1), s.omega_max);
 }
 
 TEST(Scenario, ActiveSensingOffByDefault) {

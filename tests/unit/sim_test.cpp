@@ -1,7 +1,10 @@
 // The in-process simulator on the paper's scenario (Section V-A).
-#include "formation/sim/simulator.h"
-
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "formation/sim/simulator.h"
 
 namespace formation {
 namespace {
@@ -179,6 +182,29 @@ TEST(PaperScenario, RangeErrorLargerOnStraightTracts) {
   const auto s = sim::simulate(paper(), trials(15, 1)).summary;
   EXPECT_GT(s.straight.rho_error_mean_abs, s.curved.rho_error_mean_abs);
   EXPECT_GT(s.straight.rho_estimate_error_mean_abs, s.curved.rho_estimate_error_mean_abs);
+}
+
+/// The largest |rho_hat - rho| [m] over t in (14, 20] (a straight tract after a curve), exact cameras.
+double noise_free_straight_range_error(core::Discretization how) {
+  scenario::Scenario sc = paper();
+  sc.discretization = how;
+  sim::SimOptions o = trials(1, 1);
+  o.measurement_noise = false;
+  double worst = 0.0;
+  for (const auto& r : sim::simulate(sc, o).rows)
+    if (r.t > 14.0 && r.t <= 20.0) worst = std::max(worst, std::abs(r.estimate(0) - r.truth(0)));
+  return worst;
+}
+
+TEST(PaperScenario, WithExactCamerasTheExactPredictionKeepsTheRangeLearntOnTheCurve) {
+  // Nothing disturbs the robots or the cameras and the prediction is the plant:
+  // the range the filter has at the end of the curve it keeps while unobservable.
+  EXPECT_LT(noise_free_straight_range_error(core::Discretization::kExact), 1e-5);
+}
+
+TEST(PaperScenario, WithExactCamerasThePapersEulerStepDriftsTheRangeOnTheStraightTract) {
+  // Its O(Tc) error, taken in part for range information where there is none.
+  EXPECT_GT(noise_free_straight_range_error(core::Discretization::kEuler), 2e-4);
 }
 
 TEST(PaperScenario, FormationReachedOnCurvedTracts) {

@@ -146,10 +146,10 @@ class InputDelay {
   boost::circular_buffer<Velocity> issued_;  ///< the last lag + 1 commands
 };
 
-/// The state forecast from step k to step k + lag: Euler steps of the model
-/// (Sec. III-E) through the inputs already on their way. A command computed
+/// The state forecast from step k to step k + lag: steps of the model
+/// (relative_step, Sec. III-E) through the inputs already on their way. A command computed
 /// now acts at k + lag; the law is applied to this forecast (a predictor).
-State forecast(const State& s, std::size_t k, const InputDelay& follower, const InputDelay& leader, double d,
-               double tc);
+State forecast(const State& s, std::size_t k, const InputDelay& follower, const InputDelay& leader, double d, double tc,
+               Discretization how = Discretization::kExact);
 
 }  // namespace formation::core

@@ -1,5 +1,6 @@
 #pragma once
-// Extended Kalman filter of Sec. III-E, Eq. (15)-(16): Euler-discretised model,
+// Extended Kalman filter of Sec. III-E, Eq. (15)-(16): the model discretised exactly
+// under a zero-order hold (relative_transition; the paper writes the Euler step),
 // analytic Jacobian, wrapped angle innovations, Joseph-form update.
 //
 // The leader runs one FollowerEkf per follower (a bank of 3-state filters); with
@@ -26,6 +27,7 @@ struct EkfParams {
   /// exceeds it is not fused (an outlier: a mis-associated blob, a glitch).
   /// 0: no gate. 13.82 is the 99.9% quantile.
   double gate_nis = 0.0;
+  Discretization discretization = Discretization::kExact;  ///< of the prediction Gamma
 };
 
 /// Outcome of one measurement update.
@@ -97,8 +99,8 @@ bool range_settled(const FollowerEkf& f, double rel_sd);
 class JointEkf {
  public:
   /// s0: 3q, p0: 3q x 3q, q: 3q x 3q (continuous), r: 2q x 2q.
-  JointEkf(double d, double tc, Eigen::VectorXd s0, Eigen::MatrixXd p0, Eigen::MatrixXd q,
-           Eigen::MatrixXd r);
+  JointEkf(double d, double tc, Eigen::VectorXd s0, Eigen::MatrixXd p0, Eigen::MatrixXd q, Eigen::MatrixXd r,
+           Discretization how = Discretization::kExact);
 
   /// u_f holds one Velocity per follower; u_l is the leader input.
   void predict(const std::vector<Velocity>& u_f, const Velocity& u_l);
@@ -110,6 +112,7 @@ class JointEkf {
 
  private:
   double d_, tc_;
+  Discretization how_;
   Eigen::VectorXd s_;
   Eigen::MatrixXd p_, q_, r_, c_;
 };

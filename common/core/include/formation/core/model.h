@@ -74,12 +74,32 @@ Linearization linearize(const State& s, const Velocity& u_f, const Velocity& u_l
 Linearization linearize(const State& s, const InputMatrix& g, const Velocity& u_f,
                         const Velocity& u_l);
 
-/// One Euler step of the discretised model (Sec. III-E): Gamma(s, u) = s + Tc G(s) u,
-/// with psi and beta wrapped.
-State euler_step(const State& s, const Velocity& u_f, const Velocity& u_l, double d, double tc);
+/// How the model (2) is discretised over one control period (Sec. III-E).
+enum class Discretization {
+  /// Both robots on their arcs (unicycle_step) with u_F and u_L held over the
+  /// period (a zero-order hold, as the executors apply them): exact.
+  kExact,
+  /// The paper's Euler forward step, s + tc G(s) u. Its O(tc) error is a bias
+  /// the filter takes in part for range information (docs/model.md, "Estimator").
+  kEuler,
+};
 
-/// The same from an already computed rate s' = G(s) u: s + tc rate, angles wrapped.
-State euler_step(const State& s, const State& rate, double tc);
+/// Gamma(s, u): the relative state one period tc [s] on, and its Jacobian
+/// d Gamma / ds (3x3, analytic; for kExact I + tc d(G u)/ds to O(tc^2)).
+/// psi and beta wrapped. Requires rho > 0.
+struct Transition {
+  State next;
+  Eigen::Matrix3d jacobian;
+};
+Transition relative_transition(const State& s, const Velocity& u_f, const Velocity& u_l, double d, double tc,
+                               Discretization how = Discretization::kExact);
+
+/// The Euler step from a linearisation already computed at s: s + tc rate, I + tc jacobian.
+Transition euler_transition(const State& s, const Linearization& lin, double tc);
+
+/// Gamma(s, u) alone.
+State relative_step(const State& s, const Velocity& u_f, const Velocity& u_l, double d, double tc,
+                    Discretization how = Discretization::kExact);
 
 /// The view-angle [rad] of world point target as seen from pose, measured from the
 /// pose's heading, CCW positive, wrapped (Sec. II-B).

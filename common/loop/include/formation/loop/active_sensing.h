@@ -25,6 +25,7 @@
 // Pure: Eigen and formation::core only, no DDS, no clock, no printing.
 
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -56,6 +57,11 @@ struct ActiveSensingConfig {
   /// Steering back to the planned path: natural frequency [rad/s] of the
   /// heading/cross-track feedback (damping 0.7), > 0.
   double return_bandwidth = 1.0;
+  /// The followers' limits (v_max [m/s], omega_max [rad/s]; the scenario's
+  /// `limits`, not a field of its own): kRecedingHorizon does not take an
+  /// excitation whose predicted commands ask a follower more beyond them than
+  /// the plan's would (a saturated follower leaves the formation).
+  core::Velocity follower_limits = core::Velocity::Constant(std::numeric_limits<double>::infinity());
 
   bool enabled() const { return policy != Policy::kOff; }
   /// The first field out of range, named as in the scenario (leader.active_sensing.<field>).
