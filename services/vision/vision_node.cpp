@@ -227,8 +227,8 @@ transport::HealthCounters VisionNode::publish_health(double t) {
 
 void VisionNode::finish() {
   const transport::HealthCounters c = publish_health(clock_.now());
-  spdlog::info("vision {}: published {} frames, late {}, rejected {}", cfg_.robot, c.published, c.missed_deadlines,
-               c.rejected);
+  spdlog::info("vision {}: published {} frames from its {} camera, late {}, rejected {}", cfg_.robot, c.published,
+               cfg_.source, c.missed_deadlines, c.rejected);
 }
 
 int VisionNode::run() {

@@ -27,6 +27,8 @@ formation_script_test(integration reproduce reproduce_run.sh 0 300)
 formation_script_test(integration reproduce_lockstep reproduce_lockstep_run.sh 68 600)
 # The same report from real-time runs (one trial: 40 s + 70 s on the wall clock).
 formation_script_test(integration reproduce_realtime reproduce_realtime_run.sh 88 600)
+# Section V-B through rendered frames and the detector (lockstep, one trial).
+formation_script_test(integration reproduce_render reproduce_render_run.sh 89 600)
 # formation record info / export on a run's record, a truncated one and a file that is none.
 formation_script_test(integration record_tools record_tools_run.sh 69 300)
 # formation topic echo / hz beside a real-time run, by its run id.
@@ -48,7 +50,8 @@ set_tests_properties(view.active_sensing PROPERTIES FIXTURES_REQUIRED view_npm)
 formation_script_test(view mcap mcap_export_run.sh 73 300 ${CMAKE_BINARY_DIR}/test-out/view-npm)
 set_tests_properties(view.mcap PROPERTIES FIXTURES_REQUIRED view_npm)
 # Whole runs beside the README's command time (about 12 min): label heavy, from .ci/run.
-set_tests_properties(integration.reproduce_lockstep integration.reproduce_realtime integration.topic_tools
+set_tests_properties(integration.reproduce_lockstep integration.reproduce_realtime integration.reproduce_render
+                     integration.topic_tools
                      PROPERTIES LABELS "integration;heavy")
 # The paper's scenario (q = 2) converges like the in-process simulator.
 formation_distributed_test(integration paper_distributed 31 paper_simulation.pbtxt 1 --lossless)
