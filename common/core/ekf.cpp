@@ -23,7 +23,7 @@ void FollowerEkf::reset(const State& s0, const Eigen::Matrix3d& p0) {
 }
 
 void FollowerEkf::normalize() {
-  s_(0) = std::max(s_(0), params_.min_range);
+  s_(0) = std::clamp(s_(0), params_.min_range, params_.max_range);
   s_(1) = wrap_angle(s_(1));
   s_(2) = wrap_angle(s_(2));
 }
@@ -68,12 +68,24 @@ UpdateResult FollowerEkf::update(const Output& y, const Eigen::Matrix2d& r) {
     res.status = UpdateStatus::kGated;
     return res;
   }
-  s_ += k * res.innovation;
+  const double rho = s_(0);
+  const Eigen::Vector3d ds = k * res.innovation;
+  s_ += ds;
+  const double w = 1.0 / rho - ds(0) / (rho * rho);  // w' = w + K_w nu, K_w = -K_rho / rho^2
+  const bool inverse = params_.range_coordinates == RangeCoordinates::kInverseRange && w > 0.0 && std::isfinite(w);
+  if (inverse) s_(0) = 1.0 / w;
   normalize();
+  // P_w = T P T', T = diag(-1 / rho^2, 1, 1), carried back to rho at the new estimate: rho's row and
+  // column scaled by (rho' / rho)^2.
+  const double scale = inverse ? s_(0) / rho : 1.0;
   // Joseph form (I - K C) P (I - K C)' + K R K': stays symmetric positive definite.
   Eigen::Matrix3d ikc = Eigen::Matrix3d::Identity();
   ikc.rightCols<2>() -= k;
   p_ = ikc * p_ * ikc.transpose() + k * r * k.transpose();
+  if (scale != 1.0) {
+    p_.row(0) *= scale * scale;
+    p_.col(0) *= scale * scale;
+  }
   p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
   return res;
 }

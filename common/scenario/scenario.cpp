@@ -333,6 +333,17 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
     default:
       c.fail("estimator.discretization", "is not a known discretization (EXACT, EULER)");
   }
+  switch (e.range_coordinates()) {
+    case pb::Estimator::RANGE_COORDINATES_UNSPECIFIED:
+    case pb::Estimator::INVERSE_RANGE:
+      s.range_coordinates = core::RangeCoordinates::kInverseRange;
+      break;
+    case pb::Estimator::RANGE:
+      s.range_coordinates = core::RangeCoordinates::kRange;
+      break;
+    default:
+      c.fail("estimator.range_coordinates", "is not known (RANGE, INVERSE_RANGE)");
+  }
   const auto& lim = m.limits();
   if (lim.has_v_max()) s.v_max = c.positive("limits.v_max", true, lim.v_max());
   if (lim.has_omega_max()) s.omega_max = c.positive("limits.omega_max", true, lim.omega_max());
@@ -426,6 +437,7 @@ core::EkfParams Scenario::ekf_params() const {
   p.r = r_diag.asDiagonal();
   p.gate_nis = gate_nis;
   p.discretization = discretization;
+  p.range_coordinates = range_coordinates;
   return p;
 }
 

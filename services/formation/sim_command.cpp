@@ -36,6 +36,7 @@ Command add_sim_command(CLI::App& app) {
     bool no_noise = false;
     std::string architecture;
     std::string discretization;
+    std::string range_coordinates;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("scenario", args->scenario, "Scenario file (.pbtxt)")->required();
@@ -57,12 +58,19 @@ Command add_sim_command(CLI::App& app) {
   cmd->add_option("--discretization", args->discretization,
                   "The filters' prediction: exact (both robots' arcs) or euler (the paper's); default the scenario's")
       ->check(CLI::IsMember({"exact", "euler"}));
+  cmd->add_option("--range-coordinates", args->range_coordinates,
+                  "The filters' range correction: inverse (1 / rho) or range (rho, the paper's); default the "
+                  "scenario's")
+      ->check(CLI::IsMember({"inverse", "range"}));
   return {cmd, [args]() {
             scenario::Scenario sc = scenario::load_scenario(args->scenario);
             if (!args->architecture.empty()) sc.architecture = *loop::parse_architecture(args->architecture);
             if (!args->discretization.empty())
               sc.discretization =
                   args->discretization == "euler" ? core::Discretization::kEuler : core::Discretization::kExact;
+            if (!args->range_coordinates.empty())
+              sc.range_coordinates = args->range_coordinates == "range" ? core::RangeCoordinates::kRange
+                                                                        : core::RangeCoordinates::kInverseRange;
             std::vector<std::string> inject = sc.inject;  // the scenario's faults, then the command line's
             inject.insert(inject.end(), args->inject.begin(), args->inject.end());
             for (const auto& spec : inject) args->options.faults.push_back(netem::parse_link_fault(spec));

@@ -17,7 +17,8 @@ using core::State;
 using core::Velocity;
 
 TEST(Ekf, BankEqualsJointFilterWithBlockDiagonalCovariances) {
-  const core::EkfParams p = test::paper_ekf_params();
+  core::EkfParams p = test::paper_ekf_params();
+  p.range_coordinates = core::RangeCoordinates::kRange;  // the joint filter's
   const std::vector<State> s0 = {State(0.39, 2.183, 1.047), State(0.55, -1.884, 0.524),
                                  State(0.8, 0.3, -0.2)};
   const std::size_t q = s0.size();
@@ -56,6 +57,76 @@ TEST(Ekf, BankEqualsJointFilterWithBlockDiagonalCovariances) {
     EXPECT_TRUE(test::near(bank[i].state(), joint.state().segment<3>(3 * i), 1e-9));
     EXPECT_TRUE(test::near(bank[i].covariance(), joint.covariance().block<3, 3>(3 * i, 3 * i), 1e-9));
   }
+}
+
+/// One update of the EKF written in w = 1 / rho (modified polar coordinates),
+/// from s and P in rho: the reference for RangeCoordinates::kInverseRange.
+std::pair<State, Eigen::Matrix3d> inverse_range_update(const State& s, const Eigen::Matrix3d& p, const core::Output& y,
+                                                       const Eigen::Matrix2d& r) {
+  Eigen::Matrix3d t = Eigen::Matrix3d::Identity();  // d(w, psi, beta) / d(rho, psi, beta)
+  t(0, 0) = -1.0 / (s(0) * s(0));
+  const Eigen::Vector3d sw(1.0 / s(0), s(1), s(2));
+  const Eigen::Matrix3d pw = t * p * t.transpose();
+  Eigen::Matrix<double, 2, 3> c = Eigen::Matrix<double, 2, 3>::Zero();
+  c(0, 1) = c(1, 2) = 1.0;
+  const Eigen::Matrix<double, 3, 2> k = pw * c.transpose() * (c * pw * c.transpose() + r).inverse();
+  const Eigen::Vector3d sw1 = sw + k * (y - c * sw);
+  const Eigen::Matrix3d pw1 = (Eigen::Matrix3d::Identity() - k * c) * pw;
+  Eigen::Matrix3d t1 = Eigen::Matrix3d::Identity();  // d(rho, psi, beta) / d(w, psi, beta) at the new w
+  t1(0, 0) = -1.0 / (sw1(0) * sw1(0));
+  return {State(1.0 / sw1(0), sw1(1), sw1(2)), t1 * pw1 * t1.transpose()};
+}
+
+TEST(Ekf, TheInverseRangeUpdateIsTheKalmanUpdateOfOneOverRho) {
+  core::EkfParams params = test::paper_ekf_params();
+  params.range_coordinates = core::RangeCoordinates::kInverseRange;
+  // Correlated P (as after predictions), innovations from small to large, near and far ranges.
+  for (double rho : {0.05, 0.3, 2.0})
+    for (double dy : {1e-3, 0.02, -0.05}) {
+      Eigen::Matrix3d p;
+      p << 0.01 * rho * rho, 0.004 * rho, -0.001 * rho, 0.004 * rho, 0.011, 0.002, -0.001 * rho, 0.002, 0.011;
+      const State s(rho, 2.0, 0.5);
+      const core::Output y(2.0 + dy, 0.5 - 0.5 * dy);
+      core::FollowerEkf f(params, s, p);
+
+      f.update(y);
+
+      const auto [s_ref, p_ref] = inverse_range_update(s, p, y, params.r);
+      SCOPED_TRACE("rho " + std::to_string(rho) + ", dy " + std::to_string(dy));
+      EXPECT_TRUE(test::near(f.state(), s_ref, 1e-12 * std::max(1.0, rho)));
+      EXPECT_TRUE(test::near(f.covariance(), p_ref, 1e-12 * p_ref.cwiseAbs().maxCoeff()));
+    }
+}
+
+TEST(Ekf, TheInverseRangeUpdateMovesTheRangeLessTowardsTheSensorAndMoreAway) {
+  // rho' = 1 / (1 / rho - dr / rho^2): dr < 0 gives less than dr, dr > 0 more.
+  core::EkfParams inverse = test::paper_ekf_params(), range = inverse;
+  inverse.range_coordinates = core::RangeCoordinates::kInverseRange;
+  range.range_coordinates = core::RangeCoordinates::kRange;
+  Eigen::Matrix3d p = Eigen::Vector3d(1e-2, 1.1e-2, 1.1e-2).asDiagonal();
+  p(0, 1) = p(1, 0) = 5e-3;  // a psi innovation moves the range
+  for (double dy : {0.02, -0.02}) {
+    core::FollowerEkf a(inverse, State(0.4, 2.0, 0.5), p), b(range, State(0.4, 2.0, 0.5), p);
+
+    a.update(core::Output(2.0 + dy, 0.5));
+    b.update(core::Output(2.0 + dy, 0.5));
+
+    const double dr_inverse = a.state()(0) - 0.4, dr_range = b.state()(0) - 0.4;
+    EXPECT_GT(dr_inverse, dr_range) << dy;  // > for both signs: closer by less, farther by more
+    EXPECT_EQ(dr_inverse > 0, dr_range > 0) << dy;
+  }
+}
+
+TEST(Ekf, BearingsThatSayInfinitelyFarKeepTheRangeWithinItsBound) {
+  core::EkfParams params = test::paper_ekf_params();
+  params.range_coordinates = core::RangeCoordinates::kInverseRange;
+  core::FollowerEkf f(params, State(0.5, 1.0, 0.2), Eigen::Matrix3d::Identity() * 1e-2);
+  for (int k = 0; k < 2000; ++k) {  // a frozen camera while both robots drive
+    f.update(core::Output(1.0, 0.2));
+    f.predict(Velocity(0.3, 0.1), Velocity(0.3, 0.0));
+  }
+  EXPECT_LE(f.state()(0), params.max_range);
+  EXPECT_TRUE(f.covariance_ok());
 }
 
 TEST(Ekf, InnovationIsWrappedAcrossPi) {
@@ -166,7 +237,7 @@ TEST(RangeSettled, AStandingFollowersRangeSettlesNearTheTruthWhileTheLeaderTurns
       const Settle s = settle(psi, range_error, Velocity(0.3, kPi / 8), 300);
       SCOPED_TRACE("psi " + std::to_string(psi) + ", range error " + std::to_string(range_error));
       EXPECT_LT(s.step, 120);  // within the estimator's settle_max (1.2 s)
-      EXPECT_LT(s.error, 0.08);        // [m]
+      EXPECT_LT(s.error, 0.09);        // [m], 3 sd at the settle threshold (5 % of 0.6 m)
       EXPECT_LT(s.error, 3.0 * s.sd);  // the filter's own sd is not far off
     }
 }

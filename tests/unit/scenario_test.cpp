@@ -64,6 +64,25 @@ TEST(Scenario, ThePaperScenariosPredictWithThePapersEulerStep) {
         << f;
 }
 
+TEST(Scenario, TheFiltersCorrectTheInverseRangeUnlessTheScenarioSaysRange) {
+  EXPECT_EQ(scenario::parse_scenario(kMinimal).ekf_params().range_coordinates, core::RangeCoordinates::kInverseRange);
+  const auto range = scenario::parse_scenario(std::string(kMinimal) + "estimator { range_coordinates: RANGE }");
+  EXPECT_EQ(range.ekf_params().range_coordinates, core::RangeCoordinates::kRange);
+}
+
+TEST(Scenario, ThePaperScenariosCorrectTheRangeItself) {
+  for (const char* f : {"paper_simulation", "paper_experiment"})
+    EXPECT_EQ(scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/" + std::string(f) + ".pbtxt")
+                  .range_coordinates,
+              core::RangeCoordinates::kRange)
+        << f;
+}
+
+TEST(Scenario, AnUnknownRangeCoordinateNamesTheField) {
+  EXPECT_NE(error_of(std::string(kMinimal) + "estimator { range_coordinates: LOG_RANGE }").find("range_coordinates"),
+            std::string::npos);
+}
+
 TEST(Scenario, AnUnknownDiscretizationNamesTheField) {
   EXPECT_NE(error_of(std::string(kMinimal) + "estimator { discretization: RK4 }").find("discretization"),
             std::string::npos);
@@ -87,6 +106,7 @@ TEST(Scenario, ShippedActiveSensingScenarioTurnsItOn) {
   EXPECT_EQ(s.active_sensing.policy, loop::ActiveSensingConfig::Policy::kRecedingHorizon);
   EXPECT_DOUBLE_EQ(s.active_sensing.max_excitation, 1.2);
   EXPECT_EQ(s.discretization, core::Discretization::kExact);
+  EXPECT_EQ(s.range_coordinates, core::RangeCoordinates::kInverseRange);
   EXPECT_TRUE(s.loop_config(false, 100).active_sensing.enabled());
   // The followers' limits are the scenario's, for the policy's prediction.
   EXPECT_DOUBLE_EQ(s.active_sensing.follower_limits(1), s.omega_max);

@@ -207,6 +207,29 @@ TEST(PaperScenario, WithExactCamerasThePapersEulerStepDriftsTheRangeOnTheStraigh
   EXPECT_GT(noise_free_straight_range_error(core::Discretization::kEuler), 2e-4);
 }
 
+/// The last time [s] the trial-mean NEES is above its band, 15 trials of seed
+/// 1 of the paper's simulation, exact prediction, updates in `coordinates`.
+double last_time_above_the_band(core::RangeCoordinates coordinates) {
+  scenario::Scenario sc = paper();
+  sc.discretization = core::Discretization::kExact;
+  sc.range_coordinates = coordinates;
+  const sim::Summary s = sim::simulate(sc, trials(15, 1)).summary;
+  double last = -1.0;
+  for (std::size_t k = 0; k < s.mean_nees.size(); ++k)
+    if (s.mean_nees[k] > s.band.hi) last = static_cast<double>(k) * sc.tc;
+  return last;
+}
+
+TEST(PaperScenario, InverseRangeUpdatesLeaveTheNeesAboveItsBandOnlyAtTheInitialGuess) {
+  // The 1.5x initial ranges are 1.3 and 1.8 sd of P0 off in every trial: the
+  // first steps' NEES is the scenario's; after them the filter is consistent.
+  EXPECT_LT(last_time_above_the_band(core::RangeCoordinates::kInverseRange), 0.05);
+}
+
+TEST(PaperScenario, RangeUpdatesOvershootTheInitialGuessAndAreOverconfidentForASecond) {
+  EXPECT_GT(last_time_above_the_band(core::RangeCoordinates::kRange), 1.0);
+}
+
 TEST(PaperScenario, FormationReachedOnCurvedTracts) {
   const auto s = sim::simulate(paper(), trials(5, 1)).summary;
   EXPECT_LT(s.curved.rho_error_mean_abs, 0.01);  // 1 cm of 30 cm

@@ -14,6 +14,22 @@
 
 namespace formation::core {
 
+/// The coordinate in which a measurement update corrects the range (the
+/// prediction is the same in both: a covariance carried through a change of
+/// coordinates evaluated at the same points is the same covariance).
+enum class RangeCoordinates {
+  /// rho itself: rho += K_rho nu (the paper's filter).
+  kRange,
+  /// w = 1 / rho, the inverse range of bearing-only tracking's modified polar
+  /// coordinates (Aidala and Hammel, IEEE TAC 1983): w += K_w nu with
+  /// K_w = -K_rho / rho^2, so rho' = 1 / (1 / rho - K_rho nu / rho^2), and P's
+  /// rho row and column scaled by (rho' / rho)^2. psi' = (.) w is linear in w
+  /// where it is not in rho, so the update overshoots less from a wrong range
+  /// (docs/model.md, "Estimator"). A correction that would leave w <= 0 (the
+  /// range beyond infinity) is made in rho instead.
+  kInverseRange,
+};
+
 /// Filter parameters. Q is the covariance of the continuous process noise z of
 /// (15); the per-step covariance is tc^2 Q (model.md). R is the covariance of the
 /// output noise v of (16), y = (psi, beta), rad^2.
@@ -23,11 +39,15 @@ struct EkfParams {
   Eigen::Matrix3d q = Eigen::Matrix3d::Identity() * 1e-5;
   Eigen::Matrix2d r = Eigen::Matrix2d::Identity() * 1e-4;
   double min_range = 1e-3;  ///< rho is kept >= this [m] so G(s) stays defined
+  /// rho is kept <= this [m]: bearings that stop changing while the robots move
+  /// (a frozen camera) say "infinitely far", which the inverse range follows.
+  double max_range = 100.0;
   /// Chi-square gate on the innovation: a measurement whose NIS (2 dof)
   /// exceeds it is not fused (an outlier: a mis-associated blob, a glitch).
   /// 0: no gate. 13.82 is the 99.9% quantile.
   double gate_nis = 0.0;
   Discretization discretization = Discretization::kExact;  ///< of the prediction Gamma
+  RangeCoordinates range_coordinates = RangeCoordinates::kInverseRange;  ///< of the update's range correction
 };
 
 /// Outcome of one measurement update.
@@ -95,7 +115,8 @@ class FollowerEkf {
 bool range_settled(const FollowerEkf& f, double rel_sd);
 
 /// The paper's joint EKF over all q followers: 3q states, 2q outputs, general
-/// dense algebra (no use of the block structure). Reference implementation.
+/// dense algebra (no use of the block structure), its updates in range
+/// coordinates (RangeCoordinates::kRange). Reference implementation.
 class JointEkf {
  public:
   /// s0: 3q, p0: 3q x 3q, q: 3q x 3q (continuous), r: 2q x 2q.

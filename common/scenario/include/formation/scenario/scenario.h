@@ -90,6 +90,7 @@ struct Scenario {
   std::vector<std::string> inject;  ///< link fault specs (netem::parse_link_fault), checked at load
   double gate_nis = 0.0;            ///< innovation gate (0: none)
   core::Discretization discretization = core::Discretization::kExact;  ///< of the filters' prediction
+  core::RangeCoordinates range_coordinates = core::RangeCoordinates::kInverseRange;  ///< of their updates
   double v_max = std::numeric_limits<double>::infinity();      ///< [m/s]
   double omega_max = std::numeric_limits<double>::infinity();  ///< [rad/s]
   double command_timeout = 0.03;    ///< [s] executor watchdog (default 3 tc)
