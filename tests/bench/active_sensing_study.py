@@ -11,10 +11,12 @@ cross-track RMS).
 --slip SV,SW gives every follower a wheel slip (plant velocity_noise_sd
 [m/s, rad/s], the leader none: docs/model.md, "Process noise");
 --max-excitation A sets the excitation bound [rad/s] (default the scenario's 0.5).
-Every variant runs with both of the filters' predictions (`formation sim
---discretization`): euler (the paper's) and exact (docs/model.md, "Estimator"),
-and the shipped deploy/scenarios/paper_active_sensing.pbtxt against the paper's
-simulation with the same filter.
+Every variant runs with three filters (docs/model.md, "Estimator"): euler (the
+paper's: Euler prediction, updates in rho), exact (the exact prediction,
+updates in rho) and exact, 1/rho (the exact prediction, updates in the inverse
+range: `formation sim --discretization --range-coordinates`), and the shipped
+deploy/scenarios/paper_active_sensing.pbtxt against the paper's simulation with
+the same filter.
 Usage: active_sensing_study.py BIN_DIR SOURCE_DIR OUT_DIR [TRIALS] [SEED] [--slip SV,SW] [--max-excitation A]"""
 import argparse, json, os, re, subprocess, sys
 
@@ -58,16 +60,18 @@ def variant(base_text, policy, corridor, trigger):
     return base_text[:end + 1] + block + base_text[end + 1:]
 
 
-DISCRETIZATIONS = ["euler", "exact"]
+FILTERS = {"euler": ["--discretization", "euler", "--range-coordinates", "range"],
+           "exact": ["--discretization", "exact", "--range-coordinates", "range"],
+           "exact, 1/rho": ["--discretization", "exact", "--range-coordinates", "inverse"]}
 
 
-def run(name, text, discretization):
-    d = f"{out}/{name}-{discretization}"
+def run(name, text, filter_name):
+    d = f"{out}/{name}-{filter_name.replace(', 1/', '-inverse-')}"
     os.makedirs(d, exist_ok=True)
     path = f"{d}/scenario.pbtxt"
     open(path, "w").write(text)
     subprocess.run([f"{bin_dir}/formation", "sim", path, "--trials", str(trials), "--seed", str(seed), "--out", d,
-                    "--discretization", discretization], check=True, stdout=subprocess.DEVNULL)
+                    *FILTERS[filter_name]], check=True, stdout=subprocess.DEVNULL)
     s = json.load(open(f"{d}/summary.json"))
     row = {"leader_cross_track_rms_m": s["leader"]["cross_track_rms_m"],
            "leader_path_length_ratio": s["leader"]["path_length_ratio"],
@@ -88,7 +92,7 @@ for scen, file in SCENARIOS.items():
         # The followers' (the scenario's default), the leader's none: it moves as its input u_L.
         base = base.replace("leader {", "leader {\n  plant { velocity_noise_sd: [0, 0] }", 1)
         base += f"\nplant {{ velocity_noise_sd: [{slip[0]}, {slip[1]}] }}\n"
-    for disc in DISCRETIZATIONS:
+    for disc in FILTERS:
         rows.append(dict(scenario=scen, filter=disc, policy="off", trigger="-", corridor=None,
                          **run(f"{scen}-off", base, disc)))
         for trigger in TRIGGERS:
@@ -101,7 +105,7 @@ for scen, file in SCENARIOS.items():
 # The shipped scenario as it is (its own policy, bounds and trigger), with either filter.
 if not slip:
     shipped = open(f"{src}/deploy/scenarios/paper_active_sensing.pbtxt").read()
-    for disc in DISCRETIZATIONS:
+    for disc in FILTERS:
         rows.append(dict(scenario="paper", filter=disc, policy="shipped", trigger="shipped", corridor=None,
                          **run("paper-shipped", shipped, disc)))
 json.dump({"trials": trials, "seed": seed, "slip": slip, "max_excitation": args.max_excitation, "rows": rows}, open(f"{out}/active_sensing.json", "w"), indent=1)
@@ -132,8 +136,8 @@ try:
     import matplotlib.pyplot as plt
 except ImportError:
     sys.exit(0)
-fig, axes = plt.subplots(2, 2, figsize=(11, 8.4))
-for ax, (disc, scen) in zip(axes.flat, [(d, s) for d in DISCRETIZATIONS for s in SCENARIOS]):
+fig, axes = plt.subplots(3, 2, figsize=(11, 12.6))
+for ax, (disc, scen) in zip(axes.flat, [(d, s) for d in FILTERS for s in SCENARIOS]):
     for (policy, trigger), marker in ((("off", "-"), "s"), (("weave", "plan"), "o"), (("receding_horizon", "plan"), "^"),
                                       (("weave", "uncertainty"), "x"), (("receding_horizon", "uncertainty"), "v"),
                                       (("shipped", "shipped"), "*")):
@@ -149,7 +153,7 @@ for ax, (disc, scen) in zip(axes.flat, [(d, s) for d in DISCRETIZATIONS for s in
             if r["corridor"]:
                 ax.annotate(f"{r['corridor']} m", (1000 * r["leader_cross_track_rms_m"],
                                                   1000 * r["straight_rho_estimate_error_mean_abs"]), fontsize=8)
-    ax.set_title(f"{scen}, {disc} prediction: straight tracts, {trials} trials")
+    ax.set_title(f"{scen}, filter {disc}: straight tracts, {trials} trials")
     ax.set_xlabel("leader cross-track RMS [mm]")
     ax.set_ylabel("mean |rho_hat - rho| [mm]")
     ax.grid(alpha=0.3)
