@@ -1,7 +1,8 @@
 #pragma once
 // Extended Kalman filter of Sec. III-E, Eq. (15)-(16): the model discretised exactly
 // under a zero-order hold (relative_transition; the paper writes the Euler step),
-// analytic Jacobian, wrapped angle innovations, Joseph-form update.
+// analytic Jacobian, wrapped angle innovations, Joseph-form update, the range
+// corrected in rho (the paper's) or in 1 / rho (RangeCoordinates).
 //
 // The leader runs one FollowerEkf per follower (a bank of 3-state filters); with
 // block-diagonal P0, Q and R this is exactly the joint 3q-state filter of the paper
