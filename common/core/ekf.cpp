@@ -71,20 +71,23 @@ UpdateResult FollowerEkf::update(const Output& y, const Eigen::Matrix2d& r) {
   const double rho = s_(0);
   const Eigen::Vector3d ds = k * res.innovation;
   s_ += ds;
-  const double w = 1.0 / rho - ds(0) / (rho * rho);  // w' = w + K_w nu, K_w = -K_rho / rho^2
-  const bool inverse = params_.range_coordinates == RangeCoordinates::kInverseRange && w > 0.0 && std::isfinite(w);
-  if (inverse) s_(0) = 1.0 / w;
+  bool inverse = false;
+  if (params_.range_coordinates == RangeCoordinates::kInverseRange) {
+    const double w = 1.0 / rho - ds(0) / (rho * rho);  // w' = w + K_w nu, K_w = -K_rho / rho^2
+    inverse = w > 0.0 && std::isfinite(w);
+    if (inverse) s_(0) = 1.0 / w;
+  }
   normalize();
-  // P_w = T P T', T = diag(-1 / rho^2, 1, 1), carried back to rho at the new estimate: rho's row and
-  // column scaled by (rho' / rho)^2.
-  const double scale = inverse ? s_(0) / rho : 1.0;
   // Joseph form (I - K C) P (I - K C)' + K R K': stays symmetric positive definite.
   Eigen::Matrix3d ikc = Eigen::Matrix3d::Identity();
   ikc.rightCols<2>() -= k;
   p_ = ikc * p_ * ikc.transpose() + k * r * k.transpose();
-  if (scale != 1.0) {
-    p_.row(0) *= scale * scale;
-    p_.col(0) *= scale * scale;
+  if (inverse) {
+    // P_w = T P T', T = diag(-1 / rho^2, 1, 1), carried back to rho at the new estimate: rho's row and
+    // column scaled by (rho' / rho)^2.
+    const double scale2 = (s_(0) / rho) * (s_(0) / rho);
+    p_.row(0) *= scale2;
+    p_.col(0) *= scale2;
   }
   p_ = (0.5 * (p_ + p_.transpose())).eval();  // eval: the transpose aliases p_
   return res;
