@@ -29,6 +29,8 @@ formation_script_test(integration reproduce_lockstep reproduce_lockstep_run.sh 6
 formation_script_test(integration reproduce_realtime reproduce_realtime_run.sh 88 600)
 # Section V-B through rendered frames and the detector (lockstep, one trial).
 formation_script_test(integration reproduce_render reproduce_render_run.sh 89 600)
+# Active sensing's acceptance figures against the paper's leader (formation sim, seeds 1-3; no DDS).
+formation_script_test(integration active_sensing_acceptance active_sensing_acceptance_run.sh 0 120)
 # formation record info / export on a run's record, a truncated one and a file that is none.
 formation_script_test(integration record_tools record_tools_run.sh 69 300)
 # formation topic echo / hz beside a real-time run, by its run id.

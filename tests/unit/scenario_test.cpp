@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 namespace formation {
 namespace {
 
@@ -110,6 +112,16 @@ TEST(Scenario, ShippedActiveSensingScenarioTurnsItOn) {
   EXPECT_TRUE(s.loop_config(false, 100).active_sensing.enabled());
   // The followers' limits are the scenario's, for the policy's prediction.
   EXPECT_DOUBLE_EQ(s.active_sensing.follower_limits(1), s.omega_max);
+}
+
+TEST(Scenario, TheShippedActiveSensingPriorCoversItsInitialGuess) {
+  const auto s = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/paper_active_sensing.pbtxt");
+
+  // Within 1 sd of P0's range variance: the paper's 0.01 m^2 puts the 1.5x
+  // guesses 1.3 and 1.8 sd off and the first steps' NEES above its band.
+  for (const auto& f : s.followers) {
+    EXPECT_LE(std::abs(f.initial_estimate(0) - f.initial(0)), std::sqrt(s.p0_diag(0))) << f.name;
+  }
 }
 
 TEST(Scenario, ActiveSensingOffByDefault) {
