@@ -121,7 +121,8 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
 }
 
 bool ExecutorNode::gate(const msg::VelocityCommand& c, const transport::Guid& writer) {
-  const loop::CommandGate::Decision d = gate_.offer(writer, estimator_health_.matched_writer_peers(), clock_.now());
+  const double now = clock_.now();
+  const loop::CommandGate::Decision d = gate_.offer(writer, estimator_health_.matched_writer_peers(), now);
   counters_.security_events += d.new_source + d.conflict_started + d.ambiguous;
   if (d.ambiguous)
     spdlog::error("executor{}: more than one participant writes the estimator's health topic: commands only from "
@@ -134,9 +135,12 @@ bool ExecutorNode::gate(const msg::VelocityCommand& c, const transport::Guid& wr
     spdlog::error("executor{}: commands from writer {}, not the run's estimator: refused (a second command source)",
                   cfg_.robot, transport::to_string(writer));
   if (d.conflict_started)
-    spdlog::error("executor{}: two command sources at t = {:.3f} s (the estimator's and writer {}): robot stopped "
-                  "until the other is silent for {} s",
-                  cfg_.robot, c.header().sim_time(), transport::to_string(writer), gate_.release());
+    // Its arrival, not its stamp: a stranger's first sample can come late (a
+    // shared-memory port opened by it blocks its writer; Heartbeat).
+    spdlog::error(
+        "executor{}: two command sources at t = {:.3f} s (the estimator's and writer {}, its command "
+        "stamped {:.3f} s): robot stopped until the other is silent for {} s",
+        cfg_.robot, now, transport::to_string(writer), c.header().sim_time(), gate_.release());
   if (d.outcome == loop::CommandGate::Outcome::kPass) return true;
   ++counters_.foreign;
   return false;

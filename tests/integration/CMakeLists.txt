@@ -64,6 +64,11 @@ formation_distributed_test(integration paper_decentralized 78 paper_simulation.p
                            --range-contrast --processes estimator,estimator1,estimator2
                            -- --architecture decentralized)
 set_tests_properties(integration.paper_decentralized PROPERTIES LABELS "integration;heavy")
+# Centralized with active sensing (issue 25), in real time: the leader's estimator
+# plans its excitation from its own filters.
+formation_distributed_test(integration active_sensing_distributed 53 paper_active_sensing.pbtxt 1 --lossless
+                           --error-ratio 1.5 --active-sensing)
+set_tests_properties(integration.active_sensing_distributed PROPERTIES LABELS "integration;heavy")
 # Decentralized with active sensing (issue 25), in real time: the leader's host plans its
 # excitation from the estimates the followers' hosts publish.
 formation_distributed_test(integration active_sensing_decentralized 87 paper_active_sensing.pbtxt 1 --lossless

@@ -34,8 +34,14 @@ xy = {round(float(r["t"]) / tc): (float(r["x"]), float(r["y"]), float(r["theta"]
 first = round(10.0 / tc)
 moved_before = math.dist(xy[first - 200][:2], xy[first][:2])
 check(moved_before > 0.05, f"robot 1 moved before the rogue came ({moved_before:.3f} m in 2 s)")
-# Stopped from 3 Tc after the rogue's first command to the end (the rogue never stops).
-stop = first + 3 + 1
+# From the executor's detection, the rogue's first command's arrival: the
+# rogue sends from 10 s, but its first sample to executor1 can come late (the
+# shared-memory port it opens blocks its writer about 1/3 s of wall time).
+m = re.search(r"two command sources at t = ([0-9.]+) s", elog)
+seen = float(m.group(1)) if m else math.inf
+check(10.0 <= seen < 30.0, f"executor1 saw the rogue's first command at t = {seen:.3f} s ({seen - 10.0:.3f} s after it was sent)")
+# Stopped from 3 Tc after the conflict to the end (the rogue never stops).
+stop = min(round(seen / tc) if m else first, len(xy) - 1) + 3 + 1
 steps = sorted(k for k in xy if k >= stop)
 drift = max(math.dist(xy[k][:2], xy[stop][:2]) for k in steps)
 turn = max(abs(xy[k][2] - xy[stop][2]) for k in steps)
