@@ -4,7 +4,7 @@ seeds for every variant, of the paper's simulation and wedge8 with the leader
 as planned (off), weaving (the baseline) and choosing its excitation by a
 receding horizon, for several corridor widths; per variant the straight- and
 curved-tract figures (range error, estimate error, NEES in band and above,
-median |det J|) against the leader's cross-track RMS and path-length ratio.
+median |det J|) and the whole run's range and estimate errors against the leader's cross-track RMS and path-length ratio.
 Writes OUT/active_sensing.json, OUT/active_sensing.md (the table) and
 OUT/active_sensing.png (the Pareto plot: straight-tract range error against
 cross-track RMS).
@@ -81,6 +81,10 @@ def run(name, text, filter_name):
         for k in ("rho_error_mean_abs", "rho_estimate_error_mean_abs", "nees_in_band_fraction",
                   "nees_above_band_fraction", "det_j_median_abs"):
             row[f"{phase}_{k}"] = p[k]
+    # The whole run: the phases' means weighted by their steps (the same trials and followers in each).
+    n = {phase: s["phases"][phase]["steps"] for phase in ("straight", "curved")}
+    for k in ("rho_error_mean_abs", "rho_estimate_error_mean_abs"):
+        row[f"run_{k}"] = sum(n[ph] * row[f"{ph}_{k}"] for ph in n) / sum(n.values())
     return row
 
 
@@ -116,8 +120,8 @@ conditions = (f", followers' slip {slip[0] * 1e3:g} mm/s, {slip[1] * 1e3:g} mrad
 lines = [f"{trials} trials, seed {seed}{conditions}, `formation sim` (tests/bench/active_sensing_study.py)", "",
          "| scenario | filter | leader | on while | corridor [m] | cross-track RMS [mm] | path ratio | on | straight: \\|rho - rho_des\\| [mm] "
          "| \\|rho_hat - rho\\| [mm] | NEES in / above band | median \\|det J\\| | curved: \\|rho - rho_des\\| [mm] "
-         "| \\|rho_hat - rho\\| [mm] | NEES in / above band |",
-         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+         "| \\|rho_hat - rho\\| [mm] | NEES in / above band | whole run: \\|rho - rho_des\\| [mm] | \\|rho_hat - rho\\| [mm] |",
+         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 for r in rows:
     lines.append(
         f"| {r['scenario']} | {r['filter']} | {r['policy']} | {r['trigger']} | {r['corridor'] if r['corridor'] else '-'} | "
@@ -126,7 +130,8 @@ for r in rows:
         f"{100 * r['straight_nees_in_band_fraction']:.0f} / {100 * r['straight_nees_above_band_fraction']:.0f} % | "
         f"{r['straight_det_j_median_abs']:.3f} | {mm(r['curved_rho_error_mean_abs'])} | "
         f"{mm(r['curved_rho_estimate_error_mean_abs'])} | {100 * r['curved_nees_in_band_fraction']:.0f} / "
-        f"{100 * r['curved_nees_above_band_fraction']:.0f} % |")
+        f"{100 * r['curved_nees_above_band_fraction']:.0f} % | {mm(r['run_rho_error_mean_abs'])} | "
+        f"{mm(r['run_rho_estimate_error_mean_abs'])} |")
 open(f"{out}/active_sensing.md", "w").write("\n".join(lines) + "\n")
 print("\n".join(lines))
 
