@@ -4,7 +4,8 @@ seeds for every variant, of the paper's simulation and wedge8 with the leader
 as planned (off), weaving (the baseline) and choosing its excitation by a
 receding horizon, for several corridor widths; per variant the straight- and
 curved-tract figures (range error, estimate error, NEES in band and above,
-median |det J|) and the whole run's range and estimate errors against the leader's cross-track RMS and path-length ratio.
+median |det J|) and the whole run's range and estimate errors against the
+leader's cross-track RMS and path-length ratio.
 Writes OUT/active_sensing.json, OUT/active_sensing.md (the table) and
 OUT/active_sensing.png (the Pareto plot: straight-tract range error against
 cross-track RMS).

@@ -41,7 +41,7 @@ m = re.search(r"two command sources at t = ([0-9.]+) s", elog)
 seen = float(m.group(1)) if m else math.inf
 check(10.0 <= seen < 30.0, f"executor1 saw the rogue's first command at t = {seen:.3f} s ({seen - 10.0:.3f} s after it was sent)")
 # Stopped from 3 Tc after the conflict to the end (the rogue never stops).
-stop = min(round(seen / tc) if m else first, len(xy) - 1) + 3 + 1
+stop = (round(seen / tc) if m else first) + 3 + 1
 steps = sorted(k for k in xy if k >= stop)
 drift = max(math.dist(xy[k][:2], xy[stop][:2]) for k in steps)
 turn = max(abs(xy[k][2] - xy[stop][2]) for k in steps)
