@@ -62,6 +62,7 @@ struct RunArgs {
   double announce_period = 0.0;  ///< every process's discovery announcement period [s]; 0: auto
   int host = -1;  ///< -1: every host's processes; j: only robot j's (one launcher per host)
   int group = 0;  ///< > 0: followers' cameras and executors in processes of this many robots
+  bool group_leader = false;  ///< the leader's camera, executor and estimator/controller in one process (group0)
   int realtime = 0;  ///< > 0: the control path's processes run SCHED_FIFO at this priority
   std::string record = "reliable";  ///< the recorder's control-stream readers: reliable | best-effort
   std::string architecture;  ///< --architecture (every process is given it); empty: the scenario's
@@ -160,7 +161,9 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
   if (lockstep) {
     if (actuation != "ideal") return "--lockstep needs --actuation ideal (on-arrival has no step to wait for)";
     if (!kill.empty()) return "--lockstep runs have no wall-clock time to --kill at; run the fault plan in real time";
-    if (group > 0) return "--lockstep does not drive --group processes; run the robots' processes separately";
+    if (group > 0 || group_leader)
+      return "--lockstep does not drive grouped processes (--group, --group-leader); run the robots' processes "
+             "separately";
     if (host >= 0) return "--lockstep runs every process from one launcher (no --host)";
   }
   if (announce_period != 0.0)
@@ -193,6 +196,10 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
     return std::string("--group hosts several robots in one process; --host runs one robot's");
   if (group > 0 && !security.empty())
     return std::string("--group: DDS Security identities are per process; run secured robots ungrouped");
+  if (group_leader && host >= 0)
+    return std::string("--group-leader runs the leader's host as one process from one launcher (no --host)");
+  if (group_leader && !security.empty())
+    return std::string("--group-leader: DDS Security identities are per process; run a secured leader ungrouped");
   if (!run_id.empty() && !runtime::parse_run_id(run_id))
     return "--run-id must be 8 hex digits, not all zero (got \"" + run_id + "\")";
   if (!(clock_tolerance >= 0.0) || clock_tolerance > 1.0)
@@ -247,8 +254,9 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
     // Every process of the run, whichever host: the estimator, the recorder,
     // the extras, and each robot's camera and executor (or a group's one).
     const std::size_t g = static_cast<std::size_t>(std::max(0, a.group));
-    const std::size_t robots = g > 0 ? 2 + (q + g - 1) / g : 2 * (q + 1);
-    a.announce_period = runtime::auto_announce_period(2 + a.extra.size() + robots);
+    const std::size_t followers = g > 0 ? (q + g - 1) / g : 2 * q;
+    const std::size_t leader = a.group_leader ? 1 : 3;  // its camera, executor and estimator
+    a.announce_period = runtime::auto_announce_period(1 + leader + a.extra.size() + followers);
   }
   common.insert(common.end(), {"--announce-period", std::to_string(a.announce_period)});
   if (!a.profiles.empty()) common.insert(common.end(), {"--profiles", a.profiles});
@@ -295,7 +303,20 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
   };
   const std::vector<std::string> estimator_args = {"--estimator", runtime::estimator_name(a.delay_aware), "--inputs",
                                                    runtime::inputs_name(a.applied_inputs)};
-  add("estimator", "formation_estimator", with_faults(estimator_args));
+  auto robot_args = [&](const std::string& robots) {
+    return std::vector<std::string>{"--robots",          robots,           "--source", a.vision,
+                                    "--actuation",       a.actuation,      "--seed",   std::to_string(a.seed),
+                                    "--robot-state-dir", a.out + "/robots"};
+  };
+  if (a.group_leader) {
+    // The leader's host as one process: its camera, executor and the estimator/controller.
+    std::vector<std::string> v = robot_args("0");
+    v.insert(v.end(), estimator_args.begin(), estimator_args.end());
+    add("group0", "formation_group", with_faults(v));
+    ps.back().nodes = {"estimator", "vision0", "executor0"};
+  } else {
+    add("estimator", "formation_estimator", with_faults(estimator_args));
+  }
   // Decentralized: follower j's loop on its own host (docs/model.md, "Architectures"); grouped, in its group's process.
   const bool decentralized = sc.architecture == loop::Architecture::kDecentralized;
   if (decentralized && a.group == 0)
@@ -304,13 +325,12 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
       v.insert(v.end(), {"--follower", std::to_string(j)});
       add("estimator" + std::to_string(j), "formation_estimator", with_faults(v), j);
     }
-  for (std::size_t j = 0; j <= q; ++j) {
+  for (std::size_t j = a.group_leader ? 1 : 0; j <= q; ++j) {
     if (a.group > 0 && j > 0) {
       if ((j - 1) % static_cast<std::size_t>(a.group) != 0) continue;
       const std::size_t last = std::min(q, j + static_cast<std::size_t>(a.group) - 1);
       const std::string range = std::to_string(j) + "-" + std::to_string(last);
-      std::vector<std::string> v = {"--robots", range, "--source", a.vision, "--actuation", a.actuation, "--seed",
-                                    std::to_string(a.seed), "--robot-state-dir", a.out + "/robots"};
+      std::vector<std::string> v = robot_args(range);
       if (decentralized) {
         v.push_back("--estimators");
         v.insert(v.end(), estimator_args.begin(), estimator_args.end());
@@ -844,6 +864,9 @@ Command add_run_command(CLI::App& app) {
                   "writers and readers), for large q on few cores; --group 1 decentralized: one process per "
                   "follower's host")
       ->check(CLI::PositiveNumber);
+  cmd->add_flag("--group-leader", a->group_leader,
+                "The leader's host as one process (formation_group --robots 0, one participant): its camera, its "
+                "executor and the estimator/controller (decentralized, the plan), in both architectures");
   cmd->add_option("--realtime", a->realtime,
                   "Run the control path (cameras, executors, groups, the estimator/controller) SCHED_FIFO at "
                   "priority P, each process from the end of its own discovery (it is given --realtime P), the "

@@ -18,15 +18,16 @@ std::optional<std::string> GroupConfig::parse_robots(const std::string& spec, in
       if (used != spec.size() - dash - 1) throw std::invalid_argument(spec);
     }
   } catch (const std::exception&) {
-    return "--robots must be A-B or A, follower ids (got " + spec + ")";
+    return "--robots must be A-B or A, follower ids, or 0 for the leader's host (got " + spec + ")";
   }
   return std::nullopt;
 }
 
 std::optional<std::string> GroupConfig::validate() const {
   if (auto e = service.validate()) return e;
-  if (first < 1 || last < first)
-    return "--robots must name followers 1 <= A <= B (got " + std::to_string(first) + "-" + std::to_string(last) + ")";
+  if (first < 0 || last < first || (first == 0 && last != 0))
+    return "--robots must name followers 1 <= A <= B, or 0 alone for the leader's host (got " + std::to_string(first) +
+           "-" + std::to_string(last) + ")";
   if (!service.security.empty())
     return "--security: a group's participant hosts several robots, and DDS Security identities are per process; "
            "run secured robots as separate services";
@@ -56,14 +57,15 @@ GroupNode::GroupNode(const GroupConfig& config)
     e.seed = cfg_.seed;
     if (!cfg_.state_dir.empty()) e.state_file = cfg_.state_dir + "/robot" + std::to_string(j) + ".state";
     executors_.push_back(std::make_unique<ExecutorNode>(e, participant_, false));
-    if (!cfg_.estimators) continue;
+    if (!cfg_.estimators && j > 0) continue;
     EstimatorConfig x;
     x.service = cfg_.service;
     x.service.realtime = 0;  // the group's
-    x.follower = static_cast<std::size_t>(j);
+    x.follower = static_cast<std::size_t>(j);  // 0: the leader's
     x.delay_aware = cfg_.delay_aware;
     x.applied_inputs = cfg_.applied_inputs;
     estimators_.push_back(std::make_unique<EstimatorNode>(x, participant_, false));
+    estimator_names_.push_back(j == 0 ? "estimator" : "estimator" + std::to_string(j));
   }
 }
 
@@ -77,7 +79,7 @@ int GroupNode::run() {
       try {
         if (estimators_[i]->run() != 0) ++failed;
       } catch (const std::exception& e) {
-        spdlog::error("estimator{}: error: {}", cfg_.first + static_cast<int>(i), e.what());
+        spdlog::error("{}: error: {}", estimator_names_[i], e.what());
         ++failed;
       }
     });

@@ -7,6 +7,9 @@
 // (--estimators), each follower's estimator (formation_estimator --follower j)
 // is in the group too, on the same participant, running its own loop in its
 // own thread: a follower's host is then one process and one participant.
+// Robot 0 (--robots 0) is the leader's host as one process: its camera, its
+// executor and the leader's estimator/controller (EstimatorConfig::follower =
+// 0: every follower's loop centralized, the plan decentralized).
 
 #include <atomic>
 #include <memory>
@@ -22,7 +25,8 @@ namespace formation {
 
 struct GroupConfig {
   runtime::ServiceOptions service;
-  int first = 1, last = 1;            ///< the followers hosted, first..last (robot ids, >= 1)
+  /// The robots hosted, first..last: followers (ids >= 1), or 0 alone (the leader's host).
+  int first = 1, last = 1;
   std::string source = "geometric";   ///< the cameras' source (VisionConfig::source)
   std::uint64_t seed = 1;             ///< noise seed (VisionConfig::seed, ExecutorConfig::seed)
   Actuation actuation = Actuation::kIdeal;
@@ -30,10 +34,13 @@ struct GroupConfig {
   /// Directory of the simulated robots' state files (robot<j>.state); empty: none.
   std::string state_dir;
   /// Decentralized: each follower's estimator in the group too (EstimatorConfig::follower = j).
+  /// The leader's host (robot 0) always has the leader's estimator.
   bool estimators = false;
   bool delay_aware = false;     ///< the estimators' (EstimatorConfig::delay_aware)
   bool applied_inputs = true;   ///< the estimators' (EstimatorConfig::applied_inputs)
 
+  /// Whether this is the leader's host (robot 0, with the leader's estimator/controller).
+  bool leader_host() const { return first == 0; }
   /// Parses "A-B" (or "A") into first..last; a message naming the value otherwise.
   static std::optional<std::string> parse_robots(const std::string& spec, int& first, int& last);
   std::optional<std::string> validate() const;
@@ -59,7 +66,9 @@ class GroupNode {
   std::shared_ptr<transport::Participant> participant_;
   std::vector<std::unique_ptr<VisionNode>> cameras_;
   std::vector<std::unique_ptr<ExecutorNode>> executors_;
-  std::vector<std::unique_ptr<EstimatorNode>> estimators_;  ///< decentralized (--estimators), else none
+  /// The leader's (robot 0), or decentralized each follower's (--estimators); else none.
+  std::vector<std::unique_ptr<EstimatorNode>> estimators_;
+  std::vector<std::string> estimator_names_;  ///< estimators_'s node names, for the log
 };
 
 }  // namespace formation

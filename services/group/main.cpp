@@ -1,15 +1,18 @@
 // formation_group --robots A-B: the cameras and executors of followers A..B in
 // one process (grouped mode: group_node.h), e.g. for q = 256 on 2 cores;
-// with --estimators (decentralized) their estimators too.
+// with --estimators (decentralized) their estimators too; --robots 0: the
+// leader's host (its camera, executor and the leader's estimator/controller).
 
 #include "group_node.h"
 
 int main(int argc, char** argv) {
-  CLI::App app{"Cameras and motion executors of several followers in one process"};
+  CLI::App app{"Cameras and motion executors of several followers (or the leader's host) in one process"};
   formation::GroupConfig cfg;
   std::string robots, actuation = "ideal";
   cfg.service.add_to(app);
-  app.add_option("--robots", robots, "Followers hosted: A-B (or A)")->required();
+  app.add_option("--robots", robots,
+                 "Followers hosted: A-B (or A); 0: the leader's host, with the leader's estimator/controller")
+      ->required();
   app.add_option("--source", cfg.source, "Cameras: geometric | render | video:URI")->capture_default_str();
   app.add_option("--seed", cfg.seed, "Noise seed")->capture_default_str();
   app.add_option("--actuation", actuation, "ideal (command k over [t_k, t_k+Tc)) | on-arrival")

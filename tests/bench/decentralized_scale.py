@@ -15,13 +15,17 @@ table on stdout. Figures, not pass/fail (label bench).
 shared memory, whose segments each process maps for every local peer it sends to).
 --group N: the followers' processes grouped (formation run --group N; with N = 1
 each follower's host is one process, decentralized its estimator included), the
-leader's host as before. --repeat R: each (q, architecture) R times, the two
-architectures alternated, medians reported (the runs' figures in the JSON).
+leader's host as before. --leader separate,grouped: the leader's host as three
+processes (its camera, executor and estimator: the default), as one (formation run
+--group-leader), or both, each (q, architecture) run in each, alternated.
+--repeat R: each (q, architecture, leader) R times, alternated, medians reported
+(the runs' figures in the JSON).
 
 Usage: decentralized_scale.py BIN_DIR OUT_DIR [--q 1,2,4,8,16] [--duration 10] [--time-scale 1] [--udp-only]
-                              [--group N] [--repeat R] [--domain 82]
+                              [--group N] [--leader separate|grouped|separate,grouped] [--repeat R] [--domain 82]
 """
 import argparse
+import itertools
 import json
 import os
 import statistics
@@ -44,9 +48,9 @@ def host_of(name):
     return int(digits) if digits else 0
 
 
-def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only, group=0, repeat=0):
-    d = os.path.join(out, f"{arch}-x{time_scale:g}" + ("-udp" if udp_only else "") + (f"-g{group}" if group else ""),
-                     f"q{q}" + (f"-r{repeat}" if repeat else ""))
+def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only, group=0, repeat=0, group_leader=False):
+    d = os.path.join(out, f"{arch}-x{time_scale:g}" + ("-udp" if udp_only else "") + (f"-g{group}" if group else "")
+                     + ("-gl" if group_leader else ""), f"q{q}" + (f"-r{repeat}" if repeat else ""))
     os.makedirs(d, exist_ok=True)
     sc = os.path.join(d, "scenario.pbtxt")
     with open(sc, "w") as f:
@@ -55,7 +59,7 @@ def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only, group=0, 
     run = os.path.join(d, "run")
     r = subprocess.run([os.path.join(bin_dir, "formation"), "run", sc, "--architecture", arch, "--domain",
                         str(domain), "--time-scale", str(time_scale), "--out", run] + (["--udp-only"] if udp_only else [])
-                       + (["--group", str(group)] if group else []),
+                       + (["--group", str(group)] if group else []) + (["--group-leader"] if group_leader else []),
                        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     s = json.load(open(os.path.join(run, "summary.json")))
     wall = duration  # CPU seconds per simulated second: the cost of running in real time
@@ -67,16 +71,17 @@ def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only, group=0, 
         e["cpu_percent"] += 100.0 * res["cpu_seconds_in_run"] / wall
         e["rss_mib"] += res["peak_rss_mib"]
         e["processes"].append(name)
-    est = s["resources"]["estimator"]
+    est = s["resources"].get("estimator")  # grouped, a thread of group0: not apart
     followers = [hosts[j] for j in range(1, q + 1) if j in hosts]
     own = [s["resources"][f"estimator{j}"] for j in range(1, q + 1) if f"estimator{j}" in s["resources"]]
     return {
         "q": q, "architecture": arch, "time_scale": time_scale, "udp_only": udp_only, "group": group,
+        "group_leader": group_leader, "leader_host_processes": hosts[0]["processes"],
         "exit": r.returncode,
         "wall_s": s.get("run_wall_seconds"),
         "leader_host_cpu_percent": hosts[0]["cpu_percent"], "leader_host_rss_mib": hosts[0]["rss_mib"],
-        "leader_estimator_cpu_percent": 100.0 * est["cpu_seconds_in_run"] / wall,
-        "leader_estimator_rss_mib": est["peak_rss_mib"],
+        "leader_estimator_cpu_percent": 100.0 * est["cpu_seconds_in_run"] / wall if est else None,
+        "leader_estimator_rss_mib": est["peak_rss_mib"] if est else None,
         "follower_host_cpu_percent": statistics.mean(f["cpu_percent"] for f in followers),
         "follower_host_rss_mib": statistics.mean(f["rss_mib"] for f in followers),
         "follower_estimator_cpu_percent":
@@ -86,6 +91,13 @@ def one(bin_dir, out, q, arch, duration, domain, time_scale, udp_only, group=0, 
         "curved_rho_error_m": s["phases"]["curved"]["rho_error_mean_abs"],
         "verdict": s.get("verdict", {}).get("status") if isinstance(s.get("verdict"), dict) else s.get("verdict"),
     }
+
+
+def estimator(r):
+    """The leader's estimator's CPU and RSS, or '-' when it is a thread of the leader's one process."""
+    if r["leader_estimator_cpu_percent"] is None:
+        return "-"
+    return f"{r['leader_estimator_cpu_percent']:.1f} % / {r['leader_estimator_rss_mib']:.1f} MiB"
 
 
 def main():
@@ -98,28 +110,32 @@ def main():
     ap.add_argument("--time-scale", type=float, default=1.0)
     ap.add_argument("--udp-only", action="store_true")
     ap.add_argument("--group", type=int, default=0)
+    ap.add_argument("--leader", default="separate")
     ap.add_argument("--repeat", type=int, default=1)
     a = ap.parse_args()
+    leaders = [x == "grouped" for x in a.leader.split(",")]
+    if any(x not in ("separate", "grouped") for x in a.leader.split(",")):
+        sys.exit(f"--leader must list separate and/or grouped (got {a.leader})")
     os.makedirs(a.out, exist_ok=True)
     runs = []
     for q in map(int, a.q.split(",")):
         for i in range(a.repeat):
-            for arch in ("centralized", "decentralized"):
+            for gl, arch in itertools.product(leaders, ("centralized", "decentralized")):
                 runs.append(one(a.bin, a.out, q, arch, a.duration, a.domain, a.time_scale, a.udp_only, a.group,
-                                i + 1 if a.repeat > 1 else 0))
+                                i + 1 if a.repeat > 1 else 0, gl))
                 r = runs[-1]
                 print(f"q {q:2d} {arch:13s}: leader host {r['leader_host_cpu_percent']:5.1f} % "
-                      f"(estimator {r['leader_estimator_cpu_percent']:4.1f} %, {r['leader_estimator_rss_mib']:5.1f} MiB), "
+                      f"({'one process' if gl else 'estimator ' + estimator(r)}), "
                       f"follower host {r['follower_host_cpu_percent']:4.1f} % (its estimator "
                       f"{r['follower_estimator_cpu_percent']:4.1f} %, {r['follower_estimator_rss_mib']:4.1f} MiB), "
                       f"recorder {r['recorder_cpu_percent']:4.1f} %, x{a.time_scale:g}{' UDP' if a.udp_only else ''}, "
                       f"exit {r['exit']} "
                       f"({r['verdict']}, curved |rho - rho_des| {r['curved_rho_error_m'] * 1e3:.1f} mm)", flush=True)
-    # One row per (q, architecture): the runs' medians.
+    # One row per (q, leader, architecture): the runs' medians.
     rows = []
     for q in map(int, a.q.split(",")):
-        for arch in ("centralized", "decentralized"):
-            mine = [r for r in runs if r["q"] == q and r["architecture"] == arch]
+        for gl, arch in itertools.product(leaders, ("centralized", "decentralized")):
+            mine = [r for r in runs if r["q"] == q and r["architecture"] == arch and r["group_leader"] == gl]
             row = dict(mine[0])
             for k, v in mine[0].items():
                 if isinstance(v, float) and k != "time_scale":
@@ -129,15 +145,17 @@ def main():
             rows.append(row)
     path = os.path.join(a.out, "decentralized_scale.json")
     old = json.load(open(path)) if os.path.exists(path) else []
-    key = lambda r: (r["q"], r["architecture"], r.get("time_scale", 1.0), r.get("udp_only", False), r.get("group", 0))
+    key = lambda r: (r["q"], r["architecture"], r.get("time_scale", 1.0), r.get("udp_only", False), r.get("group", 0),
+                     r.get("group_leader", False))
     keep = [r for r in old if key(r) not in {key(n) for n in rows}]
     json.dump(keep + rows, open(path, "w"), indent=1)
-    print("\n| q | architecture | x | leader host CPU | leader's estimator CPU / RSS | follower host CPU | "
-          "follower's estimator CPU / RSS | recorder CPU |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("\n| q | architecture | leader's host | x | leader host CPU / RSS | leader's estimator CPU / RSS | "
+          "follower host CPU | follower's estimator CPU / RSS | recorder CPU |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
-        print(f"| {r['q']} | {r['architecture']} | {r['time_scale']:g} | {r['leader_host_cpu_percent']:.1f} % | "
-              f"{r['leader_estimator_cpu_percent']:.1f} % / {r['leader_estimator_rss_mib']:.1f} MiB | "
+        print(f"| {r['q']} | {r['architecture']} | {'one process' if r['group_leader'] else 'three processes'} | "
+              f"{r['time_scale']:g} | {r['leader_host_cpu_percent']:.1f} % / {r['leader_host_rss_mib']:.1f} MiB | "
+              f"{estimator(r)} | "
               f"{r['follower_host_cpu_percent']:.1f} % | {r['follower_estimator_cpu_percent']:.1f} % / "
               f"{r['follower_estimator_rss_mib']:.1f} MiB | {r['recorder_cpu_percent']:.1f} % |")
 

@@ -81,14 +81,22 @@ formation_distributed_test(integration paper_decentralized_grouped 85 paper_simu
                            --error-ratio 1.5 --range-contrast --processes estimator,group1-1,group2-2
                            -- --architecture decentralized --group 1)
 set_tests_properties(integration.paper_decentralized_grouped PROPERTIES LABELS "integration;heavy")
+# Every host one process (--group 1 --group-leader), decentralized: the leader's
+# camera, executor and plan in group0, each follower's loop in its own group.
+formation_distributed_test(integration paper_decentralized_one_process_per_host 54 paper_simulation.pbtxt 1
+                           --lossless --error-ratio 1.5 --range-contrast --processes group0,group1-1,group2-2
+                           -- --architecture decentralized --group 1 --group-leader)
+set_tests_properties(integration.paper_decentralized_one_process_per_host PROPERTIES LABELS "integration;heavy")
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
 # machine keeps up) end in the simulator's formation.
 formation_distributed_test(integration wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
 # Grouped mode: the eight followers' cameras and executors in two processes of
-# four robots, each process stepping its robots from one thread (formation_group):
-# the same formation as the simulator, every sample recorded.
+# four robots, each process stepping its robots from one thread (formation_group),
+# and the leader's host in one (--group-leader: its camera, executor and the
+# estimator/controller): the same formation as the simulator, every sample recorded.
 formation_distributed_test(integration wedge8_grouped 45 wedge8.pbtxt 1 --error-ratio 0 --final-window 2
-                           --final-tol 0.01 --lossless -- --group 4)
+                           --final-tol 0.01 --lossless --processes group0,group1-4,group5-8
+                           -- --group 4 --group-leader)
 # The control path SCHED_FIFO from the run's start (--realtime), the recorder not:
 # the paper's formation, every sample recorded.
 formation_distributed_test(integration paper_realtime 46 paper_simulation.pbtxt 1 --lossless --expect-realtime

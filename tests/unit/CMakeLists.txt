@@ -88,5 +88,11 @@ add_test(NAME Cli.AUnitlessInjectedDelayIsRefused
 add_test(NAME Cli.VisionEvalPrintsItsFigures
   COMMAND bash -c "set -e; out=$('${CMAKE_BINARY_DIR}/bin/formation' vision-eval --frames 40 --out '${CMAKE_BINARY_DIR}/test-out/veval'); echo \"$out\"
     for w in 'angle error (RMS)' 'detection rate' 'false detections' 'frame rate  *detector [0-9]* fps, plain OpenCV [0-9]* fps: [0-9.]*x'; do grep -q \"$w\" <<<\"$out\"; done")
+# The leader's host as one group is robot 0 alone, and not for lockstep: each refusal names what is wrong.
+add_test(NAME Cli.TheLeadersGroupIsRobotZeroAlone
+  COMMAND bash -c "out=$('${CMAKE_BINARY_DIR}/bin/formation_group' --robots 0-2 --scenario '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' 2>&1); rc=$?; echo \"$out\"; [ $rc -ne 0 ] && grep -q 'or 0 alone for the leader.s host (got 0-2)' <<<\"$out\"")
+add_test(NAME Cli.LockstepRefusesTheLeadersGroup
+  COMMAND bash -c "out=$('${CMAKE_BINARY_DIR}/bin/formation' run '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' --group-leader --lockstep --out '${CMAKE_BINARY_DIR}/test-out/gl_lockstep' 2>&1); rc=$?; echo \"$out\"; [ $rc -ne 0 ] && grep -q 'does not drive grouped processes (--group, --group-leader)' <<<\"$out\"")
+set_tests_properties(Cli.TheLeadersGroupIsRobotZeroAlone Cli.LockstepRefusesTheLeadersGroup PROPERTIES LABELS unit)
 set_tests_properties(Cli.WithoutACommandItPrintsItsHelp Cli.VersionNamesTheCommitAndFastDds Cli.NoNoiseTurnsTheNoiseOff
   Cli.AUnitlessInjectedDelayIsRefused Cli.VisionEvalPrintsItsFigures PROPERTIES LABELS unit)
