@@ -14,14 +14,15 @@
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
-#include <map>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <iterator>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
-#include <cmath>
 #include <sstream>
 #include <thread>
 
@@ -192,12 +193,12 @@ std::optional<std::string> RunArgs::validate(const scenario::Scenario& sc) const
   const std::size_t q = sc.follower_count();
   if (host > static_cast<int>(q))
     return "--host " + std::to_string(host) + ": the scenario has robots 0.." + std::to_string(q);
-  if (group > 0 && host >= 0)
-    return std::string("--group hosts several robots in one process; --host runs one robot's");
+  if (group > 1 && host >= 0)
+    return "--group " + std::to_string(group) +
+           " puts several robots, each its own host, in one process; --host runs one robot's (--group 1: its "
+           "processes as one)";
   if (group > 0 && !security.empty())
     return std::string("--group: DDS Security identities are per process; run secured robots ungrouped");
-  if (group_leader && host >= 0)
-    return std::string("--group-leader runs the leader's host as one process from one launcher (no --host)");
   if (group_leader && !security.empty())
     return std::string("--group-leader: DDS Security identities are per process; run a secured leader ungrouped");
   if (!run_id.empty() && !runtime::parse_run_id(run_id))
@@ -861,12 +862,13 @@ Command add_run_command(CLI::App& app) {
   cmd->add_option("--group", a->group,
                   "Grouped mode: the followers' cameras and executors (decentralized, their estimators too) in "
                   "processes of N robots each (formation_group: one participant per group, each robot its own "
-                  "writers and readers), for large q on few cores; --group 1 decentralized: one process per "
-                  "follower's host")
+                  "writers and readers), for large q on few cores; --group 1: one process per follower's host "
+                  "(with --host too)")
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--group-leader", a->group_leader,
                 "The leader's host as one process (formation_group --robots 0, one participant): its camera, its "
-                "executor and the estimator/controller (decentralized, the plan), in both architectures");
+                "executor and the estimator/controller (decentralized, the plan), in both architectures; with "
+                "--host, on host 0");
   cmd->add_option("--realtime", a->realtime,
                   "Run the control path (cameras, executors, groups, the estimator/controller) SCHED_FIFO at "
                   "priority P, each process from the end of its own discovery (it is given --realtime P), the "
@@ -1131,9 +1133,16 @@ Command add_run_command(CLI::App& app) {
     const auto udp_drops_after = udp_receive_buffer_errors();
     if (end.failed) throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
     if (!leader_host) {
-      // The record and the run's outputs are the leader's host's.
-      resources_of(ps, sc.duration / a->time_scale);
-      std::cout << "host " << a->host << ": its processes finished\n";
+      // The record and the run's outputs are the leader's host's; this host's
+      // own processes' costs stay here (host.json).
+      nlohmann::json host;
+      host["host"] = a->host;
+      host["run_id"] = a->run_id;
+      host["resources"] = resources_of(ps, sc.duration / a->time_scale);
+      std::ofstream file(a->out + "/host.json");
+      file << host.dump(1) << "\n";
+      if (!file) std::cerr << "host " << a->host << ": could not write " << a->out << "/host.json\n";
+      std::cout << "host " << a->host << ": its processes finished (their resources: " << a->out << "/host.json)\n";
       return 0;
     }
     std::optional<std::uint64_t> udp_drops;

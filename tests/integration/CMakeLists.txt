@@ -206,6 +206,13 @@ set_tests_properties(netns.paper_secured_hosts PROPERTIES
 # Hosts whose clocks disagree (+40 ms, -25 ms drifting 50 ppm): measured,
 # corrected, reported; 200 ms refused before the start.
 formation_script_test(netns clock_hosts clock_hosts_run.sh 74 400)
+# ... and every host one process, decentralized (--group 1 --group-leader with
+# --host j on each launcher): the paper's contrast, every sample recorded.
+formation_distributed_test(netns paper_one_process_per_host 57 paper_simulation.pbtxt 1 --lossless --error-ratio 1.5
+                           --range-contrast --processes group0,group1-1,group2-2
+                           -- --architecture decentralized --group 1 --group-leader)
+set_tests_properties(netns.paper_one_process_per_host PROPERTIES
+  ENVIRONMENT "TESTBED=netns;TESTBED_LAUNCHERS=per-host")
 formation_distributed_test(netns wedge4 41 wedge4.pbtxt 1 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
 # One container per robot (label container, needs root and podman; docker/):
 # the image built from these sources, the robots on a podman network, UDPv4.

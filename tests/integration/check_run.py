@@ -6,6 +6,7 @@ Each check prints PASS/FAIL with its figures; the exit code is 1 if any failed.
 """
 import argparse
 import csv
+import glob
 import json
 import math
 import sys
@@ -81,6 +82,9 @@ def main():
     if a.processes:
         want = set(a.processes.split(","))
         have = set(run.get("resources", {}))
+        # One launcher per host (formation run --host j): each other host's processes are in its host.json.
+        for host in glob.glob(f"{a.run}/hosts/robot*/host.json"):
+            have |= set(json.load(open(host)).get("resources", {}))
         check(want <= have, f"processes {sorted(want)} ran" + ("" if want <= have else f" (missing {sorted(want - have)})"))
     if a.final_window > 0:
         with open(f"{a.sim}/states.csv") as f:
