@@ -954,7 +954,16 @@ Command add_run_command(CLI::App& app) {
               << runtime::run_partition(*runtime::parse_run_id(a->run_id)) << ", domain " << a->domain << ")\n";
     for (const auto& k : plan) {
       auto p = std::find_if(ps.begin(), ps.end(), [&](const Process& x) { return x.name == k.name; });
-      if (p == ps.end()) throw std::invalid_argument("--kill: no process " + k.name + " in this run");
+      if (p == ps.end()) {
+        // A node of a grouped process (--group, --group-leader) dies with its group.
+        const auto host = std::find_if(ps.begin(), ps.end(), [&](const Process& x) {
+          return std::find(x.nodes.begin(), x.nodes.end(), k.name) != x.nodes.end();
+        });
+        if (host != ps.end())
+          throw std::invalid_argument("--kill: " + k.name + " runs inside " + host->name + " (grouped); kill " +
+                                      host->name + " or run it ungrouped");
+        throw std::invalid_argument("--kill: no process " + k.name + " in this run");
+      }
       if (a->host >= 0 && p->robot != static_cast<std::size_t>(a->host))
         throw std::invalid_argument("--kill: " + k.name + " runs on host " + std::to_string(p->robot) +
                                     ", not on this one (--host " + std::to_string(a->host) + ")");

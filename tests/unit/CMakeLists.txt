@@ -95,7 +95,9 @@ add_test(NAME Cli.LockstepRefusesTheLeadersGroup
   COMMAND bash -c "out=$('${CMAKE_BINARY_DIR}/bin/formation' run '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' --group-leader --lockstep --out '${CMAKE_BINARY_DIR}/test-out/gl_lockstep' 2>&1); rc=$?; echo \"$out\"; [ $rc -ne 0 ] && grep -q 'does not drive grouped processes (--group, --group-leader)' <<<\"$out\"")
 add_test(NAME Cli.AGroupOfSeveralHostsIsRefusedWithHost
   COMMAND bash -c "out=$(timeout 20 '${CMAKE_BINARY_DIR}/bin/formation' run '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' --host 1 --group 2 --out '${CMAKE_BINARY_DIR}/test-out/group_host' 2>&1); rc=$?; echo \"$out\"; [ $rc -eq 1 ] && grep -q -- '--group 2 puts several robots, each its own host, in one process' <<<\"$out\"")
+add_test(NAME Cli.KillingANodeOfAGroupNamesItsProcess
+  COMMAND bash -c "out=$(timeout 20 '${CMAKE_BINARY_DIR}/bin/formation' run '${PROJECT_SOURCE_DIR}/deploy/scenarios/paper_simulation.pbtxt' --group-leader --kill estimator@5 --out '${CMAKE_BINARY_DIR}/test-out/group_kill' 2>&1); rc=$?; echo \"$out\"; [ $rc -eq 1 ] && grep -q -- '--kill: estimator runs inside group0 (grouped); kill group0 or run it ungrouped' <<<\"$out\"")
 set_tests_properties(Cli.TheLeadersGroupIsRobotZeroAlone Cli.LockstepRefusesTheLeadersGroup
-  Cli.AGroupOfSeveralHostsIsRefusedWithHost PROPERTIES LABELS unit)
+  Cli.AGroupOfSeveralHostsIsRefusedWithHost Cli.KillingANodeOfAGroupNamesItsProcess PROPERTIES LABELS unit)
 set_tests_properties(Cli.WithoutACommandItPrintsItsHelp Cli.VersionNamesTheCommitAndFastDds Cli.NoNoiseTurnsTheNoiseOff
   Cli.AUnitlessInjectedDelayIsRefused Cli.VisionEvalPrintsItsFigures PROPERTIES LABELS unit)
