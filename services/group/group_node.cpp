@@ -65,7 +65,6 @@ GroupNode::GroupNode(const GroupConfig& config)
     x.delay_aware = cfg_.delay_aware;
     x.applied_inputs = cfg_.applied_inputs;
     estimators_.push_back(std::make_unique<EstimatorNode>(x, participant_, false));
-    estimator_names_.push_back(j == 0 ? "estimator" : "estimator" + std::to_string(j));
   }
 }
 
@@ -79,7 +78,10 @@ int GroupNode::run() {
       try {
         if (estimators_[i]->run() != 0) ++failed;
       } catch (const std::exception& e) {
-        spdlog::error("{}: error: {}", estimator_names_[i], e.what());
+        // Robot first + i's: the leader's (robot 0) is "estimator", follower j's "estimator<j>".
+        const auto robot = static_cast<std::uint32_t>(cfg_.first) + static_cast<std::uint32_t>(i);
+        spdlog::error("{}: error: {}", runtime::node_name(transport::node_id(transport::Role::kEstimator, robot)),
+                      e.what());
         ++failed;
       }
     });

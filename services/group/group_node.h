@@ -39,8 +39,6 @@ struct GroupConfig {
   bool delay_aware = false;     ///< the estimators' (EstimatorConfig::delay_aware)
   bool applied_inputs = true;   ///< the estimators' (EstimatorConfig::applied_inputs)
 
-  /// Whether this is the leader's host (robot 0, with the leader's estimator/controller).
-  bool leader_host() const { return first == 0; }
   /// Parses "A-B" (or "A") into first..last; a message naming the value otherwise.
   static std::optional<std::string> parse_robots(const std::string& spec, int& first, int& last);
   std::optional<std::string> validate() const;
@@ -68,7 +66,6 @@ class GroupNode {
   std::vector<std::unique_ptr<ExecutorNode>> executors_;
   /// The leader's (robot 0), or decentralized each follower's (--estimators); else none.
   std::vector<std::unique_ptr<EstimatorNode>> estimators_;
-  std::vector<std::string> estimator_names_;  ///< estimators_'s node names, for the log
 };
 
 }  // namespace formation
