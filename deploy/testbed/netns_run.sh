@@ -26,20 +26,41 @@ scenario=$1
 shift
 here=$(cd "$(dirname "$0")" && pwd)
 bin=${FORMATION_BIN:-$here/../../build/bin}
-tag=${TESTBED_TAG:-$(($$ % 10000))}
 if [[ $(id -u) -ne 0 ]]; then
   echo "$0: needs root (ip netns)" >&2
   exit 2
+fi
+# A tag whose hub namespace is free: PIDs modulo 10000 repeat, and a testbed
+# killed with SIGKILL leaves its namespaces behind.
+if [[ -n ${TESTBED_TAG:-} ]]; then
+  tag=$TESTBED_TAG
+  if ip netns list | grep -q "^fm$tag-hub\b"; then
+    echo "$0: namespace fm$tag-hub exists (another testbed with TESTBED_TAG=$tag is running, or one was killed;" \
+      "remove its namespaces with: ip netns list | grep '^fm$tag-' | cut -d' ' -f1 | xargs -rn1 ip netns del)" >&2
+    exit 2
+  fi
+else
+  tag=$(($$ % 10000))
+  while ip netns list | grep -q "^fm$tag-hub\b"; do tag=$(((tag + 1) % 10000)); done
 fi
 q=$("$bin/formation" check "$scenario" --followers)
 
 hub=fm$tag-hub
 namespaces=()
+children=()
 cleanup() {
   for ns in "${namespaces[@]}" "$hub"; do ip netns del "$ns" 2>/dev/null || true; done
 }
+# The launchers run in the background so that a TERM reaches them at once
+# (bash defers a trap until a foreground child exits); the namespaces go when
+# they have.
+stop() {
+  ((${#children[@]} == 0)) || kill -TERM "${children[@]}" 2>/dev/null || true
+  wait || true
+  exit 130
+}
 trap cleanup EXIT
-trap 'exit 130' INT TERM
+trap stop INT TERM
 
 ip netns add "$hub"
 ip -n "$hub" link set lo up
@@ -64,7 +85,13 @@ for ((j = 0; j <= q; j++)); do
 done
 echo "testbed: $((q + 1)) robot namespaces (fm$tag-robot0..$q) on bridge $hub/br0"
 if [[ ${TESTBED_LAUNCHERS:-one} != per-host ]]; then
-  exec "$bin/formation" run "$scenario" --udp-only --launch-prefix "ip netns exec fm$tag-robot{robot}" "$@"
+  # Not exec: the EXIT trap must outlive the launcher to remove the namespaces.
+  # The launcher is on the leader's host, to hear the processes' heartbeats.
+  rc=0
+  ip netns exec "fm$tag-robot0" "$bin/formation" run "$scenario" --udp-only --launch-prefix "ip netns exec fm$tag-robot{robot}" "$@" &
+  children=($!)
+  wait "${children[0]}" || rc=$?
+  exit "$rc"
 fi
 # One launcher per namespace: the followers' first (any order works), each
 # with its own output directory under the leader's --out.
@@ -87,9 +114,12 @@ for ((j = 1; j <= q; j++)); do
   ip netns exec "fm$tag-robot$j" "$bin/formation" run "$scenario" --host "$j" --udp-only "${host_args[@]}" \
     >"$out/hosts/robot$j.launcher.log" 2>&1 &
   pids+=($!)
+  children+=($!)
 done
 rc=0
-ip netns exec "fm$tag-robot0" "$bin/formation" run "$scenario" --host 0 --udp-only "$@" || rc=$?
+ip netns exec "fm$tag-robot0" "$bin/formation" run "$scenario" --host 0 --udp-only "$@" &
+children+=($!)
+wait "${children[-1]}" || rc=$?
 for ((j = 1; j <= q; j++)); do
   host_rc=0
   wait "${pids[j - 1]}" || host_rc=$?

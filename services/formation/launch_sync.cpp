@@ -79,6 +79,9 @@ std::uint32_t await_announcement(const LaunchLink& link, const std::string& scen
     if (auto run = choose_run(link.announcements(), scenario, digest)) return *run;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
+  if (runtime::stop_requested())
+    throw std::runtime_error("interrupted (SIGINT or SIGTERM) while waiting for the leader's announcement of " +
+                             scenario + "; nothing was started");
   throw std::runtime_error("no leader's launcher announced a run of " + scenario + " on DDS domain " +
                            std::to_string(domain) + " within " + std::to_string(static_cast<int>(limit_s)) +
                            " s (start `formation run SCENARIO --host 0` on the leader's host, with the same --domain; "

@@ -18,6 +18,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <iostream>
 #include <iterator>
 #include <map>
@@ -396,6 +397,8 @@ struct RunEnd {
   std::vector<std::string> died_after_end;  ///< crashed in their teardown (Fast DDS 2.9), "NAME (how)"
   std::vector<std::string> hung_after_end;  ///< stuck in their teardown, stopped
   std::int64_t last_exit_ns = 0;            ///< wall clock of the latest exit seen
+  /// Simulated time [s] at which the launcher was told to stop (SIGINT, SIGTERM).
+  std::optional<double> interrupted_at;
 };
 
 /// Watches the run from its epoch to its end, every 10 ms: carries out the
@@ -403,7 +406,8 @@ struct RunEnd {
 /// processes' heartbeats (live), reports a process that fails (and ends the run), and
 /// notes each process's CPU at the epoch, its resident memory and whether it
 /// went SCHED_FIFO. Ends when every process the run waits for has exited, when
-/// those left are stuck in their teardown, or 15 s past the run's end.
+/// those left are stuck in their teardown, 15 s past the run's end, or when the
+/// launcher is told to stop (SIGINT, SIGTERM: end.interrupted_at).
 RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArgs& a, const scenario::Scenario& sc,
                  std::int64_t epoch, bool failed_at_start, const LiveHealth& live) {
   const double end_sim = sc.duration + 5 * sc.tc;
@@ -425,6 +429,12 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
   for (;;) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     double sim_t = (wall_ns() - epoch) * 1e-9 * a.time_scale;
+    if (runtime::stop_requested()) {
+      end.interrupted_at = std::clamp(sim_t, 0.0, sc.duration);
+      std::printf("  t = %6.2f s: interrupted (SIGINT or SIGTERM); stopping the processes\n", *end.interrupted_at);
+      std::fflush(stdout);
+      break;
+    }
     if (a.lockstep) {
       // No wall-clock time: the run is over once the estimator has done its last cycle.
       const auto est = std::find_if(ps.begin(), ps.end(), [](const Process& p) { return p.name == "estimator"; });
@@ -607,18 +617,31 @@ nlohmann::json clock_report(const LaunchLink& link, const std::vector<runtime::C
 
 /// Exit code of a run that ended but is degraded (summary.json: verdict).
 constexpr int kDegradedExit = 3;
+/// Exit code of a run stopped by SIGINT or SIGTERM (a shell's 128 + SIGINT).
+constexpr int kInterruptedExit = 130;
 
 /// The leader's host's outputs, from the record: summary.json (the figures of
 /// `formation sim`, then the run's: hops, latencies, resources, heartbeats, the
 /// record's completeness, the verdict), states.csv and poses.csv; and the
-/// report on stdout. Returns whether the verdict is ok.
-bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vector<Process>& ps,
-                   std::size_t processes_in_run, const RunStart& run_start, const RunEnd& end, double run_wall,
-                   std::optional<std::uint64_t> udp_drops, std::chrono::steady_clock::time_point started,
-                   const nlohmann::json& clocks) {
+/// report on stdout. An interrupted run (end.interrupted_at) is summarised as
+/// far as it went, its verdict "interrupted". Returns the launcher's exit code:
+/// 0 (ok), kDegradedExit or kInterruptedExit.
+int write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vector<Process>& ps,
+                  std::size_t processes_in_run, const RunStart& run_start, const RunEnd& end, double run_wall,
+                  std::optional<std::uint64_t> udp_drops, std::chrono::steady_clock::time_point started,
+                  const nlohmann::json& clocks) {
   const std::size_t q = sc.follower_count();
-  const double sim_wall = sc.duration / a.time_scale;
+  const double ran = end.interrupted_at.value_or(sc.duration);  // simulated seconds of the run
+  const double sim_wall = ran / a.time_scale;
+  // The control steps due in that time.
+  const std::size_t steps_run = std::min(sc.steps(), static_cast<std::size_t>(std::floor(ran / sc.tc + 1e-9)));
   const RecordAnalysis r = analyse_record(a.out + "/record.pb", sc, a.time_scale);
+  if (r.rows.empty() && end.interrupted_at) {
+    std::cout << "formation run: interrupted at t = " << *end.interrupted_at
+              << " s, before any complete control step was recorded (no summary; " << a.out
+              << "/record.pb holds what was)\n";
+    return kInterruptedExit;
+  }
   if (r.rows.empty())
     throw std::runtime_error(a.out + "/record.pb: no complete control steps recorded" +
                              (a.record == "best-effort"
@@ -650,7 +673,7 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   extra["latency_to_recorder"] = a.lockstep ? nlohmann::json() : r.latency;
   extra["hops"] = a.lockstep ? nlohmann::json() : r.hops;
   extra["samples"] = r.counts;
-  extra["steps_expected"] = sc.steps() * q;
+  extra["steps_expected"] = steps_run * q;
   extra["resources"] = resources_of(ps, sim_wall);  // this host's processes
   if (udp_drops) {
     // Host-wide: datagrams the kernel dropped for full receive buffers during the run.
@@ -667,6 +690,8 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
     if (p.rt_done) realtime.push_back(p.name);
   extra["realtime_processes"] = realtime;
   extra["died_after_end"] = end.died_after_end;
+  // Interrupted: every figure covers [0, interrupted_at] only.
+  extra["interrupted_at"] = end.interrupted_at ? nlohmann::json(*end.interrupted_at) : nlohmann::json();
   extra["hung_after_end"] = end.hung_after_end;
   nlohmann::json health = nlohmann::json::object();
   for (const auto& [name, h] : r.health)
@@ -742,7 +767,7 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   extra["record_complete"] = complete;
   if (r.recorder_foreign > 0) extra["recorder_foreign"] = r.recorder_foreign;
   VerdictFacts facts;
-  facts.steps = sc.steps();
+  facts.steps = steps_run;
   facts.followers = q;
   facts.lockstep = a.lockstep;
   facts.record_complete = complete;
@@ -755,10 +780,17 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
       if (c.contains("over_run")) u += std::abs(c["over_run"]["residual_end_ms"].get<double>());
       facts.clock_uncertainty_ms = std::max(facts.clock_uncertainty_ms, u);
     }
-  const Verdict verdict = judge_run(facts);
+  Verdict verdict = judge_run(facts);
+  if (end.interrupted_at) {
+    std::ostringstream why;
+    why << "interrupted at t = " << std::fixed << std::setprecision(2) << *end.interrupted_at << " s of " << sc.duration
+        << " s (SIGINT or SIGTERM): the figures cover the part that ran";
+    verdict.reasons.insert(verdict.reasons.begin(), why.str());
+  }
+  const char* verdict_name = end.interrupted_at ? "interrupted" : verdict.ok() ? "ok" : "degraded";
   if (clocks.is_object()) extra["clock_uncertainty_ms"] = facts.clock_uncertainty_ms;
   extra["unmeasured_follower_steps"] = r.unmeasured;
-  extra["verdict"] = verdict.ok() ? "ok" : "degraded";
+  extra["verdict"] = verdict_name;
   extra["verdict_reasons"] = verdict.reasons;
   sim::print_summary(s, false);
   if (a.lockstep)
@@ -783,11 +815,12 @@ bool write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::ve
   std::cout << "wrote " << a.out << "/summary.json, states.csv, leader.csv, poses.csv, record.pb\n";
   if (verdict.ok()) {
     std::cout << "verdict: ok\n";
-  } else {
-    std::cout << "verdict: DEGRADED (exit code " << kDegradedExit << ")\n";
-    for (const auto& why : verdict.reasons) std::cout << "  - " << why << "\n";
+    return 0;
   }
-  return verdict.ok();
+  const int code = end.interrupted_at ? kInterruptedExit : kDegradedExit;
+  std::cout << "verdict: " << (end.interrupted_at ? "INTERRUPTED" : "DEGRADED") << " (exit code " << code << ")\n";
+  for (const auto& why : verdict.reasons) std::cout << "  - " << why << "\n";
+  return code;
 }
 
 }  // namespace
@@ -910,6 +943,9 @@ Command add_run_command(CLI::App& app) {
   return {cmd, [a]() {
     const scenario::Scenario sc = scenario::load_scenario(a->scenario, a->architecture);
     if (auto e = a->validate(sc)) throw std::invalid_argument(*e);
+    // SIGINT/SIGTERM end the run in order (its processes stopped, what was
+    // recorded summarised) instead of killing the launcher and orphaning them.
+    runtime::install_signal_handlers();
     a->inject.insert(a->inject.begin(), sc.inject.begin(), sc.inject.end());  // the scenario's first
     const std::size_t q = sc.follower_count();
     const bool leader_host = a->host <= 0;
@@ -1129,6 +1165,14 @@ Command add_run_command(CLI::App& app) {
                                  " within " + std::to_string(static_cast<int>(run.startup + 30.0)) + " s");
       }
     }
+    if (runtime::stop_requested()) {
+      stop_all(ps, 2.0);
+      if (leader_host) std::filesystem::remove(run.start_dir + "/run");
+      std::cout << "formation run: interrupted (SIGINT or SIGTERM) before the run's start; its processes are "
+                   "stopped (logs in "
+                << a->out << "/logs)\n";
+      return kInterruptedExit;
+    }
     const std::int64_t epoch = run_start.epoch_ns;
 
     const RunEnd end = supervise(ps, plan, *a, sc, epoch, failed, live);
@@ -1140,26 +1184,27 @@ Command add_run_command(CLI::App& app) {
     // this); processes stopped stuck in their teardown end it at the last exit.
     const double run_wall = ((end.hung_after_end.empty() ? wall_ns() : end.last_exit_ns) - epoch) * 1e-9;
     const auto udp_drops_after = udp_receive_buffer_errors();
-    if (end.failed) throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
+    if (end.failed && !end.interrupted_at)
+      throw std::runtime_error("a process failed; the run is incomplete (logs in " + a->out + "/logs)");
     if (!leader_host) {
       // The record and the run's outputs are the leader's host's; this host's
       // own processes' costs stay here (host.json).
       nlohmann::json host;
       host["host"] = a->host;
       host["run_id"] = a->run_id;
-      host["resources"] = resources_of(ps, sc.duration / a->time_scale);
+      host["resources"] = resources_of(ps, end.interrupted_at.value_or(sc.duration) / a->time_scale);
+      host["interrupted_at"] = end.interrupted_at ? nlohmann::json(*end.interrupted_at) : nlohmann::json();
       std::ofstream file(a->out + "/host.json");
       file << host.dump(1) << "\n";
       if (!file) std::cerr << "host " << a->host << ": could not write " << a->out << "/host.json\n";
-      std::cout << "host " << a->host << ": its processes finished (their resources: " << a->out << "/host.json)\n";
-      return 0;
+      std::cout << "host " << a->host << ": its processes " << (end.interrupted_at ? "stopped" : "finished")
+                << " (their resources: " << a->out << "/host.json)\n";
+      return end.interrupted_at ? kInterruptedExit : 0;
     }
     std::optional<std::uint64_t> udp_drops;
     if (udp_drops_before && udp_drops_after) udp_drops = *udp_drops_after - *udp_drops_before;
     const nlohmann::json clocks = link ? clock_report(*link, clocks_at_start) : nlohmann::json();
-    return write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started, clocks)
-               ? 0
-               : kDegradedExit;
+    return write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started, clocks);
   }};
 }
 

@@ -35,6 +35,8 @@ formation_script_test(integration active_sensing_acceptance active_sensing_accep
 formation_script_test(integration record_tools record_tools_run.sh 69 300)
 # formation topic echo / hz beside a real-time run, by its run id.
 formation_script_test(integration topic_tools topic_tools_run.sh 70 300)
+# SIGTERM to the launcher alone: the run's processes stopped, exit 130, the part run summarised.
+formation_script_test(integration interrupted interrupt_run.sh 58 120 launcher)
 # The live view (label view, run from .ci/run: its clients come from the npm
 # registry): the page in headless Chromium and Foxglove's client during a real
 # run, hostile clients; formation play of a record into the view.
@@ -206,6 +208,8 @@ set_tests_properties(netns.paper_secured_hosts PROPERTIES
 # Hosts whose clocks disagree (+40 ms, -25 ms drifting 50 ppm): measured,
 # corrected, reported; 200 ms refused before the start.
 formation_script_test(netns clock_hosts clock_hosts_run.sh 74 400)
+# SIGTERM to the testbed: its launcher's processes and its namespaces go, the part run summarised.
+formation_script_test(netns testbed_interrupted interrupt_run.sh 59 120 testbed)
 # ... and every host one process, decentralized (--group 1 --group-leader with
 # --host j on each launcher): the paper's contrast, every sample recorded.
 formation_distributed_test(netns paper_one_process_per_host 57 paper_simulation.pbtxt 1 --lossless --error-ratio 1.5

@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# A run told to stop (SIGTERM to the launcher alone, as a service manager or
+# `podman stop` sends it) ends in order: every process of the run is stopped,
+# the launcher exits 130, and what was recorded is summarised as far as it
+# went (summary.json: verdict "interrupted", interrupted_at, a lossless
+# record of that part). MODE testbed (label netns, root): the same through
+# deploy/testbed/netns_run.sh, whose network namespaces must go too.
+# Usage: interrupt_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR [launcher|testbed]
+set -euo pipefail
+bin=$1 src=$2 domain=$3 out=$4 mode=${5:-launcher}
+scenario=$src/deploy/scenarios/paper_simulation.pbtxt
+run_id=$(printf '7e57%04x' "$domain")
+tag=i$domain
+rm -rf "$out"
+mkdir -p "$out"
+if [[ $mode == testbed ]]; then
+  TESTBED_TAG=$tag FORMATION_BIN=$bin "$src/deploy/testbed/netns_run.sh" "$scenario" --time-scale 1 \
+    --domain "$domain" --run-id "$run_id" --out "$out/run" >"$out/run.log" 2>&1 &
+else
+  "$bin/formation" run "$scenario" --time-scale 1 --domain "$domain" --run-id "$run_id" --out "$out/run" \
+    >"$out/run.log" 2>&1 &
+fi
+pid=$!
+# Into the run (past its start), then the signal.
+for _ in $(seq 600); do
+  grep -q "t = *[3-9]\.[0-9]* s of" "$out/run.log" 2>/dev/null && break
+  kill -0 "$pid" 2>/dev/null || break
+  sleep 0.1
+done
+signalled=$SECONDS
+kill -TERM "$pid"
+rc=0
+wait "$pid" || rc=$?
+stopped_after=$((SECONDS - signalled))
+left=$(pgrep -fc -- "--run $run_id" || true)
+namespaces=$(ip netns list 2>/dev/null | grep -c "^fm$tag-" || true)
+cat "$out/run.log"
+
+/usr/bin/python3 - "$out" "$rc" "$stopped_after" "$left" "$namespaces" "$mode" <<'PY'
+import json, os, sys
+out, rc, stopped_after, left, namespaces, mode = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]), sys.argv[6]
+failed = []
+def check(ok, what):
+    print(("PASS " if ok else "FAIL ") + what)
+    if not ok:
+        failed.append(what)
+
+check(rc == 130, f"the launcher exits 130 (exit code {rc})")
+check(stopped_after <= 15, f"it stopped within {stopped_after} s of the signal (at most 15)")
+check(left == 0, f"no process of the run is left ({left} found)")
+if mode == "testbed":
+    check(namespaces == 0, f"the testbed's network namespaces are gone ({namespaces} left)")
+path = f"{out}/run/summary.json"
+check(os.path.exists(path), "summary.json is written")
+if os.path.exists(path):
+    s = json.load(open(path))
+    at = s.get("interrupted_at")
+    check(s.get("verdict") == "interrupted", f"verdict {s.get('verdict')!r} (interrupted)")
+    check(at is not None and 2.0 <= at < 40.0, f"interrupted_at {at} s: inside the 40 s run, past its start")
+    reasons = s.get("verdict_reasons", [])
+    check(bool(reasons) and reasons[0].startswith("interrupted at t = "),
+          "the first reason says when it was interrupted: " + (reasons[0] if reasons else "none"))
+    check(s.get("record_complete") is True, "the record holds every sample the processes published before the stop")
+    # Figures over the part run: the steps due then, not the scenario's.
+    check(at is not None and abs(s.get("steps_expected", 0) / 2 - at / s["tc"]) <= 2,
+          f"steps_expected {s.get('steps_expected')} covers the {at} s run (2 followers)")
+    check(not any(r.startswith("vision") for r in reasons[1:]),
+          "no camera is judged short of frames the run did not reach")
+sys.exit(1 if failed else 0)
+PY
