@@ -4,12 +4,22 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 namespace formation::cli {
 
 using Action = std::function<int()>;
+
+/// Exit code of a command stopped by SIGINT or SIGTERM (a shell's 128 + SIGINT).
+constexpr int kInterruptedExit = 130;
+
+/// Thrown by a command told to stop (SIGINT, SIGTERM) once it has stopped what
+/// it started; what() says how far it got. `formation` exits kInterruptedExit.
+struct Interrupted : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
 
 struct Command {
   CLI::App* app;  ///< the subcommand

@@ -59,6 +59,9 @@ int main(int argc, char** argv) {
   try {
     for (const auto& c : commands)
       if (c.app->parsed()) return c.run();
+  } catch (const formation::cli::Interrupted& e) {
+    std::cerr << "formation: " << e.what() << "\n";
+    return formation::cli::kInterruptedExit;
   } catch (const std::exception& e) {
     std::cerr << "formation: error: " << e.what() << "\n";
     return 1;

@@ -2,26 +2,28 @@
 // sim or trial by trial in formation run (--lockstep or on the wall clock), Fig. 4 and Fig. 7, and a
 // report checking each claim.
 
+#include <signal.h>
 #include <sys/wait.h>
 
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
-#include <fstream>
-#include <sstream>
-#include <thread>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <memory>
-#include <optional>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <sstream>
 #include <stdexcept>
+#include <thread>
 
 #include "commands.h"
-#include "launcher.h"
+#include "formation/runtime/runtime.h"
 #include "formation/scenario/scenario.h"
 #include "formation/sim/simulator.h"
+#include "launcher.h"
 #include "reproduce.h"
 
 namespace formation::cli {
@@ -109,8 +111,17 @@ std::vector<sim::StepRow> run_trials(const ReproduceArgs& a, const std::string& 
               std::to_string(i), "--domain", std::to_string(a.domain), "--vision", vision, "--out", out};
     if (lockstep) p.argv.insert(p.argv.begin() + 3, "--lockstep");
     spawn(p, out);
-    while (poll(p)) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    bool told = false;
+    while (poll(p)) {
+      // Told to stop: so is the trial's run (it stops its processes and summarises what ran).
+      if (runtime::stop_requested() && !told) told = ::kill(p.pid, SIGTERM) == 0;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
     const int code = WIFEXITED(p.status) ? WEXITSTATUS(p.status) : -1;
+    if (told || runtime::stop_requested())
+      throw Interrupted("reproduce interrupted (SIGINT or SIGTERM) in trial " + std::to_string(i + 1) + " of " +
+                        std::to_string(a.trials) + " (" + a.runtime + "; its run exited " + std::to_string(code) +
+                        ", log " + out + "/run.log); no report written");
     // 3: ended but degraded (its outputs written): in lockstep a verdict on
     // timing says nothing of the loop; in real time it is part of what is
     // reproduced, and said.
@@ -200,6 +211,8 @@ Command add_reproduce_command(CLI::App& app) {
   cmd->add_flag("!--no-figures", a->figures, "Only the report (no matplotlib)");
   return {cmd, [a]() {
     if (a->scenarios.empty()) a->scenarios = default_scenarios();
+    // Runs as processes: a stop ends the trial's run in order (formation sim stops at once, as it always did).
+    if (a->runtime != "sim") runtime::install_signal_handlers();
     std::filesystem::create_directories(a->out);
     scenario::Scenario sim_sc, exp_sc;
     if (a->vision == "render" && a->runtime == "sim")

@@ -430,6 +430,11 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     double sim_t = (wall_ns() - epoch) * 1e-9 * a.time_scale;
     if (runtime::stop_requested()) {
+      if (a.lockstep) {
+        // No wall clock to tell: as far as the processes' heartbeats say the loop got.
+        sim_t = 0.0;
+        for (const auto& [name, h] : live.snapshots()) sim_t = std::max(sim_t, h.sim_time);
+      }
       end.interrupted_at = std::clamp(sim_t, 0.0, sc.duration);
       std::printf("  t = %6.2f s: interrupted (SIGINT or SIGTERM); stopping the processes\n", *end.interrupted_at);
       std::fflush(stdout);
@@ -617,8 +622,6 @@ nlohmann::json clock_report(const LaunchLink& link, const std::vector<runtime::C
 
 /// Exit code of a run that ended but is degraded (summary.json: verdict).
 constexpr int kDegradedExit = 3;
-/// Exit code of a run stopped by SIGINT or SIGTERM (a shell's 128 + SIGINT).
-constexpr int kInterruptedExit = 130;
 
 /// The leader's host's outputs, from the record: summary.json (the figures of
 /// `formation sim`, then the run's: hops, latencies, resources, heartbeats, the

@@ -37,6 +37,7 @@ formation_script_test(integration record_tools record_tools_run.sh 69 300)
 formation_script_test(integration topic_tools topic_tools_run.sh 70 300)
 # SIGTERM to the launcher alone: the run's processes stopped, exit 130, the part run summarised.
 formation_script_test(integration interrupted interrupt_run.sh 58 120 launcher)
+formation_script_test(integration reproduce_interrupted interrupt_run.sh 26 120 reproduce)
 # The live view (label view, run from .ci/run: its clients come from the npm
 # registry): the page in headless Chromium and Foxglove's client during a real
 # run, hostile clients; formation play of a record into the view.

@@ -4,8 +4,10 @@
 # the launcher exits 130, and what was recorded is summarised as far as it
 # went (summary.json: verdict "interrupted", interrupted_at, a lossless
 # record of that part). MODE testbed (label netns, root): the same through
-# deploy/testbed/netns_run.sh, whose network namespaces must go too.
-# Usage: interrupt_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR [launcher|testbed]
+# deploy/testbed/netns_run.sh, whose network namespaces must go too. MODE
+# reproduce: `formation reproduce --runtime lockstep` stops its trial's run,
+# exits 130 naming the trial, and writes no report.
+# Usage: interrupt_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR [launcher|testbed|reproduce]
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4 mode=${5:-launcher}
 scenario=$src/deploy/scenarios/paper_simulation.pbtxt
@@ -13,6 +15,36 @@ run_id=$(printf '7e57%04x' "$domain")
 tag=i$domain
 rm -rf "$out"
 mkdir -p "$out"
+if [[ $mode == reproduce ]]; then
+  "$bin/formation" reproduce --out "$out/run" --trials 3 --runtime lockstep --domain "$domain" --no-figures \
+    >"$out/run.log" 2>&1 &
+  pid=$!
+  # Into the second trial's run.
+  for _ in $(seq 600); do
+    grep -q "trial 1 of 3 (lockstep) done" "$out/run.log" 2>/dev/null && break
+    kill -0 "$pid" 2>/dev/null || break
+    sleep 0.1
+  done
+  sleep 1
+  kill -TERM "$pid"
+  rc=0
+  wait "$pid" || rc=$?
+  left=$(pgrep -fc -- "--domain $domain " || true)
+  cat "$out/run.log"
+  /usr/bin/python3 - "$out" "$rc" "$left" <<'PY'
+import os, sys
+out, rc, left = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+log = open(f"{out}/run.log").read()
+checks = [(rc == 130, f"formation reproduce exits 130 (exit code {rc})"),
+          (left == 0, f"no process of its trial's run is left ({left} found)"),
+          ("interrupted (SIGINT or SIGTERM) in trial 2 of 3" in log, "the message names the trial it stopped in"),
+          (not os.path.exists(f"{out}/run/report.md"), "no report is written from the trials it did not finish")]
+for ok, what in checks:
+    print(("PASS " if ok else "FAIL ") + what)
+sys.exit(0 if all(ok for ok, _ in checks) else 1)
+PY
+  exit
+fi
 if [[ $mode == testbed ]]; then
   TESTBED_TAG=$tag FORMATION_BIN=$bin "$src/deploy/testbed/netns_run.sh" "$scenario" --time-scale 1 \
     --domain "$domain" --run-id "$run_id" --out "$out/run" >"$out/run.log" 2>&1 &
