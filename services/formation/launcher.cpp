@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -46,9 +47,17 @@ void spawn(Process& p, const std::string& log_dir) {
   ++p.starts;
   p.exited = false;
   p.spawned_ns = wall_ns();
+  const pid_t launcher = ::getpid();
   p.pid = ::fork();
   if (p.pid < 0) throw std::runtime_error("fork failed for " + p.name);
   if (p.pid == 0) {
+    // A launcher killed outright (SIGKILL, the OOM killer) takes its processes
+    // with it: each is sent SIGTERM and stops in order. Through a launch prefix
+    // (ip netns exec) too: the setting survives exec. It is tied to the forking
+    // thread, the launcher's main one, which lives as long as the launcher.
+    ::prctl(PR_SET_PDEATHSIG, SIGTERM);
+    if (::getppid() != launcher) ::_exit(1);  // it died before the line above
+
     const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     if (fd >= 0) {
       ::dup2(fd, 1);

@@ -60,7 +60,8 @@ Kill parse_kill(const std::string& spec);
 std::int64_t wall_ns();
 
 /// Starts p (its argv; stdout and stderr to LOG_DIR/NAME.log, or
-/// NAME.restartN.log for a restart); throws if fork fails.
+/// NAME.restartN.log for a restart); throws if fork fails. p gets SIGTERM if
+/// the calling thread (keep it the launcher's main one) dies first.
 void spawn(Process& p, const std::string& log_dir);
 /// Whether p is still running (reaps it, with its rusage, once it has exited).
 bool poll(Process& p);

@@ -67,6 +67,26 @@ stopped_after=$((SECONDS - signalled))
 left=$(pgrep -fc -- "--run $run_id" || true)
 namespaces=$(ip netns list 2>/dev/null | grep -c "^fm$tag-" || true)
 cat "$out/run.log"
+if [[ $mode == launcher ]]; then
+  # Killed outright (SIGKILL, the OOM killer): no launcher to stop them, so the processes must stop themselves.
+  killed_id=$(printf '7e58%04x' "$domain")
+  "$bin/formation" run "$scenario" --time-scale 1 --domain "$domain" --run-id "$killed_id" --out "$out/killed" \
+    >"$out/killed.log" 2>&1 &
+  pid=$!
+  for _ in $(seq 600); do
+    grep -q "t = *[3-9]\.[0-9]* s of" "$out/killed.log" 2>/dev/null && break
+    kill -0 "$pid" 2>/dev/null || break
+    sleep 0.1
+  done
+  kill -KILL "$pid"
+  wait "$pid" || true
+  for _ in $(seq 100); do
+    pgrep -f -- "--run $killed_id" >/dev/null || break
+    sleep 0.1
+  done
+  pgrep -fc -- "--run $killed_id" >"$out/killed_left" || true
+  pkill -KILL -f -- "--run $killed_id" || true
+fi
 
 /usr/bin/python3 - "$out" "$rc" "$stopped_after" "$left" "$namespaces" "$mode" <<'PY'
 import json, os, sys
@@ -98,5 +118,11 @@ if os.path.exists(path):
           f"steps_expected {s.get('steps_expected')} covers the {at} s run (2 followers)")
     check(not any(r.startswith("vision") for r in reasons[1:]),
           "no camera is judged short of frames the run did not reach")
+if mode == "launcher":
+    log = open(f"{out}/killed.log").read()
+    killed_left = int(open(f"{out}/killed_left").read())
+    check(killed_left == 0, f"SIGKILL: the launcher's processes stop with it ({killed_left} left after 10 s)")
+    check(os.path.getsize(f"{out}/killed/record.pb") > 0 if os.path.exists(f"{out}/killed/record.pb") else False,
+          "SIGKILL: the record of the part that ran is on disk")
 sys.exit(1 if failed else 0)
 PY
