@@ -37,7 +37,9 @@ formation_script_test(integration record_tools record_tools_run.sh 69 300)
 formation_script_test(integration topic_tools topic_tools_run.sh 70 300)
 # SIGTERM to the launcher alone: the run's processes stopped, exit 130, the part run summarised.
 formation_script_test(integration interrupted interrupt_run.sh 58 120 launcher)
+# formation reproduce --runtime lockstep told to stop: its trial's run too (heavy, as reproduce_lockstep).
 formation_script_test(integration reproduce_interrupted interrupt_run.sh 26 120 reproduce)
+set_tests_properties(integration.reproduce_interrupted PROPERTIES LABELS "integration;heavy")
 # The live view (label view, run from .ci/run: its clients come from the npm
 # registry): the page in headless Chromium and Foxglove's client during a real
 # run, hostile clients; formation play of a record into the view.
@@ -58,8 +60,10 @@ set_tests_properties(view.mcap PROPERTIES FIXTURES_REQUIRED view_npm)
 set_tests_properties(integration.reproduce_lockstep integration.reproduce_realtime integration.reproduce_render
                      integration.topic_tools
                      PROPERTIES LABELS "integration;heavy")
-# The paper's scenario (q = 2) converges like the in-process simulator.
+# The paper's scenario (q = 2) converges like the in-process simulator (label
+# heavy: integration.paper_realtime below checks the same with --realtime).
 formation_distributed_test(integration paper_distributed 31 paper_simulation.pbtxt 1 --lossless)
+set_tests_properties(integration.paper_distributed PROPERTIES LABELS "integration;heavy")
 # Decentralized (issue 24): each follower's loop on its own host, in real time;
 # the paper's contrast, and the curved-tract range error within 1.5x of the
 # centralized simulator's (15 trials).

@@ -116,8 +116,11 @@ if os.path.exists(path):
     # Figures over the part run: the steps due then, not the scenario's.
     check(at is not None and abs(s.get("steps_expected", 0) / 2 - at / s["tc"]) <= 2,
           f"steps_expected {s.get('steps_expected')} covers the {at} s run (2 followers)")
-    check(not any(r.startswith("vision") for r in reasons[1:]),
-          "no camera is judged short of frames the run did not reach")
+    # A loaded machine may miss frames; those of steps the run never reached are not counted.
+    steps_run = s.get("steps_expected", 0) // 2
+    cams = [r for r in reasons[1:] if r.startswith("vision")]
+    check(all(f" of {steps_run} frames" in r for r in cams),
+          f"a camera is judged against the {steps_run} steps that ran: " + ("; ".join(cams) if cams else "none short"))
 if mode == "launcher":
     log = open(f"{out}/killed.log").read()
     killed_left = int(open(f"{out}/killed_left").read())
