@@ -233,7 +233,10 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
     }
     if (exited_before_run(ps, logs, failed)) break;
   }
-  if (missing.empty()) {
+  if (runtime::stop_requested()) {
+    std::printf("discovery: interrupted after %.1f s (%zu of %zu processes matched their peers)\n", elapsed(),
+                expected.size() - missing.size(), expected.size());
+  } else if (missing.empty()) {
     std::printf("discovery: all %zu processes matched their peers in %.2f s\n", expected.size(), elapsed());
   } else {
     std::string names;

@@ -1077,7 +1077,7 @@ Command add_run_command(CLI::App& app) {
       // chances with a fresh participant, every quarter of the startup limit.
       run_start = start_run(ps, remote, run.start_dir, run.startup, a->security.empty() ? 0.0 : 0.25 * run.startup,
                             a->out + "/logs", failed, remote_ready);
-      if (link && !failed) {
+      if (link && !failed && !runtime::stop_requested()) {
         // Exchanges over at least 3 s, so that each host's drift is fitted
         // (runtime::estimate_clock's 2 s) and corrected with its offset: 50
         // ppm left uncorrected is 3 ms (30 % of a 10 ms period) a minute.
@@ -1094,7 +1094,7 @@ Command add_run_command(CLI::App& app) {
         run_start.epoch_ns = wall_ns() + 300000000LL;
       }
       runtime::RunEpoch epoch{run_start.epoch_ns, {}};
-      if (link && !failed) {
+      if (link && !failed && !runtime::stop_requested()) {
         const double tolerance = a->clock_tolerance > 0 ? a->clock_tolerance : 0.25 * sc.tc;
         std::vector<runtime::ClockMap> corrections(q + 1);
         for (std::size_t j = 1; j <= q; ++j) {
@@ -1118,7 +1118,13 @@ Command add_run_command(CLI::App& app) {
         }
         link->start(run_id, sc.name, digest, run_start.epoch_ns, corrections);
       }
-      runtime::publish_epoch(run.start_dir, epoch);
+      if (!runtime::stop_requested()) {
+        runtime::publish_epoch(run.start_dir, epoch);
+      } else if (link) {
+        // Interrupted before the start: the other hosts' launchers stop theirs now, not at their start-up limit.
+        link->refuse(run_id, sc.name, digest, "its launcher was interrupted (SIGINT or SIGTERM) before the start");
+        std::this_thread::sleep_for(std::chrono::seconds(1));  // for the other launchers to hear it
+      }
     } else {
       // From the shared directory, or the leader's announcement (then this
       // host's processes get its clock's correction with the epoch).

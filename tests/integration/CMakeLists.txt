@@ -40,6 +40,9 @@ formation_script_test(integration interrupted interrupt_run.sh 58 120 launcher)
 # formation reproduce --runtime lockstep told to stop: its trial's run too (heavy, as reproduce_lockstep).
 formation_script_test(integration reproduce_interrupted interrupt_run.sh 26 120 reproduce)
 set_tests_properties(integration.reproduce_interrupted PROPERTIES LABELS "integration;heavy")
+# The leader's launcher of a run over DDS (--host 0) stopped before the start: the other hosts' stop too.
+formation_script_test(integration hosts_interrupted interrupt_run.sh 27 120 hosts)
+set_tests_properties(integration.hosts_interrupted PROPERTIES LABELS "integration;heavy")
 # The live view (label view, run from .ci/run: its clients come from the npm
 # registry): the page in headless Chromium and Foxglove's client during a real
 # run, hostile clients; formation play of a record into the view.

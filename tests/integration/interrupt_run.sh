@@ -6,8 +6,10 @@
 # record of that part). MODE testbed (label netns, root): the same through
 # deploy/testbed/netns_run.sh, whose network namespaces must go too. MODE
 # reproduce: `formation reproduce --runtime lockstep` stops its trial's run,
-# exits 130 naming the trial, and writes no report.
-# Usage: interrupt_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR [launcher|testbed|reproduce]
+# exits 130 naming the trial, and writes no report. MODE hosts: the leader's
+# launcher of a run started over DDS (--host 0, host 2 never comes) stopped
+# before the start: host 1's launcher is told, and stops its processes at once.
+# Usage: interrupt_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR [launcher|testbed|reproduce|hosts]
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4 mode=${5:-launcher}
 scenario=$src/deploy/scenarios/paper_simulation.pbtxt
@@ -39,6 +41,44 @@ checks = [(rc == 130, f"formation reproduce exits 130 (exit code {rc})"),
           (left == 0, f"no process of its trial's run is left ({left} found)"),
           ("interrupted (SIGINT or SIGTERM) in trial 2 of 3" in log, "the message names the trial it stopped in"),
           (not os.path.exists(f"{out}/run/report.md"), "no report is written from the trials it did not finish")]
+for ok, what in checks:
+    print(("PASS " if ok else "FAIL ") + what)
+sys.exit(0 if all(ok for ok, _ in checks) else 1)
+PY
+  exit
+fi
+if [[ $mode == hosts ]]; then
+  "$bin/formation" run "$scenario" --host 1 --domain "$domain" --run-id "$run_id" --out "$out/host1" \
+    >"$out/host1.log" 2>&1 &
+  host1=$!
+  "$bin/formation" run "$scenario" --host 0 --domain "$domain" --run-id "$run_id" --out "$out/run" \
+    >"$out/run.log" 2>&1 &
+  pid=$!
+  for _ in $(seq 600); do
+    [[ -n $(ls "$out/run/start" 2>/dev/null) ]] && break  # its processes are starting
+    sleep 0.1
+  done
+  sleep 2
+  kill -TERM "$pid"
+  rc=0 host_rc=0
+  wait "$pid" || rc=$?
+  told=$SECONDS
+  wait "$host1" || host_rc=$?
+  host_after=$((SECONDS - told))
+  left=$(pgrep -fc -- "--run $run_id" || true)
+  cat "$out/run.log" "$out/host1.log"
+  /usr/bin/python3 - "$out" "$rc" "$host_rc" "$host_after" "$left" <<'PY'
+import os, sys
+out, rc, host_rc, host_after, left = sys.argv[1], *map(int, sys.argv[2:6])
+log, host_log = open(f"{out}/run.log").read(), open(f"{out}/host1.log").read()
+checks = [(rc == 130, f"the leader's launcher exits 130 (exit code {rc})"),
+          ("before the run's start" in log and "discovery: interrupted after" in log,
+           "it says it was interrupted before the start, in discovery"),
+          (host_rc != 0 and "its launcher was interrupted (SIGINT or SIGTERM) before the start" in host_log,
+           f"host 1's launcher is told why (exit code {host_rc})"),
+          (host_after <= 5, f"host 1's launcher ended {host_after} s after the leader's (at most 5)"),
+          (left == 0, f"no process of the run is left on either host ({left} found)"),
+          (not os.path.exists(f"{out}/run/summary.json"), "no summary of a run that never started")]
 for ok, what in checks:
     print(("PASS " if ok else "FAIL ") + what)
 sys.exit(0 if all(ok for ok, _ in checks) else 1)
