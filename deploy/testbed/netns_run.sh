@@ -10,7 +10,8 @@
 # Usage (root): deploy/testbed/netns_run.sh SCENARIO [formation run options...]
 #   (a drop-in for `formation run SCENARIO ...`, e.g. --out DIR --time-scale 1)
 #   FORMATION_BIN  the build's bin directory (default: build/bin beside this script's repository)
-#   TESTBED_TAG    a short tag making the namespace names unique (default: from the PID)
+#   TESTBED_TAG    a short tag making the namespace names unique (default: the PID modulo
+#                  10000, or the next one whose namespaces do not exist)
 #   TESTBED_LAUNCHERS  one (default): one launcher starts every robot's processes
 #                  in its namespace; per-host: each namespace runs its own
 #                  `formation run --host j` (as on separate machines: they find
