@@ -17,17 +17,23 @@ run_id=$(printf '7e57%04x' "$domain")
 tag=i$domain
 rm -rf "$out"
 mkdir -p "$out"
+# await_line FILE PATTERN PID: until FILE has a line matching PATTERN (grep -E),
+# PID has exited, or 60 s have passed.
+await_line() {
+  for _ in $(seq 600); do
+    grep -qE "$2" "$1" 2>/dev/null && return
+    kill -0 "$3" 2>/dev/null || return
+    sleep 0.1
+  done
+}
+# Past the run's start: a progress line at t >= 3 s.
+into_run='t = *[3-9]\.[0-9]* s of'
 if [[ $mode == reproduce ]]; then
   "$bin/formation" reproduce --out "$out/run" --trials 3 --runtime lockstep --domain "$domain" --no-figures \
     >"$out/run.log" 2>&1 &
   pid=$!
-  # Into the second trial's run.
-  for _ in $(seq 600); do
-    grep -q "trial 1 of 3 (lockstep) done" "$out/run.log" 2>/dev/null && break
-    kill -0 "$pid" 2>/dev/null || break
-    sleep 0.1
-  done
-  sleep 1
+  await_line "$out/run.log" "trial 1 of 3 \(lockstep\) done" "$pid"
+  sleep 1  # into the second trial's run
   kill -TERM "$pid"
   rc=0
   wait "$pid" || rc=$?
@@ -93,12 +99,7 @@ else
     >"$out/run.log" 2>&1 &
 fi
 pid=$!
-# Into the run (past its start), then the signal.
-for _ in $(seq 600); do
-  grep -q "t = *[3-9]\.[0-9]* s of" "$out/run.log" 2>/dev/null && break
-  kill -0 "$pid" 2>/dev/null || break
-  sleep 0.1
-done
+await_line "$out/run.log" "$into_run" "$pid"
 signalled=$SECONDS
 kill -TERM "$pid"
 rc=0
@@ -113,11 +114,7 @@ if [[ $mode == launcher ]]; then
   "$bin/formation" run "$scenario" --time-scale 1 --domain "$domain" --run-id "$killed_id" --out "$out/killed" \
     >"$out/killed.log" 2>&1 &
   pid=$!
-  for _ in $(seq 600); do
-    grep -q "t = *[3-9]\.[0-9]* s of" "$out/killed.log" 2>/dev/null && break
-    kill -0 "$pid" 2>/dev/null || break
-    sleep 0.1
-  done
+  await_line "$out/killed.log" "$into_run" "$pid"
   kill -KILL "$pid"
   wait "$pid" || true
   for _ in $(seq 100); do
