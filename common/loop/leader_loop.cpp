@@ -24,6 +24,8 @@ const char* to_string(Silence s) {
     case Silence::kLeaderExecutor: return "leader executor silent";
     case Silence::kCamera: return "camera silent";
     case Silence::kLeaderInput: return "leader input silent";
+    case Silence::kLeaderCamera:
+      return "leader camera silent";
   }
   return "?";
 }
@@ -36,6 +38,10 @@ const char* to_string(LoopEvent::Kind kind) {
     case LoopEvent::Kind::kSettleTimedOut: return "settle_timed_out";
     case LoopEvent::Kind::kCovarianceReset: return "covariance_reset";
     case LoopEvent::Kind::kLeaderResumes: return "leader_resumes";
+    case LoopEvent::Kind::kHeld:
+      return "held";
+    case LoopEvent::Kind::kResumed:
+      return "resumed";
   }
   return "?";
 }
@@ -213,6 +219,14 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
     reinitialised = measured = true;
     events.push_back(event(Kind::kBack));
   }
+  // A hold is reported when it starts and ends; a lost follower is stopped anyway (and reported back instead).
+  const Silence held = t.standing.lost() ? Silence::kNone : in.held;
+  if (held != t.held && !(held == Silence::kNone && t.standing.lost())) {
+    LoopEvent e = event(held != Silence::kNone ? Kind::kHeld : Kind::kResumed);
+    e.why = held != Silence::kNone ? held : t.held;
+    events.push_back(e);
+  }
+  t.held = held;
   if (t.standing.lost() || reinitialised) {
     // Nothing (more) to fuse; a lost robot is told to stop (below).
   } else if (cfg_.delay_aware) {
@@ -233,7 +247,7 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
     events.push_back(event(settle == core::FollowerStanding::Change::kSettled ? Kind::kSettled : Kind::kSettleTimedOut));
   const core::Setpoint zero_rate = core::Setpoint::Zero();
   core::Velocity uf;
-  if (!t.standing.driven()) {
+  if (!t.standing.driven() || held != Silence::kNone) {
     uf = core::Velocity::Zero();
   } else if (cfg_.control_on_truth && in.truth) {
     uf = ctrl_.command(*in.truth, in.desired, zero_rate, ul);
@@ -265,6 +279,7 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
     events.push_back(event(Kind::kCovarianceReset));
   }
   out.lost = t.standing.lost();
+  out.held = held != Silence::kNone;
   out.driven = t.standing.driven();
   out.observable = std::abs(out.det_j) > cfg_.observable_threshold;
   out.measured = measured;

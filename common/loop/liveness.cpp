@@ -31,7 +31,11 @@ void Liveness::started(double t) {
   if (last_input_) last_input_ = std::max(*last_input_, t);
 }
 
-void Liveness::watch_leader_input(double start) { last_input_ = start; }
+void Liveness::watch_leader_input(double hold_timeout, double start) {
+  assert(hold_timeout > 0.0);
+  last_input_ = start;
+  hold_timeout_ = hold_timeout;
+}
 
 void Liveness::leader_input(double t) {
   if (last_input_) last_input_ = t;
@@ -42,6 +46,16 @@ Silence Liveness::of(std::size_t j, double now) const {
   if (stood_from(0, now)) return Silence::kLeaderExecutor;
   if (now - last_frame_[0] > timeout_ || now - last_frame_[j] > timeout_) return Silence::kCamera;
   if (last_input_ && now - *last_input_ > timeout_) return Silence::kLeaderInput;
+  return Silence::kNone;
+}
+
+Silence Liveness::held_by(double now) const {
+  if (!last_input_) return Silence::kNone;
+  // As core::CommandWatchdog: by more than a nanosecond, so that times computed
+  // as k Tc compare as the periods they count.
+  const double limit = hold_timeout_ + 1e-9;
+  if (now - last_frame_[0] > limit) return Silence::kLeaderCamera;
+  if (now - *last_input_ > limit) return Silence::kLeaderInput;
   return Silence::kNone;
 }
 

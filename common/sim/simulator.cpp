@@ -129,6 +129,7 @@ class Trial {
   loop::LeaderMotion leader_motion_;               ///< this step's report of the leader's (stood_from per loop)
   bool has_executor_faults_;
   std::uint64_t lost_ = 0;  ///< followers declared lost
+  std::uint64_t held_ = 0;  ///< followers held (decentralized)
   std::vector<loop::LoopEvent>* events_out_;
 };
 
@@ -178,7 +179,7 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
     for (std::size_t i = 0; i < q_; ++i) {
       loops_.emplace_back(config, std::vector<core::State>{initial[i]}, no_lag);
       liveness_.emplace_back(q_, sc.lost_timeout);
-      liveness_.back().watch_leader_input();
+      liveness_.back().watch_leader_input(sc.command_timeout);
     }
   }
   for (std::uint32_t j = 0; j <= q_; ++j) {
@@ -284,6 +285,8 @@ void Trial::step(std::size_t k, StepRow* rows) {
       };
       input_link_[i].send(t, sample, input_line_[i], on_input);
       input_line_[i].pop_due(due, on_input);
+      // With this step's input in, as a follower's host decides at its cycle.
+      in_[i].held = k > 0 ? liveness_[i].held_by(due) : loop::Silence::kNone;
     }
     step_decentralized(k, due);
   } else {
@@ -292,7 +295,10 @@ void Trial::step(std::size_t k, StepRow* rows) {
   }
   if (k == 0)
     for (auto& l : liveness_) l.started(due);
-  for (const auto& e : events_) lost_ += e.kind == loop::LoopEvent::Kind::kLost;
+  for (const auto& e : events_) {
+    lost_ += e.kind == loop::LoopEvent::Kind::kLost;
+    held_ += e.kind == loop::LoopEvent::Kind::kHeld;
+  }
   if (events_out_) events_out_->insert(events_out_->end(), events_.begin(), events_.end());
   fill(k, ul, rows);
   // Each robot's command rule over [t, t + Tc): the commands that reached it by
@@ -398,6 +404,7 @@ void Trial::count(LinkCounts& c) const {
     c.saturated_steps += h.saturated_steps();
   }
   c.lost += lost_;
+  c.held += held_;
 }
 
 /// One trial, filling rows[0, steps * q). Every draw is keyed by (seed,

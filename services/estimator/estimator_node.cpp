@@ -120,7 +120,8 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config, std::shared_ptr<tran
   }
   if (decentralized_ && node_robot_ > 0) {
     input_link_ = loop::Link(faults, "leader_input", node_robot_, cfg_.service.inject_seed, cfg_.service.trial);
-    liveness_.watch_leader_input();  // u_L silent: the follower stops, as for a silent camera
+    // u_L or the leader camera silent: the follower stops (command_timeout), is lost (lost_timeout).
+    liveness_.watch_leader_input(sc_.command_timeout);
   }
   if (plays_leader_)
     leader_writer_ = std::make_unique<transport::Writer<msg::LeaderInput>>(
@@ -389,6 +390,7 @@ void EstimatorNode::gather(std::size_t k, double t) {
     in.truth = pl && pf ? std::optional<core::State>(core::relative_state(*pl, *pf, sc_.d)) : std::nullopt;
     in.desired = desired_[f - 1];
     in.silence = k > first_step_ ? liveness_.of(f, now) : loop::Silence::kNone;
+    in.held = k > first_step_ ? liveness_.held_by(now) : loop::Silence::kNone;
     in.last_pose_step = liveness_.last_pose_step(f);
     take(moved_[f], in.moved);
   }
@@ -461,6 +463,15 @@ void EstimatorNode::report(const std::vector<loop::LoopEvent>& events) {
         break;
       case Kind::kLeaderResumes:
         spdlog::info("estimator: every follower tracked at t = {} s: the leader goes on", t);
+        break;
+      case Kind::kHeld:
+        ++safety;
+        spdlog::warn("estimator: follower {} held at t = {} s ({} for over {} s): stopping it until heard again",
+                     e.follower, t, loop::to_string(e.why), sc_.command_timeout);
+        break;
+      case Kind::kResumed:
+        spdlog::info("estimator: follower {} resumes at t = {} s (held for: {}; heard again)", e.follower, t,
+                     loop::to_string(e.why));
         break;
     }
   }

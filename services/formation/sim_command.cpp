@@ -165,7 +165,8 @@ Command add_sim_command(CLI::App& app) {
                               {"unpaired", res.links.unpaired}, {"watchdog_stops", res.links.watchdog_stops}};
             extra["robots"] = {{"saturated_steps", res.links.saturated_steps},
                                {"watchdog_stops", res.links.watchdog_stops},
-                               {"followers_lost", res.links.lost}};
+                               {"followers_lost", res.links.lost},
+                               {"followers_held", res.links.held}};
             nlohmann::json events = nlohmann::json::array();
             for (const auto& e : res.events) {
               nlohmann::json j = {{"kind", loop::to_string(e.kind)},
@@ -173,7 +174,9 @@ Command add_sim_command(CLI::App& app) {
                                   {"t", e.step * sc.tc},
                                   {"range", e.range},
                                   {"range_sd", e.range_sd}};
-              if (e.kind == loop::LoopEvent::Kind::kLost) j["why"] = loop::to_string(e.why);
+              if (e.kind == loop::LoopEvent::Kind::kLost || e.kind == loop::LoopEvent::Kind::kHeld ||
+                  e.kind == loop::LoopEvent::Kind::kResumed)
+                j["why"] = loop::to_string(e.why);
               if (e.true_range) j["true_range"] = *e.true_range;
               events.push_back(j);
             }
@@ -187,7 +190,11 @@ Command add_sim_command(CLI::App& app) {
                 {"on_fraction", res.leader.active_sensing_on}};
             sim::write_summary_json(dir + "/summary.json", res.summary, sc.name, sc.tc, extra.dump());
             std::cout << "robots: " << res.links.saturated_steps << " steps on a saturated command, "
-                      << res.links.watchdog_stops << " watchdog stops, followers lost " << res.links.lost << " times\n";
+                      << res.links.watchdog_stops << " watchdog stops, followers lost " << res.links.lost << " times"
+                      << (sc.architecture == loop::Architecture::kDecentralized
+                              ? ", held by their hosts " + std::to_string(res.links.held) + " times"
+                              : std::string())
+                      << "\n";
             if (!inject.empty())
               std::cout << "links: " << res.links.sent << " samples sent, " << res.links.dropped << " dropped, "
                         << res.links.late_fused << " fused late, " << res.links.too_old

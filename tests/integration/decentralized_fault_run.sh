@@ -3,13 +3,13 @@
 # follower's loop on its own host, over UDPv4 (separate hosts), in real time.
 # Usage: decentralized_fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR leader_input|leader_host|follower_host
 #  leader_input:  SIGKILL the leader's host's estimator (u_L) at t = 8 s, restart
-#                 it 1 s later: each follower's host marks its follower lost for
-#                 the silent leader input within lost_timeout (0.25 s), and the
+#                 it 1 s later: each follower's host holds its robot for the silent
+#                 leader input within command_timeout (3 Tc) and the robot stands by
+#                 then, the follower is lost after lost_timeout (0.25 s), and the
 #                 formation recovers after the restart.
 #  leader_host:   SIGKILL the leader's host (its estimator, camera and executor) at
-#                 t = 8 s, restart them 1 s later: each follower's host marks its
-#                 follower lost (the leader's executor, camera or input silent) within
-#                 lost_timeout and its robot stands by then; the formation recovers.
+#                 t = 8 s, restart them 1 s later: the same, held for the leader's
+#                 camera or input, lost for its executor, camera or input.
 #  follower_host: SIGKILL follower 2's estimator, executor and camera at
 #                 t = 6.5 s, restart them 1 s later: follower 1 keeps formation
 #                 meanwhile; follower 2's estimator joins afresh and its robot is
@@ -29,7 +29,12 @@ formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$kind" <<'PY'
 import csv, re, sys
 run, kind = sys.argv[1], sys.argv[2]
-rho_des, lost_timeout = 0.3, 0.25  # the paper scenario; limits.lost_timeout defaults to max(10 Tc, 0.25 s)
+# The paper scenario: limits.lost_timeout defaults to max(10 Tc, 0.25 s), command_timeout to 3 Tc.
+rho_des, tc, lost_timeout = 0.3, 0.01, 0.25
+hold_timeout = 3 * tc
+# The kill at 8 s falls within a step: the hold is the cycle after 3 Tc of silence. A zero command
+# acts the step after its cycle, and one this VM stalls (14-17 ms measured by cyclictest) a step or two later.
+held_by, stands_by = 8.0 + hold_timeout + tc, 8.0 + hold_timeout + 2 * tc + 0.02
 states = list(csv.DictReader(open(f"{run}/states.csv")))
 from checks import Checks, formation_error as error_of, last_moving_step, read_poses
 check = Checks()
@@ -37,15 +42,20 @@ def formation_error(follower, t0, t1):
     return error_of(states, follower, t0, t1, rho_des)
 if kind in ("leader_input", "leader_host"):
     why = "leader input silent" if kind == "leader_input" else "leader executor silent|camera silent|leader input silent"
-    poses = read_poses(f"{run}/poses.csv", 0.01)
+    held_why = "leader input silent" if kind == "leader_input" else "leader camera silent|leader input silent"
+    poses = read_poses(f"{run}/poses.csv", tc)
     for f in (1, 2):
         log = open(f"{run}/logs/estimator{f}.log").read()
+        held = re.search(rf"follower {f} held at t = ([0-9.]+) s \(({held_why}) for over", log)
+        check(held is not None and 8.0 < float(held[1]) <= held_by + 1e-9,
+              f"follower {f}'s host holds it for the silent leader within 3 Tc "
+              + (f"at t = {held[1]} s ({held[2]}; killed at 8 s)" if held else "(not logged)"))
+        last = (last_moving_step(poses.get(f, {}), 800, 900) + 1) * tc
+        check(last <= stands_by + 1e-9, f"robot {f} stands from t = {last:.2f} s (at most {stands_by:.2f} s)")
         lost = re.search(rf"follower {f} lost at t = ([0-9.]+) s \(({why})\)", log)
         check(lost is not None and 8.0 < float(lost[1]) <= 8.0 + lost_timeout + 0.1,
-              f"follower {f}'s host stops it for the silent leader "
+              f"follower {f}'s host marks it lost for the silent leader "
               + (f"at t = {lost[1]} s ({lost[2]}; killed at 8 s)" if lost else "(not logged)"))
-        last = (last_moving_step(poses.get(f, {}), 800, 900) + 1) * 0.01
-        check(last <= 8.0 + lost_timeout + 0.1, f"robot {f} stands from t = {last:.2f} s")
         # Judged from when its host hears the leader again (a restart beside load takes longer).
         back = re.search(rf"follower {f} back at t = ([0-9.]+) s", log)
         check(back is not None, f"follower {f} back after the restart" + (f" at t = {back[1]} s" if back else ""))

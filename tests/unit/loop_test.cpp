@@ -103,6 +103,55 @@ TEST(LeaderLoop, ASilentFollowerIsLostAndToldToStop) {
   EXPECT_EQ(s.command, core::Velocity::Zero());
 }
 
+TEST(LeaderLoop, AHeldFollowerIsToldToStopAndReportedOnce) {
+  LoopRun run(paper_loop());
+  for (int i = 0; i < 100; ++i) run.step();
+  run.events.clear();
+  run.in[0].held = loop::Silence::kLeaderInput;
+
+  for (int i = 0; i < 3; ++i) run.step();
+
+  EXPECT_EQ(run.out[0].command, core::Velocity::Zero());
+  EXPECT_TRUE(run.out[0].held);
+  EXPECT_FALSE(run.out[0].lost);
+  ASSERT_EQ(run.events.size(), 1u);
+  EXPECT_EQ(run.events[0].kind, LoopEvent::Kind::kHeld);
+  EXPECT_EQ(run.events[0].why, loop::Silence::kLeaderInput);
+  EXPECT_EQ(run.events[0].step, 100u);
+}
+
+TEST(LeaderLoop, AHoldEndsWhenTheStreamIsHeardAndTheLawDrivesAgain) {
+  LoopRun run(paper_loop());
+  for (int i = 0; i < 100; ++i) run.step();
+  run.in[0].held = loop::Silence::kLeaderCamera;
+  for (int i = 0; i < 5; ++i) run.step(false);
+  run.events.clear();
+  run.in[0].held = loop::Silence::kNone;
+
+  const loop::FollowerStep& s = run.step();
+
+  ASSERT_EQ(run.events.size(), 1u);
+  EXPECT_EQ(run.events[0].kind, LoopEvent::Kind::kResumed);
+  EXPECT_EQ(run.events[0].why, loop::Silence::kLeaderCamera);
+  EXPECT_FALSE(s.held);
+  EXPECT_GT(s.command(0), 0.0);  // the leader moves on: so does the follower
+}
+
+TEST(LeaderLoop, AHeldFollowerLostIsReportedLostNotResumed) {
+  LoopRun run(paper_loop());
+  for (int i = 0; i < 100; ++i) run.step();
+  run.in[0].held = loop::Silence::kLeaderInput;
+  run.step(false);
+  run.events.clear();
+
+  const loop::FollowerStep& s = run.step(false, loop::Silence::kLeaderInput);
+
+  ASSERT_EQ(run.events.size(), 1u);
+  EXPECT_EQ(run.events[0].kind, LoopEvent::Kind::kLost);
+  EXPECT_TRUE(s.lost);
+  EXPECT_FALSE(s.held);
+}
+
 TEST(LeaderLoop, ALeaderWhosePosesStoppedIsPredictedStandingFromItsLastPose) {
   LoopRun run(paper_loop(true));
   for (int i = 0; i < 200; ++i) run.step();
@@ -419,13 +468,43 @@ TEST(Liveness, ACameraHeardAgainAfterTheTimeoutIsReported) {
 
 TEST(Liveness, AWatchedLeaderInputThatStopsSilencesTheFollower) {
   loop::Liveness l(1, 0.1);
-  l.watch_leader_input();
+  l.watch_leader_input(0.03);
   l.frame(0, 0.3);
   l.frame(1, 0.3);
   l.leader_input(0.15);
 
   EXPECT_EQ(l.of(1, 0.2), loop::Silence::kNone);
   EXPECT_EQ(l.of(1, 0.3), loop::Silence::kLeaderInput);
+}
+
+TEST(Liveness, AWatchedLeaderInputSilentForTheHoldTimeoutHoldsTheFollower) {
+  loop::Liveness l(1, 0.25);
+  l.watch_leader_input(0.03);
+  l.frame(0, 0.106);
+  l.leader_input(0.101);
+
+  EXPECT_EQ(l.held_by(0.131), loop::Silence::kNone);  // 30 ms: not longer than the timeout
+  EXPECT_EQ(l.held_by(0.132), loop::Silence::kLeaderInput);
+  EXPECT_EQ(l.of(1, 0.132), loop::Silence::kNone);  // held, not lost
+}
+
+TEST(Liveness, ASilentLeaderCameraHoldsTheFollowerBeforeASilentInput) {
+  loop::Liveness l(1, 0.25);
+  l.watch_leader_input(0.03);
+  l.frame(0, 0.10);
+  l.leader_input(0.10);
+
+  EXPECT_EQ(l.held_by(0.2), loop::Silence::kLeaderCamera);
+  l.frame(0, 0.2);
+  EXPECT_EQ(l.held_by(0.2), loop::Silence::kLeaderInput);
+  l.leader_input(0.2);
+  EXPECT_EQ(l.held_by(0.2), loop::Silence::kNone);
+}
+
+TEST(Liveness, CentralizedNothingIsHeld) {
+  loop::Liveness l(1, 0.25);
+
+  EXPECT_EQ(l.held_by(10.0), loop::Silence::kNone);
 }
 
 TEST(Liveness, TheLeaderInputIsNotWatchedUnlessAsked) {

@@ -45,6 +45,7 @@ enum class Silence {
   kLeaderExecutor,  ///< the leader's executor's poses stopped (once heard from): the leader stands
   kCamera,          ///< its camera's frames or the leader camera's stopped
   kLeaderInput,     ///< decentralized: the leader's input (u_L) stopped reaching the follower's host
+  kLeaderCamera,    ///< decentralized, a hold's: the leader camera's frames stopped reaching the follower's host
 };
 const char* to_string(Silence s);
 
@@ -103,6 +104,10 @@ struct FollowerInputs {
   std::optional<core::State> truth;    ///< from the true poses, where known
   core::Setpoint desired = core::Setpoint(1.0, 0.0);
   Silence silence = Silence::kNone;
+  /// Decentralized: a stream from the leader's host silent for longer than
+  /// command_timeout (Liveness::held_by): the follower stops, its filter
+  /// goes on, until it is heard again.
+  Silence held = Silence::kNone;
   std::size_t last_pose_step = 0;  ///< kExecutor: the step of its executor's newest pose
   /// What its executor reports it moved with over steps before k, in step order.
   std::vector<core::AppliedReport> moved;
@@ -119,25 +124,28 @@ struct LeaderMotion {
 
 /// One follower's outputs of one cycle.
 struct FollowerStep {
-  core::Velocity command = core::Velocity::Zero();  ///< u_F for [k, k + 1) (zero while lost or settling)
+  core::Velocity command = core::Velocity::Zero();  ///< u_F for [k, k + 1) (zero while lost, settling or held)
   core::State estimate = core::State::Zero();       ///< s_hat(k|k)
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
   double det_j = 0.0;      ///< det Jbar (Eq. 13) at the estimate with the inputs expected over [k, k + 1)
   double sigma_min = 0.0;  ///< smallest singular value of the extended output Jacobian (Eq. 14); 0 when not asked for
   std::optional<double> nees;  ///< 3-dof NEES, where the truth is known
   bool lost = false, observable = false, measured = false;
+  bool held = false;    ///< stopped this cycle by FollowerInputs::held (not while lost)
   bool driven = false;  ///< after the cycle, the law drives it (not lost, not settling)
 };
 
 /// A change a cycle reports, for the caller to log or count.
 struct LoopEvent {
   enum class Kind {
-    kLost,            ///< follower silent: stopped (repredicted_from: its filter redone stopped)
-    kBack,            ///< heard again: filter re-initialised from the fresh measurement, range kept
-    kSettled,         ///< its range settled: the law takes it
-    kSettleTimedOut,  ///< settling ran out: the law takes it anyway
-    kCovarianceReset, ///< covariance broke (not positive definite): filter restarted with P0
-    kLeaderResumes,   ///< after a restart, every follower is tracked: the leader goes on
+    kLost,             ///< follower silent: stopped (repredicted_from: its filter redone stopped)
+    kBack,             ///< heard again: filter re-initialised from the fresh measurement, range kept
+    kSettled,          ///< its range settled: the law takes it
+    kSettleTimedOut,   ///< settling ran out: the law takes it anyway
+    kCovarianceReset,  ///< covariance broke (not positive definite): filter restarted with P0
+    kLeaderResumes,    ///< after a restart, every follower is tracked: the leader goes on
+    kHeld,             ///< decentralized: a stream from the leader's host silent (why): stopped until heard
+    kResumed,          ///< the stream of a hold heard again (why: the hold's): the law drives it again
   };
   Kind kind = Kind::kLost;
   std::size_t follower = 0;  ///< 1-based; 0 for the leader
@@ -190,7 +198,7 @@ class RemoteOutlook {
   std::size_t stale_;  ///< [steps] lost_timeout
 };
 
-/// lost, back, settled, settle_timed_out, covariance_reset, leader_resumes.
+/// lost, back, settled, settle_timed_out, covariance_reset, leader_resumes, held, resumed.
 const char* to_string(LoopEvent::Kind kind);
 
 class LeaderLoop {
@@ -237,6 +245,7 @@ class LeaderLoop {
     core::FollowerStanding standing;
     core::InputDelay expected;  ///< its commands as the filter expects them applied
     core::Setpoint desired = core::Setpoint(1.0, 0.0);  ///< the last cycle's (active sensing predicts with it)
+    Silence held = Silence::kNone;                      ///< the last cycle's hold (kNone while lost)
   };
   void step_one(std::size_t i, std::size_t k, const core::Velocity& ul, const LeaderMotion& leader,
                 const FollowerInputs& in, FollowerStep& out, std::vector<LoopEvent>& events);
