@@ -23,9 +23,8 @@ const char* to_string(Silence s) {
     case Silence::kExecutor: return "executor silent";
     case Silence::kLeaderExecutor: return "leader executor silent";
     case Silence::kCamera: return "camera silent";
-    case Silence::kLeaderInput: return "leader input silent";
-    case Silence::kLeaderCamera:
-      return "leader camera silent";
+    case Silence::kLeaderInput:
+      return "leader input silent";
   }
   return "?";
 }

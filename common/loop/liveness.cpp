@@ -31,8 +31,8 @@ void Liveness::started(double t) {
   if (last_input_) last_input_ = std::max(*last_input_, t);
 }
 
-void Liveness::watch_leader_input(double hold_timeout, double start) {
-  assert(hold_timeout > 0.0);
+void Liveness::watch_leader_input(std::optional<double> hold_timeout, double start) {
+  assert(!hold_timeout || *hold_timeout > 0.0);
   last_input_ = start;
   hold_timeout_ = hold_timeout;
 }
@@ -50,13 +50,10 @@ Silence Liveness::of(std::size_t j, double now) const {
 }
 
 Silence Liveness::held_by(double now) const {
-  if (!last_input_) return Silence::kNone;
   // As core::CommandWatchdog: by more than a nanosecond, so that times computed
   // as k Tc compare as the periods they count.
-  const double limit = hold_timeout_ + 1e-9;
-  if (now - last_frame_[0] > limit) return Silence::kLeaderCamera;
-  if (now - *last_input_ > limit) return Silence::kLeaderInput;
-  return Silence::kNone;
+  return last_input_ && hold_timeout_ && now - *last_input_ > *hold_timeout_ + 1e-9 ? Silence::kLeaderInput
+                                                                                    : Silence::kNone;
 }
 
 std::optional<std::size_t> Liveness::stood_from(std::uint32_t robot, double now) const {

@@ -351,6 +351,13 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
       c.positive_or("limits.command_timeout", lim.has_command_timeout(), lim.command_timeout(), 3 * s.tc);
   s.lost_timeout =
       c.positive_or("limits.lost_timeout", lim.has_lost_timeout(), lim.lost_timeout(), std::max(10 * s.tc, 0.25));
+  if (lim.has_leader_input_timeout()) {
+    s.leader_input_timeout = c.positive("limits.leader_input_timeout", true, lim.leader_input_timeout());
+    if (!(*s.leader_input_timeout < s.lost_timeout))
+      c.fail("limits.leader_input_timeout", "must be below limits.lost_timeout (" + Checker::num(s.lost_timeout) +
+                                                " s: a hold that long is a loss; got " +
+                                                Checker::num(*s.leader_input_timeout) + ")");
+  }
   s.active_sensing = active_sensing(c, m.leader().active_sensing(), s);
   switch (m.architecture()) {
     case pb::CENTRALIZED:

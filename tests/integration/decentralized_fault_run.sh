@@ -4,9 +4,9 @@
 # Usage: decentralized_fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR leader_input|leader_host|follower_host
 #  leader_input:  SIGKILL the leader's host's estimator (u_L) at t = 8 s, restart
 #                 it 1 s later: each follower's host holds its robot for the silent
-#                 leader input within command_timeout (3 Tc) and the robot stands by
-#                 then, the follower is lost after lost_timeout (0.25 s), and the
-#                 formation recovers after the restart.
+#                 leader input within limits.leader_input_timeout (set to 3 Tc here)
+#                 and the robot stands by then, the follower is lost after
+#                 lost_timeout (0.25 s), and the formation recovers after the restart.
 #  leader_host:   SIGKILL the leader's host (its estimator, camera and executor) at
 #                 t = 8 s, restart them 1 s later: the same, held for the leader's
 #                 camera or input, lost for its executor, camera or input.
@@ -24,12 +24,17 @@ case $kind in
   follower_host) kills=(--kill estimator2@6.5+1 --kill executor2@6.5+1 --kill vision2@6.5+1) ;;
   *) echo "unknown fault $kind" >&2; exit 2 ;;
 esac
-formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --architecture decentralized \
+# The paper scenario with the leader-input hold on (off by default): a follower stops within 3 Tc.
+scenario=$out/paper_simulation_hold.pbtxt
+mkdir -p "$out"
+sed 's/^limits { /limits { leader_input_timeout: 0.03 /' "$src/deploy/scenarios/paper_simulation.pbtxt" > "$scenario"
+grep -q "leader_input_timeout: 0.03" "$scenario" || { echo "no limits line to put the hold in" >&2; exit 2; }
+formation_run "$bin/formation" run "$scenario" --architecture decentralized \
   --time-scale 1 --domain "$domain" --udp-only --out "$out/run" "${kills[@]}"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$kind" <<'PY'
 import csv, re, sys
 run, kind = sys.argv[1], sys.argv[2]
-# The paper scenario: limits.lost_timeout defaults to max(10 Tc, 0.25 s), command_timeout to 3 Tc.
+# The paper scenario: limits.lost_timeout defaults to max(10 Tc, 0.25 s); its leader_input_timeout set to 3 Tc above.
 rho_des, tc, lost_timeout = 0.3, 0.01, 0.25
 hold_timeout = 3 * tc
 # The kill at 8 s falls within a step: the hold is the cycle after 3 Tc of silence. A zero command
@@ -42,26 +47,33 @@ def formation_error(follower, t0, t1):
     return error_of(states, follower, t0, t1, rho_des)
 if kind in ("leader_input", "leader_host"):
     why = "leader input silent" if kind == "leader_input" else "leader executor silent|camera silent|leader input silent"
-    held_why = "leader input silent" if kind == "leader_input" else "leader camera silent|leader input silent"
     poses = read_poses(f"{run}/poses.csv", tc)
     for f in (1, 2):
         log = open(f"{run}/logs/estimator{f}.log").read()
-        held = re.search(rf"follower {f} held at t = ([0-9.]+) s \(({held_why}) for over", log)
-        check(held is not None and 8.0 < float(held[1]) <= held_by + 1e-9,
+        # Held from the hold that covers held_by: none resumed between it and the loss (a loaded
+        # host's gap may have held it just before the kill, and that hold goes on).
+        holds = [float(t) for t in re.findall(rf"follower {f} held at t = ([0-9.]+) s \(leader input silent", log)]
+        resumes = [float(t) for t in re.findall(rf"follower {f} resumes at t = ([0-9.]+) s", log)]
+        held = max((t for t in holds if t <= held_by + 1e-9), default=None)
+        check(held is not None and held > 8.0 - hold_timeout - tc
+              and not any(held < r <= 8.0 + lost_timeout for r in resumes),
               f"follower {f}'s host holds it for the silent leader within 3 Tc "
-              + (f"at t = {held[1]} s ({held[2]}; killed at 8 s)" if held else "(not logged)"))
+              + (f"from t = {held} s (killed at 8 s)" if held is not None else "(not logged)"))
         last = (last_moving_step(poses.get(f, {}), 800, 900) + 1) * tc
         check(last <= stands_by + 1e-9, f"robot {f} stands from t = {last:.2f} s (at most {stands_by:.2f} s)")
         lost = re.search(rf"follower {f} lost at t = ([0-9.]+) s \(({why})\)", log)
         check(lost is not None and 8.0 < float(lost[1]) <= 8.0 + lost_timeout + 0.1,
               f"follower {f}'s host marks it lost for the silent leader "
               + (f"at t = {lost[1]} s ({lost[2]}; killed at 8 s)" if lost else "(not logged)"))
-        # Judged from when its host hears the leader again (a restart beside load takes longer).
+        # Judged from when the controller takes it again: a restart beside load takes longer, and
+        # the follower stands until its range settles while the leader drives on (0.3-0.6 s).
         back = re.search(rf"follower {f} back at t = ([0-9.]+) s", log)
         check(back is not None, f"follower {f} back after the restart" + (f" at t = {back[1]} s" if back else ""))
-        t_back = float(back[1]) if back else 10.0
-        e, n = formation_error(f, t_back + 2.0, t_back + 3.0)
-        check(n > 0 and e < 0.01, f"follower {f} back in formation 2-3 s after it is back: {e:.4f} m")
+        takes = re.search(rf"follower {f} range (?:settled|not settled) at t = ([0-9.]+) s", log[back.end():] if back else "")
+        check(takes is not None, f"the controller takes follower {f} again" + (f" at t = {takes[1]} s" if takes else ""))
+        t_takes = float(takes[1]) if takes else 10.0
+        e, n = formation_error(f, t_takes + 2.0, t_takes + 3.0)
+        check(n > 0 and e < 0.01, f"follower {f} back in formation 2-3 s after the controller takes it: {e:.4f} m")
 else:
     log = open(f"{run}/logs/estimator2.restart1.log").read()  # the restarted process's
     check("joining at t = " in log, "follower 2's restarted estimator joins the run afresh")

@@ -5,7 +5,8 @@
 # and checks that the two states.csv are equal to 1e-9 in every column (one case
 # with wheel slip: the executors and the simulator draw the same process noise;
 # two decentralized, each follower's loop in an estimator on its own host, one
-# with delay and loss on the leader camera's frames and u_L; two with active
+# with delay and loss on the leader camera's frames and u_L and the followers'
+# hosts holding their robots when u_L is silent for 3 Tc; two with active
 # sensing, the leader's excitation computed from the filters in the estimator
 # as in the simulator, decentralized from the estimates the followers' hosts
 # publish), and the two leader.csv likewise; it prints the
@@ -20,6 +21,9 @@ mkdir -p "$out"
 # the executors and by the simulator alike).
 cp "$src/deploy/scenarios/paper_simulation.pbtxt" "$out/paper_slip.pbtxt"
 echo 'plant { velocity_noise_sd: [0.004, 0.003] }' >> "$out/paper_slip.pbtxt"
+# ... and with the decentralized leader-input hold on (limits.leader_input_timeout, off by default).
+sed 's/^limits { /limits { leader_input_timeout: 0.03 /' "$src/deploy/scenarios/paper_simulation.pbtxt" > "$out/paper_hold.pbtxt"
+grep -q "leader_input_timeout" "$out/paper_hold.pbtxt"
 cases=(
   "paper|paper_simulation.pbtxt|"
   "wedge8|wedge8.pbtxt|"
@@ -29,7 +33,7 @@ cases=(
   "wheel_slip|$out/paper_slip.pbtxt|"
   "executor_down|paper_simulation.pbtxt|--inject executor:follower=2:drop=1:from=6.5s:until=7.5s"
   "decentralized|paper_simulation.pbtxt|--architecture decentralized"
-  "decentralized_delay|paper_simulation.pbtxt|--architecture decentralized --inject xi:delay=30ms:drop=0.1 --inject leader_input:delay=20ms --estimator delay-aware"
+  "decentralized_delay|$out/paper_hold.pbtxt|--architecture decentralized --inject xi:delay=30ms:drop=0.1 --inject leader_input:delay=20ms:drop=0.1 --estimator delay-aware"
   "active_sensing|paper_active_sensing.pbtxt|"
   "active_sensing_decentralized|paper_active_sensing.pbtxt|--architecture decentralized"
 )
@@ -65,6 +69,9 @@ for name in cases:
         check(len(run) == len(sim) and len(run) > 0 and worst <= 1e-9,
               f"{name}: lockstep {table}.csv equals formation sim's ({len(run)} rows, largest difference {worst:.3g}"
               + (f", {where}" if where else "") + f"); {rate:.0f} follower-steps/s")
+    if name == "decentralized_delay":
+        held = json.load(open(f"{out}/{name}/sim/summary.json"))["robots"]["followers_held"]
+        check(held > 0, f"{name}: the followers' hosts held their robots {held} times (the hold is exercised)")
     if name.startswith("active_sensing"):
         on = [r["excitation_on"] == "1" for r in csv.DictReader(open(f"{out}/{name}/lockstep/leader.csv"))]
         check(any(on) and not all(on), f"{name}: the excitation is on for {sum(on)} of {len(on)} steps (some, not all)")

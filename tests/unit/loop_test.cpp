@@ -123,7 +123,7 @@ TEST(LeaderLoop, AHeldFollowerIsToldToStopAndReportedOnce) {
 TEST(LeaderLoop, AHoldEndsWhenTheStreamIsHeardAndTheLawDrivesAgain) {
   LoopRun run(paper_loop());
   for (int i = 0; i < 100; ++i) run.step();
-  run.in[0].held = loop::Silence::kLeaderCamera;
+  run.in[0].held = loop::Silence::kLeaderInput;
   for (int i = 0; i < 5; ++i) run.step(false);
   run.events.clear();
   run.in[0].held = loop::Silence::kNone;
@@ -132,7 +132,7 @@ TEST(LeaderLoop, AHoldEndsWhenTheStreamIsHeardAndTheLawDrivesAgain) {
 
   ASSERT_EQ(run.events.size(), 1u);
   EXPECT_EQ(run.events[0].kind, LoopEvent::Kind::kResumed);
-  EXPECT_EQ(run.events[0].why, loop::Silence::kLeaderCamera);
+  EXPECT_EQ(run.events[0].why, loop::Silence::kLeaderInput);
   EXPECT_FALSE(s.held);
   EXPECT_GT(s.command(0), 0.0);  // the leader moves on: so does the follower
 }
@@ -488,16 +488,23 @@ TEST(Liveness, AWatchedLeaderInputSilentForTheHoldTimeoutHoldsTheFollower) {
   EXPECT_EQ(l.of(1, 0.132), loop::Silence::kNone);  // held, not lost
 }
 
-TEST(Liveness, ASilentLeaderCameraHoldsTheFollowerBeforeASilentInput) {
+TEST(Liveness, ASilentLeaderCameraDoesNotHoldTheFollower) {
   loop::Liveness l(1, 0.25);
   l.watch_leader_input(0.03);
   l.frame(0, 0.10);
-  l.leader_input(0.10);
-
-  EXPECT_EQ(l.held_by(0.2), loop::Silence::kLeaderCamera);
-  l.frame(0, 0.2);
-  EXPECT_EQ(l.held_by(0.2), loop::Silence::kLeaderInput);
   l.leader_input(0.2);
+
+  EXPECT_EQ(l.held_by(0.2), loop::Silence::kNone);
+}
+
+TEST(Liveness, AHeldFollowerIsNoLongerHeldOnceTheInputIsHeard) {
+  loop::Liveness l(1, 0.25);
+  l.watch_leader_input(0.03);
+  l.leader_input(0.10);
+  EXPECT_EQ(l.held_by(0.2), loop::Silence::kLeaderInput);
+
+  l.leader_input(0.2);
+
   EXPECT_EQ(l.held_by(0.2), loop::Silence::kNone);
 }
 
@@ -505,6 +512,17 @@ TEST(Liveness, CentralizedNothingIsHeld) {
   loop::Liveness l(1, 0.25);
 
   EXPECT_EQ(l.held_by(10.0), loop::Silence::kNone);
+}
+
+TEST(Liveness, WithoutAHoldTimeoutASilentInputOnlyLosesTheFollower) {
+  loop::Liveness l(1, 0.25);
+  l.watch_leader_input(std::nullopt);
+  l.frame(0, 0.3);
+  l.frame(1, 0.3);
+  l.leader_input(0.0);
+
+  EXPECT_EQ(l.held_by(0.2), loop::Silence::kNone);
+  EXPECT_EQ(l.of(1, 0.3), loop::Silence::kLeaderInput);
 }
 
 TEST(Liveness, TheLeaderInputIsNotWatchedUnlessAsked) {

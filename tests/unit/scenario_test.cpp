@@ -291,5 +291,21 @@ TEST(Scenario, ANegativeWheelSlipIsRefusedNamingTheRobot) {
   EXPECT_EQ(error_of(t), "t.pbtxt: leader.plant.velocity_noise_sd values must be finite and >= 0 (got -1)");
 }
 
+TEST(Scenario, TheLeaderInputHoldIsOffByDefault) {
+  EXPECT_FALSE(scenario::parse_scenario(kMinimal).leader_input_timeout.has_value());
+}
+
+TEST(Scenario, TheLeaderInputHoldIsRead) {
+  const auto s = scenario::parse_scenario(std::string(kMinimal) + "limits { leader_input_timeout: 0.03 }");
+  ASSERT_TRUE(s.leader_input_timeout.has_value());
+  EXPECT_DOUBLE_EQ(*s.leader_input_timeout, 0.03);
+}
+
+TEST(Scenario, ALeaderInputHoldNotBelowTheLostTimeoutIsRefusedNamingBoth) {
+  EXPECT_EQ(error_of(std::string(kMinimal) + "limits { leader_input_timeout: 0.3 lost_timeout: 0.25 }"),
+            "t.pbtxt: limits.leader_input_timeout must be below limits.lost_timeout (0.25 s: a hold that long is a "
+            "loss; got 0.3)");
+}
+
 }  // namespace
 }  // namespace formation

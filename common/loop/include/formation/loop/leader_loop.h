@@ -45,7 +45,6 @@ enum class Silence {
   kLeaderExecutor,  ///< the leader's executor's poses stopped (once heard from): the leader stands
   kCamera,          ///< its camera's frames or the leader camera's stopped
   kLeaderInput,     ///< decentralized: the leader's input (u_L) stopped reaching the follower's host
-  kLeaderCamera,    ///< decentralized, a hold's: the leader camera's frames stopped reaching the follower's host
 };
 const char* to_string(Silence s);
 
@@ -104,7 +103,7 @@ struct FollowerInputs {
   std::optional<core::State> truth;    ///< from the true poses, where known
   core::Setpoint desired = core::Setpoint(1.0, 0.0);
   Silence silence = Silence::kNone;
-  /// Decentralized: a stream from the leader's host silent for longer than
+  /// Decentralized: the leader's input silent for longer than
   /// command_timeout (Liveness::held_by): the follower stops, its filter
   /// goes on, until it is heard again.
   Silence held = Silence::kNone;
@@ -144,7 +143,7 @@ struct LoopEvent {
     kSettleTimedOut,   ///< settling ran out: the law takes it anyway
     kCovarianceReset,  ///< covariance broke (not positive definite): filter restarted with P0
     kLeaderResumes,    ///< after a restart, every follower is tracked: the leader goes on
-    kHeld,             ///< decentralized: a stream from the leader's host silent (why): stopped until heard
+    kHeld,             ///< decentralized: the leader's input silent (why): stopped until heard again
     kResumed,          ///< the stream of a hold heard again (why: the hold's): the law drives it again
   };
   Kind kind = Kind::kLost;

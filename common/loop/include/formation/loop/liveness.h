@@ -5,7 +5,7 @@
 // camera draws from the executor's poses, so it falls silent too. Times are
 // simulated seconds, given by the caller (the service's clock, or the
 // simulator's cycle deadline). Decentralized, a follower's host also holds
-// its robot after command_timeout of the leader's streams' silence (held_by).
+// its robot after command_timeout of the leader's input's silence (held_by).
 
 #include <cstddef>
 #include <cstdint>
@@ -30,21 +30,23 @@ class Liveness {
   void started(double t);
   /// Decentralized, on a follower's host: the leader's input (u_L) is watched
   /// too, timed from start until its first arrival; hold_timeout > 0 [s]
-  /// (the scenario's command_timeout) is held_by's.
-  void watch_leader_input(double hold_timeout, double start = 0.0);
+  /// (the scenario's limits.leader_input_timeout) is held_by's, none: never held.
+  void watch_leader_input(std::optional<double> hold_timeout, double start = 0.0);
   /// The leader's input arrived at t (watch_leader_input).
   void leader_input(double t);
 
   /// Follower j (1-based) at time now: its executor, the leader's executor,
   /// then the cameras, then the leader's input (watched).
   Silence of(std::size_t j, double now) const;
-  /// Decentralized (watch_leader_input), at `now`: which of the streams from
-  /// the leader's host that a follower's loop runs on, the leader camera's
-  /// frames then the leader's input, has been silent for longer than
-  /// hold_timeout. They are the follower's commands now, so the executor
-  /// watchdog's rule (core::CommandWatchdog) applies to them: the follower
-  /// stops while one is silent, until both are heard again (lost after
-  /// lost_timeout, as of()). kNone when both are heard, and always centralized.
+  /// Decentralized (watch_leader_input with a hold_timeout), at `now`:
+  /// kLeaderInput when the leader's input has been silent for longer than
+  /// hold_timeout, else kNone (always without one, and centralized). u_L is
+  /// what a decentralized follower's law follows, its command in all but
+  /// name, so the executor watchdog's rule (core::CommandWatchdog) applies:
+  /// the follower stops until it is heard again (lost after lost_timeout, as
+  /// of()). The leader camera's frames are a sensor's: their silence is a
+  /// loss after lost_timeout only (docs/decentralized.md: held for them too,
+  /// a loaded host held its followers 5-6 times a second).
   Silence held_by(double now) const;
   /// When robot's poses (once heard from) have been silent at `now` for longer
   /// than lost_timeout: the step after its newest (its robot taken to stand from
@@ -59,7 +61,7 @@ class Liveness {
   std::vector<double> last_pose_;   ///< per robot; -inf until the first (a deployment without poses is not watched)
   std::vector<std::size_t> last_pose_step_;
   std::optional<double> last_input_;  ///< the leader's input's, when watched
-  double hold_timeout_ = 0.0;         ///< [s] held_by's, when watched
+  std::optional<double> hold_timeout_;  ///< [s] held_by's, when watched and asked for
 };
 
 }  // namespace formation::loop

@@ -3,15 +3,16 @@
 // validated, as plain structs for the core, the simulator and the services.
 
 #include <Eigen/Core>
-#include <stdexcept>
 #include <limits>
+#include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "formation/core/controller.h"
-#include "formation/loop/leader_loop.h"
 #include "formation/core/ekf.h"
 #include "formation/core/model.h"
+#include "formation/loop/leader_loop.h"
 
 namespace formation::scenario {
 
@@ -95,6 +96,9 @@ struct Scenario {
   double omega_max = std::numeric_limits<double>::infinity();  ///< [rad/s]
   double command_timeout = 0.03;    ///< [s] executor watchdog (default 3 tc)
   double lost_timeout = 0.1;        ///< [s] estimator: a silent camera's follower is lost (default 10 tc)
+  /// [s] decentralized: a follower's host holds its robot after the leader's
+  /// input's silence this long (loop::Liveness::held_by), < lost_timeout; none: never held.
+  std::optional<double> leader_input_timeout;
   /// The leader's wheel slip (plant.velocity_noise_sd): sd of (v [m/s], omega [rad/s]) per period.
   Eigen::Vector2d leader_velocity_noise_sd = Eigen::Vector2d::Zero();
   /// leader.active_sensing (off unless a policy is given).
