@@ -23,8 +23,7 @@ const char* to_string(Silence s) {
     case Silence::kExecutor: return "executor silent";
     case Silence::kLeaderExecutor: return "leader executor silent";
     case Silence::kCamera: return "camera silent";
-    case Silence::kLeaderInput:
-      return "leader input silent";
+    case Silence::kLeaderInput: return "leader input silent";
   }
   return "?";
 }
@@ -37,10 +36,8 @@ const char* to_string(LoopEvent::Kind kind) {
     case LoopEvent::Kind::kSettleTimedOut: return "settle_timed_out";
     case LoopEvent::Kind::kCovarianceReset: return "covariance_reset";
     case LoopEvent::Kind::kLeaderResumes: return "leader_resumes";
-    case LoopEvent::Kind::kHeld:
-      return "held";
-    case LoopEvent::Kind::kResumed:
-      return "resumed";
+    case LoopEvent::Kind::kHeld: return "held";
+    case LoopEvent::Kind::kResumed: return "resumed";
   }
   return "?";
 }

@@ -103,9 +103,9 @@ struct FollowerInputs {
   std::optional<core::State> truth;    ///< from the true poses, where known
   core::Setpoint desired = core::Setpoint(1.0, 0.0);
   Silence silence = Silence::kNone;
-  /// Decentralized: the leader's input silent for longer than
-  /// command_timeout (Liveness::held_by): the follower stops, its filter
-  /// goes on, until it is heard again.
+  /// Decentralized, with limits.leader_input_timeout: the leader's input
+  /// silent for longer than that (Liveness::held_by): the follower stops, its
+  /// filter goes on, until it is heard again.
   Silence held = Silence::kNone;
   std::size_t last_pose_step = 0;  ///< kExecutor: the step of its executor's newest pose
   /// What its executor reports it moved with over steps before k, in step order.
@@ -144,7 +144,7 @@ struct LoopEvent {
     kCovarianceReset,  ///< covariance broke (not positive definite): filter restarted with P0
     kLeaderResumes,    ///< after a restart, every follower is tracked: the leader goes on
     kHeld,             ///< decentralized: the leader's input silent (why): stopped until heard again
-    kResumed,          ///< the stream of a hold heard again (why: the hold's): the law drives it again
+    kResumed,          ///< the leader's input of a hold heard again (why: the hold's): the law drives it again
   };
   Kind kind = Kind::kLost;
   std::size_t follower = 0;  ///< 1-based; 0 for the leader

@@ -4,8 +4,8 @@
 // have not come for longer than the scenario's lost_timeout. The executor first: a simulated
 // camera draws from the executor's poses, so it falls silent too. Times are
 // simulated seconds, given by the caller (the service's clock, or the
-// simulator's cycle deadline). Decentralized, a follower's host also holds
-// its robot after command_timeout of the leader's input's silence (held_by).
+// simulator's cycle deadline). Decentralized, a follower's host may also hold
+// its robot after limits.leader_input_timeout of the leader's input's silence (held_by).
 
 #include <cstddef>
 #include <cstdint>
