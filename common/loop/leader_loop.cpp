@@ -217,7 +217,7 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
   }
   // A hold is reported when it starts and ends; a lost follower is stopped anyway (and reported back instead).
   const Silence held = t.standing.lost() ? Silence::kNone : in.held;
-  if (held != t.held && !(held == Silence::kNone && t.standing.lost())) {
+  if (held != t.held && !t.standing.lost()) {
     LoopEvent e = event(held != Silence::kNone ? Kind::kHeld : Kind::kResumed);
     e.why = held != Silence::kNone ? held : t.held;
     events.push_back(e);

@@ -9,7 +9,7 @@
 #                 lost_timeout (0.25 s), and the formation recovers after the restart.
 #  leader_host:   SIGKILL the leader's host (its estimator, camera and executor) at
 #                 t = 8 s, restart them 1 s later: the same, held for the leader's
-#                 camera or input, lost for its executor, camera or input.
+#                 input, lost for its executor, camera or input.
 #  follower_host: SIGKILL follower 2's estimator, executor and camera at
 #                 t = 6.5 s, restart them 1 s later: follower 1 keeps formation
 #                 meanwhile; follower 2's estimator joins afresh and its robot is
@@ -27,8 +27,7 @@ esac
 # The paper scenario with the leader-input hold on (off by default): a follower stops within 3 Tc.
 scenario=$out/paper_simulation_hold.pbtxt
 mkdir -p "$out"
-sed 's/^limits { /limits { leader_input_timeout: 0.03 /' "$src/deploy/scenarios/paper_simulation.pbtxt" > "$scenario"
-grep -q "leader_input_timeout: 0.03" "$scenario" || { echo "no limits line to put the hold in" >&2; exit 2; }
+with_leader_input_hold "$src" "$scenario"
 formation_run "$bin/formation" run "$scenario" --architecture decentralized \
   --time-scale 1 --domain "$domain" --udp-only --out "$out/run" "${kills[@]}"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$kind" <<'PY'

@@ -22,8 +22,7 @@ mkdir -p "$out"
 cp "$src/deploy/scenarios/paper_simulation.pbtxt" "$out/paper_slip.pbtxt"
 echo 'plant { velocity_noise_sd: [0.004, 0.003] }' >> "$out/paper_slip.pbtxt"
 # ... and with the decentralized leader-input hold on (limits.leader_input_timeout, off by default).
-sed 's/^limits { /limits { leader_input_timeout: 0.03 /' "$src/deploy/scenarios/paper_simulation.pbtxt" > "$out/paper_hold.pbtxt"
-grep -q "leader_input_timeout" "$out/paper_hold.pbtxt"
+with_leader_input_hold "$src" "$out/paper_hold.pbtxt"
 cases=(
   "paper|paper_simulation.pbtxt|"
   "wedge8|wedge8.pbtxt|"

@@ -15,6 +15,14 @@ formation_run() {
 }
 
 # free_port: prints a TCP port on 127.0.0.1 that is free now (for a view's --port).
+# with_leader_input_hold SRC_DIR OUT: writes to OUT the paper scenario with the
+# decentralized leader-input hold on at 3 Tc (limits.leader_input_timeout: 0.03,
+# off by default); fails if the scenario has no limits line to put it in.
+with_leader_input_hold() {
+  sed 's/^limits { /limits { leader_input_timeout: 0.03 /' "$1/deploy/scenarios/paper_simulation.pbtxt" > "$2"
+  grep -q "leader_input_timeout: 0.03" "$2" || { echo "$2: no limits line to put the hold in" >&2; return 2; }
+}
+
 free_port() {
   /usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
 }
