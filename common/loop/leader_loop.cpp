@@ -24,6 +24,7 @@ const char* to_string(Silence s) {
     case Silence::kLeaderExecutor: return "leader executor silent";
     case Silence::kCamera: return "camera silent";
     case Silence::kLeaderInput: return "leader input silent";
+    case Silence::kLeaderCamera: return "leader camera silent";
   }
   return "?";
 }

@@ -31,10 +31,11 @@ void Liveness::started(double t) {
   if (last_input_) last_input_ = std::max(*last_input_, t);
 }
 
-void Liveness::watch_leader_input(std::optional<double> hold_timeout, double start) {
-  assert(!hold_timeout || *hold_timeout > 0.0);
+void Liveness::watch_leader_input(const HoldTimeouts& holds, double start) {
+  assert(!holds.leader_input || *holds.leader_input > 0.0);
+  assert(!holds.leader_camera || *holds.leader_camera > 0.0);
   last_input_ = start;
-  hold_timeout_ = hold_timeout;
+  holds_ = holds;
 }
 
 void Liveness::leader_input(double t) {
@@ -50,10 +51,13 @@ Silence Liveness::of(std::size_t j, double now) const {
 }
 
 Silence Liveness::held_by(double now) const {
+  if (!last_input_) return Silence::kNone;  // not watched: centralized, or the leader's host
   // As core::CommandWatchdog: by more than a nanosecond, so that times computed
   // as k Tc compare as the periods they count.
-  return last_input_ && hold_timeout_ && now - *last_input_ > *hold_timeout_ + 1e-9 ? Silence::kLeaderInput
-                                                                                    : Silence::kNone;
+  auto silent = [now](double last, const std::optional<double>& limit) { return limit && now - last > *limit + 1e-9; };
+  if (silent(last_frame_[0], holds_.leader_camera)) return Silence::kLeaderCamera;
+  if (silent(*last_input_, holds_.leader_input)) return Silence::kLeaderInput;
+  return Silence::kNone;
 }
 
 std::optional<std::size_t> Liveness::stood_from(std::uint32_t robot, double now) const {

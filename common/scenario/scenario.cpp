@@ -351,13 +351,19 @@ Scenario convert(const pb::Scenario& m, const std::string& source) {
       c.positive_or("limits.command_timeout", lim.has_command_timeout(), lim.command_timeout(), 3 * s.tc);
   s.lost_timeout =
       c.positive_or("limits.lost_timeout", lim.has_lost_timeout(), lim.lost_timeout(), std::max(10 * s.tc, 0.25));
-  if (lim.has_leader_input_timeout()) {
-    s.leader_input_timeout = c.positive("limits.leader_input_timeout", true, lim.leader_input_timeout());
-    if (!(*s.leader_input_timeout < s.lost_timeout))
-      c.fail("limits.leader_input_timeout", "must be below limits.lost_timeout (" + Checker::num(s.lost_timeout) +
-                                                " s: a hold that long is a loss; got " +
-                                                Checker::num(*s.leader_input_timeout) + ")");
-  }
+  // A hold is a stop short of a loss: below lost_timeout.
+  auto hold = [&](const char* field, bool given, double value) -> std::optional<double> {
+    if (!given) return std::nullopt;
+    const double t = c.positive(field, true, value);
+    if (!(t < s.lost_timeout))
+      c.fail(field, "must be below limits.lost_timeout (" + Checker::num(s.lost_timeout) +
+                        " s: a hold that long is a loss; got " + Checker::num(t) + ")");
+    return t;
+  };
+  s.leader_input_timeout =
+      hold("limits.leader_input_timeout", lim.has_leader_input_timeout(), lim.leader_input_timeout());
+  s.leader_camera_timeout =
+      hold("limits.leader_camera_timeout", lim.has_leader_camera_timeout(), lim.leader_camera_timeout());
   s.active_sensing = active_sensing(c, m.leader().active_sensing(), s);
   switch (m.architecture()) {
     case pb::CENTRALIZED:

@@ -179,7 +179,7 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
     for (std::size_t i = 0; i < q_; ++i) {
       loops_.emplace_back(config, std::vector<core::State>{initial[i]}, no_lag);
       liveness_.emplace_back(q_, sc.lost_timeout);
-      liveness_.back().watch_leader_input(sc.leader_input_timeout);
+      liveness_.back().watch_leader_input(sc.holds());
     }
   }
   for (std::uint32_t j = 0; j <= q_; ++j) {

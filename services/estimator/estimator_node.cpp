@@ -120,8 +120,9 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config, std::shared_ptr<tran
   }
   if (decentralized_ && node_robot_ > 0) {
     input_link_ = loop::Link(faults, "leader_input", node_robot_, cfg_.service.inject_seed, cfg_.service.trial);
-    // u_L silent: the follower is held (leader_input_timeout, if given), lost (lost_timeout, as for a silent camera).
-    liveness_.watch_leader_input(sc_.leader_input_timeout);
+    // u_L or the leader camera silent: the follower is held (leader_input_timeout, leader_camera_timeout, if
+    // given), lost (lost_timeout, as for any silent camera).
+    liveness_.watch_leader_input(sc_.holds());
   }
   if (plays_leader_)
     leader_writer_ = std::make_unique<transport::Writer<msg::LeaderInput>>(
@@ -467,7 +468,7 @@ void EstimatorNode::report(const std::vector<loop::LoopEvent>& events) {
       case Kind::kHeld:
         ++safety;
         spdlog::warn("estimator: follower {} held at t = {} s ({} for over {} s): stopping it until heard again",
-                     e.follower, t, loop::to_string(e.why), sc_.leader_input_timeout.value_or(0.0));
+                     e.follower, t, loop::to_string(e.why), sc_.holds().of(e.why).value_or(0.0));
         break;
       case Kind::kResumed:
         spdlog::info("estimator: follower {} resumes at t = {} s (held for: {}; heard again)", e.follower, t,

@@ -187,12 +187,13 @@ foreach(kind follower executor estimator)
   set_tests_properties(fault.kill_${kind} PROPERTIES LABELS fault TIMEOUT 180 RUN_SERIAL TRUE)
 endforeach()
 # Decentralized faults (label fault): the leader's input silent (its host's
-# estimator killed and restarted), the leader's host killed and restarted, a
-# follower's host killed and restarted.
+# estimator killed and restarted), the leader's camera killed and restarted,
+# the leader's host killed and restarted, a follower's host killed and restarted.
 set(decentralized_fault_domain_leader_input 79)
+set(decentralized_fault_domain_leader_camera 12)
 set(decentralized_fault_domain_follower_host 80)
 set(decentralized_fault_domain_leader_host 83)
-foreach(kind leader_input leader_host follower_host)
+foreach(kind leader_input leader_camera leader_host follower_host)
   add_test(NAME fault.decentralized_${kind}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/decentralized_fault_run.sh ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR}
             ${decentralized_fault_domain_${kind}} ${CMAKE_BINARY_DIR}/test-out/decentralized_fault_${kind} ${kind})

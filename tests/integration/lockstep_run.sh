@@ -6,7 +6,7 @@
 # with wheel slip: the executors and the simulator draw the same process noise;
 # two decentralized, each follower's loop in an estimator on its own host, one
 # with delay and loss on the leader camera's frames and u_L and the followers'
-# hosts holding their robots when u_L is silent for 3 Tc; two with active
+# hosts holding their robots when u_L or the leader camera is silent for 3 Tc; two with active
 # sensing, the leader's excitation computed from the filters in the estimator
 # as in the simulator, decentralized from the estimates the followers' hosts
 # publish), and the two leader.csv likewise; it prints the
@@ -21,8 +21,8 @@ mkdir -p "$out"
 # the executors and by the simulator alike).
 cp "$src/deploy/scenarios/paper_simulation.pbtxt" "$out/paper_slip.pbtxt"
 echo 'plant { velocity_noise_sd: [0.004, 0.003] }' >> "$out/paper_slip.pbtxt"
-# ... and with the decentralized leader-input hold on (limits.leader_input_timeout, off by default).
-with_leader_input_hold "$src" "$out/paper_hold.pbtxt"
+# ... and with the decentralized holds on (limits.leader_input_timeout, leader_camera_timeout, off by default).
+with_leader_holds "$src" "$out/paper_hold.pbtxt" leader_input leader_camera
 cases=(
   "paper|paper_simulation.pbtxt|"
   "wedge8|wedge8.pbtxt|"
@@ -69,8 +69,11 @@ for name in cases:
               f"{name}: lockstep {table}.csv equals formation sim's ({len(run)} rows, largest difference {worst:.3g}"
               + (f", {where}" if where else "") + f"); {rate:.0f} follower-steps/s")
     if name == "decentralized_delay":
-        held = json.load(open(f"{out}/{name}/sim/summary.json"))["robots"]["followers_held"]
-        check(held > 0, f"{name}: the followers' hosts held their robots {held} times (the hold is exercised)")
+        sim = json.load(open(f"{out}/{name}/sim/summary.json"))
+        why = [e["why"] for e in sim["events_trial1"] if e["kind"] == "held"]
+        for stream in ("leader input silent", "leader camera silent"):
+            check(why.count(stream) > 0, f"{name}: the followers' hosts held their robots {why.count(stream)} times "
+                  f"for the {stream} ({sim['robots']['followers_held']} holds in all; each hold is exercised)")
     if name.startswith("active_sensing"):
         on = [r["excitation_on"] == "1" for r in csv.DictReader(open(f"{out}/{name}/lockstep/leader.csv"))]
         check(any(on) and not all(on), f"{name}: the excitation is on for {sum(on)} of {len(on)} steps (some, not all)")

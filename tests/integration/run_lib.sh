@@ -15,12 +15,16 @@ formation_run() {
 }
 
 # free_port: prints a TCP port on 127.0.0.1 that is free now (for a view's --port).
-# with_leader_input_hold SRC_DIR OUT: writes to OUT the paper scenario with the
-# decentralized leader-input hold on at 3 Tc (limits.leader_input_timeout: 0.03,
-# off by default); fails if the scenario has no limits line to put it in.
-with_leader_input_hold() {
-  sed 's/^limits { /limits { leader_input_timeout: 0.03 /' "$1/deploy/scenarios/paper_simulation.pbtxt" > "$2"
-  grep -q "leader_input_timeout: 0.03" "$2" || { echo "$2: no limits line to put the hold in" >&2; return 2; }
+# with_leader_holds SRC_DIR OUT STREAM...: writes to OUT the paper scenario with
+# the decentralized hold on at 3 Tc for each STREAM, leader_input and/or
+# leader_camera (limits.<STREAM>_timeout: 0.03, off by default); fails if the
+# scenario has no limits line to put them in.
+with_leader_holds() {
+  local src=$1 out=$2 fields="" s
+  shift 2
+  for s in "$@"; do fields+="${s}_timeout: 0.03 "; done
+  sed "s/^limits { /limits { $fields/" "$src/deploy/scenarios/paper_simulation.pbtxt" > "$out"
+  grep -qF "limits { $fields" "$out" || { echo "$out: no limits line to put the holds in" >&2; return 2; }
 }
 
 free_port() {

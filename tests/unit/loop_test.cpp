@@ -468,7 +468,7 @@ TEST(Liveness, ACameraHeardAgainAfterTheTimeoutIsReported) {
 
 TEST(Liveness, AWatchedLeaderInputThatStopsSilencesTheFollower) {
   loop::Liveness l(1, 0.1);
-  l.watch_leader_input(0.03);
+  l.watch_leader_input({0.03, std::nullopt});
   l.frame(0, 0.3);
   l.frame(1, 0.3);
   l.leader_input(0.15);
@@ -479,7 +479,7 @@ TEST(Liveness, AWatchedLeaderInputThatStopsSilencesTheFollower) {
 
 TEST(Liveness, AWatchedLeaderInputSilentForTheHoldTimeoutHoldsTheFollower) {
   loop::Liveness l(1, 0.25);
-  l.watch_leader_input(0.03);
+  l.watch_leader_input({0.03, std::nullopt});
   l.frame(0, 0.106);
   l.leader_input(0.101);
 
@@ -488,18 +488,58 @@ TEST(Liveness, AWatchedLeaderInputSilentForTheHoldTimeoutHoldsTheFollower) {
   EXPECT_EQ(l.of(1, 0.132), loop::Silence::kNone);  // held, not lost
 }
 
-TEST(Liveness, ASilentLeaderCameraDoesNotHoldTheFollower) {
+TEST(Liveness, ASilentLeaderCameraDoesNotHoldTheFollowerWithoutItsTimeout) {
   loop::Liveness l(1, 0.25);
-  l.watch_leader_input(0.03);
+  l.watch_leader_input({0.03, std::nullopt});
   l.frame(0, 0.10);
   l.leader_input(0.2);
 
   EXPECT_EQ(l.held_by(0.2), loop::Silence::kNone);
 }
 
+TEST(Liveness, ALeaderCameraSilentForItsHoldTimeoutHoldsTheFollower) {
+  loop::Liveness l(1, 0.25);
+  l.watch_leader_input({std::nullopt, 0.03});
+  l.frame(0, 0.101);
+  l.leader_input(0.2);
+
+  EXPECT_EQ(l.held_by(0.131), loop::Silence::kNone);  // 30 ms: not longer than the timeout
+  EXPECT_EQ(l.held_by(0.132), loop::Silence::kLeaderCamera);
+  EXPECT_EQ(l.of(1, 0.132), loop::Silence::kNone);  // held, not lost
+}
+
+TEST(Liveness, AHoldForTheLeaderCameraEndsWhenItsFramesComeAgain) {
+  loop::Liveness l(1, 0.25);
+  l.watch_leader_input({std::nullopt, 0.03});
+  l.frame(0, 0.10);
+  l.leader_input(0.2);
+  EXPECT_EQ(l.held_by(0.2), loop::Silence::kLeaderCamera);
+
+  l.frame(0, 0.2);
+
+  EXPECT_EQ(l.held_by(0.2), loop::Silence::kNone);
+}
+
+TEST(Liveness, BothStreamsSilentTheHoldNamesTheLeaderCamera) {
+  loop::Liveness l(1, 0.25);
+  l.watch_leader_input({0.03, 0.03});
+  l.frame(0, 0.10);
+  l.leader_input(0.10);
+
+  EXPECT_EQ(l.held_by(0.2), loop::Silence::kLeaderCamera);
+}
+
+TEST(Liveness, TheHoldTimeoutsAreGivenByTheHoldTheyAreFor) {
+  const loop::HoldTimeouts holds{0.03, 0.05};
+
+  EXPECT_EQ(holds.of(loop::Silence::kLeaderInput), std::optional<double>(0.03));
+  EXPECT_EQ(holds.of(loop::Silence::kLeaderCamera), std::optional<double>(0.05));
+  EXPECT_EQ(holds.of(loop::Silence::kCamera), std::nullopt);
+}
+
 TEST(Liveness, AHeldFollowerIsNoLongerHeldOnceTheInputIsHeard) {
   loop::Liveness l(1, 0.25);
-  l.watch_leader_input(0.03);
+  l.watch_leader_input({0.03, std::nullopt});
   l.leader_input(0.10);
   EXPECT_EQ(l.held_by(0.2), loop::Silence::kLeaderInput);
 
@@ -516,7 +556,7 @@ TEST(Liveness, CentralizedNothingIsHeld) {
 
 TEST(Liveness, WithoutAHoldTimeoutASilentInputOnlyLosesTheFollower) {
   loop::Liveness l(1, 0.25);
-  l.watch_leader_input(std::nullopt);
+  l.watch_leader_input({});
   l.frame(0, 0.3);
   l.frame(1, 0.3);
   l.leader_input(0.0);

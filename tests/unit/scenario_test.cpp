@@ -291,8 +291,24 @@ TEST(Scenario, ANegativeWheelSlipIsRefusedNamingTheRobot) {
   EXPECT_EQ(error_of(t), "t.pbtxt: leader.plant.velocity_noise_sd values must be finite and >= 0 (got -1)");
 }
 
-TEST(Scenario, TheLeaderInputHoldIsOffByDefault) {
-  EXPECT_FALSE(scenario::parse_scenario(kMinimal).leader_input_timeout.has_value());
+TEST(Scenario, TheLeaderHoldsAreOffByDefault) {
+  const auto s = scenario::parse_scenario(kMinimal);
+
+  EXPECT_FALSE(s.leader_input_timeout.has_value());
+  EXPECT_FALSE(s.leader_camera_timeout.has_value());
+}
+
+TEST(Scenario, TheLeaderCameraHoldIsRead) {
+  const auto s = scenario::parse_scenario(std::string(kMinimal) + "limits { leader_camera_timeout: 0.05 }");
+
+  EXPECT_EQ(s.holds().leader_camera, std::optional<double>(0.05));
+  EXPECT_FALSE(s.holds().leader_input.has_value());
+}
+
+TEST(Scenario, ALeaderCameraHoldNotBelowTheLostTimeoutIsRefusedNamingBoth) {
+  EXPECT_EQ(error_of(std::string(kMinimal) + "limits { leader_camera_timeout: 0.25 }"),
+            "t.pbtxt: limits.leader_camera_timeout must be below limits.lost_timeout (0.25 s: a hold that long is a "
+            "loss; got 0.25)");
 }
 
 TEST(Scenario, TheLeaderInputHoldIsRead) {

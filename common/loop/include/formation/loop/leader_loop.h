@@ -45,6 +45,7 @@ enum class Silence {
   kLeaderExecutor,  ///< the leader's executor's poses stopped (once heard from): the leader stands
   kCamera,          ///< its camera's frames or the leader camera's stopped
   kLeaderInput,     ///< decentralized: the leader's input (u_L) stopped reaching the follower's host
+  kLeaderCamera,    ///< decentralized, a hold only: the leader camera's frames stopped reaching it
 };
 const char* to_string(Silence s);
 
@@ -103,9 +104,9 @@ struct FollowerInputs {
   std::optional<core::State> truth;    ///< from the true poses, where known
   core::Setpoint desired = core::Setpoint(1.0, 0.0);
   Silence silence = Silence::kNone;
-  /// Decentralized, with limits.leader_input_timeout: the leader's input
-  /// silent for longer than that (Liveness::held_by): the follower stops, its
-  /// filter goes on, until it is heard again.
+  /// Decentralized, with limits.leader_input_timeout or leader_camera_timeout:
+  /// that stream silent for longer than its timeout (Liveness::held_by): the
+  /// follower stops, its filter goes on, until it is heard again.
   Silence held = Silence::kNone;
   std::size_t last_pose_step = 0;  ///< kExecutor: the step of its executor's newest pose
   /// What its executor reports it moved with over steps before k, in step order.

@@ -13,6 +13,7 @@
 #include "formation/core/ekf.h"
 #include "formation/core/model.h"
 #include "formation/loop/leader_loop.h"
+#include "formation/loop/liveness.h"
 
 namespace formation::scenario {
 
@@ -99,6 +100,10 @@ struct Scenario {
   /// [s] decentralized: a follower's host holds its robot after the leader's
   /// input's silence this long (loop::Liveness::held_by), < lost_timeout; none: never held.
   std::optional<double> leader_input_timeout;
+  /// [s] decentralized: the same for the leader camera's frames, < lost_timeout; none: never held.
+  std::optional<double> leader_camera_timeout;
+  /// The two holds, as loop::Liveness::watch_leader takes them.
+  loop::HoldTimeouts holds() const { return {leader_input_timeout, leader_camera_timeout}; }
   /// The leader's wheel slip (plant.velocity_noise_sd): sd of (v [m/s], omega [rad/s]) per period.
   Eigen::Vector2d leader_velocity_noise_sd = Eigen::Vector2d::Zero();
   /// leader.active_sensing (off unless a policy is given).

@@ -69,8 +69,9 @@ struct LinkCounts {
   /// Steps a robot moved on a command saturated to its limits (v_max, omega_max).
   std::uint64_t saturated_steps = 0;
   std::uint64_t lost = 0;  ///< times a follower was declared lost (its cameras silent)
-  /// Decentralized: times a follower's host held its robot (the leader's input
-  /// silent for limits.leader_input_timeout, loop::Liveness::held_by).
+  /// Decentralized: times a follower's host held its robot (the leader's input or
+  /// camera silent for limits.leader_input_timeout / leader_camera_timeout,
+  /// loop::Liveness::held_by).
   std::uint64_t held = 0;
 };
 
