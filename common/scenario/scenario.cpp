@@ -458,6 +458,94 @@ core::Pose Scenario::follower_initial_pose(std::size_t i) const {
   return core::follower_pose(leader_initial_pose, followers.at(i).initial, d);
 }
 
+namespace {
+std::string vec(const Eigen::VectorXd& v) {
+  std::ostringstream o;
+  o << "(";
+  for (Eigen::Index i = 0; i < v.size(); ++i) o << (i ? ", " : "") << v(i);
+  return o.str() + ")";
+}
+std::string diag(const Eigen::VectorXd& v) { return "diag" + vec(v); }
+std::string limit(double x, const char* unit) {
+  if (!std::isfinite(x)) return "none";
+  std::ostringstream o;
+  o << x << " " << unit;
+  return o.str();
+}
+std::string hold(const char* stream, const std::optional<double>& t) {
+  std::ostringstream o;
+  o << stream;
+  if (t)
+    o << " after " << *t << " s";
+  else
+    o << " off";
+  return o.str();
+}
+}  // namespace
+
+std::string describe(const Scenario& s, std::size_t max_followers) {
+  std::ostringstream o;
+  o << s.name << ": " << s.follower_count() << " follower(s), " << s.duration << " s at Tc = " << s.tc << " s ("
+    << s.steps() << " steps), " << s.segments.size() << " leader tract(s)" << (s.loop ? " looped" : "")
+    << (s.inject.empty() ? "" : ", link faults") << "\n";
+  o << "  architecture: " << loop::to_string(s.architecture) << "; marker offset d = " << s.d
+    << " m; law gains k1 = " << s.k1 << ", k2 = " << s.k2 << "\n";
+  const core::Pose& l = s.leader_initial_pose;
+  o << "  leader: starts at (x, y, theta) = (" << l.x << ", " << l.y << ", " << l.theta
+    << "); tracts (v [m/s], omega [rad/s]) for [s]:";
+  constexpr std::size_t kTracts = 8;
+  for (std::size_t i = 0; i < s.segments.size() && i < kTracts; ++i)
+    o << (i ? "," : "") << " (" << s.segments[i].v << ", " << s.segments[i].omega << ") for " << s.segments[i].duration;
+  if (s.segments.size() > kTracts) o << ", and " << s.segments.size() - kTracts << " more";
+  o << "\n";
+  for (std::size_t i = 0; i < s.follower_count() && i < max_followers; ++i) {
+    const FollowerSpec& f = s.followers[i];
+    o << "  follower " << i + 1 << (f.name.empty() ? "" : " (" + f.name + ")") << ": s(0) = (rho, psi, beta) "
+      << vec(f.initial) << ", desired (rho, psi) " << vec(f.desired) << ", estimated from " << vec(f.initial_estimate)
+      << "\n";
+  }
+  if (s.follower_count() > max_followers)
+    o << "  ... and " << s.follower_count() - max_followers << " more followers\n";
+  o << "  filters: P(0|-1) = " << diag(s.p0_diag) << ", Q = " << diag(s.q_diag) << ", R = " << diag(s.r_diag)
+    << "; prediction " << (s.discretization == core::Discretization::kExact ? "exact" : "Euler (the paper's)")
+    << ", updates in "
+    << (s.range_coordinates == core::RangeCoordinates::kInverseRange ? "1 / rho" : "rho (the paper's)")
+    << "; innovation gate " << (s.gate_nis > 0 ? std::to_string(s.gate_nis) : std::string("none")) << "\n";
+  o << "  cameras: view-angle noise variance psi, xi " << s.psi_noise_var << ", eta " << s.beta_noise_var
+    << " rad^2; leader camera " << s.vision.leader_camera.width << "x" << s.vision.leader_camera.height
+    << " px, principal point (" << s.vision.leader_camera.u0 << ", " << s.vision.leader_camera.v0 << "); followers' "
+    << s.vision.follower_camera.width << "x" << s.vision.follower_camera.height << " px, principal point ("
+    << s.vision.follower_camera.u0 << ", " << s.vision.follower_camera.v0 << ")\n";
+  bool slip = false;
+  for (std::size_t r = 0; r <= s.follower_count(); ++r) slip = slip || !s.velocity_noise_sd(r).isZero();
+  o << "  plant: ";
+  if (!slip) {
+    o << "no wheel slip (the robots move as commanded)\n";
+  } else {
+    o << "wheel slip sd (v [m/s], omega [rad/s]) per period: leader " << vec(s.velocity_noise_sd(0));
+    for (std::size_t j = 1; j <= s.follower_count() && j <= max_followers; ++j)
+      o << ", follower " << j << " " << vec(s.velocity_noise_sd(j));
+    o << (s.follower_count() > max_followers ? ", ..." : "") << "\n";
+  }
+  o << "  limits: v_max " << limit(s.v_max, "m/s") << ", omega_max " << limit(s.omega_max, "rad/s")
+    << "; executor watchdog " << s.command_timeout << " s; a follower lost after " << s.lost_timeout << " s of silence";
+  const bool decentralized = s.architecture == loop::Architecture::kDecentralized;
+  if (decentralized || s.leader_input_timeout || s.leader_camera_timeout)
+    o << "; holds " << (decentralized ? "" : "(decentralized runs only) ")
+      << hold("leader input", s.leader_input_timeout) << ", " << hold("leader camera", s.leader_camera_timeout);
+  o << "\n";
+  o << "  link faults:";
+  for (const auto& f : s.inject) o << " " << f;
+  o << (s.inject.empty() ? " none" : "") << "\n";
+  using Policy = loop::ActiveSensingConfig::Policy;
+  o << "  active sensing: "
+    << (s.active_sensing.policy == Policy::kWeave             ? "weave"
+        : s.active_sensing.policy == Policy::kRecedingHorizon ? "receding horizon"
+                                                              : "off")
+    << "\n";
+  return o.str();
+}
+
 Scenario parse_scenario(const std::string& text, const std::string& source) {
   pb::Scenario m;
   google::protobuf::TextFormat::Parser parser;

@@ -323,5 +323,34 @@ TEST(Scenario, ALeaderInputHoldNotBelowTheLostTimeoutIsRefusedNamingBoth) {
             "loss; got 0.3)");
 }
 
+TEST(Scenario, TheDescriptionFillsInTheDefaults) {
+  const std::string d = scenario::describe(scenario::parse_scenario(kMinimal));
+
+  EXPECT_NE(d.find("architecture: centralized"), std::string::npos) << d;
+  EXPECT_NE(d.find("v_max none, omega_max none; executor watchdog 0.03 s; a follower lost after 0.25 s"),
+            std::string::npos)
+      << d;
+  EXPECT_EQ(d.find("holds"), std::string::npos) << d;  // centralized, none given
+  EXPECT_NE(d.find("no wheel slip"), std::string::npos) << d;
+}
+
+TEST(Scenario, TheDescriptionListsTheFirstFollowersAndCountsTheRest) {
+  std::string t = kMinimal;
+  for (int i = 0; i < 5; ++i) t += "follower { initial { rho: 0.3 psi: 2 beta: 0 } desired { rho: 0.3 psi: 2 } }\n";
+
+  const std::string d = scenario::describe(scenario::parse_scenario(t), 4);
+
+  EXPECT_NE(d.find("follower 4"), std::string::npos) << d;
+  EXPECT_EQ(d.find("follower 5"), std::string::npos) << d;
+  EXPECT_NE(d.find("... and 2 more followers"), std::string::npos) << d;
+}
+
+TEST(Scenario, TheDescriptionOfADecentralizedScenarioNamesItsHolds) {
+  const std::string d = scenario::describe(scenario::parse_scenario(
+      std::string(kMinimal) + "architecture: DECENTRALIZED limits { leader_camera_timeout: 0.05 }"));
+
+  EXPECT_NE(d.find("holds leader input off, leader camera after 0.05 s"), std::string::npos) << d;
+}
+
 }  // namespace
 }  // namespace formation

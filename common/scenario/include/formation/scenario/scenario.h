@@ -102,7 +102,7 @@ struct Scenario {
   std::optional<double> leader_input_timeout;
   /// [s] decentralized: the same for the leader camera's frames, < lost_timeout; none: never held.
   std::optional<double> leader_camera_timeout;
-  /// The two holds, as loop::Liveness::watch_leader takes them.
+  /// The two holds, as loop::Liveness::watch_leader_input takes them.
   loop::HoldTimeouts holds() const { return {leader_input_timeout, leader_camera_timeout}; }
   /// The leader's wheel slip (plant.velocity_noise_sd): sd of (v [m/s], omega [rad/s]) per period.
   Eigen::Vector2d leader_velocity_noise_sd = Eigen::Vector2d::Zero();
@@ -135,13 +135,18 @@ struct Scenario {
   }
 };
 
-/// Why s cannot run in its architecture, or nullopt. Decentralized: no
-/// leader.active_sensing (its manoeuvre is planned from the followers'
-/// filters, which are then on the followers' hosts) and no fault on the cmd
-/// link among `faults` (each follower applies its command where it computes
-/// it: no command crosses the network). Also for an architecture given on a
+/// Why s cannot run in its architecture, or nullopt. Decentralized: no fault
+/// on the cmd link among `faults` (each follower applies its command where it
+/// computes it: no command crosses the network). Also for an architecture given on a
 /// command line (--architecture) and its --inject faults.
 std::optional<std::string> check_architecture(const Scenario& s, const std::vector<netem::LinkFault>& faults);
+
+/// What s holds, every default filled in, as lines of text (`formation check`):
+/// its size, architecture, the leader's tracts, each follower's initial, desired
+/// and initially estimated state (the first max_followers, then how many more),
+/// the filters', cameras' and plant's noise, the limits and holds, link faults
+/// and active sensing. Units: m, s, rad.
+std::string describe(const Scenario& s, std::size_t max_followers = 4);
 
 /// Parses and validates scenario text; source names it in messages.
 Scenario parse_scenario(const std::string& text, const std::string& source = "<text>");
