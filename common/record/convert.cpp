@@ -89,6 +89,7 @@ void to_record(const msg::FollowerEstimate& m, pb::EstimateRec* r) {
   r->set_leader_omega(m.leader_omega());
   r->set_lost(m.lost());
   r->set_driven(m.driven());
+  r->set_held(m.held());
   r->set_marker_offset(m.marker_offset());
 }
 
@@ -192,6 +193,7 @@ msg::FollowerEstimate from_record(const pb::EstimateRec& r, std::uint32_t run) {
   m.leader_omega(r.leader_omega());
   m.lost(r.lost());
   m.driven(r.driven());
+  m.held(r.held());
   m.marker_offset(r.marker_offset());
   return m;
 }

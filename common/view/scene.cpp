@@ -124,10 +124,11 @@ void scene_update(const ViewModel& model, std::int64_t stamp_ns, ::foxglove::Sce
   }
   for (const auto& [f, est] : model.estimates()) {
     auto* e = entity(u, "estimate" + std::to_string(f), stamp_ns);
-    // Green: observable; amber: range unobservable (det J near 0); red: lost.
-    const double r = est.lost ? 0.85 : est.observable ? 0.15 : 0.95;
-    const double g = est.lost ? 0.15 : est.observable ? 0.65 : 0.6;
-    const double b = est.lost ? 0.15 : est.observable ? 0.25 : 0.1;
+    // Green: observable; amber: range unobservable (det J near 0); red: lost or held (stopped).
+    const bool stopped = est.lost || est.held;
+    const double r = stopped ? 0.85 : est.observable ? 0.15 : 0.95;
+    const double g = stopped ? 0.15 : est.observable ? 0.65 : 0.6;
+    const double b = stopped ? 0.15 : est.observable ? 0.25 : 0.1;
     if (est.ellipse) {
       auto* line = e->add_lines();
       line->set_type(::foxglove::LinePrimitive::LINE_LOOP);
@@ -167,6 +168,7 @@ void scene_update(const ViewModel& model, std::int64_t stamp_ns, ::foxglove::Sce
       char label[96];
       std::snprintf(label, sizeof label, "F%u rho %.3f m%s", f, est.rho,
                     est.lost         ? " LOST"
+                    : est.held       ? " HELD"
                     : est.observable ? ""
                                      : " unobservable");
       text->set_text(label);

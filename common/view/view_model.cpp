@@ -163,6 +163,7 @@ void ViewModel::on_estimate(const pb::EstimateRec& r) {
   if (r.nees_valid()) e.nees = r.nees();
   e.observable = r.observable();
   e.lost = r.lost();
+  e.held = r.held();
   e.measured = r.measured();
   e.marker_offset = r.marker_offset();
   e.rho_des = r.rho_des();
@@ -283,6 +284,7 @@ std::string ViewModel::frame_json(std::uint64_t* cursor, std::int64_t wall_ns, s
                         {"nees", number_or_null(e.nees)},
                         {"observable", e.observable},
                         {"lost", e.lost},
+                        {"held", e.held},
                         {"range_error", number_or_null(e.range_error)}};
     if (e.placed) x["marker"] = xy(e.placed->marker);
     if (e.ellipse) x["ellipse"] = {{"a", e.ellipse->a}, {"b", e.ellipse->b}, {"angle", e.ellipse->angle}};

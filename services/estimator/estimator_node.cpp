@@ -419,6 +419,7 @@ void EstimatorNode::publish_estimate(std::size_t i, const loop::FollowerStep& s,
   e.det_j(s.det_j);
   e.lost(s.lost);
   e.driven(s.driven);
+  e.held(s.held);
   e.observable(s.observable);
   e.measured(s.measured);
   e.nees_valid(s.nees.has_value());

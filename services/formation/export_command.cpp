@@ -87,7 +87,7 @@ class CsvExport {
           << ',' << p(2) << ',' << x.det_j() << ',' << x.eoj_sigma_min() << ',';
         if (x.nees_valid()) r << x.nees();  // empty: no truth to compare with
         r << ',' << x.observable() << ',' << x.measured() << ',' << x.rho_des() << ',' << x.psi_des() << ','
-          << x.leader_omega() << '\n';
+          << x.leader_omega() << ',' << x.lost() << ',' << x.held() << '\n';
         break;
       }
       case pb::RecordEntry::kSetpoint:
@@ -125,7 +125,7 @@ class CsvExport {
           "v,omega,active,excitation_on,planned_omega,planned_x,planned_y,planned_theta,cross_track"};
   Csv est{dir_ + "/estimate.csv",
           "follower,rho,psi,beta,p_rho_rho,p_psi_psi,p_beta_beta,det_j,eoj_sigma_min,nees,observable,measured,rho_des,"
-          "psi_des,leader_omega"};
+          "psi_des,leader_omega,lost,held"};
   Csv set{dir_ + "/setpoint.csv", "follower,rho,psi"};
   Csv hl{dir_ + "/health.csv",
          "node,topic,published,received,rejected,missed_deadlines,safety_events,foreign,"

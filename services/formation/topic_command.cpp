@@ -77,6 +77,7 @@ nlohmann::json to_json(const msg::FollowerEstimate& m) {
           {"observable", m.observable()},
           {"measured", m.measured()},
           {"lost", m.lost()},
+          {"held", m.held()},
           {"nees", m.nees_valid() ? nlohmann::json(m.nees()) : nlohmann::json()}};
 }
 nlohmann::json to_json(const msg::FormationSetpoint& m) {

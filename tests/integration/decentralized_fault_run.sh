@@ -39,9 +39,10 @@ formation_run "$bin/formation" run "$scenario" --architecture decentralized \
   --time-scale 1 --domain "$domain" --udp-only --out "$out/run" "${kills[@]}" > "$out/launcher.log" 2>&1 || rc=$?
 cat "$out/launcher.log"
 [[ $rc -eq 0 ]] || exit "$rc"
-PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$out/launcher.log" "$kind" "${holds[@]}" <<'PY'
+"$bin/formation" export "$out/run/record.pb" --csv "$out/csv" > /dev/null
+PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$out/launcher.log" "$out/csv" "$kind" "${holds[@]}" <<'PY'
 import csv, re, sys
-run, launcher_log, kind, streams_held = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
+run, launcher_log, exported, kind, streams_held = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
 from checks import Checks, formation_error as error_of, last_moving_step, read_poses
 check = Checks()
 # The paper scenario: limits.lost_timeout defaults to max(10 Tc, 0.25 s); the case's holds set to 3 Tc above.
@@ -56,6 +57,7 @@ killed_at = min(kills, default=8.0)
 # the step after its cycle, and one this VM stalls (14-17 ms measured by cyclictest) a step or two later.
 held_by, stands_by = killed_at + hold_timeout + tc, killed_at + hold_timeout + 2 * tc + 0.02
 states = list(csv.DictReader(open(f"{run}/states.csv")))
+estimates = list(csv.DictReader(open(f"{exported}/estimate.csv")))
 def formation_error(follower, t0, t1):
     return error_of(states, follower, t0, t1, rho_des)
 def in_formation_from(follower, t0, within):
@@ -84,6 +86,11 @@ if kind != "follower_host":
               and not any(held < r <= killed_at + lost_timeout for r in resumes),
               f"follower {f}'s host holds it for the silent leader within 3 Tc "
               + (f"from t = {held} s (killed at {killed_at} s)" if held is not None else "(not logged)"))
+        # The record says so too: the follower's host publishes its estimate marked held (the live view shows it).
+        held_steps = [float(r["sim_time"]) for r in estimates
+                      if r["follower"] == str(f) and r["held"] == "1" and killed_at <= float(r["sim_time"]) <= killed_at + lost_timeout]
+        check(len(held_steps) > 0, f"follower {f}'s estimates in the record are marked held for {len(held_steps)} steps "
+              + (f"from t = {min(held_steps):.2f} s" if held_steps else "after the kill"))
         last = (last_moving_step(poses.get(f, {}), 800, 900) + 1) * tc
         check(last <= stands_by + 1e-9, f"robot {f} stands from t = {last:.2f} s (at most {stands_by:.2f} s)")
         lost = re.search(rf"follower {f} lost at t = ([0-9.]+) s \(({why})\)", log)

@@ -380,6 +380,27 @@ TEST(Scene, DrawsEachRobotAndEachEstimateWithItsStanding) {
   EXPECT_NE(est.texts(0).text().find("LOST"), std::string::npos);
 }
 
+TEST(Scene, AHeldFollowersEstimateIsDrawnStoppedAndSaysHeld) {
+  ViewModel m;
+  const core::Pose leader{0, 0, 0}, follower{-0.3, 0.1, 0};
+  m.ingest(pose_entry(0, 1.0, leader), 0);
+  m.ingest(pose_entry(1, 1.0, follower), 0);
+  pb::RecordEntry e = estimate_entry(1, 1.0, core::relative_state(leader, follower, 0.1), 0.1);
+  e.mutable_estimate()->set_held(true);
+  m.ingest(e, 0);
+
+  const ::foxglove::SceneUpdate u = scene_update(m, 5);
+
+  ASSERT_EQ(u.entities_size(), 3);
+  const auto& est = u.entities(2);
+  ASSERT_EQ(est.lines_size(), 1);
+  EXPECT_GT(est.lines(0).color().r(), 0.8);  // stopped: red
+  ASSERT_EQ(est.texts_size(), 1);
+  EXPECT_NE(est.texts(0).text().find("HELD"), std::string::npos);
+  std::uint64_t cursor = 0;
+  EXPECT_EQ(nlohmann::json::parse(m.frame_json(&cursor, 0))["estimates"][0]["held"], true);  // the web page's
+}
+
 TEST(Scene, ActiveSensingDrawsThePlannedPathAndSaysTheExcitation) {
   ViewModel m;
   for (int k = 0; k <= 10; ++k) m.ingest(leader_input_entry(0.01 * k, true), 0);

@@ -106,7 +106,7 @@
     }
     state.leaderInput = li || null;
     for (const e of last.estimates) {
-      const c = e.lost ? "#c62828" : e.observable ? "#2e7d32" : "#f9a825";
+      const c = e.lost || e.held ? "#c62828" : e.observable ? "#2e7d32" : "#f9a825";
       if (e.slot) {
         g.strokeStyle = "#90caf9"; g.lineWidth = 2; g.beginPath();
         g.arc(px(e.slot.x), py(e.slot.y), 7, 0, 2 * Math.PI); g.stroke();
@@ -118,7 +118,7 @@
         g.stroke();
         g.fillStyle = c; g.beginPath(); g.arc(px(e.marker.x), py(e.marker.y), 3, 0, 2 * Math.PI); g.fill();
         g.font = "12px sans-serif";
-        g.fillText("F" + e.follower + (e.lost ? " lost" : e.observable ? "" : " unobservable"),
+        g.fillText("F" + e.follower + (e.lost ? " lost" : e.held ? " held" : e.observable ? "" : " unobservable"),
                    px(e.marker.x) + 8, py(e.marker.y) - 8);
       }
     }

@@ -63,6 +63,7 @@ struct EstimateView {
   double det_j = 0.0;
   std::optional<double> nees;
   bool observable = false, lost = false, measured = false;
+  bool held = false;           ///< decentralized: its host holds it (the leader's input or camera silent)
   double marker_offset = 0.0;  ///< d [m]
   double rho_des = 0.0, psi_des = 0.0;  ///< the setpoint in force
   /// Placed with the leader's pose at t (none when no leader pose is known yet).
