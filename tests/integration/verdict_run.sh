@@ -25,8 +25,15 @@ check(s["verdict"] == "degraded", f"summary.json verdict: {s['verdict']}")
 missed = [r for r in s["verdict_reasons"] if "without a fresh frame pair" in r]
 check(len(missed) == 1, f"the reasons name the follower-steps without frames: {s['verdict_reasons']}")
 m = re.search(r"estimator: (\d+) of 8000 follower-steps", missed[0]) if missed else None
-# Each frame of a pair lost with p = 0.3: about half the follower-steps have no pair.
-check(m and 0.35 * 8000 < int(m.group(1)) < 0.65 * 8000, f"about half the follower-steps lack a frame pair: {m.group(1) if m else '-'} of 8000")
+# Each frame of a pair lost with p = 0.3: about half the follower-steps have no pair (at most 65 %
+# measured). A loaded machine's cameras also miss frames of their own (68-70 % published beside a
+# build): the steps with a pair shrink in proportion to the frames the leader's and each follower's
+# camera published.
+published = {j: s["health"][f"vision{j}"]["published"] / 4000 for j in (0, 1, 2)}
+upper = 1 - (1 - 0.65) * published[0] * (published[1] + published[2]) / 2
+check(m and 0.35 * 8000 < int(m.group(1)) < upper * 8000,
+      f"about half the follower-steps lack a frame pair: {m.group(1) if m else '-'} of 8000 (at most {upper:.0%}: "
+      f"the cameras published {', '.join(f'{v:.0%}' for v in published.values())} of their frames)")
 check("verdict: DEGRADED (exit code 3)" in log and all(f"  - {r}" in log for r in s["verdict_reasons"]),
       "stdout gives the verdict and every reason")
 progress = re.findall(r"estimator missed ([0-9.]+) %, frames ([0-9.]+) %", log)
