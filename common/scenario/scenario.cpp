@@ -472,7 +472,7 @@ std::string limit(double x, const char* unit) {
   o << x << " " << unit;
   return o.str();
 }
-std::string hold(const char* stream, const std::optional<double>& t) {
+std::string hold_text(const char* stream, const std::optional<double>& t) {
   std::ostringstream o;
   o << stream;
   if (t)
@@ -532,7 +532,8 @@ std::string describe(const Scenario& s, std::size_t max_followers) {
   const bool decentralized = s.architecture == loop::Architecture::kDecentralized;
   if (decentralized || s.leader_input_timeout || s.leader_camera_timeout)
     o << "; holds " << (decentralized ? "" : "(decentralized runs only) ")
-      << hold("leader input", s.leader_input_timeout) << ", " << hold("leader camera", s.leader_camera_timeout);
+      << hold_text("leader input", s.leader_input_timeout) << ", "
+      << hold_text("leader camera", s.leader_camera_timeout);
   o << "\n";
   o << "  link faults:";
   for (const auto& f : s.inject) o << " " << f;

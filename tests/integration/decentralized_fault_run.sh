@@ -39,7 +39,8 @@ formation_run "$bin/formation" run "$scenario" --architecture decentralized \
   --time-scale 1 --domain "$domain" --udp-only --out "$out/run" "${kills[@]}" > "$out/launcher.log" 2>&1 || rc=$?
 cat "$out/launcher.log"
 [[ $rc -eq 0 ]] || exit "$rc"
-"$bin/formation" export "$out/run/record.pb" --csv "$out/csv" > /dev/null
+# The leader's faults: the record's estimates show the holds.
+[[ $kind == follower_host ]] || "$bin/formation" export "$out/run/record.pb" --csv "$out/csv" > /dev/null
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$out/launcher.log" "$out/csv" "$kind" "${holds[@]}" <<'PY'
 import csv, re, sys
 run, launcher_log, exported, kind, streams_held = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
@@ -57,7 +58,6 @@ killed_at = min(kills, default=8.0)
 # the step after its cycle, and one this VM stalls (14-17 ms measured by cyclictest) a step or two later.
 held_by, stands_by = killed_at + hold_timeout + tc, killed_at + hold_timeout + 2 * tc + 0.02
 states = list(csv.DictReader(open(f"{run}/states.csv")))
-estimates = list(csv.DictReader(open(f"{exported}/estimate.csv")))
 def formation_error(follower, t0, t1):
     return error_of(states, follower, t0, t1, rho_des)
 def in_formation_from(follower, t0, within):
@@ -74,6 +74,7 @@ if kind != "follower_host":
                      "leader_host": ("leader camera silent|leader input silent",
                                      "leader executor silent|camera silent|leader input silent")}[kind]
     poses = read_poses(f"{run}/poses.csv", tc)
+    estimates = list(csv.DictReader(open(f"{exported}/estimate.csv")))
     for f in (1, 2):
         log = open(f"{run}/logs/estimator{f}.log").read()
         # Held from the hold that covers held_by: none resumed between it and the loss (a loaded
@@ -87,8 +88,8 @@ if kind != "follower_host":
               f"follower {f}'s host holds it for the silent leader within 3 Tc "
               + (f"from t = {held} s (killed at {killed_at} s)" if held is not None else "(not logged)"))
         # The record says so too: the follower's host publishes its estimate marked held (the live view shows it).
-        held_steps = [float(r["sim_time"]) for r in estimates
-                      if r["follower"] == str(f) and r["held"] == "1" and killed_at <= float(r["sim_time"]) <= killed_at + lost_timeout]
+        held_steps = [float(r["sim_time"]) for r in estimates if r["follower"] == str(f) and r["held"] == "1"
+                      and killed_at <= float(r["sim_time"]) <= killed_at + lost_timeout]
         check(len(held_steps) > 0, f"follower {f}'s estimates in the record are marked held for {len(held_steps)} steps "
               + (f"from t = {min(held_steps):.2f} s" if held_steps else "after the kill"))
         last = (last_moving_step(poses.get(f, {}), 800, 900) + 1) * tc
@@ -102,16 +103,20 @@ if kind != "follower_host":
         # may then be 0.7 m behind (a camera's restart, 0.7 s to frames, and its settle: 2.4 s
         # stood), which it closes at about 0.2 m/s on the curve: in formation 3.5 s after
         # (measured). With the camera hold on, a loaded host's missed leader frames hold it on its
-        # way back too (25 holds in those seconds beside the tests' load, in formation 5 s after).
+        # way back too (25 holds in those seconds beside the tests' load, in formation 5 s after):
+        # judged by the first second in formation within 8 s; without it, 2-3 s after.
         back = re.search(rf"follower {f} back at t = ([0-9.]+) s", log)
         check(back is not None, f"follower {f} back after the restart" + (f" at t = {back[1]} s" if back else ""))
         takes = re.search(rf"follower {f} range (?:settled|not settled) at t = ([0-9.]+) s", log[back.end():] if back else "")
         check(takes is not None, f"the controller takes follower {f} again" + (f" at t = {takes[1]} s" if takes else ""))
         t_takes = float(takes[1]) if takes else 10.0
-        within = 8.0 if "leader_camera" in streams_held else 3.0
-        back_at = in_formation_from(f, t_takes, within)
-        check(back_at is not None, f"follower {f} in formation (under 1 cm for 1 s) within {within:g} s of the "
-              "controller taking it" + (f": from t = {back_at:.1f} s" if back_at is not None else ""))
+        if "leader_camera" in streams_held:
+            back_at = in_formation_from(f, t_takes, 8.0)
+            check(back_at is not None, f"follower {f} in formation (under 1 cm for 1 s) within 8 s of the "
+                  "controller taking it" + (f": from t = {back_at:.1f} s" if back_at is not None else ""))
+        else:
+            e, n = formation_error(f, t_takes + 2.0, t_takes + 3.0)
+            check(n > 0 and e < 0.01, f"follower {f} back in formation 2-3 s after the controller takes it: {e:.4f} m")
 else:
     log = open(f"{run}/logs/estimator2.restart1.log").read()  # the restarted process's
     check("joining at t = " in log, "follower 2's restarted estimator joins the run afresh")
