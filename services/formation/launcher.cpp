@@ -191,6 +191,35 @@ bool exited_before_run(std::vector<Process>& ps, const std::string& logs, bool& 
 
 }  // namespace
 
+void StallRestarts::check(std::vector<Process>& ps, const std::vector<std::string>& missing, double elapsed) {
+  if (every_ <= 0 || rounds_ >= kMaxRounds || elapsed <= (rounds_ + 1) * every_ || missing.empty()) return;
+  ++rounds_;
+  for (auto& p : ps) {
+    const auto names = handshake_names(p);
+    if (std::none_of(names.begin(), names.end(), [&](const std::string& n) {
+          return std::find(missing.begin(), missing.end(), n) != missing.end();
+        }))
+      continue;
+    std::printf("discovery: %s has not matched its peers after %.1f s; restarting it (round %d of %d)\n",
+                p.name.c_str(), elapsed, rounds_, kMaxRounds);
+    ::kill(p.pid, SIGKILL);
+    while (poll(p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    spawn(p, logs_);
+  }
+}
+
+namespace {
+
+/// The handshake names of `expected` that are not in `ready`.
+std::vector<std::string> not_ready(const std::vector<std::string>& expected, const std::vector<std::string>& ready) {
+  std::vector<std::string> missing;
+  for (const auto& n : expected)
+    if (std::find(ready.begin(), ready.end(), n) == ready.end()) missing.push_back(n);
+  return missing;
+}
+
+}  // namespace
+
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
                    double limit, double restart_after, const std::string& logs, bool& failed,
                    const RemoteReady& remote_ready) {
@@ -202,8 +231,7 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   std::vector<std::string> missing = expected;
-  constexpr int kMaxRestartRounds = 3;
-  int rounds = 0;
+  StallRestarts restarts(restart_after, logs);
   while (!missing.empty() && elapsed() < limit && !runtime::stop_requested()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     auto ready = runtime::ready_nodes(dir);
@@ -211,26 +239,9 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
       const auto more = remote_ready();
       ready.insert(ready.end(), more.begin(), more.end());
     }
-    missing.clear();
-    for (const auto& n : expected)
-      if (std::find(ready.begin(), ready.end(), n) == ready.end()) missing.push_back(n);
-    if (restart_after > 0 && rounds < kMaxRestartRounds && elapsed() > (rounds + 1) * restart_after &&
-        !missing.empty()) {
-      ++rounds;
-      for (auto& p : ps) {
-        const auto names = handshake_names(p);
-        if (std::none_of(names.begin(), names.end(), [&](const std::string& n) {
-              return std::find(missing.begin(), missing.end(), n) != missing.end();
-            }))
-          continue;
-        std::printf("discovery: %s has not matched its peers after %.1f s; restarting it (round %d of %d)\n",
-                    p.name.c_str(), elapsed(), rounds, kMaxRestartRounds);
-        ::kill(p.pid, SIGKILL);
-        while (poll(p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-        spawn(p, logs);
-      }
-      continue;
-    }
+    missing = not_ready(expected, ready);
+    // Only this host's processes are restarted: another host's launcher restarts its own.
+    restarts.check(ps, missing, elapsed());
     if (exited_before_run(ps, logs, failed)) break;
   }
   if (runtime::stop_requested()) {
@@ -247,13 +258,20 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
 }
 
 std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
-                                                    double run_wall, double limit, const std::string& logs,
-                                                    bool& failed) {
+                                                    double run_wall, double limit, const std::string& dir,
+                                                    double restart_after, const std::string& logs, bool& failed) {
+  std::vector<std::string> expected;
+  for (const auto& p : ps) {
+    const auto names = handshake_names(p);
+    expected.insert(expected.end(), names.begin(), names.end());
+  }
+  StallRestarts restarts(restart_after, logs);
   const auto t0 = std::chrono::steady_clock::now();
-  while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < limit &&
-         !runtime::stop_requested()) {
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  while (elapsed() < limit && !runtime::stop_requested()) {
     if (auto e = source(); e && wall_ns() < e->epoch_ns + static_cast<std::int64_t>(run_wall * 1e9)) return e;
     if (exited_before_run(ps, logs, failed)) return std::nullopt;
+    restarts.check(ps, not_ready(expected, runtime::ready_nodes(dir)), elapsed());
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   return std::nullopt;

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "formation/runtime/runtime.h"
@@ -94,14 +95,32 @@ struct RunStart {
 /// its nodes' (formation_group), or its own; none if it takes no part.
 std::vector<std::string> handshake_names(const Process& p);
 
+/// Secured, a participant whose handshake stalled gets further chances with a
+/// fresh one (in Fast DDS 2.9 a pair of participants sometimes never completes
+/// its PKI-DH handshake, nothing logged). check() restarts each of `ps` with a
+/// handshake name in `missing` once `elapsed` passes every_seconds, again
+/// after each further every_seconds while some are missing, up to kMaxRounds
+/// rounds; every_seconds <= 0 never restarts.
+class StallRestarts {
+ public:
+  static constexpr int kMaxRounds = 3;
+  StallRestarts(double every_seconds, std::string logs) : every_(every_seconds), logs_(std::move(logs)) {}
+  void check(std::vector<Process>& ps, const std::vector<std::string>& missing, double elapsed);
+  int rounds() const { return rounds_; }
+
+ private:
+  double every_;
+  std::string logs_;
+  int rounds_ = 0;
+};
+
 /// The leader's launcher's side of the start handshake (runtime::await_discovery):
 /// waits until every process, its own (`ps`) and other hosts' (`remote`), has
 /// announced it matched its peers (extras do not take part), at most `limit`
 /// wall seconds, then sets the epoch 0.3 s ahead. One of its own processes
 /// failing meanwhile sets `failed`. With `restart_after` > 0, its own
-/// processes not matched by then are restarted (a new participant: new
-/// discovery and authentication with every peer), and again every
-/// restart_after while some are not, up to three rounds.
+/// processes not matched by then are restarted (StallRestarts: a new
+/// participant, new discovery and authentication with every peer).
 /// remote_ready, when given, says which of `remote` are ready (their hosts'
 /// launchers report them over DDS) instead of dir. The caller publishes the
 /// epoch (runtime::publish_epoch), once it has checked the hosts' clocks.
@@ -118,9 +137,10 @@ using EpochSource = std::function<std::optional<runtime::RunEpoch>()>;
 /// most `limit` wall seconds, polling `source` every 20 ms. A start left from
 /// an earlier, finished run (its epoch over `run_wall` seconds ago) is not
 /// this run's: it waits for the leader to clear it. A process of its own
-/// failing meanwhile sets `failed`.
+/// failing meanwhile sets `failed`. Its own processes not announced in `dir`
+/// (runtime::ready_nodes) are restarted as start_run does (restart_after).
 std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
-                                                    double run_wall, double limit, const std::string& logs,
-                                                    bool& failed);
+                                                    double run_wall, double limit, const std::string& dir,
+                                                    double restart_after, const std::string& logs, bool& failed);
 
 }  // namespace formation::cli

@@ -78,7 +78,8 @@ struct LiveHealth::Impl {
   std::vector<std::unique_ptr<transport::Reader<msg::Health>>> readers;
 };
 
-LiveHealth::LiveHealth(const Options& o) : impl_(std::make_unique<Impl>()) {
+LiveHealth::LiveHealth(const Options& o) : impl_(std::make_unique<Impl>()), not_read_(o.not_read) {
+  if (!not_read_.empty()) return;
   transport::ParticipantConfig c;
   try {
     c = transport::tool_participant_config(o.domain, "formation-run", o.run, o.udp_only, o.security);
@@ -113,7 +114,7 @@ LiveHealth::LiveHealth(const Options& o) : impl_(std::make_unique<Impl>()) {
 struct LiveHealth::Impl {
   HealthSnapshots newest;
 };
-LiveHealth::LiveHealth(const Options&) : impl_(std::make_unique<Impl>()) {}
+LiveHealth::LiveHealth(const Options& o) : impl_(std::make_unique<Impl>()), not_read_(o.not_read) {}
 #endif
 
 LiveHealth::~LiveHealth() = default;

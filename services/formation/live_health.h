@@ -53,15 +53,20 @@ class LiveHealth {
     bool udp_only = false;
     std::string discovery_server;
     std::string security;  ///< the run's security directory; the tool identity is used
+    /// Non-empty: no participant, for this reason (this host may not read the heartbeats).
+    std::string not_read;
   };
   explicit LiveHealth(const Options& options);
   ~LiveHealth();
   HealthSnapshots snapshots() const;
+  /// Options::not_read: why this launcher reads no heartbeats, or empty.
+  const std::string& not_read() const { return not_read_; }
 
   struct Impl;
 
  private:
   std::unique_ptr<Impl> impl_;
+  std::string not_read_;
 };
 
 }  // namespace formation::cli

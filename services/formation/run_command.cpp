@@ -541,7 +541,8 @@ RunEnd supervise(std::vector<Process>& ps, std::vector<Kill>& plan, const RunArg
             p.rss_end = m;
           }
       const HealthSnapshots health = live.snapshots();
-      const std::string rates = to_string(live_rates(last_health, health, sc.tc));
+      const std::string rates =
+          live.not_read().empty() ? to_string(live_rates(last_health, health, sc.tc)) : live.not_read();
       last_health = health;
       std::printf("  t = %6.2f s of %.0f s, processes alive %d/%zu; %s\n", std::max(0.0, sim_t), sc.duration, alive,
                   ps.size(), rates.c_str());
@@ -1060,7 +1061,10 @@ Command add_run_command(CLI::App& app) {
     live_options.followers = q;
     live_options.udp_only = a->udp_only;
     live_options.discovery_server = a->discovery_server;
-    if (a->host <= 0) live_options.security = a->security;  // the tool identity is the leader host's
+    // Secured, the tool identity is the leader host's: another host's launcher
+    // cannot read the heartbeats (its progress lines say so).
+    live_options.security = a->security;
+    if (a->host > 0 && !a->security.empty()) live_options.not_read = "heartbeats secured: read on the leader's host";
     const LiveHealth live(live_options);
     for (std::size_t i = 0; i < ps.size(); ++i) {
       if (i > 0 && stagger > 0) std::this_thread::sleep_for(std::chrono::duration<double>(stagger));
@@ -1152,8 +1156,10 @@ Command add_run_command(CLI::App& app) {
       };
       std::optional<runtime::RunEpoch> e;
       try {
-        e = await_leader_start(ps, leader_epoch, end_sim / a->time_scale + 15.0, run.startup + 30.0, a->out + "/logs",
-                               failed);
+        // Secured, this host's own stalled handshakes get fresh participants
+        // on the leader's schedule (its own processes are its to restart).
+        e = await_leader_start(ps, leader_epoch, end_sim / a->time_scale + 15.0, run.startup + 30.0, run.start_dir,
+                               a->security.empty() ? 0.0 : 0.25 * run.startup, a->out + "/logs", failed);
       } catch (const std::runtime_error&) {
         stop_all(ps, 2.0);
         throw;

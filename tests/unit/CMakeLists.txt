@@ -20,6 +20,9 @@ add_executable(unit_tests
   mcap_test.cpp
   active_sensing_test.cpp
   clock_sync_test.cpp
+  launcher_test.cpp
+  # The launcher's processes and start handshake (part of the formation tool).
+  ${PROJECT_SOURCE_DIR}/services/formation/launcher.cpp
   # The paper's claims (pure: rows in, claims out), part of the formation tool.
   ${PROJECT_SOURCE_DIR}/services/formation/reproduce.cpp
   # The launchers' choice of run and clock check (pure; their DDS link is not built here).
