@@ -258,20 +258,24 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
 }
 
 std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
-                                                    double run_wall, double limit, const std::string& dir,
-                                                    double restart_after, const std::string& logs, bool& failed) {
+                                                    const std::function<bool()>& leader_here, double run_wall,
+                                                    double limit, const std::string& dir, double restart_after,
+                                                    const std::string& logs, bool& failed) {
   std::vector<std::string> expected;
   for (const auto& p : ps) {
     const auto names = handshake_names(p);
     expected.insert(expected.end(), names.begin(), names.end());
   }
   StallRestarts restarts(restart_after, logs);
+  std::optional<double> leader_since;
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   while (elapsed() < limit && !runtime::stop_requested()) {
     if (auto e = source(); e && wall_ns() < e->epoch_ns + static_cast<std::int64_t>(run_wall * 1e9)) return e;
     if (exited_before_run(ps, logs, failed)) return std::nullopt;
-    restarts.check(ps, not_ready(expected, runtime::ready_nodes(dir)), elapsed());
+    // Before the leader's host is there nobody can match: the restarts count from when it is.
+    if (!leader_since && leader_here()) leader_since = elapsed();
+    if (leader_since) restarts.check(ps, not_ready(expected, runtime::ready_nodes(dir)), elapsed() - *leader_since);
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   return std::nullopt;

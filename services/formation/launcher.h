@@ -138,9 +138,12 @@ using EpochSource = std::function<std::optional<runtime::RunEpoch>()>;
 /// an earlier, finished run (its epoch over `run_wall` seconds ago) is not
 /// this run's: it waits for the leader to clear it. A process of its own
 /// failing meanwhile sets `failed`. Its own processes not announced in `dir`
-/// (runtime::ready_nodes) are restarted as start_run does (restart_after).
+/// (runtime::ready_nodes) are restarted as start_run does (restart_after),
+/// counted from when leader_here() first holds (the leader's host has
+/// announced the run: before, nobody can match).
 std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
-                                                    double run_wall, double limit, const std::string& dir,
-                                                    double restart_after, const std::string& logs, bool& failed);
+                                                    const std::function<bool()>& leader_here, double run_wall,
+                                                    double limit, const std::string& dir, double restart_after,
+                                                    const std::string& logs, bool& failed);
 
 }  // namespace formation::cli

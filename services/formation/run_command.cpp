@@ -1158,8 +1158,13 @@ Command add_run_command(CLI::App& app) {
       try {
         // Secured, this host's own stalled handshakes get fresh participants
         // on the leader's schedule (its own processes are its to restart).
-        e = await_leader_start(ps, leader_epoch, end_sim / a->time_scale + 15.0, run.startup + 30.0, run.start_dir,
-                               a->security.empty() ? 0.0 : 0.25 * run.startup, a->out + "/logs", failed);
+        const std::function<bool()> leader_here = [&] {
+          if (link) return link->announcements().count(run_id) > 0;
+          const auto id = runtime::read_run_id(run.start_dir);
+          return id && *id == run_id;
+        };
+        e = await_leader_start(ps, leader_epoch, leader_here, end_sim / a->time_scale + 15.0, run.startup + 30.0,
+                               run.start_dir, a->security.empty() ? 0.0 : 0.25 * run.startup, a->out + "/logs", failed);
       } catch (const std::runtime_error&) {
         stop_all(ps, 2.0);
         throw;

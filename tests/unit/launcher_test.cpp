@@ -89,17 +89,37 @@ TEST_F(StallRestartsTest, AnotherHostRestartsItsOwnProcessNotReadyWhileItWaitsFo
   std::ofstream(start() + "/executor1.ready") << "0.1\n";
   const auto t0 = std::chrono::steady_clock::now();
   EpochSource leader = [&]() -> std::optional<runtime::RunEpoch> {
-    if (std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(700)) return std::nullopt;
+    if (std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(1000)) return std::nullopt;
     return runtime::RunEpoch{wall_ns(), {}};
   };
   bool failed = false;
 
-  const auto e = await_leader_start(ps_, leader, 10.0, 5.0, start(), 0.25, logs(), failed);
+  const auto e = await_leader_start(
+      ps_, leader, [] { return true; }, 10.0, 5.0, start(), 0.25, logs(), failed);
 
   ASSERT_TRUE(e.has_value());
   EXPECT_FALSE(failed);
   EXPECT_GE(ps_[0].starts, 3);  // restarted after 0.25 and 0.5 s
   EXPECT_EQ(ps_[1].starts, 1);  // ready: left alone
+}
+
+TEST_F(StallRestartsTest, AnotherHostRestartsNothingBeforeTheLeadersHostIsThere) {
+  add("vision1");
+  const auto t0 = std::chrono::steady_clock::now();
+  auto after = [&](int ms) { return std::chrono::steady_clock::now() - t0 >= std::chrono::milliseconds(ms); };
+  EpochSource leader = [&]() -> std::optional<runtime::RunEpoch> {
+    if (!after(600)) return std::nullopt;
+    return runtime::RunEpoch{wall_ns(), {}};
+  };
+  bool failed = false;
+
+  // The leader's host announces itself at 0.5 s: the first restart is due at 0.75 s, after the start at 0.6 s
+  // (counted from the launcher's own start, restarts would have come at 0.25 and 0.5 s).
+  const auto e = await_leader_start(
+      ps_, leader, [&] { return after(500); }, 10.0, 5.0, start(), 0.25, logs(), failed);
+
+  ASSERT_TRUE(e.has_value());
+  EXPECT_EQ(ps_[0].starts, 1);
 }
 
 }  // namespace
