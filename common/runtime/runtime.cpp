@@ -116,22 +116,43 @@ void discover(const std::string& node, SimClock& clock, const std::string& start
   auto waited = [&] { return (SimClock::wall_ns() - start) * 1e-9; };
   bool done = false;
   auto finish = [&] {
+    if (done) return;
     done = true;
     if (once_ready) once_ready();
   };
   if (!start_dir.empty()) {
     std::optional<RunEpoch> epoch = read_epoch(start_dir);
+    const std::string ready_file = start_dir + "/" + node + ".ready";
+    bool announced = false;  // ready_file is there
+    double recheck_at = 0.0;
     // Checking is not free (a node with hundreds of endpoints asks each for its
     // matches): poll fast at first, then back off to 0.1 s, so that hundreds of
     // waiting nodes leave the CPU to discovery itself.
     double poll_s = 0.005;
     while (!epoch && !stop_requested()) {
-      if (!done && ready()) {
+      if (!announced && ready()) {
+        const bool again = done;
         finish();
-        std::ofstream(start_dir + "/" + node + ".ready") << waited() << "\n";
-        spdlog::info("{}: discovery complete in {} s; waiting for the run's start", node, waited());
+        std::ofstream(ready_file) << waited() << "\n";
+        announced = true;
+        recheck_at = waited() + 0.1;
+        spdlog::info("{}: discovery complete{} in {} s; waiting for the run's start", node, again ? " again" : "",
+                     waited());
+      } else if (announced && waited() >= recheck_at) {
+        // A peer restarted before the start (its handshake stalled) stays
+        // matched as its dead self until its lease ends: the match is to be
+        // made again with the new one, and the launcher is to see that it
+        // is not (it restarts whoever stays unmatched).
+        recheck_at = waited() + 0.1;
+        if (!ready()) {
+          std::error_code ec;
+          std::filesystem::remove(ready_file, ec);
+          announced = false;
+          spdlog::warn("{}: lost a match before the run's start ({}); waiting for it again", node,
+                       missing.value_or("-"));
+        }
       }
-      std::this_thread::sleep_for(std::chrono::duration<double>(done ? 0.005 : poll_s));
+      std::this_thread::sleep_for(std::chrono::duration<double>(announced ? 0.005 : poll_s));
       poll_s = std::min(0.1, poll_s * 1.25);
       epoch = read_epoch(start_dir);
     }
@@ -143,8 +164,8 @@ void discover(const std::string& node, SimClock& clock, const std::string& start
                    epoch->correction.offset_ns * 1e-6, epoch->correction.drift_ppm);
     }
     clock.set_epoch(epoch->epoch_ns);
-    if (done) return;
-    // Not ready when the launcher started the run (a slow or restarted process): as below.
+    if (announced) return;
+    // Not ready when the launcher started the run (a slow or restarted process, or a match lost): as below.
   }
   // Before the run: until its start. A restart mid-run: up to 3 s of wall time.
   const double until = std::max(0.0, clock.now() + 3.0 * clock.scale());

@@ -1,18 +1,20 @@
 // The services' runtime: the newest-sample board's stamp rules and the clock's
 // deadline waits.
+#include "formation/runtime/runtime.h"
+
 #include <gtest/gtest.h>
 #include <sched.h>
 
+#include <atomic>
 #include <cmath>
 #include <condition_variable>
 #include <cstdlib>
-#include <mutex>
 #include <filesystem>
 #include <limits>
-#include <vector>
+#include <mutex>
 #include <thread>
+#include <vector>
 
-#include "formation/runtime/runtime.h"
 #include "formation/runtime/stamped_board.h"
 
 namespace formation::runtime {
@@ -197,6 +199,38 @@ TEST(StartHandshake, AReadyNodeAnnouncesItselfAndTakesTheLaunchersEpoch) {
   EXPECT_TRUE(warmed_up);
   EXPECT_EQ(clock.epoch_ns(), epoch);
   EXPECT_LT(clock.now(), 0.0);  // the run has not started: the node waits for it
+}
+
+TEST(StartHandshake, ANodeThatLosesAMatchBeforeTheStartWithdrawsItsAnnouncementUntilMatchedAgain) {
+  const std::string dir = start_dir("lost");
+  SimClock clock(0, 1.0);
+  std::atomic<bool> matched{true};
+  std::atomic<int> warm_ups{0};
+  std::thread node([&] {
+    await_discovery(
+        "recorder", clock, dir,
+        [&] { return matched ? std::nullopt : std::optional<std::string>("observations reader 2: no writer"); },
+        [&] { ++warm_ups; });
+  });
+  auto announced_within = [&](bool want) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+    while (ready_nodes(dir).empty() == want && std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    return !ready_nodes(dir).empty();
+  };
+  const bool first = announced_within(true);
+
+  matched = false;  // the camera restarted: its old self's lease ended
+  const bool while_lost = announced_within(false);
+  matched = true;
+  const bool again = announced_within(true);
+  publish_epoch(dir, {SimClock::wall_ns() + 200000000LL, {}});
+  node.join();
+
+  EXPECT_TRUE(first);
+  EXPECT_FALSE(while_lost);
+  EXPECT_TRUE(again);
+  EXPECT_EQ(warm_ups, 1);
 }
 
 TEST(StartHandshake, ANodeStartedAfterTheEpochJoinsWithoutAnnouncing) {

@@ -275,7 +275,10 @@ using Unmatched = std::function<std::optional<std::string>()>;
 ///
 /// With a start_dir (ServiceOptions::start_dir) the run's start is not known
 /// yet: the process announces DIR/<node>.ready once matched and once_ready is
-/// done, and sets clock's epoch from DIR/epoch when the launcher writes it.
+/// done (once_ready runs once), withdraws it while a match is lost before the
+/// start (a peer restarted: its dead self leaves at its lease's end) and
+/// announces it again when matched, and sets clock's epoch from DIR/epoch
+/// when the launcher writes it.
 ///
 /// realtime > 0 (ServiceOptions::realtime): then every thread of the process
 /// goes SCHED_FIFO at that priority (enter_realtime), each process its own at
