@@ -1052,6 +1052,10 @@ Command add_run_command(CLI::App& app) {
     // then sometimes never completes its PKI-DH handshake (nothing logged, no
     // datagram dropped; the two never match for the whole run).
     const double stagger = a->stagger >= 0 ? a->stagger : (a->security.empty() ? 0.0 : 0.3);
+    // Secured: a process whose handshake stalled gets further chances with a
+    // fresh participant, every quarter of the startup limit (StallRestarts),
+    // each host's launcher for its own processes.
+    const double restart_after = a->security.empty() ? 0.0 : 0.25 * run.startup;
     // The processes' heartbeats, for the live rates of the progress lines: a
     // participant of the launcher's, in the run, before the processes start
     // (its discovery, and secured its handshakes, go with theirs).
@@ -1077,10 +1081,8 @@ Command add_run_command(CLI::App& app) {
       // Other hosts' processes: from the shared directory, or what their launchers say.
       RemoteReady remote_ready;
       if (link) remote_ready = [&] { return link->remote_ready(run_id); };
-      // Secured: a pair of participants whose handshake stalled gets further
-      // chances with a fresh participant, every quarter of the startup limit.
-      run_start = start_run(ps, remote, run.start_dir, run.startup, a->security.empty() ? 0.0 : 0.25 * run.startup,
-                            a->out + "/logs", failed, remote_ready);
+      run_start =
+          start_run(ps, remote, run.start_dir, run.startup, restart_after, a->out + "/logs", failed, remote_ready);
       if (link && !failed && !runtime::stop_requested()) {
         // Exchanges over at least 3 s, so that each host's drift is fitted
         // (runtime::estimate_clock's 2 s) and corrected with its offset: 50
@@ -1156,15 +1158,13 @@ Command add_run_command(CLI::App& app) {
       };
       std::optional<runtime::RunEpoch> e;
       try {
-        // Secured, this host's own stalled handshakes get fresh participants
-        // on the leader's schedule (its own processes are its to restart).
         const std::function<bool()> leader_here = [&] {
           if (link) return link->announcements().count(run_id) > 0;
           const auto id = runtime::read_run_id(run.start_dir);
           return id && *id == run_id;
         };
         e = await_leader_start(ps, leader_epoch, leader_here, end_sim / a->time_scale + 15.0, run.startup + 30.0,
-                               run.start_dir, a->security.empty() ? 0.0 : 0.25 * run.startup, a->out + "/logs", failed);
+                               run.start_dir, restart_after, a->out + "/logs", failed);
       } catch (const std::runtime_error&) {
         stop_all(ps, 2.0);
         throw;
