@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cassert>
+#include <iterator>
 
 namespace formation::loop {
 
@@ -15,8 +16,11 @@ CommandGate::Participant CommandGate::participant_of(const Writer& w) {
   return p;
 }
 
-CommandGate::Decision CommandGate::offer(const Writer& writer, const Claimants& claimants, double now) {
+CommandGate::Decision CommandGate::offer(const Writer& writer, const Claimants& matched, double now) {
   Decision d;
+  Claimants claimants;
+  std::set_intersection(matched.begin(), matched.end(), heard_.begin(), heard_.end(),
+                        std::inserter(claimants, claimants.end()));
   const bool pinned_silent = now - last_pinned_ > hold_;
   // Two claimants while the pinned source is silent is a restart whose
   // predecessor's lease has not run out yet, not an alarm; nor is a retired
@@ -32,9 +36,10 @@ CommandGate::Decision CommandGate::offer(const Writer& writer, const Claimants& 
     d.outcome = Outcome::kPass;
     return d;
   }
-  if (pinned_ && pinned_silent && claimants.count(from)) {
-    // The estimator's participant changed (a restart): its successor claims the
-    // estimator's health topic, and the old one has stopped commanding.
+  if (pinned_ && pinned_silent && matched.count(from)) {
+    // The estimator's participant changed (a restart): its successor is matched
+    // on the estimator's health topic (its first commands may overtake its
+    // announcement there), and the old one has stopped commanding.
     retired_.insert(*pinned_);
     pinned_ = from;
     last_pinned_ = now;
@@ -43,7 +48,10 @@ CommandGate::Decision CommandGate::offer(const Writer& writer, const Claimants& 
     return d;
   }
   d.outcome = Outcome::kForeign;
-  d.new_source = seen_.insert(writer).second;
+  // Nothing pinned yet and the writer matched on the health topic but not heard
+  // on it: the estimator, its announcement not here yet. Refused, no alarm.
+  const bool unannounced = !pinned_ && matched.count(from) && !heard_.count(from);
+  if (!unannounced) d.new_source = seen_.insert(writer).second;
   if (pinned_ && !pinned_silent) {
     // Two sources for the same steps: nobody can tell which is right; stop.
     d.conflict_started = !stopped(now);

@@ -100,7 +100,12 @@ ExecutorNode::ExecutorNode(const ExecutorConfig& config, std::shared_ptr<transpo
       heartbeat_(*participant_, transport::Role::kExecutor, static_cast<std::uint32_t>(cfg_.robot), listen),
       estimator_health_(
           *participant_, transport::topics::health(transport::Role::kEstimator, command_source_),
-          transport::QosKind::kState, [](const msg::Health&) {}, 1),
+          transport::QosKind::kState,
+          transport::Reader<msg::Health>::OriginCallback([this](const msg::Health&, const transport::Guid& w) {
+            std::lock_guard<std::mutex> lock(mutex_);
+            gate_.heard(transport::prefix_of(w));
+          }),
+          1),
       command_reader_(*participant_, transport::topics::command(cfg_.robot), transport::QosKind::kStream,
                       transport::Reader<msg::VelocityCommand>::OriginCallback(
                           [this](const msg::VelocityCommand& c, const transport::Guid& w) { on_command(c, w); }),

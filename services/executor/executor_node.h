@@ -175,7 +175,8 @@ class ExecutorNode {
   std::shared_ptr<transport::Participant> participant_;
   transport::Writer<msg::RobotPose> pose_writer_;
   transport::Heartbeat heartbeat_;
-  /// The estimator's heartbeat: its writer's participant is the run's command source.
+  /// The estimator's heartbeat: its writer's participant is the run's command
+  /// source (each sample's writer is heard by the gate).
   transport::Reader<msg::Health> estimator_health_;
   transport::Reader<msg::VelocityCommand> command_reader_;
 };

@@ -18,9 +18,15 @@ CommandGate::Writer writer_in(std::uint8_t participant, std::uint8_t entity = 1)
   return w;
 }
 CommandGate::Participant participant(std::uint8_t id) { return CommandGate::participant_of(writer_in(id)); }
+/// A gate that has heard these participants write the estimator's health topic.
+CommandGate gate_hearing(std::initializer_list<std::uint8_t> ids) {
+  CommandGate gate(kHold, kRelease);
+  for (const auto id : ids) gate.heard(participant(id));
+  return gate;
+}
 
 TEST(CommandGate, PassesTheOneClaimantsCommands) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1});
 
   const auto d = gate.offer(writer_in(1), {participant(1)}, 0.0);
 
@@ -39,7 +45,7 @@ TEST(CommandGate, RefusesEveryCommandBeforeAnyoneClaimsTheEstimator) {
 }
 
 TEST(CommandGate, RefusesAStrangerAndReportsItOnce) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1});
   gate.offer(writer_in(1), {participant(1)}, 0.0);
 
   const auto first = gate.offer(writer_in(9), {participant(1)}, 0.2);
@@ -52,7 +58,7 @@ TEST(CommandGate, RefusesAStrangerAndReportsItOnce) {
 }
 
 TEST(CommandGate, AStrangerCommandingBesideTheEstimatorStopsTheRobot) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1});
   gate.offer(writer_in(1), {participant(1)}, 1.000);
 
   const auto d = gate.offer(writer_in(9), {participant(1)}, 1.010);
@@ -64,7 +70,7 @@ TEST(CommandGate, AStrangerCommandingBesideTheEstimatorStopsTheRobot) {
 }
 
 TEST(CommandGate, TheStopLastsUntilTheStrangerIsSilentForTheRelease) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1});
   for (int k = 0; k < 10; ++k) {
     const double t = 0.025 * k;
     gate.offer(writer_in(1), {participant(1)}, t);
@@ -78,7 +84,7 @@ TEST(CommandGate, TheStopLastsUntilTheStrangerIsSilentForTheRelease) {
 }
 
 TEST(CommandGate, AStrangerAloneIsRefusedWithoutAConflict) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1});
   gate.offer(writer_in(1), {participant(1)}, 0.0);
 
   const auto d = gate.offer(writer_in(9), {participant(1)}, 1.0);  // the estimator silent for 1 s
@@ -89,7 +95,7 @@ TEST(CommandGate, AStrangerAloneIsRefusedWithoutAConflict) {
 }
 
 TEST(CommandGate, ARestartedEstimatorTakesOverOnceTheOldOneIsSilent) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1, 2});
   gate.offer(writer_in(1), {participant(1)}, 8.0);  // then killed
   // Its lease has not expired: both participants claim the estimator's topic.
   const CommandGate::Claimants both{participant(1), participant(2)};
@@ -103,7 +109,7 @@ TEST(CommandGate, ARestartedEstimatorTakesOverOnceTheOldOneIsSilent) {
 }
 
 TEST(CommandGate, AfterARestartTheOldClaimantIsNoAlarm) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1, 2});
   gate.offer(writer_in(1), {participant(1)}, 8.0);
   const CommandGate::Claimants both{participant(1), participant(2)};
   gate.offer(writer_in(2), both, 9.0);  // the restart takes over
@@ -115,7 +121,7 @@ TEST(CommandGate, AfterARestartTheOldClaimantIsNoAlarm) {
 }
 
 TEST(CommandGate, ANewClaimantWhileTheEstimatorCommandsIsAConflictNotATakeover) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1, 2});
   gate.offer(writer_in(1), {participant(1)}, 8.0);
 
   const auto d = gate.offer(writer_in(2), {participant(1), participant(2)}, 8.01);
@@ -127,7 +133,7 @@ TEST(CommandGate, ANewClaimantWhileTheEstimatorCommandsIsAConflictNotATakeover) 
 }
 
 TEST(CommandGate, TwoClaimantsAtTheStartPinNobody) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1, 2});
 
   const auto a = gate.offer(writer_in(1), {participant(1), participant(2)}, 0.0);
   const auto b = gate.offer(writer_in(2), {participant(1), participant(2)}, 0.001);
@@ -140,12 +146,47 @@ TEST(CommandGate, TwoClaimantsAtTheStartPinNobody) {
 }
 
 TEST(CommandGate, AnotherWriterOfThePinnedParticipantPasses) {
-  CommandGate gate(kHold, kRelease);
+  auto gate = gate_hearing({1});
   gate.offer(writer_in(1, 1), {participant(1)}, 0.0);
 
   const auto d = gate.offer(writer_in(1, 7), {participant(1)}, 0.01);  // the estimator's writer of another topic
 
   EXPECT_EQ(d.outcome, CommandGate::Outcome::kPass);
+}
+
+TEST(CommandGate, AParticipantMatchedButNeverHeardClaimsNothing) {
+  // Participant 1: an estimator restarted before it was ready, its lease not
+  // expired; participant 2, its successor, has announced itself.
+  auto gate = gate_hearing({2});
+
+  const auto d = gate.offer(writer_in(2), {participant(1), participant(2)}, 0.0);
+
+  EXPECT_EQ(d.outcome, CommandGate::Outcome::kPass);
+  EXPECT_FALSE(d.ambiguous);
+  EXPECT_EQ(gate.pinned(), participant(2));
+}
+
+TEST(CommandGate, TheEstimatorsCommandsBeforeItsAnnouncementAreRefusedWithoutAnAlarm) {
+  CommandGate gate(kHold, kRelease);
+
+  const auto early = gate.offer(writer_in(1), {participant(1)}, 0.0);
+  gate.heard(participant(1));
+  const auto later = gate.offer(writer_in(1), {participant(1)}, 0.01);
+
+  EXPECT_EQ(early.outcome, CommandGate::Outcome::kForeign);
+  EXPECT_FALSE(early.new_source);
+  EXPECT_EQ(later.outcome, CommandGate::Outcome::kPass);
+}
+
+TEST(CommandGate, ARestartedEstimatorNotYetHeardTakesOverOnceTheOldOneIsSilent) {
+  auto gate = gate_hearing({1});
+  gate.offer(writer_in(1), {participant(1)}, 8.0);  // then killed
+
+  const auto d = gate.offer(writer_in(2), {participant(1), participant(2)}, 9.0);
+
+  EXPECT_EQ(d.outcome, CommandGate::Outcome::kPass);
+  EXPECT_TRUE(d.repinned);
+  EXPECT_FALSE(d.new_source);
 }
 
 }  // namespace

@@ -12,18 +12,25 @@ namespace formation::loop {
 
 /// The executor's gate. The run's one legitimate command source is the
 /// participant that writes the estimator's health topic (secured, only the
-/// estimator's identity may; unsecured, a second claimant is itself an alarm):
-/// the gate pins it when exactly one participant claims it, and then
+/// estimator's identity may; unsecured, a second claimant is itself an alarm).
+/// A claimant is a participant matched on that topic that has written a sample
+/// of it (`heard`): an estimator announces itself on it before its first command,
+/// and one restarted before it was ready never did (its lease lingers for
+/// seconds, matched but silent, and must not leave the robot with two claimants
+/// and no source). The gate pins the source when exactly one claims it, and then
 /// - passes commands from writers of that participant;
 /// - refuses (foreign) any other writer's, and reports the first sample of
 ///   each new writer as a security event;
 /// - when a foreign command comes while the pinned source is commanding
 ///   (within `hold` of its last command: two sources for one step), stops the
 ///   robot until the foreign source has been silent for `release` (a conflict);
-/// - re-pins to a new claimant once the pinned source has been silent for
-///   `hold` and no longer claims (the estimator restarted: a new participant),
-///   or, while the old one's lease lasts, once the new one's commands come
-///   with the old one silent.
+/// - re-pins to another participant matched on the topic (heard or not: a
+///   restarted estimator's first commands may overtake its announcement) once
+///   the pinned source has been silent for `hold` and no longer claims (the
+///   estimator restarted: a new participant), or, while the old one's lease
+///   lasts, once the new one's commands come with the old one silent.
+/// Before anything is pinned, a matched participant not yet heard is refused
+/// without an alarm (the estimator, its announcement on its way).
 class CommandGate {
  public:
   using Writer = std::array<std::uint8_t, 16>;      ///< a DDS writer's GUID
@@ -49,9 +56,12 @@ class CommandGate {
     bool ambiguous = false;         ///< two or more claim the estimator while the pinned one commands (or none is pinned)
   };
 
-  /// A command from `writer` at simulated time now; claimants: the
-  /// participants writing the estimator's health topic now.
-  Decision offer(const Writer& writer, const Claimants& claimants, double now);
+  /// Participant p has written the estimator's health topic.
+  void heard(const Participant& p) { heard_.insert(p); }
+
+  /// A command from `writer` at simulated time now; matched: the participants
+  /// matched on the estimator's health topic now (those of them heard claim it).
+  Decision offer(const Writer& writer, const Claimants& matched, double now);
 
   /// Whether a conflict stop is in force at now (the robot must not move).
   bool stopped(double now) const { return now < stop_until_; }
@@ -69,6 +79,7 @@ class CommandGate {
   double stop_until_ = -1e300;
   std::set<Writer> seen_;  ///< foreign writers already reported
   std::set<Participant> retired_;  ///< sources replaced by a restart (their lease may linger)
+  std::set<Participant> heard_;    ///< participants that have written the estimator's health topic
   bool ambiguous_reported_ = false;
   std::uint64_t conflicts_ = 0;
 };
