@@ -550,6 +550,17 @@ void keep_last(Q& qos, int depth) {
   qos.resource_limits().max_samples = depth * kMaxInstances;
 }
 /// RELIABLE KEEP_ALL with no limit on what waits (a reader that takes every sample).
+/// UDPv4 only (hosts modelled on one machine): no data-sharing either. Fast DDS
+/// hands a bounded type's samples between processes of one machine through a
+/// shared segment whatever the transport, so without this the run is not the
+/// separate hosts it models, and a writer notifying a reader killed inside
+/// that segment's lock aborts on a Fast DDS thread (boost::interprocess mutex
+/// timeout: a decentralized follower's host killed took the leader's estimator with it).
+template <class Qos>
+void no_data_sharing(Qos& qos) {
+  qos.data_sharing().off();
+}
+
 void keep_everything(dds::DataReaderQos& qos) {
   qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
   qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;
@@ -591,6 +602,7 @@ Writer<T>::Writer(Participant& participant, const std::string& topic, QosKind ki
   if (impl_->p->publisher->get_datawriter_qos_from_profile(qos_profile_name(kind, true), from_xml) ==
       ReturnCode_t::RETCODE_OK)
     qos = from_xml;
+  if (participant.config().udp_only) no_data_sharing(qos);
   impl_->writer = impl_->p->publisher->create_datawriter(t, qos, impl_.get(),
                                                         dds::StatusMask::publication_matched());
   if (!impl_->writer) throw TransportError("create_datawriter on " + topic + " failed");
@@ -786,6 +798,7 @@ Reader<T>::Reader(Participant& participant, const std::string& topic, QosKind ki
   if (impl_->p->subscriber->get_datareader_qos_from_profile(qos_profile_name(kind, false), from_xml) ==
       ReturnCode_t::RETCODE_OK)
     qos = from_xml;
+  if (pc.udp_only) no_data_sharing(qos);
   if (impl_->fault) impl_->delivery = std::thread([impl = impl_.get()] { impl->deliver_loop(); });
   impl_->reader = impl_->p->subscriber->create_datareader(t, qos, impl_.get());
   if (!impl_->reader) {
