@@ -326,7 +326,7 @@ void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--domain", domain, "DDS domain id")->capture_default_str();
   app.add_option("--epoch-ns", epoch_ns, "Run start, CLOCK_REALTIME [ns]; 0: in one second");
   app.add_option("--time-scale", time_scale, "Simulated seconds per wall second")->capture_default_str();
-  app.add_flag("--udp-only", udp_only, "UDPv4 transport only (models separate hosts)");
+  app.add_flag("--udp-only", udp_only, "UDPv4 transport only, no shared memory nor data-sharing (models separate hosts)");
   app.add_option("--profiles", profiles, "Fast DDS XML profiles file");
   app.add_option("--socket-buffer", socket_buffer,
                  "UDP socket send/receive buffer [bytes] (Linux caps it at net.core.rmem_max/wmem_max); 0: OS default")
