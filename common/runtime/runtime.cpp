@@ -124,13 +124,25 @@ void discover(const std::string& node, SimClock& clock, const std::string& start
     std::optional<RunEpoch> epoch = read_epoch(start_dir);
     const std::string ready_file = start_dir + "/" + node + ".ready";
     bool announced = false;  // ready_file is there
+    double hold = 0.0;       // [s] no announcement before (a restart's: hold_file)
+    {
+      const std::string held = hold_file(start_dir, node);
+      std::ifstream(held) >> hold;
+      std::error_code ec;
+      std::filesystem::remove(held, ec);
+      if (hold > 0.0)
+        spdlog::info(
+            "{}: restarted before the run's start: announcing itself no earlier than {:.1f} s from now "
+            "(its predecessor's lease at its peers)",
+            node, hold);
+    }
     double recheck_at = 0.0;
     // Checking is not free (a node with hundreds of endpoints asks each for its
     // matches): poll fast at first, then back off to 0.1 s, so that hundreds of
     // waiting nodes leave the CPU to discovery itself.
     double poll_s = 0.005;
     while (!epoch && !stop_requested()) {
-      if (!announced && ready()) {
+      if (!announced && waited() >= hold && ready()) {
         const bool again = done;
         finish();
         std::ofstream(ready_file) << waited() << "\n";
@@ -383,6 +395,12 @@ std::optional<std::string> check_announce_period(double s) {
 double auto_announce_period(std::size_t participants) {
   const double n = static_cast<double>(participants);
   return std::clamp(n * (n - 1.0) / 1600.0, 0.5, 10.0);
+}
+
+double service_lease(double announce_period) { return std::max(5.0, 10.0 * announce_period); }
+
+std::string hold_file(const std::string& start_dir, const std::string& node) {
+  return start_dir + "/" + node + ".hold";
 }
 
 std::optional<std::string> ServiceOptions::validate() const {

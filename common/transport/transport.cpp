@@ -358,7 +358,7 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     discovery.initial_announcements.period = eprosima::fastrtps::Duration_t(0, 50000000);
     discovery.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(config.announce_period);
     discovery.leaseDuration = eprosima::fastrtps::Duration_t(
-        config.lease_seconds > 0 ? config.lease_seconds : std::max(5.0, 10.0 * config.announce_period));
+        config.lease_seconds > 0 ? config.lease_seconds : runtime::service_lease(config.announce_period));
     if (!config.security_dir.empty()) {
       // The builtin plugins: PKI-DH authentication, access control from the
       // signed governance and this robot's permissions, AES-GCM-GMAC crypto.

@@ -193,18 +193,28 @@ bool exited_before_run(std::vector<Process>& ps, const std::string& logs, bool& 
 
 void StallRestarts::check(std::vector<Process>& ps, const std::vector<std::string>& missing, double elapsed) {
   if (every_ <= 0 || rounds_ >= kMaxRounds || elapsed <= (rounds_ + 1) * every_ || missing.empty()) return;
-  ++rounds_;
+  std::vector<Process*> stalled;
   for (auto& p : ps) {
     const auto names = handshake_names(p);
-    if (std::none_of(names.begin(), names.end(), [&](const std::string& n) {
-          return std::find(missing.begin(), missing.end(), n) != missing.end();
-        }))
-      continue;
+    const bool is_missing = std::any_of(names.begin(), names.end(), [&](const std::string& n) {
+      return std::find(missing.begin(), missing.end(), n) != missing.end();
+    });
+    const auto held = not_before_.find(p.name);
+    if (is_missing && (held == not_before_.end() || elapsed >= held->second)) stalled.push_back(&p);
+  }
+  if (stalled.empty()) return;  // only processes still in their hold are missing: not a round
+  ++rounds_;
+  for (Process* p : stalled) {
     std::printf("discovery: %s has not matched its peers after %.1f s; restarting it (round %d of %d)\n",
-                p.name.c_str(), elapsed, rounds_, kMaxRounds);
-    ::kill(p.pid, SIGKILL);
-    while (poll(p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    spawn(p, logs_);
+                p->name.c_str(), elapsed, rounds_, kMaxRounds);
+    ::kill(p->pid, SIGKILL);
+    while (poll(*p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    const double hold = hold_ ? hold_(*p) : 0.0;
+    if (hold > 0.0 && !dir_.empty())
+      for (const auto& n : handshake_names(*p)) std::ofstream(runtime::hold_file(dir_, n)) << hold << "\n";
+    spawn(*p, logs_);
+    not_before_[p->name] = elapsed + hold + every_;
+    holds_end_ = std::max(holds_end_, elapsed + hold);
   }
 }
 
@@ -221,7 +231,7 @@ std::vector<std::string> not_ready(const std::vector<std::string>& expected, con
 }  // namespace
 
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
-                   double limit, double restart_after, const std::string& logs, bool& failed,
+                   double limit, double restart_after, const HoldOf& hold, const std::string& logs, bool& failed,
                    const RemoteReady& remote_ready) {
   std::vector<std::string> expected = remote;
   for (const auto& p : ps) {
@@ -231,8 +241,10 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   std::vector<std::string> missing = expected;
-  StallRestarts restarts(restart_after, logs);
-  while (!missing.empty() && elapsed() < limit && !runtime::stop_requested()) {
+  StallRestarts restarts(restart_after, logs, dir, hold);
+  // A restarted process announces itself after its hold: the start waits for it.
+  auto until = [&] { return std::max(limit, restarts.holds_end() + restart_after); };
+  while (!missing.empty() && elapsed() < until() && !runtime::stop_requested()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
     auto ready = runtime::ready_nodes(dir);
     if (remote_ready) {
@@ -260,17 +272,19 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
 std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
                                                     const std::function<bool()>& leader_here, double run_wall,
                                                     double limit, const std::string& dir, double restart_after,
-                                                    const std::string& logs, bool& failed) {
+                                                    const HoldOf& hold, const std::string& logs, bool& failed) {
   std::vector<std::string> expected;
   for (const auto& p : ps) {
     const auto names = handshake_names(p);
     expected.insert(expected.end(), names.begin(), names.end());
   }
-  StallRestarts restarts(restart_after, logs);
+  StallRestarts restarts(restart_after, logs, dir, hold);
   std::optional<double> leader_since;
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
-  while (elapsed() < limit && !runtime::stop_requested()) {
+  // A restarted process announces itself after its hold (counted, as the restarts, from leader_since).
+  auto until = [&] { return std::max(limit, leader_since.value_or(0.0) + restarts.holds_end() + restart_after); };
+  while (elapsed() < until() && !runtime::stop_requested()) {
     if (auto e = source(); e && wall_ns() < e->epoch_ns + static_cast<std::int64_t>(run_wall * 1e9)) return e;
     if (exited_before_run(ps, logs, failed)) return std::nullopt;
     // Before the leader's host is there nobody can match: the restarts count from when it is.

@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -101,17 +102,31 @@ std::vector<std::string> handshake_names(const Process& p);
 /// handshake name in `missing` once `elapsed` passes every_seconds, again
 /// after each further every_seconds while some are missing, up to kMaxRounds
 /// rounds; every_seconds <= 0 never restarts.
+///
+/// A restarted process's dead self stays matched at its peers until its lease
+/// ends, and a peer whose match was only with it would not know: so each
+/// restarted p gets a hold of hold(p) wall seconds (runtime::hold_file in
+/// start_dir: it announces itself no earlier), is not restarted again before
+/// its hold and a further every_seconds have passed, and the start waits for
+/// it (holds_end).
+using HoldOf = std::function<double(const Process&)>;
 class StallRestarts {
  public:
   static constexpr int kMaxRounds = 3;
-  StallRestarts(double every_seconds, std::string logs) : every_(every_seconds), logs_(std::move(logs)) {}
+  StallRestarts(double every_seconds, std::string logs, std::string start_dir = {}, HoldOf hold = {})
+      : every_(every_seconds), logs_(std::move(logs)), dir_(std::move(start_dir)), hold_(std::move(hold)) {}
   void check(std::vector<Process>& ps, const std::vector<std::string>& missing, double elapsed);
   int rounds() const { return rounds_; }
+  /// [s] the elapsed time at which the last hold given ends; 0 before any.
+  double holds_end() const { return holds_end_; }
 
  private:
   double every_;
-  std::string logs_;
+  std::string logs_, dir_;
+  HoldOf hold_;
   int rounds_ = 0;
+  double holds_end_ = 0.0;
+  std::map<std::string, double> not_before_;  ///< [s] per process: no restart before (its hold, then every_)
 };
 
 /// The leader's launcher's side of the start handshake (runtime::await_discovery):
@@ -120,13 +135,14 @@ class StallRestarts {
 /// wall seconds, then sets the epoch 0.3 s ahead. One of its own processes
 /// failing meanwhile sets `failed`. With `restart_after` > 0, its own
 /// processes not matched by then are restarted (StallRestarts: a new
-/// participant, new discovery and authentication with every peer).
+/// participant, new discovery and authentication with every peer), each held
+/// hold(p) seconds, and the start waits past `limit` for the last hold to end.
 /// remote_ready, when given, says which of `remote` are ready (their hosts'
 /// launchers report them over DDS) instead of dir. The caller publishes the
 /// epoch (runtime::publish_epoch), once it has checked the hosts' clocks.
 using RemoteReady = std::function<std::vector<std::string>()>;
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
-                   double limit, double restart_after, const std::string& logs, bool& failed,
+                   double limit, double restart_after, const HoldOf& hold, const std::string& logs, bool& failed,
                    const RemoteReady& remote_ready = {});
 
 /// Where another host's launcher learns the run's start: the shared start
@@ -144,6 +160,6 @@ using EpochSource = std::function<std::optional<runtime::RunEpoch>()>;
 std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
                                                     const std::function<bool()>& leader_here, double run_wall,
                                                     double limit, const std::string& dir, double restart_after,
-                                                    const std::string& logs, bool& failed);
+                                                    const HoldOf& hold, const std::string& logs, bool& failed);
 
 }  // namespace formation::cli

@@ -1056,6 +1056,13 @@ Command add_run_command(CLI::App& app) {
     // fresh participant, every quarter of the startup limit (StallRestarts),
     // each host's launcher for its own processes.
     const double restart_after = a->security.empty() ? 0.0 : 0.25 * run.startup;
+    // Held, once restarted, for its predecessor's lease and a second (the peers'
+    // lease checks): by then every peer has dropped the dead self (StallRestarts).
+    // The recorder too, though its lease is runtime::kRecorderLease: it is most
+    // often restarted only for waiting on another (a 31 s hold each time), and a
+    // writer that still counts its dead self shows in the verdict's record check.
+    const double lease_hold = runtime::service_lease(a->announce_period) + 1.0;
+    const HoldOf hold = [lease_hold](const Process&) { return lease_hold; };
     // The processes' heartbeats, for the live rates of the progress lines: a
     // participant of the launcher's, in the run, before the processes start
     // (its discovery, and secured its handshakes, go with theirs).
@@ -1081,8 +1088,8 @@ Command add_run_command(CLI::App& app) {
       // Other hosts' processes: from the shared directory, or what their launchers say.
       RemoteReady remote_ready;
       if (link) remote_ready = [&] { return link->remote_ready(run_id); };
-      run_start =
-          start_run(ps, remote, run.start_dir, run.startup, restart_after, a->out + "/logs", failed, remote_ready);
+      run_start = start_run(ps, remote, run.start_dir, run.startup, restart_after, hold, a->out + "/logs", failed,
+                            remote_ready);
       if (link && !failed && !runtime::stop_requested()) {
         // Exchanges over at least 3 s, so that each host's drift is fitted
         // (runtime::estimate_clock's 2 s) and corrected with its offset: 50
@@ -1164,7 +1171,7 @@ Command add_run_command(CLI::App& app) {
           return id && *id == run_id;
         };
         e = await_leader_start(ps, leader_epoch, leader_here, end_sim / a->time_scale + 15.0, run.startup + 30.0,
-                               run.start_dir, restart_after, a->out + "/logs", failed);
+                               run.start_dir, restart_after, hold, a->out + "/logs", failed);
       } catch (const std::runtime_error&) {
         stop_all(ps, 2.0);
         throw;

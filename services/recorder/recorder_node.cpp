@@ -38,7 +38,7 @@ transport::ParticipantConfig recorder_participant(const runtime::ServiceOptions&
   transport::ParticipantConfig c = transport::participant_config(opt, "recorder");
   if (!opt.lockstep) {
     c.udp_only = true;
-    c.lease_seconds = 30.0;
+    c.lease_seconds = runtime::kRecorderLease;
   }
   return c;
 }

@@ -83,6 +83,33 @@ TEST_F(StallRestartsTest, NoPeriodNeverRestarts) {
   EXPECT_EQ(ps_[0].starts, 1);
 }
 
+TEST_F(StallRestartsTest, ARestartedProcessIsHeldThroughItsHoldFile) {
+  add("vision1");
+  StallRestarts restarts(1.0, logs(), start(), [](const Process&) { return 6.0; });
+
+  restarts.check(ps_, {"vision1"}, 1.1);
+
+  double hold = 0.0;
+  std::ifstream(runtime::hold_file(start(), "vision1")) >> hold;
+  EXPECT_EQ(ps_[0].starts, 2);
+  EXPECT_DOUBLE_EQ(hold, 6.0);
+  EXPECT_DOUBLE_EQ(restarts.holds_end(), 1.1 + 6.0);
+}
+
+TEST_F(StallRestartsTest, AHeldProcessIsNotRestartedAgainBeforeItsHoldAndAPeriodHavePassed) {
+  add("vision1");
+  StallRestarts restarts(1.0, logs(), start(), [](const Process&) { return 2.0; });
+  restarts.check(ps_, {"vision1"}, 1.1);  // held to 3.1, left to match until 4.1
+
+  for (double t : {2.1, 3.1, 4.0}) restarts.check(ps_, {"vision1"}, t);
+  const int while_held = ps_[0].starts;
+  restarts.check(ps_, {"vision1"}, 4.2);
+
+  EXPECT_EQ(while_held, 2);
+  EXPECT_EQ(ps_[0].starts, 3);
+  EXPECT_EQ(restarts.rounds(), 2);  // the checks while it was held were no rounds
+}
+
 TEST_F(StallRestartsTest, AnotherHostRestartsItsOwnProcessNotReadyWhileItWaitsForTheStart) {
   add("vision1");
   add("executor1");
@@ -95,7 +122,7 @@ TEST_F(StallRestartsTest, AnotherHostRestartsItsOwnProcessNotReadyWhileItWaitsFo
   bool failed = false;
 
   const auto e = await_leader_start(
-      ps_, leader, [] { return true; }, 10.0, 5.0, start(), 0.25, logs(), failed);
+      ps_, leader, [] { return true; }, 10.0, 5.0, start(), 0.25, {}, logs(), failed);
 
   ASSERT_TRUE(e.has_value());
   EXPECT_FALSE(failed);
@@ -116,7 +143,7 @@ TEST_F(StallRestartsTest, AnotherHostRestartsNothingBeforeTheLeadersHostIsThere)
   // The leader's host announces itself at 0.5 s: the first restart is due at 0.75 s, after the start at 0.6 s
   // (counted from the launcher's own start, restarts would have come at 0.25 and 0.5 s).
   const auto e = await_leader_start(
-      ps_, leader, [&] { return after(500); }, 10.0, 5.0, start(), 0.25, logs(), failed);
+      ps_, leader, [&] { return after(500); }, 10.0, 5.0, start(), 0.25, {}, logs(), failed);
 
   ASSERT_TRUE(e.has_value());
   EXPECT_EQ(ps_[0].starts, 1);

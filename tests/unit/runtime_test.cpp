@@ -233,6 +233,23 @@ TEST(StartHandshake, ANodeThatLosesAMatchBeforeTheStartWithdrawsItsAnnouncementU
   EXPECT_EQ(warm_ups, 1);
 }
 
+TEST(StartHandshake, ARestartedNodeAnnouncesItselfNoEarlierThanItsHold) {
+  const std::string dir = start_dir("held");
+  std::ofstream(hold_file(dir, "executor1")) << 0.6 << "\n";  // its launcher restarted it
+  SimClock clock(0, 1.0);
+  const auto t0 = std::chrono::steady_clock::now();
+  std::thread node([&] { await_discovery("executor1", clock, dir, [] { return std::optional<std::string>(); }); });
+  while (ready_nodes(dir).empty() && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(5))
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  const double announced_after = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  publish_epoch(dir, {SimClock::wall_ns() + 200000000LL, {}});
+  node.join();
+
+  EXPECT_GE(announced_after, 0.6);  // matched at once, held
+  EXPECT_LT(announced_after, 2.0);
+  EXPECT_FALSE(std::filesystem::exists(hold_file(dir, "executor1")));  // taken: a later restart is not held
+}
+
 TEST(StartHandshake, ANodeStartedAfterTheEpochJoinsWithoutAnnouncing) {
   const std::string dir = start_dir("late");
   const std::int64_t epoch = SimClock::wall_ns() - 2000000000LL;  // the run began 2 s ago

@@ -154,6 +154,22 @@ std::optional<std::string> check_announce_period(double s);
 /// 7.5 % (tests/bench/view_cpu.py's wedge8, bare view, three runs each).
 double auto_announce_period(std::size_t participants);
 
+/// [s, wall] A service participant's lease with discovery announcements every
+/// announce_period seconds: a peer that has heard nothing of it for that long
+/// drops it (a killed process stays matched as its dead self until then).
+double service_lease(double announce_period);
+/// [s, wall] The recorder's lease in real time (its peers keep its
+/// unacknowledged samples while it stalls that long).
+inline constexpr double kRecorderLease = 30.0;
+
+/// The start directory's hold file for `node` (DIR/<node>.hold): a launcher
+/// that restarts a process before the run's start (its handshake stalled)
+/// writes there the wall seconds the new one must wait, from its start, before
+/// it announces itself ready (await_discovery): its predecessor's lease, after
+/// which every peer has dropped the dead self, and a peer whose match was only
+/// with it withdraws (so the launcher does not start on a match that is gone).
+std::string hold_file(const std::string& start_dir, const std::string& node);
+
 /// A run id from its text (exactly 8 hex digits, not all zero), or nullopt.
 std::optional<std::uint32_t> parse_run_id(const std::string& text);
 /// The text of a run id: 8 lowercase hex digits.
@@ -278,7 +294,8 @@ using Unmatched = std::function<std::optional<std::string>()>;
 /// done (once_ready runs once), withdraws it while a match is lost before the
 /// start (a peer restarted: its dead self leaves at its lease's end) and
 /// announces it again when matched, and sets clock's epoch from DIR/epoch
-/// when the launcher writes it.
+/// when the launcher writes it. A restarted process announces itself no
+/// earlier than its hold file says (hold_file), read and removed at the start.
 ///
 /// realtime > 0 (ServiceOptions::realtime): then every thread of the process
 /// goes SCHED_FIFO at that priority (enter_realtime), each process its own at
