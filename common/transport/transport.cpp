@@ -549,7 +549,6 @@ void keep_last(Q& qos, int depth) {
   qos.resource_limits().max_instances = kMaxInstances;
   qos.resource_limits().max_samples = depth * kMaxInstances;
 }
-/// RELIABLE KEEP_ALL with no limit on what waits (a reader that takes every sample).
 /// UDPv4 only (hosts modelled on one machine): no data-sharing either. Fast DDS
 /// hands a bounded type's samples between processes of one machine through a
 /// shared segment whatever the transport, so without this the run is not the
@@ -561,6 +560,7 @@ void no_data_sharing(Qos& qos) {
   qos.data_sharing().off();
 }
 
+/// RELIABLE KEEP_ALL with no limit on what waits (a reader that takes every sample).
 void keep_everything(dds::DataReaderQos& qos) {
   qos.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
   qos.history().kind = dds::KEEP_ALL_HISTORY_QOS;

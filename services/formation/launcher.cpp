@@ -209,7 +209,7 @@ void StallRestarts::check(std::vector<Process>& ps, const std::vector<std::strin
                 p->name.c_str(), elapsed, rounds_, kMaxRounds);
     ::kill(p->pid, SIGKILL);
     while (poll(*p)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    const double hold = hold_ ? hold_(*p) : 0.0;
+    const double hold = std::max(0.0, hold_);
     if (hold > 0.0 && !dir_.empty())
       for (const auto& n : handshake_names(*p)) std::ofstream(runtime::hold_file(dir_, n)) << hold << "\n";
     spawn(*p, logs_);
@@ -231,7 +231,7 @@ std::vector<std::string> not_ready(const std::vector<std::string>& expected, con
 }  // namespace
 
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
-                   double limit, double restart_after, const HoldOf& hold, const std::string& logs, bool& failed,
+                   double limit, double restart_after, double hold, const std::string& logs, bool& failed,
                    const RemoteReady& remote_ready) {
   std::vector<std::string> expected = remote;
   for (const auto& p : ps) {
@@ -272,7 +272,7 @@ RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& rem
 std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
                                                     const std::function<bool()>& leader_here, double run_wall,
                                                     double limit, const std::string& dir, double restart_after,
-                                                    const HoldOf& hold, const std::string& logs, bool& failed) {
+                                                    double hold, const std::string& logs, bool& failed) {
   std::vector<std::string> expected;
   for (const auto& p : ps) {
     const auto names = handshake_names(p);

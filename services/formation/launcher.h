@@ -105,16 +105,15 @@ std::vector<std::string> handshake_names(const Process& p);
 ///
 /// A restarted process's dead self stays matched at its peers until its lease
 /// ends, and a peer whose match was only with it would not know: so each
-/// restarted p gets a hold of hold(p) wall seconds (runtime::hold_file in
+/// restarted process gets a hold of hold_seconds (wall; runtime::hold_file in
 /// start_dir: it announces itself no earlier), is not restarted again before
 /// its hold and a further every_seconds have passed, and the start waits for
-/// it (holds_end).
-using HoldOf = std::function<double(const Process&)>;
+/// it (holds_end); hold_seconds <= 0 holds nothing.
 class StallRestarts {
  public:
   static constexpr int kMaxRounds = 3;
-  StallRestarts(double every_seconds, std::string logs, std::string start_dir = {}, HoldOf hold = {})
-      : every_(every_seconds), logs_(std::move(logs)), dir_(std::move(start_dir)), hold_(std::move(hold)) {}
+  StallRestarts(double every_seconds, std::string logs, std::string start_dir = {}, double hold_seconds = 0.0)
+      : every_(every_seconds), logs_(std::move(logs)), dir_(std::move(start_dir)), hold_(hold_seconds) {}
   void check(std::vector<Process>& ps, const std::vector<std::string>& missing, double elapsed);
   int rounds() const { return rounds_; }
   /// [s] the elapsed time at which the last hold given ends; 0 before any.
@@ -123,7 +122,7 @@ class StallRestarts {
  private:
   double every_;
   std::string logs_, dir_;
-  HoldOf hold_;
+  double hold_;
   int rounds_ = 0;
   double holds_end_ = 0.0;
   std::map<std::string, double> not_before_;  ///< [s] per process: no restart before (its hold, then every_)
@@ -136,13 +135,13 @@ class StallRestarts {
 /// failing meanwhile sets `failed`. With `restart_after` > 0, its own
 /// processes not matched by then are restarted (StallRestarts: a new
 /// participant, new discovery and authentication with every peer), each held
-/// hold(p) seconds, and the start waits past `limit` for the last hold to end.
+/// `hold` seconds, and the start waits past `limit` for the last hold to end.
 /// remote_ready, when given, says which of `remote` are ready (their hosts'
 /// launchers report them over DDS) instead of dir. The caller publishes the
 /// epoch (runtime::publish_epoch), once it has checked the hosts' clocks.
 using RemoteReady = std::function<std::vector<std::string>()>;
 RunStart start_run(std::vector<Process>& ps, const std::vector<std::string>& remote, const std::string& dir,
-                   double limit, double restart_after, const HoldOf& hold, const std::string& logs, bool& failed,
+                   double limit, double restart_after, double hold, const std::string& logs, bool& failed,
                    const RemoteReady& remote_ready = {});
 
 /// Where another host's launcher learns the run's start: the shared start
@@ -160,6 +159,6 @@ using EpochSource = std::function<std::optional<runtime::RunEpoch>()>;
 std::optional<runtime::RunEpoch> await_leader_start(std::vector<Process>& ps, const EpochSource& source,
                                                     const std::function<bool()>& leader_here, double run_wall,
                                                     double limit, const std::string& dir, double restart_after,
-                                                    const HoldOf& hold, const std::string& logs, bool& failed);
+                                                    double hold, const std::string& logs, bool& failed);
 
 }  // namespace formation::cli

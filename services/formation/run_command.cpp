@@ -1061,8 +1061,7 @@ Command add_run_command(CLI::App& app) {
     // The recorder too, though its lease is runtime::kRecorderLease: it is most
     // often restarted only for waiting on another (a 31 s hold each time), and a
     // writer that still counts its dead self shows in the verdict's record check.
-    const double lease_hold = runtime::service_lease(a->announce_period) + 1.0;
-    const HoldOf hold = [lease_hold](const Process&) { return lease_hold; };
+    const double hold = runtime::service_lease(a->announce_period) + 1.0;
     // The processes' heartbeats, for the live rates of the progress lines: a
     // participant of the launcher's, in the run, before the processes start
     // (its discovery, and secured its handshakes, go with theirs).

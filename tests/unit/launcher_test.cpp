@@ -85,7 +85,7 @@ TEST_F(StallRestartsTest, NoPeriodNeverRestarts) {
 
 TEST_F(StallRestartsTest, ARestartedProcessIsHeldThroughItsHoldFile) {
   add("vision1");
-  StallRestarts restarts(1.0, logs(), start(), [](const Process&) { return 6.0; });
+  StallRestarts restarts(1.0, logs(), start(), 6.0);
 
   restarts.check(ps_, {"vision1"}, 1.1);
 
@@ -98,7 +98,7 @@ TEST_F(StallRestartsTest, ARestartedProcessIsHeldThroughItsHoldFile) {
 
 TEST_F(StallRestartsTest, AHeldProcessIsNotRestartedAgainBeforeItsHoldAndAPeriodHavePassed) {
   add("vision1");
-  StallRestarts restarts(1.0, logs(), start(), [](const Process&) { return 2.0; });
+  StallRestarts restarts(1.0, logs(), start(), 2.0);
   restarts.check(ps_, {"vision1"}, 1.1);  // held to 3.1, left to match until 4.1
 
   for (double t : {2.1, 3.1, 4.0}) restarts.check(ps_, {"vision1"}, t);
@@ -122,7 +122,7 @@ TEST_F(StallRestartsTest, AnotherHostRestartsItsOwnProcessNotReadyWhileItWaitsFo
   bool failed = false;
 
   const auto e = await_leader_start(
-      ps_, leader, [] { return true; }, 10.0, 5.0, start(), 0.25, {}, logs(), failed);
+      ps_, leader, [] { return true; }, 10.0, 5.0, start(), 0.25, 0.0, logs(), failed);
 
   ASSERT_TRUE(e.has_value());
   EXPECT_FALSE(failed);
@@ -143,7 +143,7 @@ TEST_F(StallRestartsTest, AnotherHostRestartsNothingBeforeTheLeadersHostIsThere)
   // The leader's host announces itself at 0.5 s: the first restart is due at 0.75 s, after the start at 0.6 s
   // (counted from the launcher's own start, restarts would have come at 0.25 and 0.5 s).
   const auto e = await_leader_start(
-      ps_, leader, [&] { return after(500); }, 10.0, 5.0, start(), 0.25, {}, logs(), failed);
+      ps_, leader, [&] { return after(500); }, 10.0, 5.0, start(), 0.25, 0.0, logs(), failed);
 
   ASSERT_TRUE(e.has_value());
   EXPECT_EQ(ps_[0].starts, 1);
