@@ -104,7 +104,9 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config, std::shared_ptr<tran
                                 node_robot_))),
       heartbeat_(*participant_, transport::Role::kEstimator, node_robot_, listen) {
   using transport::QosKind;
-  robots_.push_back(0);
+  // The leader's host, decentralized, runs no filter: it reads no frame or pose
+  // but in lockstep, where camera 0's frame and executor 0's pose of step k pace it.
+  if (!(decentralized_ && followers_.empty() && !cfg_.service.lockstep)) robots_.push_back(0);
   robots_.insert(robots_.end(), followers_.begin(), followers_.end());
   for (const auto& f : sc_.followers) desired_.push_back(f.desired);
   const auto& faults = participant_->config().faults;

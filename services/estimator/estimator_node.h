@@ -130,7 +130,7 @@ class EstimatorNode {
   bool decentralized_ = false;
   std::uint32_t node_robot_ = 0;          ///< its host's robot: its health topic's and its Stamps' source
   std::vector<std::uint32_t> followers_;  ///< the followers (1-based) whose loops run here, in loop order
-  std::vector<std::uint32_t> robots_;     ///< the robots whose frames and poses it reads: 0, then followers_
+  std::vector<std::uint32_t> robots_;     ///< the robots whose frames and poses it reads: 0, then followers_ (none: the leader's host, decentralized, real time)
   bool plays_leader_ = false;             ///< it sends the leader's input (centralized, or the leader's host)
   runtime::SimClock clock_;
   /// The leader's loop (its filters, standings, law): the control thread's.
