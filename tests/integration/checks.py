@@ -1,6 +1,37 @@
 """PASS/FAIL checks of the integration tests: each check prints its verdict and
 figures; exit() ends the test with code 1 if any failed."""
+import re
 import sys
+
+# The verdict's reasons that say only that the machine did not keep the run's
+# deadlines (services/formation/record_analysis.cpp): a cycle missed, a frame
+# not on time, a command late (none refused), a step without a fresh frame pair.
+_TIMING = (re.compile(r"^estimator\d* missed \d+ of \d+ cycles"),
+           re.compile(r"^vision\d+ published \d+ of \d+ frames"),
+           re.compile(r"^executor\d+: 0 commands refused and \d+ late of"),
+           re.compile(r"^estimator: \d+ of \d+ follower-steps without a fresh frame pair"))
+
+
+def timing_only(summary):
+    """Whether a run's verdict is ok or degraded only for missed deadlines
+    (beside CPU load), not for anything lost, refused, foreign or insecure."""
+    return all(any(t.match(r) for t in _TIMING) for r in summary["verdict_reasons"])
+
+
+def frames_on_time(summary):
+    """The lowest share of its frames any camera of a run published (a frame not
+    on time is not sent: runtime deadlines)."""
+    steps = summary["steps_expected"] // summary["followers"]
+    return min(h["published"] for k, h in summary["health"].items() if k.startswith("vision")) / steps
+
+
+def kept_real_time(summary):
+    """Whether a real-time run kept its cameras' deadlines (every camera at least
+    98 % of its frames): only then are its errors comparable with another run's
+    or the simulator's. Beside CPU load (steal.py and a busy loop) the cameras
+    miss 10-25 % of their frames and the curved-tract range error grows 1.3-1.6x
+    with them: that is the machine, and a test judges it apart."""
+    return frames_on_time(summary) >= 0.98
 
 
 class Checks:

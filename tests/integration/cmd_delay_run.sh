@@ -23,7 +23,7 @@ import json, sys
 out = sys.argv[1]
 run = json.load(open(f"{out}/run/summary.json"))
 sim = json.load(open(f"{out}/sim/summary.json"))
-from checks import Checks
+from checks import Checks, frames_on_time, kept_real_time
 check = Checks()
 r, s = run["phases"]["curved"]["rho_error_mean_abs"], sim["phases"]["curved"]["rho_error_mean_abs"]
 steps = run["steps_expected"] // run["followers"]
@@ -33,11 +33,10 @@ rejected = {k: v["rejected"] for k, v in executors.items()}
 check(all(v < 40 for v in rejected.values()), f"the executors take late commands instead of refusing them: rejected {rejected}")
 late = {k: v["missed_deadlines"] for k, v in executors.items()}
 check(all(v >= 0.9 * steps for v in late.values()), f"every executor held late commands: late of {steps} steps {late}")
-on_time = min(v["published"] for k, v in run["health"].items() if k.startswith("vision")) / steps
-if on_time >= 0.98:
+if kept_real_time(run):
     check(r <= 1.5 * s, f"curved range error, real time {r * 1e3:.2f} mm vs formation sim {s * 1e3:.2f} mm ({r / s:.2f}x, at most 1.5x)")
 else:
     print(f"NOT COMPARED curved range error, real time {r * 1e3:.2f} mm vs formation sim {s * 1e3:.2f} mm: the run did not "
-          f"keep real time (a camera published {100 * on_time:.1f} % of its frames, under 98 %)")
+          f"keep real time (a camera published {100 * frames_on_time(run):.1f} % of its frames, under 98 %)")
 check.exit()
 PY
