@@ -9,13 +9,17 @@
 # grows with them (1.3-1.6x at x1, up to 7x at x4 beside steal.py and a busy
 # loop), which is the machine, not the hold; integration.lockstep_equals_sim
 # checks the loop under this delay step for step against formation sim
-# whatever the load. Run at x1: at x4 the run alone needs most of a core.
+# whatever the load. Run at x1 (at x4 the run alone needs most of a core), on
+# the paper scenario's first 28 s (two curved tracts) to keep the suite short.
 # Usage: cmd_delay_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4
 source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
-scenario="$src/deploy/scenarios/paper_simulation.pbtxt"
+mkdir -p "$out"
+scenario="$out/paper_28s.pbtxt"
+sed 's/^duration: 40.0 /duration: 28.0 /' "$src/deploy/scenarios/paper_simulation.pbtxt" > "$scenario"
+grep -q '^duration: 28.0 ' "$scenario"
 formation_run "$bin/formation" run "$scenario" --time-scale 1 --domain "$domain" --inject cmd:delay=50ms --out "$out/run"
 "$bin/formation" sim "$scenario" --trials 1 --inject cmd:delay=50ms --out "$out/sim"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out" <<'PY'
