@@ -18,11 +18,15 @@ def timing_only(summary):
     return all(any(t.match(r) for t in _TIMING) for r in summary["verdict_reasons"])
 
 
+def steps_of(summary):
+    """A run's control steps (its summary counts follower-steps)."""
+    return summary["steps_expected"] // summary["followers"]
+
+
 def frames_on_time(summary):
     """The lowest share of its frames any camera of a run published (a frame not
     on time is not sent: runtime deadlines)."""
-    steps = summary["steps_expected"] // summary["followers"]
-    return min(h["published"] for k, h in summary["health"].items() if k.startswith("vision")) / steps
+    return min(h["published"] for k, h in summary["health"].items() if k.startswith("vision")) / steps_of(summary)
 
 
 def kept_real_time(summary):

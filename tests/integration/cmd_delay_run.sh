@@ -27,10 +27,10 @@ import json, sys
 out = sys.argv[1]
 run = json.load(open(f"{out}/run/summary.json"))
 sim = json.load(open(f"{out}/sim/summary.json"))
-from checks import Checks, frames_on_time, kept_real_time
+from checks import Checks, frames_on_time, kept_real_time, steps_of
 check = Checks()
 r, s = run["phases"]["curved"]["rho_error_mean_abs"], sim["phases"]["curved"]["rho_error_mean_abs"]
-steps = run["steps_expected"] // run["followers"]
+steps = steps_of(run)
 check(run["follower_steps"] == run["steps_expected"], "the run recorded every step")
 executors = {k: v for k, v in run["health"].items() if k.startswith("executor")}
 rejected = {k: v["rejected"] for k, v in executors.items()}
