@@ -1,6 +1,7 @@
 #include "formation/loop/plant.h"
 
 #include <cassert>
+#include <cmath>
 
 #include "formation/core/keyed_noise.h"
 
@@ -21,6 +22,28 @@ core::Velocity WheelSlip::moved(std::size_t k, const core::Velocity& u) const {
   key.stream = core::NoiseStream::kPlant;
   const auto [a, b] = core::keyed_normal_pair(key);
   return u + core::Velocity(sd_(0) * a, sd_(1) * b);
+}
+
+StateNoise::StateNoise(const Eigen::Matrix3d& q, double scale, double tc, std::uint64_t seed, std::uint32_t trial,
+                       std::uint32_t follower)
+    : seed_(seed), trial_(trial), follower_(follower) {
+  assert(scale >= 0.0 && tc > 0.0 && follower >= 1);
+  assert((q.diagonal().array() >= 0.0).all());
+  sd_ = tc * (scale * q.diagonal()).cwiseSqrt();
+}
+
+core::State StateNoise::pushed(std::size_t k, const core::State& s) const {
+  if (!pushes()) return s;
+  core::NoiseKey key;
+  key.seed = seed_;
+  key.trial = trial_;
+  key.robot = follower_;
+  key.step = 2 * static_cast<std::uint64_t>(k);  // two keys a period: three draws
+  key.stream = core::NoiseStream::kStateNoise;
+  const auto [a, b] = core::keyed_normal_pair(key);
+  ++key.step;
+  const double c = core::keyed_normal(key);
+  return s + core::State(sd_(0) * a, sd_(1) * b, sd_(2) * c);
 }
 
 }  // namespace formation::loop

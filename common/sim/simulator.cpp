@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <limits>
 #include <stdexcept>
 
@@ -19,6 +20,8 @@ std::optional<std::string> SimOptions::validate() const {
   if (trials < 1) return "trials must be >= 1";
   if (trials > 100000) return "trials must be <= 100000";
   if (history_steps < 1) return "history_steps must be >= 1";
+  if (!(paper_state_noise >= 0.0) || !std::isfinite(paper_state_noise))
+    return "paper_state_noise must be a finite scale >= 0 (got " + std::to_string(paper_state_noise) + ")";
   for (const auto& f : faults)
     if (auto e = f.validate()) return "fault " + f.to_string() + ": " + *e;
   for (const auto& f : faults)
@@ -101,6 +104,7 @@ class Trial {
   std::vector<loop::MeasurementPairing> pairing_;
   std::vector<loop::CommandHold> hold_;  ///< per robot, 0 the leader
   std::vector<loop::WheelSlip> slip_;    ///< per robot: its base's wheel slip
+  std::vector<loop::StateNoise> state_noise_;  ///< per follower: the paper's z (SimOptions::paper_state_noise)
   loop::Link leader_link_;
   std::vector<loop::Link> eta_link_, cmd_link_;
   netem::DelayLine<LeaderFrame> leader_line_;
@@ -204,6 +208,9 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
   for (std::size_t i = 0; i < q_; ++i) fp_.push_back(sc.follower_initial_pose(i));
   for (std::uint32_t r = 0; r <= q_; ++r)
     slip_.emplace_back(sc.velocity_noise_sd(r), opt.seed, static_cast<std::uint32_t>(trial), r);
+  for (std::uint32_t j = 1; j <= q_; ++j)
+    state_noise_.emplace_back(sc.ekf_params().q, opt.paper_state_noise, sc.tc, opt.seed,
+                              static_cast<std::uint32_t>(trial), j);
 }
 
 void Trial::observe(std::size_t k, double t, double due) {
@@ -319,6 +326,11 @@ void Trial::step(std::size_t k, StepRow* rows) {
   for (std::size_t i = 0; i < q_; ++i)
     if (!down(i + 1, k)) fp_[i] = core::unicycle_step(fp_[i], slip_[i + 1].moved(k, applied_[i + 1]), tc);
   if (!down(0, k)) leader_ = core::unicycle_step(leader_, slip_[0].moved(k, applied_[0]), tc);
+  // The paper's z, on the state: the follower's pose moved to where s + Tc z puts it.
+  for (std::size_t i = 0; i < q_; ++i)
+    if (state_noise_[i].pushes())
+      fp_[i] =
+          core::follower_pose(leader_, state_noise_[i].pushed(k, core::relative_state(leader_, fp_[i], sc_.d)), sc_.d);
 }
 
 void Trial::step_decentralized(std::size_t k, double due) {

@@ -52,6 +52,8 @@ struct ReproduceArgs {
   std::string vision = "geometric";
   int domain = 0;
   bool figures = true;
+  /// sim only: sim::SimOptions::paper_state_noise (the paper's z on the true states).
+  double paper_state_noise = 0.0;
 };
 
 /// A states.csv (sim::StepCsv's states table) as rows, of its own trials or, for
@@ -153,15 +155,24 @@ std::vector<sim::StepRow> run_section(const ReproduceArgs& a, const std::string&
     sim::SimOptions o;
     o.trials = a.trials;
     o.seed = a.seed;
+    o.paper_state_noise = a.paper_state_noise;
     if (auto e = o.validate()) throw std::invalid_argument(*e);
     rows = sim::simulate(sc, o).rows;
   }
   sim::write_states_csv(dir + "/states.csv", rows);
   rows = read_states(dir + "/states.csv", sc);
-  const nlohmann::json extra = {{"mode", a.runtime}, {"seed", a.seed}, {"vision", vision}};
+  const nlohmann::json extra = {
+      {"mode", a.runtime}, {"seed", a.seed}, {"vision", vision}, {"paper_state_noise", a.paper_state_noise}};
   sim::write_summary_json(dir + "/summary.json", sim::summarize(rows, a.trials, sc.follower_count()), sc.name, sc.tc,
                           extra.dump());
   return rows;
+}
+
+/// A scale as the user would type it (0.5, 3, 1e-05), not std::to_string's six decimals.
+std::string format_scale(double x) {
+  std::ostringstream os;
+  os << x;
+  return os.str();
 }
 
 /// The planned straight tracts (omega_L = 0) [s], as [[from, to], ...]: the
@@ -208,41 +219,54 @@ Command add_reproduce_command(CLI::App& app) {
   cmd->add_option("--domain", a->domain, "DDS domain of the lockstep or real-time runs")->check(CLI::Range(0, 232))->capture_default_str();
   cmd->add_option("--scenarios", a->scenarios,
                   "Directory with paper_simulation.pbtxt and paper_experiment.pbtxt (default: the shipped ones)");
+  cmd->add_option("--paper-state-noise", a->paper_state_noise,
+                  "--runtime sim: the paper's process model (15) taken literally, each follower's true state pushed "
+                  "by Tc z, z ~ N(0, SCALE Q) every period (docs/model.md, \"Process noise\"); 0: none")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_flag("!--no-figures", a->figures, "Only the report (no matplotlib)");
   return {cmd, [a]() {
-    if (a->scenarios.empty()) a->scenarios = default_scenarios();
-    // Runs as processes: a stop ends the trial's run in order (formation sim stops at once, as it always did).
-    if (a->runtime != "sim") runtime::install_signal_handlers();
-    std::filesystem::create_directories(a->out);
-    scenario::Scenario sim_sc, exp_sc;
-    if (a->vision == "render" && a->runtime == "sim")
-      throw std::invalid_argument(
-          "--vision render needs --runtime lockstep or realtime (formation sim has no cameras to render)");
-    // The paper's simulation had geometric angles; its experiment, cameras.
-    const std::vector<sim::StepRow> va = run_section(*a, "paper_simulation.pbtxt", "V-A", sim_sc, "geometric");
-    const std::vector<sim::StepRow> vb = run_section(*a, "paper_experiment.pbtxt", "V-B", exp_sc, a->vision);
-    std::vector<Claim> claims = judge_simulation(va, a->trials, sim_sc);
-    for (auto& c : judge_experiment(vb)) claims.push_back(c);
-    const nlohmann::json meta = {
-        {"command", "formation reproduce --trials " + std::to_string(a->trials) + " --seed " + std::to_string(a->seed) +
-                        " --runtime " + a->runtime + (a->vision == "render" ? " --vision render" : "")},
-        {"runtime", a->runtime},
-        {"vision_v_b", a->vision},
-        {"trials", a->trials},
-        {"seed", a->seed},
-        {"scenarios", {sim_sc.source, exp_sc.source}},
-        {"straight_tracts", {{"V-A", straight_tracts(sim_sc)}, {"V-B", straight_tracts(exp_sc)}}}};
-    write_report(a->out, claims, meta.dump());
-    if (a->figures) run_python_script("formation_reproduce_figures.py", {a->out});
-    std::size_t held = 0;
-    for (const auto& c : claims) {
-      held += c.held;
-      std::cout << "  " << c.id << (c.held ? "  held      " : "  NOT HELD  ") << c.measured << "\n";
-    }
-    std::cout << held << " of " << claims.size() << " claims held; wrote " << a->out << "/report.md, report.json"
-              << (a->figures ? ", fig4.png, fig7.png" : "") << "\n";
-    return held == claims.size() ? 0 : kNotReproducedExit;
-  }};
+            if (a->paper_state_noise > 0.0 && a->runtime != "sim")
+              throw std::invalid_argument(
+                  "--paper-state-noise needs --runtime sim (no executor knows its state relative to "
+                  "the leader, so only formation sim can push it)");
+            if (a->vision == "render" && a->runtime == "sim")
+              throw std::invalid_argument(
+                  "--vision render needs --runtime lockstep or realtime (formation sim has no cameras to render)");
+            if (a->scenarios.empty()) a->scenarios = default_scenarios();
+            // Runs as processes: a stop ends the trial's run in order (formation sim stops at once, as it always did).
+            if (a->runtime != "sim") runtime::install_signal_handlers();
+            std::filesystem::create_directories(a->out);
+            scenario::Scenario sim_sc, exp_sc;
+            // The paper's simulation had geometric angles; its experiment, cameras.
+            const std::vector<sim::StepRow> va = run_section(*a, "paper_simulation.pbtxt", "V-A", sim_sc, "geometric");
+            const std::vector<sim::StepRow> vb = run_section(*a, "paper_experiment.pbtxt", "V-B", exp_sc, a->vision);
+            std::vector<Claim> claims = judge_simulation(va, a->trials, sim_sc);
+            for (auto& c : judge_experiment(vb)) claims.push_back(c);
+            const nlohmann::json meta = {
+                {"command",
+                 "formation reproduce --trials " + std::to_string(a->trials) + " --seed " + std::to_string(a->seed) +
+                     " --runtime " + a->runtime + (a->vision == "render" ? " --vision render" : "") +
+                     (a->paper_state_noise > 0.0 ? " --paper-state-noise " + format_scale(a->paper_state_noise)
+                                                 : std::string())},
+                {"paper_state_noise", a->paper_state_noise},
+                {"runtime", a->runtime},
+                {"vision_v_b", a->vision},
+                {"trials", a->trials},
+                {"seed", a->seed},
+                {"scenarios", {sim_sc.source, exp_sc.source}},
+                {"straight_tracts", {{"V-A", straight_tracts(sim_sc)}, {"V-B", straight_tracts(exp_sc)}}}};
+            write_report(a->out, claims, meta.dump());
+            if (a->figures) run_python_script("formation_reproduce_figures.py", {a->out});
+            std::size_t held = 0;
+            for (const auto& c : claims) {
+              held += c.held;
+              std::cout << "  " << c.id << (c.held ? "  held      " : "  NOT HELD  ") << c.measured << "\n";
+            }
+            std::cout << held << " of " << claims.size() << " claims held; wrote " << a->out
+                      << "/report.md, report.json" << (a->figures ? ", fig4.png, fig7.png" : "") << "\n";
+            return held == claims.size() ? 0 : kNotReproducedExit;
+          }};
 }
 
 }  // namespace formation::cli

@@ -62,6 +62,11 @@ Command add_sim_command(CLI::App& app) {
                   "The filters' range correction: inverse (1 / rho) or range (rho, the paper's); default the "
                   "scenario's")
       ->check(CLI::IsMember({"inverse", "range"}));
+  cmd->add_option("--paper-state-noise", args->options.paper_state_noise,
+                  "The paper's process model (15) taken literally: each follower's true state pushed by Tc z, "
+                  "z ~ N(0, SCALE Q) every period (Q the filter's; docs/model.md, \"Process noise\"); 0: none")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   return {cmd, [args]() {
             scenario::Scenario sc = scenario::load_scenario(args->scenario);
             if (!args->architecture.empty()) sc.architecture = *loop::parse_architecture(args->architecture);
@@ -157,6 +162,7 @@ Command add_sim_command(CLI::App& app) {
             nlohmann::json extra = {{"mode", "sim"},
                                     {"architecture", loop::to_string(sc.architecture)},
                                     {"seed", args->options.seed},
+                                    {"paper_state_noise", args->options.paper_state_noise},
                                     {"estimator", runtime::estimator_name(args->delay_aware)},
                                     {"inputs", runtime::inputs_name(args->options.applied_inputs)}};
             extra["inject"] = inject;

@@ -24,6 +24,8 @@ endfunction()
 
 # The paper reproduced claim by claim (formation reproduce, formation sim; no DDS).
 formation_script_test(integration reproduce reproduce_run.sh 0 300)
+# The paper's own process model (formation reproduce --paper-state-noise; no DDS).
+formation_script_test(integration reproduce_paper_model reproduce_paper_model_run.sh 0 300)
 formation_script_test(integration reproduce_lockstep reproduce_lockstep_run.sh 68 600)
 # The same report from real-time runs (one trial: 40 s + 70 s on the wall clock).
 formation_script_test(integration reproduce_realtime reproduce_realtime_run.sh 88 600)

@@ -689,5 +689,48 @@ TEST(WheelSlip, ItsSpreadIsTheGivenStandardDeviation) {
   EXPECT_NEAR(spread(1) / sd(1), 1.0, 0.03);
 }
 
+TEST(StateNoise, AtScaleZeroTheStateIsUntouched) {
+  const loop::StateNoise z(Eigen::Vector3d(3e-5, 1e-4, 1e-4).asDiagonal(), 0.0, 0.01, 1, 0, 1);
+  const core::State s(0.3, 2.2, 1.0);
+
+  EXPECT_FALSE(z.pushes());
+  EXPECT_EQ(z.pushed(17, s), s);
+}
+
+TEST(StateNoise, TheSameKeyDrawsTheSamePushAndOtherFollowersOthers) {
+  const Eigen::Matrix3d q = Eigen::Vector3d(3e-5, 1e-4, 1e-4).asDiagonal();
+  const loop::StateNoise a(q, 1.0, 0.01, 7, 2, 1), b(q, 1.0, 0.01, 7, 2, 1), other(q, 1.0, 0.01, 7, 2, 2);
+  const core::State s(0.3, 2.2, 1.0);
+
+  EXPECT_EQ(a.pushed(40, s), b.pushed(40, s));
+  EXPECT_NE(a.pushed(40, s), other.pushed(40, s));
+  EXPECT_NE(a.pushed(40, s), a.pushed(41, s));
+}
+
+TEST(StateNoise, ItsCovarianceIsTcSquaredTimesScaleQ) {
+  // (15): s(k+1) = Gamma + Tc z, z ~ N(0, Q): per period Tc^2 Q, here scaled by 2.
+  const Eigen::Vector3d qd(3e-5, 9e-5, 4e-5);
+  const double tc = 0.01, scale = 2.0;
+  const loop::StateNoise z(qd.asDiagonal(), scale, tc, 3, 1, 2);
+  const core::State s(0.3, 2.2, 1.0);
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d sq = Eigen::Matrix3d::Zero();
+  constexpr int kN = 30000;
+  for (int k = 0; k < kN; ++k) {
+    const Eigen::Vector3d w = z.pushed(static_cast<std::size_t>(k), s) - s;
+    sum += w;
+    sq += w * w.transpose();
+  }
+
+  const Eigen::Vector3d mean = sum / kN;
+  const Eigen::Matrix3d cov = sq / kN - mean * mean.transpose();
+  const Eigen::Vector3d expected = tc * tc * scale * qd;
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(mean(i), 0.0, 4 * std::sqrt(expected(i) / kN)) << i;
+    EXPECT_NEAR(cov(i, i) / expected(i), 1.0, 0.03) << i;
+    for (int j = 0; j < i; ++j) EXPECT_NEAR(cov(i, j) / std::sqrt(expected(i) * expected(j)), 0.0, 0.03) << i << j;
+  }
+}
+
 }  // namespace
 }  // namespace formation

@@ -235,5 +235,36 @@ TEST(PaperScenario, FormationReachedOnCurvedTracts) {
   EXPECT_LT(s.curved.rho_error_mean_abs, 0.01);  // 1 cm of 30 cm
 }
 
+TEST(PaperStateNoise, ANegativeOrNonFiniteScaleIsRefusedNamingTheOption) {
+  sim::SimOptions o = trials(1, 1);
+  o.paper_state_noise = -1.0;
+  const auto e = o.validate();
+
+  ASSERT_TRUE(e.has_value());
+  EXPECT_NE(e->find("paper_state_noise"), std::string::npos) << *e;
+  o.paper_state_noise = std::nan("");
+  EXPECT_TRUE(o.validate().has_value());
+}
+
+TEST(PaperStateNoise, ItMovesTheFollowersAndNotTheLeader) {
+  const auto sc = paper();
+  sim::SimOptions o = trials(1, 1);
+  o.measurement_noise = false;
+  const auto quiet = sim::simulate(sc, o).rows;
+  o.paper_state_noise = 1.0;
+  const auto pushed = sim::simulate(sc, o).rows;
+  ASSERT_EQ(quiet.size(), pushed.size());
+
+  double moved = 0.0;
+  for (std::size_t i = 0; i < quiet.size(); ++i) {
+    // The leader plays its plan either way.
+    EXPECT_EQ(quiet[i].leader.x, pushed[i].leader.x) << i;
+    EXPECT_EQ(quiet[i].leader.y, pushed[i].leader.y) << i;
+    EXPECT_EQ(quiet[i].leader.theta, pushed[i].leader.theta) << i;
+    moved = std::max(moved, (quiet[i].truth - pushed[i].truth).cwiseAbs().maxCoeff());
+  }
+  EXPECT_GT(moved, 1e-4);
+}
+
 }  // namespace
 }  // namespace formation

@@ -20,6 +20,7 @@ enum class NoiseStream : std::uint32_t {
   kLinkDrop = 4,        ///< a link's loss draw for one sample
   kInitial = 5,         ///< initial errors
   kPlant = 6,           ///< a robot's wheel slip over one control period
+  kStateNoise = 7,      ///< the paper's process noise z on one follower's state (loop::StateNoise)
 };
 
 struct NoiseKey {

@@ -44,6 +44,11 @@ struct SimOptions {
   /// --inputs applied); false: the commands as issued (kNaive, the paper's) or
   /// as kDelayAware expects them applied.
   bool applied_inputs = true;
+  /// The paper's process model (15) taken literally: each follower's true
+  /// state pushed by Tc z, z ~ N(0, scale Q) every period, Q the scenario's
+  /// filter Q (loop::StateNoise; a world for studying the claims, sim only).
+  /// 0: none (the default).
+  double paper_state_noise = 0.0;
   /// Keep every trial's rows in SimResult::rows (tests, callers that read
   /// rows). false: the summary is built trial by trial and the rows exist
   /// only while on_trial sees them, so memory does not grow with trials.
