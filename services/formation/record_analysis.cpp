@@ -273,6 +273,51 @@ RecordAnalysis analyse_record(const std::string& path, const scenario::Scenario&
   return a;
 }
 
+const char* to_string(ReasonKind kind) {
+  switch (kind) {
+    case ReasonKind::kCyclesMissed:
+      return "cycles_missed";
+    case ReasonKind::kFramesMissed:
+      return "frames_missed";
+    case ReasonKind::kCommandsLate:
+      return "commands_late";
+    case ReasonKind::kCommandsRefused:
+      return "commands_refused";
+    case ReasonKind::kFramesUnfused:
+      return "frames_unfused";
+    case ReasonKind::kRecordLossy:
+      return "record_lossy";
+    case ReasonKind::kNegativeHop:
+      return "negative_hop";
+    case ReasonKind::kForeign:
+      return "foreign_samples";
+    case ReasonKind::kSecurity:
+      return "security_events";
+    case ReasonKind::kForgedExtras:
+      return "forged_extras";
+    case ReasonKind::kForgedHealth:
+      return "forged_heartbeats";
+    case ReasonKind::kInterrupted:
+      return "interrupted";
+  }
+  return "unknown";
+}
+
+bool is_deadline(ReasonKind kind) {
+  return kind == ReasonKind::kCyclesMissed || kind == ReasonKind::kFramesMissed || kind == ReasonKind::kCommandsLate ||
+         kind == ReasonKind::kFramesUnfused;
+}
+
+std::vector<std::string> Verdict::texts() const {
+  std::vector<std::string> out;
+  for (const auto& r : reasons) out.push_back(r.text);
+  return out;
+}
+
+bool Verdict::timing_only() const {
+  return !reasons.empty() && std::all_of(reasons.begin(), reasons.end(), [](const Reason& r) { return r.timing; });
+}
+
 Verdict judge_run(const VerdictFacts& f) {
   Verdict v;
   const RecordAnalysis& r = *f.record;
@@ -289,46 +334,59 @@ Verdict judge_run(const VerdictFacts& f) {
   // The leader's estimator, and decentralized each follower's (estimator<j>).
   for (const auto& [name, e] : r.health)
     if (name.rfind("estimator", 0) == 0 && e.missed_deadlines() > 0.01 * steps)
-      v.reasons.push_back(name + " missed " + std::to_string(e.missed_deadlines()) + " of " + std::to_string(f.steps) +
-                          " cycles (" + percent(e.missed_deadlines() / steps) + ", above 1 %)");
+      v.reasons.push_back({ReasonKind::kCyclesMissed, name + " missed " + std::to_string(e.missed_deadlines()) +
+                                                          " of " + std::to_string(f.steps) + " cycles (" +
+                                                          percent(e.missed_deadlines() / steps) + ", above 1 %)"});
   for (std::size_t j = 0; j <= f.followers; ++j) {
     const std::string cam = "vision" + std::to_string(j), exe = "executor" + std::to_string(j);
     if (const auto* c = health(cam); c && c->published() < 0.99 * steps)
-      v.reasons.push_back(cam + " published " + std::to_string(c->published()) + " of " + std::to_string(f.steps) +
-                          " frames (" + percent(c->published() / steps) + ", below 99 %)");
+      v.reasons.push_back({ReasonKind::kFramesMissed, cam + " published " + std::to_string(c->published()) + " of " +
+                                                          std::to_string(f.steps) + " frames (" +
+                                                          percent(c->published() / steps) + ", below 99 %)"});
     if (const auto* x = health(exe); x && x->rejected() + x->missed_deadlines() > 0.01 * steps)
-      v.reasons.push_back(exe + ": " + std::to_string(x->rejected()) + " commands refused and " +
-                          std::to_string(x->missed_deadlines()) + " late of " + std::to_string(f.steps) + " steps (" +
-                          percent((x->rejected() + x->missed_deadlines()) / steps) + ", above 1 %)");
+      v.reasons.push_back({x->rejected() > 0 ? ReasonKind::kCommandsRefused : ReasonKind::kCommandsLate,
+                           exe + ": " + std::to_string(x->rejected()) + " commands refused and " +
+                               std::to_string(x->missed_deadlines()) + " late of " + std::to_string(f.steps) +
+                               " steps (" + percent((x->rejected() + x->missed_deadlines()) / steps) + ", above 1 %)"});
   }
   // Follower-steps the filters only predicted: no fresh frame pair fused (lost,
   // late or never waited for, whichever the cause).
   if (r.estimates > 0 && r.unmeasured > 0.01 * r.estimates)
-    v.reasons.push_back("estimator: " + std::to_string(r.unmeasured) + " of " + std::to_string(r.estimates) +
-                        " follower-steps without a fresh frame pair (" +
-                        percent(static_cast<double>(r.unmeasured) / r.estimates) + ", above 1 %)");
-  if (!f.record_complete) v.reasons.push_back("record not lossless (summary.json: lossless)");
+    v.reasons.push_back(
+        {ReasonKind::kFramesUnfused, "estimator: " + std::to_string(r.unmeasured) + " of " +
+                                         std::to_string(r.estimates) + " follower-steps without a fresh frame pair (" +
+                                         percent(static_cast<double>(r.unmeasured) / r.estimates) + ", above 1 %)"});
+  if (!f.record_complete)
+    v.reasons.push_back({ReasonKind::kRecordLossy, "record not lossless (summary.json: lossless)"});
   if (!f.lockstep)
     for (auto& [name, h] : r.hops.items())
       if (h["p50_ms"].get<double>() < -f.clock_uncertainty_ms)
-        v.reasons.push_back("negative hop " + name + " (p50 " + std::to_string(h["p50_ms"].get<double>()) +
-                            " ms): commands stamped before the frames of their step (not waited for), or the hosts' clocks disagree");
+        v.reasons.push_back({ReasonKind::kNegativeHop,
+                             "negative hop " + name + " (p50 " + std::to_string(h["p50_ms"].get<double>()) +
+                                 " ms): commands stamped before the frames of their step (not waited for), or the "
+                                 "hosts' clocks disagree"});
   std::uint64_t foreign = r.recorder_foreign, security = 0;
   for (const auto& [name, h] : r.health) {
     foreign += h.foreign();
     security += h.security_events();
   }
   if (foreign > 0)
-    v.reasons.push_back(std::to_string(foreign) + " samples from outside the run refused (another run's id, "
-                        "or a command writer that is not the run's estimator)");
-  if (security > 0) v.reasons.push_back(std::to_string(security) + " security events (see the processes' logs)");
+    v.reasons.push_back({ReasonKind::kForeign, std::to_string(foreign) +
+                                                   " samples from outside the run refused (another run's id, "
+                                                   "or a command writer that is not the run's estimator)"});
+  if (security > 0)
+    v.reasons.push_back(
+        {ReasonKind::kSecurity, std::to_string(security) + " security events (see the processes' logs)"});
   for (const auto& [topic, sources] : r.extra)
     for (const auto& [source, n] : sources)
-      v.reasons.push_back(std::to_string(n) + " " + topic + " samples in the record carry " +
-                          owner_of(topic, source).value_or("source " + std::to_string(source)) +
-                          "'s source id but no process of the run wrote them (forged extras, not losses)");
+      v.reasons.push_back({ReasonKind::kForgedExtras,
+                           std::to_string(n) + " " + topic + " samples in the record carry " +
+                               owner_of(topic, source).value_or("source " + std::to_string(source)) +
+                               "'s source id but no process of the run wrote them (forged extras, not losses)"});
   for (const auto& [topic, n] : r.forged_health)
-    v.reasons.push_back(std::to_string(n) + " heartbeats on " + topic + " claimed another process's counters");
+    v.reasons.push_back({ReasonKind::kForgedHealth,
+                         std::to_string(n) + " heartbeats on " + topic + " claimed another process's counters"});
+  for (auto& why : v.reasons) why.timing = is_deadline(why.kind) && !f.faults_injected;
   return v;
 }
 

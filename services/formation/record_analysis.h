@@ -53,6 +53,40 @@ struct VerdictFacts {
   /// measurement's spread, half the shortest round trip, the residual at the
   /// end; 0 on one host): a hop negative by no more than this is the clocks'.
   double clock_uncertainty_ms = 0.0;
+  /// The run injected link faults or killed processes (--inject, --kill): a
+  /// deadline missed may then be the fault's, so no reason counts as timing.
+  bool faults_injected = false;
+};
+
+/// What one reason of a verdict is about (summary.json: verdict_causes[].kind).
+enum class ReasonKind {
+  kCyclesMissed,     ///< an estimator missed above 1 % of its cycles
+  kFramesMissed,     ///< a camera published below 99 % of its frames
+  kCommandsLate,     ///< an executor held late commands above 1 % of its steps, none refused
+  kCommandsRefused,  ///< an executor refused commands (and with the late ones, above 1 %)
+  kFramesUnfused,    ///< follower-steps without a fresh frame pair above 1 %
+  kRecordLossy,      ///< the record is not lossless
+  kNegativeHop,      ///< a hop's median below zero beyond the clocks' uncertainty
+  kForeign,          ///< samples from outside the run refused
+  kSecurity,         ///< security events
+  kForgedExtras,     ///< samples under a process's source id it did not write
+  kForgedHealth,     ///< heartbeats claiming another process's counters
+  kInterrupted,      ///< the run was told to stop (SIGINT or SIGTERM)
+};
+/// "cycles_missed", "frames_missed", ...: the kind's name in summary.json.
+const char* to_string(ReasonKind kind);
+/// Whether the kind is a deadline the machine did not keep (a cycle, a frame
+/// or a command late; a step without a fresh frame pair), nothing refused,
+/// foreign or insecure: what CPU load alone does, where no fault is injected.
+bool is_deadline(ReasonKind kind);
+
+/// One reason of a verdict: its kind, the line a user reads, and whether it
+/// says only that the machine did not keep the run's deadlines (a deadline
+/// kind in a run without injected faults).
+struct Reason {
+  ReasonKind kind;
+  std::string text;
+  bool timing = false;
 };
 
 /// A run's verdict: ok, or degraded with every reason, one line each
@@ -62,8 +96,12 @@ struct VerdictFacts {
 /// not lossless, a negative hop (clocks), samples from outside the run,
 /// security events, forged heartbeats).
 struct Verdict {
-  std::vector<std::string> reasons;
+  std::vector<Reason> reasons;
   bool ok() const { return reasons.empty(); }
+  /// The reasons' lines, in order (summary.json: verdict_reasons).
+  std::vector<std::string> texts() const;
+  /// Whether there are reasons and every one is timing.
+  bool timing_only() const;
 };
 Verdict judge_run(const VerdictFacts& facts);
 

@@ -776,6 +776,7 @@ int write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vec
   facts.lockstep = a.lockstep;
   facts.record_complete = complete;
   facts.record = &r;
+  facts.faults_injected = !a.inject.empty() || !a.kill.empty();
   // Hosts' clocks measured and corrected (a start over DDS): a hop between
   // hosts is as uncertain as that, on either side of zero.
   if (clocks.is_object())
@@ -789,13 +790,20 @@ int write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vec
     std::ostringstream why;
     why << "interrupted at t = " << std::fixed << std::setprecision(2) << *end.interrupted_at << " s of " << sc.duration
         << " s (SIGINT or SIGTERM): the figures cover the part that ran";
-    verdict.reasons.insert(verdict.reasons.begin(), why.str());
+    verdict.reasons.insert(verdict.reasons.begin(), {ReasonKind::kInterrupted, why.str()});
   }
   const char* verdict_name = end.interrupted_at ? "interrupted" : verdict.ok() ? "ok" : "degraded";
   if (clocks.is_object()) extra["clock_uncertainty_ms"] = facts.clock_uncertainty_ms;
   extra["unmeasured_follower_steps"] = r.unmeasured;
   extra["verdict"] = verdict_name;
-  extra["verdict_reasons"] = verdict.reasons;
+  extra["verdict_reasons"] = verdict.texts();
+  // The same reasons by kind, for tools: whether a run was degraded only by the
+  // machine's timing is verdict_timing_only, not a reading of the lines' wording.
+  nlohmann::json causes = nlohmann::json::array();
+  for (const auto& why : verdict.reasons)
+    causes.push_back({{"kind", to_string(why.kind)}, {"timing", why.timing}, {"text", why.text}});
+  extra["verdict_causes"] = causes;
+  extra["verdict_timing_only"] = verdict.timing_only();
   sim::print_summary(s, false);
   if (a.lockstep)
     std::cout << "latency and hops: not measured in lockstep (stamps are simulated steps, not wall time); "
@@ -823,7 +831,7 @@ int write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vec
   }
   const int code = end.interrupted_at ? kInterruptedExit : kDegradedExit;
   std::cout << "verdict: " << (end.interrupted_at ? "INTERRUPTED" : "DEGRADED") << " (exit code " << code << ")\n";
-  for (const auto& why : verdict.reasons) std::cout << "  - " << why << "\n";
+  for (const auto& why : verdict.reasons) std::cout << "  - " << why.text << "\n";
   return code;
 }
 

@@ -1,21 +1,12 @@
 """PASS/FAIL checks of the integration tests: each check prints its verdict and
 figures; exit() ends the test with code 1 if any failed."""
-import re
 import sys
-
-# The verdict's reasons that say only that the machine did not keep the run's
-# deadlines (services/formation/record_analysis.cpp): a cycle missed, a frame
-# not on time, a command late (none refused), a step without a fresh frame pair.
-_TIMING = (re.compile(r"^estimator\d* missed \d+ of \d+ cycles"),
-           re.compile(r"^vision\d+ published \d+ of \d+ frames"),
-           re.compile(r"^executor\d+: 0 commands refused and \d+ late of"),
-           re.compile(r"^estimator: \d+ of \d+ follower-steps without a fresh frame pair"))
 
 
 def timing_only(summary):
     """Whether a run's verdict is ok or degraded only for missed deadlines
     (beside CPU load), not for anything lost, refused, foreign or insecure."""
-    return all(any(t.match(r) for t in _TIMING) for r in summary["verdict_reasons"])
+    return all(c["timing"] for c in summary["verdict_causes"])
 
 
 def steps_of(summary):

@@ -34,6 +34,12 @@ upper = 1 - (1 - 0.65) * published[0] * (published[1] + published[2]) / 2
 check(m and 0.35 * 8000 < int(m.group(1)) < upper * 8000,
       f"about half the follower-steps lack a frame pair: {m.group(1) if m else '-'} of 8000 (at most {upper:.0%}: "
       f"the cameras published {', '.join(f'{v:.0%}' for v in published.values())} of their frames)")
+causes = s["verdict_causes"]
+check([c["text"] for c in causes] == s["verdict_reasons"] and
+      [c for c in causes if c["kind"] == "frames_unfused" and not c["timing"]] != [],
+      f"verdict_causes give each reason its kind, the frame pairs lost as frames_unfused, not timing "
+      f"(the run injects the loss): {causes}")
+check(s["verdict_timing_only"] is False, f"verdict_timing_only: {s['verdict_timing_only']} (false: a loss injected)")
 check("verdict: DEGRADED (exit code 3)" in log and all(f"  - {r}" in log for r in s["verdict_reasons"]),
       "stdout gives the verdict and every reason")
 progress = re.findall(r"estimator missed ([0-9.]+) %, frames ([0-9.]+) %", log)

@@ -26,10 +26,14 @@ add_executable(unit_tests
   # The paper's claims (pure: rows in, claims out), part of the formation tool.
   ${PROJECT_SOURCE_DIR}/services/formation/reproduce.cpp
   # The launchers' choice of run and clock check (pure; their DDS link is not built here).
-  ${PROJECT_SOURCE_DIR}/services/formation/launch_sync.cpp)
+  ${PROJECT_SOURCE_DIR}/services/formation/launch_sync.cpp
+  # A run's record read back and its verdict (pure: facts in, reasons out).
+  verdict_test.cpp
+  ${PROJECT_SOURCE_DIR}/services/formation/record_analysis.cpp)
 target_include_directories(unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/services/formation)
 target_link_libraries(unit_tests PRIVATE formation_sim formation_loop formation_vision formation_video formation_scenario formation_runtime
-  formation_netem formation_view formation_mcap formation_core nlohmann_json::nlohmann_json GTest::gtest_main)
+  formation_netem formation_view formation_mcap formation_core formation_proto nlohmann_json::nlohmann_json
+  GTest::gtest_main)
 target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit)
