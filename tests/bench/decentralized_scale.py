@@ -159,6 +159,24 @@ def main():
               f"{r['follower_host_cpu_percent']:.1f} % | {r['follower_estimator_cpu_percent']:.1f} % / "
               f"{r['follower_estimator_rss_mib']:.1f} MiB | {r['recorder_cpu_percent']:.1f} % |")
 
+    # The target (the leader's host decentralized at most a third of
+    # centralized) against its floor: the leader's camera and executor run in
+    # both architectures, so even a plan that cost nothing leaves them.
+    print()
+    for q in map(int, a.q.split(",")):
+        for gl in leaders:
+            pair = {r["architecture"]: r for r in rows if r["q"] == q and r["group_leader"] == gl}
+            cen, dec = pair.get("centralized"), pair.get("decentralized")
+            if not cen or not dec or not cen["leader_host_cpu_percent"]:
+                continue
+            line = (f"q {q}, the leader's host as {'one process' if gl else 'three processes'}: decentralized / "
+                    f"centralized {dec['leader_host_cpu_percent'] / cen['leader_host_cpu_percent']:.2f}x")
+            if dec["leader_estimator_cpu_percent"] is not None:
+                floor = dec["leader_host_cpu_percent"] - dec["leader_estimator_cpu_percent"]
+                line += (f"; its camera and executor alone {floor:.1f} %, "
+                         f"{floor / cen['leader_host_cpu_percent']:.2f}x of centralized (the least any plan could reach)")
+            print(line)
+
 
 if __name__ == "__main__":
     main()
