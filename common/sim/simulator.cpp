@@ -328,7 +328,7 @@ void Trial::step(std::size_t k, StepRow* rows) {
   if (!down(0, k)) leader_ = core::unicycle_step(leader_, slip_[0].moved(k, applied_[0]), tc);
   // The paper's z, on the state: the follower's pose moved to where s + Tc z puts it.
   for (std::size_t i = 0; i < q_; ++i)
-    if (state_noise_[i].pushes())
+    if (state_noise_[i].pushes() && !down(i + 1, k))
       fp_[i] =
           core::follower_pose(leader_, state_noise_[i].pushed(k, core::relative_state(leader_, fp_[i], sc_.d)), sc_.d);
 }
