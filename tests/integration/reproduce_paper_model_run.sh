@@ -5,7 +5,7 @@
 # consistent on the curves (it sits below the band without z), and the
 # experiment's tracking error on its last straight tract is smaller than on the
 # circle, as the paper's equations make it (docs/model.md, "Process noise": the
-# range correction's gain vanishes with det J). A lockstep run is refused,
+# range correction's gain falls where det J is 0). A lockstep run is refused,
 # naming the option (no executor can push its state relative to the leader).
 # Usage: reproduce_paper_model_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR (no DDS: DOMAIN unused)
 set -euo pipefail

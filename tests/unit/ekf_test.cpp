@@ -176,6 +176,76 @@ TEST(Ekf, RangeConvergesWhenLeaderTurns) {
   EXPECT_NEAR(f.state()(0), truth(0), 0.01);
 }
 
+/// |K_rho|: the range row of the update's gain, P_(rho, y) (C P C' + R)^-1 [m/rad].
+double range_gain(const core::FollowerEkf& f) {
+  const Eigen::Matrix3d& p = f.covariance();
+  const Eigen::Matrix2d s = p.bottomRightCorner<2, 2>() + f.params().r;
+  return (p.block<1, 2>(0, 1) * s.inverse()).norm();
+}
+
+/// One of the paper's two settings: its filter, law gain, formation and leader.
+struct PaperSetting {
+  core::EkfParams ekf;
+  double k = 6.0;
+  State start;
+  core::Setpoint desired;
+  double v_l = 0.3, omega_curve = kPi / 8;
+  int curve_steps = 800;
+};
+
+PaperSetting section_v_a() {
+  return {test::paper_ekf_params(), 6.0, State(0.3, 2.356, 0.0), core::Setpoint(0.3, 2.356), 0.3, kPi / 8, 800};
+}
+
+PaperSetting section_v_b() {
+  core::EkfParams p;
+  p.d = 0.2;
+  p.tc = 0.1;
+  p.q = Eigen::Vector3d(3e-5, 9e-5, 9e-5).asDiagonal();
+  p.r = Eigen::Vector2d(9.1e-5, 9.1e-5).asDiagonal();
+  p.discretization = core::Discretization::kEuler;
+  p.range_coordinates = core::RangeCoordinates::kRange;
+  return {p, 0.5, State(0.5, 5 * kPi / 4, 0.0), core::Setpoint(0.5, 5 * kPi / 4), 0.1, 0.15, 350};
+}
+
+/// The paper's law and filter, exact angles, the follower in formation: the
+/// setting's curve, then `steps` more with the leader's omega `then_omega`;
+/// |K_rho| at the end.
+double range_gain_after_the_curve(const PaperSetting& c, double then_omega, int steps) {
+  const core::EkfParams& p = c.ekf;
+  State truth = c.start;
+  core::FollowerEkf f(p, truth, Eigen::Vector3d(1e-2, 1e-2, 1e-2).asDiagonal());
+  const core::FormationController ctrl({p.d, c.k, c.k});
+  for (int k = 0; k < c.curve_steps + steps; ++k) {
+    const Velocity ul(c.v_l, k < c.curve_steps ? c.omega_curve : then_omega);
+    f.update(core::Output(truth(1), truth(2)));
+    const Velocity uf = ctrl.command(f.state(), c.desired, core::Setpoint::Zero(), ul);
+    truth = core::relative_step(truth, uf, ul, p.d, p.tc);
+    f.predict(uf, ul);
+  }
+  return range_gain(f);
+}
+
+TEST(Ekf, TheRangeGainFallsOnAStraightTractInBothOfThePapersSettings) {
+  // The law cancels the filter's prediction, so the tracking error rho_des -
+  // rho_hat is driven only by the update's range correction K_rho nu
+  // (docs/model.md, "Process noise"). Where det J = 0 (a straight tract in
+  // formation) the prediction no longer correlates rho with psi through
+  // d psi_dot / d rho = -det J, only through rho's own dependence on psi, and
+  // the gain falls: 6 s of Section V-A's straight tract after its curve, 15 s of
+  // Section V-B's, against as long again on the curve.
+  for (const PaperSetting& c : {section_v_a(), section_v_b()}) {
+    const int steps = static_cast<int>(std::lround((c.ekf.tc < 0.05 ? 6.0 : 15.0) / c.ekf.tc));
+    const double curve = range_gain_after_the_curve(c, c.omega_curve, steps);
+    const double straight = range_gain_after_the_curve(c, 0.0, steps);
+
+    EXPECT_GT(curve, 0.0);
+    EXPECT_LT(straight, 0.7 * curve) << straight << " against " << curve << " (Tc " << c.ekf.tc << ")";
+    std::printf("Tc %.2f: |K_rho| %.5f on the straight tract against %.5f on the curve (%.2fx)\n", c.ekf.tc, straight,
+                curve, straight / curve);
+  }
+}
+
 TEST(Ekf, GateRefusesAnOutlierAndLeavesTheStateAlone) {
   core::EkfParams p = test::paper_ekf_params();
   p.gate_nis = 13.82;
