@@ -14,13 +14,7 @@ WheelSlip::WheelSlip(const Eigen::Vector2d& sd, std::uint64_t seed, std::uint32_
 
 core::Velocity WheelSlip::moved(std::size_t k, const core::Velocity& u) const {
   if (!slips()) return u;
-  core::NoiseKey key;
-  key.seed = seed_;
-  key.trial = trial_;
-  key.robot = robot_;
-  key.step = k;
-  key.stream = core::NoiseStream::kPlant;
-  const auto [a, b] = core::keyed_normal_pair(key);
+  const auto [a, b] = core::keyed_normal_pair({seed_, trial_, robot_, k, core::NoiseStream::kPlant});
   return u + core::Velocity(sd_(0) * a, sd_(1) * b);
 }
 
@@ -34,14 +28,9 @@ StateNoise::StateNoise(const Eigen::Matrix3d& q, double scale, double tc, std::u
 
 core::State StateNoise::pushed(std::size_t k, const core::State& s) const {
   if (!pushes()) return s;
-  core::NoiseKey key;
-  key.seed = seed_;
-  key.trial = trial_;
-  key.robot = follower_;
-  key.step = 2 * static_cast<std::uint64_t>(k);  // two keys a period: three draws
-  key.stream = core::NoiseStream::kStateNoise;
+  core::NoiseKey key{seed_, trial_, follower_, k, core::NoiseStream::kStateNoise};
   const auto [a, b] = core::keyed_normal_pair(key);
-  ++key.step;
+  key.index = 1;  // the third draw of the period
   const double c = core::keyed_normal(key);
   return s + core::State(sd_(0) * a, sd_(1) * b, sd_(2) * c);
 }

@@ -7,6 +7,7 @@
 #include "formation/core/controller.h"
 #include "formation/core/model.h"
 #include "formation/core/nees.h"
+#include "formation/scenario/scenario.h"
 #include "test_support.h"
 
 namespace formation {
@@ -183,29 +184,26 @@ double range_gain(const core::FollowerEkf& f) {
   return (p.block<1, 2>(0, 1) * s.inverse()).norm();
 }
 
-/// One of the paper's two settings: its filter, law gain, formation and leader.
+/// One of the paper's two settings, read off its shipped scenario: its filter,
+/// law gains, first follower's formation and the leader on its first curve.
 struct PaperSetting {
   core::EkfParams ekf;
-  double k = 6.0;
-  State start;
+  core::ControllerConfig law;
   core::Setpoint desired;
-  double v_l = 0.3, omega_curve = kPi / 8;
-  int curve_steps = 800;
+  core::Velocity curve;    ///< the leader's input on the curve
+  int curve_steps = 0;     ///< how long the setting's first curve lasts
+  int straight_steps = 0;  ///< and the straight tract after it
 };
 
-PaperSetting section_v_a() {
-  return {test::paper_ekf_params(), 6.0, State(0.3, 2.356, 0.0), core::Setpoint(0.3, 2.356), 0.3, kPi / 8, 800};
-}
-
-PaperSetting section_v_b() {
-  core::EkfParams p;
-  p.d = 0.2;
-  p.tc = 0.1;
-  p.q = Eigen::Vector3d(3e-5, 9e-5, 9e-5).asDiagonal();
-  p.r = Eigen::Vector2d(9.1e-5, 9.1e-5).asDiagonal();
-  p.discretization = core::Discretization::kEuler;
-  p.range_coordinates = core::RangeCoordinates::kRange;
-  return {p, 0.5, State(0.5, 5 * kPi / 4, 0.0), core::Setpoint(0.5, 5 * kPi / 4), 0.1, 0.15, 350};
+PaperSetting setting_of(const std::string& scenario) {
+  const scenario::Scenario sc = scenario::load_scenario(FORMATION_SOURCE_DIR "/deploy/scenarios/" + scenario);
+  PaperSetting c{sc.ekf_params(), sc.controller_config(), sc.followers.at(0).desired, core::Velocity::Zero()};
+  std::size_t k = 0;
+  while (k < sc.steps() && sc.leader_input(k)(1) == 0.0) ++k;  // the straight tract before the curve
+  c.curve = sc.leader_input(k);
+  for (; k < sc.steps() && sc.leader_input(k)(1) != 0.0; ++k) ++c.curve_steps;
+  for (; k < sc.steps() && sc.leader_input(k)(1) == 0.0; ++k) ++c.straight_steps;
+  return c;
 }
 
 /// The paper's law and filter, exact angles, the follower in formation: the
@@ -213,11 +211,11 @@ PaperSetting section_v_b() {
 /// |K_rho| at the end.
 double range_gain_after_the_curve(const PaperSetting& c, double then_omega, int steps) {
   const core::EkfParams& p = c.ekf;
-  State truth = c.start;
+  State truth(c.desired(0), c.desired(1), 0.0);
   core::FollowerEkf f(p, truth, Eigen::Vector3d(1e-2, 1e-2, 1e-2).asDiagonal());
-  const core::FormationController ctrl({p.d, c.k, c.k});
+  const core::FormationController ctrl(c.law);
   for (int k = 0; k < c.curve_steps + steps; ++k) {
-    const Velocity ul(c.v_l, k < c.curve_steps ? c.omega_curve : then_omega);
+    const Velocity ul(c.curve(0), k < c.curve_steps ? c.curve(1) : then_omega);
     f.update(core::Output(truth(1), truth(2)));
     const Velocity uf = ctrl.command(f.state(), c.desired, core::Setpoint::Zero(), ul);
     truth = core::relative_step(truth, uf, ul, p.d, p.tc);
@@ -232,12 +230,11 @@ TEST(Ekf, TheRangeGainFallsOnAStraightTractInBothOfThePapersSettings) {
   // (docs/model.md, "Process noise"). Where det J = 0 (a straight tract in
   // formation) the prediction no longer correlates rho with psi through
   // d psi_dot / d rho = -det J, only through rho's own dependence on psi, and
-  // the gain falls: 6 s of Section V-A's straight tract after its curve, 15 s of
-  // Section V-B's, against as long again on the curve.
-  for (const PaperSetting& c : {section_v_a(), section_v_b()}) {
-    const int steps = static_cast<int>(std::lround((c.ekf.tc < 0.05 ? 6.0 : 15.0) / c.ekf.tc));
-    const double curve = range_gain_after_the_curve(c, c.omega_curve, steps);
-    const double straight = range_gain_after_the_curve(c, 0.0, steps);
+  // the gain falls: the straight tract after the first curve of each section
+  // (6 s in V-A, 15 s in V-B), against as long again on the curve.
+  for (const PaperSetting& c : {setting_of("paper_simulation.pbtxt"), setting_of("paper_experiment.pbtxt")}) {
+    const double curve = range_gain_after_the_curve(c, c.curve(1), c.straight_steps);
+    const double straight = range_gain_after_the_curve(c, 0.0, c.straight_steps);
 
     EXPECT_GT(curve, 0.0);
     EXPECT_LT(straight, 0.7 * curve) << straight << " against " << curve << " (Tc " << c.ekf.tc << ")";
