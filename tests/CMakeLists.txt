@@ -1,5 +1,6 @@
 add_subdirectory(unit)
 add_subdirectory(bench)
+add_subdirectory(hostile)
 if(FORMATION_BUILD_DDS)
   add_subdirectory(integration)
 endif()

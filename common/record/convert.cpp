@@ -111,6 +111,7 @@ void to_record(const msg::Health& m, const std::string& topic, pb::HealthRec* r)
   r->set_safety_events(m.safety_events());
   r->set_foreign(m.foreign());
   r->set_security_events(m.security_events());
+  r->set_wire_refused(m.wire_refused());
   r->set_topic(topic);
 }
 
@@ -219,6 +220,7 @@ msg::Health from_record(const pb::HealthRec& r, std::uint32_t run) {
   m.safety_events(r.safety_events());
   m.foreign(r.foreign());
   m.security_events(r.security_events());
+  m.wire_refused(r.wire_refused());
   return m;
 }
 

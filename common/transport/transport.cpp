@@ -16,9 +16,11 @@
 #include <fastdds/dds/topic/TypeSupport.hpp>
 #include <fastdds/rtps/attributes/ServerAttributes.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+#include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <condition_variable>
 #include <filesystem>
 #include <map>
@@ -26,6 +28,7 @@
 #include <thread>
 
 #include "formationPubSubTypes.h"
+#include "guarded_transport.h"
 
 namespace formation::transport {
 
@@ -112,6 +115,7 @@ struct Heartbeat::Peers {
 Heartbeat::Heartbeat(Participant& participant, Role role, std::uint32_t robot, bool listen)
     : node_(node_id(role, robot)),
       role_(role),
+      wire_(participant.wire_guard()),
       stamp_(node_, participant.config().run),
       writer_(std::make_unique<Writer<msg::Health>>(participant, topics::health(role, robot), QosKind::kState, 1)),
       hello_writer_(std::make_unique<Writer<msg::Health>>(participant, topics::kHello, QosKind::kState, 1)),
@@ -153,6 +157,7 @@ void Heartbeat::publish(double t, const HealthCounters& c) {
   h.safety_events(c.safety_events);
   h.foreign(c.foreign);
   h.security_events(c.security_events);
+  h.wire_refused(wire_->refused());
   writer_->write(h);
   if (!said_hello_) said_hello_ = hello_writer_->write(h);
 }
@@ -211,6 +216,8 @@ struct Participant::Impl {
   std::map<std::string, dds::Topic*> topics;
   bool lockstep = false;  ///< ParticipantConfig::lockstep
   std::uint32_t run = 0;  ///< ParticipantConfig::run
+  /// What the RTPS guard of the participant's UDPv4 transport refused.
+  std::shared_ptr<rtps::Counters> wire = std::make_shared<rtps::Counters>();
 
   template <class T>
   dds::Topic* topic(const std::string& name) {
@@ -388,14 +395,29 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     // buffer forever (get_send_buffer), while the one holding a buffer waited
     // for a lock of theirs (intra-process delivery): the group froze (q = 256).
     qos.allocation().send_buffers.dynamic = true;
-    qos.transport().listen_socket_buffer_size = config.socket_buffer;  // the builtin UDP transport's
-    qos.transport().send_socket_buffer_size = config.socket_buffer;
-    if (config.udp_only) {
-      qos.transport().use_builtin_transports = false;
-      auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
-      udp->receiveBufferSize = config.socket_buffer;
-      udp->sendBufferSize = config.socket_buffer;
+    // Fast DDS's builtin transports, made explicitly so that the UDPv4 one has
+    // the RTPS guard in front of its receiver (formation/rtps/guard.h: a
+    // spoofed GAP pins Fast DDS 2.9's receive thread); shared memory, as the
+    // builtin one, unless udp_only. Only a process of this host can write to
+    // shared memory, so it goes unguarded.
+    qos.transport().use_builtin_transports = false;
+    auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
+    udp->receiveBufferSize = config.socket_buffer;
+    udp->sendBufferSize = config.socket_buffer;
+    // FORMATION_RTPS_GUARD=0 takes the guard out, to measure against Fast DDS alone (docs/security.md).
+    const char* guard = std::getenv("FORMATION_RTPS_GUARD");
+    if (guard && std::string(guard) == "0")
       qos.transport().user_transports.push_back(udp);
+    else
+      qos.transport().user_transports.push_back(
+          std::make_shared<GuardedTransportDescriptor>(udp, impl_->wire, rtps::Limits{}));
+    if (!config.udp_only) {
+      // As Fast DDS sizes its builtin one: twice the socket buffer (Linux
+      // doubles it in the kernel), UDP's largest message.
+      auto shm = std::make_shared<eprosima::fastdds::rtps::SharedMemTransportDescriptor>();
+      if (config.socket_buffer > 0) shm->segment_size(2 * config.socket_buffer);
+      shm->max_message_size(udp->max_message_size());
+      qos.transport().user_transports.push_back(shm);
     }
     impl_->participant = factory->create_participant(config.domain, qos);
   }
@@ -417,6 +439,8 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     throw TransportError("create_publisher/create_subscriber failed");
   }
 }
+
+std::shared_ptr<const rtps::Counters> Participant::wire_guard() const { return impl_->wire; }
 
 Participant::~Participant() {
   if (!impl_ || !impl_->participant) return;

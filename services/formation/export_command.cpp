@@ -98,7 +98,7 @@ class CsvExport {
         const auto& h = e.health();
         hl.row(t, h.stamp()) << ',' << h.node() << ',' << h.topic() << ',' << h.published() << ',' << h.received()
                              << ',' << h.rejected() << ',' << h.missed_deadlines() << ',' << h.safety_events() << ','
-                             << h.foreign() << ',' << h.security_events() << '\n';
+                             << h.foreign() << ',' << h.security_events() << ',' << h.wire_refused() << '\n';
         break;
       }
       default:
@@ -129,7 +129,7 @@ class CsvExport {
   Csv set{dir_ + "/setpoint.csv", "follower,rho,psi"};
   Csv hl{dir_ + "/health.csv",
          "node,topic,published,received,rejected,missed_deadlines,safety_events,foreign,"
-         "security_events"};
+         "security_events,wire_refused"};
 };
 
 /// The record as MCAP: each sample on the view's channel for it (log time:

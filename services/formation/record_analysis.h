@@ -72,6 +72,7 @@ enum class ReasonKind {
   kForgedExtras,     ///< samples under a process's source id it did not write
   kForgedHealth,     ///< heartbeats claiming another process's counters
   kInterrupted,      ///< the run was told to stop (SIGINT or SIGTERM)
+  kHostileTraffic,   ///< RTPS datagrams the transport guard refused (malformed, spoofed ranges)
 };
 /// "cycles_missed", "frames_missed", ...: the kind's name in summary.json.
 const char* to_string(ReasonKind kind);

@@ -21,6 +21,7 @@ add_executable(unit_tests
   active_sensing_test.cpp
   clock_sync_test.cpp
   launcher_test.cpp
+  rtps_guard_test.cpp
   # The launcher's processes and start handshake (part of the formation tool).
   ${PROJECT_SOURCE_DIR}/services/formation/launcher.cpp
   # The paper's claims (pure: rows in, claims out), part of the formation tool.
@@ -32,7 +33,7 @@ add_executable(unit_tests
   ${PROJECT_SOURCE_DIR}/services/formation/record_analysis.cpp)
 target_include_directories(unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/services/formation)
 target_link_libraries(unit_tests PRIVATE formation_sim formation_loop formation_vision formation_video formation_scenario formation_runtime
-  formation_netem formation_view formation_mcap formation_core formation_proto nlohmann_json::nlohmann_json
+  formation_netem formation_view formation_mcap formation::rtps formation_core formation_proto nlohmann_json::nlohmann_json
   GTest::gtest_main)
 target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)

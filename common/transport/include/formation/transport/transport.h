@@ -20,6 +20,7 @@
 
 #include "formation.h"
 #include "formation/netem/netem.h"
+#include "formation/rtps/guard.h"
 #include "formation/runtime/runtime.h"
 
 namespace formation::transport {
@@ -174,6 +175,9 @@ class Participant {
   struct Impl;
   Impl& impl() { return *impl_; }
   const ParticipantConfig& config() const { return config_; }
+  /// What the RTPS guard in front of this participant's UDPv4 receiver
+  /// refused (formation/rtps/guard.h); every heartbeat reports the total.
+  std::shared_ptr<const rtps::Counters> wire_guard() const;
 
  private:
   std::unique_ptr<Impl> impl_;
@@ -350,6 +354,7 @@ class Heartbeat {
  private:
   std::uint32_t node_;
   Role role_;
+  std::shared_ptr<const rtps::Counters> wire_;  ///< the participant's guard (Participant::wire_guard)
   Stamper stamp_;
   std::unique_ptr<Writer<msg::Health>> writer_;
   std::unique_ptr<Writer<msg::Health>> hello_writer_;
