@@ -314,6 +314,17 @@ void install_signal_handlers() {
 bool stop_requested() { return g_stop.load(); }
 void request_stop() { g_stop.store(true); }
 
+void exit_within(double seconds, int code, const std::string& who) {
+  std::thread([seconds, code, who] {
+    std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+    std::fflush(stdout);
+    std::fprintf(stderr, "%s: its teardown took more than %.0f s (Fast DDS threads still busy); exiting with %d\n",
+                 who.c_str(), seconds, code);
+    std::fflush(stderr);
+    std::_Exit(code);
+  }).detach();
+}
+
 CLI::Option* add_inputs_option(CLI::App& app, bool& applied) {
   return app
       .add_option_function<std::string>(

@@ -395,6 +395,7 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     // buffer forever (get_send_buffer), while the one holding a buffer waited
     // for a lock of theirs (intra-process delivery): the group froze (q = 256).
     qos.allocation().send_buffers.dynamic = true;
+    if (config.max_peers > 0) qos.allocation().participants.maximum = config.max_peers;
     // Fast DDS's builtin transports, made explicitly so that the UDPv4 one has
     // the RTPS guard in front of its receiver (formation/rtps/guard.h: a
     // spoofed GAP pins Fast DDS 2.9's receive thread); shared memory, as the

@@ -129,7 +129,8 @@ int record_info(const std::string& path, bool json) {
                           {"rejected", h.rejected()},
                           {"missed_deadlines", h.missed_deadlines()},
                           {"foreign", h.foreign()},
-                          {"security_events", h.security_events()}};
+                          {"security_events", h.security_events()},
+                          {"wire_refused", h.wire_refused()}};
   if (json) {
     std::cout << j.dump(2) << "\n";
     return 0;

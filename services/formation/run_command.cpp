@@ -44,6 +44,9 @@ namespace formation::cli {
 
 namespace {
 
+/// How long [s, wall] the launcher's teardown may take once its outputs are written.
+constexpr double kTeardownSeconds = 3.0;
+
 /// `formation run`'s options, as the command line gives them (defaults here).
 struct RunArgs {
   std::string scenario, out = "out/run", vision = "geometric", profiles, actuation = "ideal";
@@ -702,6 +705,7 @@ int write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vec
     health[name] = {{"published", h.published()}, {"received", h.received()}, {"rejected", h.rejected()},
                     {"missed_deadlines", h.missed_deadlines()}, {"safety_events", h.safety_events()},
                     {"foreign", h.foreign()}, {"security_events", h.security_events()},
+                    {"wire_refused", h.wire_refused()},
                     // How far into the run these counts go: the heartbeat's simulated time [s].
                     {"sim_time", h.stamp().sim_time()}};
   extra["health"] = health;
@@ -1233,12 +1237,17 @@ Command add_run_command(CLI::App& app) {
       if (!file) std::cerr << "host " << a->host << ": could not write " << a->out << "/host.json\n";
       std::cout << "host " << a->host << ": its processes " << (end.interrupted_at ? "stopped" : "finished")
                 << " (their resources: " << a->out << "/host.json)\n";
+      runtime::exit_within(kTeardownSeconds, end.interrupted_at ? kInterruptedExit : 0, "formation run");
       return end.interrupted_at ? kInterruptedExit : 0;
     }
     std::optional<std::uint64_t> udp_drops;
     if (udp_drops_before && udp_drops_after) udp_drops = *udp_drops_after - *udp_drops_before;
     const nlohmann::json clocks = link ? clock_report(*link, clocks_at_start) : nlohmann::json();
-    return write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started, clocks);
+    const int code = write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started, clocks);
+    // The outputs are written: the launcher's own participants must not keep it
+    // from exiting (docs/security.md, "Teardown").
+    runtime::exit_within(kTeardownSeconds, code, "formation run");
+    return code;
   }};
 }
 

@@ -87,7 +87,8 @@ nlohmann::json to_json(const msg::Health& m) {
   return {{"node", m.node()},           {"header", stamp_json(m.header())},
           {"published", m.published()}, {"received", m.received()},
           {"rejected", m.rejected()},   {"missed_deadlines", m.missed_deadlines()},
-          {"foreign", m.foreign()},     {"security_events", m.security_events()}};
+          {"foreign", m.foreign()},     {"security_events", m.security_events()},
+          {"wire_refused", m.wire_refused()}};
 }
 
 /// Joins the run and reads `topic` (of type T) with a best-effort reader,

@@ -265,3 +265,7 @@ formation_script_test(integration verdict_degraded verdict_run.sh 65 200)
 # Label heavy too (a secured start takes 10 processes 0.3 s apart): from .ci/run.
 formation_script_test(security forged_health_and_camera_command security_forge_run.sh 66 300)
 set_tests_properties(security.forged_health_and_camera_command PROPERTIES LABELS "security;heavy")
+# A hostile network (label hostile, from .ci/run): spoofed and malformed RTPS
+# from a bounded sender on loopback during a real-time paper run, unsecured and
+# secured (docs/security.md).
+formation_script_test(hostile network hostile_run.sh 90 400)

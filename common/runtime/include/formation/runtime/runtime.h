@@ -24,6 +24,12 @@ void install_signal_handlers();
 bool stop_requested();
 /// Sets the same flag from within (a node of a group that failed stops the others).
 void request_stop();
+/// Bounds the process's teardown: unless it has exited `seconds` [s, wall]
+/// from now, it writes a line naming `who` to stderr and ends with `code`
+/// (std::_Exit: no destructor runs, streams flushed). Fast DDS 2.9 can hang a
+/// participant's deletion (a receive thread pinned by spoofed RTPS, a
+/// discovery deadlock); what the process had to write is written by then.
+void exit_within(double seconds, int code, const std::string& who);
 
 /// How far a host's clock is off the true time (a ClockMap of the kernel's
 /// CLOCK_REALTIME): to run a process as if on a host whose clock is not

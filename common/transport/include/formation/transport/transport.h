@@ -87,6 +87,12 @@ struct ParticipantConfig {
   /// before dropping it (its readers' unacknowledged samples with it); 0:
   /// 10 announcement periods, at least 5 s.
   double lease_seconds = 0.0;
+  /// The most remote participants this one keeps (Fast DDS's allocation
+  /// limits, qos.allocation().participants.maximum); announcements of more are
+  /// dropped. It bounds what a flood of fake SPDP announcements costs (memory,
+  /// and the announcements this participant sends to each; docs/security.md).
+  /// Every participant on the domain counts, the run's and others'. 0: no limit.
+  std::uint32_t max_peers = 256;
   /// Discovery Server client (IP:PORT[;IP:PORT...], server i with Fast DDS's
   /// default GUID prefix for id i, as `fast-discovery-server -i i` makes); empty: multicast discovery.
   std::string discovery_server;
