@@ -1,6 +1,6 @@
 # libFuzzer targets (FORMATION_FUZZ=ON, clang): the scenario parser, the
 # observation-to-estimator path, the blob detector, the live view's Foxglove
-# client messages. Every target of the build
+# client messages, the RTPS guard. Every target of the build
 # is compiled with ASan and UBSan (top-level CMakeLists.txt); run them with
 # tests/fuzz/run_fuzzers.sh.
 function(formation_fuzzer name)
@@ -22,7 +22,10 @@ target_link_libraries(fuzz_detector PRIVATE formation_vision formation_scenario)
 formation_fuzzer(fuzz_foxglove fuzz_foxglove.cpp)
 target_link_libraries(fuzz_foxglove PRIVATE formation_view nlohmann_json::nlohmann_json)
 
+formation_fuzzer(fuzz_rtps_guard fuzz_rtps_guard.cpp)
+target_link_libraries(fuzz_rtps_guard PRIVATE formation::rtps)
+
 # Seed inputs (a plain program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)
 target_compile_definitions(fuzz_make_seeds PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(fuzz_make_seeds PRIVATE formation_dds_types formation_vision formation_scenario formation_core fastcdr)
+target_link_libraries(fuzz_make_seeds PRIVATE formation::rtps formation_dds_types formation_vision formation_scenario formation_core fastcdr)

@@ -2,7 +2,8 @@
 //   DIR/observations/*: a leader frame and a follower frame of the paper
 //     scenario, as CDR payloads, in fuzz_observations' input layout;
 //   DIR/detector/*: rendered frames of the paper scenario's leader camera, in
-//     fuzz_detector's layout (4 bytes of size, then the BGR pixels).
+//     fuzz_detector's layout (4 bytes of size, then the BGR pixels);
+//   DIR/rtps_guard/*: RTPS datagrams (DATA, HEARTBEAT, GAP, ACKNACK; one spoofed GAP).
 // Usage: make_seeds DIR
 #include <cstdio>
 #include <filesystem>
@@ -15,6 +16,7 @@
 
 #include "formation.h"
 #include "formation/core/model.h"
+#include "formation/rtps/message.h"
 #include "formation/scenario/scenario.h"
 #include "formation/vision/scene.h"
 #include "formation/vision/synthetic_camera.h"
@@ -93,6 +95,19 @@ int main(int argc, char** argv) {
                           static_cast<char>(h & 255)};
     out.write(size, 4);
     out.write(reinterpret_cast<const char*>(frame.data), static_cast<std::streamsize>(frame.total() * 3));
+  }
+  std::filesystem::create_directories(dir + "/rtps_guard");
+  {
+    const rtps::GuidPrefix a{1, 15, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10}, b{1, 15, 9, 9, 9, 9, 5, 6, 7, 8, 9, 11};
+    rtps::MessageBuilder honest(a), spoofed(a);
+    honest.info_dst(b).info_ts(5, 0).data(0, 0x00000103, 7, {0, 1, 0, 0, 1, 2, 3, 4});
+    honest.heartbeat(0, 0x00000103, 1, 7, 3).gap(0x00000104, 0x00000103, 2, 4, 2).acknack(0x00000104, 0x00000103, 8, 32, 4);
+    spoofed.info_dst(b).gap(rtps::entity::kSedpPublicationsReader, rtps::entity::kSedpPublicationsWriter, 1,
+                            0x7FFFFFFF00000000);
+    for (const auto& [name, m] : {std::pair{"honest", &honest}, std::pair{"spoofed", &spoofed}}) {
+      std::ofstream out(dir + "/rtps_guard/" + name, std::ios::binary);
+      out.write(reinterpret_cast<const char*>(m->bytes().data()), static_cast<std::streamsize>(m->bytes().size()));
+    }
   }
   std::cout << "seeds in " << dir << "\n";
   return 0;
