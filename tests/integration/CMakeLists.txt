@@ -100,8 +100,11 @@ formation_distributed_test(integration paper_decentralized_one_process_per_host 
                            -- --architecture decentralized --group 1 --group-leader)
 set_tests_properties(integration.paper_decentralized_one_process_per_host PROPERTIES LABELS "integration;heavy")
 # Eight followers in a wedge (20 processes, at half speed so that a loaded 2-core
-# machine keeps up) end in the simulator's formation.
+# machine keeps up) end in the simulator's formation. Label heavy (47 s): in the
+# README's suite fault.lossless_q8 runs the same processes at full speed
+# (lossless) and integration.wedge8_grouped checks the same formation.
 formation_distributed_test(integration wedge8_distributed 32 wedge8.pbtxt 0.5 --error-ratio 0 --final-window 2 --final-tol 0.01 --lossless)
+set_tests_properties(integration.wedge8_distributed PROPERTIES LABELS "integration;heavy")
 # Grouped mode: the eight followers' cameras and executors in two processes of
 # four robots, each process stepping its robots from one thread (formation_group),
 # and the leader's host in one (--group-leader: its camera, executor and the
@@ -111,7 +114,7 @@ formation_distributed_test(integration wedge8_grouped 45 wedge8.pbtxt 1 --error-
                            -- --group 4 --group-leader)
 # The control path SCHED_FIFO from the run's start (--realtime), the recorder not:
 # the paper's formation, every sample recorded.
-formation_distributed_test(integration paper_realtime 46 paper_simulation.pbtxt 1 --lossless --expect-realtime
+formation_distributed_test(integration paper_realtime 46 paper_simulation.pbtxt 2 --lossless --expect-realtime
                            -- --realtime 10)
 # The recorder best-effort (--record best-effort: it never holds the control
 # loop's writers back): the paper's formation, and what it recorded is nearly
@@ -145,7 +148,7 @@ set_tests_properties(integration.run_executor_fault_in_real_time_refused PROPERT
 # A participant publishing NaN, +-inf, 1e300, angles beyond pi, wrong robot ids
 # and stale or far-off stamps on every topic: no process fails, every kind of
 # process refuses and counts them, the formation converges as without it.
-formation_distributed_test(integration bad_input 33 paper_simulation.pbtxt 1 --expect-rejections
+formation_distributed_test(integration bad_input 33 paper_simulation.pbtxt 2 --expect-rejections
                            -- --extra "formation_badactor --rate 100")
 # Discovery through a Fast DDS Discovery Server (no multicast discovery): four followers converge.
 formation_distributed_test(integration discovery_server 42 wedge4.pbtxt 1 --error-ratio 0 --final-window 2

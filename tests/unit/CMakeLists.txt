@@ -37,7 +37,11 @@ target_link_libraries(unit_tests PRIVATE formation_sim formation_loop formation_
   GTest::gtest_main)
 target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
-gtest_discover_tests(unit_tests PROPERTIES LABELS unit)
+# The pure unit tests in one process: as 389 processes (each loading OpenCV,
+# Protobuf and Fast DDS, about 0.18 s) they took 75 s of the README's suite,
+# in one 5 s. gtest's output names any test that fails.
+add_test(NAME unit.all COMMAND unit_tests)
+set_tests_properties(unit.all PROPERTIES LABELS unit TIMEOUT 300)
 
 if(FORMATION_BUILD_DDS)
   add_executable(transport_tests transport_test.cpp launch_link_test.cpp
