@@ -1,5 +1,8 @@
 #include "formation/rtps/message.h"
 
+#include <algorithm>
+#include <iterator>
+
 namespace formation::rtps {
 namespace {
 
@@ -29,8 +32,11 @@ void put_set(std::vector<std::uint8_t>& b, std::int64_t base, std::uint32_t bits
 }  // namespace
 
 MessageBuilder::MessageBuilder(const GuidPrefix& source) {
-  bytes_ = {'R', 'T', 'P', 'S', 2, 3, 0x01, 0x0f};
-  bytes_.insert(bytes_.end(), source.begin(), source.end());
+  // "RTPS", protocol 2.3, vendor 01.0f, then the source's GUID prefix (9.4.4).
+  const std::uint8_t head[8] = {'R', 'T', 'P', 'S', 2, 3, 0x01, 0x0f};
+  bytes_.resize(sizeof head + source.size());
+  std::copy(std::begin(head), std::end(head), bytes_.begin());
+  std::copy(source.begin(), source.end(), bytes_.begin() + sizeof head);
 }
 
 void MessageBuilder::submessage(std::uint8_t id, std::uint8_t flags, const std::vector<std::uint8_t>& body) {
