@@ -23,6 +23,14 @@ void put_sequence(std::vector<std::uint8_t>& b, std::int64_t sn) {
   put_u32(b, static_cast<std::uint32_t>(static_cast<std::uint64_t>(sn) >> 32));
   put_u32(b, static_cast<std::uint32_t>(sn));
 }
+/// The body of a submessage addressed from `writer` to `reader` (or back):
+/// every one this builder writes but INFO_* and DATA starts with the two ids.
+std::vector<std::uint8_t> between(EntityId reader, EntityId writer) {
+  std::vector<std::uint8_t> b;
+  put_entity(b, reader);
+  put_entity(b, writer);
+  return b;
+}
 void put_set(std::vector<std::uint8_t>& b, std::int64_t base, std::uint32_t bits) {
   put_sequence(b, base);
   put_u32(b, bits);
@@ -72,9 +80,7 @@ MessageBuilder& MessageBuilder::info_ts(std::uint32_t seconds, std::uint32_t fra
 
 MessageBuilder& MessageBuilder::gap(EntityId reader, EntityId writer, std::int64_t start, std::int64_t base,
                                     std::uint32_t bits) {
-  std::vector<std::uint8_t> b;
-  put_entity(b, reader);
-  put_entity(b, writer);
+  std::vector<std::uint8_t> b = between(reader, writer);
   put_sequence(b, start);
   put_set(b, base, bits);
   submessage(0x08, 0, b);
@@ -83,9 +89,7 @@ MessageBuilder& MessageBuilder::gap(EntityId reader, EntityId writer, std::int64
 
 MessageBuilder& MessageBuilder::heartbeat(EntityId reader, EntityId writer, std::int64_t first, std::int64_t last,
                                           std::uint32_t count) {
-  std::vector<std::uint8_t> b;
-  put_entity(b, reader);
-  put_entity(b, writer);
+  std::vector<std::uint8_t> b = between(reader, writer);
   put_sequence(b, first);
   put_sequence(b, last);
   put_u32(b, count);
@@ -95,9 +99,7 @@ MessageBuilder& MessageBuilder::heartbeat(EntityId reader, EntityId writer, std:
 
 MessageBuilder& MessageBuilder::acknack(EntityId reader, EntityId writer, std::int64_t base, std::uint32_t bits,
                                         std::uint32_t count) {
-  std::vector<std::uint8_t> b;
-  put_entity(b, reader);
-  put_entity(b, writer);
+  std::vector<std::uint8_t> b = between(reader, writer);
   put_set(b, base, bits);
   put_u32(b, count);
   submessage(0x06, 0, b);

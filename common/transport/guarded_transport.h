@@ -25,7 +25,7 @@ struct GuardedTransportDescriptor : public eprosima::fastdds::rtps::ChainingTran
 class GuardedTransport : public eprosima::fastdds::rtps::ChainingTransport {
  public:
   explicit GuardedTransport(const GuardedTransportDescriptor& d)
-      : ChainingTransport(d), descriptor_(d), counters_(d.counters), limits_(d.limits) {}
+      : ChainingTransport(d), descriptor_(d) {}
 
   eprosima::fastdds::rtps::TransportDescriptorInterface* get_configuration() override { return &descriptor_; }
 
@@ -39,15 +39,13 @@ class GuardedTransport : public eprosima::fastdds::rtps::ChainingTransport {
   void receive(eprosima::fastdds::rtps::TransportReceiverInterface* next, const eprosima::fastrtps::rtps::octet* buffer,
                std::uint32_t size, const eprosima::fastrtps::rtps::Locator_t& local,
                const eprosima::fastrtps::rtps::Locator_t& remote) override {
-    const rtps::Refusal r = rtps::inspect(buffer, size, limits_);
-    counters_->count(r);
+    const rtps::Refusal r = rtps::inspect(buffer, size, descriptor_.limits);
+    descriptor_.counters->count(r);
     if (r == rtps::Refusal::kAdmitted) next->OnDataReceived(buffer, size, local, remote);
   }
 
  private:
-  GuardedTransportDescriptor descriptor_;
-  std::shared_ptr<rtps::Counters> counters_;
-  rtps::Limits limits_;
+  GuardedTransportDescriptor descriptor_;  ///< its counters and limits too
 };
 
 inline eprosima::fastdds::rtps::TransportInterface* GuardedTransportDescriptor::create_transport() const {

@@ -445,6 +445,9 @@ std::shared_ptr<const rtps::Counters> Participant::wire_guard() const { return i
 
 Participant::~Participant() {
   if (!impl_ || !impl_->participant) return;
+  // What the guard refused, by kind, in the process's log (its heartbeats carry only the total).
+  if (impl_->wire->refused() > 0)
+    std::fprintf(stderr, "transport: %s: RTPS guard: %s\n", config_.name.c_str(), rtps::describe(*impl_->wire).c_str());
   // Destructors must not throw: failures here are reported, not raised.
   if (impl_->participant->delete_contained_entities() != ReturnCode_t::RETCODE_OK)
     std::fprintf(stderr, "transport: delete_contained_entities failed\n");

@@ -367,22 +367,23 @@ Verdict judge_run(const VerdictFacts& f) {
                              "negative hop " + name + " (p50 " + std::to_string(h["p50_ms"].get<double>()) +
                                  " ms): commands stamped before the frames of their step (not waited for), or the "
                                  "hosts' clocks disagree"});
-  std::uint64_t foreign = r.recorder_foreign, security = 0, wire = 0;
+  std::uint64_t foreign = r.recorder_foreign, security = 0, wire = 0, wire_most = 0;
   std::string wire_worst;
   for (const auto& [name, h] : r.health) {
     foreign += h.foreign();
     security += h.security_events();
-    if (h.wire_refused() > 0 && (wire_worst.empty() || h.wire_refused() > r.health.at(wire_worst).wire_refused()))
-      wire_worst = name;
     wire += h.wire_refused();
+    if (h.wire_refused() > wire_most) {
+      wire_most = h.wire_refused();
+      wire_worst = name;
+    }
   }
   // Datagrams no honest participant sends (formation/rtps/guard.h): someone on
   // the network is attacking the run, whatever the machine's load did.
   if (wire > 0)
     v.reasons.push_back({ReasonKind::kHostileTraffic,
                          std::to_string(wire) + " malformed or spoofed RTPS datagrams refused by the processes' "
-                         "transport guard (most at " + wire_worst + ": " +
-                         std::to_string(r.health.at(wire_worst).wire_refused()) +
+                         "transport guard (most at " + wire_worst + ": " + std::to_string(wire_most) +
                          "): hostile traffic on the network (docs/security.md)"});
   if (foreign > 0)
     v.reasons.push_back({ReasonKind::kForeign, std::to_string(foreign) +

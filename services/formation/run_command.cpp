@@ -1245,7 +1245,7 @@ Command add_run_command(CLI::App& app) {
     const nlohmann::json clocks = link ? clock_report(*link, clocks_at_start) : nlohmann::json();
     const int code = write_outputs(*a, sc, ps, processes_in_run, run_start, end, run_wall, udp_drops, started, clocks);
     // The outputs are written: the launcher's own participants must not keep it
-    // from exiting (docs/security.md, "Teardown").
+    // from exiting (docs/security.md, the teardown deadline).
     runtime::exit_within(kTeardownSeconds, code, "formation run");
     return code;
   }};

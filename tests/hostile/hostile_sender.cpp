@@ -125,7 +125,6 @@ class Sender {
     for (int p = 0; p < o.participants; ++p)
       for (int user = 0; user < 2; ++user)
         ports_.push_back(kPortBase + kDomainGain * o.domain + 10 + kParticipantGain * p + user);
-    // SPDP multicast and the well-known unicast discovery port of participant 0.
     if (inet_pton(AF_INET, o.to.c_str(), &to_) != 1) throw std::invalid_argument("--to " + o.to + ": not an IPv4 address");
   }
   ~Sender() { close(s_); }

@@ -111,23 +111,23 @@ TEST(RtpsGuard, RefusesDataWhoseInlineQosStartsPastTheSubmessage) {
   EXPECT_EQ(inspect(m), Refusal::kMalformed);
 }
 
-TEST(RtpsGuard, RefusesAFragmentStartingPastItsSample) {
+/// A DATA_FRAG carrying fragment `first` (one fragment) of 100-byte fragments
+/// of a 300-byte sample: fragments 1-3 start inside it.
+MessageBuilder data_frag(std::uint8_t first) {
   MessageBuilder m(kAlice);
-  // DATA_FRAG: fragment 5 of 100-byte fragments of a 300-byte sample.
   std::vector<std::uint8_t> body{0, 0, 28, 0, 0, 0, 0, 0, 0, 0, 1, 3, 0, 0, 0, 0, 1, 0, 0, 0,
-                                 5, 0, 0, 0, 1, 0, 100, 0, 44, 1, 0, 0};
+                                 first, 0, 0, 0, 1, 0, 100, 0, 44, 1, 0, 0};
   body.resize(body.size() + 100, 0);
   m.raw(0x16, 0x01, static_cast<std::uint16_t>(body.size()), body);
-  EXPECT_EQ(inspect(m), Refusal::kMalformed);
+  return m;
+}
+
+TEST(RtpsGuard, RefusesAFragmentStartingPastItsSample) {
+  EXPECT_EQ(inspect(data_frag(5)), Refusal::kMalformed);
 }
 
 TEST(RtpsGuard, AdmitsTheLastFragmentOfASample) {
-  MessageBuilder m(kAlice);
-  std::vector<std::uint8_t> body{0, 0, 28, 0, 0, 0, 0, 0, 0, 0, 1, 3, 0, 0, 0, 0, 1, 0, 0, 0,
-                                 3, 0, 0, 0, 1, 0, 100, 0, 44, 1, 0, 0};
-  body.resize(body.size() + 100, 0);
-  m.raw(0x16, 0x01, static_cast<std::uint16_t>(body.size()), body);
-  EXPECT_EQ(inspect(m), Refusal::kAdmitted);
+  EXPECT_EQ(inspect(data_frag(3)), Refusal::kAdmitted);
 }
 
 TEST(RtpsGuard, ReadsABigEndianSubmessage) {

@@ -112,11 +112,26 @@ TEST(Verdict, ForeignSamplesAndSecurityEventsAreTheirOwnKinds) {
   EXPECT_EQ(v.texts()[1], "2 security events (see the processes' logs)");
 }
 
+TEST(Verdict, DatagramsTheGuardRefusedAreHostileTrafficNotTiming) {
+  RecordAnalysis r = on_time();
+  r.health["vision1"].set_wire_refused(30);
+  r.health["estimator"].set_wire_refused(70);
+
+  const Verdict v = judge(r);
+
+  ASSERT_EQ(v.reasons.size(), 1u);
+  EXPECT_EQ(v.reasons[0].kind, ReasonKind::kHostileTraffic);
+  EXPECT_FALSE(v.timing_only());
+  EXPECT_NE(v.texts()[0].find("100 malformed or spoofed RTPS datagrams"), std::string::npos);
+  EXPECT_NE(v.texts()[0].find("most at estimator: 70"), std::string::npos);
+}
+
 TEST(Verdict, OnlyTheFourDeadlineKindsAreDeadlines) {
   const ReasonKind all[] = {ReasonKind::kCyclesMissed,    ReasonKind::kFramesMissed,  ReasonKind::kCommandsLate,
                             ReasonKind::kCommandsRefused, ReasonKind::kFramesUnfused, ReasonKind::kRecordLossy,
                             ReasonKind::kNegativeHop,     ReasonKind::kForeign,       ReasonKind::kSecurity,
-                            ReasonKind::kForgedExtras,    ReasonKind::kForgedHealth,  ReasonKind::kInterrupted};
+                            ReasonKind::kForgedExtras,    ReasonKind::kForgedHealth,  ReasonKind::kInterrupted,
+                            ReasonKind::kHostileTraffic};
   int timing = 0;
   for (const ReasonKind k : all) {
     timing += is_deadline(k);
