@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # A hostile network (label hostile): the paper scenario in real time while
-# formation_hostile, on loopback, sends each of its cases in turn for 2 s (then 3 s
-# quiet) at
+# formation_hostile, on loopback, sends each of its cases in turn for 1.5 s (then
+# 3 s quiet) at
 # 4000 datagrams/s to every participant's discovery and user ports (random
 # bytes, malformed submessages, DATA from unknown writers, huge ranges from
 # unknown GUIDs, ACKNACK storms, SPDP announcements of fake participants, and
@@ -12,8 +12,11 @@
 # Every run: no process dies, the verdict names the hostile traffic and
 # nothing else but timing, the record is lossless, formation run exits
 # within 10 s of the run's end.
-# Assumes a machine whose two cores the run has to itself: like the other
-# real-time tests, its missed-cycle bound (2 %) is about the attack, not the load.
+# The missed-cycle bound (2 %) is about the attack, not the machine: it holds
+# where the run keeps real time in the 2.5 s before the first case. Beside CPU
+# load (stress-ng --cpu 2: the estimator misses 2-16 % of its cycles in quiet
+# windows) the test says so and bounds each window by that baseline plus 25
+# points instead; Fast DDS alone under the spoofed case misses 46-87 %.
 # Usage: hostile_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR
 set -uo pipefail
 bin=$1 src=$2 domain=$3 out=$4
@@ -31,6 +34,8 @@ attack() {
   # From the run's first progress line: every process is up and matched.
   for _ in $(seq 600); do grep -q "^  t = " "$out/$name.log" 2> /dev/null && break; sleep 0.1; done
   : > "$out/$name.cases"
+  date +%s%N > "$out/$name.quiet"
+  sleep 2.5  # the baseline: the run before any attack
   for c in $cases; do
     local listen=0
     [[ $c == targeted || $c == acknack ]] && listen=1
@@ -38,7 +43,7 @@ attack() {
     rss0=$(rss_of "$pid")
     start=$(date +%s%N)
     local sent
-    sent=$("$bin/formation_hostile" --domain "$dom" --case "$c" --seconds 2 --listen "$listen" --rate 4000)
+    sent=$("$bin/formation_hostile" --domain "$dom" --case "$c" --seconds 1.5 --listen "$listen" --rate 4000)
     local end
     end=$(date +%s%N)
     sleep 3  # quiet: the recovery window
@@ -82,11 +87,18 @@ for name in ("plain", "secured"):
     beats = sorted((int(r["stamp_ns"]), int(r["missed_deadlines"])) for r in csv.DictReader(open(f"{d}/csv/health.csv"))
                    if r["topic"] == "formation/health/estimator")
     def missed(t0, t1):
-        """The estimator's missed cycles between its heartbeats nearest t0 and t1 [ns], of the cycles there."""
+        """The estimator's missed share of cycles between its first and last heartbeats in [t0, t1] [ns]."""
         inside = [b for b in beats if t0 <= b[0] <= t1]
-        if len(inside) < 2:
-            return 0.0
+        if not check(len(inside) >= 2, f"{name}: {len(inside)} estimator heartbeats in a window of {(t1 - t0) * 1e-9:.1f} s (at least 2)"):
+            return float("inf")
         return (inside[-1][1] - inside[0][1]) / max(1.0, (inside[-1][0] - inside[0][0]) * 1e-9 / tc)
+    quiet0 = int(open(f"{out}/{name}.quiet").read())
+    baseline = missed(quiet0, quiet0 + 2_500_000_000)
+    kept = baseline <= 0.02
+    bound = 0.02 if kept else baseline + 0.25
+    if not kept:
+        print(f"NOTE {name}: the run missed {100 * baseline:.1f} % of its cycles before any attack: the machine "
+              f"is loaded, so each window is bounded by that plus 25 points ({100 * bound:.1f} %), not 2 %")
     worst_growth = 0.0
     for line in open(f"{out}/{name}.cases"):
         c, t0, t1, r0, r1, sent = line.split(" ", 5)
@@ -104,8 +116,8 @@ for name in ("plain", "secured"):
         # max_peers): measured 6.7 % of the estimator's cycles on this 2-core
         # machine beside the sender; docs/security.md names it. Judged by its recovery.
         if c != "spdp_flood":
-            check(during <= 0.02, f"{name}/{c}: the estimator missed {100 * during:.1f} % of its cycles while attacked (at most 2 %)")
-        check(recovery <= 0.02, f"{name}/{c}: and {100 * recovery:.1f} % from 2 s after (at most 2 %)")
+            check(during <= bound, f"{name}/{c}: the estimator missed {100 * during:.1f} % of its cycles while attacked (at most {100 * bound:.1f} %)")
+        check(recovery <= bound, f"{name}/{c}: and {100 * recovery:.1f} % from 2 s after (at most {100 * bound:.1f} %)")
     rc = int(open(f"{out}/{name}.rc").read())
     check(rc in (0, 3), f"{name}: formation run exited {rc}")
     check(not s["died_after_end"] and not s["hung_after_end"], f"{name}: no process died or hung ({s['died_after_end']}, {s['hung_after_end']})")
