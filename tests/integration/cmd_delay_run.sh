@@ -18,8 +18,7 @@ source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
 mkdir -p "$out"
 scenario="$out/paper_28s.pbtxt"
-sed 's/^duration: 40.0 /duration: 28.0 /' "$src/deploy/scenarios/paper_simulation.pbtxt" > "$scenario"
-grep -q '^duration: 28.0 ' "$scenario"
+paper_first "$src" "$scenario" 28.0
 formation_run "$bin/formation" run "$scenario" --time-scale 1 --domain "$domain" --inject cmd:delay=50ms --out "$out/run"
 "$bin/formation" sim "$scenario" --trials 1 --inject cmd:delay=50ms --out "$out/sim"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out" <<'PY'

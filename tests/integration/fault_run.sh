@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Fault tests on the paper scenario (q = 2), processes over UDPv4 (separate hosts),
-# in real time (rediscovery after a restart takes wall time).
+# in real time (rediscovery after a restart takes wall time), on the paper
+# scenario's first 20 s (every check reads t <= 14 s).
 # Usage: fault_run.sh BIN_DIR SOURCE_DIR DOMAIN OUT_DIR follower|executor|estimator
 #  follower:  SIGKILL follower 2's executor and camera at t = 6.5 s, restart them
 #             1 s later: follower 1 keeps formation meanwhile; follower 2 is back
@@ -16,13 +17,15 @@ set -euo pipefail
 bin=$1 src=$2 domain=$3 out=$4 kind=$5
 source "$src/tests/integration/run_lib.sh"
 rm -rf "$out"
+mkdir -p "$out"
+paper_first "$src" "$out/paper_20s.pbtxt" 20.0
 case $kind in
   follower) kills=(--kill executor2@6.5+1 --kill vision2@6.5+1) ;;
   executor) kills=(--kill executor2@6.5+1) ;;
   estimator) kills=(--kill estimator@8+1) ;;
   *) echo "unknown fault $kind" >&2; exit 2 ;;
 esac
-formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --time-scale 1 --domain "$domain" --udp-only \
+formation_run "$bin/formation" run "$out/paper_20s.pbtxt" --time-scale 1 --domain "$domain" --udp-only \
   --out "$out/run" "${kills[@]}"
 PYTHONPATH="$src/tests/integration" /usr/bin/python3 - "$out/run" "$kind" <<'PY'
 import csv, re, sys

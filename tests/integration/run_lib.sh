@@ -27,18 +27,27 @@ with_leader_holds() {
   grep -qF "limits { $fields" "$out" || { echo "$out: no limits line to put the holds in" >&2; return 2; }
 }
 
+# paper_first SRC_DIR OUT SECONDS: writes to OUT the paper scenario cut to its
+# first SECONDS (a duration like 28.0); fails if the scenario's duration line is
+# not the one to cut.
+paper_first() {
+  local src=$1 out=$2 seconds=$3
+  sed "s/^duration: 40.0 /duration: $seconds /" "$src/deploy/scenarios/paper_simulation.pbtxt" > "$out"
+  grep -q "^duration: $seconds " "$out" || { echo "$out: no duration line to cut" >&2; return 2; }
+}
+
 free_port() {
   /usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
 }
 
-# poll_view_state PORT PID FILE: while process PID lives, appends the view's
-# /state.json on PORT to FILE every 0.2 s, one document a line (none while the
-# view does not answer).
+# poll_view_state PORT PID FILE [PERIOD]: while process PID lives, appends the
+# view's /state.json on PORT to FILE every PERIOD s (default 0.2), one document
+# a line (none while the view does not answer).
 poll_view_state() {
-  local port=$1 pid=$2 file=$3
+  local port=$1 pid=$2 file=$3 period=${4:-0.2}
   : > "$file"
   while kill -0 "$pid" 2> /dev/null; do
     curl -sf "http://127.0.0.1:$port/state.json" >> "$file" 2> /dev/null && echo >> "$file" || true
-    sleep 0.2
+    sleep "$period"
   done
 }

@@ -16,7 +16,10 @@ port=$(free_port)
 formation_run "$bin/formation" run "$src/deploy/scenarios/paper_simulation.pbtxt" --architecture decentralized \
   --lockstep --view "$port" --domain "$domain" --out "$out/run" > "$out/run.log" 2>&1 &
 run_pid=$!
-poll_view_state "$port" $run_pid "$out/states.jsonl"
+# Every 0.1 s: the lockstep run steps for only about 5 s of wall time on a
+# quiet machine (1731 follower-steps/s), which at 0.2 s gave 19 polls with
+# estimates, one short of the check's 20 (a clean-clone CI run, 2026-12-25).
+poll_view_state "$port" $run_pid "$out/states.jsonl" 0.1
 rc_run=0
 wait $run_pid || rc_run=$?
 "$bin/formation" export "$out/run/record.pb" --csv "$out/csv" > /dev/null
