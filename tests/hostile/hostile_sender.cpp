@@ -271,10 +271,19 @@ int main(int argc, char** argv) {
   try {
     const auto known = o.listen > 0 ? listen_spdp(o) : std::vector<GuidPrefix>{};
     Sender sender(o);
+    // The sending's own span (after the listening), on the clock the run's stamps use.
+    const auto epoch_ns = [] {
+      return static_cast<long long>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                        std::chrono::system_clock::now().time_since_epoch())
+                                        .count());
+    };
+    const long long start_ns = epoch_ns();
     run_case(o, known, sender);
-    std::printf("{\"case\": \"%s\", \"participants_heard\": %zu, \"datagrams\": %llu, \"send_errors\": %llu, \"seconds\": %.1f}\n",
+    const long long end_ns = epoch_ns();
+    std::printf("{\"case\": \"%s\", \"participants_heard\": %zu, \"datagrams\": %llu, \"send_errors\": %llu, "
+                "\"seconds\": %.1f, \"start_ns\": %lld, \"end_ns\": %lld}\n",
                 o.kase.c_str(), known.size(), static_cast<unsigned long long>(sender.sent()),
-                static_cast<unsigned long long>(sender.failed()), o.seconds);
+                static_cast<unsigned long long>(sender.failed()), o.seconds, start_ns, end_ns);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "formation_hostile: %s\n", e.what());
     return 2;
