@@ -67,13 +67,33 @@ Refusal sequence_set(const Body& b, std::size_t o, const Limits& limits, std::si
   return Refusal::kAdmitted;
 }
 
+constexpr std::uint16_t kPidSentinel = 0x0001;
+
 /// DATA and DATA_FRAG: extraFlags, octetsToInlineQos, readerId, writerId,
-/// writerSN (9.4.5.3, 9.4.5.4); the inline QoS or payload starts inside.
-Refusal data_common(const Body& b, std::size_t fixed, const Limits& limits) {
+/// writerSN, then DATA_FRAG's fragment fields: `fixed` bytes (9.4.5.3,
+/// 9.4.5.4). The inline QoS (flag Q) or else the payload starts after them,
+/// and an inline QoS is a parameter list inside the body ending with its
+/// sentinel (9.4.2.11). `payload` is set to where the payload starts.
+Refusal data_common(const Body& b, std::uint8_t flags, std::size_t fixed, const Limits& limits,
+                    std::size_t& payload) {
   if (!b.has(0, fixed)) return Refusal::kMalformed;
   const std::size_t to_inline_qos = b.u16(2);
-  if (!b.has(4, to_inline_qos)) return Refusal::kMalformed;
+  // Counted from the end of the field: less than the fixed fields puts the
+  // inline QoS over them, where Fast DDS 2.9 takes a DATA_FRAG apart wrongly
+  // (docs/security.md, tests/fuzz/findings).
+  if (to_inline_qos < fixed - 4 || !b.has(4, to_inline_qos)) return Refusal::kMalformed;
   if (!sequence_in_range(b.sequence(12), limits)) return Refusal::kSequenceOutOfRange;
+  payload = 4 + to_inline_qos;
+  if (flags & 0x02) {
+    for (;;) {
+      if (!b.has(payload, 4)) return Refusal::kMalformed;  // no sentinel before the end
+      const std::uint16_t pid = b.u16(payload), length = b.u16(payload + 2);
+      payload += 4;
+      if (pid == kPidSentinel) break;  // its length is ignored (9.4.2.11)
+      if (!b.has(payload, length)) return Refusal::kMalformed;
+      payload += length;
+    }
+  }
   return Refusal::kAdmitted;
 }
 
@@ -115,13 +135,19 @@ Refusal submessage(std::uint8_t id, std::uint8_t flags, const Body& b, const Lim
     case kHeartbeatFrag:  // readerId, writerId, writerSN, lastFragmentNum, count
       if (!b.has(0, 24)) return Refusal::kMalformed;
       return sequence_in_range(b.sequence(8), limits) ? Refusal::kAdmitted : Refusal::kSequenceOutOfRange;
-    case kData:
-      return data_common(b, 20, limits);
+    case kData: {
+      std::size_t payload = 0;
+      return data_common(b, flags, 20, limits, payload);
+    }
     case kDataFrag: {  // ... fragmentStartingNum, fragmentsInSubmessage, fragmentSize, sampleSize
-      if (auto r = data_common(b, 32, limits); r != Refusal::kAdmitted) return r;
+      std::size_t payload = 0;
+      if (auto r = data_common(b, flags, 32, limits, payload); r != Refusal::kAdmitted) return r;
       const std::uint64_t first = b.u32(20), count = b.u16(24), size = b.u16(26), sample = b.u32(28);
-      // 8.3.7.3.3: fragment numbers from 1, each fragment starting inside the sample.
+      // 8.3.7.3.3: fragment numbers from 1, each fragment starting inside the
+      // sample; and a fragment carries data (Fast DDS 2.9 frees inside its
+      // receive buffer on an empty one after an inline QoS).
       if (first == 0 || count == 0 || size == 0 || (first + count - 2) * size >= sample) return Refusal::kMalformed;
+      if (payload >= b.size()) return Refusal::kMalformed;
       return Refusal::kAdmitted;
     }
     default:  // PAD, INFO_REPLY*, security and vendor submessages: structure only

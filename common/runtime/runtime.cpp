@@ -21,6 +21,9 @@
 #include <stdexcept>
 #include <thread>
 
+#include <arpa/inet.h>
+#include <ifaddrs.h>
+#include <netinet/in.h>
 #include <pthread.h>
 #include <sched.h>
 
@@ -344,12 +347,45 @@ CLI::Option* add_estimator_option(CLI::App& app, bool& delay_aware) {
       ->default_str(estimator_name(delay_aware));
 }
 
+std::vector<std::string> interface_addresses(const std::vector<std::string>& interfaces) {
+  std::vector<std::pair<std::string, std::string>> host;  // (name, IPv4 address) of every interface
+  ifaddrs* list = nullptr;
+  if (::getifaddrs(&list) != 0) throw std::runtime_error(std::string("getifaddrs: ") + std::strerror(errno));
+  for (const ifaddrs* i = list; i != nullptr; i = i->ifa_next) {
+    if (i->ifa_addr == nullptr || i->ifa_addr->sa_family != AF_INET) continue;
+    char text[INET_ADDRSTRLEN] = {};
+    ::inet_ntop(AF_INET, &reinterpret_cast<const sockaddr_in*>(i->ifa_addr)->sin_addr, text, sizeof text);
+    host.emplace_back(i->ifa_name, text);
+  }
+  ::freeifaddrs(list);
+  std::vector<std::string> out;
+  for (const auto& want : interfaces) {
+    const std::size_t before = out.size();
+    for (const auto& [name, address] : host)
+      if ((want == name || want == address) && std::find(out.begin(), out.end(), address) == out.end())
+        out.push_back(address);
+    const bool repeated = std::any_of(host.begin(), host.end(), [&](const auto& h) {
+      return (want == h.first || want == h.second) && std::find(out.begin(), out.end(), h.second) != out.end();
+    });
+    if (out.size() == before && !repeated) {
+      std::string have;
+      for (const auto& [name, address] : host) have += (have.empty() ? "" : ", ") + name + " " + address;
+      throw std::invalid_argument("--interface " + want + ": neither an interface nor an IPv4 address of this host (it has " +
+                                  (have.empty() ? std::string("none") : have) + ")");
+    }
+  }
+  return out;
+}
+
 void ServiceOptions::add_to(CLI::App& app) {
   app.add_option("--scenario", scenario, "Scenario file (.pbtxt)")->required();
   app.add_option("--domain", domain, "DDS domain id")->capture_default_str();
   app.add_option("--epoch-ns", epoch_ns, "Run start, CLOCK_REALTIME [ns]; 0: in one second");
   app.add_option("--time-scale", time_scale, "Simulated seconds per wall second")->capture_default_str();
   app.add_flag("--udp-only", udp_only, "UDPv4 transport only, no shared memory nor data-sharing (models separate hosts)");
+  app.add_option("--interface", interfaces,
+                 "IF[,IF]: the interfaces (names or IPv4 addresses of this host) DDS binds and announces on; default all")
+      ->delimiter(',');
   app.add_option("--profiles", profiles, "Fast DDS XML profiles file");
   app.add_option("--socket-buffer", socket_buffer,
                  "UDP socket send/receive buffer [bytes] (Linux caps it at net.core.rmem_max/wmem_max); 0: OS default")

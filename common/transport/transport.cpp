@@ -1,5 +1,6 @@
 #include "formation/transport/transport.h"
 
+#include <arpa/inet.h>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
@@ -199,6 +200,10 @@ std::optional<std::string> ParticipantConfig::validate() const {
     return "lease must be in [0, 3600] s (0: 10 announcement periods; got " + std::to_string(lease_seconds) + ")";
   for (const auto& f : faults)
     if (auto e = f.validate()) return "--inject " + f.to_string() + ": " + *e;
+  for (const auto& address : interfaces) {
+    in_addr parsed{};
+    if (::inet_pton(AF_INET, address.c_str(), &parsed) != 1) return "interface \"" + address + "\" is not an IPv4 address";
+  }
   if (!discovery_server.empty())
     if (auto e = check_discovery_server(discovery_server)) return e;
   if (!security_dir.empty())
@@ -248,6 +253,7 @@ ParticipantConfig participant_config(const runtime::ServiceOptions& o, const std
   c.name = name;
   c.profiles_file = o.profiles;
   c.udp_only = o.udp_only;
+  c.interfaces = runtime::interface_addresses(o.interfaces);
   c.socket_buffer = o.socket_buffer;
   c.announce_period = o.announce_period;
   c.discovery_server = o.discovery_server;
@@ -403,6 +409,7 @@ Participant::Participant(const ParticipantConfig& config) : impl_(std::make_uniq
     // shared memory, so it goes unguarded.
     qos.transport().use_builtin_transports = false;
     auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
+    udp->interfaceWhiteList = config.interfaces;
     udp->receiveBufferSize = config.socket_buffer;
     udp->sendBufferSize = config.socket_buffer;
     // FORMATION_RTPS_GUARD=0 takes the guard out, to measure against Fast DDS alone (docs/security.md).

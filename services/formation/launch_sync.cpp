@@ -205,6 +205,7 @@ LaunchLink::LaunchLink(const Options& o) : impl_(std::make_unique<Impl>()) {
   c.domain = o.domain;
   c.name = "formation-launch" + std::to_string(o.host);
   c.udp_only = o.udp_only;
+  c.interfaces = o.interfaces;
   c.discovery_server = o.discovery_server;
   c.security_dir = o.security;
   c.security_host = static_cast<std::uint32_t>(o.host);

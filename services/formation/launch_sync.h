@@ -81,6 +81,7 @@ class LaunchLink {
     /// DDS Security material (make_security.sh's DIR): the launcher takes
     /// identity launcher<host> from its host's bundle; empty: unsecured.
     std::string security;
+    std::vector<std::string> interfaces;  ///< transport::ParticipantConfig::interfaces
   };
   /// Throws std::runtime_error when DDS cannot be joined (or without transport support).
   explicit LaunchLink(const Options& options);

@@ -87,6 +87,7 @@ LiveHealth::LiveHealth(const Options& o) : impl_(std::make_unique<Impl>()), not_
     return;  // e.g. no tool identity: no live view
   }
   c.discovery_server = o.discovery_server;
+  c.interfaces = o.interfaces;
   try {
     impl_->participant = std::make_unique<transport::Participant>(c);
     using transport::Role;

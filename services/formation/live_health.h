@@ -9,6 +9,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace formation::cli {
 
@@ -51,6 +52,7 @@ class LiveHealth {
     std::uint32_t run = 0;
     std::size_t followers = 0;
     bool udp_only = false;
+    std::vector<std::string> interfaces;  ///< transport::ParticipantConfig::interfaces
     std::string discovery_server;
     std::string security;  ///< the run's security directory; the tool identity is used
     /// Non-empty: no participant, for this reason (this host may not read the heartbeats).

@@ -53,6 +53,7 @@ struct RunArgs {
   double time_scale = 1.0, startup = 0.0, stagger = -1.0;
   int domain = 0;
   bool udp_only = false;
+  std::vector<std::string> interfaces;  ///< --interface: every process's DDS, and the launcher's own
   std::vector<std::string> extra, inject, kill;
   bool delay_aware = false;
   bool applied_inputs = true;
@@ -252,6 +253,11 @@ RunPlan plan_run(RunArgs& a, const scenario::Scenario& sc) {
                                      "--start-dir", plan.start_dir, "--time-scale",
                                      std::to_string(a.time_scale), "--recorder"};
   if (a.udp_only) common.push_back("--udp-only");
+  if (!a.interfaces.empty()) {
+    std::string list;
+    for (const auto& i : a.interfaces) list += (list.empty() ? "" : ",") + i;
+    common.insert(common.end(), {"--interface", list});
+  }
   if (a.lockstep) common.push_back("--lockstep");
   common.insert(common.end(), {"--trial", std::to_string(a.trial)});
   common.insert(common.end(), {"--socket-buffer", std::to_string(a.socket_buffer)});
@@ -856,6 +862,10 @@ Command add_run_command(CLI::App& app) {
       ->check(CLI::IsMember({"ideal", "on-arrival"}))
       ->capture_default_str();
   cmd->add_flag("--udp-only", a->udp_only, "UDPv4 only, no shared memory (models separate hosts)");
+  cmd->add_option("--interface", a->interfaces,
+                  "IF[,IF]: the interfaces (names or IPv4 addresses) every process's DDS binds and announces on; "
+                  "default all")
+      ->delimiter(',');
   cmd->add_option("--profiles", a->profiles, "Fast DDS XML profiles file");
   cmd->add_option("--socket-buffer", a->socket_buffer,
                   "Every process's UDP socket send/receive buffer [bytes]; 0: the OS default")
@@ -981,7 +991,8 @@ Command add_run_command(CLI::App& app) {
     std::unique_ptr<LaunchLink> link;
     if (dds_start)
       link = std::make_unique<LaunchLink>(LaunchLink::Options{a->domain, a->udp_only, a->discovery_server,
-                                                              static_cast<std::size_t>(a->host), q + 1, a->security});
+                                                              static_cast<std::size_t>(a->host), q + 1, a->security,
+                                                              runtime::interface_addresses(a->interfaces)});
     if (a->run_id.empty() && leader_host) a->run_id = runtime::run_id_text(runtime::new_run_id());
     if (a->run_id.empty() && dds_start) {
       a->run_id = runtime::run_id_text(await_announcement(*link, sc.name, digest, a->domain));
@@ -1082,6 +1093,7 @@ Command add_run_command(CLI::App& app) {
     live_options.run = *runtime::parse_run_id(a->run_id);
     live_options.followers = q;
     live_options.udp_only = a->udp_only;
+    live_options.interfaces = runtime::interface_addresses(a->interfaces);
     live_options.discovery_server = a->discovery_server;
     // Secured, the tool identity is the leader host's: another host's launcher
     // cannot read the heartbeats (its progress lines say so).

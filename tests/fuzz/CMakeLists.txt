@@ -1,6 +1,7 @@
 # libFuzzer targets (FORMATION_FUZZ=ON, clang): the scenario parser, the
 # observation-to-estimator path, the blob detector, the live view's Foxglove
-# client messages, the RTPS guard. Every target of the build
+# client messages, the RTPS guard, and Fast DDS's own receive path (the
+# library, not the project: fuzz_fastdds_receive.cpp). Every target of the build
 # is compiled with ASan and UBSan (top-level CMakeLists.txt); run them with
 # tests/fuzz/run_fuzzers.sh.
 function(formation_fuzzer name)
@@ -24,6 +25,12 @@ target_link_libraries(fuzz_foxglove PRIVATE formation_view nlohmann_json::nlohma
 
 formation_fuzzer(fuzz_rtps_guard fuzz_rtps_guard.cpp)
 target_link_libraries(fuzz_rtps_guard PRIVATE formation::rtps)
+
+foreach(variant fuzz_fastdds_receive fuzz_fastdds_receive_raw)
+  formation_fuzzer(${variant} fuzz_fastdds_receive.cpp)
+  target_link_libraries(${variant} PRIVATE formation::rtps fastrtps)
+endforeach()
+target_compile_definitions(fuzz_fastdds_receive_raw PRIVATE FORMATION_FUZZ_RAW)
 
 # Seed inputs (a plain program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)

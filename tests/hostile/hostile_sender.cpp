@@ -8,6 +8,8 @@
 // Cases (tests/hostile/README in docs/security.md's table):
 //   random        random bytes, random sizes
 //   malformed     a valid RTPS header, submessages with truncated or oversized lengths
+//   fragment_qos  a DATA_FRAG whose inline QoS overlaps its fragment fields: one
+//                 aborts a Fast DDS 2.9.1 process (fuzz_fastdds_receive_raw's finding)
 //   unknown_data  DATA from writers nobody knows
 //   unknown_ranges HEARTBEAT and GAP with huge sequence ranges from unknown GUIDs
 //   targeted      GAP and HEARTBEAT spoofed from each known participant to each
@@ -224,6 +226,18 @@ void run_case(const Options& o, const std::vector<GuidPrefix>& known, Sender& s)
       m.info_dst(random_prefix(rng)).gap(pair[0], pair[1], 1, kHuge).heartbeat(pair[0], pair[1], 1, kHuge, count++);
       if (!s.to_every_port(m.bytes())) break;
     }
+  } else if (o.kase == "fragment_qos") {
+    // A DATA_FRAG whose inline QoS starts over its own fragment fields
+    // (octetsToInlineQos 16, not 28): Fast DDS 2.9.1 frees a pointer inside its
+    // receive buffer and the process aborts (tests/fuzz/findings).
+    while (!s.over()) {
+      MessageBuilder m(random_prefix(rng));
+      std::vector<std::uint8_t> body{0, 0, 16, 0, 0, 0, 0, 0, 0, 0, 0x15, 0, 0, 0, 0, 0, 1, 0, 0, 0,
+                                     1, 0, 0, 0, 1, 0, 21, 0, 21, 0, 0, 0};
+      body.resize(body.size() + 21, 0);
+      m.raw(0x16, 0x03, static_cast<std::uint16_t>(body.size()), body);
+      if (!s.to_every_port(m.bytes())) break;
+    }
   } else if (o.kase == "targeted" || o.kase == "acknack") {
     if (known.size() < 2) throw std::runtime_error("heard " + std::to_string(known.size()) + " participant(s) on SPDP: nothing to spoof");
     while (!s.over()) {
@@ -250,7 +264,7 @@ void run_case(const Options& o, const std::vector<GuidPrefix>& known, Sender& s)
       if (!s.to_spdp(m.bytes())) break;
     }
   } else {
-    throw std::invalid_argument("--case " + o.kase + ": not one of random, malformed, unknown_data, unknown_ranges, targeted, acknack, spdp_flood");
+    throw std::invalid_argument("--case " + o.kase + ": not one of random, malformed, fragment_qos, unknown_data, unknown_ranges, targeted, acknack, spdp_flood");
   }
 }
 

@@ -222,6 +222,9 @@ set_tests_properties(netns.paper_secured_hosts PROPERTIES
 # Hosts whose clocks disagree (+40 ms, -25 ms drifting 50 ppm): measured,
 # corrected, reported; 200 ms refused before the start.
 formation_script_test(netns clock_hosts clock_hosts_run.sh 74 400)
+# A robot on two networks: --interface and deploy/firewall/formation.nft each
+# keep a host of the other network from reaching the run (issue 49).
+formation_script_test(netns firewall firewall_run.sh 92 180)
 # SIGTERM to the testbed: its launcher's processes and its namespaces go, the part run summarised.
 formation_script_test(netns testbed_interrupted interrupt_run.sh 59 120 testbed)
 # ... and every host one process, decentralized (--group 1 --group-leader with

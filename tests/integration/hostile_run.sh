@@ -4,7 +4,8 @@
 # datagrams/s to every participant's discovery and user ports: first the
 # acceptance case, GAP/HEARTBEAT spoofed between the run's own participants
 # (learned from SPDP), for 5 s; then for 1 s each random bytes, malformed
-# submessages, DATA from unknown writers, huge ranges from unknown GUIDs, SPDP
+# submessages, the DATA_FRAG that aborts a Fast DDS 2.9.1 process (the fuzzer's
+# finding), DATA from unknown writers, huge ranges from unknown GUIDs, SPDP
 # announcements of fake participants and an ACKNACK storm. Then the spoofed case
 # alone on a secured run (--security as shipped: RTPS protection NONE).
 # Per case: datagrams sent, the largest RSS growth of any process, the
@@ -31,7 +32,7 @@ mkdir -p "$out"
 scenario="$src/deploy/scenarios/paper_simulation.pbtxt"
 
 # attack NAME DOMAIN CASES [RUN_ARGS...]: a run under the cases, one after
-# another; the spoofed case for 5 s then 4 s quiet, every other for 1 s then 2 s.
+# another; the spoofed case for 5 s then 4 s quiet, every other for 1 s then 1.5 s.
 attack() {
   local name=$1 dom=$2 cases=$3
   shift 3
@@ -45,7 +46,7 @@ attack() {
   date +%s%N > "$out/$name.quiet"
   sleep 4  # the baseline: the run before any attack
   for c in $cases; do
-    local listen=0 seconds=1 quiet=2
+    local listen=0 seconds=1 quiet=1.5
     [[ $c == targeted || $c == acknack ]] && listen=1
     [[ $c == targeted ]] && seconds=5 quiet=4
     local rss0 sent
@@ -54,7 +55,7 @@ attack() {
     sleep "$quiet"
     echo "$c $rss0 $(rss_of "$pid") $sent" >> "$out/$name.cases"
   done
-  sleep 1  # with the last case's 2 s: the final quiet window
+  sleep 1.5  # with the last case's 1.5 s: the final quiet window
   wait "$pid"
   echo $? > "$out/$name.rc"
   date +%s%N > "$out/$name.exited"
@@ -93,7 +94,7 @@ while os.path.exists(f"/proc/{run}"):
     time.sleep(0.25)
 PY
 
-attack plain "$domain" "targeted random malformed unknown_data unknown_ranges spdp_flood acknack"
+attack plain "$domain" "targeted random malformed fragment_qos unknown_data unknown_ranges spdp_flood acknack"
 bash "$src/deploy/security/make_security.sh" "$out/security" 2 > /dev/null || exit 1
 attack secured $((domain + 1)) "targeted" --security "$out/security" --udp-only
 

@@ -21,8 +21,8 @@ constexpr int kDomain = 76;  // unique to this test program
 bool eventually(const std::function<bool()>& p, double seconds = 10.0) { return test::eventually(p, seconds); }
 
 TEST(LaunchLink, AHostJoinsTheLeadersRunIsMeasuredAndGetsTheStart) {
-  LaunchLink leader({kDomain, false, "", 0, 2, ""});
-  LaunchLink host({kDomain, false, "", 1, 2, ""});
+  LaunchLink leader({kDomain, false, "", 0, 2, "", {}});
+  LaunchLink host({kDomain, false, "", 1, 2, "", {}});
   constexpr std::uint32_t kRun = 0x00c0ffee;
 
   leader.announce(kRun, "paper_simulation", 42);
@@ -52,8 +52,8 @@ TEST(LaunchLink, AHostJoinsTheLeadersRunIsMeasuredAndGetsTheStart) {
 }
 
 TEST(LaunchLink, ARefusalReachesTheHost) {
-  LaunchLink leader({kDomain, false, "", 0, 2, ""});
-  LaunchLink host({kDomain, false, "", 1, 2, ""});
+  LaunchLink leader({kDomain, false, "", 0, 2, "", {}});
+  LaunchLink host({kDomain, false, "", 1, 2, "", {}});
   constexpr std::uint32_t kRun = 0x00beef01;
 
   leader.refuse(kRun, "wedge4", 7, "host 1's clock is 200.0 ms ahead of the leader's");

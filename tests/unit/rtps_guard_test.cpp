@@ -130,6 +130,61 @@ TEST(RtpsGuard, AdmitsTheLastFragmentOfASample) {
   EXPECT_EQ(inspect(data_frag(3)), Refusal::kAdmitted);
 }
 
+/// A DATA_FRAG with flag Q: one 21-byte fragment, the whole sample, whose
+/// inline QoS (a sentinel alone) starts `to_inline_qos` octets after that
+/// field (28 as writers send it), followed by `payload` bytes of fragment.
+MessageBuilder data_frag_with_qos(std::uint8_t to_inline_qos, std::size_t payload) {
+  MessageBuilder m(kAlice);
+  std::vector<std::uint8_t> body{0, 0, to_inline_qos, 0, 0, 0, 0, 0, 0, 0, 0x15, 0, 0, 0, 0, 0, 1, 0, 0, 0,
+                                 1, 0, 0, 0, 1, 0, 21, 0, 21, 0, 0, 0};
+  body.resize(4 + to_inline_qos, 0);
+  const std::vector<std::uint8_t> sentinel{1, 0, 0, 0};
+  body.insert(body.end(), sentinel.begin(), sentinel.end());
+  body.resize(body.size() + payload, 0);
+  m.raw(0x16, 0x03, static_cast<std::uint16_t>(body.size()), body);
+  return m;
+}
+
+TEST(RtpsGuard, AdmitsADataFragWithInlineQos) {
+  EXPECT_EQ(inspect(data_frag_with_qos(28, 21)), Refusal::kAdmitted);
+}
+
+// tests/fuzz/findings/fastdds_receive_raw: each of these makes Fast DDS 2.9.1
+// free a pointer inside its receive buffer ("free(): invalid pointer": one such
+// datagram aborted every process of a paper run).
+TEST(RtpsGuard, RefusesADataFragWhoseInlineQosOverlapsItsFragmentFields) {
+  EXPECT_EQ(inspect(data_frag_with_qos(16, 21)), Refusal::kMalformed);
+  EXPECT_EQ(inspect(data_frag_with_qos(24, 21)), Refusal::kMalformed);
+}
+
+TEST(RtpsGuard, RefusesADataFragWithNoFragmentAfterItsInlineQos) {
+  EXPECT_EQ(inspect(data_frag_with_qos(28, 0)), Refusal::kMalformed);
+}
+
+TEST(RtpsGuard, RefusesTheFuzzersDataFragAsFound) {
+  const std::vector<std::uint8_t> found{
+      0x52, 0x54, 0x50, 0x53, 0x02, 0x8e, 0x8e, 0x8e, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x07, 0x31, 0x03, 0x04, 0xf0,
+      0x16, 0x03, 0x00, 0x00, 0x00, 0x02, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x15, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00,
+      0x4a, 0x00, 0x00, 0x1c, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x15, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00};
+  EXPECT_NE(rtps::inspect(found.data(), found.size()), Refusal::kAdmitted);
+}
+
+TEST(RtpsGuard, RefusesDataWhoseInlineQosHasNoSentinel) {
+  MessageBuilder m(kAlice);
+  std::vector<std::uint8_t> body{0, 0, 16, 0, 0, 0, 0, 0, 0, 0, 0x15, 0, 0, 0, 0, 0, 1, 0, 0, 0,
+                                 0x70, 0, 4, 0, 'a', 'b', 'c', 'd'};  // PID_KEY_HASH-like, then the end
+  m.raw(0x15, 0x03, static_cast<std::uint16_t>(body.size()), body);
+  EXPECT_EQ(inspect(m), Refusal::kMalformed);
+}
+
+TEST(RtpsGuard, RefusesDataWhoseInlineQosParameterRunsPastTheSubmessage) {
+  MessageBuilder m(kAlice);
+  std::vector<std::uint8_t> body{0, 0, 16, 0, 0, 0, 0, 0, 0, 0, 0x15, 0, 0, 0, 0, 0, 1, 0, 0, 0,
+                                 0x70, 0, 64, 0, 'a', 'b', 'c', 'd', 1, 0, 0, 0};
+  m.raw(0x15, 0x03, static_cast<std::uint16_t>(body.size()), body);
+  EXPECT_EQ(inspect(m), Refusal::kMalformed);
+}
+
 TEST(RtpsGuard, ReadsABigEndianSubmessage) {
   MessageBuilder m(kAlice);
   // HEARTBEAT, flag E clear: firstSN 1, lastSN {0x7fffffff, 0} in network order.

@@ -349,3 +349,31 @@ TEST(HeartbeatDue, EveryStepWhenThePeriodIsLongerThanHalfASecond) {
 
 }  // namespace
 }  // namespace formation::runtime
+
+namespace formation::runtime {
+namespace {
+
+TEST(InterfaceAddresses, AnInterfaceNameGivesItsIpv4Address) {
+  EXPECT_EQ(interface_addresses({"lo"}), std::vector<std::string>{"127.0.0.1"});
+}
+
+TEST(InterfaceAddresses, AnAddressOfThisHostIsKeptOnceHoweverNamed) {
+  EXPECT_EQ(interface_addresses({"127.0.0.1", "lo"}), std::vector<std::string>{"127.0.0.1"});
+}
+
+TEST(InterfaceAddresses, AnUnknownInterfaceIsAnErrorNamingItAndWhatTheHostHas) {
+  try {
+    interface_addresses({"lo", "eth-nowhere"});
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("--interface eth-nowhere"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("lo 127.0.0.1"), std::string::npos) << e.what();
+  }
+}
+
+TEST(InterfaceAddresses, AnAddressNotOfThisHostIsAnError) {
+  EXPECT_THROW(interface_addresses({"192.0.2.254"}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace formation::runtime

@@ -194,6 +194,12 @@ std::string node_name(std::uint32_t node);
 /// formation/health/tool for every tool (role 5).
 std::string health_topic(std::uint32_t node);
 
+/// The IPv4 addresses of this host's interfaces named by `interfaces`, each an
+/// interface name ("eth0": its IPv4 addresses) or one of this host's IPv4
+/// addresses, in order, without repeats. Throws std::invalid_argument naming an
+/// entry that is neither, with what the host has.
+std::vector<std::string> interface_addresses(const std::vector<std::string>& interfaces);
+
 /// Options every service takes.
 struct ServiceOptions {
   std::string scenario;
@@ -201,6 +207,9 @@ struct ServiceOptions {
   std::int64_t epoch_ns = 0;  ///< run start, CLOCK_REALTIME ns; 0: now + 1 s
   double time_scale = 1.0;
   bool udp_only = false;      ///< UDPv4 only (separate hosts)
+  /// --interface IF[,IF]: names or IPv4 addresses of this host's interfaces
+  /// the process's DDS binds and announces on (interface_addresses); empty: all.
+  std::vector<std::string> interfaces;
   /// UDP socket send and receive buffers [bytes] (transport::ParticipantConfig); 0: the OS default.
   std::uint32_t socket_buffer = 4u << 20;
   /// Discovery announcement period [s] (transport::ParticipantConfig::announce_period).

@@ -72,6 +72,10 @@ struct ParticipantConfig {
   std::string participant_profile;
   /// Only UDPv4 (no shared memory): models separate hosts on one machine.
   bool udp_only = false;
+  /// IPv4 addresses of this host's interfaces the participant binds and
+  /// announces on (Fast DDS's UDPv4 interface allowlist,
+  /// runtime::interface_addresses); empty: every interface.
+  std::vector<std::string> interfaces;
   /// UDP socket send and receive buffers [bytes]; 0: the OS default (212992 on
   /// Debian). Larger ones keep discovery bursts and 100 Hz streams of many
   /// participants from overflowing the receive queues (the kernel's UDP
