@@ -21,7 +21,7 @@ build=(build-essential cmake ninja-build pkg-config
 rest=(libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-matplotlib python3-numpy
   clang-14 libclang-rt-14-dev libfuzzer-14-dev
-  iproute2 procps openssl
+  iproute2 procps openssl nftables stress-ng
   podman runc debootstrap podman-compose
   chromium curl)
 pkgs=("${build[@]}")
