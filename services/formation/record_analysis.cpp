@@ -301,6 +301,8 @@ const char* to_string(ReasonKind kind) {
       return "interrupted";
     case ReasonKind::kHostileTraffic:
       return "hostile_traffic";
+    case ReasonKind::kStuckInTeardown:
+      return "stuck_in_teardown";
   }
   return "unknown";
 }
@@ -385,6 +387,13 @@ Verdict judge_run(const VerdictFacts& f) {
                          std::to_string(wire) + " malformed or spoofed RTPS datagrams refused by the processes' "
                          "transport guard (most at " + wire_worst + ": " + std::to_string(wire_most) +
                          "): hostile traffic on the network (docs/security.md)"});
+  if (!f.stopped_in_teardown.empty()) {
+    std::string names;
+    for (const auto& n : f.stopped_in_teardown) names += (names.empty() ? "" : ", ") + n;
+    v.reasons.push_back({ReasonKind::kStuckInTeardown,
+                         names + " did not end within 5 s of the others after the run and were stopped "
+                                 "(stuck in teardown: a pinned or deadlocked DDS thread; see their logs)"});
+  }
   if (foreign > 0)
     v.reasons.push_back({ReasonKind::kForeign, std::to_string(foreign) +
                                                    " samples from outside the run refused (another run's id, "

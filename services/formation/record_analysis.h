@@ -56,6 +56,9 @@ struct VerdictFacts {
   /// The run injected link faults or killed processes (--inject, --kill): a
   /// deadline missed may then be the fault's, so no reason counts as timing.
   bool faults_injected = false;
+  /// Processes still running 5 s after the others had ended, stopped by the
+  /// launcher (SIGINT, SIGTERM, then SIGKILL): stuck in their teardown.
+  std::vector<std::string> stopped_in_teardown;
 };
 
 /// What one reason of a verdict is about (summary.json: verdict_causes[].kind).
@@ -73,6 +76,7 @@ enum class ReasonKind {
   kForgedHealth,     ///< heartbeats claiming another process's counters
   kInterrupted,      ///< the run was told to stop (SIGINT or SIGTERM)
   kHostileTraffic,   ///< RTPS datagrams the transport guard refused (malformed, spoofed ranges)
+  kStuckInTeardown,  ///< processes that did not end by themselves after the run: stopped
 };
 /// "cycles_missed", "frames_missed", ...: the kind's name in summary.json.
 const char* to_string(ReasonKind kind);

@@ -787,6 +787,7 @@ int write_outputs(const RunArgs& a, const scenario::Scenario& sc, const std::vec
   facts.record_complete = complete;
   facts.record = &r;
   facts.faults_injected = !a.inject.empty() || !a.kill.empty();
+  facts.stopped_in_teardown = end.hung_after_end;
   // Hosts' clocks measured and corrected (a start over DDS): a hop between
   // hosts is as uncertain as that, on either side of zero.
   if (clocks.is_object())

@@ -126,12 +126,29 @@ TEST(Verdict, DatagramsTheGuardRefusedAreHostileTrafficNotTiming) {
   EXPECT_NE(v.texts()[0].find("most at estimator: 70"), std::string::npos);
 }
 
+TEST(Verdict, ProcessesStoppedInTheirTeardownAreNamedAndNotTiming) {
+  VerdictFacts f;
+  const RecordAnalysis r = on_time();
+  f.steps = kSteps;
+  f.followers = 1;
+  f.lockstep = true;
+  f.record = &r;
+  f.stopped_in_teardown = {"vision2", "recorder"};
+
+  const Verdict v = judge_run(f);
+
+  ASSERT_EQ(v.reasons.size(), 1u);
+  EXPECT_EQ(v.reasons[0].kind, ReasonKind::kStuckInTeardown);
+  EXPECT_FALSE(v.timing_only());
+  EXPECT_NE(v.texts()[0].find("vision2, recorder did not end"), std::string::npos) << v.texts()[0];
+}
+
 TEST(Verdict, OnlyTheFourDeadlineKindsAreDeadlines) {
   const ReasonKind all[] = {ReasonKind::kCyclesMissed,    ReasonKind::kFramesMissed,  ReasonKind::kCommandsLate,
                             ReasonKind::kCommandsRefused, ReasonKind::kFramesUnfused, ReasonKind::kRecordLossy,
                             ReasonKind::kNegativeHop,     ReasonKind::kForeign,       ReasonKind::kSecurity,
                             ReasonKind::kForgedExtras,    ReasonKind::kForgedHealth,  ReasonKind::kInterrupted,
-                            ReasonKind::kHostileTraffic};
+                            ReasonKind::kHostileTraffic,  ReasonKind::kStuckInTeardown};
   int timing = 0;
   for (const ReasonKind k : all) {
     timing += is_deadline(k);
