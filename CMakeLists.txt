@@ -21,6 +21,11 @@ option(FORMATION_BUILD_DDS "Build the Fast DDS transport and the services" ON)
 option(FORMATION_FUZZ "Build the libFuzzer targets (clang), everything with ASan and UBSan" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# CI builds with warnings as errors (.ci/run): a warning is fixed, not silenced.
+option(FORMATION_WERROR "Treat compiler warnings as errors" OFF)
+if(FORMATION_WERROR)
+  add_compile_options(-Werror)
+endif()
 # Nothing here reads errno after libm calls; this lets the compiler merge sin/cos.
 add_compile_options(-fno-math-errno)
 if(FORMATION_NATIVE)

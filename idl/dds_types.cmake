@@ -11,6 +11,7 @@ add_custom_command(
   DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/formation.idl
   COMMENT "fastddsgen formation.idl")
 add_library(formation_dds_types STATIC ${DDS_GEN_SRCS} ${DDS_GEN_HDRS})
+add_library(formation::dds_types ALIAS formation_dds_types)
 target_include_directories(formation_dds_types PUBLIC ${DDS_GEN_DIR})
 target_link_libraries(formation_dds_types PUBLIC fastcdr fastrtps)
 target_compile_options(formation_dds_types PRIVATE -w)

@@ -9,6 +9,8 @@ add_library(formation_core STATIC
   nees.cpp
   delayed_fusion.cpp
   standing.cpp)
+add_library(formation::core ALIAS formation_core)
 target_include_directories(formation_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(formation_core PUBLIC Eigen3::Eigen PRIVATE Boost::headers)
+# Boost is in its public headers (delayed_fusion.h: boost::circular_buffer).
+target_link_libraries(formation_core PUBLIC Eigen3::Eigen Boost::headers)
 formation_optimize_across_files(formation_core)

@@ -15,5 +15,5 @@ add_library(formation_loop STATIC
   liveness.cpp)
 add_library(formation::loop ALIAS formation_loop)
 target_include_directories(formation_loop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(formation_loop PUBLIC formation_core formation_netem Eigen3::Eigen)
+target_link_libraries(formation_loop PUBLIC formation::core formation::netem Eigen3::Eigen)
 formation_optimize_across_files(formation_loop)

@@ -48,11 +48,12 @@ std::size_t filter_history(bool delay_aware, std::size_t history, double lost_ti
   return delay_aware ? std::max(history, rewind) : rewind;
 }
 
-std::vector<std::size_t> command_lags(const std::vector<netem::LinkFault>& faults, std::size_t followers, double tc,
-                                      bool delay_aware) {
+std::vector<std::size_t> command_lags(Architecture arch, const std::vector<netem::LinkFault>& faults,
+                                      std::size_t followers, double tc, bool delay_aware) {
   std::vector<std::size_t> lags;
+  const bool lagged = delay_aware && arch == Architecture::kCentralized;
   for (std::uint32_t j = 0; j <= followers; ++j)
-    lags.push_back(delay_aware ? core::action_lag(netem::nominal_delay(netem::find_fault(faults, "cmd", j)), tc) : 0);
+    lags.push_back(lagged ? core::action_lag(netem::nominal_delay(netem::find_fault(faults, "cmd", j)), tc) : 0);
   return lags;
 }
 
@@ -166,35 +167,48 @@ void LeaderLoop::step(std::size_t k, const core::Velocity& ul, const LeaderMotio
 
 void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul, const LeaderMotion& leader,
                           const FollowerInputs& in, FollowerStep& out, std::vector<LoopEvent>& events) {
-  using Kind = LoopEvent::Kind;
-  Tracker& t = trackers_[i];
-  const double d = cfg_.ekf.d, tc = cfg_.ekf.tc;
-  auto event = [&](Kind kind) {
-    LoopEvent e;
-    e.kind = kind;
-    e.follower = i + 1;
-    e.step = k;
-    e.range = t.filter.state()(0);
-    e.range_sd = std::sqrt(t.filter.covariance()(0, 0));
-    if (in.truth) e.true_range = (*in.truth)(0);
-    return e;
-  };
-  t.desired = in.desired;
-  // What the robots moved with over the steps since the last cycle, in place of what was assumed.
-  core::revise_applied(t.filter, in.moved, leader.moved);
+  Cycle c{i, k, ul, leader, in, out, events, trackers_[i]};
+  revise(c);
+  stand(c);
+  fuse(c);
+  command(c);
+  predict(c);
+  monitor(c);
+}
+
+LoopEvent LeaderLoop::event(const Cycle& c, LoopEvent::Kind kind) const {
+  LoopEvent e;
+  e.kind = kind;
+  e.follower = c.i + 1;
+  e.step = c.k;
+  e.range = c.t.filter.state()(0);
+  e.range_sd = std::sqrt(c.t.filter.covariance()(0, 0));
+  if (c.in.truth) e.true_range = (*c.in.truth)(0);
+  return e;
+}
+
+void LeaderLoop::revise(Cycle& c) {
+  Tracker& t = c.t;
+  t.desired = c.in.desired;
+  // What the robots moved with over the steps since the last cycle, in place
+  // of what was assumed: the predictions (15) since redone on those inputs.
+  core::revise_applied(t.filter, c.in.moved, c.leader.moved);
   // Since the leader's last pose the filter has predicted it moving on u_L,
   // while its executor was dead and the robot standing: those steps redone
   // standing, or a long outage leaves the range off by v_L x the outage.
-  bool leader_whole = true;
-  if (leader.stood_from && !leader_stood_) {
-    leader_whole = t.filter.revise_leader_input(*leader.stood_from, core::Velocity::Zero());
-  }
+  if (c.leader.stood_from && !leader_stood_)
+    c.leader_whole = t.filter.revise_leader_input(*c.leader.stood_from, core::Velocity::Zero());
+}
+
+void LeaderLoop::stand(Cycle& c) {
+  using Kind = LoopEvent::Kind;
+  Tracker& t = c.t;
+  const FollowerInputs& in = c.in;
   std::optional<core::Output> fresh = in.measured.newest;
   if (!in.measured.by_step.empty()) fresh = in.measured.by_step.back().second;
-  bool measured = false, reinitialised = false;
-  const auto change = t.standing.on_cycle(k, in.silence != Silence::kNone, fresh.has_value());
+  const auto change = t.standing.on_cycle(c.k, in.silence != Silence::kNone, fresh.has_value());
   if (change == core::FollowerStanding::Change::kLost) {
-    LoopEvent e = event(Kind::kLost);
+    LoopEvent e = event(c, Kind::kLost);
     e.why = in.silence;
     if (in.silence == Silence::kExecutor) {
       // Since its last pose the filter has predicted it moving on the commands
@@ -204,83 +218,118 @@ void LeaderLoop::step_one(std::size_t i, std::size_t k, const core::Velocity& ul
       e.repredicted_from = in.last_pose_step + 1;
       e.whole = t.filter.revise_follower_input(*e.repredicted_from, core::Velocity::Zero());
     } else if (in.silence == Silence::kLeaderExecutor) {
-      e.repredicted_from = leader.stood_from;
-      e.whole = leader_whole;
+      e.repredicted_from = c.leader.stood_from;
+      e.whole = c.leader_whole;
     }
-    events.push_back(e);
+    c.events.push_back(e);
   } else if (change == core::FollowerStanding::Change::kBack) {
     // Re-initialised from its first fresh measurement, the range kept: a
     // single frame does not observe it.
     const double range = t.filter.state()(0);
-    t.filter.reset(core::State(range, (*fresh)(0), (*fresh)(1)), cfg_.p0, k);
-    reinitialised = measured = true;
-    events.push_back(event(Kind::kBack));
+    t.filter.reset(core::State(range, (*fresh)(0), (*fresh)(1)), cfg_.p0, c.k);
+    c.reinitialised = c.measured = true;
+    c.events.push_back(event(c, Kind::kBack));
   }
   // A hold is reported when it starts and ends; a lost follower is stopped anyway (and reported back instead).
-  const Silence held = t.standing.lost() ? Silence::kNone : in.held;
-  if (held != t.held && !t.standing.lost()) {
-    LoopEvent e = event(held != Silence::kNone ? Kind::kHeld : Kind::kResumed);
-    e.why = held != Silence::kNone ? held : t.held;
-    events.push_back(e);
+  c.held = t.standing.lost() ? Silence::kNone : in.held;
+  if (c.held != t.held && !t.standing.lost()) {
+    LoopEvent e = event(c, c.held != Silence::kNone ? Kind::kHeld : Kind::kResumed);
+    e.why = c.held != Silence::kNone ? c.held : t.held;
+    c.events.push_back(e);
   }
-  t.held = held;
-  if (t.standing.lost() || reinitialised) {
-    // Nothing (more) to fuse; a lost robot is told to stop (below).
+  t.held = c.held;
+}
+
+void LeaderLoop::fuse(Cycle& c) {
+  Tracker& t = c.t;
+  const MeasurementPairing::Taken& m = c.in.measured;
+  if (t.standing.lost() || c.reinitialised) {
+    // Nothing (more) to fuse; a lost robot is told to stop (command).
   } else if (cfg_.delay_aware) {
-    for (const auto& [step, y] : in.measured.by_step) {
+    // The update (16) at the step each measurement is of, the steps since redone.
+    for (const auto& [step, y] : m.by_step) {
       const auto r = t.filter.fuse(step, y);
-      measured |= r == core::DelayAwareEkf::Fusion::kFused;
+      c.measured |= r == core::DelayAwareEkf::Fusion::kFused;
       too_old_ += r == core::DelayAwareEkf::Fusion::kTooOld;
     }
-  } else if (in.measured.newest) {
-    // Fused as current whenever it was taken (the paper's rule).
-    measured = t.filter.fuse(t.filter.step(), *in.measured.newest) == core::DelayAwareEkf::Fusion::kFused;
+  } else if (m.newest) {
+    // The update (16), fused as current whenever it was taken (the paper's rule).
+    c.measured = t.filter.fuse(t.filter.step(), *m.newest) == core::DelayAwareEkf::Fusion::kFused;
   }
-  const core::State est = t.filter.state();
-  const Eigen::Matrix3d p = t.filter.covariance();
-  const core::InputMatrix g = core::input_matrix(est, d);
-  if (const auto settle = t.standing.on_filtered(k, t.filter.filter());
+}
+
+void LeaderLoop::command(Cycle& c) {
+  using Kind = LoopEvent::Kind;
+  Tracker& t = c.t;
+  const double d = cfg_.ekf.d, tc = cfg_.ekf.tc;
+  c.est = t.filter.state();
+  c.p = t.filter.covariance();
+  c.g = core::input_matrix(c.est, d);
+  if (const auto settle = t.standing.on_filtered(c.k, t.filter.filter());
       settle != core::FollowerStanding::Change::kNone)
-    events.push_back(event(settle == core::FollowerStanding::Change::kSettled ? Kind::kSettled : Kind::kSettleTimedOut));
+    c.events.push_back(event(c, settle == core::FollowerStanding::Change::kSettled ? Kind::kSettled : Kind::kSettleTimedOut));
+  // The input-state feedback linearizing law (19)-(20) on the estimate.
   const core::Setpoint zero_rate = core::Setpoint::Zero();
   core::Velocity uf;
-  if (!t.standing.driven() || held != Silence::kNone) {
+  if (!t.standing.driven() || c.held != Silence::kNone) {
     uf = core::Velocity::Zero();
-  } else if (cfg_.control_on_truth && in.truth) {
-    uf = ctrl_.command(*in.truth, in.desired, zero_rate, ul);
+  } else if (cfg_.control_on_truth && c.in.truth) {
+    uf = ctrl_.command(*c.in.truth, c.in.desired, zero_rate, c.ul);
   } else if (t.expected.lag() > 0) {
     // The command acts lag steps from now: the law on the state forecast for then.
-    const core::State s = core::forecast(est, k, t.expected, leader_expected_, d, tc, cfg_.ekf.discretization);
-    uf = ctrl_.command(s, core::input_matrix(s, d), in.desired, zero_rate, ul);
+    const core::State s = core::forecast(c.est, c.k, t.expected, leader_expected_, d, tc, cfg_.ekf.discretization);
+    uf = ctrl_.command(s, core::input_matrix(s, d), c.in.desired, zero_rate, c.ul);
   } else {
-    uf = ctrl_.command(est, g, in.desired, zero_rate, ul);
+    uf = ctrl_.command(c.est, c.g, c.in.desired, zero_rate, c.ul);
   }
   t.expected.issue(uf);
-  out.command = uf;
-  out.estimate = est;
-  out.covariance = p;
-  // The prediction to k + 1 under the inputs expected over this period gives psi_dot for det Jbar.
-  const core::Velocity pf = t.expected.applied(k),
-                       pl = leader.stood_from ? core::Velocity::Zero() : leader_expected_.applied(k);
-  const core::Linearization lin = t.filter.predict(g, pf, pl);
-  out.det_j = core::det_jbar_from_rate(est, lin.rate, pl);
+  c.out.command = uf;
+  c.out.estimate = c.est;
+  c.out.covariance = c.p;
+}
+
+void LeaderLoop::predict(Cycle& c) {
+  Tracker& t = c.t;
+  const core::Velocity& uf = c.out.command;
+  // The prediction (15) to k + 1 under the inputs expected over this period
+  // gives psi_dot for det Jbar (13)-(14).
+  const core::Velocity pf = t.expected.applied(c.k),
+                       pl = c.leader.stood_from ? core::Velocity::Zero() : leader_expected_.applied(c.k);
+  const core::Linearization lin = t.filter.predict(c.g, pf, pl);
+  c.out.det_j = core::det_jbar_from_rate(c.est, lin.rate, pl);
   // The EOJ at the command just computed: from the prediction's linearisation when that is at the same inputs.
   if (cfg_.sigma_min)
-    out.sigma_min = core::smallest_singular_value(pf == uf && pl == ul
-                                                      ? core::extended_output_jacobian(est, g, lin, uf, ul, d)
-                                                      : core::extended_output_jacobian(est, uf, ul, d));
+    c.out.sigma_min = core::smallest_singular_value(pf == uf && pl == c.ul
+                                                        ? core::extended_output_jacobian(c.est, c.g, lin, uf, c.ul, cfg_.ekf.d)
+                                                        : core::extended_output_jacobian(c.est, uf, c.ul, cfg_.ekf.d));
+}
+
+void LeaderLoop::monitor(Cycle& c) {
+  Tracker& t = c.t;
   // The covariance must stay symmetric positive definite; if numerics broke
   // it, start again from the current state with P0 (reported).
   if (!t.filter.filter().covariance_ok()) {
-    t.filter.reset(t.filter.state(), cfg_.p0, k + 1);
-    events.push_back(event(Kind::kCovarianceReset));
+    t.filter.reset(t.filter.state(), cfg_.p0, c.k + 1);
+    c.events.push_back(event(c, LoopEvent::Kind::kCovarianceReset));
   }
+  FollowerStep& out = c.out;
   out.lost = t.standing.lost();
-  out.held = held != Silence::kNone;
+  out.held = c.held != Silence::kNone;
   out.driven = t.standing.driven();
   out.observable = std::abs(out.det_j) > cfg_.observable_threshold;
-  out.measured = measured;
-  out.nees = in.truth ? std::optional<double>(core::nees(core::estimation_error(*in.truth, est), p)) : std::nullopt;
+  out.measured = c.measured;
+  out.nees = c.in.truth ? std::optional<double>(core::nees(core::estimation_error(*c.in.truth, c.est), c.p))
+                        : std::nullopt;
+}
+
+core::Velocity leader_input(std::size_t k, const core::Velocity& planned, LeaderLoop* centralized, ActiveSensing* host,
+                            const RemoteOutlook* remote, std::vector<LoopEvent>& events) {
+  if (centralized) return centralized->leader_command(k, planned, events);
+  if (host) {
+    assert(remote);
+    return host->command(planned, remote->at(k));
+  }
+  return planned;
 }
 
 }  // namespace formation::loop

@@ -4,6 +4,11 @@
 
 namespace formation::loop {
 
+MeasurementPairing estimator_pairing(bool delay_aware, std::size_t history) {
+  return MeasurementPairing(delay_aware ? MeasurementPairing::Rule::kByStep : MeasurementPairing::Rule::kNewest,
+                            history);
+}
+
 MeasurementPairing::MeasurementPairing(Rule rule, std::size_t history) : rule_(rule), history_(history) {
   assert(history >= 1);
 }

@@ -4,4 +4,4 @@
 add_library(formation_record STATIC convert.cpp)
 add_library(formation::record ALIAS formation_record)
 target_include_directories(formation_record PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(formation_record PUBLIC formation_dds_types formation_proto)
+target_link_libraries(formation_record PUBLIC formation::dds_types formation::proto)

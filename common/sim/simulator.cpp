@@ -85,7 +85,8 @@ class Trial {
   /// Decentralized: each follower's loop cycle k, on what reached its host by `due` [s].
   void step_decentralized(std::size_t k, double due);
   /// Decentralized with active sensing: the leader's host's input of step k.
-  core::Velocity host_command(std::size_t k);
+  /// Decentralized: the leader's host hears the followers' estimates of step k - 1.
+  void hear_followers(std::size_t k);
   /// The leader's active sensing (its loop's, or decentralized its host's), nullptr when off.
   const loop::ActiveSensing* leader_sensing() const {
     return decentralized_ ? (host_active_ ? &*host_active_ : nullptr) : loops_[0].active_sensing();
@@ -147,10 +148,8 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
               opt.measurement_noise ? loop::CameraNoise::from_variances(sc.psi_noise_var, sc.beta_noise_var)
                                     : loop::CameraNoise{},
               opt.seed, static_cast<std::uint32_t>(trial)),
-      pairing_(sc.follower_count(), loop::MeasurementPairing(opt.estimator == EstimatorKind::kDelayAware
-                                                                 ? loop::MeasurementPairing::Rule::kByStep
-                                                                 : loop::MeasurementPairing::Rule::kNewest,
-                                                             opt.history_steps)),
+      pairing_(sc.follower_count(),
+               loop::estimator_pairing(opt.estimator == EstimatorKind::kDelayAware, opt.history_steps)),
       hold_(sc.follower_count() + 1, loop::CommandHold(sc.v_max, sc.omega_max, sc.command_timeout)),
       // Decentralized, the frame goes to each follower's host on its own link (frame_link_).
       leader_link_(decentralized_
@@ -174,11 +173,10 @@ Trial::Trial(const scenario::Scenario& sc, const SimOptions& opt, int trial, std
   config.sigma_min = false;  // no column of states.csv
   const std::vector<core::State> initial = sc.initial_estimates();
   if (!decentralized_) {
-    loops_.emplace_back(config, initial, loop::command_lags(opt.faults, q_, sc.tc, aware));
+    loops_.emplace_back(config, initial, loop::command_lags(sc.architecture, opt.faults, q_, sc.tc, aware));
     liveness_.emplace_back(q_, sc.lost_timeout);
   } else {
-    // No command crosses a link: each acts the step it is computed.
-    const std::vector<std::size_t> no_lag(2, 0);
+    const std::vector<std::size_t> no_lag = loop::command_lags(sc.architecture, opt.faults, 1, sc.tc, aware);
     loops_.reserve(q_);
     for (std::size_t i = 0; i < q_; ++i) {
       loops_.emplace_back(config, std::vector<core::State>{initial[i]}, no_lag);
@@ -250,14 +248,15 @@ void Trial::observe(std::size_t k, double t, double due) {
 }
 
 void Trial::step(std::size_t k, StepRow* rows) {
-  const double tc = sc_.tc, t = static_cast<double>(k) * tc, due = t + loop::kFrameWait * tc;
+  const double tc = sc_.tc, t = static_cast<double>(k) * tc, due = loop::step_deadline(k, tc);
   observe(k, t, due);
   events_.clear();
   // Centralized, the leader's input is its loop's (held after a restart, with
   // active sensing's excitation); decentralized, its host plays the plan.
-  const core::Velocity ul = !decentralized_ ? loops_[0].leader_command(k, sc_.leader_input(k), events_)
-                            : host_active_  ? host_command(k)
-                                            : sc_.leader_input(k);
+  if (decentralized_ && host_active_) hear_followers(k);
+  const core::Velocity ul =
+      loop::leader_input(k, sc_.leader_input(k), !decentralized_ ? &loops_[0] : nullptr,
+                         decentralized_ && host_active_ ? &*host_active_ : nullptr, remote_ ? &*remote_ : nullptr, events_);
   // Each executor's pose k, with what its robot moved with over the last step
   // (none from an executor down, nor the first after its restart).
   leader_motion_.moved.clear();
@@ -351,12 +350,11 @@ void Trial::step_decentralized(std::size_t k, double due) {
   }
 }
 
-core::Velocity Trial::host_command(std::size_t k) {
+void Trial::hear_followers(std::size_t k) {
   // What the followers' hosts published last step (no link delay modelled on
   // the estimates: in lockstep the leader's host waits for them).
   for (std::size_t i = 0; k > 0 && i < q_; ++i)
     remote_->heard(i, k - 1, out_[i].estimate, out_[i].covariance, in_[i].desired, out_[i].driven);
-  return host_active_->command(sc_.leader_input(k), remote_->at(k));
 }
 
 void Trial::add_events(std::size_t follower, const std::vector<loop::LoopEvent>& events) {

@@ -4,5 +4,6 @@
 # should pay for at start-up.
 add_library(formation_video STATIC
   video_source.cpp)
+add_library(formation::video ALIAS formation_video)
 target_include_directories(formation_video PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(formation_video PUBLIC opencv_core opencv_videoio)

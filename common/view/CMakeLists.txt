@@ -5,4 +5,4 @@
 add_library(formation_view STATIC view_model.cpp foxglove.cpp scene.cpp channels.cpp)
 add_library(formation::view ALIAS formation_view)
 target_include_directories(formation_view PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(formation_view PUBLIC formation_core formation_proto Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(formation_view PUBLIC formation::core formation::proto Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)

@@ -67,10 +67,8 @@ std::vector<core::State> initial_of(const scenario::Scenario& sc, const std::vec
 }
 
 std::vector<std::size_t> lags_of(const scenario::Scenario& sc, const EstimatorConfig& cfg, std::size_t followers) {
-  // Decentralized no command crosses a link: each acts the step it is computed.
-  if (sc.architecture == loop::Architecture::kDecentralized) return std::vector<std::size_t>(followers + 1, 0);
-  return loop::command_lags(transport::participant_config(cfg.service, "estimator").faults, sc.follower_count(), sc.tc,
-                            cfg.delay_aware);
+  return loop::command_lags(sc.architecture, transport::participant_config(cfg.service, "estimator").faults, followers,
+                            sc.tc, cfg.delay_aware);
 }
 }  // namespace
 
@@ -85,9 +83,7 @@ EstimatorNode::EstimatorNode(const EstimatorConfig& config, std::shared_ptr<tran
       clock_(cfg_.service.epoch_ns, cfg_.service.time_scale),
       loop_(loop_config(sc_, cfg_), initial_of(sc_, followers_), lags_of(sc_, cfg_, followers_.size())),
       in_(followers_.size()),
-      pairing_(followers_.size(), loop::MeasurementPairing(cfg_.delay_aware ? loop::MeasurementPairing::Rule::kByStep
-                                                                            : loop::MeasurementPairing::Rule::kNewest,
-                                                           cfg_.history)),
+      pairing_(followers_.size(), loop::estimator_pairing(cfg_.delay_aware, cfg_.history)),
       liveness_(sc_.follower_count(), sc_.lost_timeout),
       moved_(sc_.follower_count() + 1),
       cam_line_(sc_.follower_count() + 1),
@@ -290,7 +286,7 @@ void EstimatorNode::deliver(std::uint32_t camera, const StepFrame& f, double at)
 
 double EstimatorNode::cycle_now(std::size_t k) const {
   // Lockstep: the cycle's deadline, where `formation sim` takes what has come by.
-  return cfg_.service.lockstep ? (k + loop::kFrameWait) * sc_.tc : clock_.now();
+  return cfg_.service.lockstep ? loop::step_deadline(k, sc_.tc) : clock_.now();
 }
 
 bool EstimatorNode::await_lockstep(std::unique_lock<std::mutex>& lock, std::size_t k) {
@@ -309,7 +305,7 @@ bool EstimatorNode::await_lockstep(std::unique_lock<std::mutex>& lock, std::size
 
 bool EstimatorNode::frame_in(std::uint32_t camera, double t) const {
   const auto* e = frames_.find(camera);
-  return e && e->time >= t - 0.25 * sc_.tc;
+  return e && loop::fresh_at(e->time, t, sc_.tc);
 }
 
 void EstimatorNode::on_pose(const msg::RobotPose& p, std::uint32_t topic_robot) {
@@ -490,14 +486,13 @@ void EstimatorNode::cycle(std::size_t k) {
   // with active sensing's excitation); decentralized the leader's host plays
   // the plan, and a follower's host takes the newest it has (below).
   core::Velocity ul = core::Velocity::Zero();
-  if (plays_leader_ && !decentralized_) {
-    ul = loop_.leader_command(k, sc_.leader_input(k), events_);
-  } else if (plays_leader_ && host_active_) {
-    // Under the lock: the outlook points into the estimates as the reader keeps them.
-    std::lock_guard<std::mutex> lock(mutex_);
-    ul = host_active_->command(sc_.leader_input(k), remote_->at(k));
-  } else if (plays_leader_) {
-    ul = sc_.leader_input(k);
+  if (plays_leader_) {
+    // Under the lock when the outlook is read: it points into the estimates as the reader keeps them.
+    std::unique_lock<std::mutex> lock(mutex_, std::defer_lock);
+    if (decentralized_ && host_active_) lock.lock();
+    ul = loop::leader_input(k, sc_.leader_input(k), !decentralized_ ? &loop_ : nullptr,
+                            decentralized_ && host_active_ ? &*host_active_ : nullptr, remote_ ? &*remote_ : nullptr,
+                            events_);
   }
   auto publish_input = [&] {
     msg::LeaderInput li;

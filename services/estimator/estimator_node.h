@@ -40,20 +40,14 @@ struct EstimatorConfig {
   /// Longest wait for a cycle's frames, in control periods after t_k.
   double frame_wait = loop::kFrameWait;
   /// |det(Jbar)| above which a follower's range is flagged observable.
-  double observable_threshold = 0.05;
+  double observable_threshold = loop::kDefaultObservableThreshold;
   /// Fuse late frames at the step they were taken (core::DelayAwareEkf) and
   /// predict/command for the command links' nominal delay (taken from the
   /// --inject faults on cmd); false: the paper's fuse-on-arrival.
   bool delay_aware = false;
-  std::size_t history = 100;  ///< delay-aware: steps back a frame may be fused
-  /// A follower back from lost is re-initialised with its range unobserved
-  /// (P = P0): it stands (u_F = 0) while the leader's motion makes the range
-  /// observable, until the range's standard deviation is at most this
-  /// fraction of the range estimate, or settle_max has passed. The law's first
-  /// commands on an unsettled range (metres per second, far from formation)
-  /// could send the filter off before it had converged.
-  double settle_range_sd = 0.05;
-  double settle_max = 1.2;  ///< [s], simulated
+  std::size_t history = loop::kDefaultHistory;  ///< delay-aware: steps back a frame may be fused
+  double settle_range_sd = loop::kDefaultSettleRangeSd;  ///< loop::LoopConfig::settle_range_sd
+  double settle_max = loop::kDefaultSettleMax;           ///< [s], simulated: loop::LoopConfig::settle_max
   /// Each step's inputs in the filters are replaced by the velocities the
   /// executors report their robots moved with (RobotPose::applied_v,
   /// applied_omega: a late command's step runs on the one before, a watchdog

@@ -272,7 +272,7 @@ void ExecutorNode::apply_step(std::size_t k) {
       clock_.wait_until(command_in_, lock, 0.0, [&] { return received_ >= static_cast<long>(k); });
       // Back from an executor fault: a restarted process, nothing in force.
       if (phase == netem::ExecutorPhase::kBack) hold_.restart(k, k * sc_.tc);
-      cmd_line_.pop_due((k + loop::kFrameWait) * sc_.tc, [this](const Command& cmd, double at) { offer(cmd, at); });
+      cmd_line_.pop_due(loop::step_deadline(k, sc_.tc), [this](const Command& cmd, double at) { offer(cmd, at); });
     }
     if (phase == netem::ExecutorPhase::kDown) {
       // Down (an executor fault): its robot stands, what it was sent is lost.

@@ -21,9 +21,9 @@ add_executable(formation
 # libpng, not OpenCV imgcodecs, for the one PNG it writes: imgcodecs brings
 # GDAL and DICOM libraries that cost every command 0.1 s to load.
 find_package(PNG REQUIRED)
-target_link_libraries(formation PRIVATE formation_sim formation_vision formation_scenario
-  CLI11::CLI11 nlohmann_json::nlohmann_json PNG::PNG formation_proto formation_runtime formation_netem
-  formation_view formation_mcap)
+target_link_libraries(formation PRIVATE formation::sim formation::vision formation::scenario
+  CLI11::CLI11 nlohmann_json::nlohmann_json PNG::PNG formation::proto formation::runtime formation::netem
+  formation::view formation::mcap)
 # `formation --version`: the version, the git commit the build was configured
 # at (and whether the tree had changes) and the Fast DDS it was built with.
 execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD
@@ -43,7 +43,7 @@ configure_file(plot_delay.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_plot_de
 configure_file(reproduce_figures.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/formation_reproduce_figures.py COPYONLY)
 if(FORMATION_BUILD_DDS)
   # `formation run` checks a Fast DDS profiles file before any process starts.
-  target_link_libraries(formation PRIVATE formation_transport formation_record)
+  target_link_libraries(formation PRIVATE formation::transport formation::record)
   target_compile_definitions(formation PRIVATE FORMATION_HAS_TRANSPORT)
 endif()
 install(TARGETS formation RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

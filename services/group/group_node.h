@@ -17,9 +17,9 @@
 #include <string>
 #include <vector>
 
-#include "../estimator/estimator_node.h"
-#include "../executor/executor_node.h"
-#include "../vision/vision_node.h"
+#include "estimator_node.h"
+#include "executor_node.h"
+#include "vision_node.h"
 
 namespace formation {
 

@@ -11,6 +11,6 @@ add_custom_command(OUTPUT ${view_assets}
 add_executable(view_service main.cpp view_node.cpp view_server.cpp ${view_assets})
 set_target_properties(view_service PROPERTIES OUTPUT_NAME formation_view)
 target_include_directories(view_service PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
-target_link_libraries(view_service PRIVATE formation_view formation_record formation_transport formation_runtime
-  formation_proto Boost::headers Threads::Threads)
+target_link_libraries(view_service PRIVATE formation::view formation::record formation::transport formation::runtime
+  formation::proto Boost::headers Threads::Threads)
 install(TARGETS view_service RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,5 +1,7 @@
 #include "vision_node.h"
 
+#include "formation/loop/leader_loop.h"
+
 #include <cmath>
 #include <spdlog/spdlog.h>
 
@@ -128,7 +130,7 @@ bool VisionNode::poses_in(std::size_t k) const {
   const auto last = static_cast<std::uint32_t>(sc_.follower_count());
   for (std::uint32_t j = 0; j <= last; ++j) {
     const auto* e = poses_.find(j);
-    if (needs_pose(j) && (!e || e->time < t - 0.25 * sc_.tc)) return false;
+    if (needs_pose(j) && (!e || !loop::fresh_at(e->time, t, sc_.tc))) return false;
   }
   return true;
 }

@@ -1,6 +1,6 @@
 # Benchmarks (label: bench). They print figures; they never fail on speed.
 add_executable(core_bench core_bench.cpp)
-target_link_libraries(core_bench PRIVATE formation_sim formation_loop formation_core benchmark::benchmark)
+target_link_libraries(core_bench PRIVATE formation::sim formation::loop formation::core benchmark::benchmark)
 target_compile_definitions(core_bench PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_test(NAME bench.core COMMAND core_bench --benchmark_min_time=0.2)
 set_tests_properties(bench.core PROPERTIES LABELS bench)
@@ -32,13 +32,13 @@ if(FORMATION_BUILD_DDS)
   set_tests_properties(bench.view_cpu PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 900 FIXTURES_REQUIRED view_npm)
   # The DDS floor (a ping-pong over the project's transport) next to the project's hops.
   add_executable(formation_pingpong pingpong.cpp)
-  target_link_libraries(formation_pingpong PRIVATE formation_transport formation_runtime CLI11::CLI11)
+  target_link_libraries(formation_pingpong PRIVATE formation::transport formation::runtime CLI11::CLI11)
   add_test(NAME bench.dds_floor COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/pingpong.sh ${CMAKE_BINARY_DIR}/bin
     ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bench/dds_floor)
   set_tests_properties(bench.dds_floor PROPERTIES LABELS bench RUN_SERIAL TRUE)
   # Resident memory per DDS entity: a stream writer, a stream reader, a remote participant matched.
   add_executable(formation_entity_memory entity_memory.cpp)
-  target_link_libraries(formation_entity_memory PRIVATE formation_transport formation_runtime CLI11::CLI11 spdlog::spdlog)
+  target_link_libraries(formation_entity_memory PRIVATE formation::transport formation::runtime CLI11::CLI11 spdlog::spdlog)
   add_test(NAME bench.entity_memory COMMAND /bin/sh -c
     "${CMAKE_BINARY_DIR}/bin/formation_entity_memory --domain 97 --count 16 && ${CMAKE_BINARY_DIR}/bin/formation_entity_memory --domain 97 --count 16 --udp-only")
   set_tests_properties(bench.entity_memory PROPERTIES LABELS bench RUN_SERIAL TRUE)

@@ -11,17 +11,16 @@ function(formation_fuzzer name)
 endfunction()
 
 formation_fuzzer(fuzz_scenario fuzz_scenario.cpp)
-target_link_libraries(fuzz_scenario PRIVATE formation_scenario formation_core)
+target_link_libraries(fuzz_scenario PRIVATE formation::scenario formation::core)
 
-formation_fuzzer(fuzz_observations fuzz_observations.cpp ${PROJECT_SOURCE_DIR}/services/estimator/intake.cpp)
-target_include_directories(fuzz_observations PRIVATE ${PROJECT_SOURCE_DIR}/services/estimator)
-target_link_libraries(fuzz_observations PRIVATE formation_dds_types formation_scenario formation_core fastcdr)
+formation_fuzzer(fuzz_observations fuzz_observations.cpp)
+target_link_libraries(fuzz_observations PRIVATE formation::estimator_node formation::dds_types fastcdr)
 
 formation_fuzzer(fuzz_detector fuzz_detector.cpp)
-target_link_libraries(fuzz_detector PRIVATE formation_vision formation_scenario)
+target_link_libraries(fuzz_detector PRIVATE formation::vision formation::scenario)
 
 formation_fuzzer(fuzz_foxglove fuzz_foxglove.cpp)
-target_link_libraries(fuzz_foxglove PRIVATE formation_view nlohmann_json::nlohmann_json)
+target_link_libraries(fuzz_foxglove PRIVATE formation::view nlohmann_json::nlohmann_json)
 
 formation_fuzzer(fuzz_rtps_guard fuzz_rtps_guard.cpp)
 target_link_libraries(fuzz_rtps_guard PRIVATE formation::rtps)
@@ -35,4 +34,4 @@ target_compile_definitions(fuzz_fastdds_receive_raw PRIVATE FORMATION_FUZZ_RAW)
 # Seed inputs (a plain program, not a fuzzer).
 add_executable(fuzz_make_seeds make_seeds.cpp)
 target_compile_definitions(fuzz_make_seeds PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(fuzz_make_seeds PRIVATE formation::rtps formation_dds_types formation_vision formation_scenario formation_core fastcdr)
+target_link_libraries(fuzz_make_seeds PRIVATE formation::rtps formation::dds_types formation::vision formation::scenario formation::core fastcdr)

@@ -239,10 +239,11 @@ formation_distributed_test(netns wedge4 41 wedge4.pbtxt 1 --error-ratio 0 --fina
 # the image built from these sources, the robots on a podman network, UDPv4.
 formation_distributed_test(container paper 44 paper_simulation.pbtxt 1 --lossless)
 # DDS Security, the whole system (label security): authenticated,
-# access-controlled, encrypted, over UDPv4, the paper scenario converges. The
+# access-controlled, encrypted, over UDPv4, the paper scenario converges (at
+# twice real time: the checks are not about real time). The
 # launcher starts secured processes 0.3 s apart and restarts one whose
 # handshake stalled (formation run --stagger; a Fast DDS 2.9 race).
-formation_distributed_test(security paper_run 43 paper_simulation.pbtxt 1 --lossless -- --udp-only)
+formation_distributed_test(security paper_run 43 paper_simulation.pbtxt 2 --lossless -- --udp-only)
 # The same decentralized: each follower's estimator authenticates as estimator<j> from its host's bundle.
 formation_distributed_test(security paper_decentralized 81 paper_simulation.pbtxt 1 --lossless --error-ratio 1.5
                            --processes estimator1,estimator2 -- --udp-only --architecture decentralized)

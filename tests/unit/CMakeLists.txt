@@ -32,8 +32,8 @@ add_executable(unit_tests
   verdict_test.cpp
   ${PROJECT_SOURCE_DIR}/services/formation/record_analysis.cpp)
 target_include_directories(unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/services/formation)
-target_link_libraries(unit_tests PRIVATE formation_sim formation_loop formation_vision formation_video formation_scenario formation_runtime
-  formation_netem formation_view formation_mcap formation::rtps formation_core formation_proto nlohmann_json::nlohmann_json
+target_link_libraries(unit_tests PRIVATE formation::sim formation::loop formation::vision formation::video formation::scenario formation::runtime
+  formation::netem formation::view formation::mcap formation::rtps formation::core formation::proto nlohmann_json::nlohmann_json
   GTest::gtest_main)
 target_compile_definitions(unit_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
@@ -49,7 +49,7 @@ if(FORMATION_BUILD_DDS)
     ${PROJECT_SOURCE_DIR}/services/formation/launch_sync.cpp)
   target_include_directories(transport_tests PRIVATE ${PROJECT_SOURCE_DIR}/services/formation)
   target_compile_definitions(transport_tests PRIVATE FORMATION_HAS_TRANSPORT)
-  target_link_libraries(transport_tests PRIVATE formation_transport formation_runtime formation_netem GTest::gtest_main)
+  target_link_libraries(transport_tests PRIVATE formation::transport formation::runtime formation::netem GTest::gtest_main)
   target_compile_definitions(transport_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(transport_tests PROPERTIES LABELS unit RUN_SERIAL TRUE)
   # DDS Security (label security): its material (deploy/security/make_security.sh,
@@ -59,7 +59,7 @@ if(FORMATION_BUILD_DDS)
   add_executable(security_tests security_test.cpp)
   target_compile_definitions(security_tests PRIVATE FORMATION_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     FORMATION_SECURITY_MATERIAL="${security_material}")
-  target_link_libraries(security_tests PRIVATE formation_transport GTest::gtest_main)
+  target_link_libraries(security_tests PRIVATE formation::transport GTest::gtest_main)
   add_test(NAME security.material COMMAND bash -c
     "rm -rf '${security_material}' && bash '${PROJECT_SOURCE_DIR}/deploy/security/make_security.sh' '${security_material}/formation' 2 >/dev/null && bash '${PROJECT_SOURCE_DIR}/deploy/security/make_security.sh' '${security_material}/intruder' 2 --ca-name intruder >/dev/null")
   set_tests_properties(security.material PROPERTIES LABELS security FIXTURES_SETUP security_material)

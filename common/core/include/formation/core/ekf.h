@@ -72,7 +72,9 @@ class FollowerEkf {
   FollowerEkf(const EkfParams& params, const State& s0, const Eigen::Matrix3d& p0);
 
   /// Time update over one period with the input u(k) = (u_f, u_l) applied on
-  /// [k Tc, (k+1) Tc): s <- Gamma(s, u), P <- A P A' + tc^2 Q, A = I + tc dGu/ds.
+  /// [k Tc, (k+1) Tc): s <- Gamma(s, u), P <- A P A' + tc^2 Q, with A = d Gamma / ds
+  /// of params().discretization (relative_transition: exact under a zero-order
+  /// hold by default; I + tc d(G u)/ds for the paper's Euler step).
   /// Returns the model's linearisation at the pre-update state (s' there feeds
   /// the observability monitor, Eq. 13, without recomputing it).
   Linearization predict(const Velocity& u_f, const Velocity& u_l);

@@ -6,7 +6,8 @@
 // (13)-(14) and the control law (19)-(20) on the estimate; for the leader the
 // hold rule (after a restart it waits until every follower is tracked again).
 //
-// Pure: Eigen and formation::core only, no DDS, no clock, no printing. The
+// Pure: Eigen, formation::core and formation::netem (the link faults whose
+// delays set the command lags) only; no DDS, no clock, no printing. The
 // estimator service gathers each cycle's inputs from its topics, calls step()
 // and publishes what it returns; `formation sim` gathers them from its
 // simulated cameras and links and calls the very same code.
@@ -54,16 +55,36 @@ const char* to_string(Silence s);
 /// later is the next cycle's).
 inline constexpr double kFrameWait = 0.6;
 
+/// The lockstep deadline of step k [s]: t_k + kFrameWait Tc. What is due by
+/// then is step k's: the estimator's frames and inputs, an executor's command,
+/// formation sim's deliveries.
+inline double step_deadline(std::size_t k, double tc) { return (static_cast<double>(k) + kFrameWait) * tc; }
+
+/// Whether a sample stamped `stamp` [s] is the cycle's at t = k Tc [s]: stamped
+/// at most a quarter period before t (the previous step's is stale; the
+/// quarter absorbs the stamps' rounding and clock jitter). The estimator's
+/// frames and a camera's poses are judged by it.
+inline bool fresh_at(double stamp, double t, double tc) { return stamp >= t - 0.25 * tc; }
+
+/// LoopConfig's defaults, which the estimator service's and formation sim's
+/// options start from.
+inline constexpr std::size_t kDefaultHistory = 100;
+inline constexpr double kDefaultSettleRangeSd = 0.05;
+inline constexpr double kDefaultSettleMax = 1.2;
+inline constexpr double kDefaultObservableThreshold = 0.05;
+
 /// Steps each filter keeps: `history` when delay-aware, and at least what a
 /// silent executor's re-prediction needs (it is noticed lost_timeout [s] after
 /// its last pose, plus a late cycle or two).
 std::size_t filter_history(bool delay_aware, std::size_t history, double lost_timeout, double tc);
 
-/// Per robot (0 the leader, then followers 1..q): the steps a command takes to
-/// act as the delay-aware estimator assumes it (core::action_lag of the command
-/// link's nominal delay under `faults`); all 0 for the paper's estimator.
-std::vector<std::size_t> command_lags(const std::vector<netem::LinkFault>& faults, std::size_t followers, double tc,
-                                      bool delay_aware);
+/// Per robot of a loop (0 the leader, then its followers 1..followers): the
+/// steps a command takes to act as the delay-aware estimator assumes it
+/// (core::action_lag of the command link's nominal delay under `faults`); all
+/// 0 for the paper's estimator, and decentralized, where no command crosses a
+/// link (each acts the step it is computed).
+std::vector<std::size_t> command_lags(Architecture arch, const std::vector<netem::LinkFault>& faults,
+                                      std::size_t followers, double tc, bool delay_aware);
 
 struct LoopConfig {
   core::EkfParams ekf;
@@ -75,16 +96,16 @@ struct LoopConfig {
   bool delay_aware = false;
   /// Steps each filter keeps (>= 1): how far back a late measurement is fused,
   /// and a dead executor's steps re-predicted.
-  std::size_t history = 100;
+  std::size_t history = kDefaultHistory;
   /// A follower back from lost is re-initialised with its range unobserved
   /// (P = P0): it stands (u_F = 0) while the leader's motion makes the range
   /// observable, until the range's standard deviation is at most
   /// settle_range_sd (in (0, 1]) of the range estimate, or settle_max [s] has
   /// passed. The law's first commands on an unsettled range (metres per
   /// second, far from formation) could send the filter off before it converged.
-  double settle_range_sd = 0.05;
-  double settle_max = 1.2;
-  double observable_threshold = 0.05;  ///< |det Jbar| above which the range is flagged observable
+  double settle_range_sd = kDefaultSettleRangeSd;
+  double settle_max = kDefaultSettleMax;
+  double observable_threshold = kDefaultObservableThreshold;  ///< |det Jbar| above which the range is flagged observable
   bool control_on_truth = false;       ///< drive the law with the true state (tests, studies)
   /// Compute FollowerStep::sigma_min (the EOJ's smallest singular value, a
   /// diagnostic no rule uses; the estimator publishes it, formation sim's
@@ -247,8 +268,39 @@ class LeaderLoop {
     core::Setpoint desired = core::Setpoint(1.0, 0.0);  ///< the last cycle's (active sensing predicts with it)
     Silence held = Silence::kNone;                      ///< the last cycle's hold (kNone while lost)
   };
+  /// One follower's cycle k, phase by phase (docs/model.md, "The loop").
   void step_one(std::size_t i, std::size_t k, const core::Velocity& ul, const LeaderMotion& leader,
                 const FollowerInputs& in, FollowerStep& out, std::vector<LoopEvent>& events);
+  /// What the phases of one follower's cycle share.
+  struct Cycle {
+    std::size_t i, k;
+    const core::Velocity& ul;
+    const LeaderMotion& leader;
+    const FollowerInputs& in;
+    FollowerStep& out;
+    std::vector<LoopEvent>& events;
+    Tracker& t;
+    bool leader_whole = true;       ///< revise: the leader's standing steps were all redone
+    bool measured = false;          ///< a measurement was fused (or re-initialised from)
+    bool reinitialised = false;     ///< stand: back, re-initialised from its first fresh measurement
+    Silence held = Silence::kNone;  ///< stand: this cycle's hold (kNone while lost)
+    core::State est = core::State::Zero();          ///< command: the estimate after the update
+    Eigen::Matrix3d p = Eigen::Matrix3d::Zero();    ///< command: its covariance
+    core::InputMatrix g = core::InputMatrix::Zero();  ///< command: G(est)
+  };
+  /// The inputs the robots really moved with replace what the filter assumed: the predictions (15) redone.
+  void revise(Cycle& c);
+  /// The follower's standing (lost, back, held), with the events it changes by.
+  void stand(Cycle& c);
+  /// The update (16) with the cycle's measurements.
+  void fuse(Cycle& c);
+  /// The law (19)-(20) on the estimate (zero when lost or held; on the forecast when commands lag).
+  void command(Cycle& c);
+  /// The prediction (15) to k + 1, det Jbar (13)-(14) and the EOJ's smallest singular value.
+  void predict(Cycle& c);
+  /// The covariance kept positive definite; the step's flags and NEES.
+  void monitor(Cycle& c);
+  LoopEvent event(const Cycle& c, LoopEvent::Kind kind) const;
 
   LoopConfig cfg_;
   core::FormationController ctrl_;
@@ -259,5 +311,12 @@ class LeaderLoop {
   std::uint64_t too_old_ = 0;
   std::optional<ActiveSensing> active_;
 };
+
+/// The leader's input u_L of step k from its plan's `planned`: centralized
+/// (`centralized` its loop) the loop's, held while a follower is lost, with
+/// active sensing's excitation; decentralized, the leader host's active sensing
+/// (`host`) on what it last heard of the followers (`remote`), or else the plan.
+core::Velocity leader_input(std::size_t k, const core::Velocity& planned, LeaderLoop* centralized, ActiveSensing* host,
+                            const RemoteOutlook* remote, std::vector<LoopEvent>& events);
 
 }  // namespace formation::loop

@@ -76,4 +76,8 @@ class MeasurementPairing {
   std::uint64_t unpaired_ = 0, stale_ = 0;
 };
 
+/// The pairing a leader's loop takes its measurements with: by step for the
+/// delay-aware estimator (it fuses each at its step), else the paper's newest.
+MeasurementPairing estimator_pairing(bool delay_aware, std::size_t history);
+
 }  // namespace formation::loop

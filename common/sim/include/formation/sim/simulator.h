@@ -37,7 +37,7 @@ struct SimOptions {
   /// (the followers' cameras), obs (both) and cmd (commands to every robot).
   std::vector<netem::LinkFault> faults;
   EstimatorKind estimator = EstimatorKind::kNaive;
-  std::size_t history_steps = 100;  ///< kDelayAware: how many steps back a measurement may be fused
+  std::size_t history_steps = loop::kDefaultHistory;  ///< kDelayAware: how many steps back a measurement may be fused
   /// The filters' time update over [k, k + 1) with the inputs the robots
   /// applied (the newest command that reached each, or the executor's
   /// watchdog stop: what an executor reports with its next pose, estimator
