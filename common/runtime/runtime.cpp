@@ -360,14 +360,13 @@ std::vector<std::string> interface_addresses(const std::vector<std::string>& int
   ::freeifaddrs(list);
   std::vector<std::string> out;
   for (const auto& want : interfaces) {
-    const std::size_t before = out.size();
-    for (const auto& [name, address] : host)
-      if ((want == name || want == address) && std::find(out.begin(), out.end(), address) == out.end())
-        out.push_back(address);
-    const bool repeated = std::any_of(host.begin(), host.end(), [&](const auto& h) {
-      return (want == h.first || want == h.second) && std::find(out.begin(), out.end(), h.second) != out.end();
-    });
-    if (out.size() == before && !repeated) {
+    bool known = false;
+    for (const auto& [name, address] : host) {
+      if (want != name && want != address) continue;
+      known = true;
+      if (std::find(out.begin(), out.end(), address) == out.end()) out.push_back(address);
+    }
+    if (!known) {
       std::string have;
       for (const auto& [name, address] : host) have += (have.empty() ? "" : ", ") + name + " " + address;
       throw std::invalid_argument("--interface " + want + ": neither an interface nor an IPv4 address of this host (it has " +

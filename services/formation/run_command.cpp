@@ -989,11 +989,13 @@ Command add_run_command(CLI::App& app) {
     // --host without --start-dir: the launchers find each other over DDS.
     const bool dds_start = a->host >= 0 && a->start_dir.empty();
     const std::uint64_t digest = file_digest(a->scenario);
+    // The launcher's own participants bind where its processes do (--interface).
+    const std::vector<std::string> interfaces = runtime::interface_addresses(a->interfaces);
     std::unique_ptr<LaunchLink> link;
     if (dds_start)
       link = std::make_unique<LaunchLink>(LaunchLink::Options{a->domain, a->udp_only, a->discovery_server,
                                                               static_cast<std::size_t>(a->host), q + 1, a->security,
-                                                              runtime::interface_addresses(a->interfaces)});
+                                                              interfaces});
     if (a->run_id.empty() && leader_host) a->run_id = runtime::run_id_text(runtime::new_run_id());
     if (a->run_id.empty() && dds_start) {
       a->run_id = runtime::run_id_text(await_announcement(*link, sc.name, digest, a->domain));
@@ -1094,7 +1096,7 @@ Command add_run_command(CLI::App& app) {
     live_options.run = *runtime::parse_run_id(a->run_id);
     live_options.followers = q;
     live_options.udp_only = a->udp_only;
-    live_options.interfaces = runtime::interface_addresses(a->interfaces);
+    live_options.interfaces = interfaces;
     live_options.discovery_server = a->discovery_server;
     // Secured, the tool identity is the leader host's: another host's launcher
     // cannot read the heartbeats (its progress lines say so).
